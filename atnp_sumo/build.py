@@ -1,0 +1,86 @@
+"""Rebuild the derived files committed under ``networks/<region>/``.
+
+    python -m atnp_sumo.build nyc [--only land population roads]
+
+* ``land.npz``: land share per population cell and a fine land mask (GSHHG via roaring-landmask,
+  minus ``waterways.toml``);
+* ``population.npz`` and ``places.csv``: the embedded population default (GeoNames, see
+  :mod:`atnp_sumo.geonames`);
+* ``roads.net.xml.gz``: the ground road network (see :mod:`atnp_sumo.roads`), rebuilt only when its
+  inputs changed.
+
+Needs the ``build`` extra (``pip install -e '.[build]'``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from atnp_sumo.errors import InputError
+from atnp_sumo.regions import DEFAULT_NETWORKS_DIR, load_region
+
+STEPS = ("land", "population", "roads")
+#: [m] resolution of the committed fine land mask, per region size
+MASK_CELL_M = {"nyc": 50.0, "bayarea": 100.0}
+
+
+def build_land(region):
+    from atnp_sumo.land import LandGrid, LandModel
+
+    model = LandModel(region)
+    grid = LandGrid.build(model, region.cell_m, MASK_CELL_M.get(region.name, 100.0))
+    grid.save(region.directory / "land.npz")
+    return grid
+
+
+def build_population(region):
+    from atnp_sumo.geonames import population_from_places, read_geonames_places, write_places_csv
+    from atnp_sumo.land import LandGrid
+
+    land = LandGrid.load(region.directory / "land.npz")
+    places = read_geonames_places(region)
+    grid, parent, residual = population_from_places(region, places, land.fraction)
+    grid.save(region.directory / "population.npz")
+    write_places_csv(region.directory / "places.csv", places, parent, residual)
+    return grid
+
+
+def build_roads(region, force=False):
+    from atnp_sumo.roads import build_region_network
+
+    return build_region_network(region, force=force)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m atnp_sumo.build", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("regions", nargs="+", help="region names under networks/")
+    parser.add_argument("--only", nargs="+", choices=STEPS, default=list(STEPS))
+    parser.add_argument("--force", action="store_true", help="rebuild roads even if up to date")
+    args = parser.parse_args(argv)
+    try:
+        for name in args.regions:
+            region = load_region(name, DEFAULT_NETWORKS_DIR)
+            for step in STEPS:
+                if step not in args.only:
+                    continue
+                start = time.perf_counter()
+                if step == "land":
+                    build_land(region)
+                    detail = ""
+                elif step == "population":
+                    grid = build_population(region)
+                    detail = f"  total {grid.total / 1e6:.2f} M people"
+                else:
+                    detail = f"  {build_roads(region, force=args.force)}"
+                print(f"{name}: {step} built in {time.perf_counter() - start:.1f} s{detail}")
+    except InputError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,201 @@
+"""Scenario files: ``scenarios/<name>/scenario.toml``, every key typed, checked and documented.
+
+The schema below is the single source of truth: loading rejects unknown keys, wrong types and
+impossible values with an :class:`~atnp_sumo.errors.InputError` naming the file, the key and the
+value; ``docs/scenario.md`` documents the same keys (a test keeps the two in step). Defaults are
+the paper's Experiment Parameters. Units are SI and spelled in the key names.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from atnp_sumo.errors import InputError
+
+SCENARIO_FILE = "scenario.toml"
+
+
+@dataclass(frozen=True)
+class Key:
+    kind: type
+    default: Any
+    doc: str
+    minimum: float | None = None  # inclusive
+    maximum: float | None = None  # inclusive
+    above: float | None = None  # exclusive lower bound
+    choices: tuple[str, ...] | None = None
+
+
+# Controller names are checked against the registry when the simulation is built; here a name
+# only needs to be a string, so this module stays free of the controllers.
+SCHEMA: dict[str, dict[str, Key]] = {
+    "": {
+        "region": Key(str, None, "region folder under networks/ (nyc, bayarea)"),
+        "name": Key(str, None, "scenario name; the .sumocfg is <name>.sumocfg (default: folder)"),
+        "seed": Key(int, 1, "seed of the run's one random generator (map, demand, controllers)",
+                    minimum=0),
+        "networks_dir": Key(str, "../../networks",
+                            "folder holding the region folders, relative to the scenario"),
+    },
+    "map": {
+        "vertiports": Key(int, 12, "number of vertiports m (Algorithm GenerateVertiports)",
+                          minimum=2),
+        "population": Key(str, "embedded",
+                          "'embedded' (GeoNames default) or a GeoTIFF / ESRI ASCII grid "
+                          "population-count raster, relative to the scenario"),
+        "min_separation_m": Key(float, 1700.0,
+                                "no two vertiports closer than this (the landing radius)",
+                                minimum=0.0),
+        "max_radius_m": Key(float, 0.0,
+                            "cap on a vertiport's served-circle radius; 0 = a quarter of the side",
+                            minimum=0.0),
+        "rate_smoothing_m": Key(float, 2000.0,
+                                "Gaussian sigma of the density that sets arrival rates",
+                                above=0.0),
+    },
+    "air": {
+        "agents": Key(int, 40, "fleet size n", minimum=1),
+        "flight_levels": Key(int, 1, "number of flight levels F", minimum=1),
+        "dt_s": Key(float, 10.0, "decision and kinematics step", above=0.0),
+        "speed_m_s": Key(float, 90.0, "cruise speed v", above=0.0),
+        "omega_max_rad_s": Key(float, 0.04, "maximum turn rate", above=0.0),
+        "landing_radius_m": Key(float, 1700.0, "d_land: landing allowed within this distance",
+                                above=0.0),
+        "los_m": Key(float, 926.0, "loss of separation distance (0.5 nmi)", above=0.0),
+        "nmac_m": Key(float, 150.0, "near mid-air collision distance (500 ft)", above=0.0),
+        "lowest_level_m": Key(float, 300.0, "altitude of flight level 0 (FCD z)", minimum=0.0),
+        "level_spacing_m": Key(float, 150.0, "vertical distance between flight levels",
+                               above=0.0),
+    },
+    "demand": {
+        "passengers_per_agent": Key(int, 10, "passengers per run = this x agents (paper: 10n)",
+                                    minimum=1),
+        "arrival_rate_scale": Key(float, 1.0, "factor on the paper's nominal network rate",
+                                  above=0.0),
+        "time_cap_s": Key(float, 0.0, "stop the run here even if passengers remain; 0 = "
+                          "auto (3 x the last arrival + 2 h)", minimum=0.0),
+    },
+    "control": {
+        "assignment": Key(str, "greedy", "agent-passenger assignment (greedy, first-dispatch, "
+                          "proposed)"),
+        "flight_level": Key(str, "single", "flight level selection (single, random, density)"),
+        "trajectory": Key(str, "greedy", "trajectory planner (greedy, mcts)"),
+        "k_best": Key(int, 10, "Murty candidate matchings k", minimum=1),
+        "level_lookahead_s": Key(float, 200.0, "flight-level selection lookahead", above=0.0),
+        "mcts_lookahead_s": Key(float, 60.0, "greedy rollout that decides who runs MCTS",
+                                above=0.0),
+        "mcts_iterations": Key(int, 50, "UCT iterations per search", minimum=1),
+        "mcts_depth": Key(int, 4, "UCT maximum depth", minimum=1),
+    },
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A loaded scenario: its folder, the file it came from and the checked values."""
+
+    directory: Path
+    source: Path
+    values: dict[str, dict[str, Any]] = field(repr=False)
+
+    def __getitem__(self, dotted: str) -> Any:
+        section, _, key = dotted.rpartition(".")
+        return self.values[section][key]
+
+    @property
+    def name(self) -> str:
+        return self["name"] or self.directory.name
+
+    @property
+    def region(self) -> str:
+        return self["region"]
+
+    @property
+    def networks_dir(self) -> Path:
+        return (self.directory / self["networks_dir"]).resolve()
+
+    def with_overrides(self, overrides: dict[str, Any], *, origin: str = "command line"
+                       ) -> Scenario:
+        """A copy with ``{"air.agents": 10, ...}`` applied and checked like the file."""
+        values = {section: dict(keys) for section, keys in self.values.items()}
+        for dotted, value in overrides.items():
+            if value is None:
+                continue
+            section, _, key = dotted.rpartition(".")
+            if section not in SCHEMA or key not in SCHEMA[section]:
+                raise InputError("unknown setting", file=origin, key=dotted, value=value)
+            values[section][key] = _check(SCHEMA[section][key], value, origin, dotted)
+        return Scenario(self.directory, self.source, values)
+
+    def flat(self) -> dict[str, Any]:
+        """``{"air.agents": 40, ...}``: every resolved setting, for summaries and sweeps."""
+        return {(f"{s}.{k}" if s else k): v for s, keys in self.values.items()
+                for k, v in keys.items()}
+
+
+def _check(spec: Key, value: Any, source: str | Path, dotted: str) -> Any:
+    if spec.kind is float and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if isinstance(value, bool) or not isinstance(value, spec.kind):
+        raise InputError(f"must be {'an' if spec.kind is int else 'a'} {spec.kind.__name__}",
+                         file=source, key=dotted, value=value)
+    if spec.kind is float and not math.isfinite(value):
+        raise InputError("must be finite", file=source, key=dotted, value=value)
+    if spec.minimum is not None and value < spec.minimum:
+        raise InputError(f"must be >= {spec.minimum:g}", file=source, key=dotted, value=value)
+    if spec.maximum is not None and value > spec.maximum:
+        raise InputError(f"must be <= {spec.maximum:g}", file=source, key=dotted, value=value)
+    if spec.above is not None and not value > spec.above:
+        raise InputError(f"must be > {spec.above:g}", file=source, key=dotted, value=value)
+    if spec.choices is not None and value not in spec.choices:
+        raise InputError(f"must be one of {', '.join(spec.choices)}", file=source, key=dotted,
+                         value=value)
+    return value
+
+
+def parse_scenario(data: dict, *, source: Path, directory: Path) -> Scenario:
+    values: dict[str, dict[str, Any]] = {s: {} for s in SCHEMA}
+    for name, entry in data.items():
+        if isinstance(entry, dict):
+            if name not in SCHEMA or name == "":
+                raise InputError(f"unknown section (expected one of "
+                                 f"{', '.join(s for s in SCHEMA if s)})", file=source,
+                                 key=f"[{name}]", value=None)
+            for key, value in entry.items():
+                if key not in SCHEMA[name]:
+                    raise InputError(f"unknown key in [{name}] (expected one of "
+                                     f"{', '.join(SCHEMA[name])})", file=source,
+                                     key=f"{name}.{key}", value=value)
+                values[name][key] = _check(SCHEMA[name][key], value, source, f"{name}.{key}")
+        elif name in SCHEMA[""]:
+            values[""][name] = _check(SCHEMA[""][name], entry, source, name)
+        else:
+            raise InputError(f"unknown key (expected one of {', '.join(SCHEMA[''])} or a "
+                             "section)", file=source, key=name, value=entry)
+    if "region" not in values[""]:
+        raise InputError("missing key", file=source, key="region", value=None)
+    for section, keys in SCHEMA.items():
+        for key, spec in keys.items():
+            values[section].setdefault(key, spec.default)
+    scenario = Scenario(directory, source, values)
+    return scenario
+
+
+def load_scenario(directory: str | Path) -> Scenario:
+    """Load ``<directory>/scenario.toml`` (or a path to the .toml itself)."""
+    path = Path(directory)
+    if path.is_dir():
+        path = path / SCENARIO_FILE
+    if not path.is_file():
+        raise InputError("scenario file not found", file=path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"not valid TOML ({exc})", file=path) from None
+    except UnicodeDecodeError:
+        raise InputError("not a UTF-8 text file", file=path) from None
+    return parse_scenario(data, source=path, directory=path.parent)

@@ -1,0 +1,36 @@
+"""The one error type that user-facing commands turn into a one-line message and exit code 2."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class InputError(Exception):
+    """Bad input from the user: a file, a key in it, and the offending value.
+
+    ``str(error)`` is the single line the command line prints, e.g.
+    ``scenarios/nyc/scenario.toml: [air] agents = 0: must be >= 1``.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        file: str | Path | None = None,
+        key: str | None = None,
+        value: object = None,
+    ):
+        self.message = message
+        self.file = None if file is None else str(file)
+        self.key = key
+        self.value = value
+        super().__init__(self.__str__())
+
+    def __str__(self) -> str:
+        parts = []
+        if self.file is not None:
+            parts.append(self.file)
+        if self.key is not None:
+            parts.append(f"{self.key} = {self.value!r}")
+        parts.append(self.message)
+        return ": ".join(parts)

@@ -1,0 +1,118 @@
+"""Finding SUMO (binaries, tools, schemas) and running its command-line programs.
+
+SUMO is found through the ``eclipse-sumo`` Python package when it is installed, otherwise through
+the ``SUMO_HOME`` environment variable. The package is located without being imported, because
+importing it edits ``os.environ`` (it sets ``SUMO_HOME`` and ``PROJ_LIB``) as a side effect.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.util
+import os
+import subprocess
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+
+class SumoError(Exception):
+    """SUMO is missing, or one of its programs failed; ``str(error)`` is one line."""
+
+
+@functools.cache
+def sumo_home() -> Path:
+    """The SUMO installation folder (the one holding ``bin/``, ``tools/`` and ``data/``)."""
+    spec = importlib.util.find_spec("sumo")
+    if spec is not None and spec.submodule_search_locations:
+        home = Path(next(iter(spec.submodule_search_locations)))
+        if (home / "bin").is_dir():
+            return home
+    env = os.environ.get("SUMO_HOME")
+    if env and (Path(env) / "bin").is_dir():
+        return Path(env)
+    raise SumoError("SUMO not found: install the eclipse-sumo package or set SUMO_HOME")
+
+
+def binary(name: str) -> Path:
+    """The path of one SUMO program, e.g. ``binary("netconvert")``."""
+    bin_dir = sumo_home() / "bin"
+    for candidate in (bin_dir / name, bin_dir / f"{name}.exe"):
+        if candidate.is_file():
+            return candidate
+    raise SumoError(f"SUMO program {name!r} not found in {bin_dir}")
+
+
+def xsd_dir() -> Path:
+    """SUMO's XML schemas (``additional_file.xsd``, ``sumoConfiguration.xsd``, ...)."""
+    return sumo_home() / "data" / "xsd"
+
+
+def tools_dir() -> Path:
+    """SUMO's Python tools (``randomTrips.py``, ``sumolib``, ...)."""
+    return sumo_home() / "tools"
+
+
+def tool_environment() -> dict[str, str]:
+    """The environment SUMO's programs run in: this one, plus ``SUMO_HOME`` and PROJ's data.
+
+    ``SUMO_HOME`` lets netconvert find its type maps and validate XML input against the local
+    schemas. SUMO links its own PROJ library, which finds no database of its own: without one it
+    prints ``pj_obj_create: Cannot find proj.db`` and cannot project. It is pointed at the copy
+    SUMO ships, which matches that library. This PROJ reads ``PROJ_LIB``, newer ones read
+    ``PROJ_DATA``; both are set.
+    """
+    env = dict(os.environ)
+    home = sumo_home()
+    env["SUMO_HOME"] = str(home)
+    proj = home / "data" / "proj"
+    if (proj / "proj.db").is_file():
+        env["PROJ_LIB"] = env["PROJ_DATA"] = str(proj)
+    return env
+
+
+def _first_error_line(stderr: str) -> str:
+    """The line of a SUMO program's error output that says what went wrong."""
+    lines = [line.strip() for line in stderr.splitlines() if line.strip()]
+    for line in lines:
+        if line.startswith("Error:"):
+            return line[len("Error:"):].strip()
+    for line in lines:
+        if not line.startswith(("Warning:", "Quitting", "pj_obj_create")):
+            return line
+    return ""
+
+
+def run_tool(args: Sequence[str | os.PathLike], *, what: str,
+             timeout: float | None = None) -> subprocess.CompletedProcess:
+    """Run a SUMO program or tool and return the finished process (output captured as text).
+
+    ``args[0]`` is a program name (``"netconvert"``, ``"sumo"``, ...), a tool script name
+    relative to :func:`tools_dir` ending in ``.py`` (run with this Python), or a path. ``what``
+    says what the run is for; it goes into the :class:`SumoError` raised when the program exits
+    with an error, together with the first error line it printed.
+    """
+    if not args:
+        raise ValueError("run_tool needs at least the program name")
+    name = str(args[0])
+    if name.endswith(".py"):
+        script = Path(name) if Path(name).is_file() else tools_dir() / name
+        command = [sys.executable, str(script)]
+    elif os.sep in name or (os.altsep and os.altsep in name):
+        command = [name]
+    else:
+        command = [str(binary(name))]
+    command += [str(arg) for arg in args[1:]]
+    tool = Path(name).name
+    try:
+        proc = subprocess.run(command, capture_output=True, text=True, env=tool_environment(),
+                              timeout=timeout, check=False)
+    except subprocess.TimeoutExpired:
+        raise SumoError(f"{tool} failed ({what}): no result after {timeout} s") from None
+    except OSError as exc:
+        raise SumoError(f"{tool} failed ({what}): {exc}") from None
+    if proc.returncode != 0:
+        detail = _first_error_line(proc.stderr) or _first_error_line(proc.stdout)
+        detail = detail or f"exit code {proc.returncode}"
+        raise SumoError(f"{tool} failed ({what}): {detail}")
+    return proc

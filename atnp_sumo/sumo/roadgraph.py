@@ -1,0 +1,76 @@
+"""A SUMO network read once into arrays: edge geometry for plots, shortest road distances.
+
+sumolib parses the network; scipy's Dijkstra answers the distance queries, which is orders of
+magnitude faster than sumolib's pure-Python shortest paths for hundreds of pairs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
+
+from atnp_sumo.errors import InputError
+
+
+@dataclass(frozen=True)
+class RoadGraph:
+    node_xy: np.ndarray  # (N, 2) [m] junction positions
+    edge_from: np.ndarray  # (E,) node index
+    edge_to: np.ndarray  # (E,) node index
+    edge_length: np.ndarray  # (E,) [m]
+    edge_speed: np.ndarray  # (E,) [m/s]
+    edge_type: np.ndarray  # (E,) str
+    edge_shapes: list  # (E,) each an (k, 2) array [m]
+
+    @classmethod
+    def from_net(cls, net_path: str | Path) -> RoadGraph:
+        import sumolib
+
+        net_path = Path(net_path)
+        if not net_path.is_file():
+            raise InputError("network file not found (build it: python -m atnp_sumo.build "
+                             "REGION)", file=net_path)
+        net = sumolib.net.readNet(str(net_path))
+        nodes = net.getNodes()
+        index = {n.getID(): k for k, n in enumerate(nodes)}
+        node_xy = np.array([n.getCoord()[:2] for n in nodes], dtype=float)
+        edges = [e for e in net.getEdges() if e.getFunction() != "internal"]
+        return cls(
+            node_xy=node_xy,
+            edge_from=np.array([index[e.getFromNode().getID()] for e in edges]),
+            edge_to=np.array([index[e.getToNode().getID()] for e in edges]),
+            edge_length=np.array([e.getLength() for e in edges]),
+            edge_speed=np.array([e.getSpeed() for e in edges]),
+            edge_type=np.array([e.getType() for e in edges]),
+            edge_shapes=[np.asarray(e.getShape(), dtype=float)[:, :2] for e in edges],
+        )
+
+    def _matrix(self) -> csr_matrix:
+        n = len(self.node_xy)
+        # Parallel edges between the same junctions: csr sums duplicates, so keep the shortest.
+        order = np.lexsort((self.edge_length, self.edge_to, self.edge_from))
+        f, t, w = self.edge_from[order], self.edge_to[order], self.edge_length[order]
+        first = np.ones(len(f), dtype=bool)
+        first[1:] = (f[1:] != f[:-1]) | (t[1:] != t[:-1])
+        return csr_matrix((w[first], (f[first], t[first])), shape=(n, n))
+
+    def road_distances(self, ox, oy, dx, dy) -> np.ndarray:
+        """Shortest road distance [m] between the junctions nearest each origin and destination,
+        plus the straight legs from the points to those junctions. inf where unreachable."""
+        tree = cKDTree(self.node_xy)
+        d_o, i_o = tree.query(np.column_stack([ox, oy]))
+        d_d, i_d = tree.query(np.column_stack([dx, dy]))
+        sources, inverse = np.unique(i_o, return_inverse=True)
+        dist = dijkstra(self._matrix(), directed=True, indices=sources)
+        return dist[inverse, i_d] + d_o + d_d
+
+    def components(self) -> int:
+        from scipy.sparse.csgraph import connected_components
+
+        count, _ = connected_components(self._matrix(), directed=True, connection="strong")
+        return int(count)
