@@ -213,7 +213,7 @@ def _people_from_values(values: np.ndarray, nodata: float | None) -> np.ndarray:
 
 
 def _subpoints_per_side(corner_x: np.ndarray, corner_y: np.ndarray, cell_m: float) -> int:
-    """``s`` such that sub-cells of the largest source cell are <= cell_m/4 across (1 <= s <= 256)."""
+    """``s`` making sub-cells of the largest source cell <= cell_m/4 across (1 <= s <= 256)."""
     along_cols = np.hypot(np.diff(corner_x, axis=1), np.diff(corner_y, axis=1))
     along_rows = np.hypot(np.diff(corner_x, axis=0), np.diff(corner_y, axis=0))
     sizes = np.concatenate([along_cols.ravel(), along_rows.ravel()])

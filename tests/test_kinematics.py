@@ -216,7 +216,8 @@ def test_advance_wraps_heading_and_keeps_inputs():
 
 
 def test_advance_mask_freezes_agents():
-    x, y, h = advance(arr(1.0, 2.0), arr(3.0, 4.0), arr(0.5, 0.5), 0.04, mask=[True, False], **PAPER)
+    x0, y0, h0 = arr(1.0, 2.0), arr(3.0, 4.0), arr(0.5, 0.5)
+    x, y, h = advance(x0, y0, h0, 0.04, mask=[True, False], **PAPER)
     assert (x[1], y[1], h[1]) == (2.0, 4.0, 0.5)
     assert h[0] == pytest.approx(0.9)
     with pytest.raises(ValueError, match="mask"):
@@ -345,19 +346,19 @@ def test_greedy_flight_of_20_km():
 
 
 def test_min_turn_radius_is_the_circle_of_a_saturated_turn():
-    R = min_turn_radius(**PAPER)
-    assert R == pytest.approx(900.0 / (2 * math.sin(0.2)))
-    assert R == pytest.approx(2265.07, abs=0.01)
-    assert 90.0 / 0.04 < R < 90.0 / 0.04 * 1.01
+    radius = min_turn_radius(**PAPER)
+    assert radius == pytest.approx(900.0 / (2 * math.sin(0.2)))
+    assert radius == pytest.approx(2265.07, abs=0.01)
+    assert 90.0 / 0.04 < radius < 90.0 / 0.04 * 1.01
     x, y, h = arr(0.0), arr(0.0), arr(0.0)
     points = [(0.0, 0.0)]
     for _ in range(40):
         x, y, h = advance(x, y, h, arr(OMEGA_MAX), **PAPER)
         points.append((x[0], y[0]))
     p = np.array(points)
-    # Centre: R away at pi/2 + 0.2 from the initial heading (see the module docstring).
-    centre = R * np.array([math.cos(np.pi / 2 + 0.2), math.sin(np.pi / 2 + 0.2)])
-    np.testing.assert_allclose(np.hypot(*(p - centre).T), R, rtol=1e-12)
+    # Centre: radius away at pi/2 + 0.2 from the initial heading (see the module docstring).
+    centre = radius * np.array([math.cos(np.pi / 2 + 0.2), math.sin(np.pi / 2 + 0.2)])
+    np.testing.assert_allclose(np.hypot(*(p - centre).T), radius, rtol=1e-12)
     assert min_turn_radius(speed=V, dt=DT, omega_max=0.0) == math.inf
 
 
@@ -369,18 +370,18 @@ def _abeam_rollout(d, steps):
 
 def test_greedy_orbits_a_target_2_km_abeam_forever():
     # The paper's parameters; a target just beside the agent, as after a re-assignment in flight.
-    R = min_turn_radius(**PAPER)
-    centre = R * np.array([math.cos(np.pi / 2 + 0.2), math.sin(np.pi / 2 + 0.2)])
+    radius = min_turn_radius(**PAPER)
+    centre = radius * np.array([math.cos(np.pi / 2 + 0.2), math.sin(np.pi / 2 + 0.2)])
     r = math.hypot(0.0 - centre[0], 2000.0 - centre[1])
-    assert r == pytest.approx(500.9, abs=0.1) and R - r > D_LAND
+    assert r == pytest.approx(500.9, abs=0.1) and radius - r > D_LAND
     pos, landed = _abeam_rollout(2000.0, 1000)  # 10,000 s, about 64 laps
     assert not landed.any()
     d = np.hypot(pos[:, 0, 0], pos[:, 0, 1] - 2000.0)
-    assert np.all(d >= R - r - 1e-6) and np.all(d <= R + r + 1e-6)
-    assert d.min() < R - r + 5.0 and d.max() > R + r - 5.0  # the bounds are reached
+    assert np.all(d >= radius - r - 1e-6) and np.all(d <= radius + r + 1e-6)
+    assert d.min() < radius - r + 5.0 and d.max() > radius + r - 5.0  # the bounds are reached
     # It never gets inside the landing radius, and the orbit does not drift.
     assert d.min() > D_LAND + 60.0
-    np.testing.assert_allclose(np.hypot(*(pos[:, 0] - centre).T), R, rtol=1e-9)
+    np.testing.assert_allclose(np.hypot(*(pos[:, 0] - centre).T), radius, rtol=1e-9)
 
 
 def test_greedy_reaches_a_target_2_8_km_abeam_on_its_first_turn():
@@ -399,11 +400,11 @@ def test_orbit_rule_predicts_the_rollout():
     tx, ty = d * np.cos(e), d * np.sin(e)
     _, landed = greedy_rollout(np.zeros(n), np.zeros(n), np.zeros(n), tx, ty, steps=100,
                                d_land=D_LAND, **PAPER)
-    R = min_turn_radius(**PAPER)
+    radius = min_turn_radius(**PAPER)
     side = np.sign(e) * (np.pi / 2 + 0.2)
-    r = np.hypot(tx - R * np.cos(side), ty - R * np.sin(side))
-    trapped = R - r >= D_LAND
+    r = np.hypot(tx - radius * np.cos(side), ty - radius * np.sin(side))
+    trapped = radius - r >= D_LAND
     assert 50 < trapped.sum() < n // 4
     assert not landed[-1, trapped].any()
-    clear = R - r < D_LAND - 20.0  # margin: the vertices sample the circle discretely
+    clear = radius - r < D_LAND - 20.0  # margin: the vertices sample the circle discretely
     assert landed[-1, clear].all()
