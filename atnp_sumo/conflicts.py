@@ -39,6 +39,10 @@ def close_pairs(x, y, level, airborne, radius: float):
     x, y, level, airborne = _check_fleet(x, y, level, airborne)
     if not (math.isfinite(radius) and radius > 0):
         raise ValueError(f"radius must be finite and > 0, got {radius!r}")
+    return _close_pairs(x, y, level, airborne, float(radius))
+
+
+def _close_pairs(x, y, level, airborne, radius):
     n = x.size
     found_i, found_j = [], []
     flying = np.flatnonzero(airborne)
@@ -136,7 +140,7 @@ class EncounterTracker:
         n = x.size
         if self._n is not None and n != self._n:
             raise ValueError(f"the fleet had {self._n} agents and now has {n}")
-        i, j, dist = close_pairs(x, y, level, airborne, self._radius)
+        i, j, dist = _close_pairs(x, y, level, airborne, self._radius)
         keys = i * n + j  # sorted, as close_pairs sorts by (i, j)
         events = {}
         for name, threshold in self.thresholds.items():

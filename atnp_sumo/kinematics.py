@@ -54,6 +54,8 @@ def wrap_angle(a):
     """
     a = np.asarray(a, dtype=np.float64)
     inside = (a > -np.pi) & (a <= np.pi)
+    if inside.all():  # the common case, e.g. a heading that has not crossed the seam
+        return a.copy()[()]
     wrapped = np.pi - np.mod(np.pi - a, _TWO_PI)
     # np.mod may round up to exactly 2*pi for tiny negative arguments, giving -pi: map it to +pi.
     wrapped = np.where(wrapped <= -np.pi, wrapped + _TWO_PI, wrapped)
@@ -170,7 +172,7 @@ def greedy_rollout(x, y, heading, tx, ty, *, steps, speed, dt, omega_max, d_land
 
 
 def _step(x, y, heading, omega, speed, dt, omega_max):
-    theta = heading + np.clip(omega, -omega_max, omega_max) * dt
+    theta = heading + _clip(omega, omega_max) * dt
     # Move along the unwrapped new heading (the paper's equations); store it wrapped.
     nx = x + speed * np.cos(theta) * dt
     ny = y + speed * np.sin(theta) * dt
@@ -179,7 +181,12 @@ def _step(x, y, heading, omega, speed, dt, omega_max):
 
 def _greedy_omega(x, y, heading, tx, ty, omega_max, dt):
     error = wrap_angle(bearing(x, y, tx, ty) - heading)
-    return np.clip(error / dt, -omega_max, omega_max)
+    return _clip(error / dt, omega_max)
+
+
+def _clip(omega, omega_max):
+    # np.clip has a large fixed cost on small arrays; this is the same for omega_max >= 0.
+    return np.minimum(np.maximum(omega, -omega_max), omega_max)
 
 
 def _check_xyh(x, y, heading):

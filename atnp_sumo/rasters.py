@@ -49,7 +49,7 @@ _SUBPOINT_FRACTION = 1.0 / 4.0
 #: only covers the region, so a coarse raster has few cells to split finely.
 _MAX_SUBPOINTS_PER_SIDE = 256
 #: Sub-points placed per vectorised batch (bounds the transient memory to some tens of MB).
-_BATCH_SUBPOINTS = 1_000_000
+_BATCH_SUBPOINTS = 250_000
 
 # GeoTIFF tags and keys (GeoTIFF 1.1, OGC 19-008r4).
 _TAG_PIXEL_SCALE = 33550
@@ -590,7 +590,7 @@ def _ascii_georef(header: dict, path: Path, override: pyproj.CRS | None) -> _Geo
 
 def _ascii_rows(fh, first_row: bytes | None, line_no: int, georef: _Georef, window: _Window,
                 path: Path) -> np.ndarray:
-    """Parse rows ``r0:r1`` (only the window's columns kept); rows before are skipped unparsed,
+    """Parse rows ``r0:r1`` (keeping the window's columns); rows before are skipped unparsed,
     rows after are not read at all unless the window reaches the last row."""
     out = np.empty((window.r1 - window.r0, window.c1 - window.c0))
 
@@ -610,7 +610,8 @@ def _ascii_rows(fh, first_row: bytes | None, line_no: int, georef: _Georef, wind
                 raise InputError(f"data row {row + 1} (line {number}) has {len(tokens)} values",
                                  file=path, key="ncols", value=georef.ncols)
             try:
-                out[row - window.r0] = np.array(tokens[window.c0:window.c1], dtype=np.float64)
+                # The whole row is parsed, so a bad value anywhere in it is caught.
+                out[row - window.r0] = np.array(tokens, dtype=np.float64)[window.c0:window.c1]
             except ValueError:
                 raise InputError(f"data row {row + 1} (line {number}) holds a value that is "
                                  "not a number", file=path) from None

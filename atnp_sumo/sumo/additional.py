@@ -24,7 +24,7 @@ import numpy as np
 import shapely
 from scipy.sparse import coo_array
 from scipy.sparse.csgraph import connected_components
-from sumolib.net.lane import get_allowed
+from sumolib.net.lane import SUMO_VEHICLE_CLASSES, get_allowed
 
 from atnp_sumo.errors import InputError
 from atnp_sumo.xmlutil import atomic_open, attr, bad_ids, fmt, header
@@ -142,6 +142,9 @@ def nearest_road_positions(net_path: str | Path, x, y, *,
     if not (max_radius_m > 0 and margin_m >= 0):
         raise ValueError("max_radius_m must be > 0 and margin_m >= 0")
     vclasses = (vclass,) if isinstance(vclass, str) else tuple(vclass)
+    unknown = sorted(set(vclasses) - SUMO_VEHICLE_CLASSES)
+    if unknown or not vclasses:
+        raise ValueError(f"not SUMO vehicle classes: {unknown or vclasses}")
 
     lanes = _usable_lanes(net_path, vclasses, strongly_connected)
     n = len(x)

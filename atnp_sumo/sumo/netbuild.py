@@ -20,13 +20,14 @@ frame matches the region frame to 5 mm unless the region's origin is itself a wh
 from __future__ import annotations
 
 import bz2
+import contextlib
 import gzip
 import math
 import os
 import shutil
 import tempfile
 import xml.etree.ElementTree as ET
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +35,7 @@ import numpy as np
 from atnp_sumo.errors import InputError
 from atnp_sumo.regions import Region
 from atnp_sumo.sumo.binaries import run_tool, sumo_home
-from atnp_sumo.xmlutil import atomic_write_text, attr, bad_ids, fmt, header
+from atnp_sumo.xmlutil import attr, bad_ids, fmt, header
 
 #: netconvert options for synthetic networks, each with the reason.
 SYNTHETIC_OPTIONS = (
@@ -45,18 +46,19 @@ SYNTHETIC_OPTIONS = (
     # dropping of disconnected parts (--keep-edges.components).
     "--junctions.join", "false",
     "--geometry.remove", "false",
-    # Every junction is a priority junction. Guessed traffic lights would add waiting the
-    # synthetic network has no data for.
+    # Every junction is a priority junction: the main road (higher priority, then more lanes)
+    # goes first. Guessed traffic lights would add waiting the synthetic network has no data
+    # for, and netconvert's default right-before-left rule where equal slow streets meet (below
+    # 13.6 m/s) lets dense traffic lock itself up at four-way junctions.
     "--tls.guess", "false",
+    "--junctions.right-before-left.speed-threshold", "0",
     # Turnarounds stay (netconvert's default): a taxi reaches a pickup behind it, or leaves a
     # dead end, by turning around.
     "--no-turnarounds", "false",
-    # Internal (junction) lanes stay (the default): without them a vehicle jumps across a
-    # junction, and SUMO's junction model (yielding, turning speed) is lost. They cost about a
-    # third of the build time, which stays well under a minute for a 40 km city lattice.
-    # Junction outlines use two corner points instead of five: they are only drawn, and a
-    # large lattice builds faster and smaller with them.
-    "--junctions.corner-detail", "2",
+    # Internal (junction) lanes stay (the default, no --no-internal-links): without them a
+    # vehicle jumps across a junction and SUMO's junction model (yielding, turning speeds) is
+    # lost. They cost about 40 % of the build time (a 40 km lattice of 6,400 nodes and 25,000
+    # edges: 7 s with them, 4 s without) and triple the file size (6 MB gzip-compressed).
 )
 
 #: netconvert options for OpenStreetMap imports, each with the reason.
@@ -113,6 +115,35 @@ def _check_ids(ids: np.ndarray, what: str) -> list[str]:
     return ids
 
 
+def _edge_shapes(edges: Mapping, count: int) -> list[np.ndarray | None]:
+    """The optional ``shape`` column: per edge None or a (k, 2) array of interior points [m]."""
+    if "shape" not in edges:
+        return [None] * count
+    column = list(edges["shape"])
+    if len(column) != count:
+        raise ValueError(f"edges: 'shape' has {len(column)} entries for {count} edges")
+    shapes = []
+    for k, shape in enumerate(column):
+        if shape is None or len(shape) == 0:
+            shapes.append(None)
+            continue
+        shape = np.asarray(shape, dtype=float)
+        if shape.ndim != 2 or shape.shape[1] != 2 or not np.isfinite(shape).all():
+            raise ValueError(f"edges: shape of edge #{k} must be finite (k, 2) points, "
+                             f"got shape {shape.shape}")
+        shapes.append(shape)
+    return shapes
+
+
+def _shape_attr(shape: np.ndarray | None) -> str:
+    """The plain-XML ``shape`` attribute: the edge's geometry points between its two nodes
+    (netconvert adds the node positions at the ends)."""
+    if shape is None:
+        return ""
+    points = " ".join(f"{fmt(px)},{fmt(py)}" for px, py in shape.tolist())
+    return f' shape="{points}"'
+
+
 def _location_element(region: Region, xmin: float, ymin: float, xmax: float, ymax: float,
                       lonlat: tuple[float, float, float, float]) -> str:
     off_x, off_y = region.net_offset
@@ -131,9 +162,12 @@ def build_network(region: Region, nodes: Mapping, edges: Mapping, net_path: str 
 
     ``nodes`` maps ``id`` (str), ``x``, ``y`` [m] to equal-length arrays; ``edges`` maps ``id``,
     ``from``, ``to`` (node ids) and ``type`` to equal-length arrays, one record per direction (a
-    two-way road is two records). ``edge_types`` maps each type id to (speed [m/s], lanes,
-    priority). The network is written to ``net_path`` (gzip-compressed if it ends in ``.gz``)
-    atomically; nodes keep their ids and coordinates (to netconvert's 1 cm), edges their ids.
+    two-way road is two records), and optionally ``shape`` to a list holding per edge None (a
+    straight edge) or a (k, 2) array of the points [m] the edge bends through between its
+    nodes. ``edge_types`` maps each type id to (speed [m/s], lanes, priority).
+
+    The network is written to ``net_path`` (gzip-compressed if it ends in ``.gz``) atomically;
+    nodes keep their ids and coordinates (to netconvert's 1 cm), edges their ids.
     Raises ValueError for malformed arrays and :class:`~atnp_sumo.sumo.binaries.SumoError` when
     netconvert fails.
     """
@@ -179,9 +213,14 @@ def build_network(region: Region, nodes: Mapping, edges: Mapping, net_path: str 
         if k not in types:
             raise ValueError(f"edge {e!r} has type {k!r}, not in edge_types {sorted(types)}")
 
-    lon, lat = region.to_lonlat(x, y)
+    shapes = _edge_shapes(edges, len(edge_ids))
+    inner = [s for s in shapes if s is not None]
+    all_x = np.concatenate([x, *(s[:, 0] for s in inner)])
+    all_y = np.concatenate([y, *(s[:, 1] for s in inner)])
+    lon, lat = region.to_lonlat(all_x, all_y)
     lonlat = (float(np.min(lon)), float(np.min(lat)), float(np.max(lon)), float(np.max(lat)))
-    location = _location_element(region, x.min(), y.min(), x.max(), y.max(), lonlat)
+    location = _location_element(region, all_x.min(), all_y.min(), all_x.max(), all_y.max(),
+                                 lonlat)
 
     parts = [header("nodes", "nodes_file.xsd"), location]
     parts += [f"    <node id={attr(i)} x=\"{fmt(xi)}\" y=\"{fmt(yi)}\"/>\n"
@@ -190,8 +229,9 @@ def build_network(region: Region, nodes: Mapping, edges: Mapping, net_path: str 
     node_xml = "".join(parts)
 
     parts = [header("edges", "edges_file.xsd")]
-    parts += [f"    <edge id={attr(e)} from={attr(a)} to={attr(b)} type={attr(k)}/>\n"
-              for e, a, b, k in zip(edge_ids, frm, to, kind, strict=True)]
+    parts += [f"    <edge id={attr(e)} from={attr(a)} to={attr(b)} type={attr(k)}"
+              f"{_shape_attr(sh)}/>\n"
+              for e, a, b, k, sh in zip(edge_ids, frm, to, kind, shapes, strict=True)]
     parts.append("</edges>\n")
     edge_xml = "".join(parts)
 
@@ -250,20 +290,16 @@ def import_osm(region: Region, osm_path: str | Path, net_path: str | Path) -> No
         os.replace(out, net_path)
 
 
-class _scratch:
-    """A temporary folder next to ``net_path`` (same file system, so renames are atomic)."""
-
-    def __init__(self, net_path: Path):
-        self.parent = net_path.parent
-        if not self.parent.is_dir():
-            raise InputError("folder does not exist", file=self.parent)
-
-    def __enter__(self) -> Path:
-        self.path = Path(tempfile.mkdtemp(prefix=".netbuild-", dir=self.parent))
-        return self.path
-
-    def __exit__(self, *exc) -> None:
-        shutil.rmtree(self.path, ignore_errors=True)
+@contextlib.contextmanager
+def _scratch(net_path: Path) -> Iterator[Path]:
+    """A temporary folder next to ``net_path`` (same file system, so the rename is atomic)."""
+    if not net_path.parent.is_dir():
+        raise InputError("folder does not exist", file=net_path.parent)
+    path = Path(tempfile.mkdtemp(prefix=".netbuild-", dir=net_path.parent))
+    try:
+        yield path
+    finally:
+        shutil.rmtree(path, ignore_errors=True)
 
 
 def _float_list(text: str) -> tuple[float, ...]:

@@ -1,0 +1,93 @@
+"""Agent-passenger assignment baselines: greedy and first-dispatch (the paper's two baselines).
+
+Costs are straight-line distances [m] from an agent to a passenger's origin vertiport.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from atnp_sumo.control.base import AssignmentPolicy
+from atnp_sumo.world import AirWorld
+
+
+def distances_to_vertiports(world: AirWorld, agents: np.ndarray, vertiports: np.ndarray
+                            ) -> np.ndarray:
+    """(len(agents), len(vertiports)) straight-line distances [m]."""
+    f = world.fleet
+    dx = f.x[agents, None] - world.vertiport_x[None, vertiports]
+    dy = f.y[agents, None] - world.vertiport_y[None, vertiports]
+    return np.hypot(dx, dy)
+
+
+def nearest_vertiport(world: AirWorld, agents: np.ndarray) -> np.ndarray:
+    d = distances_to_vertiports(world, agents, np.arange(world.m))
+    return np.argmin(d, axis=1)
+
+
+def park_idle(world: AirWorld, idle: np.ndarray) -> None:
+    """Agents with nothing to do: grounded ones stay, flying ones head for the nearest vertiport."""
+    f = world.fleet
+    grounded = idle[f.grounded_at[idle] >= 0]
+    f.target[grounded] = f.grounded_at[grounded]
+    flying = idle[f.grounded_at[idle] < 0]
+    if len(flying):
+        f.target[flying] = nearest_vertiport(world, flying)
+
+
+def carrying_targets(world: AirWorld) -> np.ndarray:
+    """Agents with a passenger on board fly to its destination. Returns the other agents."""
+    f = world.fleet
+    riding = f.passenger >= 0
+    f.target[riding] = world.passengers.destination[f.passenger[riding]]
+    return np.flatnonzero(~riding)
+
+
+class GreedyAssignment(AssignmentPolicy):
+    """Every agent without a passenger targets the origin of its nearest waiting passenger.
+
+    Non-exclusive: several agents may chase the same passenger (the baseline's known flaw); the
+    first to be grounded there boards it and the others re-target at the next step.
+    """
+
+    name = "greedy"
+
+    def assign(self, world: AirWorld) -> None:
+        free = carrying_targets(world)
+        waiting = world.passengers.waiting()
+        if len(free) == 0:
+            return
+        if len(waiting) == 0:
+            park_idle(world, free)
+            return
+        origins = np.unique(world.passengers.origin[waiting])
+        d = distances_to_vertiports(world, free, origins)
+        world.fleet.target[free] = origins[np.argmin(d, axis=1)]
+
+
+class FirstDispatch(AssignmentPolicy):
+    """The Hungarian algorithm over open agents x unassigned waiting passengers, every step.
+
+    Once given, an assignment never changes: the agent flies to the origin, boards that passenger
+    and takes it to its destination before it is open again.
+    """
+
+    name = "first-dispatch"
+
+    def assign(self, world: AirWorld) -> None:
+        f, pax = world.fleet, world.passengers
+        free = carrying_targets(world)
+        committed = free[f.assigned[free] >= 0]
+        f.target[committed] = pax.origin[f.assigned[committed]]
+        open_agents = free[f.assigned[free] < 0]
+        waiting = pax.waiting()
+        unassigned = waiting[pax.agent[waiting] < 0]
+        if len(open_agents) and len(unassigned):
+            cost = distances_to_vertiports(world, open_agents, pax.origin[unassigned])
+            rows, cols = linear_sum_assignment(cost)
+            agents, chosen = open_agents[rows], unassigned[cols]
+            f.assigned[agents] = chosen
+            pax.agent[chosen] = agents
+            f.target[agents] = pax.origin[chosen]
+        park_idle(world, open_agents[f.assigned[open_agents] < 0])

@@ -1,0 +1,44 @@
+"""Controller names (as in ``scenario.toml`` and on the command line) -> implementations."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from atnp_sumo.control.assignment import FirstDispatch, GreedyAssignment
+from atnp_sumo.control.base import AssignmentPolicy, FlightLevelPolicy, TrajectoryPolicy
+from atnp_sumo.control.flightlevels import RandomLevel, SingleLevel
+from atnp_sumo.control.trajectory import GreedyTrajectory
+
+# Each factory takes (settings: dict of the scenario's [control] values, rng).
+Factory = Callable[[dict, np.random.Generator], object]
+
+ASSIGNMENT: dict[str, Factory] = {
+    "greedy": lambda settings, rng: GreedyAssignment(),
+    "first-dispatch": lambda settings, rng: FirstDispatch(),
+}
+FLIGHT_LEVEL: dict[str, Factory] = {
+    "single": lambda settings, rng: SingleLevel(),
+    "random": lambda settings, rng: RandomLevel(rng),
+}
+TRAJECTORY: dict[str, Factory] = {
+    "greedy": lambda settings, rng: GreedyTrajectory(),
+}
+PHASES = {"assignment": ASSIGNMENT, "flight_level": FLIGHT_LEVEL, "trajectory": TRAJECTORY}
+
+
+def build_controllers(settings: dict, rng: np.random.Generator
+                      ) -> tuple[AssignmentPolicy, FlightLevelPolicy, TrajectoryPolicy]:
+    """The three phases named in ``settings`` (``assignment``, ``flight_level``, ``trajectory``).
+
+    Raises ``KeyError`` naming the phase for an unknown name; the caller turns it into an
+    InputError with the file or flag it came from.
+    """
+    built = []
+    for phase, table in PHASES.items():
+        name = settings[phase]
+        if name not in table:
+            raise KeyError(phase)
+        built.append(table[name](settings, rng))
+    return tuple(built)

@@ -1,0 +1,171 @@
+"""AirTaxiSim: one step of the whole air model. Imports nothing from SUMO.
+
+A step advances the world from ``t`` to ``t + dt`` in this order (all array operations):
+
+1. **Arrivals**: passengers whose arrival time is ``<= t`` start waiting.
+2. **Boarding** (agents grounded at ``t``): an agent assigned to a passenger waiting where it
+   stands boards that passenger; an agent with no passenger and no exclusive assignment boards the
+   longest-waiting passenger at its vertiport that no other agent is assigned to. Boarding takes
+   no time (the paper has no loading time).
+3. **Assignment** sets every agent's target (``fleet.target``): an agent with a passenger flies
+   to its destination; the others follow the assignment policy.
+4. **Flight levels**: every grounded agent about to take off gets a level, or is held (-1).
+5. **Trajectory**: the joint action (turn rates, landing, takeoff headings).
+6. **Dynamics**: taking-off agents leave on their heading and fly one step; flying agents that
+   land are put on their target vertiport at ``t + dt`` (a passenger whose destination it is is
+   delivered then); the others move by the paper's unicycle equations.
+7. **Conflicts** between airborne agents at ``t + dt`` (LOS, NMAC encounters).
+
+:meth:`AirTaxiSim.step` returns a :class:`StepReport` of what happened, so writers and the SUMO
+mirror never reach into the simulator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from atnp_sumo.conflicts import Encounters, EncounterTracker
+from atnp_sumo.control.base import AssignmentPolicy, FlightLevelPolicy, TrajectoryPolicy
+from atnp_sumo.kinematics import advance
+from atnp_sumo.world import DELIVERED, RIDING, WAITING, AirWorld
+
+
+@dataclass
+class StepReport:
+    t_end: float  # [s] time the step ended at
+    boarded: np.ndarray  # passenger indices picked up at the step's start
+    delivered: np.ndarray  # passenger indices delivered at t_end
+    took_off: np.ndarray  # agent indices
+    landed: np.ndarray  # agent indices
+    held: np.ndarray  # agent indices held on the ground by flight-level selection
+    events: dict[str, Encounters]  # new LOS / NMAC encounters at t_end
+
+
+class AirTaxiSim:
+    """Owns the world and applies the three phases' decisions, one ``dt`` at a time."""
+
+    def __init__(self, world: AirWorld, assignment: AssignmentPolicy,
+                 flight_level: FlightLevelPolicy, trajectory: TrajectoryPolicy):
+        self.world = world
+        self.assignment = assignment
+        self.flight_level = flight_level
+        self.trajectory = trajectory
+        p = world.params
+        self.tracker = EncounterTracker({"los": p.los_m, "nmac": p.nmac_m})
+
+    @property
+    def finished(self) -> bool:
+        return bool(np.all(self.world.passengers.state == DELIVERED))
+
+    def _release_arrivals(self) -> None:
+        pax, t = self.world.passengers, self.world.t
+        newly = int(np.searchsorted(pax.time_s, t, side="right"))
+        if newly > pax.released:
+            pax.state[pax.released:newly] = WAITING
+            pax.released = newly
+
+    def _board(self) -> np.ndarray:
+        w = self.world
+        f, pax = w.fleet, w.passengers
+        grounded = (f.grounded_at >= 0) & (f.passenger < 0)
+        boarded = []
+        # Assigned agents standing at their passenger's origin.
+        ready = np.flatnonzero(grounded & (f.assigned >= 0))
+        if len(ready):
+            j = f.assigned[ready]
+            here = (pax.state[j] == WAITING) & (pax.origin[j] == f.grounded_at[ready])
+            agents, j = ready[here], j[here]
+            f.passenger[agents] = j
+            f.assigned[agents] = -1
+            pax.state[j] = RIDING
+            pax.agent[j] = agents
+            pax.pickup_s[j] = w.t
+            boarded.append(j)
+        # Uncommitted agents take the oldest unclaimed passenger at their vertiport.
+        spare = np.flatnonzero(grounded & (f.assigned < 0) & (f.passenger < 0))
+        if len(spare):
+            waiting = pax.waiting()
+            waiting = waiting[pax.agent[waiting] < 0]
+            if len(waiting):
+                # Rank the unclaimed passengers per vertiport (oldest first) and the spare
+                # agents per vertiport (lowest index first), then pair equal ranks.
+                j_order = waiting[np.lexsort((waiting, pax.origin[waiting]))]
+                j_vp = pax.origin[j_order]
+                j_rank = np.arange(len(j_order)) - np.searchsorted(j_vp, j_vp)
+                a_order = spare[np.lexsort((spare, f.grounded_at[spare]))]
+                a_vp = f.grounded_at[a_order]
+                a_rank = np.arange(len(a_order)) - np.searchsorted(a_vp, a_vp)
+                key_j = j_vp * (len(pax) + 1) + j_rank
+                key_a = a_vp * (len(pax) + 1) + a_rank
+                common, ij, ia = np.intersect1d(key_j, key_a, return_indices=True)
+                if len(common):
+                    j, agents = j_order[ij], a_order[ia]
+                    f.passenger[agents] = j
+                    pax.state[j] = RIDING
+                    pax.agent[j] = agents
+                    pax.pickup_s[j] = w.t
+                    boarded.append(j)
+        if not boarded:
+            return np.empty(0, np.int64)
+        return np.sort(np.concatenate(boarded))
+
+    def step(self) -> StepReport:
+        w = self.world
+        f, p, pax = w.fleet, w.params, w.passengers
+        dt = p.dt_s
+        self._release_arrivals()
+        boarded = self._board()
+        self.assignment.assign(w)
+        # Agents with a passenger always fly to its destination, whatever the policy did.
+        riding = f.passenger >= 0
+        f.target[riding] = pax.destination[f.passenger[riding]]
+
+        actions = self.trajectory.plan(w)
+        departing = np.flatnonzero(actions.takeoff & (f.grounded_at >= 0))
+        held = np.empty(0, np.int64)
+        if len(departing):
+            levels = np.asarray(self.flight_level.choose(w, departing), dtype=np.int64)
+            held = departing[levels < 0]
+            departing, levels = departing[levels >= 0], levels[levels >= 0]
+            f.level[departing] = levels
+            f.heading[departing] = np.angle(np.exp(1j * actions.takeoff_heading[departing]))
+            f.grounded_at[departing] = -1
+            w.flight_start_s[departing] = w.t
+
+        flying = f.flying
+        landing = flying & actions.land & (f.target >= 0)
+        moving = flying & ~landing
+        # Distance flown this step: a full step for movers, the remaining gap for landers.
+        step_m = np.zeros(f.n)
+        step_m[moving] = p.step_m
+        land_idx = np.flatnonzero(landing)
+        vx = w.vertiport_x[f.target[land_idx]]
+        vy = w.vertiport_y[f.target[land_idx]]
+        step_m[land_idx] = np.hypot(vx - f.x[land_idx], vy - f.y[land_idx])
+        nx, ny, nh = advance(f.x, f.y, f.heading, actions.omega, speed=p.speed_m_s, dt=dt,
+                             omega_max=p.omega_max_rad_s, mask=moving)
+        f.x, f.y, f.heading = nx, ny, nh
+        f.x[land_idx], f.y[land_idx] = vx, vy
+        f.grounded_at[land_idx] = f.target[land_idx]
+
+        w.flown_m += step_m
+        carrying = flying & (f.passenger >= 0)
+        w.occupied_m[carrying] += step_m[carrying]
+        w.occupied_s[carrying] += dt
+        pax.flown_m[f.passenger[carrying]] += step_m[carrying]
+
+        t_end = w.t + dt
+        arrived = land_idx[(f.passenger[land_idx] >= 0)]
+        arrived = arrived[pax.destination[f.passenger[arrived]] == f.grounded_at[arrived]]
+        delivered = f.passenger[arrived]
+        pax.state[delivered] = DELIVERED
+        pax.dropoff_s[delivered] = t_end
+        w.customers[arrived] += 1
+        f.passenger[arrived] = -1
+
+        airborne = f.flying
+        events = self.tracker.update(t_end, f.x, f.y, f.level, airborne)
+        w.t = t_end
+        return StepReport(t_end, boarded, np.sort(delivered), departing, land_idx, held, events)

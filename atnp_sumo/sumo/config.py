@@ -1,0 +1,104 @@
+"""Writing ``.sumocfg`` files that SUMO's own schema accepts.
+
+A SUMO configuration groups its options into sections (``input``, ``time``, ``output``, ...).
+Which option belongs to which section is read from SUMO's ``sumoConfiguration`` schema, so any
+option SUMO knows can be given, and a misspelt one is refused before SUMO runs.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import numbers
+import os
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+from atnp_sumo.errors import InputError
+from atnp_sumo.sumo.binaries import xsd_dir
+from atnp_sumo.xmlutil import atomic_write_text, attr, header
+
+_XSD = "{http://www.w3.org/2001/XMLSchema}"
+
+
+@functools.cache
+def option_sections() -> dict[str, str]:
+    """Every option of ``sumo`` that a configuration file may set, mapped to its section."""
+    tree = ET.parse(xsd_dir() / "types" / "sumoConfigurationType.xsd")
+    types = {t.get("name"): t for t in tree.getroot().iter(f"{_XSD}complexType")}
+    sections = {}
+    for section in types["sumoConfigurationType"].iter(f"{_XSD}element"):
+        for option in types[section.get("type")].iter(f"{_XSD}element"):
+            sections[option.get("name")] = section.get("name")
+    return sections
+
+
+def _relative(file: str | Path, folder: Path) -> str:
+    """``file`` as SUMO reads it from a configuration in ``folder`` (relative, '/'-separated)."""
+    file = Path(file)
+    if not file.is_absolute():
+        file = Path.cwd() / file
+    return Path(os.path.relpath(file, folder.resolve())).as_posix()
+
+
+def _value(option: str, value: object) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, numbers.Integral):
+        return str(int(value))
+    if isinstance(value, numbers.Real):
+        if not math.isfinite(value):
+            raise InputError("must be finite", key=option, value=value)
+        return repr(float(value))
+    if isinstance(value, str | os.PathLike):
+        return str(value)
+    if isinstance(value, Sequence):
+        return ",".join(_value(option, v) for v in value)
+    raise InputError("not a value a SUMO option takes", key=option, value=value)
+
+
+def write_sumocfg(path: str | Path, *, net_file: str | Path,
+                  additional_files: Sequence[str | Path] = (), begin: float = 0,
+                  end: float | None = None, step_length: float = 1.0,
+                  extra: Mapping[str, object] | None = None) -> None:
+    """Write a SUMO configuration to ``path`` atomically.
+
+    File paths are written relative to the configuration's folder, the way SUMO resolves them.
+    ``begin``, ``end`` and ``step_length`` are seconds (``end=None``: run until no traffic is
+    left). ``extra`` maps further option names (as on SUMO's command line, without ``--``) to
+    values: booleans, numbers, strings, or sequences (written comma-separated). Paths in
+    ``extra`` are written as given. Raises InputError for an option SUMO does not know.
+    """
+    path = Path(path)
+    folder = path.parent
+    if not (math.isfinite(step_length) and step_length > 0):
+        raise InputError("must be > 0", key="step-length", value=step_length)
+    options: dict[str, str] = {
+        "net-file": _relative(net_file, folder),
+        "begin": _value("begin", float(begin)),
+        "step-length": _value("step-length", float(step_length)),
+    }
+    if additional_files:
+        options["additional-files"] = ",".join(_relative(f, folder) for f in additional_files)
+    if end is not None:
+        if end < begin:
+            raise InputError(f"must be >= begin ({begin})", key="end", value=end)
+        options["end"] = _value("end", float(end))
+    sections = option_sections()
+    for option, value in (extra or {}).items():
+        if option not in sections:
+            raise InputError("not an option of sumo", key=option, value=value)
+        if option in options:
+            raise InputError("set by its own argument of write_sumocfg", key=option, value=value)
+        options[option] = _value(option, value)
+
+    grouped: dict[str, list[str]] = {}
+    for option, value in options.items():
+        grouped.setdefault(sections[option], []).append(
+            f"        <{option} value={attr(value)}/>\n")
+    parts = [header("sumoConfiguration", "sumoConfiguration.xsd")]
+    for section, lines in grouped.items():
+        parts += [f"    <{section}>\n", *lines, f"    </{section}>\n"]
+    parts.append("</sumoConfiguration>\n")
+    atomic_write_text(path, "".join(parts))

@@ -1,0 +1,107 @@
+"""The air model's state: parameters, vertiports, the fleet and the passengers, as arrays.
+
+Controllers read an :class:`AirWorld` and return decisions; only :mod:`atnp_sumo.sim` changes it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from atnp_sumo.demand import Demand
+from atnp_sumo.fleet import FleetState
+
+# Passenger states
+FUTURE, WAITING, RIDING, DELIVERED = 0, 1, 2, 3
+
+
+@dataclass(frozen=True)
+class AirParams:
+    dt_s: float = 10.0  # [s] decision and kinematics step
+    speed_m_s: float = 90.0  # [m/s] cruise speed v
+    omega_max_rad_s: float = 0.04  # [rad/s]
+    landing_radius_m: float = 1700.0  # [m] d_land
+    los_m: float = 926.0  # [m]
+    nmac_m: float = 150.0  # [m]
+    flight_levels: int = 1
+
+    @property
+    def step_m(self) -> float:
+        """[m] distance flown in one step."""
+        return self.speed_m_s * self.dt_s
+
+    def min_flight_time_s(self, distance_m):
+        """The shortest flight over a straight route of ``distance_m`` in this model.
+
+        Takeoff spends one step leaving the vertiport (heading already on the target), the agent
+        flies straight, and the landing step starts at the first sample strictly within d_land:
+        ``(floor((D - d_land) / (v dt)) + 2) dt`` for D >= d_land. The trip ratio divides by it.
+        """
+        d = np.maximum(np.asarray(distance_m, float) - self.landing_radius_m, 0.0)
+        return (np.floor(d / self.step_m) + 2.0) * self.dt_s
+
+
+@dataclass
+class Passengers:
+    """The run's passengers (the demand schedule) and their progress, as parallel arrays."""
+
+    time_s: np.ndarray  # [s] arrival at the origin vertiport
+    origin: np.ndarray  # vertiport index
+    destination: np.ndarray  # vertiport index
+    state: np.ndarray = field(init=False)  # FUTURE / WAITING / RIDING / DELIVERED
+    agent: np.ndarray = field(init=False)  # exclusive agent (assigned or carrying); -1 = none
+    pickup_s: np.ndarray = field(init=False)  # [s] boarding time; nan until then
+    dropoff_s: np.ndarray = field(init=False)  # [s] delivery time; nan until then
+    flown_m: np.ndarray = field(init=False)  # [m] distance flown on board
+
+    def __post_init__(self):
+        p = len(self.time_s)
+        self.state = np.zeros(p, dtype=np.int8)
+        self.agent = np.full(p, -1, dtype=np.int64)
+        self.pickup_s = np.full(p, np.nan)
+        self.dropoff_s = np.full(p, np.nan)
+        self.flown_m = np.zeros(p)
+        self.released = 0  # passengers [0, released) have arrived (time_s is sorted)
+
+    @classmethod
+    def from_demand(cls, demand: Demand) -> Passengers:
+        return cls(demand.time_s.copy(), demand.origin.copy(), demand.destination.copy())
+
+    def __len__(self) -> int:
+        return len(self.time_s)
+
+    def waiting(self) -> np.ndarray:
+        """Indices of the passengers waiting at their origin now, oldest first."""
+        return np.flatnonzero(self.state[: self.released] == WAITING)
+
+
+@dataclass
+class AirWorld:
+    params: AirParams
+    vertiport_x: np.ndarray  # [m]
+    vertiport_y: np.ndarray  # [m]
+    arrival_rate_per_h: np.ndarray
+    fleet: FleetState
+    passengers: Passengers
+    t: float = 0.0  # [s] time of the current decision
+    # Per-agent totals for the trip logs
+    flown_m: np.ndarray = field(default=None)  # [m] total distance flown
+    occupied_m: np.ndarray = field(default=None)  # [m] flown with a passenger on board
+    occupied_s: np.ndarray = field(default=None)  # [s] airborne with a passenger on board
+    customers: np.ndarray = field(default=None)  # passengers delivered
+    flight_start_s: np.ndarray = field(default=None)  # [s] takeoff of the current flight
+
+    def __post_init__(self):
+        n = self.fleet.n
+        for name in ("flown_m", "occupied_m", "occupied_s"):
+            if getattr(self, name) is None:
+                setattr(self, name, np.zeros(n))
+        if self.customers is None:
+            self.customers = np.zeros(n, dtype=np.int64)
+        if self.flight_start_s is None:
+            self.flight_start_s = np.full(n, np.nan)
+
+    @property
+    def m(self) -> int:
+        return len(self.vertiport_x)

@@ -1,0 +1,160 @@
+"""The air model's step on scripted worlds: boarding, flights, delivery, the baselines."""
+
+import numpy as np
+import pytest
+
+from atnp_sumo.control.assignment import FirstDispatch, GreedyAssignment
+from atnp_sumo.control.flightlevels import RandomLevel, SingleLevel
+from atnp_sumo.control.trajectory import GreedyTrajectory, orbit_trapped
+from atnp_sumo.demand import Demand, poisson_demand
+from atnp_sumo.fleet import FleetState
+from atnp_sumo.sim import AirTaxiSim
+from atnp_sumo.world import DELIVERED, RIDING, WAITING, AirParams, AirWorld, Passengers
+
+PARAMS = AirParams()
+
+
+def world(vx, vy, agents_at, times, origins, destinations, params=PARAMS):
+    vx, vy = np.asarray(vx, float), np.asarray(vy, float)
+    fleet = FleetState.grounded(np.asarray(agents_at), vx, vy)
+    demand = Demand(np.asarray(times, float), np.asarray(origins), np.asarray(destinations))
+    return AirWorld(params, vx, vy, np.ones(len(vx)), fleet, Passengers.from_demand(demand))
+
+
+def run(sim, max_steps=2000):
+    reports = []
+    for _ in range(max_steps):
+        reports.append(sim.step())
+        if sim.finished:
+            break
+    return reports
+
+
+def test_one_passenger_flies_the_minimum_time():
+    w = world([0, 20_000], [0, 0], [0], [5.0], [0], [1])
+    sim = AirTaxiSim(w, GreedyAssignment(), SingleLevel(), GreedyTrajectory())
+    reports = run(sim)
+    pax = w.passengers
+    assert pax.state[0] == DELIVERED
+    # Arrives at 5 s, boards at the first decision after it (t = 10 s).
+    assert pax.pickup_s[0] == 10.0
+    flight = pax.dropoff_s[0] - pax.pickup_s[0]
+    # (20,000 - 1,700) / 900 = 20.3 -> 20 straight steps + takeoff + landing step
+    assert flight == PARAMS.min_flight_time_s(20_000.0) == 220.0
+    assert reports[-1].delivered.tolist() == [0]
+    assert w.fleet.grounded_at[0] == 1 and w.customers[0] == 1
+    # flown: 21 full steps, then the remaining gap to the pad (x 18,900 -> 20,000)
+    assert w.flown_m[0] == pytest.approx(20_000.0)
+    assert w.occupied_m[0] == pytest.approx(20_000.0)
+
+
+def test_agent_first_flies_to_a_passenger_elsewhere():
+    w = world([0, 20_000, 10_000], [0, 0, 15_000], [0], [0.0], [2], [1])
+    sim = AirTaxiSim(w, GreedyAssignment(), SingleLevel(), GreedyTrajectory())
+    run(sim)
+    pax = w.passengers
+    assert pax.state[0] == DELIVERED
+    d = np.hypot(10_000, 15_000)
+    assert pax.pickup_s[0] == PARAMS.min_flight_time_s(d)  # empty leg, then boards on landing
+    assert w.occupied_m[0] < w.flown_m[0]
+
+
+def test_greedy_sends_everyone_to_the_nearest_passenger():
+    # Three agents at vertiport 0, one passenger at 1, another at 2 (farther).
+    w = world([0, 10_000, 30_000], [0, 0, 0], [0, 0, 0], [0.0, 0.0], [1, 2], [0, 0])
+    sim = AirTaxiSim(w, GreedyAssignment(), SingleLevel(), GreedyTrajectory())
+    sim.step()
+    assert w.fleet.target.tolist() == [1, 1, 1]  # all chase the nearest one
+    fd = world([0, 10_000, 30_000], [0, 0, 0], [0, 0, 0], [0.0, 0.0], [1, 2], [0, 0])
+    sim = AirTaxiSim(fd, FirstDispatch(), SingleLevel(), GreedyTrajectory())
+    sim.step()
+    assert sorted(fd.fleet.target.tolist()) == [0, 1, 2]  # one each, the third stays home
+    assert sorted(fd.passengers.agent.tolist()) == [0, 1]
+
+
+def test_first_dispatch_never_changes_an_assignment():
+    # Agent 0 is assigned to a far passenger; a nearer one appears later: no switch.
+    w = world([0, 30_000, 3_000], [0, 0, 0], [0], [0.0, 50.0], [1, 2], [0, 0])
+    sim = AirTaxiSim(w, FirstDispatch(), SingleLevel(), GreedyTrajectory())
+    sim.step()
+    assert w.fleet.assigned[0] == 0
+    for _ in range(10):
+        sim.step()
+        assert w.fleet.target[0] == 1 and w.passengers.agent[0] == 0
+    run(sim)
+    assert np.all(w.passengers.state == DELIVERED)
+    assert w.passengers.pickup_s[0] < w.passengers.pickup_s[1]
+
+
+def test_waiting_agent_boards_a_passenger_arriving_where_it_stands():
+    w = world([0, 20_000], [0, 0], [0], [95.0], [0], [1])
+    sim = AirTaxiSim(w, GreedyAssignment(), SingleLevel(), GreedyTrajectory())
+    for _ in range(9):
+        sim.step()
+        assert w.fleet.grounded_at[0] == 0  # nobody waiting: stays
+    sim.step()  # t = 90 -> 100: the arrival at 95 s is seen at the next decision
+    assert w.passengers.state[0] != WAITING and w.fleet.grounded_at[0] == 0
+    sim.step()  # t = 100: released, boards and leaves
+    assert w.passengers.state[0] == RIDING and w.passengers.pickup_s[0] == 100.0
+    assert w.fleet.flying[0]
+
+
+@pytest.mark.parametrize("policy", [GreedyAssignment, FirstDispatch])
+def test_random_demand_is_served_exactly_once(policy):
+    rng = np.random.default_rng(4)
+    m, n = 6, 8
+    vx, vy = rng.uniform(0, 40_000, m), rng.uniform(0, 40_000, m)
+    demand = poisson_demand(rng.uniform(5, 40, m), 80, rng)
+    fleet = FleetState.grounded(rng.integers(0, m, n), vx, vy)
+    w = AirWorld(PARAMS, vx, vy, np.ones(m), fleet, Passengers.from_demand(demand))
+    sim = AirTaxiSim(w, policy(), SingleLevel(), GreedyTrajectory())
+    boarded, delivered = [], []
+    for _ in range(5000):
+        r = sim.step()
+        boarded += r.boarded.tolist()
+        delivered += r.delivered.tolist()
+        # invariants: who rides is on exactly one agent
+        riding = np.flatnonzero(w.passengers.state == RIDING)
+        assert sorted(w.fleet.passenger[w.fleet.passenger >= 0].tolist()) == riding.tolist()
+        if sim.finished:
+            break
+    assert sim.finished
+    assert sorted(boarded) == sorted(delivered) == list(range(80))
+    pax = w.passengers
+    assert np.all(pax.pickup_s >= pax.time_s) and np.all(pax.dropoff_s > pax.pickup_s)
+    # every passenger leg takes at least the model's minimum for its route
+    d = np.hypot(vx[pax.destination] - vx[pax.origin], vy[pax.destination] - vy[pax.origin])
+    assert np.all(pax.dropoff_s - pax.pickup_s >= PARAMS.min_flight_time_s(d) - 1e-9)
+    assert w.customers.sum() == 80
+
+
+def test_random_levels_use_every_level_and_single_uses_one():
+    rng = np.random.default_rng(0)
+    p = AirParams(flight_levels=3)
+    w = world([0, 50_000], [0, 0], [0] * 30, [0.0] * 30, [0] * 30, [1] * 30, params=p)
+    sim = AirTaxiSim(w, GreedyAssignment(), RandomLevel(rng), GreedyTrajectory())
+    sim.step()
+    assert set(w.fleet.level.tolist()) == {0, 1, 2}
+    w = world([0, 50_000], [0, 0], [0] * 5, [0.0] * 5, [0] * 5, [1] * 5, params=p)
+    AirTaxiSim(w, GreedyAssignment(), SingleLevel(), GreedyTrajectory()).step()
+    assert set(w.fleet.level.tolist()) == {0}
+
+
+def test_orbit_escape_reaches_a_target_that_plain_greedy_circles():
+    # Target abeam at 2,000 m: inside the trap (see kinematics), plain greedy circles for ever.
+    p = PARAMS
+    x, y, h = np.array([0.0]), np.array([0.0]), np.array([0.0])
+    assert orbit_trapped(x, y, h, np.array([0.0]), np.array([2000.0]), p)[0]
+    assert not orbit_trapped(x, y, h, np.array([0.0]), np.array([2800.0]), p)[0]
+    w = world([0.0, 50_000.0], [2000.0, 0.0], [1], [], [], [])
+    w.fleet.x[:] = 0.0
+    w.fleet.y[:] = 0.0
+    w.fleet.heading[:] = 0.0
+    w.fleet.grounded_at[:] = -1
+    w.fleet.target[:] = 0
+    sim = AirTaxiSim(w, GreedyAssignment(), SingleLevel(), GreedyTrajectory())
+    for _ in range(30):
+        sim.step()
+        if w.fleet.grounded_at[0] == 0:
+            break
+    assert w.fleet.grounded_at[0] == 0
