@@ -68,19 +68,19 @@ def _usable_lanes(net_path: Path, vclasses: tuple[str, ...], strongly_connected:
     with opener(net_path, "rb") as stream:
         context = ET.iterparse(stream, events=("start", "end"))
         _, root = next(context)
-        in_edge = None
-        chosen = None
+        in_edge = None  # the id of the normal edge being read, if any
+        chosen = False  # whether that edge's usable lane is found
         for event, element in context:
             tag = element.tag
             if event == "start":
                 if tag == "edge":
                     in_edge = element.get("id") if element.get("function") is None else None
-                    chosen = None
+                    chosen = False
                 continue
-            if tag == "lane" and in_edge is not None and chosen is None:
+            if tag == "lane" and in_edge is not None and not chosen:
                 allowed = get_allowed(element.get("allow"), element.get("disallow"))
                 if wanted <= allowed:
-                    chosen = element
+                    chosen = True
                     edge_ids.append(in_edge)
                     lengths.append(float(element.get("length")))
                     shapes.append(_parse_shape(element.get("shape")))
@@ -196,6 +196,10 @@ def write_vertiports_additional(path: str | Path, ids, x, y, lon, lat, arrival_r
             raise ValueError(f"{name} must be finite")
     if (numbers["arrival_rate_per_h"] < 0).any() or (numbers["road_pos"] < 0).any():
         raise ValueError("arrival_rate_per_h and road_pos must be >= 0")
+    roadless = [vid for vid, edge in zip(ids, road_edge, strict=True) if edge == ""]
+    if roadless:
+        raise ValueError(f"{len(roadless)} vertiport(s) have no road edge (none within reach "
+                         f"of nearest_road_positions), e.g. {roadless[:5]}")
     bad = bad_ids(ids) + bad_ids(road_edge)
     if bad:
         raise ValueError(f"ids SUMO cannot take: {bad[:5]}")

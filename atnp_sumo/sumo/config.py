@@ -20,6 +20,7 @@ from atnp_sumo.sumo.binaries import xsd_dir
 from atnp_sumo.xmlutil import atomic_write_text, attr, header
 
 _XSD = "{http://www.w3.org/2001/XMLSchema}"
+_OWN_ARGUMENTS = {"net-file", "additional-files", "begin", "end", "step-length"}
 
 
 @functools.cache
@@ -89,7 +90,7 @@ def write_sumocfg(path: str | Path, *, net_file: str | Path,
     for option, value in (extra or {}).items():
         if option not in sections:
             raise InputError("not an option of sumo", key=option, value=value)
-        if option in options:
+        if option in _OWN_ARGUMENTS:
             raise InputError("set by its own argument of write_sumocfg", key=option, value=value)
         options[option] = _value(option, value)
 

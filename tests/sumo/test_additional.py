@@ -14,7 +14,7 @@ import xmlschema
 
 from atnp_sumo.errors import InputError
 from atnp_sumo.sumo.additional import nearest_road_positions, write_vertiports_additional
-from atnp_sumo.sumo.binaries import SumoError, run_tool, tool_environment, xsd_dir
+from atnp_sumo.sumo.binaries import SumoError, binary, run_tool, tool_environment, xsd_dir
 from atnp_sumo.sumo.config import option_sections, write_sumocfg
 from atnp_sumo.sumo.netbuild import build_network
 from atnp_sumo.xmlutil import atomic_open, bad_ids, fmt, header
@@ -84,10 +84,11 @@ def test_positions_keep_a_margin_from_the_edge_ends(lattice):
 
 
 def test_points_beyond_the_radius_get_no_road(lattice):
-    x = np.array([5000.25, 30000.0])
-    y = np.array([7000.0, 30000.0])
+    x = np.array([5500.25, 30000.0])  # the first on the middle line of a two-way street
+    y = np.array([6999.5, 30000.0])
     edge, pos, dist = nearest_road_positions(lattice.net_path, x, y, max_radius_m=500.0)
-    assert edge[0] != "" and np.isfinite(pos[0]) and dist[0] < 5
+    assert edge[0] in ("e2_2-3_2", "e3_2-2_2") and pos[0] == pytest.approx(500, abs=10)
+    assert dist[0] == pytest.approx(1.6, abs=0.01)  # half a lane width
     assert edge[1] == "" and np.isnan(pos[1]) and np.isinf(dist[1])
     edge, pos, dist = nearest_road_positions(lattice.net_path, x[:0], y[:0])
     assert edge.shape == pos.shape == dist.shape == (0,)
@@ -211,7 +212,8 @@ def test_additional_writer_checks_inputs(vertiports, tmp_path):
                             (5, -v["rate"], ">= 0"),
                             (3, np.full(12, np.inf), "finite"),
                             (0, ["a"] * 12, "unique"),
-                            (0, ["a b"] + v["ids"][1:], "cannot take")):
+                            (0, ["a b"] + v["ids"][1:], "cannot take"),
+                            (6, [""] + list(v["edge"][1:]), "no road edge")):
         changed = list(args)
         changed[k] = bad
         with pytest.raises(ValueError, match=message):
@@ -244,9 +246,8 @@ def test_sumocfg_is_valid_and_runs(lattice, vertiports, tmp_path):
     assert root.find("random_number/seed").get("value") == "42"
     assert root.find("report/no-step-log").get("value") == "true"
     # SUMO resolves the paths from the configuration's folder, whatever the working directory.
-    proc = subprocess.run(["sumo", "-c", cfg.name], cwd=folder, capture_output=True, text=True,
-                          env=tool_environment(), check=False,
-                          executable=str(run_tool.__globals__["binary"]("sumo")))
+    proc = subprocess.run([str(binary("sumo")), "-c", cfg.name], cwd=folder,
+                          capture_output=True, text=True, env=tool_environment(), check=False)
     assert proc.returncode == 0, proc.stderr
     proc = run_tool(["sumo", "-c", cfg], what="running the configuration")
     assert "Error" not in proc.stderr

@@ -1,0 +1,62 @@
+"""The paper's metrics, defined once (Evaluation Metrics section).
+
+* **NMAC and LOS per agent-hour**: encounters (see :mod:`atnp_sumo.conflicts`) divided by the
+  number of agents times the simulated hours (the paper normalises "by hour and number of agents";
+  we use the whole fleet's hours, airborne or not).
+* **Passengers delivered per agent-hour**: deliveries / (agents x simulated hours).
+* **Wait**: from a passenger's arrival at its origin vertiport to its pickup. A passenger still
+  waiting at the end counts with its wait so far (end time - arrival); one that has not yet
+  arrived does not count. Mean and max over all that count.
+* **Trip ratio**: a delivered passenger's realised time on board (pickup to delivery, ground
+  holding included) over the shortest possible flight for its route in this model,
+  :meth:`~atnp_sumo.world.AirParams.min_flight_time_s` of the straight distance between the two
+  vertiports: ``(floor((D - d_land) / (v dt)) + 2) dt``. It is >= 1 by construction.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from atnp_sumo.world import DELIVERED, FUTURE, AirWorld
+
+
+def _finite(value: float) -> float | None:
+    return None if value is None or not math.isfinite(value) else float(value)
+
+
+def air_metrics(world: AirWorld, los_events: int, nmac_events: int) -> dict:
+    pax, t = world.passengers, world.t
+    n = world.fleet.n
+    agent_hours = n * t / 3600.0
+    delivered = pax.state == DELIVERED
+    arrived = pax.state != FUTURE
+    wait = np.where(np.isnan(pax.pickup_s), t - pax.time_s, pax.pickup_s - pax.time_s)[arrived]
+    o, d = pax.origin[delivered], pax.destination[delivered]
+    distance = np.hypot(world.vertiport_x[d] - world.vertiport_x[o],
+                        world.vertiport_y[d] - world.vertiport_y[o])
+    ride_s = pax.dropoff_s[delivered] - pax.pickup_s[delivered]
+    ratio = ride_s / world.params.min_flight_time_s(distance)
+    per_hour = (lambda count: count / agent_hours) if agent_hours > 0 else (lambda count: None)
+    return {
+        "passengers_total": int(len(pax)),
+        "passengers_delivered": int(delivered.sum()),
+        "passengers_waiting": int((arrived & np.isnan(pax.pickup_s)).sum()),
+        "passengers_riding": int((~np.isnan(pax.pickup_s) & ~delivered).sum()),
+        "sim_time_s": float(t),
+        "agents": int(n),
+        "los_events": int(los_events),
+        "nmac_events": int(nmac_events),
+        "los_per_agent_hour": per_hour(los_events),
+        "nmac_per_agent_hour": per_hour(nmac_events),
+        "passengers_per_agent_hour": per_hour(int(delivered.sum())),
+        "wait_mean_s": _finite(wait.mean()) if len(wait) else None,
+        "wait_max_s": _finite(wait.max()) if len(wait) else None,
+        "ride_mean_s": _finite(ride_s.mean()) if len(ride_s) else None,
+        "door_to_door_mean_s": _finite((pax.dropoff_s[delivered] - pax.time_s[delivered]).mean())
+        if delivered.any() else None,
+        "trip_ratio_mean": _finite(ratio.mean()) if len(ratio) else None,
+        "trip_ratio_max": _finite(ratio.max()) if len(ratio) else None,
+        "distance_flown_m": float(world.flown_m.sum()),
+    }

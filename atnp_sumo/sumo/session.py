@@ -1,0 +1,123 @@
+"""One SUMO simulation, through libsumo (in process) or TraCI (``--gui``: sumo-gui in a window).
+
+Following sumo-rl: the command is built in one place, the connection object is handed to whoever
+needs it (never a global of ours), and :meth:`SumoSession.close` is safe to call twice. libsumo
+allows one simulation per process; a second start in the same process closes the first.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from pathlib import Path
+
+import numpy as np
+
+from atnp_sumo.sumo.binaries import SumoError, binary, sumo_home
+
+
+def _sumo_exceptions():
+    import traci
+
+    return (traci.exceptions.TraCIException, traci.exceptions.FatalTraCIError)
+
+
+class SumoSession:
+    """Start SUMO on a ``.sumocfg``; ``conn`` is the libsumo module or the TraCI connection."""
+
+    def __init__(self, sumocfg: Path, *, gui: bool = False, step_length_s: float = 1.0,
+                 extra_args: tuple[str, ...] = (), label: str = "atnp"):
+        self.sumocfg = Path(sumocfg)
+        self.gui = gui
+        self.step_length_s = step_length_s
+        self.extra_args = tuple(extra_args)
+        self.label = label
+        self.conn = None
+
+    def command(self) -> list[str]:
+        return [
+            str(binary("sumo-gui" if self.gui else "sumo")),
+            "-c", str(self.sumocfg),
+            "--step-length", f"{self.step_length_s:g}",
+            "--no-step-log", "true",
+            "--duration-log.disable", "true",
+            "--end", "1e9",  # the air model decides when the run ends
+            *self.extra_args,
+        ]
+
+    def start(self):
+        if not self.sumocfg.is_file():
+            raise SumoError(f"SUMO configuration not found: {self.sumocfg}")
+        # SUMO looks up its own data (schemas, type maps) through SUMO_HOME.
+        os.environ.setdefault("SUMO_HOME", str(sumo_home()))
+        if self.gui:
+            import traci as backend
+
+            try:
+                backend.start(self.command(), label=self.label)
+            except (*_sumo_exceptions(), OSError) as exc:
+                raise SumoError(f"sumo-gui failed to start: {exc}") from None
+            self.conn = backend.getConnection(self.label)
+        else:
+            import libsumo as backend
+
+            try:
+                backend.start(self.command())
+            except Exception as exc:  # libsumo raises its own TraCIException or RuntimeError
+                raise SumoError(f"sumo failed to load {self.sumocfg.name}: "
+                                f"{str(exc).strip().splitlines()[-1] if str(exc) else exc}"
+                                ) from None
+            self.conn = backend
+        return self.conn
+
+    def time(self) -> float:
+        return float(self.conn.simulation.getTime())
+
+    def step_to(self, t: float) -> None:
+        try:
+            self.conn.simulationStep(t)
+        except _sumo_exceptions() as exc:
+            raise SumoError(f"sumo failed at t = {self.time():g} s: {exc}") from None
+
+    def close(self) -> None:
+        if self.conn is None:
+            return
+        conn, self.conn = self.conn, None
+        # Already closed, or the GUI window was shut: nothing is left to do.
+        with contextlib.suppress(Exception):
+            conn.close()
+
+    def __enter__(self):
+        self.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+
+class AirMirror:
+    """Air taxis as SUMO POIs (type ``airtaxi``) that move every dt, coloured by state, so
+    sumo-gui shows the fleet over the map. Vertiport POIs come from the additional file."""
+
+    # State codes -> RGBA: grounded idle, flying empty, flying with a passenger, held.
+    IDLE, EMPTY, OCCUPIED, HELD = 0, 1, 2, 3
+    COLOURS = ((150, 150, 150, 255), (30, 110, 220, 255), (20, 170, 60, 255),
+               (240, 150, 20, 255))
+
+    def __init__(self, conn, agent_ids: list[str], x, y):
+        self.conn = conn
+        self.ids = list(agent_ids)
+        self._state = np.zeros(len(self.ids), dtype=np.int64)
+        for aid, xi, yi in zip(self.ids, x, y, strict=True):
+            conn.poi.add(aid, float(xi), float(yi), self.COLOURS[self.IDLE], poiType="airtaxi",
+                         layer=110, width=300.0, height=300.0)
+
+    def update(self, x, y, state: np.ndarray, moved: np.ndarray) -> None:
+        """Move the agents in ``moved`` (indices) and recolour those whose state changed."""
+        poi = self.conn.poi
+        for a in moved.tolist():
+            poi.setPosition(self.ids[a], float(x[a]), float(y[a]))
+        for a in np.flatnonzero(state != self._state).tolist():
+            poi.setColor(self.ids[a], self.COLOURS[int(state[a])])
+        self._state = state.copy()
