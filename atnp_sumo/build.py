@@ -41,7 +41,7 @@ def build_population(region):
 
     land = LandGrid.load(region.directory / "land.npz")
     places = read_geonames_places(region)
-    grid, parent, residual = population_from_places(region, places, land.fraction)
+    grid, parent, residual = population_from_places(region, places, land)
     grid.save(region.directory / "population.npz")
     write_places_csv(region.directory / "places.csv", places, parent, residual)
     return grid

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from atnp_sumo.population import PopulationGrid
@@ -108,11 +109,17 @@ def spread_people(
     people: np.ndarray,
     radius_m: np.ndarray,
     land_fraction: np.ndarray,
+    cell_landmass: np.ndarray | None = None,
+    place_landmass: np.ndarray | None = None,
 ) -> np.ndarray:
     """Spread each place's people over the land cells of its footprint (see module docstring).
 
     People whose footprint lies wholly outside the grid are dropped (they live outside the
     region); people of a footprint partly outside keep only the share that falls inside.
+
+    ``cell_landmass`` (label per cell, 0 = water) and ``place_landmass`` (label per place, 0 =
+    unknown) keep a place's people on its own landmass: Manhattan's stay on Manhattan rather
+    than spilling over the Hudson into New Jersey.
     """
     rows, cols = shape
     grid = np.zeros(shape)
@@ -120,7 +127,9 @@ def spread_people(
     centre_y = (np.arange(rows) + 0.5) * cell_m
     land_rows, land_cols = np.nonzero(land_fraction > 0)
     land_tree = cKDTree(np.column_stack([centre_x[land_cols], centre_y[land_rows]]))
-    for xi, yi, pi, ri in zip(x, y, people, radius_m, strict=True):
+    if place_landmass is None:
+        place_landmass = np.zeros(len(x), dtype=np.int64)
+    for xi, yi, pi, ri, mass in zip(x, y, people, radius_m, place_landmass, strict=True):
         if pi <= 0:
             continue
         r = max(float(ri), cell_m)
@@ -140,7 +149,13 @@ def spread_people(
         inside_c = (cc >= 0) & (cc < cols)
         land = np.zeros_like(weight)
         sub = np.ix_(np.flatnonzero(inside_r), np.flatnonzero(inside_c))
-        land[sub] = land_fraction[np.ix_(rr[inside_r], cc[inside_c])]
+        window = np.ix_(rr[inside_r], cc[inside_c])
+        land[sub] = land_fraction[window]
+        if mass > 0 and cell_landmass is not None:
+            same = np.zeros_like(weight)
+            same[sub] = cell_landmass[window] == mass
+            if (weight * land * same).sum() > 0:
+                land *= same
         # Water cells carry no one: their weight goes to the land of the same footprint, but the
         # share of the footprint that lies outside the grid stays outside.
         inside = np.zeros_like(weight, dtype=bool)
@@ -193,14 +208,41 @@ def read_geonames_places(region: Region, margin_m: float = PLACE_MARGIN_M) -> Pl
     )
 
 
+def landmasses(mask: np.ndarray, mask_cell_m: float, cell_m: float
+               ) -> tuple[np.ndarray, callable]:
+    """Label the land of a fine mask (4-connected) and give each population cell the label most
+    of its land carries. Returns (cell labels, point -> label function; 0 = water/outside)."""
+    labels, count = ndimage.label(mask)
+    k = int(round(cell_m / mask_cell_m))
+    n = mask.shape[0] // k
+    blocks = labels[: n * k, : n * k].reshape(n, k, n, k).transpose(0, 2, 1, 3).reshape(n * n, -1)
+    key = np.arange(n * n)[:, None] * (count + 1) + blocks
+    counts = np.bincount(key.ravel(), minlength=n * n * (count + 1)).reshape(n * n, count + 1)
+    counts[:, 0] = 0
+    cell_labels = np.where(counts.max(axis=1) > 0, counts.argmax(axis=1), 0).reshape(n, n)
+
+    def label_at(x, y):
+        col = np.floor(np.asarray(x) / mask_cell_m).astype(np.int64)
+        row = np.floor(np.asarray(y) / mask_cell_m).astype(np.int64)
+        inside = (col >= 0) & (col < mask.shape[1]) & (row >= 0) & (row < mask.shape[0])
+        out = np.zeros(col.shape, dtype=np.int64)
+        out[inside] = labels[row[inside], col[inside]]
+        return out
+
+    return cell_labels, label_at
+
+
 def population_from_places(
-    region: Region, places: Places, land_fraction: np.ndarray
+    region: Region, places: Places, land
 ) -> tuple[PopulationGrid, np.ndarray, np.ndarray]:
-    """The region's population grid from places. Returns (grid, parent, residual)."""
+    """The region's population grid from places and the region's :class:`LandGrid`.
+    Returns (grid, parent, residual)."""
     parent, residual = nest_places(places)
     n = region.cells_per_side
+    cell_mass, label_at = landmasses(land.mask, land.mask_cell_m, region.cell_m)
     people = spread_people((n, n), region.cell_m, places.x, places.y, residual,
-                           footprint_radius_m(places.population), land_fraction)
+                           footprint_radius_m(places.population), land.fraction,
+                           cell_mass, label_at(places.x, places.y))
     grid = PopulationGrid(people, region.cell_m, 0.0, 0.0, region.crs, GEONAMES_CREDIT)
     return grid, parent, residual
 

@@ -16,8 +16,13 @@ def _pyplot():
     return plt
 
 
+LAND_COLOUR = "#f2efe6"
+WATER_COLOUR = "#c9dff0"
+
+
 def plot_scenario_map(path: Path, *, title: str, region, population, road_shapes, road_types,
-                      vertiport_x, vertiport_y, rates, vertiport_ids, land_mask=None) -> None:
+                      vertiport_x, vertiport_y, rates, vertiport_ids, land_mask=None,
+                      crossing=None) -> None:
     """The paper's map figure: population density, roads and vertiports sized by arrival rate,
     axes in kilometres of the region frame with longitude/latitude ticks on the opposite axes."""
     plt = _pyplot()
@@ -28,19 +33,30 @@ def plot_scenario_map(path: Path, *, title: str, region, population, road_shapes
     fig, ax = plt.subplots(figsize=(9, 8.2), dpi=110)
     extent = [0, side_km, 0, side_km]
     if land_mask is not None:
-        ax.imshow(np.where(land_mask, 1.0, np.nan), origin="lower", extent=extent,
-                  cmap="Greys", vmin=0, vmax=8, interpolation="nearest")
+        from matplotlib.colors import ListedColormap
+
+        ax.imshow(land_mask.astype(float), origin="lower", extent=extent,
+                  cmap=ListedColormap([WATER_COLOUR, LAND_COLOUR]), vmin=0, vmax=1,
+                  interpolation="nearest")
     density = population.density_per_km2()
-    shown = np.where(density >= 50.0, density, np.nan)
+    shown = np.where(density >= 100.0, density, np.nan)
     image = ax.imshow(shown, origin="lower", extent=extent, cmap="YlOrRd",
-                      norm=LogNorm(vmin=50.0, vmax=max(100.0, float(np.nanmax(density)))),
-                      interpolation="nearest", alpha=0.85)
-    fig.colorbar(image, ax=ax, shrink=0.7, label="people / km²")
-    for kind, colour, width in (("arterial", "#666666", 0.35), ("freeway", "#1f4e9c", 1.0)):
-        lines = [s / 1000.0 for s, t in zip(road_shapes, road_types, strict=True) if t == kind]
+                      norm=LogNorm(vmin=100.0, vmax=max(1000.0, float(np.nanmax(density)))),
+                      interpolation="nearest", alpha=0.7)
+    fig.colorbar(image, ax=ax, shrink=0.7, label="people / km² (GeoNames-derived grid)")
+    crossing = np.zeros(len(road_shapes), bool) if crossing is None else np.asarray(crossing)
+    styles = (("arterial", "#7a7a7a", 0.25, "arterial roads"),
+              ("freeway", "#1f3f8c", 1.1, "freeways"))
+    for kind, colour, width, label in styles:
+        lines = [s / 1000.0 for s, t, c in zip(road_shapes, road_types, crossing, strict=True)
+                 if t == kind and not c]
         if lines:
             ax.add_collection(LineCollection(lines, colors=colour, linewidths=width,
-                                             label=f"{kind} roads", zorder=2))
+                                             label=label, zorder=2))
+    bridges = [s / 1000.0 for s, c in zip(road_shapes, crossing, strict=True) if c]
+    if bridges:
+        ax.add_collection(LineCollection(bridges, colors="#8e24aa", linewidths=1.8,
+                                         label="bridges and tunnels", zorder=3))
     rates = np.asarray(rates, float)
     sizes = 40.0 + 360.0 * rates / max(rates.max(), 1e-9)
     ax.scatter(np.asarray(vertiport_x) / 1000.0, np.asarray(vertiport_y) / 1000.0, s=sizes,

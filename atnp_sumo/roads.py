@@ -19,6 +19,7 @@ in the region frame, and rebuilt only when one of its inputs changes (``roads.in
 from __future__ import annotations
 
 import hashlib
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,7 +35,7 @@ from atnp_sumo.regions import Region
 #: [m] spacing of the land checks along a road segment (narrower than any carved channel).
 LAND_SAMPLE_M = 25.0
 #: bump to force a rebuild when this module's output changes for the same inputs
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"
 NET_FILE = "roads.net.xml.gz"
 
 _ROAD_KEYS = {
@@ -130,6 +131,11 @@ class RoadGraphSpec:
     crossings_used: list[str]
 
 
+def crossing_edge_id(name: str) -> str:
+    """The edge id of a crossing's span, e.g. "Golden Gate Bridge" -> "x_golden_gate_bridge"."""
+    return "x_" + re.sub(r"[^a-z0-9]+", "_", name.lower()).strip("_")
+
+
 def _segment_on_land(is_land, x0, y0, x1, y1) -> np.ndarray:
     """True for each segment whose every LAND_SAMPLE_M sample is on land."""
     length = np.hypot(x1 - x0, y1 - y0)
@@ -219,7 +225,11 @@ def lattice_roads(region: Region, settings: RoadSettings, is_land, crossings: li
     for i in np.flatnonzero(keep_seg):
         u, v = names[seg_a[i]], names[seg_b[i]]
         shape = seg_shape[i]
-        ids += [f"{u}_{v}", f"{v}_{u}"]
+        if u.startswith("x") and v.startswith("x"):  # a crossing span: named after it
+            slug = crossing_edge_id(crossings[int(u[1:-1])].name)
+            ids += [slug, f"{slug}-back"]
+        else:
+            ids += [f"{u}_{v}", f"{v}_{u}"]
         frm += [u, v]
         to += [v, u]
         types += [seg_type[i], seg_type[i]]

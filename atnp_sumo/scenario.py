@@ -28,6 +28,8 @@ from atnp_sumo.vertiport_map import (
 
 ADDITIONAL_FILE = "vertiports.add.xml"
 CSV_FILE = "vertiports.csv"
+#: [m] how far from a vertiport its ground-trip road position may lie
+ROAD_SEARCH_RADIUS_M = 5000.0
 
 
 def network_file(table: VertiportTable) -> Path:
@@ -46,7 +48,13 @@ def attach_road_positions(table: VertiportTable) -> VertiportTable:
 
     from atnp_sumo.sumo.additional import nearest_road_positions
 
-    edges, positions, _ = nearest_road_positions(network_file(table), table.x, table.y)
+    net = network_file(table)
+    edges, positions, _ = nearest_road_positions(net, table.x, table.y,
+                                                 max_radius_m=ROAD_SEARCH_RADIUS_M)
+    missing = [table.ids[k] for k, e in enumerate(edges) if not e]
+    if missing:
+        raise InputError(f"no drivable road within {ROAD_SEARCH_RADIUS_M / 1000:g} km of "
+                         f"vertiport(s) {', '.join(missing)}", file=net)
     return replace(table, road_edge=list(edges), road_pos=np.asarray(positions, float))
 
 
@@ -108,7 +116,8 @@ def cmd_plot(args) -> int:
     plot_scenario_map(output, title=title, region=table.region, population=table.population,
                       road_shapes=roads.edge_shapes, road_types=roads.edge_type,
                       vertiport_x=table.x, vertiport_y=table.y, rates=table.arrival_rate_per_h,
-                      vertiport_ids=table.ids, land_mask=land)
+                      vertiport_ids=table.ids, land_mask=land,
+                      crossing=np.char.startswith(roads.edge_id.astype(str), "x_"))
     print(f"wrote {output}")
     return 0
 

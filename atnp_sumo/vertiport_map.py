@@ -15,11 +15,13 @@ import numpy as np
 
 from atnp_sumo.config import Scenario
 from atnp_sumo.errors import InputError
+from atnp_sumo.land import LandGrid
 from atnp_sumo.population import PopulationGrid
 from atnp_sumo.regions import Region, load_region
 from atnp_sumo.vertiports import arrival_rates, generate_vertiports, nominal_network_rate_per_h
 
 POPULATION_FILE = "population.npz"
+LAND_FILE = "land.npz"
 
 
 @dataclass(frozen=True)
@@ -64,9 +66,11 @@ def build_map(scenario: Scenario, rng: np.random.Generator) -> VertiportTable:
         raise InputError(f"more vertiports than populated cells ({populated})",
                          file=scenario.source, key="map.vertiports", value=m)
     cap = scenario["map.max_radius_m"] or None
+    land_path = region.directory / LAND_FILE
+    is_land = LandGrid.load(land_path).is_land if land_path.is_file() else None
     try:
         vmap = generate_vertiports(grid, m, rng, min_separation_m=scenario["map.min_separation_m"],
-                                   max_radius_m=cap)
+                                   max_radius_m=cap, is_land=is_land)
     except ValueError as exc:
         raise InputError(str(exc), file=scenario.source, key="map.vertiports", value=m) from None
     rate = nominal_network_rate_per_h(region.side_m, scenario["air.speed_m_s"],

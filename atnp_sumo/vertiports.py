@@ -108,9 +108,11 @@ def _check_int(name: str, value, minimum: int) -> int:
     return int(value)
 
 
-def _draw_point(weights, cell_x0, cell_y0, cell_m, placed_x, placed_y, min_sep, rng):
+def _draw_point(weights, cell_x0, cell_y0, cell_m, placed_x, placed_y, min_sep, rng,
+                is_land=None):
     """A point drawn cell-proportional-to-``weights`` then uniform in the cell, at least
-    ``min_sep`` from every placed point; ``None`` if ``_MAX_DRAWS`` draws were all too close."""
+    ``min_sep`` from every placed point and on land (when ``is_land`` is given); ``None`` if
+    ``_MAX_DRAWS`` draws were all rejected."""
     cdf = np.cumsum(weights)
     total = cdf[-1]
     if not total > 0.0:
@@ -122,10 +124,11 @@ def _draw_point(weights, cell_x0, cell_y0, cell_m, placed_x, placed_y, min_sep, 
         cell = np.minimum(np.searchsorted(cdf, u[0] * total, side="right"), last)
         px = cell_x0[cell] + u[1] * cell_m
         py = cell_y0[cell] + u[2] * cell_m
-        if placed_x.size == 0:
-            return float(px[0]), float(py[0])
         d2 = (px[:, None] - placed_x[None, :]) ** 2 + (py[:, None] - placed_y[None, :]) ** 2
-        ok = np.flatnonzero(np.all(d2 >= min_sep * min_sep, axis=1))
+        accept = np.all(d2 >= min_sep * min_sep, axis=1)
+        if is_land is not None:
+            accept &= np.asarray(is_land(px, py), dtype=bool)
+        ok = np.flatnonzero(accept)
         if ok.size:
             return float(px[ok[0]]), float(py[ok[0]])
     return None
@@ -160,6 +163,7 @@ def generate_vertiports(
     *,
     min_separation_m: float = LANDING_RADIUS_M,
     max_radius_m: float | None = None,
+    is_land=None,
 ) -> VertiportMap:
     """Algorithm GenerateVertiports: ``m`` vertiports drawn from the population (module docstring).
 
@@ -168,6 +172,9 @@ def generate_vertiports(
     circle always takes the cell its vertiport stands in. Raises ``ValueError`` for ``m < 2``,
     ``m`` above the number of populated cells, an empty grid, or a grid that cannot hold ``m``
     vertiports ``min_separation_m`` apart. Deterministic for a given ``rng`` state.
+
+    ``is_land(x, y) -> bool array``, when given, rejects draws that fall on water (a coastal
+    cell is partly sea: a vertiport must stand on its land part), like the separation rule.
     """
     if not isinstance(grid, PopulationGrid):
         raise ValueError(f"grid must be a PopulationGrid, got {type(grid).__name__}")
@@ -209,10 +216,11 @@ def generate_vertiports(
     served = np.empty(m)
     for k in range(m):
         placed_x, placed_y = xs[:k], ys[:k]
-        point = _draw_point(remaining, cell_x0, cell_y0, cell_m, placed_x, placed_y, min_sep, rng)
+        point = _draw_point(remaining, cell_x0, cell_y0, cell_m, placed_x, placed_y, min_sep, rng,
+                            is_land)
         if point is None:
             point = _draw_point(original, cell_x0, cell_y0, cell_m, placed_x, placed_y,
-                                min_sep, rng)
+                                min_sep, rng, is_land)
         if point is None:
             raise ValueError(
                 f"could not place vertiport {k + 1} of {m} at least {min_sep:g} m from the "

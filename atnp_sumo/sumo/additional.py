@@ -48,7 +48,8 @@ class _Lanes:
     def __init__(self, edge_ids: list[str], lengths: list[float], shapes: list[np.ndarray]):
         self.edge_ids = np.array(edge_ids, dtype=str)
         self.lengths = np.array(lengths, dtype=float)
-        self.lines = shapely.linestrings(shapes) if shapes else np.array([], dtype=object)
+        # Lane shapes have different numbers of points (bridges bend): build them one by one.
+        self.lines = np.array([shapely.LineString(s) for s in shapes], dtype=object)
 
 
 def _parse_shape(text: str) -> np.ndarray:

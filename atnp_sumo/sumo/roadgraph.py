@@ -20,6 +20,7 @@ from atnp_sumo.errors import InputError
 @dataclass(frozen=True)
 class RoadGraph:
     node_xy: np.ndarray  # (N, 2) [m] junction positions
+    edge_id: np.ndarray  # (E,) str
     edge_from: np.ndarray  # (E,) node index
     edge_to: np.ndarray  # (E,) node index
     edge_length: np.ndarray  # (E,) [m]
@@ -42,6 +43,7 @@ class RoadGraph:
         edges = [e for e in net.getEdges() if e.getFunction() != "internal"]
         return cls(
             node_xy=node_xy,
+            edge_id=np.array([e.getID() for e in edges]),
             edge_from=np.array([index[e.getFromNode().getID()] for e in edges]),
             edge_to=np.array([index[e.getToNode().getID()] for e in edges]),
             edge_length=np.array([e.getLength() for e in edges]),

@@ -1,0 +1,149 @@
+"""The conflict log: one CSV line per conflict event, appended and flushed as the run goes.
+
+``conflicts.csv`` has the header ``time_s,kind,agent_a,agent_b,distance_m,level,x_m,y_m,lon,lat``
+and one line per event: the time [s] and kind (``los``, ``nmac``) of the event, the two agents'
+ids, their separation [m], the flight level (index), where it happened in network coordinates
+[m] and in longitude/latitude [deg]. Numbers have fixed decimals (two; six for lon/lat) so the
+same events give the same bytes; a position or distance that is unknown (NaN) is an empty field.
+Text fields are quoted as RFC 4180 says when they hold a comma, a quote or a line break.
+
+Each :meth:`ConflictLog.write_events` call writes whole lines with one ``write`` system call,
+so the file is a valid CSV after every call, however the run ends.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from atnp_sumo.output.xmlstream import fixed
+
+FILE_NAME = "conflicts.csv"
+HEADER = ("time_s", "kind", "agent_a", "agent_b", "distance_m", "level", "x_m", "y_m", "lon",
+          "lat")
+
+
+class ConflictLog:
+    """``conflicts.csv`` (or any ``path``), truncated and given its header when opened.
+
+    ``fsync=True`` forces every call's lines to the disk. Use as a context manager or call
+    :meth:`close` (safe to call twice).
+    """
+
+    def __init__(self, path: str | Path, *, fsync: bool = False):
+        self.path = Path(path)
+        self.fsync = bool(fsync)
+        flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND
+        flags |= getattr(os, "O_BINARY", 0) | getattr(os, "O_CLOEXEC", 0)
+        self._fd: int | None = os.open(self.path, flags, 0o666)
+        try:
+            self._write(",".join(HEADER) + "\n")
+        except BaseException:
+            self.close()
+            raise
+
+    def write_events(
+        self,
+        kind: str | Sequence[str],
+        time,
+        a_ids: Sequence,
+        b_ids: Sequence,
+        dist,
+        level,
+        x,
+        y,
+        lon=None,
+        lat=None,
+    ) -> int:
+        """Append one line per event and return how many were written.
+
+        ``a_ids, b_ids, dist`` [m], ``x, y`` [m] and ``lon, lat`` [deg] are arrays over the
+        events; ``kind``, ``time`` [s] and ``level`` (int) are one value for all events or one
+        per event. ``lon``/``lat`` may be None (empty fields). Nothing is written for zero events.
+        """
+        a_ids, b_ids = list(a_ids), list(b_ids)
+        n = len(a_ids)
+        if len(b_ids) != n:
+            raise ValueError(f"b_ids has {len(b_ids)} entries, expected {n} like a_ids")
+        if n == 0:
+            return 0
+        kinds = _per_event(kind, n, "kind")
+        times = _floats(time, n, "time")
+        levels = np.broadcast_to(np.asarray(level), (n,))
+        if not np.issubdtype(levels.dtype, np.integer):
+            raise ValueError(f"level must hold integers, got dtype {levels.dtype}")
+        columns = [
+            [_fixed(t, 2) for t in times],
+            [_text(k) for k in kinds],
+            [_text(a) for a in a_ids],
+            [_text(b) for b in b_ids],
+            [_fixed(d, 2) for d in _floats(dist, n, "dist")],
+            [str(v) for v in levels.tolist()],
+            [_fixed(v, 2) for v in _floats(x, n, "x")],
+            [_fixed(v, 2) for v in _floats(y, n, "y")],
+            [_fixed(v, 6) for v in _floats(lon, n, "lon")],
+            [_fixed(v, 6) for v in _floats(lat, n, "lat")],
+        ]
+        if any(t == "" for t in columns[0]):
+            raise ValueError("time must be finite")
+        self._write("".join(",".join(row) + "\n" for row in zip(*columns, strict=True)))
+        return n
+
+    def close(self) -> None:
+        fd, self._fd = self._fd, None
+        if fd is not None:
+            os.close(fd)
+
+    @property
+    def closed(self) -> bool:
+        return self._fd is None
+
+    def __enter__(self) -> ConflictLog:
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+    def _write(self, text: str) -> None:
+        if self._fd is None:
+            raise ValueError(f"{self.path}: the log is closed")
+        blob = memoryview(text.encode())
+        while blob:
+            blob = blob[os.write(self._fd, blob):]
+        if self.fsync:
+            os.fsync(self._fd)
+
+
+def _per_event(value, n: int, name: str) -> list:
+    if isinstance(value, str):
+        return [value] * n
+    values = list(value)
+    if len(values) != n:
+        raise ValueError(f"{name} has {len(values)} entries, expected 1 or {n}")
+    return values
+
+
+def _floats(value, n: int, name: str) -> list[float]:
+    if value is None:
+        return [math.nan] * n
+    a = np.asarray(value, dtype=np.float64)
+    if a.ndim == 0:
+        a = np.full(n, float(a))
+    if a.shape != (n,):
+        raise ValueError(f"{name} has shape {a.shape}, expected ({n},)")
+    return a.tolist()
+
+
+def _fixed(value: float, digits: int) -> str:
+    return fixed(value, digits) if math.isfinite(value) else ""
+
+
+def _text(value) -> str:
+    text = str(value)
+    if any(c in text for c in ',"\n\r'):
+        return '"' + text.replace('"', '""') + '"'
+    return text
