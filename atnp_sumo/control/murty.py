@@ -137,10 +137,7 @@ def k_best_assignments(
     if p == 0:
         empty = np.zeros(0, dtype=np.intp)
         return [Assignment(0.0, empty, empty.copy())]
-    if method == "dual":
-        found = _murty_dual(C, k)
-    else:
-        found = _murty_scipy(C, k)
+    found = _murty_dual(C, k) if method == "dual" else _murty_scipy(C, k)
     found.sort(key=lambda pair: pair[0])  # stable: only moves last-bit rounding inversions
     return [_to_assignment(c, mate, transposed) for c, mate in found]
 
@@ -273,7 +270,8 @@ def _child_bounds(C: np.ndarray, node: _Node) -> list[tuple[int, float]]:
     idle_rows = np.flatnonzero(idle)
     vF = node.v[F]
     S = C[np.ix_(sig, F)] - node.u[sig, None] - vF[None, :]  # S[a, b] = red(sigma(j_a), j_b)
-    I = C[np.ix_(idle_rows, F)] - vF[None, :] if idle_rows.size else None  # idle rows: u == 0
+    # The same for the idle rows (their u is 0); None when there are none.
+    S_idle = C[np.ix_(idle_rows, F)] - vF[None, :] if idle_rows.size else None
     if node.forbidden:
         col_at = np.full(p, -1)
         col_at[F] = np.arange(m)
@@ -285,7 +283,7 @@ def _child_bounds(C: np.ndarray, node: _Node) -> list[tuple[int, float]]:
             if a < m:
                 S[a, b] = np.inf
             else:
-                I[a - m, b] = np.inf
+                S_idle[a - m, b] = np.inf
     stay = -node.u[sig] if n > p else None  # cost of leaving r_q idle
 
     # Branching order: decreasing bound with nothing forced.
@@ -293,14 +291,14 @@ def _child_bounds(C: np.ndarray, node: _Node) -> list[tuple[int, float]]:
     into = S.min(axis=0)
     out = S.min(axis=1)
     np.fill_diagonal(S, 0.0)
-    if I is not None:
-        into = np.minimum(into, I.min(axis=0))
+    if S_idle is not None:
+        into = np.minimum(into, S_idle.min(axis=0))
     if stay is not None:
         out = np.minimum(out, stay)
     order = np.argsort(-(into + out), kind="stable")
     S = S[np.ix_(order, order)]
-    if I is not None:
-        I = I[:, order]
+    if S_idle is not None:
+        S_idle = S_idle[:, order]
     if stay is not None:
         stay = stay[order]
     node.free = F[order]
@@ -314,12 +312,12 @@ def _child_bounds(C: np.ndarray, node: _Node) -> list[tuple[int, float]]:
         leave = np.minimum(leave, stay)
     # g[a]: from column j_a on to some row other than its own.
     g = np.minimum(enter, beside.min(axis=0))
-    if I is not None:
-        idle_in = I.min(axis=0)
+    if S_idle is not None:
+        idle_in = S_idle.min(axis=0)
         g = np.minimum(g, idle_in)
     via = below + np.minimum(S.T, g[:, None] + leave[None, :])
     bounds = via.min(axis=0)
-    if I is not None:  # into an idle row, then (dummy) on to r_q or r_q idle
+    if S_idle is not None:  # into an idle row, then (dummy) on to r_q or r_q idle
         bounds = np.minimum(bounds, idle_in + leave)
     bounds += node.cost
     return [(q, b) for q, b in enumerate(bounds.tolist()) if b != math.inf]
@@ -496,7 +494,10 @@ def _recover_potentials(C, CT, mate, tol):
 
 
 def _ssp_solve(CT: np.ndarray):
-    """``(mate, u, v)`` by successive shortest paths from the column minima; raises if infeasible."""
+    """``(mate, u, v)`` by successive shortest paths from the column minima.
+
+    Raises ValueError if the matrix is infeasible.
+    """
     p, n = CT.shape
     u = np.zeros(n)
     v = CT.min(axis=1)

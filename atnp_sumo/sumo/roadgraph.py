@@ -76,3 +76,22 @@ class RoadGraph:
 
         count, _ = connected_components(self._matrix(), directed=True, connection="strong")
         return int(count)
+
+    def route_edges(self, origin_xy, destination_xy) -> list[str]:
+        """Edge ids of the shortest road route between the junctions nearest two points."""
+        tree = cKDTree(self.node_xy)
+        _, source = tree.query(origin_xy)
+        _, sink = tree.query(destination_xy)
+        _, predecessors = dijkstra(self._matrix(), directed=True, indices=int(source),
+                                   return_predecessors=True)
+        if source != sink and predecessors[sink] < 0:
+            return []
+        lookup = {}
+        for k in np.argsort(-self.edge_length):  # the shortest parallel edge wins
+            lookup[(int(self.edge_from[k]), int(self.edge_to[k]))] = str(self.edge_id[k])
+        route, node = [], int(sink)
+        while node != source:
+            previous = int(predecessors[node])
+            route.append(lookup[(previous, node)])
+            node = previous
+        return route[::-1]
