@@ -74,6 +74,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "demand": {
         "passengers_per_agent": Key(int, 10, "passengers per run = this x agents (paper: 10n)",
                                     minimum=1),
+        "passengers": Key(int, 0, "passengers per run; 0 = passengers_per_agent x agents",
+                          minimum=0),
         "arrival_rate_scale": Key(float, 1.0, "factor on the paper's nominal network rate",
                                   above=0.0),
         "time_cap_s": Key(float, 0.0, "stop the run here even if passengers remain; 0 = "
@@ -90,6 +92,14 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                 above=0.0),
         "mcts_iterations": Key(int, 50, "UCT iterations per search", minimum=1),
         "mcts_depth": Key(int, 4, "UCT maximum depth", minimum=1),
+    },
+    "sumo": {
+        "step_length_s": Key(float, 1.0, "SUMO's step; the air model acts every air.dt_s of it",
+                             above=0.0),
+        "mirror_pois": Key(bool, True, "mirror the air taxis as SUMO POIs (seen in sumo-gui)"),
+    },
+    "output": {
+        "fcd": Key(bool, True, "write air-fcd.xml (and air-fcd-geo.xml with lon/lat)"),
     },
 }
 
@@ -140,6 +150,10 @@ class Scenario:
 def _check(spec: Key, value: Any, source: str | Path, dotted: str) -> Any:
     if spec.kind is float and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
+    if spec.kind is bool:
+        if not isinstance(value, bool):
+            raise InputError("must be true or false", file=source, key=dotted, value=value)
+        return value
     if isinstance(value, bool) or not isinstance(value, spec.kind):
         raise InputError(f"must be {'an' if spec.kind is int else 'a'} {spec.kind.__name__}",
                          file=source, key=dotted, value=value)

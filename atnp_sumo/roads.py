@@ -35,7 +35,7 @@ from atnp_sumo.regions import Region
 #: [m] spacing of the land checks along a road segment (narrower than any carved channel).
 LAND_SAMPLE_M = 25.0
 #: bump to force a rebuild when this module's output changes for the same inputs
-GENERATOR_VERSION = "2"
+GENERATOR_VERSION = "3"
 NET_FILE = "roads.net.xml.gz"
 
 _ROAD_KEYS = {
@@ -189,10 +189,18 @@ def lattice_roads(region: Region, settings: RoadSettings, is_land, crossings: li
             continue
         ends = []
         for px, py in ((cx[0], cy[0]), (cx[-1], cy[-1])):
-            dist, j = tree.query([px, py])
-            if dist > 2.5 * s:
+            # The nearest road node reachable over land from the landing: never one across
+            # the water the crossing spans, or across another channel.
+            dist, near = tree.query([px, py], k=16, distance_upper_bound=4.0 * s)
+            near = near[np.isfinite(dist)]
+            if len(near) == 0:
                 break
-            ends.append(connected_idx[j])
+            cand = connected_idx[near]
+            ok = _segment_on_land(is_land, np.full(len(cand), px), np.full(len(cand), py),
+                                  xs[cand], ys[cand])
+            if not ok.any():
+                break
+            ends.append(cand[np.argmax(ok)])
         if len(ends) != 2 or ends[0] == ends[1]:
             continue
         start_id, end_id = len(node_x), len(node_x) + 1
@@ -244,7 +252,12 @@ def lattice_roads(region: Region, settings: RoadSettings, is_land, crossings: li
 
 
 def _inputs_digest(region: Region) -> str:
+    """A digest of everything the network is built from: the region's data files and the code
+    that turns them into a network (this module and the netconvert options)."""
     h = hashlib.sha256(GENERATOR_VERSION.encode())
+    package = Path(__file__).resolve().parent
+    for source in (package / "roads.py", package / "sumo" / "netbuild.py", package / "land.py"):
+        h.update(source.read_bytes())
     for name in ("region.toml", "roads.toml", "crossings.toml", "waterways.toml"):
         path = region.directory / name
         h.update(name.encode())

@@ -81,7 +81,7 @@ def float_matrices(draw, max_side=6):
 # Against brute force
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=300, deadline=None)
 @given(C=tie_matrices(), k=st.integers(1, 12), method=st.sampled_from(METHODS))
 def test_integer_costs_match_brute_force(C, k, method):
     truth = brute_force(C)
@@ -94,7 +94,7 @@ def test_integer_costs_match_brute_force(C, k, method):
     assert [a.cost for a in result] == [c for c, _ in truth[:k]]  # integer sums are exact
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(C=tie_matrices(max_side=5), method=st.sampled_from(METHODS))
 def test_large_k_returns_every_assignment_once(C, method):
     truth = brute_force(C)
@@ -106,7 +106,7 @@ def test_large_k_returns_every_assignment_once(C, method):
     assert {pairs_of(a) for a in result} == {pairs for _, pairs in truth}
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=300, deadline=None)
 @given(C=float_matrices(), k=st.integers(1, 12), method=st.sampled_from(METHODS))
 def test_float_costs_match_brute_force(C, k, method):
     truth = brute_force(C)
@@ -215,6 +215,25 @@ def test_successive_shortest_paths_reach_scipys_optimum():
         red = C - u[:, None] - v[None, :]
         assert red[np.isfinite(C)].min() > -1e-6
         assert (u <= 1e-9).all()
+
+
+def test_potentials_certify_an_optimum_and_refuse_a_suboptimal_one():
+    C = euclidean(40, 15, seed=5)
+    CT = np.ascontiguousarray(C.T)
+    tol = murty._tolerance(C)
+    rows, cols = linear_sum_assignment(C)
+    mate = np.empty(15, dtype=np.intp)
+    mate[cols] = rows
+    u, v = murty._recover_potentials(C, CT, mate, tol)
+    red = C - u[:, None] - v[None, :]
+    assert red.min() > -1e-6
+    np.testing.assert_allclose(red[mate, np.arange(15)], 0.0, atol=1e-6)
+    idle = np.setdiff1d(np.arange(40), mate)
+    assert (u <= 0).all() and (u[idle] == 0).all()
+    worse = mate.copy()
+    worse[[0, 1]] = worse[[1, 0]]  # a feasible but (almost surely) dearer assignment
+    assert murty._total(C, worse) > murty._total(C, mate)
+    assert murty._recover_potentials(C, CT, worse, tol) is None  # a negative cycle never settles
 
 
 def test_successive_shortest_paths_detect_infeasibility():

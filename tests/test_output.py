@@ -145,10 +145,12 @@ def test_escape_attr_refuses_characters_xml_cannot_hold(char):
         escape_attr(f"id{char}")
 
 
+_XML_UNWRITABLE = "\ufffe\uffff" + "".join(chr(c) for c in range(32) if c not in (9, 10, 13))
+
+
 @settings(max_examples=200, deadline=None)
 @given(st.text(alphabet=st.characters(blacklist_categories=("Cs",),
-                                      blacklist_characters="\ufffe\uffff"
-                                      + "".join(chr(c) for c in range(32) if c not in (9, 10, 13)))))
+                                      blacklist_characters=_XML_UNWRITABLE)))
 def test_escaped_text_parses_back_unchanged(text):
     root = ET.fromstring(f'<r v="{escape_attr(text)}"/>')
     assert root.get("v") == text

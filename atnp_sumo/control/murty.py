@@ -49,13 +49,15 @@ of the node::
 
     cost(tau) = cost(sigma) + sum of red over tau's pairs + sum of -u over the rows tau leaves idle
 
-Every term on the right is >= 0. This gives two things:
+Every term on the right is >= 0. This gives three things:
 
-* A lower bound for child q, obtained without solving it: the child needs some other row on column
-  j_q, and either another column or idleness for row sigma(j_q). This is Miller, Stone and Cox's
-  (1997) bound, with the second term added. Children go onto the heap with this bound and are
-  solved only when they reach the top, so with k = 10 only a few dozen of the up to k * p
-  children are ever solved.
+* A lower bound for child q, obtained without solving it (``_child_bounds``). The path that
+  re-places column j_q enters another row x; if x holds a column, the path continues from there
+  and eventually reaches sigma(j_q). The bound takes the cheapest possible first leg, plus the
+  cheaper of a direct swap and the cheapest onward legs. This refines Miller, Stone and Cox's
+  (1997) bound. Children go onto the heap keyed by their bound and are solved only when they
+  reach the top. Only a solved node at the top is output. Its cost is then no more than every
+  key left, and every key is at most the optimum of its node, so the argument above still holds.
 * An exact solve of a child by ONE shortest augmenting path (Dijkstra over the rows), instead of
   a fresh assignment. Forcing pairs removes rows and columns and keeps the potentials valid.
   Forbidding sigma(j_q)'s pair only loosens a constraint. Un-matching that pair leaves column j_q
@@ -65,6 +67,15 @@ Every term on the right is >= 0. This gives two things:
   it, the path may end at an idle row, or swap which row is idle. After the path, the potentials
   are updated as in the Hungarian method and shifted back to the form above. This costs O(n) per
   scanned column, and at most p + 2 rows are settled.
+* Pruning. Once k nodes are solved, their k distinct optima bound the k-th best cost from above
+  (U). A child whose bound exceeds U is never pushed, and a Dijkstra search stops as soon as its
+  distance exceeds ``U - cost(sigma)``. Such children cannot contain any of the k best.
+
+The order of the free columns is free to choose, and it matters here: columns are branched on in
+decreasing order of their bound with nothing forced. This solved the fewest children on the
+benchmark. On 300 x 300 distance matrices the 10 best differ by about 2 m in 660 km, so bounds
+are weak. About 180 children are searched per call, most of them cut short by U, at 50 to
+80 us each.
 
 The root is solved by ``scipy.optimize.linear_sum_assignment``. Its potentials are then recovered
 as shortest-path distances in the residual graph (Bellman-Ford, vectorised over the matrix). If
@@ -222,21 +233,23 @@ def _murty_dual(C: np.ndarray, k: int) -> list[tuple[float, np.ndarray]]:
     tol = _tolerance(C)
     root = _solve_root(C, CT, tol)
     counter = itertools.count()
-    # Entries: (key, counter, node, q). q = -1: the node itself, solved, key = its cost;
-    # q >= 0: its unsolved child q, key = a lower bound on that child's optimum.
-    heap: list[tuple[float, int, _Node, int]] = [(root.cost, next(counter), root, -1)]
+    # Entries: (key, pending, counter, node, q). q = -1: the node itself, solved, key = its cost;
+    # q >= 0: its unsolved child q, key = a lower bound on that child's optimum. On equal keys a
+    # solved node goes first (pending = 0 < 1): a child whose bound merely ties with it cannot be
+    # cheaper, so with many ties the children are not all solved before anything is output.
+    heap: list[tuple[float, int, int, _Node, int]] = [(root.cost, 0, next(counter), root, -1)]
     found: list[tuple[float, np.ndarray]] = []
     # The k smallest costs of the nodes solved so far (negated: a max-heap). They belong to k
     # distinct assignments, none of which is ever dropped. So once there are k of them, a
     # child whose optimum exceeds the largest cannot hold any of the k best, and it is dropped.
     known = [-root.cost]
     while heap:
-        _, _, node, q = heapq.heappop(heap)
+        _, _, _, node, q = heapq.heappop(heap)
         limit = -known[0] + tol if len(known) == k else math.inf
         if q >= 0:
             child = _solve_child(C, CT, node, q, limit)
             if child is not None:
-                heapq.heappush(heap, (child.cost, next(counter), child, -1))
+                heapq.heappush(heap, (child.cost, 0, next(counter), child, -1))
                 heapq.heappush(known, -child.cost)
                 if len(known) > k:
                     heapq.heappop(known)
@@ -246,7 +259,7 @@ def _murty_dual(C: np.ndarray, k: int) -> list[tuple[float, np.ndarray]]:
             break
         for q, bound in _child_bounds(C, node):
             if bound <= limit:
-                heapq.heappush(heap, (bound - tol, next(counter), node, q))
+                heapq.heappush(heap, (bound, 1, next(counter), node, q))
     return found
 
 
@@ -260,7 +273,7 @@ def _child_bounds(C: np.ndarray, node: _Node) -> list[tuple[int, float]]:
     reaches r_q. Every leg costs at least the smallest reduced cost it could use, which gives
     the bound. Columns are branched on in decreasing order of their unforced bound. Pairs that
     are dear to break come first, and the cheap ones come last, where more forced pairs sharpen
-    their bounds. This order solved the fewest children on the benchmark.
+    their bounds.
     """
     n, p = C.shape
     F = node.free
@@ -418,7 +431,7 @@ def _shortest_path(CT, u, v, mate_row, active, start, target, forbid, limit=math
             newd = di - uw
             np.less(newd, work, out=better)
             np.copyto(work, newd, where=better)
-            np.copyto(pred, _DUMMY, where=better)
+            np.copyto(pred, -1, where=better)
 
 
 def _apply_path(path, u, v, mate, mate_row) -> None:

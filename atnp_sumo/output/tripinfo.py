@@ -100,7 +100,9 @@ class TripinfoWriter:
         taxi's id, ``""`` if never picked up), ``depart`` (boarding time, ``None`` if never),
         ``routeLength`` [m], and optionally ``waitingTime`` (default boarding - ``depart``),
         ``duration`` (default ``arrival`` - boarding), ``timeLoss`` (default 0),
-        ``arrivalPos`` (default 0) and ``arrival`` (must equal the argument).
+        ``arrivalPos`` (default 0) and ``arrival`` (must equal the argument). For a passenger
+        still waiting when the run ends, pass ``waitingTime`` (end - ``depart``) explicitly;
+        otherwise what did not happen is written as ``-1``.
         """
         unknown = set(ride) - _RIDE_KEYS
         if unknown:
@@ -114,6 +116,7 @@ class TripinfoWriter:
         vehicle = str(ride["vehicle"])
         if vehicle:
             _check_id(vehicle, "vehicle")
+        depart_text = _time(depart, "depart", error_value=False)
         boarded = _known(ride["depart"])
         arrived = _known(arrival)
         if "arrival" in ride and _time(ride["arrival"], "ride arrival") != _time(arrival,
@@ -136,7 +139,7 @@ class TripinfoWriter:
         }
         person_attrs = {
             "id": str(id),
-            "depart": _time(depart, "depart"),
+            "depart": depart_text,
             "type": str(type),
             "speedFactor": _positive(speedFactor, "speedFactor"),
             "duration": ride_attrs["duration"],
@@ -176,7 +179,7 @@ class TripinfoWriter:
         devices = f"tripinfo_{id}" + (f" taxi_{id}" if taxi is not None else "")
         attrs = {
             "id": str(id),
-            "depart": _time(depart, "depart"),
+            "depart": _time(depart, "depart", error_value=False),
             "departLane": str(departLane),
             "departPos": "0.00",
             "departSpeed": "0.00",

@@ -9,15 +9,18 @@ How the file stays well-formed: the closing root tag is on disk from the start. 
 remembers the byte offset where that tag begins; each flush writes the buffered elements *and* a
 fresh closing tag at that offset (one ``write`` system call, overwriting the old tag) and moves
 the offset past the new elements. Between flushes the file on disk is therefore always a complete
-document, so a run stopped by Ctrl-C, SIGTERM, SIGKILL or a crash leaves a file that parses and
-loses at most the elements buffered since the last flush. The file only ever grows, so no
+document, so a run stopped by Ctrl-C, SIGTERM, SIGKILL or a crash leaves a file that parses
+and loses at most the elements buffered since the last flush. The file only ever grows, so no
 truncation is needed.
 
-Limits, stated plainly: (1) a flush is one ``write``; Linux acts on a SIGKILL that arrives while
-the kernel is copying a write larger than a memory page only between pages, so a kill in those
-microseconds can leave part of that one write on disk and the file unterminated (Ctrl-C never
-does this: Python handles SIGINT between system calls). (2) Without ``fsync=True`` the data is
-in the operating system's cache, which survives the death of the process but not of the machine.
+Limits, stated plainly. (1) A flush is one ``write`` system call, and a process that dies
+*during* that call can leave part of it on disk and the file unterminated. Ctrl-C cannot do
+this (Python runs its SIGINT handler after the call returns), nor can SIGTERM once the program
+installs a handler for it. A signal whose default action kills the process (SIGKILL, and SIGTERM
+without a handler) can: Linux stops a write that spans several memory pages between pages. The
+window is the time the kernel spends copying one flush (tens of microseconds for an FCD step of
+1,000 taxis); outside it the file is always complete. (2) Without ``fsync=True`` the data is in
+the operating system's cache, which survives the death of the process but not of the machine.
 (3) A full disk raises ``OSError`` from the flush and can leave a partial write.
 
 Attribute values are escaped (``& < > "``, and tab, newline and carriage return as character

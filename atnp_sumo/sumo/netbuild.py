@@ -55,10 +55,12 @@ SYNTHETIC_OPTIONS = (
     # Turnarounds stay (netconvert's default): a taxi reaches a pickup behind it, or leaves a
     # dead end, by turning around.
     "--no-turnarounds", "false",
-    # Internal (junction) lanes stay (the default, no --no-internal-links): without them a
-    # vehicle jumps across a junction and SUMO's junction model (yielding, turning speeds) is
-    # lost. They cost about 40 % of the build time (a 40 km lattice of 6,400 nodes and 25,000
-    # edges: 7 s with them, 4 s without) and triple the file size (6 MB gzip-compressed).
+    # No internal (junction) lanes: a vehicle crosses a junction in one step instead of
+    # following a turning lane. Region-scale lattices have some 20,000 junctions, and their
+    # internal lanes made the network four times larger (86,000 of 104,000 edges for NYC) and
+    # SUMO's load time 7.5 s instead of about 2 s, paid at the start of every run; yielding at
+    # junctions (the priority rules) still applies.
+    "--no-internal-links", "true",
 )
 
 #: netconvert options for OpenStreetMap imports, each with the reason.

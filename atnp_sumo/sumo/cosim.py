@@ -1,0 +1,65 @@
+"""SUMO's clock drives the air model: a StepListener advances the air run every dt of SUMO time.
+
+Each call of ``simulationStep(t)`` lets SUMO simulate up to ``t`` (its own steps, ground traffic
+included); the listener then advances the air world until it has caught up with SUMO's clock,
+mirrors the taxis as POIs and reports progress. One clock, so ground and air share timestamps.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from traci.step import StepListener
+
+from atnp_sumo.sumo.session import AirMirror, SumoSession
+
+
+class AirStepListener(StepListener):
+    def __init__(self, session: SumoSession, air_run, mirror: AirMirror | None, on_step=None):
+        self.session = session
+        self.air_run = air_run
+        self.mirror = mirror
+        self.on_step = on_step
+        self.air_steps = 0
+        self.air_wall_s = 0.0
+
+    def step(self, t=0):
+        now = self.session.time()
+        run = self.air_run
+        dt = run.world.params.dt_s
+        while run.t + dt <= now + 1e-9 and not run.done:
+            start = time.perf_counter()
+            report = run.advance()
+            self.air_wall_s += time.perf_counter() - start
+            self.air_steps += 1
+            if self.mirror is not None:
+                self._mirror(report)
+            if self.on_step is not None:
+                self.on_step(run)
+        return True
+
+    def _mirror(self, report) -> None:
+        f = self.air_run.world.fleet
+        state = np.where(f.flying, np.where(f.passenger >= 0, AirMirror.OCCUPIED, AirMirror.EMPTY),
+                         AirMirror.IDLE)
+        state[report.held] = AirMirror.HELD
+        moved = np.flatnonzero(f.flying)
+        moved = np.union1d(moved, report.landed)
+        self.mirror.update(f.x, f.y, state, moved)
+
+
+def co_simulate(session: SumoSession, air_run, *, mirror: bool = True, on_step=None) -> dict:
+    """Run SUMO and the air model together until the air run is done. Returns timing figures."""
+    conn = session.conn
+    f = air_run.world.fleet
+    poi_mirror = AirMirror(conn, air_run.agent_ids, f.x, f.y) if mirror else None
+    listener = AirStepListener(session, air_run, poi_mirror, on_step)
+    conn.addStepListener(listener)
+    dt = air_run.world.params.dt_s
+    start = time.perf_counter()
+    while not air_run.done:
+        session.step_to(air_run.t + dt)
+    wall = time.perf_counter() - start
+    return {"wall_s": wall, "air_s": listener.air_wall_s, "sumo_s": wall - listener.air_wall_s,
+            "air_steps": listener.air_steps}
