@@ -80,7 +80,7 @@ def write_map_files(table: VertiportTable, scenario: Scenario, out_dir: Path) ->
                                 table.arrival_rate_per_h, table.road_edge, table.road_pos)
     cfg_path = out_dir / f"{scenario.name}.sumocfg"
     write_sumocfg(cfg_path, net_file=net, additional_files=[add_path], begin=0, end=3600,
-                  step_length=scenario["air.dt_s"])
+                  step_length=scenario["sumo.step_length_s"])
     csv_path = out_dir / CSV_FILE
     write_text_atomic(csv_path, vertiports_csv_text(table))
     return [add_path, csv_path, cfg_path]
