@@ -129,12 +129,17 @@ def results_table(summary: dict) -> str:
     return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)
 
 
-class _TerminatedError(Exception):
-    pass
+class StopRequest:
+    """Ctrl-C and SIGTERM ask the run to stop after the current step (so every file holds
+    whole steps); a second Ctrl-C stops at once."""
 
+    def __init__(self):
+        self.requested = False
 
-def _on_sigterm(signum, frame):
-    raise _TerminatedError()
+    def __call__(self, signum, frame):
+        if self.requested and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        self.requested = True
 
 
 def main(argv=None) -> int:
@@ -175,17 +180,20 @@ def run(scenario: Scenario, args) -> int:
     air_run = AirRun(scenario, table, rng, out_dir)
     progress = Progress(len(air_run.demand), args.quiet)
     session = SumoSession(sumocfg, gui=args.gui, step_length_s=step)
-    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    stop = StopRequest()
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGTERM, signal.SIGINT)}
     interrupted = False
     timing = {}
     try:
         session.start()
         timing = co_simulate(session, air_run, mirror=scenario["sumo.mirror_pois"],
-                             on_step=progress)
-    except (KeyboardInterrupt, _TerminatedError):
+                             on_step=progress, should_stop=lambda: stop.requested)
+        interrupted = stop.requested
+    except KeyboardInterrupt:
         interrupted = True
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         session.close()
         progress.close()
         wall = time.perf_counter() - started

@@ -16,8 +16,10 @@ from atnp_sumo.sumo.session import AirMirror, SumoSession
 
 
 class AirStepListener(StepListener):
-    def __init__(self, session: SumoSession, air_run, mirror: AirMirror | None, on_step=None):
+    def __init__(self, session: SumoSession, air_run, mirror: AirMirror | None, on_step=None,
+                 should_stop=lambda: False):
         self.session = session
+        self.should_stop = should_stop
         self.air_run = air_run
         self.mirror = mirror
         self.on_step = on_step
@@ -28,7 +30,7 @@ class AirStepListener(StepListener):
         now = self.session.time()
         run = self.air_run
         dt = run.world.params.dt_s
-        while run.t + dt <= now + 1e-9 and not run.done:
+        while run.t + dt <= now + 1e-9 and not run.done and not self.should_stop():
             start = time.perf_counter()
             report = run.advance()
             self.air_wall_s += time.perf_counter() - start
@@ -49,16 +51,19 @@ class AirStepListener(StepListener):
         self.mirror.update(f.x, f.y, state, moved)
 
 
-def co_simulate(session: SumoSession, air_run, *, mirror: bool = True, on_step=None) -> dict:
-    """Run SUMO and the air model together until the air run is done. Returns timing figures."""
+def co_simulate(session: SumoSession, air_run, *, mirror: bool = True, on_step=None,
+                should_stop=lambda: False) -> dict:
+    """Run SUMO and the air model together until the air run is done, or until
+    ``should_stop()`` says so between two steps (a signal asked to stop: every file then holds
+    whole steps only). Returns timing figures."""
     conn = session.conn
     f = air_run.world.fleet
     poi_mirror = AirMirror(conn, air_run.agent_ids, f.x, f.y) if mirror else None
-    listener = AirStepListener(session, air_run, poi_mirror, on_step)
+    listener = AirStepListener(session, air_run, poi_mirror, on_step, should_stop)
     conn.addStepListener(listener)
     dt = air_run.world.params.dt_s
     start = time.perf_counter()
-    while not air_run.done:
+    while not air_run.done and not should_stop():
         session.step_to(air_run.t + dt)
     wall = time.perf_counter() - start
     return {"wall_s": wall, "air_s": listener.air_wall_s, "sumo_s": wall - listener.air_wall_s,
