@@ -76,17 +76,18 @@ class ConflictLog:
         levels = np.broadcast_to(np.asarray(level), (n,))
         if not np.issubdtype(levels.dtype, np.integer):
             raise ValueError(f"level must hold integers, got dtype {levels.dtype}")
+        # Whole columns at a time: this log can take 10^5 events in a dense run.
         columns = [
-            [_fixed(t, 2) for t in times],
-            [_text(k) for k in kinds],
-            [_text(a) for a in a_ids],
-            [_text(b) for b in b_ids],
-            [_fixed(d, 2) for d in _floats(dist, n, "dist")],
+            _fixed_column(times, 2),
+            _text_column(kinds),
+            _text_column(a_ids),
+            _text_column(b_ids),
+            _fixed_column(_floats(dist, n, "dist"), 2),
             [str(v) for v in levels.tolist()],
-            [_fixed(v, 2) for v in _floats(x, n, "x")],
-            [_fixed(v, 2) for v in _floats(y, n, "y")],
-            [_fixed(v, 6) for v in _floats(lon, n, "lon")],
-            [_fixed(v, 6) for v in _floats(lat, n, "lat")],
+            _fixed_column(_floats(x, n, "x"), 2),
+            _fixed_column(_floats(y, n, "y"), 2),
+            _fixed_column(_floats(lon, n, "lon"), 6),
+            _fixed_column(_floats(lat, n, "lat"), 6),
         ]
         if any(t == "" for t in columns[0]):
             raise ValueError("time must be finite")
@@ -136,6 +137,29 @@ def _floats(value, n: int, name: str) -> list[float]:
     if a.shape != (n,):
         raise ValueError(f"{name} has shape {a.shape}, expected ({n},)")
     return a.tolist()
+
+
+def _fixed_column(values: list[float], digits: int) -> list[str]:
+    """``_fixed`` over a column, the same text, with one %-format per value (fast)."""
+    a = np.asarray(values, dtype=np.float64)
+    finite = np.isfinite(a)
+    template = f"%.{digits}f"
+    out = [template % v for v in np.where(finite, a, 0.0).tolist()]
+    # Only values in (-10^-digits, 0] can print as "-0.00..": give them fixed()'s "0.00".
+    for i in np.flatnonzero(~finite | ((a <= 0.0) & (a > -(10.0 ** -digits)))).tolist():
+        out[i] = _fixed(float(a[i]), digits)
+    return out
+
+
+def _text_column(values) -> list[str]:
+    cache: dict = {}
+    out = []
+    for v in values:
+        text = cache.get(v)
+        if text is None:
+            text = cache[v] = _text(v)
+        out.append(text)
+    return out
 
 
 def _fixed(value: float, digits: int) -> str:

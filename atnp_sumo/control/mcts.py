@@ -1,0 +1,494 @@
+"""MCTS trajectory planning (the paper's "MCTS Planning"): UCT with alternating maximisation.
+
+The planner refines the greedy joint action (:func:`~atnp_sumo.control.trajectory.greedy_actions`,
+orbit escape included) only where the greedy plan runs into a loss of separation. Each decision:
+
+1. **Greedy joint action** for everyone.
+2. **Trigger.** Every agent that is airborne after this step (flying and not landing now, or
+   taking off now from its vertiport on the greedy takeoff heading) is flown on the greedy plan for
+   ``lookahead_s`` (60 s = 6 steps) with its current target (:func:`joint_rollout`). Agents that
+   lose separation (``< LOS``, same level, both airborne) with anyone in that rollout are
+   *conflicted*; every other agent keeps its greedy action exactly.
+3. **Alternating maximisation.** The conflicted agents are searched one at a time in ascending
+   index order (one pass by default, ``passes``). For agent ``i`` the other agents' actions are
+   fixed at the current joint action (greedy, or the MCTS action already chosen for an earlier
+   agent of the pass); the search branches on agent ``i``'s actions only and the best one is
+   written into the joint action before the next agent is searched.
+4. **Search** (UCT, Kocsis & Szepesvari 2006): ``iterations`` (50) iterations over a tree of at
+   most ``depth`` (4) steps. At every node the other agents take the greedy joint action of the
+   node's state (the paper's key heuristic); on the first step they take the fixed joint action.
+
+Actions
+-------
+Flying: ``omega in {0, -omega_max, +omega_max}`` and, strictly within d_land of the target,
+"land" (listed first; it ends the episode). Taking off (the root of a departing agent only):
+the paper's four headings ``{0, pi/2, pi, 3 pi/2}``, after which the agent flies one step straight
+as the simulator does. **Our addition:** the root also offers agent ``i``'s own greedy action (the
+greedy turn rate with orbit escape, or the greedy takeoff heading), listed first, so the search can
+always keep the plan it refines; if it wins (ties included) the agent's action is left exactly as
+the greedy plan made it. Deeper nodes offer only the paper's discrete set. A discrete action equal
+to the greedy one is dropped. The order also breaks ties among equal values: greedy first, then
+straight, then right (clockwise) before left, which in a symmetric head-on turns both agents to
+their right, as the rules of the air prescribe.
+
+Reward (agent ``i``'s own, per step; ``step_m = v * dt``)
+--------------------------------------------------------
+* flying: ``-d / step_m`` with ``d`` the distance to the target after the step (minus the steps
+  still to fly, so a detour costs about what it costs in time);
+* plus :data:`R_LOS` if the agent ends the step strictly within LOS of an airborne agent on its
+  level, or :data:`R_NMAC` instead if within NMAC (once per step, however many neighbours);
+* landing: :data:`R_LAND`, and the episode ends (nothing after it, no conflict: the agent is on
+  the pad at the end of the step).
+
+Returns are discounted by :data:`DISCOUNT` per step. A node expanded above the maximum depth is
+evaluated by a **greedy rollout** of agent ``i`` (with orbit escape and landing) down to ``depth``
+steps from the root; there is no heuristic value beyond the horizon. UCB1 picks among expanded
+children with ``Q + c sqrt(ln N / n)``, ``c =`` :data:`EXPLORATION` (in the reward's units, steps
+of flight); untried actions are expanded first, in the fixed order above. The decision is the root
+child with the highest mean return (ties to the earlier action). Dynamics and the others' plans
+are deterministic and no choice is random, so the search is deterministic without using the
+generator (kept for the protocol and for future stochastic variants).
+
+Simulating only what is needed
+------------------------------
+The other agents follow the fixed joint action and then greedy, whatever agent ``i`` does, so
+their trajectories do not depend on the tree. They are flown once per decision, vectorised over
+every participant (:class:`JointRollout`, the trigger's own rollout, ``max(lookahead, depth)``
+steps long), and the row of an agent whose action the search changes is re-flown. A search reads
+the samples of its *neighbourhood* only: the participants on a compatible level closer than
+``LOS + 2 * depth * step_m`` now (everyone moves exactly ``step_m`` per step, so nobody farther can
+come within LOS in ``depth`` steps). The tree then simulates one agent with scalar arithmetic;
+nothing copies the world or the fleet.
+
+Flight levels of departing agents
+---------------------------------
+:class:`~atnp_sumo.sim.AirTaxiSim` asks the flight-level policy only after the trajectory plan (it
+needs the takeoffs), so a departing agent's level is unknown here: it is treated as being on every
+level (``level == -1`` in the rollout). That is conservative: a takeoff may be steered around an
+agent that ends up on another level, and a held agent is planned as if it left.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from atnp_sumo.control.base import Actions, TrajectoryPolicy
+from atnp_sumo.control.trajectory import greedy_actions, orbit_trapped
+from atnp_sumo.kinematics import advance, greedy_turn_rate, min_turn_radius
+from atnp_sumo.world import AirParams, AirWorld
+
+R_LOS = -100.0  # reward of a step that ends strictly within LOS of an agent on i's level
+R_NMAC = -300.0  # replaces R_LOS for a step that ends strictly within NMAC
+R_LAND = 100.0  # reward of landing at the target (ends the episode)
+DISCOUNT = 0.95  # per step (dt) of the search
+EXPLORATION = 2.0  # UCB1 constant c, in reward units (steps of flight still to go)
+LOOKAHEAD_S = 60.0  # [s] the paper's trigger rollout
+ITERATIONS = 50  # the paper's UCT iterations per search
+DEPTH = 4  # the paper's maximum search depth [steps]
+TAKEOFF_HEADINGS = (0.0, math.pi / 2, math.pi, -math.pi / 2)  # [rad]; -pi/2 is 3 pi / 2 wrapped
+# [m] added to the neighbourhood radius so that rounding in the positions cannot drop an agent.
+NEIGHBOUR_SLACK_M = 1.0
+_SAME = 1e-12  # [rad/s or rad] a discrete action this close to the greedy one duplicates it
+
+_LAND = None  # the "land" action in a node's action list
+_TWO_PI = 2.0 * math.pi
+
+
+class JointRollout:
+    """The joint action then the greedy plan, flown for ``steps`` steps by every participant.
+
+    Participants are the agents airborne after this step under ``actions``: flying agents that do
+    not land now, and grounded agents taking off now (from their vertiport, on their takeoff
+    heading). Arrays are over the participants, in ascending agent order (``agents`` holds the
+    fleet indices); row ``k`` of ``x, y, airborne`` is the sample after ``k`` steps (row 0 is now,
+    where departing agents are still grounded). An agent lands (and stops being airborne) at the
+    first decision where it is strictly within d_land of its target; one without a target flies
+    straight. This is exactly what :class:`~atnp_sumo.sim.AirTaxiSim` does with the greedy policy
+    and fixed targets.
+    """
+
+    def __init__(self, world: AirWorld, actions: Actions, steps: int):
+        if not isinstance(steps, (int, np.integer)) or isinstance(steps, bool) or steps < 1:
+            raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
+        f, p = world.fleet, world.params
+        self.params = p
+        self.steps = int(steps)
+        flying = f.flying
+        departing = actions.takeoff & ~flying
+        self.agents = np.flatnonzero((flying & ~(actions.land & (f.target >= 0))) | departing)
+        a = self.agents
+        self.departing = departing[a]
+        self.level = np.where(self.departing, -1, f.level[a])
+        self.has_target = f.target[a] >= 0
+        target = np.maximum(f.target[a], 0)
+        self.tx = np.where(self.has_target, world.vertiport_x[target], f.x[a])
+        self.ty = np.where(self.has_target, world.vertiport_y[target], f.y[a])
+        # The simulator wraps the takeoff heading this way before the first step.
+        self.heading0 = np.where(self.departing,
+                                 np.angle(np.exp(1j * actions.takeoff_heading[a])), f.heading[a])
+        self.omega0 = np.where(self.departing, 0.0, actions.omega[a])
+        self.x = np.empty((self.steps + 1, a.size))
+        self.y = np.empty((self.steps + 1, a.size))
+        self.airborne = np.empty((self.steps + 1, a.size), dtype=bool)
+        self._fly(f.x[a], f.y[a])
+        self._kernel = _Kernel(p)
+
+    def _fly(self, x, y) -> None:
+        p = self.params
+        kw = {"speed": p.speed_m_s, "dt": p.dt_s, "omega_max": p.omega_max_rad_s}
+        heading = self.heading0
+        live = np.ones(x.size, dtype=bool)
+        self.x[0], self.y[0], self.airborne[0] = x, y, ~self.departing
+        for k in range(self.steps):
+            if k == 0:
+                omega = self.omega0
+            else:
+                # The same expressions as greedy_actions / greedy_omega, so the rollout is the
+                # greedy plan to the last bit.
+                dist = np.hypot(self.tx - x, self.ty - y)
+                live = live & ~(self.has_target & (dist < p.landing_radius_m))
+                omega = greedy_turn_rate(x, y, heading, self.tx, self.ty,
+                                         omega_max=p.omega_max_rad_s, dt=p.dt_s)
+                trapped = orbit_trapped(x, y, heading, self.tx, self.ty, p)
+                omega = np.where(self.has_target & ~trapped, omega, 0.0)
+            x, y, heading = advance(x, y, heading, omega, **kw)
+            self.x[k + 1], self.y[k + 1], self.airborne[k + 1] = x, y, live
+
+    def __len__(self) -> int:
+        return int(self.agents.size)
+
+    def local(self, agent: int) -> int:
+        """The participant index of fleet agent ``agent``; ``ValueError`` if it takes no part."""
+        k = int(np.searchsorted(self.agents, agent))
+        if k == self.agents.size or self.agents[k] != agent:
+            raise ValueError(f"agent {agent} is not airborne after this step")
+        return k
+
+    def conflicted(self, steps: int | None = None) -> np.ndarray:
+        """Participants (local indices, ascending) strictly within LOS of another on a compatible
+        level, both airborne, at some sample 1..``steps`` (default: all)."""
+        steps = self.steps if steps is None else min(int(steps), self.steps)
+        p = self.params
+        n = len(self)
+        if n < 2 or steps < 1:
+            return np.empty(0, np.int64)
+        # Nobody moves more than step_m per step: pairs farther apart now cannot meet in time.
+        reach = p.los_m + 2.0 * steps * p.step_m + NEIGHBOUR_SLACK_M
+        tree = cKDTree(np.column_stack((self.x[0], self.y[0])), balanced_tree=False)
+        pairs = tree.query_pairs(reach, output_type="ndarray")
+        if not len(pairs):
+            return np.empty(0, np.int64)
+        i, j = pairs[:, 0], pairs[:, 1]
+        keep = _compatible(self.level[i], self.level[j])
+        i, j = i[keep], j[keep]
+        xs, ys, up = self.x[1:steps + 1], self.y[1:steps + 1], self.airborne[1:steps + 1]
+        close = (np.hypot(xs[:, j] - xs[:, i], ys[:, j] - ys[:, i]) < p.los_m) & up[:, i] & up[:, j]
+        hit = close.any(axis=0)
+        return np.unique(np.concatenate((i[hit], j[hit]))).astype(np.int64)
+
+    def neighbours(self, li: int, steps: int) -> np.ndarray:
+        """Participants (local indices) that could come within LOS of participant ``li`` within
+        ``steps`` steps, whatever ``li`` does: on a compatible level, airborne after the first
+        step, and closer than ``LOS + 2 * steps * step_m`` now."""
+        p = self.params
+        reach = p.los_m + 2.0 * steps * p.step_m + NEIGHBOUR_SLACK_M
+        d = np.hypot(self.x[0] - self.x[0, li], self.y[0] - self.y[0, li])
+        near = (d < reach) & self.airborne[1] & _compatible(self.level, self.level[li])
+        near[li] = False
+        return np.flatnonzero(near)
+
+    def refly(self, li: int, *, omega: float = 0.0, heading: float | None = None,
+              land: bool = False) -> None:
+        """Replace participant ``li``'s first step (turn rate ``omega``, or takeoff ``heading``,
+        or landing) and fly it greedily from there, as the other agents' searches will see it."""
+        if land:
+            self.airborne[1:, li] = False
+            return
+        kernel = self._kernel
+        x, y = float(self.x[0, li]), float(self.y[0, li])
+        h = float(self.heading0[li]) if heading is None else float(np.angle(np.exp(1j * heading)))
+        tx, ty = float(self.tx[li]), float(self.ty[li])
+        has_target = bool(self.has_target[li])
+        live = True
+        for k in range(self.steps):
+            if k > 0:
+                if has_target and math.hypot(tx - x, ty - y) < kernel.d_land:
+                    live = False
+                omega = kernel.greedy(x, y, h, tx, ty) if has_target else 0.0
+            h += omega * kernel.dt
+            x += kernel.step_m * math.cos(h)
+            y += kernel.step_m * math.sin(h)
+            self.x[k + 1, li], self.y[k + 1, li], self.airborne[k + 1, li] = x, y, live
+
+
+def joint_rollout(world: AirWorld, actions: Actions, steps: int) -> JointRollout:
+    """The participants of ``actions`` flown for ``steps`` steps (see :class:`JointRollout`)."""
+    return JointRollout(world, actions, steps)
+
+
+def _compatible(a, b):
+    # Same flight level, or either one taking off (level not chosen yet: any level).
+    return (a == b) | (a < 0) | (b < 0)
+
+
+class _Kernel:
+    """Scalar unicycle and greedy plan (orbit escape included) for the one agent a tree flies."""
+
+    def __init__(self, p: AirParams):
+        self.dt = p.dt_s
+        self.step_m = p.step_m
+        self.omega_max = p.omega_max_rad_s
+        self.d_land = p.landing_radius_m
+        self.radius = min_turn_radius(speed=p.speed_m_s, dt=p.dt_s, omega_max=p.omega_max_rad_s)
+        self.half_turn = p.omega_max_rad_s * p.dt_s / 2.0
+        self.trap = self.radius - p.landing_radius_m
+
+    def greedy(self, x: float, y: float, h: float, tx: float, ty: float) -> float:
+        """:func:`~atnp_sumo.control.trajectory.greedy_omega` for one agent (floats)."""
+        error = math.remainder(math.atan2(ty - y, tx - x) - h, _TWO_PI)
+        if error > 0.0:
+            omega, side = min(error / self.dt, self.omega_max), 1.0
+        else:
+            omega, side = max(error / self.dt, -self.omega_max), -1.0 if error < 0.0 else 1.0
+        if self.trap > 0.0 and math.isfinite(self.radius):
+            centre = h + side * (math.pi / 2 + self.half_turn)
+            cx = x + self.radius * math.cos(centre)
+            cy = y + self.radius * math.sin(centre)
+            if math.hypot(tx - cx, ty - cy) < self.trap:
+                return 0.0
+        return omega
+
+
+class MctsTrajectory(TrajectoryPolicy):
+    """The greedy plan, refined by UCT for the agents that lose separation in a greedy lookahead.
+
+    ``stats`` counts, over the policy's life: ``steps`` (plan calls), ``conflicted`` (agents the
+    trigger flagged, summed over steps), ``searches`` (UCT searches run), ``changed`` (searches
+    whose action differs from the greedy one), ``max_conflicted`` (most in one step).
+    ``last_searched`` holds the fleet indices searched at the last step.
+    """
+
+    name = "mcts"
+
+    def __init__(self, rng: np.random.Generator, *, lookahead_s: float = LOOKAHEAD_S,
+                 iterations: int = ITERATIONS, depth: int = DEPTH,
+                 exploration: float = EXPLORATION, r_los: float = R_LOS, r_nmac: float = R_NMAC,
+                 r_land: float = R_LAND, discount: float = DISCOUNT, passes: int = 1):
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        _check_real("lookahead_s", lookahead_s, positive=True)
+        _check_int("iterations", iterations)
+        _check_int("depth", depth)
+        _check_int("passes", passes)
+        _check_real("exploration", exploration)
+        for name, value in (("r_los", r_los), ("r_nmac", r_nmac), ("r_land", r_land)):
+            if not math.isfinite(value):
+                raise ValueError(f"{name} must be finite, got {value!r}")
+        if not (math.isfinite(discount) and 0.0 < discount <= 1.0):
+            raise ValueError(f"discount must lie in (0, 1], got {discount!r}")
+        self.rng = rng
+        self.lookahead_s = float(lookahead_s)
+        self.iterations = int(iterations)
+        self.depth = int(depth)
+        self.exploration = float(exploration)
+        self.r_los, self.r_nmac, self.r_land = float(r_los), float(r_nmac), float(r_land)
+        self.discount = float(discount)
+        self.passes = int(passes)
+        self.stats = {"steps": 0, "conflicted": 0, "searches": 0, "changed": 0,
+                      "max_conflicted": 0}
+        self.last_searched = np.empty(0, np.int64)
+
+    @classmethod
+    def from_settings(cls, settings: dict, rng: np.random.Generator) -> MctsTrajectory:
+        """From a scenario's ``[control]`` values (``mcts_lookahead_s``, ``mcts_iterations``,
+        ``mcts_depth``); the rest keep this module's constants."""
+        return cls(rng, lookahead_s=settings.get("mcts_lookahead_s", LOOKAHEAD_S),
+                   iterations=settings.get("mcts_iterations", ITERATIONS),
+                   depth=settings.get("mcts_depth", DEPTH))
+
+    def lookahead_steps(self, params: AirParams) -> int:
+        """Steps of the trigger rollout: ``lookahead_s / dt``, rounded up (at least 1)."""
+        return max(1, math.ceil(self.lookahead_s / params.dt_s - 1e-9))
+
+    def plan(self, world: AirWorld) -> Actions:
+        actions = greedy_actions(world)
+        p = world.params
+        lookahead = self.lookahead_steps(p)
+        roll = JointRollout(world, actions, max(lookahead, self.depth))
+        conflicted = roll.conflicted(lookahead)
+        searched = conflicted[roll.has_target[conflicted]]  # no target, no reward: fly straight
+        self.stats["steps"] += 1
+        self.stats["conflicted"] += int(conflicted.size)
+        self.stats["max_conflicted"] = max(self.stats["max_conflicted"], int(conflicted.size))
+        self.last_searched = roll.agents[searched]
+        if not searched.size:
+            return actions
+        greedy_omega = actions.omega.copy()
+        greedy_heading = actions.takeoff_heading.copy()
+        kernel = _Kernel(p)
+        for _ in range(self.passes):
+            for li in searched.tolist():
+                agent = int(roll.agents[li])
+                departing = bool(roll.departing[li])
+                greedy = float(greedy_heading[agent] if departing else greedy_omega[agent])
+                choice = self._search(roll, kernel, li, greedy)
+                self.stats["searches"] += 1
+                if choice is _LAND:  # not reachable from a participant's root, kept for safety
+                    actions.land[agent] = True
+                    roll.refly(li, land=True)
+                elif departing:
+                    actions.takeoff_heading[agent] = choice
+                    roll.refly(li, heading=choice)
+                else:
+                    actions.omega[agent] = choice
+                    actions.land[agent] = False
+                    roll.refly(li, omega=choice)
+                if choice is _LAND or choice != greedy:
+                    self.stats["changed"] += 1
+        return actions
+
+    # ------------------------------------------------------------------------------------------
+    # One UCT search for participant li; returns its chosen omega, takeoff heading or _LAND.
+
+    def _search(self, roll: JointRollout, kernel: _Kernel, li: int, greedy: float):
+        depth, gamma, c = self.depth, self.discount, self.exploration
+        r_los, r_nmac, r_land = self.r_los, self.r_nmac, self.r_land
+        p = roll.params
+        los2, nmac2 = p.los_m ** 2, p.nmac_m ** 2
+        dt, step_m, w, d_land = kernel.dt, kernel.step_m, kernel.omega_max, kernel.d_land
+        tx, ty = float(roll.tx[li]), float(roll.ty[li])
+        greedy_turn = kernel.greedy
+        cos, sin, hypot = math.cos, math.sin, math.hypot
+
+        # The neighbourhood's airborne positions at samples 1..depth, as Python lists.
+        near = roll.neighbours(li, depth)
+        others = []
+        for k in range(1, depth + 1):
+            up = roll.airborne[k, near]
+            others.append(list(zip(roll.x[k, near][up].tolist(), roll.y[k, near][up].tolist(),
+                                   strict=True)))
+
+        def fly(x, y, h, omega, k):
+            # Step k (0-based) of agent i; returns the new state and the step's reward.
+            h = h + omega * dt
+            x = x + step_m * cos(h)
+            y = y + step_m * sin(h)
+            r = -hypot(tx - x, ty - y) / step_m
+            closest = math.inf
+            for qx, qy in others[k]:
+                d2 = (qx - x) * (qx - x) + (qy - y) * (qy - y)
+                if d2 < closest:
+                    closest = d2
+            if closest < nmac2:
+                r += r_nmac
+            elif closest < los2:
+                r += r_los
+            return x, y, h, r
+
+        def rollout(x, y, h, k):
+            # Greedy continuation from the state after k steps down to the horizon.
+            value, weight = 0.0, 1.0
+            while k < depth:
+                if hypot(tx - x, ty - y) < d_land:
+                    return value + weight * r_land
+                x, y, h, r = fly(x, y, h, greedy_turn(x, y, h, tx, ty), k)
+                value += weight * r
+                weight *= gamma
+                k += 1
+            return value
+
+        x0, y0, h0 = float(roll.x[0, li]), float(roll.y[0, li]), float(roll.heading0[li])
+        departing = bool(roll.departing[li])
+        discrete = TAKEOFF_HEADINGS if departing else (0.0, -w, w)
+        root_actions = [greedy] + [a for a in discrete if abs(a - greedy) > _SAME]
+
+        # The tree as parallel lists; node 0 is the root (agent i now).
+        nx, ny, nh, nr, nk = [x0], [y0], [h0], [0.0], [0]
+        nterm, nN, nW = [False], [0], [0.0]
+        nacts, nkids = [root_actions], [[]]
+
+        def actions_at(node):
+            acts = nacts[node]
+            if acts is None:
+                acts = [0.0, -w, w]
+                if hypot(tx - nx[node], ty - ny[node]) < d_land:
+                    acts.insert(0, _LAND)
+                nacts[node] = acts
+            return acts
+
+        def expand(node, action):
+            k = nk[node]
+            if action is _LAND:
+                x, y, h, r, term = nx[node], ny[node], nh[node], r_land, True
+            elif node == 0 and departing:
+                x, y, h, r = fly(x0, y0, action, 0.0, 0)
+                term = False
+            else:
+                x, y, h, r = fly(nx[node], ny[node], nh[node], action, k)
+                term = False
+            nx.append(x)
+            ny.append(y)
+            nh.append(h)
+            nr.append(r)
+            nk.append(k + 1)
+            nterm.append(term)
+            nN.append(0)
+            nW.append(0.0)
+            nacts.append(None)
+            nkids.append([])
+            child = len(nx) - 1
+            nkids[node].append(child)
+            return child
+
+        for _ in range(self.iterations):
+            node, path = 0, [0]
+            while True:
+                if nterm[node] or nk[node] >= depth:
+                    tail = 0.0
+                    break
+                acts = actions_at(node)
+                kids = nkids[node]
+                if len(kids) < len(acts):
+                    node = expand(node, acts[len(kids)])
+                    path.append(node)
+                    tail = 0.0 if nterm[node] else rollout(nx[node], ny[node], nh[node], nk[node])
+                    break
+                log_n = math.log(nN[node])
+                best, best_u = kids[0], -math.inf
+                for kid in kids:
+                    n = nN[kid]
+                    u = nW[kid] / n + c * math.sqrt(log_n / n)
+                    if u > best_u:
+                        best, best_u = kid, u
+                node = best
+                path.append(node)
+            # Back up: the return from each node on the path includes its own step's reward.
+            value = tail
+            for node in reversed(path):
+                if node:
+                    value = nr[node] + gamma * value
+                nN[node] += 1
+                nW[node] += value
+
+        kids = nkids[0]
+        best, best_q = 0, -math.inf
+        for index, kid in enumerate(kids):
+            q = nW[kid] / nN[kid]
+            if q > best_q:
+                best, best_q = index, q
+        return root_actions[best]
+
+
+def _check_real(name: str, value, *, positive: bool = False) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    if not math.isfinite(value) or value < 0 or (positive and value == 0):
+        raise ValueError(f"{name} must be finite and {'>' if positive else '>='} 0, got {value!r}")
+
+
+def _check_int(name: str, value) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
