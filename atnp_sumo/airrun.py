@@ -111,7 +111,8 @@ class AirRun:
         self._altitude = (scenario["air.lowest_level_m"]
                           + scenario["air.level_spacing_m"] * np.arange(params.flight_levels))
         self.tripinfo = TripinfoWriter(self.out.path(TRIPINFO))
-        self.conflicts = ConflictLog(self.out.path(CONFLICTS))
+        self.conflicts = (ConflictLog(self.out.path(CONFLICTS))
+                          if scenario["output.conflict_log"] else None)
         self.fcd = self.fcd_geo = None
         if scenario["output.fcd"]:
             self.fcd = FcdWriter(self.out.path(FCD))
@@ -146,14 +147,14 @@ class AirRun:
             self.fcd_geo.write_step(report.t_end, ids, f.x[airborne], f.y[airborne], z,
                                     f.heading[airborne], speed, lon=lon, lat=lat)
         for kind, events in report.events.items():
-            if len(events) == 0:
+            self.counts[kind] += len(events)
+            if len(events) == 0 or self.conflicts is None:
                 continue
             lon, lat = self.table.region.to_lonlat(events.x, events.y)
             self.conflicts.write_events(
                 kind, events.t, [self.agent_ids[i] for i in events.i.tolist()],
                 [self.agent_ids[j] for j in events.j.tolist()], events.distance, events.level,
                 events.x, events.y, lon, lat)
-            self.counts[kind] += len(events)
         pax = w.passengers
         for j in report.delivered.tolist():
             self.tripinfo.write_person(

@@ -28,6 +28,7 @@ class Key:
     maximum: float | None = None  # inclusive
     above: float | None = None  # exclusive lower bound
     choices: tuple[str, ...] | None = None
+    allow_inf: bool = False
 
 
 # Controller names are checked against the registry when the simulation is built; here a name
@@ -88,6 +89,14 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "trajectory": Key(str, "greedy", "trajectory planner (greedy, mcts)"),
         "k_best": Key(int, 10, "Murty candidate matchings k", minimum=1),
         "level_lookahead_s": Key(float, 200.0, "flight-level selection lookahead", above=0.0),
+        "level_sigma0_m": Key(float, 463.0, "density: spread of a predicted position at step 0 "
+                              "(LOS / 2)", above=0.0),
+        "level_sigma_growth_m_s": Key(float, 7.5, "density: growth of that spread per second "
+                                      "of lookahead", minimum=0.0),
+        "level_hold_threshold": Key(float, 4.0, "density: hold an agent on the ground when its "
+                                    "best level's risk (expected LOS agent-steps over the "
+                                    "lookahead) exceeds this; inf = never hold", minimum=0.0,
+                                    allow_inf=True),
         "mcts_lookahead_s": Key(float, 60.0, "greedy rollout that decides who runs MCTS",
                                 above=0.0),
         "mcts_iterations": Key(int, 50, "UCT iterations per search", minimum=1),
@@ -100,6 +109,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "output": {
         "fcd": Key(bool, True, "write air-fcd.xml (and air-fcd-geo.xml with lon/lat)"),
+        "conflict_log": Key(bool, True, "write every LOS/NMAC encounter to conflicts.csv "
+                            "(counts are kept either way)"),
     },
 }
 
@@ -157,7 +168,7 @@ def _check(spec: Key, value: Any, source: str | Path, dotted: str) -> Any:
     if isinstance(value, bool) or not isinstance(value, spec.kind):
         raise InputError(f"must be {'an' if spec.kind is int else 'a'} {spec.kind.__name__}",
                          file=source, key=dotted, value=value)
-    if spec.kind is float and not math.isfinite(value):
+    if spec.kind is float and (math.isnan(value) or (math.isinf(value) and not spec.allow_inf)):
         raise InputError("must be finite", file=source, key=dotted, value=value)
     if spec.minimum is not None and value < spec.minimum:
         raise InputError(f"must be >= {spec.minimum:g}", file=source, key=dotted, value=value)

@@ -97,7 +97,7 @@ def test_path_across_a_stream_on_level_0_takes_level_1():
     policy = DensityLevel()
     assert policy.choose(w, np.array([0])).tolist() == [1]
     risk = policy.last_risk[0]
-    assert risk[1] == 0.0 and risk[0] > policy.hold_threshold
+    assert risk[1] == 0.0 and risk[0] > 3.0  # eleven agents crossing at about 1 LOS spacing
     # The same stream on level 1 instead sends the agent to level 0.
     w = crossing_world(levels=2, stream_levels=[1])
     assert policy.choose(w, np.array([0])).tolist() == [0]
@@ -114,7 +114,7 @@ def test_stream_that_misses_the_path_in_time_does_not_count():
 
 def test_congestion_on_every_level_holds_the_agent():
     w = crossing_world(levels=3, stream_levels=[0, 1, 2])
-    policy = DensityLevel()
+    policy = DensityLevel(hold_threshold=2.0)
     assert policy.choose(w, np.array([0])).tolist() == [-1]
     assert policy.last_risk[0].min() > policy.hold_threshold
     # Without a threshold it flies, on the least-risk level (a tie: the lowest).
@@ -123,7 +123,7 @@ def test_congestion_on_every_level_holds_the_agent():
 
 def test_single_level_still_holds():
     w = crossing_world(levels=1, stream_levels=[0])
-    assert DensityLevel().choose(w, np.array([0])).tolist() == [-1]
+    assert DensityLevel(hold_threshold=2.0).choose(w, np.array([0])).tolist() == [-1]
     assert DensityLevel(hold_threshold=1e6).choose(w, np.array([0])).tolist() == [0]
 
 
@@ -133,10 +133,11 @@ def test_same_route_same_step_goes_to_different_levels():
     kwargs = dict(x=[0, 0], y=[0, 0], heading=[0, 0], level=[0, 0], grounded_at=[0, 0],
                   target=[1, 1], passenger=[0, 1], pax_times=[50.0, 10.0])
     w = make_world([0.0, 40_000.0], [0.0, 0.0], levels=2, **kwargs)
-    policy = DensityLevel()
+    policy = DensityLevel(hold_threshold=2.0)
     assert policy.choose(w, np.array([0, 1])).tolist() == [1, 0]
     assert policy.last_order.tolist() == [1, 0]
-    assert policy.last_risk[0, 0] > policy.hold_threshold and policy.last_risk[1].max() == 0.0
+    assert policy.last_risk[0, 0] == pytest.approx(np.sum(LOS**2 / (4 * SIGMAS**2)))
+    assert policy.last_risk[1].max() == 0.0
     # One level: the second is held for the first to get ahead.
     w = make_world([0.0, 40_000.0], [0.0, 0.0], levels=1, **kwargs)
     assert policy.choose(w, np.array([0, 1])).tolist() == [-1, 0]
@@ -150,7 +151,7 @@ def test_held_agents_add_nothing_to_the_sky():
     fleet = w.fleet
     for name in ("x", "y", "heading", "level", "grounded_at", "target", "passenger", "assigned"):
         setattr(fleet, name, np.r_[getattr(fleet, name), getattr(fleet, name)[:1]])
-    policy = DensityLevel()
+    policy = DensityLevel(hold_threshold=2.0)
     assert policy.choose(w, np.array([0, n])).tolist() == [-1, -1]
     np.testing.assert_allclose(policy.last_risk[0], policy.last_risk[1], rtol=1e-12)
 
@@ -214,15 +215,19 @@ def random_world(rng, n, levels, side=40_000.0, m=12, departing_share=0.25):
     return w, np.flatnonzero(grounded)
 
 
-@pytest.mark.parametrize("seed", range(6))
-def test_choose_matches_plain_loops(seed):
-    rng = np.random.default_rng(seed)
-    levels = int(rng.integers(1, 5))
-    w, departing = random_world(rng, n=30, levels=levels, side=15_000.0)
-    policy = DensityLevel(hold_threshold=float(rng.choice([0.5, 2.0, 5.0, math.inf])))
-    got = policy.choose(w, departing)
-    assert got.tolist() == reference_choose(w, departing, policy)
-    assert got.dtype == np.int64 and got.shape == departing.shape
+def test_choose_matches_plain_loops():
+    mixed = spread = 0
+    for seed in range(10):
+        rng = np.random.default_rng(seed)
+        levels = int(rng.integers(1, 5))
+        w, departing = random_world(rng, n=30, levels=levels, side=15_000.0)
+        policy = DensityLevel(hold_threshold=float(rng.choice([0.3, 1.0, 3.0, math.inf])))
+        got = policy.choose(w, departing)
+        assert got.tolist() == reference_choose(w, departing, policy), seed
+        assert got.dtype == np.int64 and got.shape == departing.shape
+        mixed += bool((got < 0).any() and (got >= 0).any())
+        spread += len(set(got[got >= 0].tolist())) > 1
+    assert mixed and spread  # the cases exercise holding next to flying, and several levels
 
 
 def test_choose_is_deterministic_and_leaves_the_world_alone():
@@ -389,7 +394,8 @@ def test_holding_in_the_simulator_delays_but_delivers():
     demand = Demand(np.zeros(4), np.zeros(4, np.int64), np.ones(4, np.int64))
     fleet = FleetState.grounded(np.zeros(4, np.int64), vx, vy)
     w = AirWorld(AirParams(), vx, vy, np.ones(2), fleet, Passengers.from_demand(demand))
-    sim = AirTaxiSim(w, GreedyAssignment(), DensityLevel(), GreedyTrajectory())
+    sim = AirTaxiSim(w, GreedyAssignment(), DensityLevel(hold_threshold=2.0),
+                     GreedyTrajectory())
     held, took_off = [], []
     for _ in range(200):
         report = sim.step()

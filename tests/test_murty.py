@@ -136,14 +136,15 @@ def test_all_equal_costs_enumerate_every_assignment(shape, method):
 
 
 def test_best_is_scipys_optimum_and_second_is_next_best():
-    C = np.array([[4.0, 1.0, 3.0], [2.0, 0.0, 5.0], [3.0, 2.0, 2.0]])
+    C = np.array([[4.0, 1.0, 3.0], [2.0, 0.0, 5.0], [4.0, 2.0, 2.0]])  # costs 5, 6, 7, 7, 10, 11
     rows, cols = linear_sum_assignment(C)
     best, second = k_best_assignments(C, 2)
     assert best.cost == C[rows, cols].sum() == 5.0
     np.testing.assert_array_equal(best.rows, [0, 1, 2])
     np.testing.assert_array_equal(best.cols, [1, 0, 2])
-    assert second.cost == 6.0  # rows 0, 1, 2 -> columns 0, 1, 2 (4 + 0 + 2)
+    assert second.cost == 6.0  # rows 0, 1, 2 -> columns 0, 1, 2 (4 + 0 + 2), the only 6
     np.testing.assert_array_equal(second.cols, [0, 1, 2])
+    assert [a.cost for a in k_best_assignments(C, 10)] == [5.0, 6.0, 7.0, 7.0, 10.0, 11.0]
 
 
 def test_rectangular_orientation_follows_the_input():
@@ -192,6 +193,72 @@ def test_dual_agrees_with_plain_murty_on_ties_and_forbidden_pairs(shape):
     plain = k_best_assignments(C, 40, method="scipy")
     assert_valid(C, fast)
     assert [a.cost for a in fast] == [a.cost for a in plain]
+
+
+def test_dual_agrees_with_plain_murty_deep_into_the_ranking():
+    # Brute force stops at 6 x 6; deeper rankings of somewhat larger matrices reach descendants
+    # many levels down, where wrong potentials would first show.
+    rng = np.random.default_rng(2024)
+    compared = 0
+    for trial in range(400):
+        shape = tuple(int(x) for x in rng.integers(1, 13, 2))
+        integer = trial % 2 == 1
+        C = rng.integers(0, 10, shape).astype(float) if integer else rng.uniform(0, 3, shape)
+        C[rng.random(shape) < 0.1] = INF
+        try:
+            plain = [a.cost for a in k_best_assignments(C, 50, method="scipy")]
+        except ValueError:
+            continue
+        fast = [a.cost for a in k_best_assignments(C, 50)]
+        if integer:
+            assert fast == plain, C
+        else:
+            np.testing.assert_allclose(fast, plain, rtol=0, atol=1e-12, err_msg=repr(C))
+        compared += 1
+    assert compared > 300
+
+
+def test_every_solved_node_keeps_valid_potentials(monkeypatch):
+    # The dual method is correct because each solved node's potentials certify its optimum:
+    # red >= 0 on allowed pairs, red == 0 on matched pairs, u <= 0, u == 0 on idle rows.
+    broken = []
+    checks = [0]
+
+    def check(C, node):
+        checks[0] += 1
+        rows = np.flatnonzero(node.active)
+        red = C[np.ix_(rows, node.free)] - node.u[rows, None] - node.v[None, node.free]
+        row_at = {r: a for a, r in enumerate(rows.tolist())}
+        col_at = {c: b for b, c in enumerate(node.free.tolist())}
+        for r, c in node.forbidden:
+            red[row_at[r], col_at[c]] = INF
+        matched = red[[row_at[r] for r in node.mate[node.free].tolist()], np.arange(node.free.size)]
+        idle = node.active & (node.mate_row < 0)
+        if not (red.min() > -1e-9 and np.abs(matched).max() < 1e-9
+                and (node.u[rows] <= 1e-9).all() and np.abs(node.u[idle]).max(initial=0) < 1e-9
+                and (node.mate_row[node.mate] == np.arange(node.mate.size)).all()):
+            broken.append(node)
+
+    solve_child = murty._solve_child
+
+    def checked_solve_child(C, CT, node, q, limit):
+        child = solve_child(C, CT, node, q, limit)
+        if child is not None:
+            check(C, child)
+        return child
+
+    monkeypatch.setattr(murty, "_solve_child", checked_solve_child)
+    rng = np.random.default_rng(8)
+    for _ in range(60):
+        shape = tuple(int(x) for x in rng.integers(2, 15, 2))
+        C = rng.integers(0, 8, shape).astype(float)
+        C[rng.random(shape) < 0.1] = INF
+        try:
+            k_best_assignments(C, 40)
+        except ValueError:  # infeasible
+            continue
+    assert checks[0] > 500
+    assert not broken
 
 
 def test_root_fallback_without_recovered_potentials(monkeypatch):

@@ -38,11 +38,12 @@ The overlap of two Gaussians is a Gaussian with the summed variance, so exactly
 The **risk** of a path on level ``f`` is this sum over the samples at which the candidate is still
 airborne: the expected number of (other agent, sample) pairs within LOS over the lookahead,
 unitless ("expected LOS agent-steps"). Two agents crossing at right angles at the same time score
-about 0.6 (sigma = 1 km) to 1.3 (sigma = 463 m); two agents flying the same route together score
-up to about 1 per sample. The small-disc form over-counts when the spread is close to LOS (two
-coincident agents at sigma = 463 m score 1.0 where the exact disc probability is 0.63); it is exact
-in the limit and keeps the risk a plain sum of Gaussians. The risk is tied to dt = 10 s (a finer
-step samples more often and scores proportionally more).
+about 0.5 (crossing 100 s ahead, sigma = 1.2 km) to 1.1 (10 s ahead, sigma = 538 m); two taking off
+together on the same route score 4.3 over the 20 samples (0.74 at the first, 0.06 at the last).
+The small-disc form over-counts when the spread is close to LOS (two coincident agents at sigma =
+538 m score 0.74 where the exact disc probability is 1 - exp(-0.74) = 0.52); it is exact in the
+limit of wide spreads and keeps the risk a plain sum of Gaussians. The risk is tied to dt = 10 s
+(a finer step samples more often and scores proportionally more).
 
 **The decision uses this closed form** (no grid, no truncation, dense over all pairs: at sigma up
 to 2 km, a 4-5 sigma cutoff around each agent covers a large part of a 40 km city anyway).
@@ -60,7 +61,13 @@ the ground for this step (-1) and adds nothing; otherwise its path is added to t
 before the next agent decides. Holding applies with a single flight level too (the paper's
 holding "for traffic to pass"); ``hold_threshold = inf`` never holds.
 
-Defaults: ``hold_threshold = 2.0`` expected LOS agent-steps, ``tie_tolerance = 1e-3``.
+Defaults: ``hold_threshold = 4.0`` expected LOS agent-steps (about a same-route companion for the
+whole lookahead, or several well-timed crossings), ``tie_tolerance = 1e-3``. The threshold trades
+safety for delay. On the New York map (12 vertiports, 100 agents, 1,000 passengers, greedy
+assignment and trajectories, 3 seeds) it cut LOS / NMAC events per agent-hour from 73 / 17 (one
+level, no holding) to 34 / 2.0 at the cost of a 5 % longer run and a mean trip ratio of 1.13; with
+two levels, 22 / 1.4 against 37 / 8.5 for random levels at a trip ratio of 1.01. A threshold of 2
+halves the LOS rate again on one level but stretches trips by 60 %.
 """
 
 from __future__ import annotations
@@ -77,7 +84,7 @@ from atnp_sumo.world import AirWorld
 LOOKAHEAD_S = 200.0  # [s] the paper's flight level lookahead
 SIGMA0_M = 463.0  # [m] spread of the prediction at lookahead 0 (LOS / 2)
 SIGMA_GROWTH_M_PER_S = 7.5  # [m/s] growth of the spread with the lookahead time
-HOLD_THRESHOLD = 2.0  # [expected LOS agent-steps] hold when the best level's risk is above this
+HOLD_THRESHOLD = 4.0  # [expected LOS agent-steps] hold when the best level's risk is above this
 TIE_TOLERANCE = 1e-3  # [expected LOS agent-steps] risks this close count as equal
 CELL_M = 500.0  # [m] density grid cell (plots and the grid cross-check only)
 

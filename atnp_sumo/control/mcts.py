@@ -58,7 +58,10 @@ steps long), and the row of an agent whose action the search changes is re-flown
 the samples of its *neighbourhood* only: the participants on a compatible level closer than
 ``LOS + 2 * depth * step_m`` now (everyone moves exactly ``step_m`` per step, so nobody farther can
 come within LOS in ``depth`` steps). The tree then simulates one agent with scalar arithmetic;
-nothing copies the world or the fleet.
+nothing copies the world or the fleet. (Scalar, not numpy: for one agent and a handful of
+neighbours, numpy's per-call cost exceeds the arithmetic.) A search costs about 0.5 ms in CPython
+(50 iterations of at most ``depth`` steps each, mostly UCT bookkeeping), the trigger about 1 ms for
+a few hundred participants; ``bench/bench_mcts.py`` measures both.
 
 Flight levels of departing agents
 ---------------------------------
@@ -200,13 +203,9 @@ class JointRollout:
         near[li] = False
         return np.flatnonzero(near)
 
-    def refly(self, li: int, *, omega: float = 0.0, heading: float | None = None,
-              land: bool = False) -> None:
-        """Replace participant ``li``'s first step (turn rate ``omega``, or takeoff ``heading``,
-        or landing) and fly it greedily from there, as the other agents' searches will see it."""
-        if land:
-            self.airborne[1:, li] = False
-            return
+    def refly(self, li: int, *, omega: float = 0.0, heading: float | None = None) -> None:
+        """Replace participant ``li``'s first step (turn rate ``omega``, or takeoff ``heading``
+        for a departing agent) and fly it greedily from there, as later searches will see it."""
         kernel = self._kernel
         x, y = float(self.x[0, li]), float(self.y[0, li])
         h = float(self.heading0[li]) if heading is None else float(np.angle(np.exp(1j * heading)))
@@ -249,10 +248,8 @@ class _Kernel:
     def greedy(self, x: float, y: float, h: float, tx: float, ty: float) -> float:
         """:func:`~atnp_sumo.control.trajectory.greedy_omega` for one agent (floats)."""
         error = math.remainder(math.atan2(ty - y, tx - x) - h, _TWO_PI)
-        if error > 0.0:
-            omega, side = min(error / self.dt, self.omega_max), 1.0
-        else:
-            omega, side = max(error / self.dt, -self.omega_max), -1.0 if error < 0.0 else 1.0
+        omega = min(max(error / self.dt, -self.omega_max), self.omega_max)
+        side = 1.0 if error >= 0.0 else -1.0  # the side orbit_trapped turns to
         if self.trap > 0.0 and math.isfinite(self.radius):
             centre = h + side * (math.pi / 2 + self.half_turn)
             cx = x + self.radius * math.cos(centre)
@@ -266,8 +263,9 @@ class MctsTrajectory(TrajectoryPolicy):
     """The greedy plan, refined by UCT for the agents that lose separation in a greedy lookahead.
 
     ``stats`` counts, over the policy's life: ``steps`` (plan calls), ``conflicted`` (agents the
-    trigger flagged, summed over steps), ``searches`` (UCT searches run), ``changed`` (searches
-    whose action differs from the greedy one), ``max_conflicted`` (most in one step).
+    trigger flagged, summed over steps), ``searches`` (UCT searches run), ``changed`` (agents
+    whose final action differs from the greedy one, summed over steps), ``max_conflicted`` (most
+    in one step).
     ``last_searched`` holds the fleet indices searched at the last step.
     """
 
@@ -297,6 +295,13 @@ class MctsTrajectory(TrajectoryPolicy):
         self.r_los, self.r_nmac, self.r_land = float(r_los), float(r_nmac), float(r_land)
         self.discount = float(discount)
         self.passes = int(passes)
+        # UCB1 tables: c * sqrt(ln N) and 1 / sqrt(n) for every visit count a search can reach.
+        counts = np.arange(self.iterations + 2, dtype=float)
+        with np.errstate(divide="ignore"):
+            self._c_sqrt_log = (self.exploration * np.sqrt(np.log(np.maximum(counts, 1.0))))
+            self._inv_sqrt = 1.0 / np.sqrt(counts)
+        self._c_sqrt_log = self._c_sqrt_log.tolist()
+        self._inv_sqrt = self._inv_sqrt.tolist()
         self.stats = {"steps": 0, "conflicted": 0, "searches": 0, "changed": 0,
                       "max_conflicted": 0}
         self.last_searched = np.empty(0, np.int64)
@@ -336,25 +341,24 @@ class MctsTrajectory(TrajectoryPolicy):
                 greedy = float(greedy_heading[agent] if departing else greedy_omega[agent])
                 choice = self._search(roll, kernel, li, greedy)
                 self.stats["searches"] += 1
-                if choice is _LAND:  # not reachable from a participant's root, kept for safety
-                    actions.land[agent] = True
-                    roll.refly(li, land=True)
-                elif departing:
-                    actions.takeoff_heading[agent] = choice
+                current = actions.takeoff_heading if departing else actions.omega
+                if choice == current[agent]:
+                    continue  # the rollout already flies this action
+                current[agent] = choice
+                if departing:
                     roll.refly(li, heading=choice)
                 else:
-                    actions.omega[agent] = choice
-                    actions.land[agent] = False
                     roll.refly(li, omega=choice)
-                if choice is _LAND or choice != greedy:
-                    self.stats["changed"] += 1
+        changed = (actions.omega != greedy_omega) | (actions.takeoff_heading != greedy_heading)
+        self.stats["changed"] += int(np.count_nonzero(changed))
         return actions
 
     # ------------------------------------------------------------------------------------------
-    # One UCT search for participant li; returns its chosen omega, takeoff heading or _LAND.
+    # One UCT search for participant li; returns its chosen omega or takeoff heading.
 
     def _search(self, roll: JointRollout, kernel: _Kernel, li: int, greedy: float):
-        depth, gamma, c = self.depth, self.discount, self.exploration
+        depth, gamma = self.depth, self.discount
+        c_sqrt_log, inv_sqrt = self._c_sqrt_log, self._inv_sqrt
         r_los, r_nmac, r_land = self.r_los, self.r_nmac, self.r_land
         p = roll.params
         los2, nmac2 = p.los_m ** 2, p.nmac_m ** 2
@@ -363,13 +367,17 @@ class MctsTrajectory(TrajectoryPolicy):
         greedy_turn = kernel.greedy
         cos, sin, hypot = math.cos, math.sin, math.hypot
 
-        # The neighbourhood's airborne positions at samples 1..depth, as Python lists.
+        x0, y0, h0 = float(roll.x[0, li]), float(roll.y[0, li]), float(roll.heading0[li])
+        # The neighbourhood's airborne positions at samples 1..depth, as Python lists. At sample
+        # k agent i is within k * step_m of where it is now, so only agents closer than
+        # LOS + k * step_m to that point can be within LOS of it then.
         near = roll.neighbours(li, depth)
         others = []
         for k in range(1, depth + 1):
-            up = roll.airborne[k, near]
-            others.append(list(zip(roll.x[k, near][up].tolist(), roll.y[k, near][up].tolist(),
-                                   strict=True)))
+            qx, qy = roll.x[k, near], roll.y[k, near]
+            reach = p.los_m + k * step_m + NEIGHBOUR_SLACK_M
+            keep = roll.airborne[k, near] & (np.hypot(qx - x0, qy - y0) < reach)
+            others.append(tuple(zip(qx[keep].tolist(), qy[keep].tolist(), strict=True)))
 
         def fly(x, y, h, omega, k):
             # Step k (0-based) of agent i; returns the new state and the step's reward.
@@ -377,15 +385,13 @@ class MctsTrajectory(TrajectoryPolicy):
             x = x + step_m * cos(h)
             y = y + step_m * sin(h)
             r = -hypot(tx - x, ty - y) / step_m
-            closest = math.inf
-            for qx, qy in others[k]:
-                d2 = (qx - x) * (qx - x) + (qy - y) * (qy - y)
-                if d2 < closest:
-                    closest = d2
-            if closest < nmac2:
-                r += r_nmac
-            elif closest < los2:
-                r += r_los
+            near_k = others[k]
+            if near_k:
+                closest = min([(qx - x) * (qx - x) + (qy - y) * (qy - y) for qx, qy in near_k])
+                if closest < nmac2:
+                    r += r_nmac
+                elif closest < los2:
+                    r += r_los
             return x, y, h, r
 
         def rollout(x, y, h, k):
@@ -400,86 +406,77 @@ class MctsTrajectory(TrajectoryPolicy):
                 k += 1
             return value
 
-        x0, y0, h0 = float(roll.x[0, li]), float(roll.y[0, li]), float(roll.heading0[li])
         departing = bool(roll.departing[li])
         discrete = TAKEOFF_HEADINGS if departing else (0.0, -w, w)
         root_actions = [greedy] + [a for a in discrete if abs(a - greedy) > _SAME]
+        flying_actions = [0.0, -w, w]
+        landing_actions = [_LAND, 0.0, -w, w]
 
-        # The tree as parallel lists; node 0 is the root (agent i now).
+        # The tree as parallel lists; node 0 is the root (agent i now). A node is the state
+        # after the action that led to it; nr is that step's reward.
         nx, ny, nh, nr, nk = [x0], [y0], [h0], [0.0], [0]
-        nterm, nN, nW = [False], [0], [0.0]
+        nleaf = [False]  # landed, or at the maximum depth: nothing below
         nacts, nkids = [root_actions], [[]]
-
-        def actions_at(node):
-            acts = nacts[node]
-            if acts is None:
-                acts = [0.0, -w, w]
-                if hypot(tx - nx[node], ty - ny[node]) < d_land:
-                    acts.insert(0, _LAND)
-                nacts[node] = acts
-            return acts
-
-        def expand(node, action):
-            k = nk[node]
-            if action is _LAND:
-                x, y, h, r, term = nx[node], ny[node], nh[node], r_land, True
-            elif node == 0 and departing:
-                x, y, h, r = fly(x0, y0, action, 0.0, 0)
-                term = False
-            else:
-                x, y, h, r = fly(nx[node], ny[node], nh[node], action, k)
-                term = False
-            nx.append(x)
-            ny.append(y)
-            nh.append(h)
-            nr.append(r)
-            nk.append(k + 1)
-            nterm.append(term)
-            nN.append(0)
-            nW.append(0.0)
-            nacts.append(None)
-            nkids.append([])
-            child = len(nx) - 1
-            nkids[node].append(child)
-            return child
+        nN, nW = [0], [0.0]
+        nQ, nB = [0.0], [0.0]  # mean return and 1 / sqrt(visits), kept up to date by the backup
 
         for _ in range(self.iterations):
             node, path = 0, [0]
-            while True:
-                if nterm[node] or nk[node] >= depth:
-                    tail = 0.0
-                    break
-                acts = actions_at(node)
+            tail = 0.0  # return after the last node of the path (its rollout)
+            while not nleaf[node]:
                 kids = nkids[node]
+                acts = nacts[node]
                 if len(kids) < len(acts):
-                    node = expand(node, acts[len(kids)])
-                    path.append(node)
-                    tail = 0.0 if nterm[node] else rollout(nx[node], ny[node], nh[node], nk[node])
+                    # Expand the next untried action, in the fixed order.
+                    action = acts[len(kids)]
+                    k = nk[node] + 1
+                    if action is _LAND:
+                        x, y, h, r, leaf = nx[node], ny[node], nh[node], r_land, True
+                    else:
+                        if node == 0 and departing:  # takeoff heading, then one straight step
+                            x, y, h, r = fly(x0, y0, action, 0.0, 0)
+                        else:
+                            x, y, h, r = fly(nx[node], ny[node], nh[node], action, k - 1)
+                        leaf = k >= depth
+                    child = len(nx)
+                    nx.append(x)
+                    ny.append(y)
+                    nh.append(h)
+                    nr.append(r)
+                    nk.append(k)
+                    nleaf.append(leaf)
+                    if leaf:
+                        nacts.append(None)
+                    else:
+                        near_target = hypot(tx - x, ty - y) < d_land
+                        nacts.append(landing_actions if near_target else flying_actions)
+                        tail = rollout(x, y, h, k)
+                    nkids.append([])
+                    nN.append(0)
+                    nW.append(0.0)
+                    nQ.append(0.0)
+                    nB.append(0.0)
+                    kids.append(child)
+                    path.append(child)
                     break
-                log_n = math.log(nN[node])
-                best, best_u = kids[0], -math.inf
-                for kid in kids:
-                    n = nN[kid]
-                    u = nW[kid] / n + c * math.sqrt(log_n / n)
-                    if u > best_u:
-                        best, best_u = kid, u
-                node = best
+                # UCB1: Q + c sqrt(ln N / n); the first maximum wins ties.
+                bonus = c_sqrt_log[nN[node]]
+                ucb = [nQ[kid] + bonus * nB[kid] for kid in kids]
+                node = kids[ucb.index(max(ucb))]
                 path.append(node)
             # Back up: the return from each node on the path includes its own step's reward.
             value = tail
             for node in reversed(path):
                 if node:
                     value = nr[node] + gamma * value
-                nN[node] += 1
+                n = nN[node] + 1
+                nN[node] = n
                 nW[node] += value
+                nQ[node] = nW[node] / n
+                nB[node] = inv_sqrt[n]
 
-        kids = nkids[0]
-        best, best_q = 0, -math.inf
-        for index, kid in enumerate(kids):
-            q = nW[kid] / nN[kid]
-            if q > best_q:
-                best, best_q = index, q
-        return root_actions[best]
+        means = [nQ[kid] for kid in nkids[0]]
+        return root_actions[means.index(max(means))]
 
 
 def _check_real(name: str, value, *, positive: bool = False) -> None:

@@ -431,7 +431,7 @@ def _shortest_path(CT, u, v, mate_row, active, start, target, forbid, limit=math
             newd = di - uw
             np.less(newd, work, out=better)
             np.copyto(work, newd, where=better)
-            np.copyto(pred, -1, where=better)
+            np.copyto(pred, _DUMMY, where=better)
 
 
 def _apply_path(path, u, v, mate, mate_row) -> None:

@@ -8,7 +8,10 @@ import numpy as np
 
 from atnp_sumo.control.assignment import FirstDispatch, GreedyAssignment
 from atnp_sumo.control.base import AssignmentPolicy, FlightLevelPolicy, TrajectoryPolicy
+from atnp_sumo.control.density import DensityLevel
 from atnp_sumo.control.flightlevels import RandomLevel, SingleLevel
+from atnp_sumo.control.mcts import MctsTrajectory
+from atnp_sumo.control.proposed import ProposedAssignment
 from atnp_sumo.control.trajectory import GreedyTrajectory
 
 # Each factory takes (settings: dict of the scenario's [control] values, rng).
@@ -17,13 +20,19 @@ Factory = Callable[[dict, np.random.Generator], object]
 ASSIGNMENT: dict[str, Factory] = {
     "greedy": lambda settings, rng: GreedyAssignment(),
     "first-dispatch": lambda settings, rng: FirstDispatch(),
+    "proposed": lambda settings, rng: ProposedAssignment(k=settings["k_best"]),
 }
 FLIGHT_LEVEL: dict[str, Factory] = {
     "single": lambda settings, rng: SingleLevel(),
     "random": lambda settings, rng: RandomLevel(rng),
+    "density": lambda settings, rng: DensityLevel(
+        lookahead_s=settings["level_lookahead_s"], sigma0_m=settings["level_sigma0_m"],
+        sigma_growth_m_per_s=settings["level_sigma_growth_m_s"],
+        hold_threshold=settings["level_hold_threshold"]),
 }
 TRAJECTORY: dict[str, Factory] = {
     "greedy": lambda settings, rng: GreedyTrajectory(),
+    "mcts": MctsTrajectory.from_settings,
 }
 PHASES = {"assignment": ASSIGNMENT, "flight_level": FLIGHT_LEVEL, "trajectory": TRAJECTORY}
 

@@ -77,7 +77,7 @@ def test_fcd_has_every_airborne_taxi_every_step(nyc_run):
     geo = ET.parse(nyc_run / "air-fcd-geo.xml").getroot().findall("timestep/vehicle")
     assert len(geo) == len(vehicles)
     lon = [float(v.get("x")) for v in geo]
-    assert -74.3 < min(lon) and max(lon) < -73.6
+    assert min(lon) > -74.3 and max(lon) < -73.6
 
 
 def test_same_seed_same_bytes_other_seed_differs(tmp_path, cli, nyc_run):
@@ -172,7 +172,7 @@ def test_sigterm_leaves_valid_files_and_an_interrupted_summary(tmp_path, xsd_err
     assert proc.returncode == 130, err
     s = summary(out)
     assert s["interrupted"] is True and s["air"]["end_reason"] == "interrupted"
-    assert 0 < s["air"]["sim_time_s"]
+    assert s["air"]["sim_time_s"] > 0
     for name, schema in (("air-tripinfo.xml", "tripinfo_file.xsd"),
                          ("air-fcd.xml", "fcd_file.xsd")):
         assert xsd_errors(out / name, schema) == [], name

@@ -1,0 +1,110 @@
+"""The paper's agent-passenger assignment (Algorithms Matching and GetCosts), re-matched every step.
+
+1. **Costs** (GetCosts, with the Euclidean distances the paper's pseudo-code meant): over *all*
+   agents and the waiting passengers, ``C[i, j]`` is the distance from agent ``i`` to passenger
+   ``j``'s origin; for an agent carrying someone it is the distance to that passenger's destination
+   plus the distance from there to ``j``'s origin (an agent about to land next to a waiting
+   passenger is the natural one to serve it).
+2. **Candidates**: the ``k`` cheapest assignments of the rectangular matrix (Murty's algorithm,
+   :mod:`atnp_sumo.control.murty`), each of size ``min(agents, waiting)``.
+3. **Final choice**: for each candidate, the distribution of agents over vertiports once every
+   agent has delivered its assigned passenger; the candidate with the smallest L1 distance to the
+   desired distribution (proportional to the arrival rates, summing to n) wins; ties go to the
+   cheaper candidate. An agent the candidate leaves unassigned counts where it will end up anyway:
+   at its current passenger's destination if it carries one, else at the vertiport it stands at
+   or, in flight, the nearest vertiport (where an idle agent parks).
+4. **Dynamic reassignment**: the matching is redone every step from scratch. An agent not yet
+   carrying its assigned passenger may be switched to another; an agent carrying one may be given
+   its next passenger in advance. A passenger is never dropped (it stays waiting until boarded)
+   and never served twice (boarding happens once, see :mod:`atnp_sumo.sim`).
+
+**Structure.** A passenger's cost column depends only on its origin vertiport, so the matrix is
+built from the n x m agent-vertiport distances and expanded by indexing. Cutting the columns to the
+``n`` longest-waiting passengers of each vertiport would be much faster with long queues, but it
+changes the candidate list (the full list holds more equal-cost permutations of interchangeable
+passengers), so it is not done: candidates are exactly Murty's k best of the full matrix.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from atnp_sumo.control.assignment import nearest_vertiport, park_idle
+from atnp_sumo.control.base import AssignmentPolicy
+from atnp_sumo.control.murty import k_best_assignments
+from atnp_sumo.world import AirWorld
+
+
+def matching_costs(world: AirWorld, waiting: np.ndarray) -> np.ndarray:
+    """GetCosts: (agents, waiting passengers) distances [m]."""
+    f, pax = world.fleet, world.passengers
+    vx, vy = world.vertiport_x, world.vertiport_y
+    # Where each agent starts its trip to a new passenger, and the distance already owed.
+    start_x, start_y = f.x.copy(), f.y.copy()
+    owed = np.zeros(f.n)
+    carrying = np.flatnonzero(f.passenger >= 0)
+    dest = pax.destination[f.passenger[carrying]]
+    owed[carrying] = np.hypot(vx[dest] - f.x[carrying], vy[dest] - f.y[carrying])
+    start_x[carrying], start_y[carrying] = vx[dest], vy[dest]
+    to_vertiport = np.hypot(start_x[:, None] - vx[None, :], start_y[:, None] - vy[None, :])
+    return owed[:, None] + to_vertiport[:, pax.origin[waiting]]
+
+
+def desired_distribution(rates: np.ndarray, n: int) -> np.ndarray:
+    return np.asarray(rates, float) / np.sum(rates) * n
+
+
+def resting_vertiports(world: AirWorld) -> np.ndarray:
+    """Where each agent ends up if it is given no new passenger (see the module docstring)."""
+    f = world.fleet
+    end = np.where(f.grounded_at >= 0, f.grounded_at, -1)
+    flying = np.flatnonzero(f.grounded_at < 0)
+    if len(flying):
+        end[flying] = nearest_vertiport(world, flying)
+    carrying = f.passenger >= 0
+    end[carrying] = world.passengers.destination[f.passenger[carrying]]
+    return end
+
+
+class ProposedAssignment(AssignmentPolicy):
+    """Murty k-best candidates, final choice by distribution matching, re-matched every step."""
+
+    name = "proposed"
+
+    def __init__(self, k: int = 10):
+        if k < 1:
+            raise ValueError(f"k must be >= 1, got {k}")
+        self.k = k
+        self.last_candidates = 0  # for reports and tests
+        self.last_scores = np.empty(0)
+        self.last_costs: list[float] = []
+
+    def assign(self, world: AirWorld) -> None:
+        f, pax = world.fleet, world.passengers
+        # Start from nothing: last step's assignments are all open for change.
+        assigned = f.assigned >= 0
+        pax.agent[f.assigned[assigned]] = -1
+        f.assigned[:] = -1
+        waiting = pax.waiting()
+        free = np.flatnonzero(f.passenger < 0)
+        if len(waiting) == 0:
+            park_idle(world, free)
+            return
+        cost = matching_costs(world, waiting)
+        candidates = k_best_assignments(cost, self.k)
+        self.last_costs = [c.cost for c in candidates]
+        base = resting_vertiports(world)
+        target = desired_distribution(world.arrival_rate_per_h, f.n)
+        scores = np.empty(len(candidates))
+        for c, cand in enumerate(candidates):
+            end = base.copy()
+            end[cand.rows] = pax.destination[waiting[cand.cols]]
+            scores[c] = np.abs(np.bincount(end, minlength=world.m) - target).sum()
+        best = candidates[int(np.argmin(scores))]  # argmin: first (cheapest) of equal scores
+        self.last_candidates, self.last_scores = len(candidates), scores
+        agents, chosen = best.rows, waiting[best.cols]
+        f.assigned[agents] = chosen
+        pax.agent[chosen] = agents
+        heading_out = f.passenger[agents] < 0
+        f.target[agents[heading_out]] = pax.origin[chosen[heading_out]]
+        park_idle(world, free[f.assigned[free] < 0])

@@ -1,0 +1,141 @@
+"""The proposed assignment: GetCosts, candidate truncation, distribution choice, reassignment."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from atnp_sumo.control.flightlevels import SingleLevel
+from atnp_sumo.control.murty import k_best_assignments
+from atnp_sumo.control.proposed import ProposedAssignment, matching_costs
+from atnp_sumo.control.trajectory import GreedyTrajectory
+from atnp_sumo.demand import Demand, poisson_demand
+from atnp_sumo.fleet import FleetState
+from atnp_sumo.sim import AirTaxiSim
+from atnp_sumo.world import DELIVERED, RIDING, WAITING, AirParams, AirWorld, Passengers
+
+P = AirParams()
+
+
+def make_world(vx, vy, rates, agents_at, times, origins, destinations):
+    vx, vy = np.asarray(vx, float), np.asarray(vy, float)
+    fleet = FleetState.grounded(np.asarray(agents_at), vx, vy)
+    pax = Passengers.from_demand(Demand(np.asarray(times, float), np.asarray(origins),
+                                        np.asarray(destinations)))
+    return AirWorld(P, vx, vy, np.asarray(rates, float), fleet, pax)
+
+
+def test_get_costs_by_hand():
+    w = make_world([0, 3000, 0], [0, 0, 4000], [1, 1, 1], [0, 1], [0.0, 0.0], [2, 1], [1, 0])
+    w.passengers.released = 2
+    w.passengers.state[:] = WAITING
+    # agent 1 carries a passenger to vertiport 0 (3 km away)
+    w.fleet.passenger[1] = 1
+    w.passengers.state[1] = RIDING
+    c = matching_costs(w, np.array([0]))  # passenger 0 waits at vertiport 2
+    assert c[0, 0] == pytest.approx(4000.0)  # agent 0 at vertiport 0 -> vertiport 2
+    assert c[1, 0] == pytest.approx(3000.0 + 4000.0)  # to its destination, then to vertiport 2
+
+
+def test_candidates_are_the_k_best_of_the_full_matrix():
+    rng = np.random.default_rng(5)
+    m, n, p = 5, 6, 9
+    vx, vy = rng.uniform(0, 30_000, m), rng.uniform(0, 30_000, m)
+    origins = rng.integers(0, m, p)
+    dests = (origins + 1 + rng.integers(0, m - 1, p)) % m
+    w = make_world(vx, vy, np.ones(m), rng.integers(0, m, n), [0.0] * p, origins, dests)
+    w.passengers.released = p
+    w.passengers.state[:] = WAITING
+    policy = ProposedAssignment(k=10)
+    policy.assign(w)
+    full = matching_costs(w, w.passengers.waiting())
+    assert full.shape == (n, p)
+    assert np.allclose(policy.last_costs, [c.cost for c in k_best_assignments(full, 10)])
+
+
+def brute_force_choice(w, k):
+    """Enumerate the k best assignments by brute force and pick by the paper's L1 rule."""
+    f, pax = w.fleet, w.passengers
+    waiting = pax.waiting()
+    cost = matching_costs(w, waiting)
+    n, p = cost.shape
+    options = []
+    if n >= p:
+        for rows in itertools.permutations(range(n), p):
+            options.append((sum(cost[r, c] for c, r in enumerate(rows)), rows, tuple(range(p))))
+    else:
+        for cols in itertools.permutations(range(p), n):
+            options.append((sum(cost[r, c] for r, c in enumerate(cols)), tuple(range(n)), cols))
+    options.sort(key=lambda o: o[0])
+    best_cost = options[:k]
+    target = w.arrival_rate_per_h / w.arrival_rate_per_h.sum() * n
+    scores = []
+    for _, rows, cols in best_cost:
+        end = np.where(f.grounded_at >= 0, f.grounded_at, 0)
+        for r, c in zip(rows, cols, strict=True):
+            end[r] = pax.destination[waiting[c]]
+        scores.append(np.abs(np.bincount(end, minlength=w.m) - target).sum())
+    return min(scores)
+
+
+def test_choice_minimises_the_l1_distance_among_the_candidates():
+    rng = np.random.default_rng(9)
+    for _ in range(20):
+        m, n, p = 4, 3, 4
+        vx, vy = rng.uniform(0, 30_000, m), rng.uniform(0, 30_000, m)
+        origins = rng.integers(0, m, p)
+        dests = (origins + 1 + rng.integers(0, m - 1, p)) % m
+        w = make_world(vx, vy, rng.uniform(1, 5, m), rng.integers(0, m, n), [0.0] * p,
+                       origins, dests)
+        w.passengers.released = p
+        w.passengers.state[:] = WAITING
+        policy = ProposedAssignment(k=10)
+        policy.assign(w)
+        assert policy.last_scores.min() == pytest.approx(brute_force_choice(w, 10))
+        chosen = np.flatnonzero(w.fleet.assigned >= 0)
+        assert len(chosen) == min(n, p)
+        assert len(set(w.fleet.assigned[chosen].tolist())) == len(chosen)
+
+
+def test_distribution_matching_can_prefer_a_costlier_matching():
+    # Two agents at vertiport 0; passengers at 1 (to 0) and 2 (to 3). Vertiport 3 is where the
+    # demand is: the matching that sends an agent to serve the passenger going there wins.
+    vx, vy = [0.0, 5000.0, 5200.0, 40_000.0], [0.0, 0.0, 0.0, 0.0]
+    w = make_world(vx, vy, [1.0, 0.1, 0.1, 10.0], [0], [0.0, 0.0], [1, 2], [0, 3])
+    w.passengers.released = 2
+    w.passengers.state[:] = WAITING
+    policy = ProposedAssignment(k=10)
+    policy.assign(w)
+    assert w.fleet.assigned[0] == 1  # not the nearest passenger (at 5.0 km) but the one to 3
+
+
+def test_dynamic_reassignment_never_drops_or_doubles_a_passenger():
+    rng = np.random.default_rng(2)
+    m, n = 6, 7
+    vx, vy = rng.uniform(0, 40_000, m), rng.uniform(0, 40_000, m)
+    rates = rng.uniform(5, 40, m)
+    demand = poisson_demand(rates, 90, rng)
+    fleet = FleetState.grounded(rng.integers(0, m, n), vx, vy)
+    w = AirWorld(P, vx, vy, rates, fleet, Passengers.from_demand(demand))
+    policy = ProposedAssignment(k=10)
+    sim = AirTaxiSim(w, policy, SingleLevel(), GreedyTrajectory())
+    switched = 0
+    previous = w.fleet.assigned.copy()
+    boarded, delivered = [], []
+    for _ in range(6000):
+        r = sim.step()
+        boarded += r.boarded.tolist()
+        delivered += r.delivered.tolist()
+        f, pax = w.fleet, w.passengers
+        # exclusive: no passenger assigned to two agents; assignments point at waiting ones
+        a = f.assigned[f.assigned >= 0]
+        assert len(a) == len(set(a.tolist()))
+        assert np.all(pax.state[a] == WAITING)
+        both = (previous >= 0) & (f.assigned >= 0) & (previous != f.assigned)
+        switched += int(both.sum())
+        previous = f.assigned.copy()
+        if sim.finished:
+            break
+    assert sim.finished and np.all(w.passengers.state == DELIVERED)
+    assert sorted(boarded) == sorted(delivered) == list(range(90))
+    assert switched > 0  # reassignment really happens
