@@ -1,0 +1,48 @@
+"""The set-up promises: README commands, CI, and a core that needs no SUMO."""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+PROJECT = Path(__file__).resolve().parents[1]
+
+
+def readme_commands() -> list[str]:
+    text = (PROJECT / "README.md").read_text()
+    setup = text.split("## Set-up", 1)[1].split("\n## ", 1)[0]
+    return [line.strip() for line in setup.splitlines() if line.startswith("    ")]
+
+
+def test_readme_opens_with_the_two_setup_commands():
+    commands = readme_commands()
+    assert len(commands) == 2
+    assert commands[0].endswith("python -m atnp_sumo.run scenarios/nyc")
+    assert "pytest" in commands[1] and "[test]" in commands[1]
+
+
+def test_ci_runs_the_readme_test_command():
+    ci = (PROJECT / ".ci" / "run").read_text()
+    match = re.search(r'^TEST_COMMAND="(.*)"$', ci, re.MULTILINE)
+    assert match and match.group(1) == readme_commands()[1]
+
+
+def test_the_air_core_imports_without_sumo():
+    # A child process where importing any SUMO module fails and SUMO_HOME is unset.
+    code = """
+import builtins, sys
+real = builtins.__import__
+def guarded(name, *args, **kwargs):
+    if name.split('.')[0] in {'libsumo', 'traci', 'sumolib', 'sumo'}:
+        raise ImportError('no SUMO here: ' + name)
+    return real(name, *args, **kwargs)
+builtins.__import__ = guarded
+import atnp_sumo, atnp_sumo.sim, atnp_sumo.airrun, atnp_sumo.metrics, atnp_sumo.control.registry
+import atnp_sumo.vertiport_map, atnp_sumo.config, atnp_sumo.output.tripinfo, atnp_sumo.sumo
+print('ok')
+"""
+    env = {"PATH": "/usr/bin:/bin", "PYTHONPATH": str(PROJECT)}
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                          cwd=PROJECT)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "ok"
