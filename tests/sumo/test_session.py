@@ -1,0 +1,67 @@
+"""The SUMO boundary: sessions start, step, fail clearly and close twice; POIs mirror the fleet."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+PROJECT = Path(__file__).resolve().parents[2]
+
+# libsumo holds one simulation per process: each case runs in a child process of its own.
+CHILD = """
+import sys
+import numpy as np
+from atnp_sumo.sumo.binaries import SumoError
+from atnp_sumo.sumo.session import AirMirror, SumoSession
+cfg = sys.argv[1]
+s = SumoSession(cfg, step_length_s=1.0)
+try:
+    conn = s.start()
+except SumoError as err:
+    print("SumoError:", err)
+    s.close(); s.close()
+    raise SystemExit(0)
+s.step_to(30.0)
+print("time", s.time())
+mirror = AirMirror(conn, ["air0", "air1"], np.array([1000.0, 2000.0]), np.array([500.0, 500.0]))
+mirror.update(np.array([1500.0, 2000.0]), np.array([800.0, 500.0]),
+              np.array([AirMirror.OCCUPIED, AirMirror.IDLE]), np.array([0]))
+print("pos", conn.poi.getPosition("air0"), conn.poi.getType("air0"))
+print("colour", conn.poi.getColor("air0"), conn.poi.getColor("air1"))
+s.close(); s.close()
+print("closed twice")
+"""
+
+
+def run_child(cfg: Path) -> str:
+    done = subprocess.run([sys.executable, "-c", CHILD, str(cfg)], capture_output=True,
+                          text=True, cwd=PROJECT, timeout=120)
+    assert done.returncode == 0, done.stderr
+    return done.stdout
+
+
+def test_session_steps_mirrors_and_closes_twice():
+    out = run_child(PROJECT / "scenarios" / "nyc" / "nyc.sumocfg")
+    assert "time 30.0" in out
+    assert "pos (1500.0, 800.0) airtaxi" in out
+    assert "colour (20, 170, 60, 255) (150, 150, 150, 255)" in out
+    assert "closed twice" in out
+
+
+def test_a_sumo_failure_is_one_clear_line(tmp_path):
+    cfg = tmp_path / "broken.sumocfg"
+    cfg.write_text('<configuration><input><net-file value="missing.net.xml"/></input>'
+                   "</configuration>")
+    out = run_child(cfg)
+    line = [x for x in out.splitlines() if x.startswith("SumoError:")]
+    assert len(line) == 1 and "broken.sumocfg" in line[0]
+
+
+def test_gui_command_uses_sumo_gui():
+    from atnp_sumo.sumo.session import SumoSession
+
+    cmd = SumoSession(Path("x.sumocfg"), gui=True, step_length_s=0.5).command()
+    assert Path(cmd[0]).name.startswith("sumo-gui")
+    assert cmd[cmd.index("--step-length") + 1] == "0.5"
+    assert cmd[cmd.index("-c") + 1] == "x.sumocfg"
