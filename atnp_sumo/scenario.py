@@ -140,19 +140,14 @@ def get_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    from atnp_sumo.sumo.binaries import SumoError
+
     args = get_parser().parse_args(argv)
     try:
         return cmd_build(args) if args.command == "build" else cmd_plot(args)
-    except InputError as err:
+    except (InputError, SumoError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    except Exception as err:  # a SUMO tool failure, reported in one line
-        from atnp_sumo.sumo.binaries import SumoError
-
-        if isinstance(err, SumoError):
-            print(f"error: {err}", file=sys.stderr)
-            return 2
-        raise
 
 
 if __name__ == "__main__":

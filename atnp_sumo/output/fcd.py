@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from atnp_sumo.output.xmlstream import XmlStreamWriter, escape_attr, fixed
+from atnp_sumo.output.xmlstream import StreamingFile, XmlStreamWriter, escape_attr, fixed
 from atnp_sumo.xmlutil import bad_ids
 
 SCHEMA = "fcd_file.xsd"
@@ -49,7 +49,7 @@ def sumo_angle_deg(heading_rad):
     return float(deg) if np.ndim(deg) == 0 else deg
 
 
-class FcdWriter:
+class FcdWriter(StreamingFile):
     """An ``<fcd-export>`` file written one time step at a time.
 
     ``geo=True`` writes longitude/latitude as ``x``/``y`` (see the module docstring).
@@ -64,10 +64,6 @@ class FcdWriter:
                                     fsync=fsync)
         self._ids: dict[object, str] = {}  # id -> its escaped text, checked once
         self._last_time = -math.inf
-
-    @property
-    def path(self) -> Path:
-        return self._xml.path
 
     def write_step(
         self,
@@ -154,18 +150,3 @@ class FcdWriter:
             text = self._ids[agent_id] = escape_attr(str(agent_id))
         return text
 
-    def flush(self) -> None:
-        self._xml.flush()
-
-    def close(self) -> None:
-        self._xml.close()
-
-    @property
-    def closed(self) -> bool:
-        return self._xml.closed
-
-    def __enter__(self) -> FcdWriter:
-        return self
-
-    def __exit__(self, *exc_info) -> None:
-        self.close()

@@ -51,7 +51,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from pathlib import Path
 
-from atnp_sumo.output.xmlstream import XmlStreamWriter, element_text, fixed
+from atnp_sumo.output.xmlstream import StreamingFile, XmlStreamWriter, element_text, fixed
 from atnp_sumo.xmlutil import bad_ids
 
 SCHEMA = "tripinfo_file.xsd"
@@ -68,7 +68,7 @@ _VAPORIZED = frozenset(
     {"", "end", "gui", "traci", "calibrator", "vaporizer", "collision", "teleport"})
 
 
-class TripinfoWriter:
+class TripinfoWriter(StreamingFile):
     """A ``<tripinfos>`` file written as the run goes (a complete file after every element).
 
     ``flush_every`` and ``fsync`` are passed to :class:`XmlStreamWriter`. Use as a context
@@ -78,10 +78,6 @@ class TripinfoWriter:
     def __init__(self, path: str | Path, *, flush_every: int = 1, fsync: bool = False):
         self._xml = XmlStreamWriter(path, ROOT, schema=SCHEMA, flush_every=flush_every,
                                     fsync=fsync)
-
-    @property
-    def path(self) -> Path:
-        return self._xml.path
 
     def write_person(
         self,
@@ -214,21 +210,6 @@ class TripinfoWriter:
             }))
         self._xml.write_raw(element_text("tripinfo", attrs, children))
 
-    def flush(self) -> None:
-        self._xml.flush()
-
-    def close(self) -> None:
-        self._xml.close()
-
-    @property
-    def closed(self) -> bool:
-        return self._xml.closed
-
-    def __enter__(self) -> TripinfoWriter:
-        return self
-
-    def __exit__(self, *exc_info) -> None:
-        self.close()
 
 
 # -- values, checked against the schema's types ---------------------------------------------------

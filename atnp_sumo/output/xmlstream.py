@@ -263,3 +263,30 @@ class XmlStreamWriter:
         fd, self._fd = self._fd, None
         if fd is not None:
             os.close(fd)
+
+
+class StreamingFile:
+    """Base of the typed writers (tripinfo, FCD): they own one :class:`XmlStreamWriter` as
+    ``self._xml`` and share its path, flushing, closing and context-manager behaviour."""
+
+    _xml: XmlStreamWriter
+
+    @property
+    def path(self) -> Path:
+        return self._xml.path
+
+    def flush(self) -> None:
+        self._xml.flush()
+
+    def close(self) -> None:
+        self._xml.close()
+
+    @property
+    def closed(self) -> bool:
+        return self._xml.closed
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
