@@ -83,10 +83,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
                           "auto (3 x the last arrival + 2 h)", minimum=0.0),
     },
     "control": {
-        "assignment": Key(str, "greedy", "agent-passenger assignment (greedy, first-dispatch, "
+        "assignment": Key(str, "proposed", "agent-passenger assignment (greedy, first-dispatch, "
                           "proposed)"),
-        "flight_level": Key(str, "single", "flight level selection (single, random, density)"),
-        "trajectory": Key(str, "greedy", "trajectory planner (greedy, mcts)"),
+        "flight_level": Key(str, "density", "flight level selection (single, random, density)"),
+        "trajectory": Key(str, "mcts", "trajectory planner (greedy, mcts)"),
         "k_best": Key(int, 10, "Murty candidate matchings k", minimum=1),
         "level_lookahead_s": Key(float, 200.0, "flight-level selection lookahead", above=0.0),
         "level_sigma0_m": Key(float, 463.0, "density: spread of a predicted position at step 0 "

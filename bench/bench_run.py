@@ -32,9 +32,10 @@ def run_case(scenario: str, args: list[str], demand_lines: str = "", extra_toml:
             f'networks_dir = "{PROJECT / "networks"}"\nname = "{scenario}"\n' + base + extra_toml)
         out = Path(tmp) / "out"
         start = time.perf_counter()
+        baseline = ["--assignment", "greedy", "--flight-level", "single", "--trajectory", "greedy"]
         done = subprocess.run([sys.executable, "-m", "atnp_sumo.run", str(folder), "--output-dir",
-                               str(out), "--quiet", *args], cwd=PROJECT, capture_output=True,
-                              text=True)
+                               str(out), "--quiet", *baseline, *args], cwd=PROJECT,
+                              capture_output=True, text=True)
         process_s = time.perf_counter() - start
         if done.returncode != 0:
             raise SystemExit(done.stderr)

@@ -178,3 +178,17 @@ def test_sigterm_leaves_valid_files_and_an_interrupted_summary(tmp_path, xsd_err
         assert xsd_errors(out / name, schema) == [], name
     persons = ET.parse(out / "air-tripinfo.xml").getroot().findall("personinfo")
     assert len(persons) == s["air"]["passengers_delivered"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["nyc", "bayarea"])
+def test_default_scenarios_run_to_completion_with_the_proposed_controller(tmp_path, cli,
+                                                                          scenario, xsd_errors):
+    done = cli("run", f"scenarios/{scenario}", "--output-dir", tmp_path, "--quiet",
+               "--assignment", "proposed", "--flight-level", "density", "--trajectory", "mcts")
+    assert done.returncode == 0, done.stderr
+    s = summary(tmp_path)
+    assert s["air"]["end_reason"] == "all delivered"
+    assert s["air"]["passengers_delivered"] == 10 * s["config"]["air.agents"]
+    assert s["air"]["nmac_events"] <= 2
+    assert xsd_errors(tmp_path / "air-tripinfo.xml", "tripinfo_file.xsd") == []
