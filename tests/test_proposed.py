@@ -139,3 +139,40 @@ def test_dynamic_reassignment_never_drops_or_doubles_a_passenger():
     assert sim.finished and np.all(w.passengers.state == DELIVERED)
     assert sorted(boarded) == sorted(delivered) == list(range(90))
     assert switched > 0  # reassignment really happens
+
+
+def test_twin_candidates_have_the_k_best_costs_of_the_full_matrix():
+    from atnp_sumo.control.proposed import k_best_candidates
+
+    rng = np.random.default_rng(21)
+    fast_path = 0
+    for _ in range(200):
+        m = int(rng.integers(1, 4))
+        n, p = int(rng.integers(1, 7)), int(rng.integers(1, 9))
+        agents = rng.uniform(0, 20_000, (n, 2))
+        vps = rng.uniform(0, 20_000, (m, 2))
+        origin = np.sort(rng.integers(0, m, p))
+        cost = np.hypot(*(agents[:, None, :] - vps[None, origin, :]).transpose(2, 0, 1))
+        k = int(rng.integers(1, 12))
+        got = k_best_candidates(cost, origin, k)
+        want = k_best_assignments(cost, k)
+        assert np.allclose([g.cost for g in got], [w.cost for w in want])
+        seen = set()
+        for g in got:
+            assert len(g.rows) == len(g.cols) == min(n, p)
+            assert len(set(g.rows.tolist())) == len(g.rows)
+            assert len(set(g.cols.tolist())) == len(g.cols)
+            assert g.cost == pytest.approx(cost[g.rows, g.cols].sum())
+            seen.add((tuple(g.rows.tolist()), tuple(g.cols.tolist())))
+        assert len(seen) == len(got)
+        fast_path += len(set(np.round([g.cost for g in got], 6))) == 1 and len(got) == k
+    assert fast_path > 50  # the twin path is the common one
+
+
+def test_twins_prefer_the_longest_waiting_passengers():
+    from atnp_sumo.control.proposed import k_best_candidates
+
+    # one agent, five passengers at the same vertiport: the first candidate serves the oldest
+    cost = np.full((1, 5), 1000.0)
+    got = k_best_candidates(cost, np.zeros(5, dtype=int), 3)
+    assert [g.cols.tolist() for g in got] == [[0], [1], [2]]

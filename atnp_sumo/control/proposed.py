@@ -18,11 +18,18 @@
    its next passenger in advance. A passenger is never dropped (it stays waiting until boarded)
    and never served twice (boarding happens once, see :mod:`atnp_sumo.sim`).
 
-**Structure.** A passenger's cost column depends only on its origin vertiport, so the matrix is
-built from the n x m agent-vertiport distances and expanded by indexing. Cutting the columns to the
-``n`` longest-waiting passengers of each vertiport would be much faster with long queues, but it
-changes the candidate list (the full list holds more equal-cost permutations of interchangeable
-passengers), so it is not done: candidates are exactly Murty's k best of the full matrix.
+**Structure used for speed.** A passenger's cost column depends only on its origin vertiport, so
+the waiting passengers of one vertiport are interchangeable columns, and an optimal assignment that
+sends ``r_v`` agents to vertiport ``v`` with ``q_v`` waiting passengers comes with
+``prod_v q_v! / (q_v - r_v)!`` optimal twins (the same agents, other passengers of the same
+vertiports, in other orders). When that count reaches ``k``, the ``k`` best assignments are all
+optimal, and :func:`k_best_candidates` lists ``k`` of those twins directly from one Hungarian
+solve, in a fixed order (longest-waiting passengers first), instead of running Murty's algorithm:
+the same costs, so the same candidates up to the order of equal-cost ties (which Murty's
+algorithm leaves open as well). Otherwise it runs Murty's algorithm on the full matrix. The
+candidates differ in which passengers (so which destinations) they serve, which is exactly what
+the distribution matching then chooses among. The matrix itself is built from the n x m
+agent-vertiport distances and expanded by indexing.
 """
 
 from __future__ import annotations
@@ -33,6 +40,46 @@ from atnp_sumo.control.assignment import nearest_vertiport, park_idle
 from atnp_sumo.control.base import AssignmentPolicy
 from atnp_sumo.control.murty import k_best_assignments
 from atnp_sumo.world import AirWorld
+
+
+def k_best_candidates(cost: np.ndarray, column_class: np.ndarray, k: int) -> list:
+    """The ``k`` cheapest assignments of ``cost`` whose columns of equal ``column_class`` are
+    identical (see the module docstring). Columns of a class are taken in index order (pass
+    them oldest first). Returns :class:`~atnp_sumo.control.murty.Assignment` values."""
+    from itertools import islice, permutations, product
+    from math import fsum, perm
+
+    from scipy.optimize import linear_sum_assignment
+
+    from atnp_sumo.control.murty import Assignment
+
+    n, p = cost.shape
+    if n == 0 or p == 0:
+        return k_best_assignments(cost, k)
+    rows, cols = linear_sum_assignment(cost)
+    classes = np.unique(column_class[cols])
+    factors, twins = [], 1
+    for c in classes.tolist():
+        agents = np.sort(rows[column_class[cols] == c])
+        members = np.flatnonzero(column_class == c)
+        factors.append((agents, members))
+        twins *= perm(len(members), len(agents))
+        if twins >= k:
+            twins = k  # enough; the exact count does not matter
+    if twins < k:
+        return k_best_assignments(cost, k)
+    # The first k of the product of each class's ordered selections, the last class varying
+    # fastest: it never needs more than the first k selections of any class.
+    choices = [list(islice(permutations(members.tolist(), len(agents)), k))
+               for agents, members in factors]
+    out = []
+    all_agents = np.concatenate([agents for agents, _ in factors])
+    order = np.argsort(all_agents)
+    for combo in islice(product(*choices), k):
+        picked = np.concatenate([np.asarray(sel, dtype=np.intp) for sel in combo])
+        r, c = all_agents[order].astype(np.intp), picked[order]
+        out.append(Assignment(fsum(cost[r, c].tolist()), r, c))
+    return out
 
 
 def matching_costs(world: AirWorld, waiting: np.ndarray) -> np.ndarray:
@@ -91,7 +138,7 @@ class ProposedAssignment(AssignmentPolicy):
             park_idle(world, free)
             return
         cost = matching_costs(world, waiting)
-        candidates = k_best_assignments(cost, self.k)
+        candidates = k_best_candidates(cost, pax.origin[waiting], self.k)
         self.last_costs = [c.cost for c in candidates]
         base = resting_vertiports(world)
         target = desired_distribution(world.arrival_rate_per_h, f.n)
