@@ -91,7 +91,7 @@ class AirRun:
     """Builds the world from a scenario and its vertiport map, steps it, writes the logs."""
 
     def __init__(self, scenario: Scenario, table: VertiportTable, rng: np.random.Generator,
-                 out_dir: Path):
+                 out_dir: Path, *, fly: bool = True):
         self.scenario = scenario
         self.table = table
         self.out = RunOutputs(Path(out_dir))
@@ -110,11 +110,13 @@ class AirRun:
         self.holds = np.zeros(fleet.n, dtype=np.int64)
         self._altitude = (scenario["air.lowest_level_m"]
                           + scenario["air.level_spacing_m"] * np.arange(params.flight_levels))
-        self.tripinfo = TripinfoWriter(self.out.path(TRIPINFO))
+        # fly=False (``--mode ground``): the same demand, but no air fleet and no air files.
+        self.fly = fly
+        self.tripinfo = TripinfoWriter(self.out.path(TRIPINFO)) if fly else None
         self.conflicts = (ConflictLog(self.out.path(CONFLICTS))
-                          if scenario["output.conflict_log"] else None)
+                          if scenario["output.conflict_log"] and fly else None)
         self.fcd = self.fcd_geo = None
-        if scenario["output.fcd"]:
+        if scenario["output.fcd"] and fly:
             self.fcd = FcdWriter(self.out.path(FCD))
             self.fcd_geo = FcdWriter(self.out.path(FCD_GEO), geo=True)
         self.counts = {"los": 0, "nmac": 0}
@@ -205,7 +207,8 @@ class AirRun:
                ) -> dict:
         """Write the taxis' tripinfos, passengers.csv and summary.json; close every file."""
         if not self.finished_outputs:
-            self._write_taxis()
+            if self.fly:
+                self._write_taxis()
             self.close()
             write_text_atomic(self.out.path(PASSENGERS), self._passengers_csv())
             self.finished_outputs = True
@@ -219,7 +222,6 @@ class AirRun:
             "scenario": str(self.scenario.directory),
             "seed": self.scenario["seed"],
             "config": self.scenario.flat(),
-            "air": air,
             "wall_time_s": wall_time_s,
             "real_time_factor": (self.world.t / wall_time_s) if wall_time_s > 0 else None,
             "interrupted": interrupted,
@@ -227,6 +229,8 @@ class AirRun:
                             if p.is_file() and not p.name.startswith(".")) + [SUMMARY],
         }
         summary["files"] = sorted(set(summary["files"]))
+        if self.fly:
+            summary["air"] = air
         if extra:
             summary.update(extra)
         write_summary_json(self.out.path(SUMMARY), summary)

@@ -46,6 +46,13 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--flight-level", help=f"one of {', '.join(PHASES['flight_level'])}")
     p.add_argument("--trajectory", help=f"one of {', '.join(PHASES['trajectory'])}")
     p.add_argument("--levels", type=int, help="number of flight levels")
+    p.add_argument("--mode", choices=("air", "ground", "both"), default="air",
+                   help="air taxis, SUMO ground taxis serving the same passengers, or both in "
+                        "one run (default: air)")
+    p.add_argument("--ground-taxis", type=int, help="ground fleet size (default: the air fleet's)")
+    p.add_argument("--dispatch", default="greedy",
+                   help="SUMO's taxi dispatch algorithm: greedy, greedyClosest, greedyShared, "
+                        "routeExtension (default: greedy)")
     p.add_argument("--gui", action="store_true", help="watch in sumo-gui (through TraCI)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or results table")
     return p
@@ -105,28 +112,42 @@ class Progress:
 
 
 def results_table(summary: dict) -> str:
-    air = summary["air"]
+    """Air and ground side by side (whichever ran), same metric names."""
 
     def show(value, fmt):
         return "-" if value is None else format(value, fmt)
 
-    rows = [
-        ("passengers delivered", f"{air['passengers_delivered']} / {air['passengers_total']}"),
-        ("end", air["end_reason"]),
-        ("simulated time", f"{air['sim_time_s'] / 3600:.2f} h"),
-        ("LOS events (per agent-hour)",
-         f"{air['los_events']} ({show(air['los_per_agent_hour'], '.3f')})"),
-        ("NMAC events (per agent-hour)",
-         f"{air['nmac_events']} ({show(air['nmac_per_agent_hour'], '.3f')})"),
-        ("passengers per agent-hour", show(air["passengers_per_agent_hour"], ".2f")),
-        ("wait mean / max", f"{show(air['wait_mean_s'], '.0f')} s / "
-                            f"{show(air['wait_max_s'], '.0f')} s"),
-        ("trip ratio mean", show(air["trip_ratio_mean"], ".3f")),
-        ("wall time", f"{summary['wall_time_s']:.1f} s "
-                      f"({show(summary['real_time_factor'], ',.0f')}x real time)"),
-    ]
-    width = max(len(k) for k, _ in rows)
-    return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)
+    air, ground = summary.get("air"), summary.get("ground")
+    rows = [("", "air" if air else None, "ground" if ground else None)]
+
+    def row(label, air_text, ground_text):
+        rows.append((label, air_text if air else None, ground_text if ground else None))
+
+    a, g = air or {}, ground or {}
+    row("passengers delivered", f"{a.get('passengers_delivered')} / {a.get('passengers_total')}",
+        f"{g.get('passengers_delivered')} / {g.get('passengers_total')}")
+    row("end", a.get("end_reason"), g.get("end_reason"))
+    row("simulated time", f"{a.get('sim_time_s', 0) / 3600:.2f} h",
+        f"{g.get('sim_time_s', 0) / 3600:.2f} h")
+    row("LOS events (per agent-hour)",
+        f"{a.get('los_events')} ({show(a.get('los_per_agent_hour'), '.3f')})", "-")
+    row("NMAC events (per agent-hour)",
+        f"{a.get('nmac_events')} ({show(a.get('nmac_per_agent_hour'), '.3f')})", "-")
+    row("passengers per vehicle-hour", show(a.get("passengers_per_agent_hour"), ".2f"),
+        show(g.get("passengers_per_vehicle_hour"), ".2f"))
+    row("wait mean / max", f"{show(a.get('wait_mean_s'), '.0f')} s / "
+        f"{show(a.get('wait_max_s'), '.0f')} s", f"{show(g.get('wait_mean_s'), '.0f')} s / "
+        f"{show(g.get('wait_max_s'), '.0f')} s")
+    row("door-to-door mean", f"{show(a.get('door_to_door_mean_s'), '.0f')} s",
+        f"{show(g.get('door_to_door_mean_s'), '.0f')} s")
+    row("trip ratio mean", show(a.get("trip_ratio_mean"), ".3f"),
+        show(g.get("trip_ratio_mean"), ".3f"))
+    rows.append(("wall time", f"{summary['wall_time_s']:.1f} s "
+                 f"({show(summary['real_time_factor'], ',.0f')}x real time)", None))
+    width = max(len(r[0]) for r in rows)
+    col = max(len(r[1] or "") for r in rows)
+    return "\n".join(
+        f"  {r[0]:<{width}}  {r[1] or '':<{col}}  {r[2] or ''}".rstrip() for r in rows)
 
 
 class StopRequest:
@@ -157,10 +178,46 @@ def main(argv=None) -> int:
         return 2
 
 
+GROUND_ROUTES = "ground.rou.xml"
+GROUND_TRIPINFO = "ground-tripinfo.xml"
+
+
+def ground_summary(out_dir: Path, table, air_run, counts: dict, timing: dict,
+                   interrupted: bool, args) -> dict:
+    """The ground block of summary.json, from SUMO's own tripinfo file (same metric names as
+    the air block where they apply)."""
+    from atnp_sumo.tripmetrics import tripinfo_metrics
+
+    d = air_run.demand
+    straight = np.hypot(table.x[d.destination] - table.x[d.origin],
+                        table.y[d.destination] - table.y[d.origin])
+    od = dict(zip(air_run.passenger_ids, straight.tolist(), strict=True))
+    end = float(timing.get("end_time_s", 0.0)) if timing else 0.0
+    path = out_dir / GROUND_TRIPINFO
+    metrics = tripinfo_metrics(path, sim_time_s=end, od_distance_m=od) if path.is_file() else {}
+    delivered = metrics.get("passengers_delivered", 0)
+    metrics.update({
+        "sim_time_s": end,
+        "passengers_total": len(d),
+        "unroutable_passengers": len(counts["unroutable"]),
+        "dispatch_algorithm": args.dispatch,
+        "taxis": counts["taxis"],
+        "end_reason": ("interrupted" if interrupted else "all delivered"
+                       if delivered == counts["persons"] else "time cap"),
+    })
+    return metrics
+
+
 def run(scenario: Scenario, args) -> int:
-    from atnp_sumo.airrun import AirRun
+    from atnp_sumo.airrun import AirRun, initial_vertiports
     from atnp_sumo.scenario import attach_road_positions, check_output_dir, write_map_files
     from atnp_sumo.sumo.cosim import co_simulate
+    from atnp_sumo.sumo.ground import (
+        DISPATCH_ALGORITHMS,
+        ground_sumo_options,
+        write_ground_routes,
+    )
+    from atnp_sumo.sumo.ground import ground_done as sumo_ground_done
     from atnp_sumo.sumo.session import SumoSession
     from atnp_sumo.vertiport_map import build_map
 
@@ -169,15 +226,34 @@ def run(scenario: Scenario, args) -> int:
     if abs(ratio - round(ratio)) > 1e-9:
         raise InputError("air.dt_s must be a whole number of SUMO steps", file=scenario.source,
                          key="sumo.step_length_s", value=step)
+    if args.dispatch not in DISPATCH_ALGORITHMS:
+        raise InputError(f"unknown dispatch algorithm (expected one of "
+                         f"{', '.join(DISPATCH_ALGORITHMS)})", key="--dispatch",
+                         value=args.dispatch)
+    if args.ground_taxis is not None and args.ground_taxis < 1:
+        raise InputError("must be >= 1", key="--ground-taxis", value=args.ground_taxis)
     out_dir = Path(args.output_dir) if args.output_dir else Path("output") / scenario.name
     out_dir = check_output_dir(out_dir)
     rng = np.random.default_rng(scenario["seed"])  # the run's one generator
     table = attach_road_positions(build_map(scenario, rng))
-    map_files = write_map_files(table, scenario, out_dir)
-    sumocfg = next(p for p in map_files if p.suffix == ".sumocfg")
 
     started = time.perf_counter()
-    air_run = AirRun(scenario, table, rng, out_dir)
+    air_run = AirRun(scenario, table, rng, out_dir, fly=args.mode != "ground")
+    ground_counts, sumo_options, ground_done = None, None, None
+    if args.mode != "air":
+        taxis = args.ground_taxis or scenario["air.agents"]
+        d = air_run.demand
+        ground_counts = write_ground_routes(
+            out_dir / GROUND_ROUTES, road_edge=table.road_edge, road_pos=table.road_pos,
+            taxi_vertiports=initial_vertiports(table.arrival_rate_per_h, taxis),
+            passenger_ids=air_run.passenger_ids, time_s=d.time_s, origin=d.origin,
+            destination=d.destination)
+        sumo_options = {"route-files": GROUND_ROUTES, **ground_sumo_options(
+            tripinfo=out_dir / GROUND_TRIPINFO, dispatch=args.dispatch, seed=scenario["seed"])}
+        last_depart = float(d.time_s[-1]) if len(d) else 0.0
+        ground_done = lambda conn: sumo_ground_done(conn, last_depart)  # noqa: E731
+    map_files = write_map_files(table, scenario, out_dir, sumo_options)
+    sumocfg = next(p for p in map_files if p.suffix == ".sumocfg")
     progress = Progress(len(air_run.demand), args.quiet)
     session = SumoSession(sumocfg, gui=args.gui, step_length_s=step)
     stop = StopRequest()
@@ -187,7 +263,8 @@ def run(scenario: Scenario, args) -> int:
     try:
         session.start()
         timing = co_simulate(session, air_run, mirror=scenario["sumo.mirror_pois"],
-                             on_step=progress, should_stop=lambda: stop.requested)
+                             on_step=progress, should_stop=lambda: stop.requested,
+                             ground_done=ground_done)
         interrupted = stop.requested
     except KeyboardInterrupt:
         interrupted = True
@@ -197,10 +274,15 @@ def run(scenario: Scenario, args) -> int:
         session.close()
         progress.close()
         wall = time.perf_counter() - started
-        summary = air_run.finish(interrupted=interrupted, wall_time_s=wall,
-                                 extra={"timing_s": timing} if timing else None)
+        extra = {"mode": args.mode}
+        if timing:
+            extra["timing_s"] = timing
+        if ground_counts is not None:
+            extra["ground"] = ground_summary(out_dir, table, air_run, ground_counts, timing,
+                                             interrupted, args)
+        summary = air_run.finish(interrupted=interrupted, wall_time_s=wall, extra=extra)
     if not args.quiet:
-        print(f"{scenario.name}: {scenario['control.assignment']} / "
+        print(f"{scenario.name} ({args.mode}): {scenario['control.assignment']} / "
               f"{scenario['control.flight_level']} / {scenario['control.trajectory']}, "
               f"{scenario['air.agents']} agents, {len(table)} vertiports, seed "
               f"{scenario['seed']}")

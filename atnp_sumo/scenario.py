@@ -69,8 +69,10 @@ def check_output_dir(path: Path, what: str = "--output-dir") -> Path:
     return path
 
 
-def write_map_files(table: VertiportTable, scenario: Scenario, out_dir: Path) -> list[Path]:
-    """Write the additional file, the CSV and the .sumocfg; each atomically, CSV last."""
+def write_map_files(table: VertiportTable, scenario: Scenario, out_dir: Path,
+                    sumo_options: dict | None = None) -> list[Path]:
+    """Write the additional file, the CSV and the .sumocfg; each atomically, CSV last.
+    ``sumo_options`` go into the .sumocfg (e.g. the ground taxis' route file and outputs)."""
     from atnp_sumo.sumo.additional import write_vertiports_additional
     from atnp_sumo.sumo.config import write_sumocfg
 
@@ -80,7 +82,7 @@ def write_map_files(table: VertiportTable, scenario: Scenario, out_dir: Path) ->
                                 table.arrival_rate_per_h, table.road_edge, table.road_pos)
     cfg_path = out_dir / f"{scenario.name}.sumocfg"
     write_sumocfg(cfg_path, net_file=net, additional_files=[add_path], begin=0, end=3600,
-                  step_length=scenario["sumo.step_length_s"])
+                  step_length=scenario["sumo.step_length_s"], extra=sumo_options)
     csv_path = out_dir / CSV_FILE
     write_text_atomic(csv_path, vertiports_csv_text(table))
     return [add_path, csv_path, cfg_path]

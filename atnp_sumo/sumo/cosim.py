@@ -52,19 +52,34 @@ class AirStepListener(StepListener):
 
 
 def co_simulate(session: SumoSession, air_run, *, mirror: bool = True, on_step=None,
-                should_stop=lambda: False) -> dict:
-    """Run SUMO and the air model together until the air run is done, or until
-    ``should_stop()`` says so between two steps (a signal asked to stop: every file then holds
-    whole steps only). Returns timing figures."""
+                should_stop=lambda: False, ground_done=None) -> dict:
+    """Run SUMO and the air model together until both are done, or until ``should_stop()`` says
+    so between two steps (a signal asked to stop: every file then holds whole steps only).
+
+    The air model takes part when ``air_run.fly``; ``ground_done(conn) -> bool``, when given,
+    says whether SUMO's ground taxis have delivered everyone. Both stop at the air run's time
+    cap. Returns timing figures."""
     conn = session.conn
-    f = air_run.world.fleet
-    poi_mirror = AirMirror(conn, air_run.agent_ids, f.x, f.y) if mirror else None
-    listener = AirStepListener(session, air_run, poi_mirror, on_step, should_stop)
-    conn.addStepListener(listener)
+    fly = air_run.fly
+    listener = None
+    if fly:
+        f = air_run.world.fleet
+        poi_mirror = AirMirror(conn, air_run.agent_ids, f.x, f.y) if mirror else None
+        listener = AirStepListener(session, air_run, poi_mirror, on_step, should_stop)
+        conn.addStepListener(listener)
     dt = air_run.world.params.dt_s
+
+    def finished() -> bool:
+        if session.time() >= air_run.cap_s - 1e-9:
+            return True
+        air_ok = not fly or air_run.done
+        ground_ok = ground_done is None or ground_done(conn)
+        return air_ok and ground_ok
+
     start = time.perf_counter()
-    while not air_run.done and not should_stop():
-        session.step_to(air_run.t + dt)
+    while not finished() and not should_stop():
+        session.step_to(session.time() + dt)
     wall = time.perf_counter() - start
-    return {"wall_s": wall, "air_s": listener.air_wall_s, "sumo_s": wall - listener.air_wall_s,
-            "air_steps": listener.air_steps}
+    air_s = listener.air_wall_s if listener else 0.0
+    return {"wall_s": wall, "air_s": air_s, "sumo_s": wall - air_s,
+            "air_steps": listener.air_steps if listener else 0, "end_time_s": session.time()}

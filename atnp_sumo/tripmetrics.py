@@ -1,0 +1,88 @@
+"""Trip metrics from a SUMO tripinfo file, one function for both modes.
+
+:func:`tripinfo_metrics` reads any SUMO tripinfo file (ours, ``air-tripinfo.xml``, or SUMO's own,
+``ground-tripinfo.xml`` from ``--tripinfo-output``) and returns the same metric names for both, so
+air taxis and SUMO's ground taxis are compared by one definition:
+
+* ``passengers_delivered``: ``<personinfo>`` whose ride arrived (``ride@arrival`` >= 0);
+* ``wait_mean_s`` / ``wait_max_s``: ``ride@waitingTime`` (appearing at the origin to boarding)
+  over all persons in the file, delivered or not (an unfinished person's wait so far);
+* ``in_vehicle_mean_s``: ``ride@duration`` of delivered persons;
+* ``door_to_door_mean_s``: waiting plus in-vehicle time of delivered persons;
+* ``passengers_per_vehicle_hour``: deliveries / (taxis x hours), hours = ``sim_time_s``;
+* ``trip_ratio_mean``: ride route length over the straight-line distance between the persons'
+  origin and destination vertiports (``od_distance_m``, a mapping person id -> metres);
+* ``occupied_distance_m`` / ``occupied_time_s``: sums of the taxis' ``<taxi>`` totals;
+* ``mean_speed_m_s``: the taxis' total route length over their total time in service.
+
+Only the standard library and numpy: SUMO's own tools can read the same files.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+
+def _mean(values) -> float | None:
+    return float(np.mean(values)) if len(values) else None
+
+
+def tripinfo_metrics(path: str | Path, *, sim_time_s: float,
+                     od_distance_m: Mapping[str, float] | None = None,
+                     taxi_types: tuple[str, ...] | None = None) -> dict:
+    """Metrics of the persons and taxis in a tripinfo file (see the module docstring).
+
+    ``taxi_types`` limits the vehicles counted as taxis (default: every vehicle with a ``<taxi>``
+    child).
+    """
+    waits, in_vehicle, door, ratios = [], [], [], []
+    delivered = persons = 0
+    taxis = 0
+    occupied_m = occupied_s = route_m = service_s = 0.0
+    for _, element in ET.iterparse(str(path), events=("end",)):
+        if element.tag == "personinfo":
+            persons += 1
+            ride = element.find("ride")
+            if ride is not None:
+                wait = float(ride.get("waitingTime", "nan"))
+                if math.isfinite(wait) and wait >= 0:
+                    waits.append(wait)
+                arrival = float(ride.get("arrival", "-1"))
+                if arrival >= 0:
+                    delivered += 1
+                    duration = float(ride.get("duration"))
+                    in_vehicle.append(duration)
+                    door.append(max(wait, 0.0) + duration)
+                    straight = (od_distance_m or {}).get(element.get("id"))
+                    if straight:
+                        ratios.append(float(ride.get("routeLength")) / straight)
+            element.clear()
+        elif element.tag == "tripinfo":
+            taxi = element.find("taxi")
+            if taxi is not None and (taxi_types is None or element.get("vType") in taxi_types):
+                taxis += 1
+                occupied_m += float(taxi.get("occupiedDistance"))
+                occupied_s += float(taxi.get("occupiedTime"))
+                route_m += float(element.get("routeLength"))
+                service_s += float(element.get("duration"))
+            element.clear()
+    vehicle_hours = taxis * sim_time_s / 3600.0
+    return {
+        "passengers_total": persons,
+        "passengers_delivered": delivered,
+        "taxis": taxis,
+        "passengers_per_vehicle_hour": delivered / vehicle_hours if vehicle_hours else None,
+        "wait_mean_s": _mean(waits),
+        "wait_max_s": float(max(waits)) if waits else None,
+        "in_vehicle_mean_s": _mean(in_vehicle),
+        "door_to_door_mean_s": _mean(door),
+        "trip_ratio_mean": _mean(ratios),
+        "occupied_distance_m": occupied_m,
+        "occupied_time_s": occupied_s,
+        "mean_speed_m_s": route_m / service_s if service_s else None,
+    }

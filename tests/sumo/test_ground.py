@@ -1,0 +1,91 @@
+"""Ground taxis (SUMO's taxi device) serving the air run's passengers in the same SUMO run."""
+
+from __future__ import annotations
+
+import csv
+import json
+import xml.etree.ElementTree as ET
+
+import pytest
+
+from atnp_sumo.tripmetrics import tripinfo_metrics
+
+SMALL = ("--agents", 4, "--vertiports", 4, "--passengers", 12, "--quiet", "--seed", 3)
+
+
+@pytest.fixture(scope="module")
+def both_run(tmp_path_factory, cli):
+    out = tmp_path_factory.mktemp("both")
+    done = cli("run", "scenarios/nyc", "--output-dir", out, "--mode", "both", *SMALL)
+    assert done.returncode == 0, done.stderr
+    return out
+
+
+def test_same_passengers_on_both_sides(both_run):
+    with (both_run / "passengers.csv").open() as f:
+        passengers = {r["id"]: r for r in csv.DictReader(f)}
+    with (both_run / "vertiports.csv").open() as f:
+        vertiports = {r["id"]: r for r in csv.DictReader(f)}
+    routes = ET.parse(both_run / "ground.rou.xml").getroot()
+    persons = routes.findall("person")
+    summary = json.loads((both_run / "summary.json").read_text())
+    unroutable = summary["ground"]["unroutable_passengers"]
+    assert len(persons) + unroutable == len(passengers) == 12
+    assert len({p.get("id") for p in persons}) == len(persons)
+    for p in persons:
+        src = passengers[p.get("id")]
+        assert float(p.get("depart")) == pytest.approx(float(src["arrival_s"]), abs=0.01)
+        ride = p.find("ride")
+        assert ride.get("lines") == "taxi"
+        assert ride.get("from") == vertiports[src["origin"]]["road_edge"]
+        assert ride.get("to") == vertiports[src["destination"]]["road_edge"]
+    taxis = routes.findall("vehicle")
+    assert len(taxis) == 4 and {t.get("type") for t in taxis} == {"groundtaxi"}
+
+
+def test_ground_outputs_come_from_sumo_and_agree_with_the_summary(both_run, xsd_errors):
+    path = both_run / "ground-tripinfo.xml"
+    assert xsd_errors(path, "tripinfo_file.xsd") == []
+    assert "Eclipse SUMO" in path.read_text()[:300]
+    summary = json.loads((both_run / "summary.json").read_text())
+    ground, air = summary["ground"], summary["air"]
+    root = ET.parse(path).getroot()
+    arrived = [p for p in root.findall("personinfo")
+               if float(p.find("ride").get("arrival")) >= 0]
+    assert ground["passengers_delivered"] == len(arrived)
+    assert ground["passengers_total"] == air["passengers_total"] == 12
+    assert ground["taxis"] == 4 and ground["dispatch_algorithm"] == "greedy"
+    for key in ("wait_mean_s", "wait_max_s", "door_to_door_mean_s", "trip_ratio_mean",
+                "passengers_per_vehicle_hour", "occupied_distance_m", "mean_speed_m_s"):
+        assert key in ground
+    assert ground["trip_ratio_mean"] > 1.0  # roads are longer than straight lines
+
+
+def test_the_one_metrics_function_reads_the_air_file_too(both_run):
+    summary = json.loads((both_run / "summary.json").read_text())
+    air = summary["air"]
+    m = tripinfo_metrics(both_run / "air-tripinfo.xml", sim_time_s=air["sim_time_s"])
+    assert m["passengers_delivered"] == air["passengers_delivered"] == 12
+    assert m["wait_mean_s"] == pytest.approx(air["wait_mean_s"], abs=0.01)
+    assert m["wait_max_s"] == pytest.approx(air["wait_max_s"], abs=0.01)
+    assert m["in_vehicle_mean_s"] == pytest.approx(air["ride_mean_s"], abs=0.01)
+    assert m["taxis"] == 4
+
+
+def test_ground_only_mode_writes_no_air_files(tmp_path, cli):
+    done = cli("run", "scenarios/nyc", "--output-dir", tmp_path, "--mode", "ground", *SMALL)
+    assert done.returncode == 0, done.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert "air" not in summary and summary["mode"] == "ground"
+    assert summary["ground"]["passengers_total"] == 12
+    assert not (tmp_path / "air-tripinfo.xml").exists()
+    assert (tmp_path / "ground-tripinfo.xml").exists()
+
+
+def test_unknown_dispatch_algorithm(tmp_path, cli):
+    done = cli("run", "scenarios/nyc", "--output-dir", tmp_path / "o", "--mode", "both",
+               "--dispatch", "telepathy")
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        "error: --dispatch = 'telepathy': unknown dispatch algorithm (expected one of greedy, "
+        "greedyClosest, greedyShared, routeExtension)"]
