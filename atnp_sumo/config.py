@@ -102,6 +102,15 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "mcts_iterations": Key(int, 50, "UCT iterations per search", minimum=1),
         "mcts_depth": Key(int, 4, "UCT maximum depth", minimum=1),
     },
+    "ground": {
+        "taxis": Key(int, 0, "ground taxi fleet (--mode ground/both); 0 = the air fleet's size",
+                     minimum=0),
+        "dispatch": Key(str, "greedy", "SUMO's taxi dispatch algorithm", choices=(
+            "greedy", "greedyClosest", "greedyShared", "routeExtension")),
+        "background_vehicles_per_hour": Key(float, 0.0, "ordinary cars between population-"
+                                            "weighted random edges (randomTrips.py + duarouter)",
+                                            minimum=0.0),
+    },
     "sumo": {
         "step_length_s": Key(float, 1.0, "SUMO's step; the air model acts every air.dt_s of it",
                              above=0.0),

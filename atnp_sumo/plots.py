@@ -85,3 +85,32 @@ def plot_scenario_map(path: Path, *, title: str, region, population, road_shapes
     fig.savefig(tmp)
     plt.close(fig)
     tmp.replace(path)
+
+
+def plot_comparison(path: Path, series: dict[str, tuple[np.ndarray, np.ndarray]],
+                    title: str) -> None:
+    """Air vs ground: cumulative distributions of passenger wait and door-to-door time.
+
+    ``series`` maps a mode name to (waits [s], door-to-door times [s])."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), dpi=110)
+    colours = {"air": "#1f77b4", "ground": "#ff7f0e"}
+    for ax, k, label in ((axes[0], 0, "wait at the vertiport [min]"),
+                         (axes[1], 1, "door-to-door time [min]")):
+        for mode, values in series.items():
+            v = np.sort(np.asarray(values[k], float)) / 60.0
+            if len(v) == 0:
+                continue
+            ax.step(v, np.arange(1, len(v) + 1) / len(v), where="post", color=colours.get(mode),
+                    label=f"{mode} (n = {len(v)}, median {np.median(v):.1f} min)")
+        ax.set_xlabel(label)
+        ax.set_ylabel("share of passengers")
+        ax.set_ylim(0, 1.02)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="lower right")
+    fig.suptitle(title)
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp)
+    plt.close(fig)
+    tmp.replace(path)

@@ -29,7 +29,7 @@ OVERRIDES = {
     "seed": "seed", "agents": "air.agents", "vertiports": "map.vertiports",
     "passengers": "demand.passengers", "assignment": "control.assignment",
     "flight_level": "control.flight_level", "trajectory": "control.trajectory",
-    "levels": "air.flight_levels",
+    "levels": "air.flight_levels", "ground_taxis": "ground.taxis", "dispatch": "ground.dispatch",
 }
 
 
@@ -50,7 +50,7 @@ def get_parser() -> argparse.ArgumentParser:
                    help="air taxis, SUMO ground taxis serving the same passengers, or both in "
                         "one run (default: air)")
     p.add_argument("--ground-taxis", type=int, help="ground fleet size (default: the air fleet's)")
-    p.add_argument("--dispatch", default="greedy",
+    p.add_argument("--dispatch",
                    help="SUMO's taxi dispatch algorithm: greedy, greedyClosest, greedyShared, "
                         "routeExtension (default: greedy)")
     p.add_argument("--gui", action="store_true", help="watch in sumo-gui (through TraCI)")
@@ -182,6 +182,18 @@ GROUND_ROUTES = "ground.rou.xml"
 GROUND_TRIPINFO = "ground-tripinfo.xml"
 
 
+def write_comparison_plot(out_dir: Path, scenario: Scenario, args) -> None:
+    from atnp_sumo.airrun import TRIPINFO
+    from atnp_sumo.plots import plot_comparison
+    from atnp_sumo.tripmetrics import ride_times
+
+    files = {"air": out_dir / TRIPINFO, "ground": out_dir / GROUND_TRIPINFO}
+    series = {mode: ride_times(p) for mode, p in files.items() if p.is_file()}
+    plot_comparison(out_dir / "comparison.png", series,
+                    f"{scenario.name}: the same passengers by air taxi and by ground taxi "
+                    f"(seed {scenario['seed']})")
+
+
 def ground_summary(out_dir: Path, table, air_run, counts: dict, timing: dict,
                    interrupted: bool, args) -> dict:
     """The ground block of summary.json, from SUMO's own tripinfo file (same metric names as
@@ -200,7 +212,7 @@ def ground_summary(out_dir: Path, table, air_run, counts: dict, timing: dict,
         "sim_time_s": end,
         "passengers_total": len(d),
         "unroutable_passengers": len(counts["unroutable"]),
-        "dispatch_algorithm": args.dispatch,
+        "dispatch_algorithm": air_run.scenario["ground.dispatch"],
         "taxis": counts["taxis"],
         "end_reason": ("interrupted" if interrupted else "all delivered"
                        if delivered == counts["persons"] else "time cap"),
@@ -212,12 +224,8 @@ def run(scenario: Scenario, args) -> int:
     from atnp_sumo.airrun import AirRun, initial_vertiports
     from atnp_sumo.scenario import attach_road_positions, check_output_dir, write_map_files
     from atnp_sumo.sumo.cosim import co_simulate
-    from atnp_sumo.sumo.ground import (
-        DISPATCH_ALGORITHMS,
-        ground_sumo_options,
-        write_ground_routes,
-    )
     from atnp_sumo.sumo.ground import ground_done as sumo_ground_done
+    from atnp_sumo.sumo.ground import ground_sumo_options, write_ground_routes
     from atnp_sumo.sumo.session import SumoSession
     from atnp_sumo.vertiport_map import build_map
 
@@ -226,12 +234,6 @@ def run(scenario: Scenario, args) -> int:
     if abs(ratio - round(ratio)) > 1e-9:
         raise InputError("air.dt_s must be a whole number of SUMO steps", file=scenario.source,
                          key="sumo.step_length_s", value=step)
-    if args.dispatch not in DISPATCH_ALGORITHMS:
-        raise InputError(f"unknown dispatch algorithm (expected one of "
-                         f"{', '.join(DISPATCH_ALGORITHMS)})", key="--dispatch",
-                         value=args.dispatch)
-    if args.ground_taxis is not None and args.ground_taxis < 1:
-        raise InputError("must be >= 1", key="--ground-taxis", value=args.ground_taxis)
     out_dir = Path(args.output_dir) if args.output_dir else Path("output") / scenario.name
     out_dir = check_output_dir(out_dir)
     rng = np.random.default_rng(scenario["seed"])  # the run's one generator
@@ -241,15 +243,25 @@ def run(scenario: Scenario, args) -> int:
     air_run = AirRun(scenario, table, rng, out_dir, fly=args.mode != "ground")
     ground_counts, sumo_options, ground_done = None, None, None
     if args.mode != "air":
-        taxis = args.ground_taxis or scenario["air.agents"]
+        taxis = scenario["ground.taxis"] or scenario["air.agents"]
         d = air_run.demand
         ground_counts = write_ground_routes(
             out_dir / GROUND_ROUTES, road_edge=table.road_edge, road_pos=table.road_pos,
             taxi_vertiports=initial_vertiports(table.arrival_rate_per_h, taxis),
             passenger_ids=air_run.passenger_ids, time_s=d.time_s, origin=d.origin,
             destination=d.destination)
-        sumo_options = {"route-files": GROUND_ROUTES, **ground_sumo_options(
-            tripinfo=out_dir / GROUND_TRIPINFO, dispatch=args.dispatch, seed=scenario["seed"])}
+        route_files = [GROUND_ROUTES]
+        if scenario["ground.background_vehicles_per_hour"] > 0:
+            from atnp_sumo.roads import network_path
+            from atnp_sumo.sumo.background import write_background_traffic
+
+            route_files.append(write_background_traffic(
+                out_dir, network_path(table.region), table.population,
+                vehicles_per_hour=scenario["ground.background_vehicles_per_hour"],
+                end_s=air_run.cap_s, seed=scenario["seed"]).name)
+        sumo_options = {"route-files": ",".join(route_files), **ground_sumo_options(
+            tripinfo=out_dir / GROUND_TRIPINFO, dispatch=scenario["ground.dispatch"],
+            seed=scenario["seed"])}
         last_depart = float(d.time_s[-1]) if len(d) else 0.0
         ground_done = lambda conn: sumo_ground_done(conn, last_depart)  # noqa: E731
     map_files = write_map_files(table, scenario, out_dir, sumo_options)
@@ -281,6 +293,8 @@ def run(scenario: Scenario, args) -> int:
             extra["ground"] = ground_summary(out_dir, table, air_run, ground_counts, timing,
                                              interrupted, args)
         summary = air_run.finish(interrupted=interrupted, wall_time_s=wall, extra=extra)
+        if args.mode == "both":
+            write_comparison_plot(out_dir, scenario, args)
     if not args.quiet:
         print(f"{scenario.name} ({args.mode}): {scenario['control.assignment']} / "
               f"{scenario['control.flight_level']} / {scenario['control.trajectory']}, "

@@ -86,3 +86,19 @@ def tripinfo_metrics(path: str | Path, *, sim_time_s: float,
         "occupied_time_s": occupied_s,
         "mean_speed_m_s": route_m / service_s if service_s else None,
     }
+
+
+def ride_times(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """(waits of every person in the file, door-to-door times of the delivered ones) [s]."""
+    waits, door = [], []
+    for _, element in ET.iterparse(str(path), events=("end",)):
+        if element.tag == "personinfo":
+            ride = element.find("ride")
+            if ride is not None:
+                wait = float(ride.get("waitingTime", "nan"))
+                if math.isfinite(wait) and wait >= 0:
+                    waits.append(wait)
+                    if float(ride.get("arrival", "-1")) >= 0:
+                        door.append(wait + float(ride.get("duration")))
+            element.clear()
+    return np.asarray(waits), np.asarray(door)

@@ -64,6 +64,8 @@ def main() -> None:
     report("NYC 40 agents / 12 vertiports", run_case("nyc", ["--agents", "40"]))
     report("Bay Area 300 agents / 20 vertiports",
            run_case("bayarea", ["--agents", "300", "--vertiports", "20"]))
+    print("\nair and ground together (--mode both, greedy baselines, ground fleet = air fleet):")
+    report("NYC 40 air + 40 ground taxis", run_case("nyc", ["--agents", "40", "--mode", "both"]))
     print("\nstep cost, Bay Area, 20 vertiports, first 2,000 s (200 steps), FCD and conflict log"
           " off (counts kept):")
     print(f"{'agents':>8} {'ms / step':>10} {'air ms':>8} {'sumo ms':>8} {'loop x real time':>17}")

@@ -87,5 +87,29 @@ def test_unknown_dispatch_algorithm(tmp_path, cli):
                "--dispatch", "telepathy")
     assert done.returncode == 2
     assert done.stderr.strip().splitlines() == [
-        "error: --dispatch = 'telepathy': unknown dispatch algorithm (expected one of greedy, "
-        "greedyClosest, greedyShared, routeExtension)"]
+        "error: --dispatch = 'telepathy': must be one of greedy, greedyClosest, greedyShared, "
+        "routeExtension"]
+
+
+def test_background_traffic_is_population_weighted_and_routed(tmp_path, cli):
+    folder = tmp_path / "scen"
+    folder.mkdir()
+    from pathlib import Path
+
+    project = Path(__file__).resolve().parents[2]
+    (folder / "scenario.toml").write_text(
+        f'region = "nyc"\nname = "nyc"\nnetworks_dir = "{project / "networks"}"\n'
+        "[ground]\nbackground_vehicles_per_hour = 600.0\ndispatch = \"greedyClosest\"\n")
+    out = tmp_path / "out"
+    done = cli("run", folder, "--output-dir", out, "--mode", "both", *SMALL)
+    assert done.returncode == 0, done.stderr
+    routes = ET.parse(out / "background.rou.xml").getroot().findall("vehicle")
+    cap = json.loads((out / "summary.json").read_text())["air"]["time_cap_s"]
+    assert abs(len(routes) - 600.0 * cap / 3600.0) < 0.1 * 600.0 * cap / 3600.0 + 5
+    assert all(v.find("route") is not None for v in routes)  # duarouter routed them
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["ground"]["dispatch_algorithm"] == "greedyClosest"
+    # cars are no taxis: the taxi count stays the ground fleet's
+    assert summary["ground"]["taxis"] == 4
+    cfg = (out / "nyc.sumocfg").read_text()
+    assert "ground.rou.xml,background.rou.xml" in cfg
