@@ -167,6 +167,20 @@ class AirRun:
                  "duration": float(pax.dropoff_s[j] - pax.pickup_s[j]),
                  "routeLength": float(pax.flown_m[j])})
 
+    def _write_unfinished_passengers(self) -> None:
+        """Passengers who had arrived but were not delivered when the run ended, as SUMO's
+        ``--tripinfo-output.write-unfinished`` writes them: the wait so far, -1 for what did
+        not happen."""
+        pax, t = self.world.passengers, self.world.t
+        for j in np.flatnonzero((pax.time_s <= t) & (pax.state != DELIVERED)).tolist():
+            picked = not np.isnan(pax.pickup_s[j])
+            self.tripinfo.write_person(
+                self.passenger_ids[j], float(pax.time_s[j]), None,
+                {"vehicle": self.agent_ids[int(pax.agent[j])] if picked else "",
+                 "depart": float(pax.pickup_s[j]) if picked else None, "arrival": None,
+                 "waitingTime": float((pax.pickup_s[j] if picked else t) - pax.time_s[j]),
+                 "duration": None, "routeLength": float(pax.flown_m[j]) if picked else None})
+
     def _write_taxis(self) -> None:
         w, f = self.world, self.world.fleet
         vp = self.table.ids
@@ -208,6 +222,7 @@ class AirRun:
         """Write the taxis' tripinfos, passengers.csv and summary.json; close every file."""
         if not self.finished_outputs:
             if self.fly:
+                self._write_unfinished_passengers()
                 self._write_taxis()
             self.close()
             write_text_atomic(self.out.path(PASSENGERS), self._passengers_csv())

@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from atnp_sumo.world import DELIVERED, FUTURE, AirWorld
+from atnp_sumo.world import DELIVERED, AirWorld
 
 
 def _finite(value: float) -> float | None:
@@ -31,7 +31,7 @@ def air_metrics(world: AirWorld, los_events: int, nmac_events: int) -> dict:
     n = world.fleet.n
     agent_hours = n * t / 3600.0
     delivered = pax.state == DELIVERED
-    arrived = pax.state != FUTURE
+    arrived = pax.time_s <= t  # arrived by the end, released or not
     wait = np.where(np.isnan(pax.pickup_s), t - pax.time_s, pax.pickup_s - pax.time_s)[arrived]
     o, d = pax.origin[delivered], pax.destination[delivered]
     distance = np.hypot(world.vertiport_x[d] - world.vertiport_x[o],

@@ -5,10 +5,13 @@ A step advances the world from ``t`` to ``t + dt`` in this order (all array oper
 1. **Arrivals**: passengers whose arrival time is ``<= t`` start waiting.
 2. **Boarding** (agents grounded at ``t``): an agent assigned to a passenger waiting where it
    stands boards that passenger; an agent with no passenger and no exclusive assignment boards the
-   longest-waiting passenger at its vertiport that no other agent is assigned to. Boarding takes
+   longest-waiting passenger at its vertiport that no other agent is assigned to (for policies
+   that re-match every step, a claim by an agent that is not at that vertiport does not count:
+   the claim is provisional and the passenger should not wait beside an idle taxi). Boarding takes
    no time (the paper has no loading time).
 3. **Assignment** sets every agent's target (``fleet.target``): an agent with a passenger flies
-   to its destination; the others follow the assignment policy.
+   to its destination; the others follow the assignment policy. Agents just assigned to a
+   passenger at the vertiport where they stand board at once (a second boarding pass).
 4. **Flight levels**: every grounded agent about to take off gets a level, or is held (-1).
 5. **Trajectory**: the joint action (turn rates, landing, takeoff headings).
 6. **Dynamics**: taking-off agents leave on their heading and fly one step; flying agents that
@@ -54,6 +57,10 @@ class AirTaxiSim:
         self.trajectory = trajectory
         p = world.params
         self.tracker = EncounterTracker({"los": p.los_m, "nmac": p.nmac_m})
+        # Time is kept as a whole number of steps, so it never drifts from k * dt (SUMO's clock
+        # counts milliseconds; a float sum of dt would slip past it after thousands of steps).
+        self.steps = 0
+        self.t0 = world.t
 
     @property
     def finished(self) -> bool:
@@ -87,7 +94,12 @@ class AirTaxiSim:
         spare = np.flatnonzero(grounded & (f.assigned < 0) & (f.passenger < 0))
         if len(spare):
             waiting = pax.waiting()
-            waiting = waiting[pax.agent[waiting] < 0]
+            claimer = pax.agent[waiting]
+            unclaimed = claimer < 0
+            if self.assignment.rematches:
+                # A provisional claim by an agent that is not standing here does not count.
+                unclaimed |= f.grounded_at[np.maximum(claimer, 0)] != pax.origin[waiting]
+            waiting = waiting[unclaimed]
             if len(waiting):
                 # Rank the unclaimed passengers per vertiport (oldest first) and the spare
                 # agents per vertiport (lowest index first), then pair equal ranks.
@@ -102,6 +114,8 @@ class AirTaxiSim:
                 common, ij, ia = np.intersect1d(key_j, key_a, return_indices=True)
                 if len(common):
                     j, agents = j_order[ij], a_order[ia]
+                    stale = pax.agent[j]
+                    f.assigned[stale[stale >= 0]] = -1  # those claims are void now
                     f.passenger[agents] = j
                     pax.state[j] = RIDING
                     pax.agent[j] = agents
@@ -118,6 +132,9 @@ class AirTaxiSim:
         self._release_arrivals()
         boarded = self._board()
         self.assignment.assign(w)
+        again = self._board()  # agents assigned where they stand leave now, not next step
+        if len(again):
+            boarded = np.sort(np.concatenate([boarded, again]))
         # Agents with a passenger always fly to its destination, whatever the policy did.
         riding = f.passenger >= 0
         f.target[riding] = pax.destination[f.passenger[riding]]
@@ -153,10 +170,11 @@ class AirTaxiSim:
         w.flown_m += step_m
         carrying = flying & (f.passenger >= 0)
         w.occupied_m[carrying] += step_m[carrying]
-        w.occupied_s[carrying] += dt
+        # Time with a customer aboard, flying or held on the ground (as SUMO's taxi device).
+        w.occupied_s[f.passenger >= 0] += dt
         pax.flown_m[f.passenger[carrying]] += step_m[carrying]
 
-        t_end = w.t + dt
+        t_end = self.t0 + (self.steps + 1) * dt
         arrived = land_idx[(f.passenger[land_idx] >= 0)]
         arrived = arrived[pax.destination[f.passenger[arrived]] == f.grounded_at[arrived]]
         delivered = f.passenger[arrived]
@@ -168,4 +186,5 @@ class AirTaxiSim:
         airborne = f.flying
         events = self.tracker.update(t_end, f.x, f.y, f.level, airborne)
         w.t = t_end
+        self.steps += 1
         return StepReport(t_end, boarded, np.sort(delivered), departing, land_idx, held, events)

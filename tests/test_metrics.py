@@ -40,3 +40,13 @@ def test_metrics_of_an_empty_run_are_null_not_nan():
     m = air_metrics(w, 0, 0)
     assert m["wait_mean_s"] is None and m["trip_ratio_mean"] is None
     assert m["los_per_agent_hour"] is None
+
+
+def test_a_passenger_arriving_during_the_last_step_counts_as_waiting():
+    p = AirParams()
+    vx, vy = np.array([0.0, 5000.0]), np.array([0.0, 0.0])
+    w = AirWorld(p, vx, vy, np.ones(2), FleetState.grounded(np.array([0]), vx, vy),
+                 Passengers.from_demand(Demand(np.array([5.0]), np.array([0]), np.array([1]))))
+    w.t = 10.0  # the arrival at 5 s is released only at the next decision
+    m = air_metrics(w, 0, 0)
+    assert m["passengers_waiting"] == 1 and m["wait_mean_s"] == 5.0

@@ -158,3 +158,59 @@ def test_orbit_escape_reaches_a_target_that_plain_greedy_circles():
         if w.fleet.grounded_at[0] == 0:
             break
     assert w.fleet.grounded_at[0] == 0
+
+
+class HoldFirst(SingleLevel):
+    """Holds every departure for the first ``n`` decisions."""
+
+    def __init__(self, n):
+        self.n = n
+
+    def choose(self, world, departing):
+        self.n -= 1
+        return np.full(len(departing), -1 if self.n >= 0 else 0)
+
+
+def test_occupied_time_counts_holds_with_a_passenger_aboard():
+    w = world([0, 20_000], [0, 0], [0], [0.0], [0], [1])
+    sim = AirTaxiSim(w, GreedyAssignment(), HoldFirst(3), GreedyTrajectory())
+    run(sim)
+    pax = w.passengers
+    assert pax.dropoff_s[0] - pax.pickup_s[0] == PARAMS.min_flight_time_s(20_000.0) + 30.0
+    assert w.occupied_s[0] == pax.dropoff_s[0] - pax.pickup_s[0]  # as the ride's duration
+
+
+def test_the_clock_is_a_whole_number_of_steps():
+    p = AirParams(dt_s=0.1)
+    w = world([0, 20_000], [0, 0], [0], [1e9], [0], [1], params=p)
+    sim = AirTaxiSim(w, GreedyAssignment(), SingleLevel(), GreedyTrajectory())
+    for _ in range(20_000):
+        sim.step()
+    assert w.t == 20_000 * 0.1  # a float sum of 0.1 would be 1999.9999999997
+
+
+def test_an_idle_agent_boards_a_passenger_provisionally_claimed_from_afar():
+    from atnp_sumo.control.proposed import ProposedAssignment
+
+    w = world([0, 30_000, 60_000], [0, 0, 0], [0, 2], [0.0], [0], [1])
+    w.passengers.released = 1
+    w.passengers.state[0] = WAITING
+    # last step's matching gave the passenger to agent 1, 60 km away
+    w.fleet.assigned[1] = 0
+    w.passengers.agent[0] = 1
+    sim = AirTaxiSim(w, ProposedAssignment(), SingleLevel(), GreedyTrajectory())
+    report = sim.step()
+    assert report.boarded.tolist() == [0]
+    assert w.passengers.agent[0] == 0 and w.fleet.passenger[0] == 0
+    assert w.fleet.assigned[1] == -1
+
+
+def test_first_dispatch_claims_stay_binding():
+    w = world([0, 30_000, 60_000], [0, 0, 0], [0, 2], [0.0], [0], [1])
+    w.passengers.released = 1
+    w.passengers.state[0] = WAITING
+    w.fleet.assigned[1] = 0
+    w.passengers.agent[0] = 1
+    sim = AirTaxiSim(w, FirstDispatch(), SingleLevel(), GreedyTrajectory())
+    report = sim.step()
+    assert report.boarded.tolist() == [] and w.passengers.agent[0] == 1

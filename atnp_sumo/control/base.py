@@ -33,6 +33,10 @@ class AssignmentPolicy:
     every agent without a passenger on board. The base class assigns nobody."""
 
     name = "none"
+    #: True for policies that redo every assignment each step (``proposed``): their claims on
+    #: passengers are provisional, so an idle agent standing at a claimed passenger's vertiport
+    #: may board it when the claiming agent is elsewhere (see :mod:`atnp_sumo.sim`).
+    rematches = False
 
     def assign(self, world: AirWorld) -> None:
         return None

@@ -117,6 +117,7 @@ class ProposedAssignment(AssignmentPolicy):
     """Murty k-best candidates, final choice by distribution matching, re-matched every step."""
 
     name = "proposed"
+    rematches = True
 
     def __init__(self, k: int = 10):
         if k < 1:

@@ -30,7 +30,9 @@ class AirStepListener(StepListener):
         now = self.session.time()
         run = self.air_run
         dt = run.world.params.dt_s
-        while run.t + dt <= now + 1e-9 and not run.done and not self.should_stop():
+        # Half a SUMO step of slack: the air clock is k * dt exactly, SUMO's counts milliseconds.
+        slack = 0.5 * self.session.step_length_s
+        while run.t + dt <= now + slack and not run.done and not self.should_stop():
             start = time.perf_counter()
             report = run.advance()
             self.air_wall_s += time.perf_counter() - start
@@ -66,7 +68,7 @@ def co_simulate(session: SumoSession, air_run, *, mirror: bool = True, on_step=N
         f = air_run.world.fleet
         poi_mirror = AirMirror(conn, air_run.agent_ids, f.x, f.y) if mirror else None
         listener = AirStepListener(session, air_run, poi_mirror, on_step, should_stop)
-        conn.addStepListener(listener)
+        listener_id = conn.addStepListener(listener)
     dt = air_run.world.params.dt_s
 
     def finished() -> bool:
@@ -77,8 +79,13 @@ def co_simulate(session: SumoSession, air_run, *, mirror: bool = True, on_step=N
         return air_ok and ground_ok
 
     start = time.perf_counter()
-    while not finished() and not should_stop():
-        session.step_to(session.time() + dt)
+    try:
+        while not finished() and not should_stop():
+            session.step_to(session.time() + dt)
+    finally:
+        # libsumo's listeners are global to the process: leave none behind for the next run.
+        if listener is not None and session.conn is not None:
+            conn.removeStepListener(listener_id)
     wall = time.perf_counter() - start
     air_s = listener.air_wall_s if listener else 0.0
     return {"wall_s": wall, "air_s": air_s, "sumo_s": wall - air_s,

@@ -177,7 +177,11 @@ def test_sigterm_leaves_valid_files_and_an_interrupted_summary(tmp_path, xsd_err
                          ("air-fcd.xml", "fcd_file.xsd")):
         assert xsd_errors(out / name, schema) == [], name
     persons = ET.parse(out / "air-tripinfo.xml").getroot().findall("personinfo")
-    assert len(persons) == s["air"]["passengers_delivered"]
+    arrived = [p for p in persons if float(p.find("ride").get("arrival")) >= 0]
+    assert len(arrived) == s["air"]["passengers_delivered"]
+    # the passengers still waiting or riding are written too, as SUMO writes unfinished ones
+    assert len(persons) - len(arrived) == (s["air"]["passengers_waiting"]
+                                           + s["air"]["passengers_riding"])
 
 
 @pytest.mark.slow
