@@ -176,3 +176,16 @@ def test_twins_prefer_the_longest_waiting_passengers():
     cost = np.full((1, 5), 1000.0)
     got = k_best_candidates(cost, np.zeros(5, dtype=int), 3)
     assert [g.cols.tolist() for g in got] == [[0], [1], [2]]
+
+
+def test_twins_vary_the_served_passengers_before_their_pairing():
+    from atnp_sumo.control.proposed import k_best_candidates
+
+    # two agents, four interchangeable passengers at one vertiport: six different pairs of
+    # passengers come first, each paired with the agents in order
+    cost = np.array([[100.0] * 4, [200.0] * 4])
+    got = k_best_candidates(cost, np.zeros(4, dtype=int), 8)
+    sets = [frozenset(g.cols.tolist()) for g in got]
+    assert len(set(sets[:6])) == 6
+    assert all(list(g.cols) == sorted(g.cols) for g in got[:6])
+    assert len({(tuple(g.rows), tuple(g.cols)) for g in got}) == 8

@@ -24,7 +24,8 @@ sends ``r_v`` agents to vertiport ``v`` with ``q_v`` waiting passengers comes wi
 ``prod_v q_v! / (q_v - r_v)!`` optimal twins (the same agents, other passengers of the same
 vertiports, in other orders). When that count reaches ``k``, the ``k`` best assignments are all
 optimal, and :func:`k_best_candidates` lists ``k`` of those twins directly from one Hungarian
-solve, in a fixed order (longest-waiting passengers first), instead of running Murty's algorithm:
+solve, in a fixed order (sets of passengers before re-pairings of a set, longest-waiting first),
+instead of running Murty's algorithm:
 the same costs, so the same candidates up to the order of equal-cost ties (which Murty's
 algorithm leaves open as well). Otherwise it runs Murty's algorithm on the full matrix. The
 candidates differ in which passengers (so which destinations) they serve, which is exactly what
@@ -46,7 +47,7 @@ def k_best_candidates(cost: np.ndarray, column_class: np.ndarray, k: int) -> lis
     """The ``k`` cheapest assignments of ``cost`` whose columns of equal ``column_class`` are
     identical (see the module docstring). Columns of a class are taken in index order (pass
     them oldest first). Returns :class:`~atnp_sumo.control.murty.Assignment` values."""
-    from itertools import islice, permutations, product
+    from itertools import islice, product
     from math import fsum, perm
 
     from scipy.optimize import linear_sum_assignment
@@ -68,9 +69,11 @@ def k_best_candidates(cost: np.ndarray, column_class: np.ndarray, k: int) -> lis
             twins = k  # enough; the exact count does not matter
     if twins < k:
         return k_best_assignments(cost, k)
-    # The first k of the product of each class's ordered selections, the last class varying
-    # fastest: it never needs more than the first k selections of any class.
-    choices = [list(islice(permutations(members.tolist(), len(agents)), k))
+    # The first k of the product of each class's selections, the last class varying fastest: it
+    # never needs more than the first k selections of any class. Within a class, every *set* of
+    # passengers comes first (paired with the agents in order), then the re-pairings of a set:
+    # the sets decide the destinations, so the candidates differ where the choice matters.
+    choices = [list(islice(_selections(members.tolist(), len(agents)), k))
                for agents, members in factors]
     out = []
     all_agents = np.concatenate([agents for agents, _ in factors])
@@ -80,6 +83,17 @@ def k_best_candidates(cost: np.ndarray, column_class: np.ndarray, k: int) -> lis
         r, c = all_agents[order].astype(np.intp), picked[order]
         out.append(Assignment(fsum(cost[r, c].tolist()), r, c))
     return out
+
+
+def _selections(members: list[int], r: int):
+    """Every ordered choice of ``r`` of ``members``: the sorted ones (one per set, oldest sets
+    first) before the others."""
+    from itertools import combinations, permutations
+
+    yield from combinations(members, r)
+    for choice in permutations(members, r):
+        if any(a > b for a, b in zip(choice, choice[1:], strict=False)):
+            yield choice
 
 
 def matching_costs(world: AirWorld, waiting: np.ndarray) -> np.ndarray:
