@@ -180,6 +180,7 @@ def main(argv=None) -> int:
 
 GROUND_ROUTES = "ground.rou.xml"
 GROUND_TRIPINFO = "ground-tripinfo.xml"
+SUMO_LOG = "sumo-messages.log"
 
 
 def write_comparison_plot(out_dir: Path, scenario: Scenario, args) -> None:
@@ -198,6 +199,7 @@ def ground_summary(out_dir: Path, table, air_run, counts: dict, timing: dict,
                    interrupted: bool, args) -> dict:
     """The ground block of summary.json, from SUMO's own tripinfo file (same metric names as
     the air block where they apply)."""
+    from atnp_sumo.sumo.ground import count_warnings
     from atnp_sumo.tripmetrics import tripinfo_metrics
 
     d = air_run.demand
@@ -212,6 +214,8 @@ def ground_summary(out_dir: Path, table, air_run, counts: dict, timing: dict,
         "sim_time_s": end,
         "passengers_total": len(d),
         "unroutable_passengers": len(counts["unroutable"]),
+        "unroutable_ids": counts["unroutable"],
+        "sumo_warnings": count_warnings(out_dir / SUMO_LOG),
         "dispatch_algorithm": air_run.scenario["ground.dispatch"],
         "taxis": counts["taxis"],
         "end_reason": ("interrupted" if interrupted else "all delivered"
@@ -245,14 +249,22 @@ def run(scenario: Scenario, args) -> int:
     if args.mode != "air":
         taxis = scenario["ground.taxis"] or scenario["air.agents"]
         d = air_run.demand
+        from atnp_sumo.roads import network_path
+        from atnp_sumo.sumo.roadgraph import RoadGraph
+
+        reachable = RoadGraph.from_net(network_path(table.region)).edge_reachability(
+            table.road_edge)
         ground_counts = write_ground_routes(
             out_dir / GROUND_ROUTES, road_edge=table.road_edge, road_pos=table.road_pos,
             taxi_vertiports=initial_vertiports(table.arrival_rate_per_h, taxis),
             passenger_ids=air_run.passenger_ids, time_s=d.time_s, origin=d.origin,
-            destination=d.destination)
+            destination=d.destination, reachable=reachable)
+        if ground_counts["unroutable"] and not args.quiet:
+            print(f"warning: {len(ground_counts['unroutable'])} passenger(s) cannot travel by "
+                  "road between their vertiports (disconnected road network); the ground "
+                  "fleet skips them (summary: ground.unroutable_passengers)", file=sys.stderr)
         route_files = [GROUND_ROUTES]
         if scenario["ground.background_vehicles_per_hour"] > 0:
-            from atnp_sumo.roads import network_path
             from atnp_sumo.sumo.background import write_background_traffic
 
             route_files.append(write_background_traffic(
@@ -261,7 +273,7 @@ def run(scenario: Scenario, args) -> int:
                 end_s=air_run.cap_s, seed=scenario["seed"]).name)
         sumo_options = {"route-files": ",".join(route_files), **ground_sumo_options(
             tripinfo=out_dir / GROUND_TRIPINFO, dispatch=scenario["ground.dispatch"],
-            seed=scenario["seed"])}
+            seed=scenario["seed"], message_log=out_dir / SUMO_LOG)}
         last_depart = float(d.time_s[-1]) if len(d) else 0.0
         ground_done = lambda conn: sumo_ground_done(conn, last_depart)  # noqa: E731
     map_files = write_map_files(table, scenario, out_dir, sumo_options)
@@ -295,6 +307,9 @@ def run(scenario: Scenario, args) -> int:
         summary = air_run.finish(interrupted=interrupted, wall_time_s=wall, extra=extra)
         if args.mode == "both":
             write_comparison_plot(out_dir, scenario, args)
+        if ground_counts is not None and extra["ground"]["sumo_warnings"] and not args.quiet:
+            print(f"note: SUMO wrote {extra['ground']['sumo_warnings']} warning(s) to "
+                  f"{out_dir / SUMO_LOG}", file=sys.stderr)
     if not args.quiet:
         print(f"{scenario.name} ({args.mode}): {scenario['control.assignment']} / "
               f"{scenario['control.flight_level']} / {scenario['control.trajectory']}, "

@@ -28,10 +28,12 @@ TAXI_TYPE = "groundtaxi"
 
 def write_ground_routes(path: Path, *, road_edge: list[str], road_pos: np.ndarray,
                         taxi_vertiports: np.ndarray, passenger_ids: list[str],
-                        time_s: np.ndarray, origin: np.ndarray, destination: np.ndarray) -> dict:
+                        time_s: np.ndarray, origin: np.ndarray, destination: np.ndarray,
+                        reachable: np.ndarray | None = None) -> dict:
     """Write the ground taxis and persons; returns counts (``taxis``, ``persons``,
-    ``unroutable``: passengers whose origin and destination share one road edge, which SUMO
-    cannot ride; they are left out and counted)."""
+    ``unroutable``: the passengers SUMO could not carry, left out and counted: their origin and
+    destination share one road edge, or ``reachable[o, d]`` (vertiport road edge o can drive to
+    d, e.g. :meth:`RoadGraph.edge_reachability`) is False on a disconnected network)."""
     lines = [header("routes", "routes_file.xsd").rstrip("\n")]
     lines.append(f'    <vType id="{TAXI_TYPE}" vClass="taxi" personCapacity="1" '
                  'color="255,200,0">')
@@ -44,7 +46,7 @@ def write_ground_routes(path: Path, *, road_edge: list[str], road_pos: np.ndarra
     unroutable = []
     for j, pid in enumerate(passenger_ids):
         o, d = int(origin[j]), int(destination[j])
-        if road_edge[o] == road_edge[d]:
+        if road_edge[o] == road_edge[d] or (reachable is not None and not reachable[o, d]):
             unroutable.append(pid)
             continue
         lines.append(f'    <person id={attr(pid)} depart="{time_s[j]:.2f}" '
@@ -57,9 +59,13 @@ def write_ground_routes(path: Path, *, road_edge: list[str], road_pos: np.ndarra
             "unroutable": unroutable}
 
 
-def ground_sumo_options(*, tripinfo: Path, dispatch: str, seed: int) -> dict[str, str]:
-    """The SUMO options of a run with ground taxis (for ``write_sumocfg(extra=...)``)."""
+def ground_sumo_options(*, tripinfo: Path, dispatch: str, seed: int,
+                        message_log: Path | None = None) -> dict[str, str]:
+    """The SUMO options of a run with ground taxis (for ``write_sumocfg(extra=...)``). SUMO's
+    warnings go to ``message_log`` (counted in the summary) instead of flooding the terminal."""
+    logs = {"message-log": message_log.name, "no-warnings": "false"} if message_log else {}
     return {
+        **logs,
         "tripinfo-output": tripinfo.name,
         "tripinfo-output.write-unfinished": "true",
         "device.taxi.dispatch-algorithm": dispatch,
@@ -72,3 +78,11 @@ def ground_sumo_options(*, tripinfo: Path, dispatch: str, seed: int) -> dict[str
 def ground_done(conn, last_depart_s: float) -> bool:
     """Every person has appeared and none is left in the simulation (all delivered)."""
     return conn.simulation.getTime() > last_depart_s and conn.person.getIDCount() == 0
+
+
+def count_warnings(log: Path) -> int:
+    """Warnings SUMO wrote to its message log."""
+    if not log.is_file():
+        return 0
+    with open(log, encoding="utf-8", errors="replace") as f:
+        return sum(1 for line in f if line.startswith("Warning:"))

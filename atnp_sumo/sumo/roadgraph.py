@@ -95,3 +95,17 @@ class RoadGraph:
             route.append(lookup[(previous, node)])
             node = previous
         return route[::-1]
+
+    def edge_reachability(self, edge_ids: list[str]) -> np.ndarray:
+        """``reach[a, b]``: a vehicle on edge ``edge_ids[a]`` can drive to edge ``edge_ids[b]``
+        (from the end of a to the start of b; an edge reaches itself). Unknown edges reach
+        nothing."""
+        index = {str(e): k for k, e in enumerate(self.edge_id)}
+        known = np.array([e in index for e in edge_ids])
+        k = np.array([index.get(e, 0) for e in edge_ids])
+        starts, ends = self.edge_from[k], self.edge_to[k]
+        dist = dijkstra(self._matrix(), directed=True, indices=np.unique(ends))
+        row = {n: r for r, n in enumerate(np.unique(ends).tolist())}
+        reach = np.isfinite(dist[[row[n] for n in ends.tolist()]][:, starts])
+        np.fill_diagonal(reach, True)
+        return reach & known[:, None] & known[None, :]

@@ -113,3 +113,46 @@ def test_background_traffic_is_population_weighted_and_routed(tmp_path, cli):
     assert summary["ground"]["taxis"] == 4
     cfg = (out / "nyc.sumocfg").read_text()
     assert "ground.rou.xml,background.rou.xml" in cfg
+
+
+def test_a_disconnected_network_makes_passengers_unroutable(tmp_path, nyc, lattice_arrays,
+                                                            edge_types):
+    """Two islands of road: trips across are found unreachable up front, left out, counted."""
+    import numpy as np
+
+    from atnp_sumo.sumo.ground import write_ground_routes
+    from atnp_sumo.sumo.netbuild import build_network
+    from atnp_sumo.sumo.roadgraph import RoadGraph
+
+    west_nodes, west_edges = lattice_arrays(n=4, x0=2000.0, y0=2000.0)
+    east_nodes, east_edges = lattice_arrays(n=4, x0=20000.0, y0=2000.0)
+    east_nodes = {**east_nodes, "id": np.char.add("east_", east_nodes["id"].astype(str))}
+    east_edges = {**east_edges, **{k: np.char.add("east_", east_edges[k].astype(str))
+                                   for k in ("id", "from", "to")}}
+    nodes = {k: np.concatenate([west_nodes[k], east_nodes[k]]) for k in west_nodes}
+    edges = {k: np.concatenate([west_edges[k], east_edges[k]]) for k in west_edges}
+    net = tmp_path / "islands.net.xml.gz"
+    build_network(nyc, nodes, edges, net, edge_types=edge_types)
+    graph = RoadGraph.from_net(net)
+    west = [e for e in graph.edge_id.tolist() if not e.startswith("east_")][:2]
+    east = [e for e in graph.edge_id.tolist() if e.startswith("east_")][:1]
+    road_edge = west + east  # vertiports 0 and 1 on the west island, 2 on the east
+    reach = graph.edge_reachability(road_edge)
+    assert reach[0, 1] and reach[1, 0] and not reach[0, 2] and not reach[2, 1]
+    counts = write_ground_routes(
+        tmp_path / "g.rou.xml", road_edge=road_edge, road_pos=np.array([5.0, 5.0, 5.0]),
+        taxi_vertiports=np.array([0]), passenger_ids=["p0", "p1", "p2"],
+        time_s=np.array([1.0, 2.0, 3.0]), origin=np.array([0, 0, 2]),
+        destination=np.array([1, 2, 0]), reachable=reach)
+    assert counts["unroutable"] == ["p1", "p2"] and counts["persons"] == 1
+    persons = ET.parse(tmp_path / "g.rou.xml").getroot().findall("person")
+    assert [p.get("id") for p in persons] == ["p0"]
+
+
+def test_sumo_warnings_are_counted(tmp_path):
+    from atnp_sumo.sumo.ground import count_warnings
+
+    log = tmp_path / "sumo-messages.log"
+    log.write_text("Loading net-file ... done.\nWarning: a\nWarning: b\nError: c\n")
+    assert count_warnings(log) == 2
+    assert count_warnings(tmp_path / "missing.log") == 0
