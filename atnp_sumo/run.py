@@ -252,8 +252,8 @@ def run(scenario: Scenario, args) -> int:
         from atnp_sumo.roads import network_path
         from atnp_sumo.sumo.roadgraph import RoadGraph
 
-        reachable = RoadGraph.from_net(network_path(table.region)).edge_reachability(
-            table.road_edge)
+        roads = RoadGraph.from_net(network_path(table.region))  # read once for both uses
+        reachable = roads.edge_reachability(table.road_edge)
         ground_counts = write_ground_routes(
             out_dir / GROUND_ROUTES, road_edge=table.road_edge, road_pos=table.road_pos,
             taxi_vertiports=initial_vertiports(table.arrival_rate_per_h, taxis),
@@ -270,7 +270,7 @@ def run(scenario: Scenario, args) -> int:
             route_files.append(write_background_traffic(
                 out_dir, network_path(table.region), table.population,
                 vehicles_per_hour=scenario["ground.background_vehicles_per_hour"],
-                end_s=air_run.cap_s, seed=scenario["seed"]).name)
+                end_s=air_run.cap_s, seed=scenario["seed"], graph=roads).name)
         sumo_options = {"route-files": ",".join(route_files), **ground_sumo_options(
             tripinfo=out_dir / GROUND_TRIPINFO, dispatch=scenario["ground.dispatch"],
             seed=scenario["seed"], message_log=out_dir / SUMO_LOG)}

@@ -22,9 +22,8 @@ from atnp_sumo.xmlutil import atomic_write_text, attr
 WEIGHT_FLOOR = 0.01
 
 
-def edge_weights(net_path: Path, population: PopulationGrid) -> tuple[list[str], np.ndarray]:
+def edge_weights(graph: RoadGraph, population: PopulationGrid) -> tuple[list[str], np.ndarray]:
     """Population density [people / km^2] at each normal edge's middle, floored."""
-    graph = RoadGraph.from_net(net_path)
     mid = np.array([s[len(s) // 2] if len(s) > 2 else s.mean(axis=0) for s in graph.edge_shapes])
     row, col = population.cell_of(mid[:, 0], mid[:, 1])
     density = np.where(row >= 0, population.density_per_km2()[np.maximum(row, 0),
@@ -34,9 +33,12 @@ def edge_weights(net_path: Path, population: PopulationGrid) -> tuple[list[str],
 
 
 def write_background_traffic(out_dir: Path, net_path: Path, population: PopulationGrid, *,
-                             vehicles_per_hour: float, end_s: float, seed: int) -> Path:
-    """Write ``background.rou.xml`` (routed cars); returns its path."""
-    ids, weights = edge_weights(net_path, population)
+                             vehicles_per_hour: float, end_s: float, seed: int,
+                             graph: RoadGraph | None = None) -> Path:
+    """Write ``background.rou.xml`` (routed cars); returns its path. ``graph`` is the network
+    already read (parsing a region's network takes seconds)."""
+    graph = RoadGraph.from_net(net_path) if graph is None else graph
+    ids, weights = edge_weights(graph, population)
     body = "".join(f"        <edge id={attr(e)} value=\"{w:.3f}\"/>\n"
                    for e, w in zip(ids, weights, strict=True))
     text = (f'<edgedata>\n    <interval begin="0" end="{end_s:.0f}">\n{body}    </interval>\n'
