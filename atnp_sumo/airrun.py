@@ -232,13 +232,16 @@ class AirRun:
         air["end_reason"] = ("interrupted" if interrupted else "all delivered" if delivered_all
                              else "time cap")
         air["time_cap_s"] = self.cap_s
+        # the run's clock is SUMO's: it may go on after the air side is done (ground taxis)
+        sim_end = max(self.world.t, float((extra or {}).get("timing_s", {}).get("end_time_s", 0)))
         summary = {
             "atnp_sumo_version": __version__,
             "scenario": str(self.scenario.directory),
             "seed": self.scenario["seed"],
             "config": self.scenario.flat(),
             "wall_time_s": wall_time_s,
-            "real_time_factor": (self.world.t / wall_time_s) if wall_time_s > 0 else None,
+            "sim_time_s": sim_end,
+            "real_time_factor": (sim_end / wall_time_s) if wall_time_s > 0 else None,
             "interrupted": interrupted,
             "files": sorted(p.name for p in self.out.directory.iterdir()
                             if p.is_file() and not p.name.startswith(".")) + [SUMMARY],

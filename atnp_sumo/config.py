@@ -41,6 +41,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
                     minimum=0),
         "networks_dir": Key(str, "../../networks",
                             "folder holding the region folders, relative to the scenario"),
+        "mode": Key(str, "both", "air taxis only, SUMO ground taxis only, or both serving the "
+                    "same passengers in one run (--mode)", choices=("air", "ground", "both")),
     },
     "map": {
         "vertiports": Key(int, 12, "number of vertiports m (Algorithm GenerateVertiports)",
@@ -110,6 +112,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "background_vehicles_per_hour": Key(float, 0.0, "ordinary cars between population-"
                                             "weighted random edges (randomTrips.py + duarouter)",
                                             minimum=0.0),
+        "pickup_duration_s": Key(float, 0.0, "a ground taxi's stop to pick a passenger up (SUMO's "
+                                 "device.taxi.pickUpDuration); 0 = instant boarding, as by air",
+                                 minimum=0.0),
+        "dropoff_duration_s": Key(float, 0.0, "a ground taxi's stop to drop a passenger off, "
+                                  "counted in the ride (device.taxi.dropOffDuration; SUMO's own "
+                                  "default is 60); 0 = instant, as by air", minimum=0.0),
     },
     "sumo": {
         "step_length_s": Key(float, 1.0, "SUMO's step; the air model acts every air.dt_s of it",
@@ -233,3 +241,67 @@ def load_scenario(directory: str | Path) -> Scenario:
     except UnicodeDecodeError:
         raise InputError("not a UTF-8 text file", file=path) from None
     return parse_scenario(data, source=path, directory=path.parent)
+
+
+DOCS_INTRO = """\
+# scenario.toml reference
+
+A scenario folder holds `scenario.toml` and `<name>.sumocfg`. Unknown keys, wrong types and
+impossible values are rejected with one line naming the file, key and value (exit code 2).
+Keys in a section are written under `[section]`; the table names them `section.key`.
+Command-line options of `python -m atnp_sumo.run` override them. Defaults are the paper's
+Experiment Parameters; units are SI and spelled in the key names.
+
+This page is generated from the schema in `atnp_sumo/config.py`:
+`python -m atnp_sumo.config --docs docs/scenario.md` rewrites it.
+"""
+
+
+DOCS_GROUND = """
+## Ground taxis: what SUMO is told
+
+With `mode = "ground"` or `"both"` the run's passengers are also SUMO persons riding SUMO taxis
+(`lines="taxi"`), between the road positions of their vertiports. Fixed settings, beside the
+`ground.*` keys above: dispatch every 10 s (the air model's step), idle taxis stop where they
+are (`device.taxi.idle-algorithm stop`), one seat per taxi like an air taxi, taxis start at the
+vertiports in proportion to their arrival rates like the air fleet, and SUMO's warnings go to
+`sumo-messages.log` (after 10 of one kind SUMO prints a total line instead; the summary counts
+all of them). Pick-up and drop-off are instant by default, as by air; SUMO's own defaults would
+be 0 s to pick up and 60 s to drop off. Both modes stop at the same time cap
+(`demand.time_cap_s`); a mode still serving then reports `end_reason = "time cap"`.
+"""
+
+
+def reference_markdown() -> str:
+    """``docs/scenario.md``: every key of :data:`SCHEMA` with its type, default and meaning."""
+    lines = [DOCS_INTRO, "| key | type | default | meaning |", "| --- | --- | --- | --- |"]
+    for section, keys in SCHEMA.items():
+        for key, spec in keys.items():
+            dotted = f"{section}.{key}" if section else key
+            default = {"region": "required", "name": "folder name"}.get(dotted, repr(spec.default))
+            meaning = spec.doc
+            if spec.choices:
+                meaning += f" (one of {', '.join(spec.choices)})"
+            lines.append(f"| `{dotted}` | {spec.kind.__name__} | {default} | {meaning} |")
+    return "\n".join(lines) + "\n" + DOCS_GROUND
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    from atnp_sumo.xmlutil import atomic_write_text
+
+    parser = argparse.ArgumentParser(prog="python -m atnp_sumo.config",
+                                     description="Print or write the scenario.toml reference.")
+    parser.add_argument("--docs", metavar="PATH", help="write the markdown reference to PATH")
+    args = parser.parse_args(argv)
+    text = reference_markdown()
+    if args.docs:
+        atomic_write_text(Path(args.docs), text)
+    else:
+        print(text, end="")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

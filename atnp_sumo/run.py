@@ -2,7 +2,8 @@
 
     python -m atnp_sumo.run SCENARIO_DIR [--output-dir DIR] [--seed N] [--agents N]
         [--vertiports M] [--passengers P] [--assignment NAME] [--flight-level NAME]
-        [--trajectory NAME] [--levels F] [--gui] [--quiet]
+        [--trajectory NAME] [--levels F] [--mode air|ground|both] [--ground-taxis N]
+        [--dispatch NAME] [--gui] [--quiet]
 
 Command-line values override ``scenario.toml``. Outputs go to ``--output-dir`` (default
 ``output/<scenario name>`` under the current folder); see :mod:`atnp_sumo.airrun`. Bad input:
@@ -30,6 +31,7 @@ OVERRIDES = {
     "passengers": "demand.passengers", "assignment": "control.assignment",
     "flight_level": "control.flight_level", "trajectory": "control.trajectory",
     "levels": "air.flight_levels", "ground_taxis": "ground.taxis", "dispatch": "ground.dispatch",
+    "mode": "mode",
 }
 
 
@@ -46,9 +48,9 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--flight-level", help=f"one of {', '.join(PHASES['flight_level'])}")
     p.add_argument("--trajectory", help=f"one of {', '.join(PHASES['trajectory'])}")
     p.add_argument("--levels", type=int, help="number of flight levels")
-    p.add_argument("--mode", choices=("air", "ground", "both"), default="air",
+    p.add_argument("--mode", choices=("air", "ground", "both"),
                    help="air taxis, SUMO ground taxis serving the same passengers, or both in "
-                        "one run (default: air)")
+                        "one run (default: the scenario's mode, both unless it says otherwise)")
     p.add_argument("--ground-taxis", type=int, help="ground fleet size (default: the air fleet's)")
     p.add_argument("--dispatch",
                    help="SUMO's taxi dispatch algorithm: greedy, greedyClosest, greedyShared, "
@@ -82,9 +84,11 @@ def apply_overrides(scenario: Scenario, args) -> Scenario:
 class Progress:
     """One status line on stderr, redrawn at most twice a second."""
 
-    def __init__(self, total: int, quiet: bool):
+    def __init__(self, total: int, quiet: bool, *, air: bool = True, ground=None):
         self.total = total
         self.quiet = quiet
+        self.air = air
+        self.ground = ground  # a GroundWatch, which counts SUMO's deliveries
         self.start = time.perf_counter()
         self.last = 0.0
 
@@ -95,14 +99,20 @@ class Progress:
         if now - self.last < 0.5 and not run.done:
             return
         self.last = now
-        delivered = int(np.count_nonzero(run.world.passengers.state == 3))
+        counts = []
+        if self.air:
+            counts.append(("air", int(np.count_nonzero(run.world.passengers.state == 3))))
+        if self.ground is not None:
+            counts.append(("ground", self.ground.delivered))
         wall = max(now - self.start, 1e-9)
-        width = 30
-        filled = int(width * delivered / max(self.total, 1))
-        t = run.t
+        width = 20
+        least = min(n for _, n in counts)
+        filled = int(width * least / max(self.total, 1))
+        t = run.t if self.ground is None else max(run.t, self.ground.now)
         sys.stderr.write(
-            f"\r[{'#' * filled}{'.' * (width - filled)}] {delivered}/{self.total} delivered"
-            f" | sim {int(t // 3600):d}:{int(t % 3600 // 60):02d}:{int(t % 60):02d}"
+            f"\r[{'#' * filled}{'.' * (width - filled)}] delivered "
+            + ", ".join(f"{mode} {n}/{self.total}" for mode, n in counts)
+            + f" | sim {int(t // 3600):d}:{int(t % 3600 // 60):02d}:{int(t % 60):02d}"
             f" | {t / wall:,.0f}x real time ")
         sys.stderr.flush()
 
@@ -195,8 +205,8 @@ def write_comparison_plot(out_dir: Path, scenario: Scenario, args) -> None:
                     f"(seed {scenario['seed']})")
 
 
-def ground_summary(out_dir: Path, table, air_run, counts: dict, timing: dict,
-                   interrupted: bool, args) -> dict:
+def ground_summary(out_dir: Path, table, air_run, counts: dict, stranded: list[str],
+                   timing: dict, interrupted: bool) -> dict:
     """The ground block of summary.json, from SUMO's own tripinfo file (same metric names as
     the air block where they apply)."""
     from atnp_sumo.sumo.ground import count_warnings
@@ -210,16 +220,18 @@ def ground_summary(out_dir: Path, table, air_run, counts: dict, timing: dict,
     path = out_dir / GROUND_TRIPINFO
     metrics = tripinfo_metrics(path, sim_time_s=end, od_distance_m=od) if path.is_file() else {}
     delivered = metrics.get("passengers_delivered", 0)
+    unroutable = counts["unroutable"] + stranded
     metrics.update({
         "sim_time_s": end,
         "passengers_total": len(d),
-        "unroutable_passengers": len(counts["unroutable"]),
-        "unroutable_ids": counts["unroutable"],
+        "unroutable_passengers": len(unroutable),
+        "unroutable_ids": unroutable,
+        "sumo_aborted_passengers": len(stranded),
         "sumo_warnings": count_warnings(out_dir / SUMO_LOG),
         "dispatch_algorithm": air_run.scenario["ground.dispatch"],
         "taxis": counts["taxis"],
         "end_reason": ("interrupted" if interrupted else "all delivered"
-                       if delivered == counts["persons"] else "time cap"),
+                       if delivered + len(stranded) == counts["persons"] else "time cap"),
     })
     return metrics
 
@@ -228,8 +240,7 @@ def run(scenario: Scenario, args) -> int:
     from atnp_sumo.airrun import AirRun, initial_vertiports
     from atnp_sumo.scenario import attach_road_positions, check_output_dir, write_map_files
     from atnp_sumo.sumo.cosim import co_simulate
-    from atnp_sumo.sumo.ground import ground_done as sumo_ground_done
-    from atnp_sumo.sumo.ground import ground_sumo_options, write_ground_routes
+    from atnp_sumo.sumo.ground import GroundWatch, ground_sumo_options, write_ground_routes
     from atnp_sumo.sumo.session import SumoSession
     from atnp_sumo.vertiport_map import build_map
 
@@ -244,9 +255,10 @@ def run(scenario: Scenario, args) -> int:
     table = attach_road_positions(build_map(scenario, rng))
 
     started = time.perf_counter()
-    air_run = AirRun(scenario, table, rng, out_dir, fly=args.mode != "ground")
-    ground_counts, sumo_options, ground_done = None, None, None
-    if args.mode != "air":
+    mode = scenario["mode"]
+    air_run = AirRun(scenario, table, rng, out_dir, fly=mode != "ground")
+    ground_counts, sumo_options, ground_watch = None, None, None
+    if mode != "air":
         taxis = scenario["ground.taxis"] or scenario["air.agents"]
         d = air_run.demand
         from atnp_sumo.roads import network_path
@@ -258,7 +270,9 @@ def run(scenario: Scenario, args) -> int:
             out_dir / GROUND_ROUTES, road_edge=table.road_edge, road_pos=table.road_pos,
             taxi_vertiports=initial_vertiports(table.arrival_rate_per_h, taxis),
             passenger_ids=air_run.passenger_ids, time_s=d.time_s, origin=d.origin,
-            destination=d.destination, reachable=reachable)
+            destination=d.destination, reachable=reachable,
+            pickup_duration_s=scenario["ground.pickup_duration_s"],
+            dropoff_duration_s=scenario["ground.dropoff_duration_s"])
         if ground_counts["unroutable"] and not args.quiet:
             print(f"warning: {len(ground_counts['unroutable'])} passenger(s) cannot travel by "
                   "road between their vertiports (disconnected road network); the ground "
@@ -274,11 +288,11 @@ def run(scenario: Scenario, args) -> int:
         sumo_options = {"route-files": ",".join(route_files), **ground_sumo_options(
             tripinfo=out_dir / GROUND_TRIPINFO, dispatch=scenario["ground.dispatch"],
             seed=scenario["seed"], message_log=out_dir / SUMO_LOG)}
-        last_depart = float(d.time_s[-1]) if len(d) else 0.0
-        ground_done = lambda conn: sumo_ground_done(conn, last_depart)  # noqa: E731
+        ground_watch = GroundWatch(ground_counts["depart_s"])
     map_files = write_map_files(table, scenario, out_dir, sumo_options)
     sumocfg = next(p for p in map_files if p.suffix == ".sumocfg")
-    progress = Progress(len(air_run.demand), args.quiet)
+    progress = Progress(len(air_run.demand), args.quiet, air=mode != "ground",
+                        ground=ground_watch)
     session = SumoSession(sumocfg, gui=args.gui, step_length_s=step)
     stop = StopRequest()
     previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGTERM, signal.SIGINT)}
@@ -288,7 +302,7 @@ def run(scenario: Scenario, args) -> int:
         session.start()
         timing = co_simulate(session, air_run, mirror=scenario["sumo.mirror_pois"],
                              on_step=progress, should_stop=lambda: stop.requested,
-                             ground_done=ground_done)
+                             ground_done=ground_watch)
         interrupted = stop.requested
     except KeyboardInterrupt:
         interrupted = True
@@ -298,20 +312,26 @@ def run(scenario: Scenario, args) -> int:
         session.close()
         progress.close()
         wall = time.perf_counter() - started
-        extra = {"mode": args.mode}
+        extra = {"mode": mode}
         if timing:
             extra["timing_s"] = timing
         if ground_counts is not None:
-            extra["ground"] = ground_summary(out_dir, table, air_run, ground_counts, timing,
-                                             interrupted, args)
+            order = {pid: i for i, pid in enumerate(air_run.passenger_ids)}
+            stranded = sorted(ground_watch.stranded, key=order.__getitem__)
+            extra["ground"] = ground_summary(out_dir, table, air_run, ground_counts, stranded,
+                                             timing, interrupted)
+            if stranded and not args.quiet:
+                print(f"warning: SUMO gave up on {len(stranded)} passenger(s) no ground taxi "
+                      "could reach or deliver (summary: ground.unroutable_passengers)",
+                      file=sys.stderr)
         summary = air_run.finish(interrupted=interrupted, wall_time_s=wall, extra=extra)
-        if args.mode == "both":
+        if mode == "both":
             write_comparison_plot(out_dir, scenario, args)
         if ground_counts is not None and extra["ground"]["sumo_warnings"] and not args.quiet:
             print(f"note: SUMO wrote {extra['ground']['sumo_warnings']} warning(s) to "
                   f"{out_dir / SUMO_LOG}", file=sys.stderr)
     if not args.quiet:
-        print(f"{scenario.name} ({args.mode}): {scenario['control.assignment']} / "
+        print(f"{scenario.name} ({mode}): {scenario['control.assignment']} / "
               f"{scenario['control.flight_level']} / {scenario['control.trajectory']}, "
               f"{scenario['air.agents']} agents, {len(table)} vertiports, seed "
               f"{scenario['seed']}")

@@ -4,7 +4,8 @@
 ``ground-tripinfo.xml`` from ``--tripinfo-output``) and returns the same metric names for both, so
 air taxis and SUMO's ground taxis are compared by one definition:
 
-* ``passengers_delivered``: ``<personinfo>`` whose ride arrived (``ride@arrival`` >= 0);
+* ``passengers_delivered``: ``<personinfo>`` whose ride arrived (``ride@arrival`` >= 0) in a
+  vehicle (SUMO writes a person removed through TraCI with an arrival and ``vehicle="NULL"``);
 * ``wait_mean_s`` / ``wait_max_s``: ``ride@waitingTime`` (appearing at the origin to boarding)
   over all persons in the file, delivered or not (an unfinished person's wait so far);
 * ``in_vehicle_mean_s``: ``ride@duration`` of delivered persons;
@@ -32,6 +33,10 @@ def _mean(values) -> float | None:
     return float(np.mean(values)) if len(values) else None
 
 
+def _arrived(ride) -> bool:
+    return float(ride.get("arrival", "-1")) >= 0 and ride.get("vehicle") != "NULL"
+
+
 def tripinfo_metrics(path: str | Path, *, sim_time_s: float,
                      od_distance_m: Mapping[str, float] | None = None,
                      taxi_types: tuple[str, ...] | None = None) -> dict:
@@ -52,8 +57,7 @@ def tripinfo_metrics(path: str | Path, *, sim_time_s: float,
                 wait = float(ride.get("waitingTime", "nan"))
                 if math.isfinite(wait) and wait >= 0:
                     waits.append(wait)
-                arrival = float(ride.get("arrival", "-1"))
-                if arrival >= 0:
+                if _arrived(ride):
                     delivered += 1
                     duration = float(ride.get("duration"))
                     in_vehicle.append(duration)
@@ -98,7 +102,7 @@ def ride_times(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
                 wait = float(ride.get("waitingTime", "nan"))
                 if math.isfinite(wait) and wait >= 0:
                     waits.append(wait)
-                    if float(ride.get("arrival", "-1")) >= 0:
+                    if _arrived(ride):
                         door.append(wait + float(ride.get("duration")))
             element.clear()
     return np.asarray(waits), np.asarray(door)

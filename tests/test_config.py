@@ -36,6 +36,9 @@ def test_committed_scenarios_load_with_the_paper_defaults():
     ('region = "nyc"\n[air]\nspeed_m_s = -90\n', r"air\.speed_m_s = -90.0: must be > 0"),
     ('region = "nyc"\n[air]\nflight_levels = 0\n', r"air\.flight_levels = 0: must be >= 1"),
     ('region = "nyc"\n[air]\ndt_s = nan\n', r"air\.dt_s = nan: must be finite"),
+    ('region = "nyc"\nmode = "sea"\n', r"mode = 'sea': must be one of air, ground, both"),
+    ('region = "nyc"\n[ground]\ndropoff_duration_s = -1\n',
+     r"ground\.dropoff_duration_s = -1.0: must be >= 0"),
     ('[air]\nagents = 3\n', r"region = None: missing key"),
     ('region = "nyc"\n[air\n', r"not valid TOML"),
 ])
@@ -58,6 +61,13 @@ def test_overrides_are_checked_like_the_file(tmp_path):
     assert scenario.with_overrides({"air.agents": None})["air.agents"] == 40
     with pytest.raises(InputError, match=r"command line: air\.agents = 0: must be >= 1"):
         scenario.with_overrides({"air.agents": 0})
+
+
+def test_the_reference_page_is_the_generated_one():
+    from atnp_sumo.config import reference_markdown
+
+    assert (PROJECT / "docs" / "scenario.md").read_text() == reference_markdown(), (
+        "regenerate: python -m atnp_sumo.config --docs docs/scenario.md")
 
 
 def test_every_key_is_documented():

@@ -16,13 +16,12 @@ from atnp_sumo.sumo.session import AirMirror, SumoSession
 
 
 class AirStepListener(StepListener):
-    def __init__(self, session: SumoSession, air_run, mirror: AirMirror | None, on_step=None,
+    def __init__(self, session: SumoSession, air_run, mirror: AirMirror | None,
                  should_stop=lambda: False):
         self.session = session
         self.should_stop = should_stop
         self.air_run = air_run
         self.mirror = mirror
-        self.on_step = on_step
         self.air_steps = 0
         self.air_wall_s = 0.0
 
@@ -39,8 +38,6 @@ class AirStepListener(StepListener):
             self.air_steps += 1
             if self.mirror is not None:
                 self._mirror(report)
-            if self.on_step is not None:
-                self.on_step(run)
         return True
 
     def _mirror(self, report) -> None:
@@ -60,28 +57,30 @@ def co_simulate(session: SumoSession, air_run, *, mirror: bool = True, on_step=N
 
     The air model takes part when ``air_run.fly``; ``ground_done(conn) -> bool``, when given,
     says whether SUMO's ground taxis have delivered everyone. Both stop at the air run's time
-    cap. Returns timing figures."""
+    cap. ``on_step(air_run)`` is called after every dt of SUMO time (progress). Returns timing
+    figures."""
     conn = session.conn
     fly = air_run.fly
     listener = None
     if fly:
         f = air_run.world.fleet
         poi_mirror = AirMirror(conn, air_run.agent_ids, f.x, f.y) if mirror else None
-        listener = AirStepListener(session, air_run, poi_mirror, on_step, should_stop)
+        listener = AirStepListener(session, air_run, poi_mirror, should_stop)
         listener_id = conn.addStepListener(listener)
     dt = air_run.world.params.dt_s
 
     def finished() -> bool:
         if session.time() >= air_run.cap_s - 1e-9:
             return True
-        air_ok = not fly or air_run.done
-        ground_ok = ground_done is None or ground_done(conn)
-        return air_ok and ground_ok
+        ground_ok = ground_done is None or ground_done(conn)  # called every step: it watches
+        return ground_ok and (not fly or air_run.done)
 
     start = time.perf_counter()
     try:
         while not finished() and not should_stop():
             session.step_to(session.time() + dt)
+            if on_step is not None:
+                on_step(air_run)
     finally:
         # libsumo's listeners are global to the process: leave none behind for the next run.
         if listener is not None and session.conn is not None:

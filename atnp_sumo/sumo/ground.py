@@ -10,12 +10,22 @@ are the air run's (``p0``, ``p1``, ...), so both copies of a passenger carry the
 SUMO does the rest (dispatch, routing, driving) and writes ``ground-tripinfo.xml`` itself.
 Defaults (documented in ``docs/scenario.md``): dispatch algorithm ``greedy`` (SUMO's default:
 reservations in order, closest free taxi), dispatch every 10 s (the air model's dt), idle taxis
-stop where they are (``idle-algorithm stop``). Pick-up and drop-off take SUMO's default stop
-durations; air taxis board and alight instantly (the paper has no loading time).
+stop where they are (``idle-algorithm stop``). Pick-up and drop-off durations are set explicitly
+on the taxi type (``ground.pickup_duration_s``, ``ground.dropoff_duration_s``, default 0 s): air
+taxis board and alight instantly (the paper has no loading time), so by default both modes do.
+SUMO's own defaults are 0 s to pick up and 60 s to drop off, and the drop-off stop ends the ride:
+with them a ground ride is 60 s longer than the same ride with 0 (measured, and tested).
+
+Faults SUMO finds during the run: a reservation no taxi can serve is aborted by SUMO after
+``device.taxi.dispatch-keep-unreachable`` (3600 s) with a warning; :class:`GroundWatch` notices
+those stranded persons so the run does not wait for them until the time cap, and counts them.
+SUMO's warnings go to the run's message log; past 10 of one kind SUMO stops printing them and
+writes one "N total messages of type" line instead (:func:`count_warnings` counts all N).
 """
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -24,31 +34,39 @@ from atnp_sumo.xmlutil import atomic_write_text, attr, fmt, header
 
 DISPATCH_ALGORITHMS = ("greedy", "greedyClosest", "greedyShared", "routeExtension")
 TAXI_TYPE = "groundtaxi"
+AGGREGATE_WARNINGS = 10  # SUMO prints this many warnings of one kind, then one total line
 
 
 def write_ground_routes(path: Path, *, road_edge: list[str], road_pos: np.ndarray,
                         taxi_vertiports: np.ndarray, passenger_ids: list[str],
                         time_s: np.ndarray, origin: np.ndarray, destination: np.ndarray,
-                        reachable: np.ndarray | None = None) -> dict:
-    """Write the ground taxis and persons; returns counts (``taxis``, ``persons``,
-    ``unroutable``: the passengers SUMO could not carry, left out and counted: their origin and
+                        reachable: np.ndarray | None = None, pickup_duration_s: float = 0.0,
+                        dropoff_duration_s: float = 0.0) -> dict:
+    """Write the ground taxis and persons; returns counts (``taxis``, ``persons``, their
+    ``depart_s``, ``unroutable``: the passengers SUMO could not carry, left out and counted: their
+    origin and
     destination share one road edge, or ``reachable[o, d]`` (vertiport road edge o can drive to
     d, e.g. :meth:`RoadGraph.edge_reachability`) is False on a disconnected network)."""
     lines = [header("routes", "routes_file.xsd").rstrip("\n")]
     lines.append(f'    <vType id="{TAXI_TYPE}" vClass="taxi" personCapacity="1" '
                  'color="255,200,0">')
     lines.append('        <param key="has.taxi.device" value="true"/>')
+    lines.append('        <param key="device.taxi.pickUpDuration" '
+                 f'value={attr(fmt(pickup_duration_s))}/>')
+    lines.append('        <param key="device.taxi.dropOffDuration" '
+                 f'value={attr(fmt(dropoff_duration_s))}/>')
     lines.append("    </vType>")
     for i, vp in enumerate(np.asarray(taxi_vertiports).tolist()):
         lines.append(f'    <vehicle id="gtaxi{i}" type="{TAXI_TYPE}" depart="0.00" '
                      f'departPos={attr(fmt(road_pos[vp]))} line="taxi">'
                      f'<route edges={attr(road_edge[vp])}/></vehicle>')
-    unroutable = []
+    unroutable, depart_s = [], []
     for j, pid in enumerate(passenger_ids):
         o, d = int(origin[j]), int(destination[j])
         if road_edge[o] == road_edge[d] or (reachable is not None and not reachable[o, d]):
             unroutable.append(pid)
             continue
+        depart_s.append(float(time_s[j]))
         lines.append(f'    <person id={attr(pid)} depart="{time_s[j]:.2f}" '
                      f'departPos={attr(fmt(road_pos[o]))}><ride from={attr(road_edge[o])} '
                      f'to={attr(road_edge[d])} arrivalPos={attr(fmt(road_pos[d]))} '
@@ -56,14 +74,15 @@ def write_ground_routes(path: Path, *, road_edge: list[str], road_pos: np.ndarra
     lines.append("</routes>")
     atomic_write_text(path, "\n".join(lines) + "\n")
     return {"taxis": len(taxi_vertiports), "persons": len(passenger_ids) - len(unroutable),
-            "unroutable": unroutable}
+            "unroutable": unroutable, "depart_s": depart_s}
 
 
 def ground_sumo_options(*, tripinfo: Path, dispatch: str, seed: int,
                         message_log: Path | None = None) -> dict[str, str]:
     """The SUMO options of a run with ground taxis (for ``write_sumocfg(extra=...)``). SUMO's
     warnings go to ``message_log`` (counted in the summary) instead of flooding the terminal."""
-    logs = {"message-log": message_log.name, "no-warnings": "false"} if message_log else {}
+    logs = ({"log": message_log.name, "no-warnings": "false",
+             "aggregate-warnings": str(AGGREGATE_WARNINGS)} if message_log else {})
     return {
         **logs,
         "tripinfo-output": tripinfo.name,
@@ -75,14 +94,58 @@ def ground_sumo_options(*, tripinfo: Path, dispatch: str, seed: int,
     }
 
 
-def ground_done(conn, last_depart_s: float) -> bool:
-    """Every person has appeared and none is left in the simulation (all delivered)."""
-    return conn.simulation.getTime() > last_depart_s and conn.person.getIDCount() == 0
+class GroundWatch:
+    """When the ground side is done: every person has appeared and none is left except those
+    SUMO gave up on (a reservation no taxi can reach, aborted with a warning). Those stay in
+    SUMO, waiting, and are written unfinished to the tripinfo file; a person counts as stranded
+    once it has had no reservation and no vehicle at two checks in a row."""
+
+    def __init__(self, depart_s: np.ndarray, check_period_s: float = 300.0):
+        self.depart_s = np.sort(np.asarray(depart_s, dtype=float))  # of the persons SUMO has
+        self.last_depart_s = float(self.depart_s[-1]) if len(self.depart_s) else 0.0
+        self.check_period_s = check_period_s
+        self.delivered = 0  # as of the last call, at SUMO time now
+        self.now = 0.0
+        self.next_check_s = check_period_s
+        self.suspects: set[str] = set()
+        self.stranded: set[str] = set()
+
+    def __call__(self, conn) -> bool:
+        now = self.now = conn.simulation.getTime()
+        count = conn.person.getIDCount()
+        if count and now >= self.next_check_s:
+            self.next_check_s = now + self.check_period_s
+            self._check(conn)
+        # persons enter SUMO at their depart time and leave it when they arrive
+        appeared = int(np.searchsorted(self.depart_s, now, side="right"))
+        self.delivered = max(appeared - count, 0)
+        return now > self.last_depart_s and count <= len(self.stranded)
+
+    def _check(self, conn) -> None:
+        reserved = set()
+        for reservation in conn.person.getTaxiReservations(0):
+            reserved.update(reservation.persons)
+        loose = {p for p in conn.person.getIDList()
+                 if p not in reserved and not conn.person.getVehicle(p)}
+        self.stranded |= loose & self.suspects
+        self.suspects = loose - self.stranded
+
+
+_AGGREGATED = re.compile(r"(\d+) total messages of type: (.*)")
 
 
 def count_warnings(log: Path) -> int:
-    """Warnings SUMO wrote to its message log."""
+    """Warnings SUMO wrote to its log, including those it aggregated into a total line."""
     if not log.is_file():
         return 0
     with open(log, encoding="utf-8", errors="replace") as f:
-        return sum(1 for line in f if line.startswith("Warning:"))
+        texts = [line[len("Warning: "):].rstrip("\n") for line in f
+                 if line.startswith("Warning: ")]
+    count, kinds = 0, []
+    for text in texts:
+        if match := _AGGREGATED.fullmatch(text):
+            count += int(match.group(1))  # the total includes the ones SUMO printed first
+            kinds.append(re.compile(".*".join(map(re.escape, match.group(2).split("%")))))
+    count += sum(1 for text in texts if not _AGGREGATED.fullmatch(text)
+                 and not any(kind.fullmatch(text) for kind in kinds))
+    return count

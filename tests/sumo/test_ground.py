@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import pytest
 
@@ -94,8 +96,6 @@ def test_unknown_dispatch_algorithm(tmp_path, cli):
 def test_background_traffic_is_population_weighted_and_routed(tmp_path, cli):
     folder = tmp_path / "scen"
     folder.mkdir()
-    from pathlib import Path
-
     project = Path(__file__).resolve().parents[2]
     (folder / "scenario.toml").write_text(
         f'region = "nyc"\nname = "nyc"\nnetworks_dir = "{project / "networks"}"\n'
@@ -115,12 +115,11 @@ def test_background_traffic_is_population_weighted_and_routed(tmp_path, cli):
     assert "ground.rou.xml,background.rou.xml" in cfg
 
 
-def test_a_disconnected_network_makes_passengers_unroutable(tmp_path, nyc, lattice_arrays,
-                                                            edge_types):
-    """Two islands of road: trips across are found unreachable up front, left out, counted."""
+@pytest.fixture(scope="module")
+def islands(nyc, lattice_arrays, edge_types, tmp_path_factory):
+    """Two islands of road, 14 km apart: vertiports 0 and 1 on the west one, 2 on the east."""
     import numpy as np
 
-    from atnp_sumo.sumo.ground import write_ground_routes
     from atnp_sumo.sumo.netbuild import build_network
     from atnp_sumo.sumo.roadgraph import RoadGraph
 
@@ -131,12 +130,21 @@ def test_a_disconnected_network_makes_passengers_unroutable(tmp_path, nyc, latti
                                    for k in ("id", "from", "to")}}
     nodes = {k: np.concatenate([west_nodes[k], east_nodes[k]]) for k in west_nodes}
     edges = {k: np.concatenate([west_edges[k], east_edges[k]]) for k in west_edges}
-    net = tmp_path / "islands.net.xml.gz"
+    net = tmp_path_factory.mktemp("islands") / "islands.net.xml.gz"
     build_network(nyc, nodes, edges, net, edge_types=edge_types)
     graph = RoadGraph.from_net(net)
     west = [e for e in graph.edge_id.tolist() if not e.startswith("east_")][:2]
     east = [e for e in graph.edge_id.tolist() if e.startswith("east_")][:1]
-    road_edge = west + east  # vertiports 0 and 1 on the west island, 2 on the east
+    return net, graph, west + east
+
+
+def test_a_disconnected_network_makes_passengers_unroutable(tmp_path, islands):
+    """Trips across are found unreachable up front, left out, counted."""
+    import numpy as np
+
+    from atnp_sumo.sumo.ground import write_ground_routes
+
+    _, graph, road_edge = islands
     reach = graph.edge_reachability(road_edge)
     assert reach[0, 1] and reach[1, 0] and not reach[0, 2] and not reach[2, 1]
     counts = write_ground_routes(
@@ -149,6 +157,95 @@ def test_a_disconnected_network_makes_passengers_unroutable(tmp_path, nyc, latti
     assert [p.get("id") for p in persons] == ["p0"]
 
 
+# libsumo holds one simulation per process: the SUMO side runs in a child process.
+STRANDED_RUN = """
+import json, sys
+import libsumo
+from pathlib import Path
+from atnp_sumo.sumo.binaries import binary
+from atnp_sumo.sumo.ground import GroundWatch, ground_sumo_options
+net, folder = Path(sys.argv[1]), Path(sys.argv[2])
+options = ground_sumo_options(tripinfo=folder / "tripinfo.xml", dispatch="greedy", seed=1,
+                              message_log=folder / "sumo-messages.log")
+command = [str(binary("sumo")), "-n", str(net), "-r", "g.rou.xml", "--no-step-log", "true"]
+for key, value in options.items():
+    command += ["--" + key, value]
+libsumo.start(command)
+watch = GroundWatch(json.loads(sys.argv[3]))
+while not watch(libsumo) and libsumo.simulation.getTime() < 50000:
+    libsumo.simulationStep(libsumo.simulation.getTime() + 10)
+end = libsumo.simulation.getTime()
+libsumo.close()
+print(json.dumps({"end": end, "stranded": sorted(watch.stranded),
+                  "delivered": watch.delivered}))
+"""
+
+
+def test_passengers_sumo_cannot_deliver_are_counted_and_the_warnings_aggregated(tmp_path,
+                                                                                islands):
+    """Without the up-front check, SUMO itself finds the trips across the water impossible: it
+    aborts those reservations with a warning each (a flood, aggregated), the watch counts the
+    stranded persons and the ground side ends long before SUMO's end of time."""
+    import subprocess
+    import sys
+
+    import numpy as np
+
+    from atnp_sumo.sumo.ground import AGGREGATE_WARNINGS, count_warnings, write_ground_routes
+
+    net, _, road_edge = islands
+    n = 60  # every second one crosses to the east island
+    counts = write_ground_routes(
+        tmp_path / "g.rou.xml", road_edge=road_edge, road_pos=np.full(3, 5.0),
+        taxi_vertiports=np.array([0, 1]), passenger_ids=[f"p{i}" for i in range(n)],
+        time_s=np.arange(n) * 5.0, origin=np.zeros(n, dtype=int),
+        destination=np.tile([1, 2], n // 2), reachable=None)
+    project = Path(__file__).resolve().parents[2]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        filter(None, [str(project), os.environ.get("PYTHONPATH")]))}
+    departs = json.dumps(counts["depart_s"])
+    done = subprocess.run([sys.executable, "-c", STRANDED_RUN, net, tmp_path, departs],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=300, env=env)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    crossing = sorted(f"p{i}" for i in range(1, n, 2))
+    assert result["stranded"] == crossing
+    assert result["delivered"] == n // 2  # the watch's running count, for the progress line
+    # SUMO aborts after device.taxi.dispatch-keep-unreachable (3600 s); the watch needs two
+    # checks 300 s apart to call a person stranded (SUMO alone would run to 50,000 s)
+    assert result["end"] <= 5.0 * n + 3600 + 4 * 300
+    log = tmp_path / "sumo-messages.log"
+    assert count_warnings(log) >= n // 2
+    printed = [line for line in log.read_text().splitlines() if line.startswith("Warning:")]
+    assert len(printed) <= AGGREGATE_WARNINGS + 3  # the flood is cut short
+    assert done.stderr.count("Warning:") <= AGGREGATE_WARNINGS + 3
+    m = tripinfo_metrics(tmp_path / "tripinfo.xml", sim_time_s=result["end"])
+    assert m["passengers_total"] == n and m["passengers_delivered"] == n // 2
+
+
+def test_pick_up_and_drop_off_durations_are_the_scenarios(tmp_path, cli):
+    """SUMO's drop-off stop ends the ride: 60 s of it make the same first ride 60 s longer."""
+    project = Path(__file__).resolve().parents[2]
+    durations = {}
+    for dropoff in (0.0, 60.0):
+        folder = tmp_path / f"scen{dropoff:g}"
+        folder.mkdir()
+        (folder / "scenario.toml").write_text(
+            f'region = "nyc"\nname = "nyc"\nnetworks_dir = "{project / "networks"}"\n'
+            f"[ground]\ndropoff_duration_s = {dropoff}\n")
+        out = tmp_path / f"out{dropoff:g}"
+        done = cli("run", folder, "--output-dir", out, "--mode", "ground", *SMALL)
+        assert done.returncode == 0, done.stderr
+        vtype = ET.parse(out / "ground.rou.xml").getroot().find("vType")
+        params = {p.get("key"): p.get("value") for p in vtype.findall("param")}
+        assert float(params["device.taxi.dropOffDuration"]) == dropoff
+        assert float(params["device.taxi.pickUpDuration"]) == 0.0
+        first = next(p for p in ET.parse(out / "ground-tripinfo.xml").getroot()
+                     .findall("personinfo") if p.get("id") == "p0").find("ride")
+        durations[dropoff] = float(first.get("duration"))
+    assert durations[60.0] - durations[0.0] == pytest.approx(60.0, abs=1.0)
+
+
 def test_sumo_warnings_are_counted(tmp_path):
     from atnp_sumo.sumo.ground import count_warnings
 
@@ -156,3 +253,10 @@ def test_sumo_warnings_are_counted(tmp_path):
     log.write_text("Loading net-file ... done.\nWarning: a\nWarning: b\nError: c\n")
     assert count_warnings(log) == 2
     assert count_warnings(tmp_path / "missing.log") == 0
+    # past --aggregate-warnings, SUMO prints one total line for the rest of a kind
+    log.write_text("Warning: Teleporting vehicle 'a'; waited too long, lane='x', time=3.\n"
+                   "Warning: Teleporting vehicle 'b'; waited too long, lane='y', time=9.\n"
+                   "Warning: Another kind.\n"
+                   "Warning: 7 total messages of type: Teleporting vehicle '%'; waited too "
+                   "long, lane='%', time=%.\n")
+    assert count_warnings(log) == 7 + 1

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 PROJECT = Path(__file__).resolve().parents[2]
-SMALL = ("--agents", 4, "--vertiports", 4, "--passengers", 16, "--quiet")
+SMALL = ("--agents", 4, "--vertiports", 4, "--passengers", 16, "--quiet", "--mode", "air")
 
 
 @pytest.fixture(scope="module")
@@ -107,9 +107,12 @@ def test_bay_area_runs_with_each_baseline(tmp_path, cli, assignment, xsd_errors)
 
 def test_results_table_is_printed(tmp_path, cli):
     done = cli("run", "scenarios/nyc", "--output-dir", tmp_path, "--agents", 2,
-               "--vertiports", 3, "--passengers", 3)
+               "--vertiports", 3, "--passengers", 3)  # the default mode: air and ground
     assert done.returncode == 0, done.stderr
-    assert "passengers delivered" in done.stdout and "3 / 3" in done.stdout
+    row = next(line for line in done.stdout.splitlines() if "passengers delivered" in line)
+    assert row.split() == ["passengers", "delivered", "3", "/", "3", "3", "/", "3"]
+    assert summary(tmp_path)["mode"] == "both"
+    assert (tmp_path / "comparison.png").stat().st_size > 10_000
     assert "delivered" in done.stderr  # the progress bar
 
 
@@ -161,7 +164,7 @@ def test_sigterm_leaves_valid_files_and_an_interrupted_summary(tmp_path, xsd_err
     out = tmp_path / "out"
     proc = subprocess.Popen(
         [sys.executable, "-m", "atnp_sumo.run", "scenarios/nyc", "--output-dir", out,
-         "--agents", "60", "--passengers", "100000", "--quiet"],
+         "--agents", "60", "--passengers", "100000", "--quiet", "--mode", "air"],
         cwd=PROJECT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     fcd = out / "air-fcd.xml"
     deadline = time.time() + 120
@@ -188,10 +191,13 @@ def test_sigterm_leaves_valid_files_and_an_interrupted_summary(tmp_path, xsd_err
 @pytest.mark.parametrize("scenario", ["nyc", "bayarea"])
 def test_default_scenarios_run_to_completion_with_the_proposed_controller(tmp_path, cli,
                                                                           scenario, xsd_errors):
-    done = cli("run", f"scenarios/{scenario}", "--output-dir", tmp_path, "--quiet",
-               "--assignment", "proposed", "--flight-level", "density", "--trajectory", "mcts")
+    done = cli("run", f"scenarios/{scenario}", "--output-dir", tmp_path, "--quiet")
     assert done.returncode == 0, done.stderr
     s = summary(tmp_path)
+    assert s["mode"] == "both" and s["config"]["control.trajectory"] == "mcts"
+    assert s["ground"]["passengers_total"] == s["air"]["passengers_total"]
+    assert s["ground"]["passengers_delivered"] > 0
+    assert xsd_errors(tmp_path / "ground-tripinfo.xml", "tripinfo_file.xsd") == []
     assert s["air"]["end_reason"] == "all delivered"
     assert s["air"]["passengers_delivered"] == 10 * s["config"]["air.agents"]
     assert s["air"]["nmac_events"] <= 2
