@@ -3,12 +3,13 @@
     python -m atnp_sumo.run SCENARIO_DIR [--output-dir DIR] [--seed N] [--agents N]
         [--vertiports M] [--passengers P] [--assignment NAME] [--flight-level NAME]
         [--trajectory NAME] [--levels F] [--mode air|ground|both] [--ground-taxis N]
-        [--dispatch NAME] [--gui] [--quiet]
+        [--dispatch NAME] [--set KEY=VALUE ...] [--gui] [--quiet]
 
-Command-line values override ``scenario.toml``. Outputs go to ``--output-dir`` (default
-``output/<scenario name>`` under the current folder); see :mod:`atnp_sumo.airrun`. Bad input:
-one line on stderr, exit code 2. Interrupted (Ctrl-C, SIGTERM): files stay well-formed, the
-summary says ``"interrupted": true``, exit code 130.
+Command-line values override ``scenario.toml``; ``--set KEY=VALUE`` overrides any of its keys
+(dotted, as in ``docs/scenario.md``; VALUE is read as a TOML value, bare words as strings).
+Outputs go to ``--output-dir`` (default ``output/<scenario name>`` under the current folder);
+see :mod:`atnp_sumo.airrun`. Bad input: one line on stderr, exit code 2. Interrupted (Ctrl-C,
+SIGTERM): files stay well-formed, the summary says ``"interrupted": true``, exit code 130.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import argparse
 import signal
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -55,12 +57,33 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--dispatch",
                    help="SUMO's taxi dispatch algorithm: greedy, greedyClosest, greedyShared, "
                         "routeExtension (default: greedy)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="settings",
+                   help="override any scenario.toml key, e.g. --set control.k_best=5 "
+                        "--set output.fcd=false (repeatable)")
     p.add_argument("--gui", action="store_true", help="watch in sumo-gui (through TraCI)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or results table")
     return p
 
 
+def parse_setting(text: str) -> tuple[str, object]:
+    """``"air.agents=10"`` -> ``("air.agents", 10)``: the value as TOML, else a bare string."""
+    key, sep, raw = text.partition("=")
+    if not sep or not key.strip():
+        raise InputError("expected KEY=VALUE", key="--set", value=text)
+    try:
+        value = tomllib.loads(f"value = {raw}")["value"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key.strip(), value
+
+
 def apply_overrides(scenario: Scenario, args) -> Scenario:
+    for text in getattr(args, "settings", []):
+        key, value = parse_setting(text)
+        try:
+            scenario = scenario.with_overrides({key: value}, origin="--set")
+        except InputError as err:
+            raise InputError(err.message, key=f"--set {key}", value=value) from None
     for attr, key in OVERRIDES.items():
         value = getattr(args, attr)
         if value is None:

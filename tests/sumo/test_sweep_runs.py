@@ -1,0 +1,165 @@
+"""Sweeps end to end: a Dask LocalCluster, resuming, a run killed, a worker killed, Ctrl-C."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+PROJECT = Path(__file__).resolve().parents[2]
+TINY = """
+[set]
+mode = "air"
+"output.fcd" = false
+"air.agents" = 3
+"map.vertiports" = 4
+"""
+
+
+def sweep_file(tmp_path: Path, body: str, top: str = "") -> Path:
+    path = tmp_path / "tiny.toml"
+    path.write_text(f'scenario = "{PROJECT / "scenarios" / "nyc"}"\n' + top + TINY + body)
+    return path
+
+
+def environment() -> dict:
+    return {**os.environ, "PYTHONPATH": os.pathsep.join(
+        filter(None, [str(PROJECT), os.environ.get("PYTHONPATH")]))}
+
+
+def start_sweep(*args) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "atnp_sumo.sweep", *map(str, args)],
+                            cwd=PROJECT, env=environment(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def sweep(*args, timeout: float = 600) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "atnp_sumo.sweep", *map(str, args)],
+                          cwd=PROJECT, env=environment(), capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def results(directory: Path) -> dict[str, dict]:
+    with (directory / "results.csv").open() as f:
+        return {row["run_id"]: row for row in csv.DictReader(f)}
+
+
+def run_pids(marker: str) -> list[int]:
+    """Processes of ``python -m atnp_sumo.run`` whose command line holds ``marker``."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            command = (entry / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        text = b" ".join(command).decode(errors="replace")
+        if "atnp_sumo.run" in text and marker in text:
+            pids.append(int(entry.name))
+    return pids
+
+
+def wait_for(condition, timeout: float = 120.0) -> None:
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        if condition():
+            return
+        time.sleep(0.1)
+    raise AssertionError("timed out waiting")
+
+
+def test_a_two_by_two_sweep_on_a_dask_local_cluster(tmp_path):
+    path = sweep_file(tmp_path, '[[block]]\n"demand.passengers" = 12\n'
+                                '"control.assignment" = ["greedy", "proposed"]\n',
+                      top="seeds = [1, 2]\n")
+    out = tmp_path / "out"
+    done = sweep(path, "--dask-local", 2, "--output-dir", out)
+    assert done.returncode == 0, done.stderr
+    rows = results(out)
+    assert sorted(rows) == ["greedy_seed1", "greedy_seed2", "proposed_seed1", "proposed_seed2"]
+    for run_id, row in rows.items():
+        assert row["status"] == "ok" and row["error"] == ""
+        assert row["air.passengers_delivered"] == "12"
+        assert (out / run_id / "summary.json").is_file()
+    assert rows["proposed_seed2"]["control.assignment"] == "proposed"
+    assert rows["proposed_seed2"]["seed"] == "2"
+    # the same seed gives the same run, whichever worker ran it
+    assert rows["greedy_seed1"]["air.wait_mean_s"] != rows["greedy_seed2"]["air.wait_mean_s"]
+    assert (out / "sweep.toml").read_text() == path.read_text()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_killed_run_is_recorded_the_others_go_on_and_a_rerun_resumes(tmp_path):
+    # the second run has far more passengers than it can serve quickly: it is the one killed
+    path = sweep_file(tmp_path, '[[block]]\n"demand.passengers" = [12, 100000, 15]\n')
+    out = tmp_path / "out"
+    proc = start_sweep(path, "--workers", 2, "--output-dir", out)
+    wait_for(lambda: run_pids("passengers100000"))
+    time.sleep(1.0)
+    for pid in run_pids("passengers100000"):
+        os.kill(pid, signal.SIGKILL)
+    stdout, stderr = proc.communicate(timeout=600)
+    assert proc.returncode == 1, stderr  # a run failed; the sweep itself finished
+    rows = results(out)
+    assert rows["passengers12"]["status"] == rows["passengers15"]["status"] == "ok"
+    assert rows["passengers100000"]["status"] == "failed"
+    assert rows["passengers100000"]["error"] == "killed by SIGKILL"
+    finished = {k: (out / k / "summary.json").stat().st_mtime_ns
+                for k in ("passengers12", "passengers15")}
+
+    # resume: the finished runs are skipped, the failed one runs again (and now times out)
+    done = sweep(path, "--workers", 2, "--output-dir", out, "--run-timeout", 4)
+    assert "3 runs, 2 already done, 1 to run" in done.stdout
+    rows = results(out)
+    assert rows["passengers100000"]["status"] == "failed"
+    assert rows["passengers100000"]["error"] == "timed out after 4 s"
+    assert {k: (out / k / "summary.json").stat().st_mtime_ns for k in finished} == finished
+    assert rows["passengers12"]["air.passengers_delivered"] == "12"
+
+
+def test_ctrl_c_stops_the_runs_in_flight_keeps_the_table_and_a_rerun_finishes(tmp_path):
+    path = sweep_file(tmp_path, '[[block]]\n"demand.passengers" = [12, 100000]\n')
+    out = tmp_path / "out"
+    proc = start_sweep(path, "--workers", 2, "--output-dir", out)
+    wait_for(lambda: (out / "passengers100000" / "passengers.csv").exists()
+             or bool(run_pids("passengers100000")) and (out / "passengers12" / "summary.json")
+             .exists())
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr
+    rows = results(out)
+    assert rows["passengers12"]["status"] == "ok"
+    assert rows["passengers100000"]["status"] == "interrupted"
+    # the stopped run's own files are whole: it wrote an interrupted summary
+    assert '"interrupted": true' in (out / "passengers100000" / "summary.json").read_text()
+
+    done = sweep(path, "--output-dir", out, "--run-timeout", 3)
+    assert "2 runs, 1 already done, 1 to run" in done.stdout
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_dask_worker_killed_mid_run_loses_nothing(tmp_path):
+    """Dask gives the task of a dead worker to another one; the run's child process dies with
+    its worker instead of writing on as an orphan."""
+    path = sweep_file(tmp_path, '[[block]]\n"demand.passengers" = [12, 40]\n')
+    out = tmp_path / "out"
+    proc = start_sweep(path, "--dask-local", 2, "--output-dir", out)
+    wait_for(lambda: run_pids("passengers40"))
+    run_pid = run_pids("passengers40")[0]
+    worker = int(Path(f"/proc/{run_pid}/stat").read_text().split(")")[1].split()[1])
+    os.kill(worker, signal.SIGKILL)
+    stdout, stderr = proc.communicate(timeout=600)
+    assert proc.returncode == 0, stderr
+    rows = results(out)
+    assert rows["passengers40"]["status"] == "ok"
+    assert rows["passengers40"]["air.passengers_delivered"] == "40"
+    wait_for(lambda: not Path(f"/proc/{run_pid}").exists(), timeout=30)

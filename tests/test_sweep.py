@@ -1,0 +1,129 @@
+"""Sweep files: axes crossed, paired axes zipped, every run checked up front; the results table."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+
+import pytest
+
+from atnp_sumo.errors import InputError
+from atnp_sumo.sweep import load_sweep, results_csv_text, summary_metrics, summary_status
+
+PROJECT = Path(__file__).resolve().parents[1]
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "sweep.toml"
+    path.write_text(f'scenario = "{PROJECT / "scenarios" / "nyc"}"\n' + text)
+    return path
+
+
+def test_blocks_cross_their_axes_and_zip_lists_of_tables(tmp_path):
+    sweep = load_sweep(write(tmp_path, """
+seeds = [1, 2]
+[set]
+mode = "air"
+[[block]]
+"control.trajectory" = "mcts"
+"control.assignment" = ["greedy", "proposed"]
+fleet = [{ "air.agents" = 10, "map.vertiports" = 5 }, { "air.agents" = 40, "map.vertiports" = 12 }]
+[[block]]
+"control.trajectory" = "greedy"
+"air.agents" = 100
+"""))
+    assert len(sweep.runs) == 2 * 2 * 2 + 2
+    first = sweep.runs[0].settings
+    assert first == {"mode": "air", "control.trajectory": "mcts", "control.assignment": "greedy",
+                     "air.agents": 10, "map.vertiports": 5, "seed": 1}
+    pairs = {(r.settings["air.agents"], r.settings.get("map.vertiports")) for r in sweep.runs}
+    assert pairs == {(10, 5), (40, 12), (100, None)}  # zipped, never crossed
+    ids = [r.run_id for r in sweep.runs]
+    assert len(set(ids)) == len(ids)
+    assert ids[0] == "mcts_greedy_agents10_vertiports5_seed1"
+    assert sweep.swept_keys == ["mode", "control.trajectory", "control.assignment",
+                                "air.agents", "map.vertiports", "seed"]
+
+
+def test_the_same_run_named_twice_runs_once_and_seeds_can_be_cut(tmp_path):
+    path = write(tmp_path, """
+seeds = [1, 2, 3]
+[[block]]
+"control.assignment" = ["greedy", "proposed"]
+[[block]]
+"control.assignment" = "greedy"
+""")
+    assert len(load_sweep(path).runs) == 6
+    assert [r.settings["seed"] for r in load_sweep(path, seeds=1).runs] == [1, 1]
+
+
+def test_ids_stay_unique_when_runs_differ_in_keys_others_leave_out(tmp_path):
+    sweep = load_sweep(write(tmp_path, """
+[[block]]
+"control.assignment" = "greedy"
+[[block]]
+"control.assignment" = "greedy"
+"control.k_best" = 3
+[[block]]
+"control.assignment" = "proposed"
+"""))
+    ids = [r.run_id for r in sweep.runs]
+    assert len(set(ids)) == 3, ids
+
+
+@pytest.mark.parametrize(("text", "match"), [
+    ('[[block]]\n"air.agnets" = [1, 2]\n', r"air\.agnets = 1: unknown scenario key in block 1"),
+    ('[set]\ncolour = "red"\n', r"colour = 'red': unknown scenario key in \[set\]"),
+    ('[[block]]\n"air.agents" = [10, 0]\n', r"air\.agents = 0: must be >= 1"),
+    ('[[block]]\n"control.assignment" = ["psychic"]\n',
+     r"control\.assignment = 'psychic': unknown assignment controller"),
+    ('[[block]]\n"air.agents" = []\n', r"air\.agents = \[\]: empty axis"),
+    ('seeds = [1, -2]\n', r"seeds = \[1, -2\]: must be a list of seeds"),
+    ('speed = 3\n', r"speed = 3: unknown key"),
+    ('[[block]]\nfleet = [{ "air.agents" = 10 }, 3]\n', r"fleet = .*a list of values or a list"),
+    ('[[block\n', r"not valid TOML"),
+])
+def test_bad_sweep_files_name_file_key_and_value(tmp_path, text, match):
+    path = write(tmp_path, text)
+    with pytest.raises(InputError, match=match) as info:
+        load_sweep(path)
+    assert str(info.value).startswith(str(path)) and "\n" not in str(info.value)
+
+
+def test_a_missing_base_scenario_is_named(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text('scenario = "nowhere"\n')
+    with pytest.raises(InputError, match=r"s\.toml: scenario = 'nowhere': cannot load"):
+        load_sweep(path)
+
+
+def test_results_table_has_every_swept_key_and_metric(tmp_path):
+    sweep = load_sweep(write(tmp_path, '[[block]]\n"air.agents" = [3, 4]\n'))
+    summary = {"interrupted": False, "mode": "air", "sim_time_s": 100.0,
+               "real_time_factor": 50.0,
+               "air": {"agents": 3, "los_events": 2, "wait_mean_s": 12.5, "end_reason": "time cap",
+                       "unroutable_ids": ["x"]}}
+    rows = {sweep.runs[0].run_id: {"status": "ok", "error": "", "wall_time_s": 2.0,
+                                   "metrics": summary_metrics(summary)}}
+    table = list(csv.DictReader(io.StringIO(results_csv_text(sweep, rows))))
+    assert [r["status"] for r in table] == ["ok", "pending"]
+    assert table[0]["air.agents"] == "3" and table[1]["air.agents"] == "4"
+    assert table[0]["air.los_events"] == "2" and table[0]["air.wait_mean_s"] == "12.5"
+    assert table[0]["air.end_reason"] == "time cap"
+    assert "air.unroutable_ids" not in table[0]  # lists are left to summary.json
+    header = results_csv_text(sweep, rows).splitlines()[0].split(",")
+    assert len(header) == len(set(header))  # the air block's "agents" is the swept key
+
+
+def test_summary_status_tells_complete_from_interrupted(tmp_path):
+    assert summary_status(tmp_path)[0] == "missing"
+    (tmp_path / "summary.json").write_text(json.dumps({"interrupted": True, "mode": "air",
+                                                       "air": {}}))
+    assert summary_status(tmp_path)[0] == "interrupted"
+    (tmp_path / "summary.json").write_text(json.dumps({"interrupted": False, "mode": "both",
+                                                       "air": {}}))
+    assert summary_status(tmp_path)[0] == "missing"  # the ground block is missing
+    (tmp_path / "summary.json").write_text('{"interrupted": false, "mode": "air", "air": {')
+    assert summary_status(tmp_path)[0] == "missing"
