@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -20,17 +21,37 @@ LAND_COLOUR = "#f2efe6"
 WATER_COLOUR = "#c9dff0"
 
 
-def plot_scenario_map(path: Path, *, title: str, region, population, road_shapes, road_types,
-                      vertiport_x, vertiport_y, rates, vertiport_ids, land_mask=None,
-                      crossing=None) -> None:
-    """The paper's map figure: population density, roads and vertiports sized by arrival rate,
-    axes in kilometres of the region frame with longitude/latitude ticks on the opposite axes."""
+def _save_atomic(fig, path: Path, **savefig) -> None:
+    """Save ``fig`` to a hidden temporary name beside ``path``, then rename it over ``path``:
+    readers never see half a PNG, and a failed save leaves no file behind."""
     plt = _pyplot()
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    try:
+        fig.savefig(tmp, **savefig)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    finally:
+        plt.close(fig)
+    tmp.replace(path)
+
+
+#: Road styles (type, colour, line width, legend label); the muted set keeps blue for the tracks.
+ROAD_STYLES = (("arterial", "#7a7a7a", 0.25, "arterial roads"),
+               ("freeway", "#1f3f8c", 1.1, "freeways"))
+MUTED_ROAD_STYLES = (("arterial", "#a8a8a8", 0.2, "arterial roads"),
+                     ("freeway", "#6e6e6e", 0.8, "freeways"))
+
+
+def _draw_backdrop(fig, ax, *, region, population, road_shapes, road_types, land_mask=None,
+                   crossing=None, muted: bool = False) -> None:
+    """Land and water, population density (with its colorbar) and roads, in km of the region
+    frame. ``muted`` draws them in greys, as a quiet background for flight tracks."""
     from matplotlib.collections import LineCollection
     from matplotlib.colors import LogNorm
 
     side_km = region.side_m / 1000.0
-    fig, ax = plt.subplots(figsize=(9, 8.2), dpi=110)
     extent = [0, side_km, 0, side_km]
     if land_mask is not None:
         from matplotlib.colors import ListedColormap
@@ -40,23 +61,51 @@ def plot_scenario_map(path: Path, *, title: str, region, population, road_shapes
                   interpolation="nearest")
     density = population.density_per_km2()
     shown = np.where(density >= 100.0, density, np.nan)
-    image = ax.imshow(shown, origin="lower", extent=extent, cmap="YlOrRd",
+    image = ax.imshow(shown, origin="lower", extent=extent, cmap="Greys" if muted else "YlOrRd",
                       norm=LogNorm(vmin=100.0, vmax=max(1000.0, float(np.nanmax(density)))),
-                      interpolation="nearest", alpha=0.7)
-    fig.colorbar(image, ax=ax, shrink=0.7, label="people / km² (GeoNames-derived grid)")
+                      interpolation="nearest", alpha=0.22 if muted else 0.7)
+    # The muted map has latitude ticks on its right edge: keep the colorbar clear of them.
+    fig.colorbar(image, ax=ax, shrink=0.5 if muted else 0.7, pad=0.11 if muted else 0.05,
+                 label="people / km² (GeoNames-derived grid)")
     crossing = np.zeros(len(road_shapes), bool) if crossing is None else np.asarray(crossing)
-    styles = (("arterial", "#7a7a7a", 0.25, "arterial roads"),
-              ("freeway", "#1f3f8c", 1.1, "freeways"))
-    for kind, colour, width, label in styles:
+    for kind, colour, width, label in MUTED_ROAD_STYLES if muted else ROAD_STYLES:
         lines = [s / 1000.0 for s, t, c in zip(road_shapes, road_types, crossing, strict=True)
                  if t == kind and not c]
         if lines:
             ax.add_collection(LineCollection(lines, colors=colour, linewidths=width,
-                                             label=label, zorder=2))
+                                             label=None if muted else label, zorder=2))
     bridges = [s / 1000.0 for s, c in zip(road_shapes, crossing, strict=True) if c]
     if bridges:
-        ax.add_collection(LineCollection(bridges, colors="#8e24aa", linewidths=1.8,
-                                         label="bridges and tunnels", zorder=3))
+        ax.add_collection(LineCollection(bridges, colors="#9e8aa6" if muted else "#8e24aa",
+                                         linewidths=1.0 if muted else 1.8,
+                                         label=None if muted else "bridges and tunnels",
+                                         zorder=3))
+
+
+def _geographic_ticks(ax, region, x_km: tuple[float, float], y_km: tuple[float, float]) -> None:
+    """Longitude ticks along the top edge and latitude ticks along the right one (pyproj), for
+    the view ``x_km`` x ``y_km`` of the region frame."""
+    xt = np.linspace(x_km[0], x_km[1], 5)
+    yt = np.linspace(y_km[0], y_km[1], 5)
+    lon_top, _ = region.to_lonlat(xt * 1000.0, np.full_like(xt, y_km[1] * 1000.0))
+    _, lat_right = region.to_lonlat(np.full_like(yt, x_km[1] * 1000.0), yt * 1000.0)
+    top = ax.secondary_xaxis("top")
+    top.set_xticks(xt, [f"{v:.2f}°" for v in lon_top])
+    right = ax.secondary_yaxis("right")
+    right.set_yticks(yt, [f"{v:.2f}°" for v in lat_right])
+
+
+def plot_scenario_map(path: Path, *, title: str, region, population, road_shapes, road_types,
+                      vertiport_x, vertiport_y, rates, vertiport_ids, land_mask=None,
+                      crossing=None) -> None:
+    """The paper's map figure: population density, roads and vertiports sized by arrival rate,
+    axes in kilometres of the region frame with longitude/latitude ticks on the opposite axes."""
+    plt = _pyplot()
+
+    side_km = region.side_m / 1000.0
+    fig, ax = plt.subplots(figsize=(9, 8.2), dpi=110)
+    _draw_backdrop(fig, ax, region=region, population=population, road_shapes=road_shapes,
+                   road_types=road_types, land_mask=land_mask, crossing=crossing)
     rates = np.asarray(rates, float)
     sizes = 40.0 + 360.0 * rates / max(rates.max(), 1e-9)
     ax.scatter(np.asarray(vertiport_x) / 1000.0, np.asarray(vertiport_y) / 1000.0, s=sizes,
@@ -71,20 +120,10 @@ def plot_scenario_map(path: Path, *, title: str, region, population, road_shapes
     ax.set_ylabel("y [km]")
     ax.set_title(title)
     ax.legend(loc="lower right", fontsize=8, framealpha=0.9)
-    # Geographic ticks along the top and right, through pyproj.
-    ticks = np.linspace(0, side_km, 5)
-    lon_top, _ = region.to_lonlat(ticks * 1000.0, np.full_like(ticks, region.side_m))
-    _, lat_right = region.to_lonlat(np.full_like(ticks, region.side_m), ticks * 1000.0)
-    top = ax.secondary_xaxis("top")
-    top.set_xticks(ticks, [f"{v:.2f}°" for v in lon_top])
-    right = ax.secondary_yaxis("right")
-    right.set_yticks(ticks, [f"{v:.2f}°" for v in lat_right])
+    _geographic_ticks(ax, region, (0.0, side_km), (0.0, side_km))
     ax.set_aspect("equal")
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    tmp.replace(path)
+    _save_atomic(fig, path)
 
 
 def plot_comparison(path: Path, series: dict[str, tuple[np.ndarray, np.ndarray]],
@@ -110,7 +149,200 @@ def plot_comparison(path: Path, series: dict[str, tuple[np.ndarray, np.ndarray]]
         ax.legend(fontsize=8, loc="lower right")
     fig.suptitle(title)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    tmp.replace(path)
+    _save_atomic(fig, path)
+
+
+@dataclass(frozen=True)
+class Backdrop:
+    """What the map figures draw beneath their data: the region, its people, land and roads."""
+
+    region: object  # atnp_sumo.regions.Region
+    population: object  # atnp_sumo.population.PopulationGrid
+    road_shapes: list  # (k, 2) arrays [m], one per road edge
+    road_types: np.ndarray  # (E,) str
+    land_mask: np.ndarray | None = None  # (k, k) bool over the region square, row 0 = south
+    crossing: np.ndarray | None = None  # (E,) bool: bridge or tunnel
+
+
+VERTIPORT_RED = "#d62728"
+TRACK_BLUE = "#1f77b4"
+NOW_BLUE = "#0b3d91"
+LANDED_GREEN = "#2ca02c"
+
+
+def plot_tracks(path: Path, backdrop: Backdrop, *, title: str, vertiport_x, vertiport_y,
+                vertiport_ids, view_m, window_s: float, window_xy, now_xy, now_heading,
+                landed_xy, landed_count, landed_label: str, history_segments=None,
+                step_m: float | None = None) -> None:
+    """The paper's track figure: vertiports (red), each airborne agent's positions over the
+    last ``window_s`` seconds (blue dots, the newest larger with an arrow along its heading)
+    and landed agents (green, at their vertiport, with a count where several stand).
+
+    Positions are in metres of the region frame: ``window_xy`` and ``now_xy`` are ``(2, n)``
+    arrays, ``now_heading`` [rad] counter-clockwise from +x, ``landed_xy`` ``(2, k)`` with
+    ``landed_count`` agents at each. ``history_segments`` ``(m, 2, 2)`` [m] are the whole run's
+    flights, drawn faintly underneath; ``view_m = (x0, x1, y0, y1)`` the shown part. Arrows are
+    ``step_m`` long (the distance flown in one step), else 900 m.
+    """
+    plt = _pyplot()
+    from matplotlib.collections import LineCollection
+
+    fig, ax = plt.subplots(figsize=(9.5, 8.4), dpi=130)
+    _draw_backdrop(fig, ax, region=backdrop.region, population=backdrop.population,
+                   road_shapes=backdrop.road_shapes, road_types=backdrop.road_types,
+                   land_mask=backdrop.land_mask, crossing=backdrop.crossing, muted=True)
+    if history_segments is not None and len(history_segments):
+        ax.add_collection(LineCollection(np.asarray(history_segments) / 1000.0, colors=TRACK_BLUE,
+                                         linewidths=0.6, alpha=0.18, zorder=4,
+                                         label="every flight of the run"))
+    vx, vy = np.asarray(vertiport_x) / 1000.0, np.asarray(vertiport_y) / 1000.0
+    ax.scatter(vx, vy, s=150, c=VERTIPORT_RED, edgecolors="white", linewidths=1.2, zorder=5,
+               label="vertiports")
+    for k, vid in enumerate(vertiport_ids):
+        ax.annotate(vid, (vx[k], vy[k]), xytext=(7, 7), textcoords="offset points", fontsize=8,
+                    fontweight="bold", color="#7f1010", zorder=8)
+    wx, wy = np.asarray(window_xy, float) / 1000.0
+    ax.scatter(wx, wy, s=10, c=TRACK_BLUE, linewidths=0, zorder=6,
+               label=f"airborne agents over the last {window_s:.0f} s (a dot per step)")
+    nx, ny = np.asarray(now_xy, float) / 1000.0
+    if len(nx):
+        arrow_km = (step_m or 900.0) / 1000.0
+        heading = np.asarray(now_heading, float)
+        ax.quiver(nx, ny, arrow_km * np.cos(heading), arrow_km * np.sin(heading), angles="xy",
+                  scale_units="xy", scale=1.0, color=NOW_BLUE, width=0.0035, zorder=7)
+        ax.scatter(nx, ny, s=34, c=NOW_BLUE, edgecolors="white", linewidths=0.6, zorder=7,
+                   label="their position now, heading arrow")
+    lx, ly = np.asarray(landed_xy, float) / 1000.0
+    count = np.asarray(landed_count, int)
+    if len(lx):
+        ax.scatter(lx, ly, s=55, c=LANDED_GREEN, edgecolors="white", linewidths=0.8, zorder=7,
+                   label=landed_label)
+        for x, y, n in zip(lx, ly, count, strict=True):
+            if n > 1:
+                ax.annotate(f"×{n}", (x, y), xytext=(7, -11), textcoords="offset points",
+                            fontsize=8, color="#145214", fontweight="bold", zorder=8)
+    x0, x1, y0, y1 = (v / 1000.0 for v in view_m)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal")
+    ax.set_xlabel(f"x [km] ({backdrop.region.crs}, offset)")
+    ax.set_ylabel("y [km]")
+    _geographic_ticks(ax, backdrop.region, (x0, x1), (y0, y1))
+    ax.set_title(title, fontsize=10)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.07), ncol=2, fontsize=8,
+              frameon=False)
+    fig.tight_layout()
+    _save_atomic(fig, path, bbox_inches="tight")
+
+
+def plot_density_panels(path: Path, grids_per_km2, *, extent_m, panel_titles, title: str,
+                        vertiport_x, vertiport_y, agents_xy, predicted_xy, land_mask=None,
+                        region_side_m: float | None = None) -> None:
+    """Flight-level density grids side by side (the paper's heat-map figure), one colour scale
+    per panel (the spread grows with the lookahead, so a shared scale would leave the later
+    panels blank).
+
+    ``grids_per_km2`` ``(p, rows, cols)`` [expected agents / km²] over ``extent_m = (x0, x1,
+    y0, y1)`` [m], row 0 south. Drawn over each: the coast (``land_mask`` over the region square
+    of ``region_side_m``), vertiports (red), the agents' positions now (``agents_xy``, ``(2, n)``
+    [m], white rings) and the predicted means of the panel's sample (``predicted_xy[i]``, cyan).
+    """
+    plt = _pyplot()
+    grids = np.asarray(grids_per_km2, float)
+    x0, x1, y0, y1 = (v / 1000.0 for v in extent_m)
+    panels = len(grids)
+    fig, axes = plt.subplots(1, panels, figsize=(5.0 * panels, 6.0), dpi=130, squeeze=False,
+                             layout="constrained")
+    ax_x, ax_y = np.asarray(agents_xy, float) / 1000.0
+    for i, ax in enumerate(axes[0]):
+        peak = float(grids[i].max())
+        image = ax.imshow(grids[i], origin="lower", extent=[x0, x1, y0, y1], cmap="viridis",
+                          vmin=0.0, vmax=peak if peak > 0 else 1.0, interpolation="bilinear")
+        if land_mask is not None and region_side_m:
+            side_km = region_side_m / 1000.0
+            k = land_mask.shape[0]
+            centres = (np.arange(k) + 0.5) * side_km / k
+            ax.contour(centres, centres, land_mask.astype(float), levels=[0.5], colors="white",
+                       linewidths=0.5, alpha=0.6)
+        ax.scatter(np.asarray(vertiport_x) / 1000.0, np.asarray(vertiport_y) / 1000.0, s=40,
+                   c=VERTIPORT_RED, edgecolors="white", linewidths=0.8, zorder=4,
+                   label="vertiports")
+        ax.scatter(ax_x, ax_y, s=22, facecolors="none", edgecolors="white", linewidths=0.9,
+                   zorder=5, label="agents now")
+        px, py = np.asarray(predicted_xy[i], float).reshape(2, -1) / 1000.0
+        ax.scatter(px, py, s=9, c="#7fffff", linewidths=0, zorder=6,
+                   label="predicted positions")
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [km]")
+        if i == 0:
+            ax.set_ylabel("y [km]")
+            ax.legend(loc="lower left", fontsize=7, framealpha=0.85)
+        if peak == 0:
+            ax.text(0.5, 0.5, "every agent of this level\nis predicted to have landed",
+                    transform=ax.transAxes, ha="center", va="center", color="white", fontsize=9)
+        ax.set_title(panel_titles[i], fontsize=9)
+        fig.colorbar(image, ax=ax, orientation="horizontal", shrink=0.9,
+                     label="expected agents / km²")
+    fig.suptitle(title, fontsize=11)
+    _save_atomic(fig, path)
+
+
+def plot_timeline(path: Path, *, title: str, times_s, arrived, air_states=None, ground=None,
+                  flying_times_s=None, flying_per_level=None, fleet_size: int | None = None,
+                  mark_s: float | None = None) -> None:
+    """Passengers and aircraft over the run.
+
+    Top: passengers arrived so far (``arrived`` at ``times_s`` [s]); with ``air_states =
+    (waiting, riding, delivered)`` the same split by their air-taxi state (stacked), and with
+    ``ground = (times_s, delivered)`` SUMO's ground-taxi deliveries so far. Bottom (when
+    ``flying_per_level`` ``(levels, steps)`` is given at ``flying_times_s``): agents airborne,
+    stacked by flight level, against the fleet size. ``mark_s`` draws the moment the other
+    figures show.
+    """
+    plt = _pyplot()
+    air_flights = flying_per_level is not None and len(flying_times_s)
+    rows = 2 if air_flights else 1
+    fig, axes = plt.subplots(rows, 1, figsize=(12, 3.4 * rows + 0.6), dpi=130, sharex=True,
+                             squeeze=False, layout="constrained")
+    top = axes[0, 0]
+    minutes = np.asarray(times_s, float) / 60.0
+    if air_states is not None:
+        waiting, riding, delivered = air_states
+        top.stackplot(minutes, delivered, riding, waiting,
+                      labels=("delivered by air taxi", "riding", "waiting at the vertiport"),
+                      colors=(LANDED_GREEN, TRACK_BLUE, "#ff9f1c"), alpha=0.85, step="post")
+    top.step(minutes, arrived, where="post", color="black", linewidth=1.0,
+             label="arrived so far")
+    if ground is not None:
+        g_minutes = np.asarray(ground[0], float) / 60.0
+        top.step(g_minutes, ground[1], where="post", color="#8c564b", linestyle="--",
+                 linewidth=1.4, label="delivered by ground taxi (SUMO)")
+    top.set_ylabel("passengers")
+    top.set_ylim(bottom=0)
+    top.grid(alpha=0.3)
+    if air_flights:
+        bottom = axes[1, 0]
+        counts = np.asarray(flying_per_level, float)
+        blues = plt.get_cmap("Blues")(np.linspace(0.45, 0.9, len(counts)))
+        bottom.stackplot(np.asarray(flying_times_s, float) / 60.0, *counts,
+                         labels=[f"flight level {f}" for f in range(len(counts))], colors=blues,
+                         step="post")
+        if fleet_size:
+            bottom.axhline(fleet_size, color="black", linestyle=":", linewidth=1.0,
+                           label=f"fleet ({fleet_size} agents)")
+        bottom.set_ylabel("agents airborne")
+        bottom.set_ylim(0, max(fleet_size or 0, float(counts.sum(axis=0).max(initial=0))) * 1.08
+                        or 1)
+        bottom.grid(alpha=0.3)
+    if mark_s is not None:
+        for ax in axes[:, 0]:
+            ax.axvline(mark_s / 60.0, color="#555555", linestyle="--", linewidth=0.9,
+                       label=f"t = {mark_s:g} s, shown by the maps")
+    for ax in axes[:, 0]:  # outside on the right: the curves fill the axes
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    axes[-1, 0].set_xlabel("simulated time [min]")
+    axes[-1, 0].set_xlim(left=0)
+    fig.suptitle(title, fontsize=11)
+    _save_atomic(fig, path)
