@@ -515,8 +515,10 @@ def _run_on_dask(todo, arguments, record, stop, scheduler: str | None,
         raise InputError(f"cannot reach the Dask scheduler ({exc})", key="--scheduler",
                          value=scheduler) from None
     try:
-        futures = {client.submit(execute_run, *arguments(spec), key=f"atnp-{spec.run_id}",
-                                 pure=False): spec for spec in todo}
+        # task keys name the sweep's folder too: two sweeps on one cluster never share a task
+        folder = hashlib.sha1(arguments(todo[0])[1].encode()).hexdigest()[:8]
+        futures = {client.submit(execute_run, *arguments(spec), pure=False,
+                                 key=f"atnp-{folder}-{spec.run_id}"): spec for spec in todo}
         pending = set(futures)
         while pending and not stop.requested:
             finished = [f for f in pending if f.done()]

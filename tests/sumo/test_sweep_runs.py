@@ -95,6 +95,20 @@ def test_a_two_by_two_sweep_on_a_dask_local_cluster(tmp_path):
     assert (out / "sweep.toml").read_text() == path.read_text()
 
 
+def test_a_run_that_fails_is_recorded_with_its_own_error(tmp_path):
+    path = sweep_file(tmp_path, '[[block]]\n"demand.passengers" = 12\n'
+                                '"map.population" = ["embedded", "nowhere.tif"]\n')
+    out = tmp_path / "out"
+    done = sweep(path, "--workers", 2, "--output-dir", out)
+    assert done.returncode == 1
+    rows = results(out)
+    assert rows["embedded"]["status"] == "ok"
+    assert rows["nowhere.tif"]["status"] == "failed"
+    assert rows["nowhere.tif"]["error"].startswith("error: ")
+    assert "nowhere.tif" in rows["nowhere.tif"]["error"]
+    assert "failed nowhere.tif" in done.stdout
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_a_killed_run_is_recorded_the_others_go_on_and_a_rerun_resumes(tmp_path):
     # the second run has far more passengers than it can serve quickly: it is the one killed
