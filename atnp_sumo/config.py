@@ -9,12 +9,11 @@ the paper's Experiment Parameters. Units are SI and spelled in the key names.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from atnp_sumo.errors import InputError
+from atnp_sumo.errors import InputError, read_toml
 
 SCENARIO_FILE = "scenario.toml"
 
@@ -234,13 +233,8 @@ def load_scenario(directory: str | Path) -> Scenario:
         path = path / SCENARIO_FILE
     if not path.is_file():
         raise InputError("scenario file not found", file=path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"not valid TOML ({exc})", file=path) from None
-    except UnicodeDecodeError:
-        raise InputError("not a UTF-8 text file", file=path) from None
-    return parse_scenario(data, source=path, directory=path.parent)
+    return parse_scenario(read_toml(path), source=path, directory=path.parent)
+
 
 
 DOCS_INTRO = """\

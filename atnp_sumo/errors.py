@@ -34,3 +34,19 @@ class InputError(Exception):
             parts.append(f"{self.key} = {self.value!r}")
         parts.append(self.message)
         return ": ".join(parts)
+
+
+def read_toml(path: str | Path) -> dict:
+    """The TOML file at ``path`` as a dict; a file that is not valid UTF-8 TOML is an
+    :class:`InputError` naming it (callers check that the file exists, with their own words)."""
+    import tomllib
+
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"not valid TOML ({exc})", file=path) from None
+    except UnicodeDecodeError:
+        raise InputError("not a UTF-8 text file", file=path) from None
+    except OSError as exc:
+        raise InputError(f"cannot read ({exc.strerror})", file=path) from None

@@ -10,7 +10,6 @@ coordinates and the region frame are one and the same.
 from __future__ import annotations
 
 import math
-import tomllib
 import warnings
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -19,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pyproj
 
-from atnp_sumo.errors import InputError
+from atnp_sumo.errors import InputError, read_toml
 
 #: Where the committed region folders live when running from a checkout (or an editable install).
 DEFAULT_NETWORKS_DIR = Path(__file__).resolve().parents[1] / "networks"
@@ -166,10 +165,7 @@ def load_region(name: str, networks_dir: Path | None = None) -> Region:
         known = sorted(p.name for p in networks_dir.glob("*") if (p / "region.toml").is_file())
         raise InputError(f"no such region (known: {', '.join(known) or 'none'})",
                          file=path, key="region", value=name)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"not valid TOML ({exc})", file=path) from None
+    data = read_toml(path)
     region = region_from_mapping(data, source=path, directory=directory)
     if region.name != name:
         raise InputError(f"does not match its folder name {name!r}", file=path, key="name",

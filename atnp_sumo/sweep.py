@@ -46,14 +46,13 @@ import subprocess
 import sys
 import threading
 import time
-import tomllib
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from atnp_sumo.config import SCHEMA, Scenario, load_scenario
-from atnp_sumo.errors import InputError
+from atnp_sumo.errors import InputError, read_toml
 
 RESULTS = "results.csv"
 SWEEP_COPY = "sweep.toml"
@@ -157,10 +156,7 @@ def load_sweep(path: str | Path, *, seeds: int | None = None) -> Sweep:
     source = Path(path)
     if not source.is_file():
         raise InputError("sweep file not found", file=source)
-    try:
-        data = tomllib.loads(source.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"not valid TOML ({exc})", file=source) from None
+    data = read_toml(source)
     for name, value in data.items():
         if name not in SWEEP_KEYS:
             raise InputError(f"unknown key (expected one of {', '.join(SWEEP_KEYS)})",

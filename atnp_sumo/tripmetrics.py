@@ -37,6 +37,17 @@ def _arrived(ride) -> bool:
     return float(ride.get("arrival", "-1")) >= 0 and ride.get("vehicle") != "NULL"
 
 
+def _person_ride(element):
+    """``(person id, wait or None, delivered, ride element)`` of a ``<personinfo>``, or None
+    when it has no ride."""
+    ride = element.find("ride")
+    if ride is None:
+        return None
+    wait = float(ride.get("waitingTime", "nan"))
+    return (element.get("id"), wait if math.isfinite(wait) and wait >= 0 else None,
+            _arrived(ride), ride)
+
+
 def tripinfo_metrics(path: str | Path, *, sim_time_s: float,
                      od_distance_m: Mapping[str, float] | None = None,
                      taxi_types: tuple[str, ...] | None = None) -> dict:
@@ -52,17 +63,17 @@ def tripinfo_metrics(path: str | Path, *, sim_time_s: float,
     for _, element in ET.iterparse(str(path), events=("end",)):
         if element.tag == "personinfo":
             persons += 1
-            ride = element.find("ride")
-            if ride is not None:
-                wait = float(ride.get("waitingTime", "nan"))
-                if math.isfinite(wait) and wait >= 0:
+            person = _person_ride(element)
+            if person is not None:
+                pid, wait, arrived, ride = person
+                if wait is not None:
                     waits.append(wait)
-                if _arrived(ride):
+                if arrived:
                     delivered += 1
                     duration = float(ride.get("duration"))
                     in_vehicle.append(duration)
-                    door.append(max(wait, 0.0) + duration)
-                    straight = (od_distance_m or {}).get(element.get("id"))
+                    door.append((wait or 0.0) + duration)
+                    straight = (od_distance_m or {}).get(pid)
                     if straight:
                         ratios.append(float(ride.get("routeLength")) / straight)
             element.clear()
@@ -97,12 +108,11 @@ def ride_times(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     waits, door = [], []
     for _, element in ET.iterparse(str(path), events=("end",)):
         if element.tag == "personinfo":
-            ride = element.find("ride")
-            if ride is not None:
-                wait = float(ride.get("waitingTime", "nan"))
-                if math.isfinite(wait) and wait >= 0:
-                    waits.append(wait)
-                    if _arrived(ride):
-                        door.append(wait + float(ride.get("duration")))
+            person = _person_ride(element)
+            if person is not None and person[1] is not None:
+                _, wait, arrived, ride = person
+                waits.append(wait)
+                if arrived:
+                    door.append(wait + float(ride.get("duration")))
             element.clear()
     return np.asarray(waits), np.asarray(door)
