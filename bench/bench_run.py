@@ -1,4 +1,5 @@
-"""Speed of whole co-simulated runs (issue #3 targets), greedy/greedy, one flight level.
+"""Speed of whole co-simulated runs: the greedy baselines (issue #3 targets), air and ground
+together (issue #5) and the default scenarios as shipped.
 
     python bench/bench_run.py [--quick]
 
@@ -22,7 +23,10 @@ from pathlib import Path
 PROJECT = Path(__file__).resolve().parents[1]
 
 
-def run_case(scenario: str, args: list[str], demand_lines: str = "", extra_toml: str = "") -> dict:
+def run_case(scenario: str, args: list[str], demand_lines: str = "", extra_toml: str = "",
+             baseline: bool = True) -> dict:
+    """One run in a child process; ``baseline``: the greedy controllers instead of the
+    scenario's, and air only unless ``args`` say otherwise."""
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp) / "scen"
         folder.mkdir()
@@ -32,9 +36,10 @@ def run_case(scenario: str, args: list[str], demand_lines: str = "", extra_toml:
             f'networks_dir = "{PROJECT / "networks"}"\nname = "{scenario}"\n' + base + extra_toml)
         out = Path(tmp) / "out"
         start = time.perf_counter()
-        baseline = ["--assignment", "greedy", "--flight-level", "single", "--trajectory", "greedy"]
+        flags = ["--mode", "air", "--assignment", "greedy", "--flight-level", "single",
+                 "--trajectory", "greedy"] if baseline else []
         done = subprocess.run([sys.executable, "-m", "atnp_sumo.run", str(folder), "--output-dir",
-                               str(out), "--quiet", *baseline, *args], cwd=PROJECT,
+                               str(out), "--quiet", *flags, *args], cwd=PROJECT,
                               capture_output=True, text=True)
         process_s = time.perf_counter() - start
         if done.returncode != 0:
@@ -45,14 +50,15 @@ def run_case(scenario: str, args: list[str], demand_lines: str = "", extra_toml:
 
 
 def report(label: str, s: dict) -> None:
-    t = s["air"]["sim_time_s"]
+    t = s["sim_time_s"]  # SUMO's clock at the end: both modes' time in a both run
     loop = s["timing_s"]
+    end = " / ".join(s[m]["end_reason"] for m in ("air", "ground") if m in s)
     print(f"{label:<34} sim {t:>8.0f} s | loop {loop['wall_s']:6.2f} s = {t / loop['wall_s']:7.0f}x"
           f" | run {s['wall_time_s']:6.2f} s = {t / s['wall_time_s']:6.0f}x"
           f" | process {s['process_s']:6.2f} s = {t / s['process_s']:6.0f}x"
           f" | air {loop['air_s'] / loop['wall_s']:4.0%}"
           f" sumo {loop['sumo_s'] / loop['wall_s']:4.0%}"
-          f" | {s['air']['end_reason']}")
+          f" | {end}")
 
 
 def main() -> None:
@@ -66,6 +72,11 @@ def main() -> None:
            run_case("bayarea", ["--agents", "300", "--vertiports", "20"]))
     print("\nair and ground together (--mode both, greedy baselines, ground fleet = air fleet):")
     report("NYC 40 air + 40 ground taxis", run_case("nyc", ["--agents", "40", "--mode", "both"]))
+    print("\nthe default scenarios as shipped (proposed/density/mcts, --mode both, to the time cap"
+          " when the ground fleet cannot keep up):")
+    report("NYC defaults, 40 + 40", run_case("nyc", [], baseline=False))
+    if not args.quick:
+        report("Bay Area defaults, 80 + 80", run_case("bayarea", [], baseline=False))
     print("\nstep cost, Bay Area, 20 vertiports, first 2,000 s (200 steps), FCD and conflict log"
           " off (counts kept):")
     print(f"{'agents':>8} {'ms / step':>10} {'air ms':>8} {'sumo ms':>8} {'loop x real time':>17}")
@@ -75,7 +86,7 @@ def main() -> None:
                      "time_cap_s = 2000.0\n", "\n[output]\nfcd = false\nconflict_log = false\n")
         loop = s["timing_s"]
         steps = max(loop["air_steps"], 1)
-        rate = s["air"]["sim_time_s"] / loop["wall_s"]
+        rate = s["sim_time_s"] / loop["wall_s"]
         print(f"{n:>8} {1000 * loop['wall_s'] / steps:>10.2f} {1000 * loop['air_s'] / steps:>8.2f}"
               f" {1000 * loop['sumo_s'] / steps:>8.2f} {rate:>17.0f}")
 
