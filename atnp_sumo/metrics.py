@@ -54,9 +54,14 @@ def air_metrics(world: AirWorld, los_events: int, nmac_events: int) -> dict:
         "wait_mean_s": _finite(wait.mean()) if len(wait) else None,
         "wait_max_s": _finite(wait.max()) if len(wait) else None,
         "ride_mean_s": _finite(ride_s.mean()) if len(ride_s) else None,
+        "in_vehicle_mean_s": _finite(ride_s.mean()) if len(ride_s) else None,  # ground's name
         "door_to_door_mean_s": _finite((pax.dropoff_s[delivered] - pax.time_s[delivered]).mean())
         if delivered.any() else None,
         "trip_ratio_mean": _finite(ratio.mean()) if len(ratio) else None,
         "trip_ratio_max": _finite(ratio.max()) if len(ratio) else None,
+        # the ground block's trip ratio, by the same definition: distance travelled over the
+        # straight line between the vertiports (below 1 on short trips: landing starts d_land out)
+        "route_ratio_mean": _finite((pax.flown_m[delivered] / distance).mean())
+        if delivered.any() else None,
         "distance_flown_m": float(world.flown_m.sum()),
     }

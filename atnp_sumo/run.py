@@ -243,6 +243,7 @@ def ground_summary(out_dir: Path, table, air_run, counts: dict, stranded: list[s
     path = out_dir / GROUND_TRIPINFO
     metrics = tripinfo_metrics(path, sim_time_s=end, od_distance_m=od) if path.is_file() else {}
     delivered = metrics.get("passengers_delivered", 0)
+    metrics["route_ratio_mean"] = metrics.get("trip_ratio_mean")  # the air block's name for it
     unroutable = counts["unroutable"] + stranded
     metrics.update({
         "sim_time_s": end,

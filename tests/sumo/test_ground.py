@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -66,7 +67,17 @@ def test_ground_outputs_come_from_sumo_and_agree_with_the_summary(both_run, xsd_
 def test_the_one_metrics_function_reads_the_air_file_too(both_run):
     summary = json.loads((both_run / "summary.json").read_text())
     air = summary["air"]
-    m = tripinfo_metrics(both_run / "air-tripinfo.xml", sim_time_s=air["sim_time_s"])
+    with (both_run / "passengers.csv").open() as f:
+        passengers = list(csv.DictReader(f))
+    with (both_run / "vertiports.csv").open() as f:
+        xy = {r["id"]: (float(r["x"]), float(r["y"])) for r in csv.DictReader(f)}
+    straight = {p["id"]: math.dist(xy[p["origin"]], xy[p["destination"]]) for p in passengers}
+    m = tripinfo_metrics(both_run / "air-tripinfo.xml", sim_time_s=air["sim_time_s"],
+                         od_distance_m=straight)
+    # the same definition as the ground block's, computed from the file and by the air model
+    assert m["trip_ratio_mean"] == pytest.approx(air["route_ratio_mean"], rel=1e-3)
+    assert summary["ground"]["route_ratio_mean"] == summary["ground"]["trip_ratio_mean"]
+    assert air["in_vehicle_mean_s"] == air["ride_mean_s"]
     assert m["passengers_delivered"] == air["passengers_delivered"] == 12
     assert m["wait_mean_s"] == pytest.approx(air["wait_mean_s"], abs=0.01)
     assert m["wait_max_s"] == pytest.approx(air["wait_max_s"], abs=0.01)
