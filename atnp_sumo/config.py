@@ -127,6 +127,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "fcd": Key(bool, True, "write air-fcd.xml (and air-fcd-geo.xml with lon/lat)"),
         "conflict_log": Key(bool, True, "write every LOS/NMAC encounter to conflicts.csv "
                             "(counts are kept either way)"),
+        "ground_fcd": Key(bool, False, "write ground-fcd.xml and ground-persons-fcd.xml: SUMO's "
+                          "own FCD of the ground taxis and cars and of the persons, every "
+                          "air.dt_s (--mode ground/both)"),
     },
 }
 

@@ -213,6 +213,7 @@ def main(argv=None) -> int:
 
 GROUND_ROUTES = "ground.rou.xml"
 GROUND_TRIPINFO = "ground-tripinfo.xml"
+GROUND_FCD = "ground-fcd.xml"
 SUMO_LOG = "sumo-messages.log"
 
 
@@ -311,7 +312,9 @@ def run(scenario: Scenario, args) -> int:
                 end_s=air_run.cap_s, seed=scenario["seed"], graph=roads).name)
         sumo_options = {"route-files": ",".join(route_files), **ground_sumo_options(
             tripinfo=out_dir / GROUND_TRIPINFO, dispatch=scenario["ground.dispatch"],
-            seed=scenario["seed"], message_log=out_dir / SUMO_LOG)}
+            seed=scenario["seed"], message_log=out_dir / SUMO_LOG,
+            fcd=out_dir / GROUND_FCD if scenario["output.ground_fcd"] else None,
+            fcd_period_s=scenario["air.dt_s"])}
         ground_watch = GroundWatch(ground_counts["depart_s"])
     map_files = write_map_files(table, scenario, out_dir, sumo_options)
     sumocfg = next(p for p in map_files if p.suffix == ".sumocfg")

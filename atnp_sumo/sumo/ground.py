@@ -78,11 +78,20 @@ def write_ground_routes(path: Path, *, road_edge: list[str], road_pos: np.ndarra
 
 
 def ground_sumo_options(*, tripinfo: Path, dispatch: str, seed: int,
-                        message_log: Path | None = None) -> dict[str, str]:
+                        message_log: Path | None = None, fcd: Path | None = None,
+                        fcd_period_s: float = 10.0) -> dict[str, str]:
     """The SUMO options of a run with ground taxis (for ``write_sumocfg(extra=...)``). SUMO's
-    warnings go to ``message_log`` (counted in the summary) instead of flooding the terminal."""
+    warnings go to ``message_log`` (counted in the summary) instead of flooding the terminal;
+    ``fcd``: SUMO's own FCD output of the vehicles on the roads, every ``fcd_period_s``, and of
+    the persons in :func:`person_fcd_name` beside it."""
     logs = ({"log": message_log.name, "no-warnings": "false",
              "aggregate-warnings": str(AGGREGATE_WARNINGS)} if message_log else {})
+    if fcd is not None:
+        # persons go to a file of their own: mixed into one timestep, SUMO writes a riding person
+        # right after its taxi, which its own fcd_file.xsd (vehicles first) rejects
+        logs.update({"fcd-output": fcd.name, "device.fcd.period": fmt(fcd_period_s),
+                     "person-fcd-output": person_fcd_name(fcd),
+                     "person-device.fcd.period": fmt(fcd_period_s)})
     return {
         **logs,
         "tripinfo-output": tripinfo.name,
@@ -92,6 +101,11 @@ def ground_sumo_options(*, tripinfo: Path, dispatch: str, seed: int,
         "device.taxi.idle-algorithm": "stop",
         "seed": str(seed),
     }
+
+
+def person_fcd_name(fcd: Path) -> str:
+    """``ground-fcd.xml`` -> ``ground-persons-fcd.xml``."""
+    return fcd.name.replace("-fcd.xml", "-persons-fcd.xml")
 
 
 class GroundWatch:

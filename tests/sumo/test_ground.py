@@ -19,9 +19,25 @@ SMALL = ("--agents", 4, "--vertiports", 4, "--passengers", 12, "--quiet", "--see
 @pytest.fixture(scope="module")
 def both_run(tmp_path_factory, cli):
     out = tmp_path_factory.mktemp("both")
-    done = cli("run", "scenarios/nyc", "--output-dir", out, "--mode", "both", *SMALL)
+    done = cli("run", "scenarios/nyc", "--output-dir", out, "--mode", "both", *SMALL,
+               "--set", "output.ground_fcd=true")
     assert done.returncode == 0, done.stderr
     return out
+
+
+def test_ground_fcd_is_sumos_own_every_air_step(both_run, xsd_errors):
+    path = both_run / "ground-fcd.xml"
+    assert xsd_errors(path, "fcd_file.xsd") == []
+    root = ET.parse(path).getroot()
+    times = [float(t.get("time")) for t in root.findall("timestep")]
+    assert times[:3] == [0.0, 10.0, 20.0]
+    ids = {v.get("id") for t in root.findall("timestep") for v in t.findall("vehicle")}
+    assert {f"gtaxi{i}" for i in range(4)} <= ids
+    persons = both_run / "ground-persons-fcd.xml"
+    assert xsd_errors(persons, "fcd_file.xsd") == []
+    seen = {p.get("id") for t in ET.parse(persons).getroot().findall("timestep")
+            for p in t.findall("person")}
+    assert seen and seen <= {f"p{i}" for i in range(12)}
 
 
 def test_same_passengers_on_both_sides(both_run):
