@@ -11,6 +11,7 @@ centre lines with widths and carved out here.
 
 from __future__ import annotations
 
+import tomllib
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -19,7 +20,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString
 
-from atnp_sumo.errors import InputError, read_toml
+from atnp_sumo.errors import InputError
 from atnp_sumo.regions import Region
 
 
@@ -35,7 +36,10 @@ def load_waterways(path: Path) -> list[Waterway]:
     """Parse ``waterways.toml`` (``[[waterway]] name, width_m, path = [[lon, lat], ...]``)."""
     if not path.is_file():
         return []
-    data = read_toml(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"not valid TOML ({exc})", file=path) from None
     out = []
     for k, entry in enumerate(data.get("waterway", [])):
         try:
