@@ -264,19 +264,11 @@ def read_passengers(path: Path) -> PassengerTimes:
 
 
 def ground_delivery_times(path: Path) -> np.ndarray:
-    """Sorted times [s] at which SUMO's ground taxis delivered a passenger: a ride that
-    arrived in a vehicle (the definition of :mod:`atnp_sumo.tripmetrics`)."""
-    times = []
+    """Sorted times [s] at which SUMO's ground taxis delivered a passenger."""
+    from atnp_sumo.tripmetrics import delivery_times
+
     with reading(path):
-        for _, element in ET.iterparse(str(path), events=("end",)):
-            if element.tag == "personinfo":
-                ride = element.find("ride")
-                if ride is not None and ride.get("vehicle") != "NULL":
-                    arrival = float(ride.get("arrival", "-1"))
-                    if arrival >= 0:
-                        times.append(arrival)
-                element.clear()
-    return np.sort(np.asarray(times, float))
+        return delivery_times(path)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -52,8 +52,6 @@ import math
 import os
 import re
 import sys
-import tempfile
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -61,11 +59,11 @@ from pathlib import Path
 import numpy as np
 
 from atnp_sumo import paper
-from atnp_sumo.errors import InputError
+from atnp_sumo.errors import InputError, read_toml
+from atnp_sumo.plots import _pyplot, _save_atomic
+from atnp_sumo.sweep import RESULTS, SWEEP_COPY  # the files the sweep writes
 from atnp_sumo.xmlutil import atomic_write_text
 
-SWEEP_COPY = "sweep.toml"
-RESULTS = "results.csv"
 REPORT = "report.md"
 PLOTS = "plots"
 
@@ -156,13 +154,9 @@ def load_report_settings(path: str | Path) -> ReportSettings:
     values of the wrong kind. Whether the keys are swept is checked against results.csv later.
     """
     path = Path(path)
-    try:
-        with path.open("rb") as handle:
-            data = tomllib.load(handle)
-    except FileNotFoundError:
-        raise InputError("missing (DIR must be a sweep results directory)", file=path) from None
-    except (OSError, tomllib.TOMLDecodeError) as err:
-        raise InputError(f"cannot read: {err}", file=path) from None
+    if not path.is_file():
+        raise InputError("missing (DIR must be a sweep results directory)", file=path)
+    data = read_toml(path)
     section = data.get("report")
     if not isinstance(section, dict):
         raise InputError("has no [report] section", file=path)
@@ -598,15 +592,6 @@ def _table_lines(settings: ReportSettings, layout: Layout, metrics: Sequence[str
 # Plots
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_file_name(metric: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]", "_", metric) + ".png"
 
@@ -777,20 +762,7 @@ def draw_metric_plot(path: Path, groups: Sequence[Group], settings: ReportSettin
             ax.text(0.5, 0.5, "no data", transform=ax.transAxes, ha="center", va="center")
     fig.suptitle(f"{settings.title}: {metric_label(metric)} (mean ± std over seeds)")
     fig.tight_layout()
-    _save_atomically(fig, path)
-    plt.close(fig)
-
-
-def _save_atomically(fig, path: Path) -> None:
-    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        fig.savefig(tmp_name, format="png")
-        os.chmod(tmp_name, 0o644)
-        os.replace(tmp_name, path)
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
+    _save_atomic(fig, path, format="png")
 
 
 # ---------------------------------------------------------------------------------------------

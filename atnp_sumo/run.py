@@ -173,8 +173,9 @@ def results_table(summary: dict) -> str:
         f"{show(g.get('wait_max_s'), '.0f')} s")
     row("door-to-door mean", f"{show(a.get('door_to_door_mean_s'), '.0f')} s",
         f"{show(g.get('door_to_door_mean_s'), '.0f')} s")
-    row("trip ratio mean", show(a.get("trip_ratio_mean"), ".3f"),
-        show(g.get("trip_ratio_mean"), ".3f"))
+    row("trip ratio mean (time, paper)", show(a.get("trip_ratio_mean"), ".3f"), "-")
+    row("route / straight line mean", show(a.get("route_ratio_mean"), ".3f"),
+        show(g.get("route_ratio_mean"), ".3f"))
     rows.append(("wall time", f"{summary['wall_time_s']:.1f} s "
                  f"({show(summary['real_time_factor'], ',.0f')}x real time)", None))
     width = max(len(r[0]) for r in rows)

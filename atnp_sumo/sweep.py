@@ -128,16 +128,18 @@ def _slug(key: str, value: Any) -> str:
     return re.sub(r"[^A-Za-z0-9.+-]+", "-", text).strip("-")
 
 
-def _run_ids(settings_list: list[dict[str, Any]], fixed: dict[str, Any]) -> list[str]:
-    """Readable ids from the values that vary over the sweep; a short hash where two differ
-    only in keys some runs leave out."""
+def _run_ids(settings_list: list[dict[str, Any]], fixed: dict[str, Any],
+             axes: list[str]) -> list[str]:
+    """Readable ids from the keys the file makes axes (always, even with one value: cutting
+    ``--seeds`` or an axis must not rename the runs already done) and the keys that vary
+    between blocks; a short hash where two runs differ only in keys some leave out."""
     varying = []
     for settings in settings_list:
         for key, value in settings.items():
             if key not in varying and (key not in fixed or fixed[key] != value):
                 varying.append(key)
-    varying = [k for k in varying
-               if len({json.dumps(s.get(k), sort_keys=True) for s in settings_list}) > 1]
+    varying = [k for k in varying if k in axes
+               or len({json.dumps(s.get(k), sort_keys=True) for s in settings_list}) > 1]
     ids = ["_".join(_slug(k, s[k]) for k in varying if k in s) or "run" for s in settings_list]
     seen: dict[str, int] = {}
     for run_id in ids:
@@ -190,10 +192,15 @@ def load_sweep(path: str | Path, *, seeds: int | None = None) -> Sweep:
         raise InputError("must be a table", file=source, key="report", value=report)
 
     settings_list: list[dict[str, Any]] = []
+    axis_keys: list[str] = []
     for number, block in enumerate(blocks, start=1):
         axes = _block_axes(block, source, f"block {number}")
         if seed_list is not None:
             axes.append([{"seed": s} for s in seed_list])
+        for name, value in list(block.items()) + [("seed", seed_list)]:
+            if isinstance(value, list):
+                keys = {k for entry in value if isinstance(entry, dict) for k in entry} or {name}
+                axis_keys += sorted(k for k in keys if k not in axis_keys)
         for combination in itertools.product(*axes):
             settings = dict(fixed)
             for choice in combination:
@@ -214,7 +221,7 @@ def load_sweep(path: str | Path, *, seeds: int | None = None) -> Sweep:
     swept: list[str] = []
     for settings in settings_list:
         swept += [k for k in settings if k not in swept]
-    ids = _run_ids(settings_list, fixed)
+    ids = _run_ids(settings_list, fixed, axis_keys)
     runs = [RunSpec(i, s) for i, s in zip(ids, settings_list, strict=True)]
     return Sweep(source, base, runs, swept, report)
 
@@ -241,9 +248,13 @@ def run_command(scenario_dir: Path, out_dir: Path, settings: dict[str, Any]) -> 
     return command
 
 
-def summary_status(out_dir: Path) -> tuple[str, dict | None]:
-    """("ok", summary) for a run whose summary is complete, else ("missing" | "interrupted",
-    whatever summary there is)."""
+def summary_status(out_dir: Path, expected: dict[str, Any] | None = None
+                   ) -> tuple[str, dict | None]:
+    """("ok", summary) for a run whose summary is complete, else ("missing" | "interrupted" |
+    "changed", whatever summary there is). ``expected``: the run's resolved settings
+    (:meth:`Scenario.flat`); a summary made with other settings (the sweep file or the base
+    scenario changed since) is "changed". A key the summary lacks counts as its default: it did
+    not exist yet when the run was made."""
     try:
         summary = json.loads((out_dir / "summary.json").read_text(encoding="utf-8"))
     except (OSError, ValueError):
@@ -253,19 +264,42 @@ def summary_status(out_dir: Path) -> tuple[str, dict | None]:
     mode = summary.get("mode", "air")
     if ("air" not in summary and mode != "ground") or ("ground" not in summary and mode != "air"):
         return "missing", summary
+    if mode == "both" and not (out_dir / "comparison.png").is_file():
+        return "missing", summary  # written after the summary: the run stopped in between
+    if expected is not None:
+        from atnp_sumo.output.summary import to_json_value
+
+        stored = summary.get("config", {})
+        for key, value in to_json_value(expected).items():
+            section, _, name = key.rpartition(".")
+            default = to_json_value(SCHEMA[section][name].default) if section in SCHEMA \
+                and name in SCHEMA[section] else None
+            if stored.get(key, default) != value:
+                return "changed", summary
     return "ok", summary
 
 
 def execute_run(scenario_dir: str, out_dir: str, log_path: str, settings: dict[str, Any],
-                timeout_s: float | None = None, processes: dict | None = None) -> dict:
+                timeout_s: float | None = None, stop_event: str | None = None,
+                should_stop=None) -> dict:
     """Run one ``python -m atnp_sumo.run`` process to the end; returns the results row.
 
-    Runs on this machine or on a Dask worker (then with the worker's interpreter). A finished
-    run's files stay in ``out_dir``; a failure is returned as ``status = "failed"`` with the
-    run's own one-line error (or the signal that killed it)."""
+    Runs on this machine or on a Dask worker (then with the worker's interpreter). Every
+    second it asks ``should_stop()`` (locally) or the Dask event named ``stop_event`` whether
+    the sweep was stopped, and then stops the run (SIGTERM: it ends on a whole step and writes
+    an interrupted summary). A finished run's files stay in ``out_dir``; a failure is returned
+    as ``status = "failed"`` with the run's own one-line error (or the signal that killed it)."""
     import atnp_sumo
 
+    if stop_event is not None:
+        from distributed import Event
+
+        event = Event(stop_event)
+        should_stop = event.is_set
+    should_stop = should_stop or (lambda: False)
     out, log = Path(out_dir), Path(log_path)
+    if should_stop():
+        return {"status": "pending", "error": "", "wall_time_s": None, "summary": None}
     if out.exists():  # an earlier, unfinished attempt: start clean
         import shutil
 
@@ -281,30 +315,27 @@ def execute_run(scenario_dir: str, out_dir: str, log_path: str, settings: dict[s
         proc = subprocess.Popen(run_command(Path(scenario_dir), out, settings), stdout=log_file,
                                 stderr=subprocess.STDOUT, env=env, start_new_session=True,
                                 preexec_fn=_die_with_parent)
-        if processes is not None:
-            processes[out_dir] = proc
-        try:
-            code = proc.wait(timeout=timeout_s)
-            error = None
-        except subprocess.TimeoutExpired:
-            proc.terminate()  # the run stops after its current step and writes its files
+        code, error, stopped = None, None, False
+        while code is None:
             try:
-                code = proc.wait(timeout=60)
+                code = proc.wait(timeout=1.0)
             except subprocess.TimeoutExpired:
-                proc.kill()
-                code = proc.wait()
-            error = f"timed out after {timeout_s:g} s"
-        finally:
-            if processes is not None:
-                processes.pop(out_dir, None)
-    wall = time.perf_counter() - started
+                timed_out = timeout_s is not None and time.perf_counter() - started > timeout_s
+                stopped = stopped or should_stop()
+                if timed_out or stopped:
+                    code = _stop(proc)
+                    if timed_out and not stopped:
+                        error = f"timed out after {timeout_s:g} s"
     status, summary = summary_status(out)
+    # the run's own wall time when it wrote one (as for runs found done on a resume)
+    wall = (summary or {}).get("wall_time_s") or time.perf_counter() - started
     if status == "ok" and code == 0:
         return {"status": "ok", "error": "", "wall_time_s": wall, "summary": summary}
     if error is not None:
         status = "failed"  # timed out: stopped by us, its files whole but unfinished
-    elif code == 130 or status == "interrupted":
-        status, error = "interrupted", "stopped by a signal before the end"
+    elif stopped or code == 130 or status == "interrupted":
+        status = "interrupted"
+        error = "stopped with the sweep" if stopped else "stopped by a signal before the end"
     else:
         status = "failed"
         if code is not None and code < 0:
@@ -314,13 +345,35 @@ def execute_run(scenario_dir: str, out_dir: str, log_path: str, settings: dict[s
     return {"status": status, "error": error, "wall_time_s": wall, "summary": summary}
 
 
+def _stop(proc: subprocess.Popen) -> int:
+    """SIGTERM (the run ends on a whole step and writes its files), SIGKILL after a minute."""
+    proc.terminate()
+    try:
+        return proc.wait(timeout=60)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.wait()
+
+
+def _libc_prctl():
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes
+
+    try:
+        return ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+
+
+_PRCTL = _libc_prctl()  # looked up here, not in the forked child
+
+
 def _die_with_parent() -> None:
     """In the child, before exec: SIGTERM when the thread that started it goes (Linux)."""
-    if sys.platform.startswith("linux"):
-        import ctypes
-
+    if _PRCTL is not None:
         PR_SET_PDEATHSIG = 1
-        ctypes.CDLL(None).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+        _PRCTL(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 def _last_error_line(log: Path) -> str:
@@ -375,8 +428,8 @@ def results_csv_text(sweep: Sweep, rows: dict[str, dict]) -> str:
     for spec in sweep.runs:
         row = rows.get(spec.run_id, {"status": "pending"})
         values = {"run_id": spec.run_id, "status": row["status"], "error": row.get("error"),
-                  "wall_time_s": row.get("wall_time_s"), **spec.settings,
-                  **row.get("metrics", {})}
+                  "wall_time_s": row.get("wall_time_s"), **row.get("metrics", {}),
+                  **spec.settings}  # a swept column holds the setting, never a summary value
         writer.writerow([_cell(values.get(c)) for c in columns])
     return buffer.getvalue()
 
@@ -392,17 +445,14 @@ def write_results(directory: Path, sweep: Sweep, rows: dict[str, dict]) -> None:
 
 
 class Stop:
-    """Ctrl-C / SIGTERM: no new runs; the ones in flight are asked to stop after their step."""
+    """Ctrl-C / SIGTERM: no new runs; the ones in flight see ``requested`` within a second and
+    stop after their current step."""
 
-    def __init__(self, processes: dict):
+    def __init__(self):
         self.requested = False
-        self.processes = processes
 
     def __call__(self, signum, frame):
         self.requested = True
-        for proc in list(self.processes.values()):
-            with contextlib.suppress(OSError):  # SIGTERM: the run ends on a whole step
-                proc.terminate()
 
 
 def _row(result: dict) -> dict:
@@ -410,28 +460,56 @@ def _row(result: dict) -> dict:
             "wall_time_s": result["wall_time_s"], "metrics": summary_metrics(result["summary"])}
 
 
+def _failure(exc: BaseException) -> dict:
+    return {"status": "failed", "error": f"{type(exc).__name__}: {exc}".splitlines()[0],
+            "wall_time_s": None, "summary": None}
+
+
+@contextlib.contextmanager
+def _folder_lock(directory: Path):
+    """One sweep per results folder at a time (two would rerun and overwrite each other's runs)."""
+    import fcntl
+
+    with open(directory / ".sweep.lock", "w") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise InputError("another sweep is running in this folder", key="--output-dir",
+                             value=str(directory)) from None
+        yield
+
+
 def run_sweep(sweep: Sweep, directory: Path, *, workers: int = 1, scheduler: str | None = None,
               dask_local: int | None = None, timeout_s: float | None = None,
               quiet: bool = False) -> dict[str, dict]:
     """Run every run of ``sweep`` not already complete in ``directory``; returns the rows."""
     directory.mkdir(parents=True, exist_ok=True)
+    with _folder_lock(directory):
+        return _run_sweep(sweep, directory, workers, scheduler, dask_local, timeout_s, quiet)
+
+
+def _run_sweep(sweep, directory, workers, scheduler, dask_local, timeout_s, quiet):
     from atnp_sumo.xmlutil import atomic_write_text
 
     atomic_write_text(directory / SWEEP_COPY, sweep.source.read_text(encoding="utf-8"))
     rows: dict[str, dict] = {}
     todo: list[RunSpec] = []
+    changed = 0
     for spec in sweep.runs:
-        status, summary = summary_status(directory / spec.run_id)
+        expected = sweep.scenario.with_overrides(spec.settings).flat()
+        status, summary = summary_status(directory / spec.run_id, expected)
         if status == "ok":
             rows[spec.run_id] = {"status": "ok", "error": "",
                                  "wall_time_s": summary.get("wall_time_s"),
                                  "metrics": summary_metrics(summary)}
         else:
+            changed += status == "changed"
             todo.append(spec)
     write_results(directory, sweep, rows)
     say = (lambda text: None) if quiet else (lambda text: print(text, flush=True))
     say(f"{sweep.source.name}: {len(sweep.runs)} runs, {len(sweep.runs) - len(todo)} already "
-        f"done, {len(todo)} to run -> {directory}")
+        f"done, {len(todo)} to run -> {directory}"
+        + (f" ({changed} made with other settings: run again)" if changed else ""))
     if not todo:
         return rows
     lock = threading.Lock()
@@ -441,23 +519,25 @@ def run_sweep(sweep: Sweep, directory: Path, *, workers: int = 1, scheduler: str
         with lock:
             rows[spec.run_id] = _row(result)
             write_results(directory, sweep, rows)
+            if result["status"] == "pending":  # stopped before it started
+                return
             done_count[0] += 1
             note = "" if result["status"] == "ok" else f": {result['error']}"
-            say(f"[{done_count[0]}/{len(sweep.runs)}] {result['status']} {spec.run_id} "
-                f"({result['wall_time_s']:.1f} s){note}")
+            wall = result["wall_time_s"]
+            say(f"[{done_count[0]}/{len(sweep.runs)}] {result['status']} {spec.run_id}"
+                + (f" ({wall:.1f} s)" if wall is not None else "") + note)
 
     def arguments(spec: RunSpec) -> tuple:
         return (str(sweep.scenario.directory), str(directory / spec.run_id),
                 str(directory / LOGS / f"{spec.run_id}.log"), spec.settings, timeout_s)
 
-    processes: dict = {}
-    stop = Stop(processes)
+    stop = Stop()
     previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         if scheduler is not None or dask_local is not None:
-            _run_on_dask(todo, arguments, record, stop, scheduler, dask_local)
+            _run_on_dask(todo, arguments, record, stop, scheduler, dask_local, directory)
         else:
-            _run_locally(todo, arguments, record, stop, processes, max(1, workers))
+            _run_locally(todo, arguments, record, stop, max(1, workers))
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
@@ -470,31 +550,33 @@ def run_sweep(sweep: Sweep, directory: Path, *, workers: int = 1, scheduler: str
     return rows
 
 
-def _run_locally(todo, arguments, record, stop, processes, workers: int) -> None:
+def _run_locally(todo, arguments, record, stop, workers: int) -> None:
     """A pool of ``workers`` slots, each running one run process at a time."""
     pending = list(todo)
+    should_stop = lambda: stop.requested  # noqa: E731
     with ThreadPoolExecutor(max_workers=workers) as pool:
         running = {}
         while (pending and not stop.requested) or running:
             while pending and len(running) < workers and not stop.requested:
                 spec = pending.pop(0)
-                running[pool.submit(execute_run, *arguments(spec), processes=processes)] = spec
+                running[pool.submit(execute_run, *arguments(spec),
+                                    should_stop=should_stop)] = spec
             finished, _ = wait(list(running), timeout=0.5, return_when=FIRST_COMPLETED)
             for future in finished:
                 spec = running.pop(future)
                 try:
                     result = future.result()
                 except Exception as exc:  # noqa: BLE001 - recorded in the table, the sweep goes on
-                    result = {"status": "failed", "error": f"{type(exc).__name__}: {exc}",
-                              "wall_time_s": 0.0, "summary": None}
+                    result = _failure(exc)
                 record(spec, result)
 
 
 def _run_on_dask(todo, arguments, record, stop, scheduler: str | None,
-                 dask_local: int | None) -> None:
-    """The same runs as tasks of a Dask distributed cluster, one run per task."""
+                 dask_local: int | None, directory: Path) -> None:
+    """The same runs as tasks of a Dask distributed cluster, one run per task. A stop sets a
+    Dask event the running tasks watch; they stop their runs and report them interrupted."""
     try:
-        from dask.distributed import Client, LocalCluster
+        from dask.distributed import Client, Event, LocalCluster
     except ImportError:
         raise InputError("Dask is not installed (pip install 'atnp_sumo[dask]')",
                          key="--scheduler" if scheduler else "--dask-local",
@@ -507,16 +589,28 @@ def _run_on_dask(todo, arguments, record, stop, scheduler: str | None,
             cluster = LocalCluster(n_workers=dask_local, threads_per_worker=1, processes=True,
                                    host="127.0.0.1", dashboard_address=None)
             client = Client(cluster)
-    except OSError as exc:
-        raise InputError(f"cannot reach the Dask scheduler ({exc})", key="--scheduler",
-                         value=scheduler) from None
+    except (OSError, ValueError, TypeError) as exc:
+        raise InputError(f"cannot reach the Dask scheduler ({exc})".splitlines()[0],
+                         key="--scheduler", value=scheduler) from None
     try:
-        # task keys name the sweep's folder too: two sweeps on one cluster never share a task
-        folder = hashlib.sha1(arguments(todo[0])[1].encode()).hexdigest()[:8]
-        futures = {client.submit(execute_run, *arguments(spec), pure=False,
-                                 key=f"atnp-{folder}-{spec.run_id}"): spec for spec in todo}
+        # task and event names carry the sweep's folder: sweeps sharing a cluster never mix
+        folder = hashlib.sha1(str(directory.resolve()).encode()).hexdigest()[:8]
+        event_name = f"atnp-stop-{folder}-{time.time_ns()}"
+        stop_event = Event(event_name, client=client)
+        # by its module's name, not __main__'s (python -m): workers import it, nothing pickled
+        from atnp_sumo.sweep import execute_run as task
+
+        futures = {client.submit(task, *arguments(spec), stop_event=event_name,
+                                 pure=False, key=f"atnp-{folder}-{spec.run_id}"): spec
+                   for spec in todo}
         pending = set(futures)
-        while pending and not stop.requested:
+        deadline = None
+        while pending:
+            if stop.requested and deadline is None:
+                stop_event.set()  # running tasks stop their runs within a second or so
+                deadline = time.monotonic() + 90.0
+            if deadline is not None and time.monotonic() > deadline:
+                break
             finished = [f for f in pending if f.done()]
             if not finished:
                 time.sleep(0.2)  # polled, so that a signal is seen within a moment
@@ -526,8 +620,7 @@ def _run_on_dask(todo, arguments, record, stop, scheduler: str | None,
                 try:
                     result = future.result()
                 except Exception as exc:  # noqa: BLE001 - a worker died or the task raised
-                    result = {"status": "failed", "error": f"{type(exc).__name__}: {exc}",
-                              "wall_time_s": 0.0, "summary": None}
+                    result = _failure(exc)
                 record(futures[future], result)
         if pending:
             client.cancel(list(pending))

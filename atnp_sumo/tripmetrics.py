@@ -116,3 +116,15 @@ def ride_times(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
                     door.append(wait + float(ride.get("duration")))
             element.clear()
     return np.asarray(waits), np.asarray(door)
+
+
+def delivery_times(path: str | Path) -> np.ndarray:
+    """Sorted times [s] at which the persons of a tripinfo file were delivered."""
+    times = []
+    for _, element in ET.iterparse(str(path), events=("end",)):
+        if element.tag == "personinfo":
+            person = _person_ride(element)
+            if person is not None and person[2]:
+                times.append(float(person[3].get("arrival")))
+            element.clear()
+    return np.sort(np.asarray(times, float))

@@ -127,3 +127,31 @@ def test_summary_status_tells_complete_from_interrupted(tmp_path):
     assert summary_status(tmp_path)[0] == "missing"  # the ground block is missing
     (tmp_path / "summary.json").write_text('{"interrupted": false, "mode": "air", "air": {')
     assert summary_status(tmp_path)[0] == "missing"
+
+
+def test_ids_do_not_depend_on_how_many_seeds_or_values_are_run(tmp_path):
+    path = write(tmp_path, 'seeds = [1, 2]\n[[block]]\n"control.assignment" = ["greedy"]\n')
+    one = [r.run_id for r in load_sweep(path, seeds=1).runs]
+    two = [r.run_id for r in load_sweep(path).runs]
+    assert one == ["greedy_seed1"] and two == ["greedy_seed1", "greedy_seed2"]
+
+
+def test_a_summary_made_with_other_settings_is_not_reused(tmp_path):
+    sweep = load_sweep(write(tmp_path, '[[block]]\n"demand.passengers" = [12]\n'))
+    expected = sweep.scenario.with_overrides(sweep.runs[0].settings).flat()
+    config = dict(expected)
+    del config["output.ground_fcd"]  # a key added after the run: its default is assumed
+    summary = {"interrupted": False, "mode": "air", "air": {}, "config": config}
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    assert summary_status(tmp_path, expected)[0] == "ok"
+    config["demand.passengers"] = 500
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    assert summary_status(tmp_path, expected)[0] == "changed"
+
+
+def test_a_swept_column_holds_the_setting_not_a_summary_value(tmp_path):
+    sweep = load_sweep(write(tmp_path, '[[block]]\n"ground.taxis" = [0, 5]\n'))
+    rows = {sweep.runs[0].run_id: {"status": "ok", "error": "", "wall_time_s": 1.0,
+                                   "metrics": summary_metrics({"ground": {"taxis": 40}})}}
+    table = list(csv.DictReader(io.StringIO(results_csv_text(sweep, rows))))
+    assert [r["ground.taxis"] for r in table] == ["0", "5"]

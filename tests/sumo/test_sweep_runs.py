@@ -90,9 +90,15 @@ def test_a_two_by_two_sweep_on_a_dask_local_cluster(tmp_path):
         assert (out / run_id / "summary.json").is_file()
     assert rows["proposed_seed2"]["control.assignment"] == "proposed"
     assert rows["proposed_seed2"]["seed"] == "2"
-    # the same seed gives the same run, whichever worker ran it
     assert rows["greedy_seed1"]["air.wait_mean_s"] != rows["greedy_seed2"]["air.wait_mean_s"]
     assert (out / "sweep.toml").read_text() == path.read_text()
+    # the same runs on the local pool give the same results: a run is its seed, not its worker
+    local = tmp_path / "local"
+    assert sweep(path, "--workers", 2, "--output-dir", local).returncode == 0
+    timing = {"wall_time_s", "real_time_factor", "air.wall_time_s"}
+    for run_id, row in results(local).items():
+        assert {k: v for k, v in row.items() if k not in timing} == \
+            {k: v for k, v in rows[run_id].items() if k not in timing}, run_id
 
 
 def test_a_run_that_fails_is_recorded_with_its_own_error(tmp_path):
@@ -142,9 +148,8 @@ def test_ctrl_c_stops_the_runs_in_flight_keeps_the_table_and_a_rerun_finishes(tm
     path = sweep_file(tmp_path, '[[block]]\n"demand.passengers" = [12, 100000]\n')
     out = tmp_path / "out"
     proc = start_sweep(path, "--workers", 2, "--output-dir", out)
-    wait_for(lambda: (out / "passengers100000" / "passengers.csv").exists()
-             or bool(run_pids("passengers100000")) and (out / "passengers12" / "summary.json")
-             .exists())
+    wait_for(lambda: bool(run_pids("passengers100000"))
+             and (out / "passengers12" / "summary.json").exists())
     time.sleep(1.0)
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=300)
@@ -176,4 +181,23 @@ def test_a_dask_worker_killed_mid_run_loses_nothing(tmp_path):
     rows = results(out)
     assert rows["passengers40"]["status"] == "ok"
     assert rows["passengers40"]["air.passengers_delivered"] == "40"
+    wait_for(lambda: not Path(f"/proc/{run_pid}").exists(), timeout=30)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_ctrl_c_on_dask_stops_the_running_runs_too(tmp_path):
+    """Dask cannot cancel a running task; the sweep sets an event the task watches instead."""
+    path = sweep_file(tmp_path, '[[block]]\n"demand.passengers" = [100000, 12]\n')
+    out = tmp_path / "out"
+    proc = start_sweep(path, "--dask-local", 2, "--output-dir", out)
+    wait_for(lambda: bool(run_pids("passengers100000")))
+    run_pid = run_pids("passengers100000")[0]
+    time.sleep(2.0)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 130, stderr
+    rows = results(out)
+    assert rows["passengers100000"]["status"] == "interrupted"
+    assert rows["passengers100000"]["error"] == "stopped with the sweep"
+    assert '"interrupted": true' in (out / "passengers100000" / "summary.json").read_text()
     wait_for(lambda: not Path(f"/proc/{run_pid}").exists(), timeout=30)
