@@ -198,6 +198,9 @@ class StopRequest:
 
 
 def main(argv=None) -> int:
+    from atnp_sumo.lifetime import die_with_parent
+
+    die_with_parent()  # started by a sweep: go when it goes
     args = get_parser().parse_args(argv)
     from atnp_sumo.sumo.binaries import SumoError
 

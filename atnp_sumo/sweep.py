@@ -53,6 +53,7 @@ from typing import Any
 
 from atnp_sumo.config import SCHEMA, Scenario, load_scenario
 from atnp_sumo.errors import InputError, read_toml
+from atnp_sumo.lifetime import PARENT_ENV
 
 RESULTS = "results.csv"
 SWEEP_COPY = "sweep.toml"
@@ -311,10 +312,10 @@ def execute_run(scenario_dir: str, out_dir: str, log_path: str, settings: dict[s
     started = time.perf_counter()
     with open(log, "w", encoding="utf-8") as log_file:
         # A session of its own: a Ctrl-C at the terminal reaches the sweep, which stops the run
-        # (once); and the run dies with the process that started it, so no orphan keeps writing.
+        # (once). PARENT_ENV makes the run die with this process, so no orphan keeps writing.
+        env[PARENT_ENV] = str(os.getpid())
         proc = subprocess.Popen(run_command(Path(scenario_dir), out, settings), stdout=log_file,
-                                stderr=subprocess.STDOUT, env=env, start_new_session=True,
-                                preexec_fn=_die_with_parent)
+                                stderr=subprocess.STDOUT, env=env, start_new_session=True)
         code, error, stopped = None, None, False
         while code is None:
             try:
@@ -353,27 +354,6 @@ def _stop(proc: subprocess.Popen) -> int:
     except subprocess.TimeoutExpired:
         proc.kill()
         return proc.wait()
-
-
-def _libc_prctl():
-    if not sys.platform.startswith("linux"):
-        return None
-    import ctypes
-
-    try:
-        return ctypes.CDLL(None, use_errno=True).prctl
-    except (OSError, AttributeError):
-        return None
-
-
-_PRCTL = _libc_prctl()  # looked up here, not in the forked child
-
-
-def _die_with_parent() -> None:
-    """In the child, before exec: SIGTERM when the thread that started it goes (Linux)."""
-    if _PRCTL is not None:
-        PR_SET_PDEATHSIG = 1
-        _PRCTL(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 def _last_error_line(log: Path) -> str:
