@@ -16,7 +16,6 @@ POI also has ``x`` and ``y`` SUMO uses those and never looks at the lane (it is 
 from __future__ import annotations
 
 import gzip
-import hashlib
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from pathlib import Path
@@ -28,6 +27,7 @@ from scipy.sparse.csgraph import connected_components
 from sumolib.net.lane import SUMO_VEHICLE_CLASSES, get_allowed
 
 from atnp_sumo.errors import InputError
+from atnp_sumo.sumo.netcache import cached_arrays, pack_lines, unpack_lines
 from atnp_sumo.xmlutil import atomic_open, attr, bad_ids, fmt, header
 
 VERTIPORT_TYPE = "vertiport"
@@ -58,35 +58,17 @@ def _parse_shape(text: str) -> np.ndarray:
 
 
 def _usable_lanes(net_path: Path, vclasses: tuple[str, ...], strongly_connected: bool) -> _Lanes:
-    """:func:`_parse_usable_lanes`, cached beside the network as ``<net>.lanes.npz``.
+    """:func:`_parse_usable_lanes`, cached beside the network as ``<net>.lanes.npz``."""
 
-    Parsing a region-scale network takes seconds; the cache is keyed by the network file's
-    SHA-256 and the query, so it can never describe another network. A folder that cannot be
-    written just means no cache.
-    """
-    digest = hashlib.sha256(net_path.read_bytes()).hexdigest()
-    key = f"{digest}|{','.join(sorted(vclasses))}|{strongly_connected}"
-    cache = net_path.with_name(net_path.name + ".lanes.npz")
-    if cache.is_file():
-        try:
-            with np.load(cache, allow_pickle=False) as data:
-                if str(data["key"]) == key:
-                    counts = data["counts"]
-                    shapes = np.split(data["points"], np.cumsum(counts)[:-1])
-                    return _Lanes(list(data["edge_ids"]), list(data["lengths"]), shapes)
-        except (OSError, KeyError, ValueError):
-            pass  # an unreadable cache is rebuilt below
-    lanes = _parse_usable_lanes(net_path, vclasses, strongly_connected)
-    points = [np.asarray(line.coords)[:, :2] for line in lanes.lines]
-    tmp = cache.with_name(f".{cache.name}.tmp.npz")
-    try:
-        np.savez_compressed(tmp, key=key, edge_ids=lanes.edge_ids, lengths=lanes.lengths,
-                            counts=np.array([len(p) for p in points], dtype=np.int64),
-                            points=np.concatenate(points) if points else np.zeros((0, 2)))
-        tmp.replace(cache)
-    except OSError:
-        tmp.unlink(missing_ok=True)
-    return lanes
+    def build():
+        lanes = _parse_usable_lanes(net_path, vclasses, strongly_connected)
+        return {"edge_ids": np.asarray(lanes.edge_ids, dtype=str),
+                "lengths": np.asarray(lanes.lengths, dtype=float),
+                **pack_lines([np.asarray(line.coords)[:, :2] for line in lanes.lines])}
+
+    data = cached_arrays(net_path, "lanes", f"{','.join(sorted(vclasses))}|{strongly_connected}",
+                         build)
+    return _Lanes(list(data["edge_ids"]), list(data["lengths"]), unpack_lines(data))
 
 
 def _parse_usable_lanes(net_path: Path, vclasses: tuple[str, ...], strongly_connected: bool

@@ -15,6 +15,7 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from atnp_sumo.errors import InputError
+from atnp_sumo.sumo.netcache import cached_arrays, pack_lines, unpack_lines
 
 
 @dataclass(frozen=True)
@@ -30,27 +31,16 @@ class RoadGraph:
 
     @classmethod
     def from_net(cls, net_path: str | Path) -> RoadGraph:
-        import sumolib
-
+        """The network's junctions and normal edges, cached beside it (``<net>.graph.npz``)."""
         net_path = Path(net_path)
         if not net_path.is_file():
             raise InputError("network file not found (build it: python -m atnp_sumo.build "
                              "REGION)", file=net_path)
-        net = sumolib.net.readNet(str(net_path))
-        nodes = net.getNodes()
-        index = {n.getID(): k for k, n in enumerate(nodes)}
-        node_xy = np.array([n.getCoord()[:2] for n in nodes], dtype=float)
-        edges = [e for e in net.getEdges() if e.getFunction() != "internal"]
-        return cls(
-            node_xy=node_xy,
-            edge_id=np.array([e.getID() for e in edges]),
-            edge_from=np.array([index[e.getFromNode().getID()] for e in edges]),
-            edge_to=np.array([index[e.getToNode().getID()] for e in edges]),
-            edge_length=np.array([e.getLength() for e in edges]),
-            edge_speed=np.array([e.getSpeed() for e in edges]),
-            edge_type=np.array([e.getType() for e in edges]),
-            edge_shapes=[np.asarray(e.getShape(), dtype=float)[:, :2] for e in edges],
-        )
+        data = cached_arrays(net_path, "graph", "v1", lambda: _parse_graph(net_path))
+        return cls(node_xy=data["node_xy"], edge_id=data["edge_id"],
+                   edge_from=data["edge_from"], edge_to=data["edge_to"],
+                   edge_length=data["edge_length"], edge_speed=data["edge_speed"],
+                   edge_type=data["edge_type"], edge_shapes=unpack_lines(data))
 
     def _matrix(self) -> csr_matrix:
         n = len(self.node_xy)
@@ -109,3 +99,22 @@ class RoadGraph:
         reach = np.isfinite(dist[[row[n] for n in ends.tolist()]][:, starts])
         np.fill_diagonal(reach, True)
         return reach & known[:, None] & known[None, :]
+
+
+def _parse_graph(net_path: Path) -> dict[str, np.ndarray]:
+    import sumolib
+
+    net = sumolib.net.readNet(str(net_path))
+    nodes = net.getNodes()
+    index = {n.getID(): k for k, n in enumerate(nodes)}
+    edges = [e for e in net.getEdges() if e.getFunction() != "internal"]
+    return {
+        "node_xy": np.array([n.getCoord()[:2] for n in nodes], dtype=float).reshape(-1, 2),
+        "edge_id": np.array([e.getID() for e in edges], dtype=str),
+        "edge_from": np.array([index[e.getFromNode().getID()] for e in edges], dtype=np.int64),
+        "edge_to": np.array([index[e.getToNode().getID()] for e in edges], dtype=np.int64),
+        "edge_length": np.array([e.getLength() for e in edges], dtype=float),
+        "edge_speed": np.array([e.getSpeed() for e in edges], dtype=float),
+        "edge_type": np.array([e.getType() for e in edges], dtype=str),
+        **pack_lines([np.asarray(e.getShape(), dtype=float)[:, :2] for e in edges]),
+    }

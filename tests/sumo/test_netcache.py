@@ -1,0 +1,33 @@
+"""Arrays cached beside a network: equal to a fresh parse, never reused for another network."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+
+from atnp_sumo.sumo.roadgraph import RoadGraph, _parse_graph
+
+
+def test_the_cached_graph_is_the_parsed_one_and_follows_the_network(tmp_path, lattice, nyc,
+                                                                    lattice_arrays, edge_types):
+    from atnp_sumo.sumo.netbuild import build_network
+
+    net = tmp_path / "grid.net.xml.gz"
+    shutil.copy(lattice.net_path, net)
+    first = RoadGraph.from_net(net)
+    cache = tmp_path / "grid.net.xml.gz.graph.npz"
+    assert cache.is_file()
+    again = RoadGraph.from_net(net)  # from the cache
+    fresh = _parse_graph(net)
+    for graph in (first, again):
+        assert graph.edge_id.tolist() == fresh["edge_id"].tolist()
+        assert np.array_equal(graph.edge_from, fresh["edge_from"])
+        assert np.allclose(np.concatenate(graph.edge_shapes), fresh["points"])
+        assert [len(s) for s in graph.edge_shapes] == fresh["counts"].tolist()
+    # another network at the same path: the cache's key no longer matches, it is rebuilt
+    nodes, edges = lattice_arrays(n=3)
+    build_network(nyc, nodes, edges, net, edge_types=edge_types)
+    smaller = RoadGraph.from_net(net)
+    assert len(smaller.edge_id) < len(first.edge_id)
+    assert smaller.edge_id.tolist() == _parse_graph(net)["edge_id"].tolist()
