@@ -44,8 +44,9 @@ def attr(value: object) -> str:
     return quoteattr(str(value), {"\n": "&#10;", "\r": "&#13;", "\t": "&#9;"})
 
 
-def fmt(value: float, digits: int = 2) -> str:
-    """A float with at most ``digits`` decimals and no trailing zeros (``12.5``, ``3``, ``-0.25``).
+def fixed(value: float, digits: int = 2) -> str:
+    """``value`` with exactly ``digits`` decimals (``"12.50"``), ``-0.00`` written as ``0.00``:
+    byte-stable logs.
 
     Raises ValueError for NaN and infinities, which no SUMO file accepts.
     """
@@ -53,9 +54,20 @@ def fmt(value: float, digits: int = 2) -> str:
     if not math.isfinite(value):
         raise ValueError(f"cannot write {value!r} into a SUMO file")
     text = f"{value:.{digits}f}"
+    if text.startswith("-") and not text.strip("-0."):
+        text = text[1:]
+    return text
+
+
+def fmt(value: float, digits: int = 2) -> str:
+    """:func:`fixed` without trailing zeros (``12.5``, ``3``, ``-0.25``): networks, configs.
+
+    Raises ValueError for NaN and infinities, which no SUMO file accepts.
+    """
+    text = fixed(value, digits)
     if "." in text:
         text = text.rstrip("0").rstrip(".")
-    return "0" if text in ("-0", "") else text
+    return text or "0"
 
 
 def header(root: str, schema: str | None = None, *, attrs: str = "",

@@ -32,13 +32,12 @@ decimals (``%.2f`` unless the caller formats them), with ``-0.00`` written as ``
 from __future__ import annotations
 
 import functools
-import math
 import os
 import re
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
-from atnp_sumo.xmlutil import GENERATOR, SCHEMA_URL, XSI
+from atnp_sumo.xmlutil import GENERATOR, SCHEMA_URL, XSI, fixed  # noqa: F401 - fixed is ours too
 
 # Characters that XML 1.0 cannot hold, not even as a character reference.
 _FORBIDDEN = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")
@@ -66,19 +65,6 @@ def escape_attr(value: str) -> str:
         return value
     return _SPECIAL.sub(lambda m: _REPLACEMENT[m.group()], value)
 
-
-def fixed(value: float, digits: int = 2) -> str:
-    """``value`` with exactly ``digits`` decimals (``"12.50"``), ``-0.00`` written as ``0.00``.
-
-    Raises ValueError for NaN and infinities, which no SUMO file accepts.
-    """
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"cannot write {value!r} into a SUMO file")
-    text = f"{value:.{digits}f}"
-    if text.startswith("-") and not text.strip("-0."):
-        text = text[1:]
-    return text
 
 
 def format_value(value: object) -> str:
