@@ -215,7 +215,9 @@ class AirRun:
         return out.getvalue()
 
     def metrics(self) -> dict:
-        return air_metrics(self.world, self.counts["los"], self.counts["nmac"])
+        return air_metrics(self.world, self.counts["los"], self.counts["nmac"],
+                           sampled=self.sim.tracker.sampled_counts,
+                           cooldown=self.sim.cooldown.counts)
 
     def finish(self, *, interrupted: bool, wall_time_s: float, extra: dict | None = None
                ) -> dict:

@@ -1,14 +1,33 @@
 """Conflict detection between airborne agents: loss of separation (LOS) and near mid-air collision.
 
-Two agents are in conflict at a sample when both are airborne, on the same flight level, and
+Two agents are in conflict at a moment when both are airborne, on the same flight level, and
 strictly closer than the threshold: LOS below 926 m (0.5 NM), NMAC below 150 m (the paper's
 0.15 km for 500 ft). Strict ``<``: a pair exactly at the threshold distance is NOT in conflict.
 Distances are ``np.hypot(x[j] - x[i], y[j] - y[i])`` for ``i < j``, one formula everywhere, so a
 pair at the threshold is decided the same way by every caller and by the tests' brute force.
 
-:func:`close_pairs` finds the pairs with one ``scipy.spatial.cKDTree`` per flight level
-(O(n log n)); :class:`EncounterTracker` turns per-sample pairs into encounter events (an
-encounter is counted once, when it starts).
+Three counting rules, all fed by the same samples (one per step end):
+
+* **Encounters in continuous time** (:class:`EncounterTracker`, ``continuous=True``, the
+  project's metric). Within a step the model moves every agent on a straight segment at constant
+  speed (the paper's unicycle equations turn first and then fly straight, see
+  :mod:`atnp_sumo.kinematics`), so the separation of a pair that is airborne on one level at both
+  ends of a step is exactly ``|r0 + s dv|`` for ``s`` in [0, 1]: a convex function whose minimum
+  (the closest point of approach, CPA) is found in closed form. An encounter starts when that
+  minimum falls below the threshold while the pair was not already inside it at the step's start;
+  it is dated and placed at the CPA. An agent that takes off during the step is checked at the
+  step's end only (it climbs from the pad to its level during the step); one that lands leaves
+  its level during the step and is not checked (its last airborne sample was the step's start).
+  Candidate pairs come from one ``cKDTree`` per level over the segments' midpoints, queried at the
+  threshold plus the longest segment (two segments whose midpoints are farther apart than the
+  threshold plus their half lengths can never come within the threshold), so the cost stays
+  near-linear.
+* **Encounters at samples** (``sampled_counts``, the rule this project used before): the same
+  encounters seen only at the step ends. Kept to measure what sampling misses.
+* **The authors' cooldown rule** (:class:`CooldownCounter`), which the paper's tables use.
+
+:func:`close_pairs` finds the pairs of one sample with one ``scipy.spatial.cKDTree`` per flight
+level (O(n log n)).
 """
 
 from __future__ import annotations
@@ -71,12 +90,12 @@ def _close_pairs(x, y, level, airborne, radius):
 class Encounters:
     """Encounter events as parallel arrays (one element per event), sorted by ``(t, i, j)``."""
 
-    t: np.ndarray  # [s] simulation time of the sample where the encounter started
+    t: np.ndarray  # [s] time of the closest approach (continuous) or of the sample (sampled)
     i: np.ndarray  # int64, first agent (i < j)
     j: np.ndarray  # int64, second agent
-    distance: np.ndarray  # [m] separation at that sample
+    distance: np.ndarray  # [m] separation at that moment (the minimum over the step)
     level: np.ndarray  # int64, the flight level both agents are on
-    x: np.ndarray  # [m] midpoint of the two agents
+    x: np.ndarray  # [m] midpoint of the two agents at that moment
     y: np.ndarray  # [m]
 
     def __len__(self) -> int:
@@ -88,19 +107,101 @@ class Encounters:
         return cls(f, k, k, f, k, f, f)
 
 
+@dataclass(frozen=True, eq=False)
+class StepPairs:
+    """Every pair of one step that came closer than a radius, with where and when.
+
+    ``i < j`` sorted by ``(i, j)``; ``s`` is the step fraction of the closest approach (0 = the
+    step's start, 1 = its end), ``d_min`` the separation there, ``d_end`` the separation at the
+    step's end, ``x, y`` the pair's midpoint at the closest approach, ``across`` whether both
+    agents were airborne on this level at both ends of the step.
+    """
+
+    i: np.ndarray
+    j: np.ndarray
+    d_min: np.ndarray
+    d_end: np.ndarray
+    s: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    across: np.ndarray
+
+
+def swept_pairs(x0, y0, x1, y1, level, airborne, across, radius: float) -> StepPairs:
+    """The pairs whose separation over one step falls strictly below ``radius`` [m].
+
+    ``(x0, y0)`` are the positions at the step's start, ``(x1, y1)`` at its end; ``airborne`` and
+    ``level`` describe the end. Agents with ``across`` False (not airborne on this level at the
+    start) are taken at their end position for the whole step. Exact for straight constant-speed
+    motion between the two samples.
+    """
+    x1, y1, level, airborne = _check_fleet(x1, y1, level, airborne)
+    across = np.asarray(across, dtype=bool) & airborne
+    sx = np.where(across, np.asarray(x0, np.float64), x1)
+    sy = np.where(across, np.asarray(y0, np.float64), y1)
+    if not (np.isfinite(sx[airborne]).all() and np.isfinite(sy[airborne]).all()):
+        raise ValueError("start positions of agents airborne across the step must be finite")
+    mx, my = (sx + x1) / 2.0, (sy + y1) / 2.0
+    half = np.hypot(x1 - sx, y1 - sy) / 2.0
+    n = x1.size
+    found_i, found_j = [], []
+    flying = np.flatnonzero(airborne)
+    flying_levels = level[flying]
+    for lev in np.unique(flying_levels):
+        idx = flying[flying_levels == lev]
+        if idx.size < 2:
+            continue
+        reach = (radius + 2.0 * float(half[idx].max())) * _QUERY_SLACK + 1e-6
+        tree = cKDTree(np.column_stack((mx[idx], my[idx])), balanced_tree=False)
+        pairs = tree.query_pairs(reach, output_type="ndarray")
+        found_i.append(idx[pairs[:, 0]])
+        found_j.append(idx[pairs[:, 1]])
+    if not found_i:
+        f, k = np.empty(0, np.float64), np.empty(0, np.int64)
+        return StepPairs(k, k, f, f, f, f, f, np.empty(0, bool))
+    i = np.concatenate(found_i).astype(np.int64, copy=False)
+    j = np.concatenate(found_j).astype(np.int64, copy=False)
+    rx, ry = sx[j] - sx[i], sy[j] - sy[i]  # separation at the start
+    dvx = (x1[j] - sx[j]) - (x1[i] - sx[i])  # change of the separation over the step
+    dvy = (y1[j] - sy[j]) - (y1[i] - sy[i])
+    a = dvx * dvx + dvy * dvy
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.where(a > 0.0, np.clip(-(rx * dvx + ry * dvy) / a, 0.0, 1.0), 1.0)
+    d_end = np.hypot(x1[j] - x1[i], y1[j] - y1[i])
+    d_min = np.hypot(rx + s * dvx, ry + s * dvy)
+    # A pair with an agent that was not on the level at the step's start is seen at the end
+    # only; the closed form may also round a hair above an end sample.
+    both = across[i] & across[j]
+    at_end = ~both | (d_end <= d_min)
+    d_min = np.where(at_end, d_end, d_min)
+    s = np.where(at_end, 1.0, s)
+    keep = d_min < radius
+    order = np.flatnonzero(keep)[np.argsort(i[keep] * n + j[keep], kind="stable")]
+    i, j, s, d_min, d_end, both = i[order], j[order], s[order], d_min[order], d_end[order], \
+        both[order]
+    px_i, py_i = sx[i] + s * (x1[i] - sx[i]), sy[i] + s * (y1[i] - sy[i])
+    px_j, py_j = sx[j] + s * (x1[j] - sx[j]), sy[j] + s * (y1[j] - sy[j])
+    return StepPairs(i, j, d_min, d_end, s, (px_i + px_j) / 2.0, (py_i + py_j) / 2.0, both)
+
+
 class EncounterTracker:
     """Counts encounters per threshold over a sequence of samples of one fleet.
 
-    An encounter of a pair for a threshold starts at the first sample where the pair is in
-    conflict (both airborne, same level, distance strictly below the threshold). The pair cannot
-    start another encounter for that threshold until a sample where it is not in conflict: at or
-    beyond the threshold, either agent not airborne, or the two on different levels.
+    ``continuous=True`` (the default): an encounter of a pair for a threshold starts when the
+    pair's separation, followed through the step in continuous time (see the module docstring),
+    falls strictly below the threshold while the pair was not inside it at the step's start.
+    ``continuous=False``: only the samples are looked at, and an encounter starts at the first
+    sample where the pair is in conflict. Either way a pair cannot start another encounter for a
+    threshold until it is out of conflict again: at or beyond the threshold, either agent not
+    airborne, or the two on different levels.
 
-    ``counts[name]`` accumulates the number of encounters started. The pairs currently in
-    conflict are kept per threshold as a sorted int64 array of keys ``i * n + j``.
+    ``counts[name]`` accumulates the encounters started under the tracker's rule and
+    ``sampled_counts[name]`` those the samples alone show (equal to ``counts`` when
+    ``continuous=False``). The pairs in conflict at the last sample are kept per threshold as a
+    sorted int64 array of keys ``i * n + j``; :attr:`last_pairs` holds the last step's pairs.
     """
 
-    def __init__(self, thresholds: dict[str, float] | None = None):
+    def __init__(self, thresholds: dict[str, float] | None = None, *, continuous: bool = True):
         thresholds = dict(DEFAULT_THRESHOLDS if thresholds is None else thresholds)
         if not thresholds:
             raise ValueError("thresholds must name at least one distance")
@@ -110,15 +211,19 @@ class EncounterTracker:
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"threshold {name!r} must be finite and > 0, got {value!r}")
         self.thresholds = {name: float(value) for name, value in thresholds.items()}
+        self.continuous = bool(continuous)
         self.counts = {name: 0 for name in self.thresholds}
+        self.sampled_counts = {name: 0 for name in self.thresholds}
         self._radius = max(self.thresholds.values())
         self.reset()
 
     def reset(self) -> None:
-        """Forget the pairs in conflict, the time and the fleet size (counts are kept)."""
+        """Forget the pairs in conflict, the last sample and the fleet size (counts are kept)."""
         self._active = {name: np.empty(0, np.int64) for name in self.thresholds}
         self._n: int | None = None
         self._t: float | None = None
+        self._last = None  # (x, y, level, airborne) of the last sample
+        self.last_pairs: StepPairs | None = None
 
     def active_pairs(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """``(i, j)`` of the pairs in conflict for threshold ``name`` at the last sample."""
@@ -128,7 +233,8 @@ class EncounterTracker:
         return keys // self._n, keys % self._n
 
     def update(self, t: float, x, y, level, airborne) -> dict[str, Encounters]:
-        """Take the sample at time ``t`` [s]; return the encounters that start now, per threshold.
+        """Take the sample at time ``t`` [s]; return the encounters that start since the last
+        sample, per threshold.
 
         The fleet size must stay the same between samples and ``t`` must increase.
         """
@@ -140,36 +246,123 @@ class EncounterTracker:
         n = x.size
         if self._n is not None and n != self._n:
             raise ValueError(f"the fleet had {self._n} agents and now has {n}")
-        i, j, dist = _close_pairs(x, y, level, airborne, self._radius)
-        keys = i * n + j  # sorted, as close_pairs sorts by (i, j)
+        if self.continuous and self._last is not None:
+            x0, y0, level0, airborne0 = self._last
+            across = airborne & airborne0 & (level == level0)
+        else:
+            x0, y0, across = x, y, np.zeros(n, dtype=bool)
+        pairs = swept_pairs(x0, y0, x, y, level, airborne, across, self._radius)
+        t0 = self._t if self._t is not None else t
+        keys = pairs.i * n + pairs.j  # sorted
         events = {}
         for name, threshold in self.thresholds.items():
-            inside = dist < threshold
-            now = keys[inside]
+            inside_end = pairs.d_end < threshold
             before = self._active[name]
-            pos = np.searchsorted(before, now)
-            seen = np.zeros(now.size, dtype=bool)
+            pos = np.searchsorted(before, keys)
+            was = np.zeros(keys.size, dtype=bool)
             hit = pos < before.size
-            seen[hit] = before[pos[hit]] == now[hit]
-            start = np.flatnonzero(inside)[~seen]
-            events[name] = _events(t, i[start], j[start], dist[start], level, x, y)
+            was[hit] = before[pos[hit]] == keys[hit]
+            self.sampled_counts[name] += int((inside_end & ~was).sum())
+            if self.continuous:
+                # Inside at the start and still on the level: the same encounter goes on.
+                start = np.flatnonzero((pairs.d_min < threshold) & ~(was & pairs.across))
+                when = t0 + pairs.s[start] * (t - t0)
+                dist, mx, my = pairs.d_min[start], pairs.x[start], pairs.y[start]
+            else:
+                start = np.flatnonzero(inside_end & ~was)
+                when = np.full(start.size, float(t))
+                dist = pairs.d_end[start]
+                i, j = pairs.i[start], pairs.j[start]
+                mx, my = (x[i] + x[j]) / 2.0, (y[i] + y[j]) / 2.0
+            order = np.lexsort((pairs.j[start], pairs.i[start], when))
+            start, when, dist, mx, my = start[order], when[order], dist[order], mx[order], my[order]
+            i, j = pairs.i[start], pairs.j[start]
+            events[name] = Encounters(when, i, j, dist, level[i], mx, my)
             self.counts[name] += int(start.size)
-            self._active[name] = now
+            self._active[name] = keys[inside_end]
         self._n = n
         self._t = float(t)
+        self._last = (x.copy(), y.copy(), level.copy(), airborne.copy())
+        self.last_pairs = pairs
         return events
 
 
-def _events(t, i, j, dist, level, x, y) -> Encounters:
-    return Encounters(
-        t=np.full(i.size, float(t)),
-        i=i,
-        j=j,
-        distance=dist,
-        level=level[i],
-        x=(x[i] + x[j]) / 2.0,
-        y=(y[i] + y[j]) / 2.0,
-    )
+class CooldownCounter:
+    """The authors' event rule, which the paper's tables count (from their public code).
+
+    At every step end, over *ordered* pairs ``(a, b)`` of airborne agents on one level: the pair's
+    cooldown falls by the time since the last check (never below 0); an event is counted for
+    each threshold the distance is strictly below while the cooldown is 0; a LOS event sets the
+    pair's cooldown to ``cooldown_s`` (60 s); every agent on the ground at a step end has its row
+    (every pair ``(a, .)``) reset to ``ground_reset_s`` (20 s), so its first airborne check is
+    skipped (the initial fleet counts as on the ground). ``counts[name]`` is the number of
+    ordered events halved, as the authors report it (a float: the two orders of a pair can
+    differ, because only the grounded agent's row is reset).
+
+    The cooldown of ``(a, b)`` is whichever was set last, a LOS event or a ground reset of ``a``,
+    less the time elapsed since; it is kept sparsely (the pairs with a LOS cooldown, plus one
+    ground time per agent), so memory is linear in the fleet.
+    """
+
+    def __init__(self, thresholds: dict[str, float] | None = None, *, cooldown_s: float = 60.0,
+                 ground_reset_s: float = 20.0, los: str = "los"):
+        self.thresholds = dict(DEFAULT_THRESHOLDS if thresholds is None else thresholds)
+        if los not in self.thresholds:
+            raise ValueError(f"the threshold that sets the cooldown ({los!r}) must be named")
+        self.los = los
+        self.cooldown_s = float(cooldown_s)
+        self.ground_reset_s = float(ground_reset_s)
+        self.ordered = {name: 0 for name in self.thresholds}
+        self._keys = np.empty(0, np.int64)  # ordered pair keys a * n + b with a LOS time
+        self._los_t = np.empty(0, np.float64)
+        self._ground_t: np.ndarray | None = None  # last step end each agent was on the ground
+        self._n: int | None = None
+
+    @property
+    def counts(self) -> dict[str, float]:
+        return {name: value / 2.0 for name, value in self.ordered.items()}
+
+    def start(self, t: float, n: int) -> None:
+        """The fleet of ``n`` agents stands on the ground at ``t`` (the run's start)."""
+        self._n = int(n)
+        self._ground_t = np.full(self._n, float(t))
+
+    def update(self, t: float, i, j, d_end, airborne) -> None:
+        """The check at step end ``t`` [s]: ``(i, j, d_end)`` are the unordered pairs of
+        airborne agents on one level within the largest threshold at ``t`` (``i < j``)."""
+        airborne = np.asarray(airborne, dtype=bool)
+        if self._n is None:
+            self.start(t, airborne.size)
+        n = self._n
+        a = np.concatenate([i, j]).astype(np.int64)
+        b = np.concatenate([j, i]).astype(np.int64)
+        d = np.concatenate([d_end, d_end])
+        keys = a * n + b
+        # Each ordered pair's cooldown now: from its LOS event or from a's last ground reset,
+        # whichever was set later (both fall at the same rate).
+        ground_t = self._ground_t[a]
+        left = ground_t + self.ground_reset_s - t
+        if self._keys.size:
+            pos = np.minimum(np.searchsorted(self._keys, keys), self._keys.size - 1)
+            has = self._keys[pos] == keys
+            los_t = np.where(has, self._los_t[pos], -np.inf)
+            later = los_t > ground_t
+            left = np.where(later, los_t + self.cooldown_s - t, left)
+        ready = left <= 1e-9 * max(1.0, abs(t))
+        for name, threshold in self.thresholds.items():
+            self.ordered[name] += int((ready & (d < threshold)).sum())
+        fresh = ready & (d < self.thresholds[self.los])
+        if fresh.any():
+            merged = np.concatenate([self._keys, keys[fresh]])
+            times = np.concatenate([self._los_t, np.full(int(fresh.sum()), float(t))])
+            order = np.lexsort((times, merged))
+            merged, times = merged[order], times[order]
+            last = np.append(merged[1:] != merged[:-1], True)  # the newest time per key
+            self._keys, self._los_t = merged[last], times[last]
+        # Forget the LOS times whose cooldown has run out (they can never matter again).
+        alive = self._los_t + self.cooldown_s - t > 0
+        self._keys, self._los_t = self._keys[alive], self._los_t[alive]
+        self._ground_t[~airborne] = float(t)
 
 
 def _check_fleet(x, y, level, airborne):

@@ -1,8 +1,17 @@
 """The paper's metrics, defined once (Evaluation Metrics section).
 
-* **NMAC and LOS per agent-hour**: encounters (see :mod:`atnp_sumo.conflicts`) divided by the
-  number of agents times the simulated hours (the paper normalises "by hour and number of agents";
-  we use the whole fleet's hours, airborne or not).
+* **NMAC and LOS per agent-hour**: encounters in continuous time (see :mod:`atnp_sumo.conflicts`)
+  divided by the number of agents times the simulated hours (the paper normalises "by hour and
+  number of agents"; we use the whole fleet's hours, airborne or not). ``los_events_sampled`` /
+  ``nmac_events_sampled`` count the same encounters seen at the step ends only.
+* **The paper's own rules** (facts of the authors' public code, not of the paper's text):
+  ``los_events_cooldown`` / ``nmac_events_cooldown`` count with the authors' pair cooldown
+  (:class:`~atnp_sumo.conflicts.CooldownCounter`, halved ordered-pair events), and the paper's
+  tables' "per (hr agent)" columns are those counts **divided by the number of agents only**:
+  ``los_per_agent_paper``, ``nmac_per_agent_paper``. ``trip_ratio_paper`` is the distance flown
+  with the passenger over (straight distance between the vertiports - 2 d_land), averaged over
+  the delivered passengers whose vertiports are more than 2 d_land apart (the others would
+  divide by zero or less; ``trip_ratio_paper_excluded`` counts them).
 * **Passengers delivered per agent-hour**: deliveries / (agents x simulated hours).
 * **Wait**: from a passenger's arrival at its origin vertiport to its pickup. A passenger still
   waiting at the end counts with its wait so far (end time - arrival); one that has not yet
@@ -26,7 +35,10 @@ def _finite(value: float) -> float | None:
     return None if value is None or not math.isfinite(value) else float(value)
 
 
-def air_metrics(world: AirWorld, los_events: int, nmac_events: int) -> dict:
+def air_metrics(world: AirWorld, los_events: int, nmac_events: int, *,
+                sampled: dict | None = None, cooldown: dict | None = None) -> dict:
+    """The ``air`` block of ``summary.json``. ``sampled`` and ``cooldown`` are the other rules'
+    counts (``{"los": .., "nmac": ..}``); their keys are left out when not given."""
     pax, t = world.passengers, world.t
     n = world.fleet.n
     agent_hours = n * t / 3600.0
@@ -39,7 +51,7 @@ def air_metrics(world: AirWorld, los_events: int, nmac_events: int) -> dict:
     ride_s = pax.dropoff_s[delivered] - pax.pickup_s[delivered]
     ratio = ride_s / world.params.min_flight_time_s(distance)
     per_hour = (lambda count: count / agent_hours) if agent_hours > 0 else (lambda count: None)
-    return {
+    out = {
         "passengers_total": int(len(pax)),
         "passengers_delivered": int(delivered.sum()),
         "passengers_waiting": int((arrived & np.isnan(pax.pickup_s)).sum()),
@@ -65,3 +77,17 @@ def air_metrics(world: AirWorld, los_events: int, nmac_events: int) -> dict:
         if delivered.any() else None,
         "distance_flown_m": float(world.flown_m.sum()),
     }
+    if sampled is not None:
+        out["los_events_sampled"] = int(sampled["los"])
+        out["nmac_events_sampled"] = int(sampled["nmac"])
+    if cooldown is not None:
+        out["los_events_cooldown"] = float(cooldown["los"])
+        out["nmac_events_cooldown"] = float(cooldown["nmac"])
+        out["los_per_agent_paper"] = float(cooldown["los"]) / n if n else None
+        out["nmac_per_agent_paper"] = float(cooldown["nmac"]) / n if n else None
+    span = distance - 2.0 * world.params.landing_radius_m
+    counted = span > 0
+    out["trip_ratio_paper"] = (_finite((pax.flown_m[delivered][counted] / span[counted]).mean())
+                               if counted.any() else None)
+    out["trip_ratio_paper_excluded"] = int((~counted).sum())
+    return out

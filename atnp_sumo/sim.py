@@ -17,7 +17,8 @@ A step advances the world from ``t`` to ``t + dt`` in this order (all array oper
 6. **Dynamics**: taking-off agents leave on their heading and fly one step; flying agents that
    land are put on their target vertiport at ``t + dt`` (a passenger whose destination it is is
    delivered then); the others move by the paper's unicycle equations.
-7. **Conflicts** between airborne agents at ``t + dt`` (LOS, NMAC encounters).
+7. **Conflicts** between airborne agents over the step (LOS, NMAC encounters in continuous
+   time, see :mod:`atnp_sumo.conflicts`), and the authors' cooldown count at ``t + dt``.
 
 :meth:`AirTaxiSim.step` returns a :class:`StepReport` of what happened, so writers and the SUMO
 mirror never reach into the simulator.
@@ -29,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from atnp_sumo.conflicts import Encounters, EncounterTracker
+from atnp_sumo.conflicts import CooldownCounter, Encounters, EncounterTracker
 from atnp_sumo.control.base import AssignmentPolicy, FlightLevelPolicy, TrajectoryPolicy
 from atnp_sumo.kinematics import advance
 from atnp_sumo.world import DELIVERED, RIDING, WAITING, AirWorld
@@ -56,7 +57,10 @@ class AirTaxiSim:
         self.flight_level = flight_level
         self.trajectory = trajectory
         p = world.params
-        self.tracker = EncounterTracker({"los": p.los_m, "nmac": p.nmac_m})
+        thresholds = {"los": p.los_m, "nmac": p.nmac_m}
+        self.tracker = EncounterTracker(thresholds)  # continuous time (the project's metric)
+        self.cooldown = CooldownCounter(thresholds)  # the authors' rule (the paper's tables)
+        self.cooldown.start(world.t, world.fleet.n)
         # Time is kept as a whole number of steps, so it never drifts from k * dt (SUMO's clock
         # counts milliseconds; a float sum of dt would slip past it after thousands of steps).
         self.steps = 0
@@ -185,6 +189,9 @@ class AirTaxiSim:
 
         airborne = f.flying
         events = self.tracker.update(t_end, f.x, f.y, f.level, airborne)
+        pairs = self.tracker.last_pairs
+        close = pairs.d_end < max(p.los_m, p.nmac_m)
+        self.cooldown.update(t_end, pairs.i[close], pairs.j[close], pairs.d_end[close], airborne)
         w.t = t_end
         self.steps += 1
         return StepReport(t_end, boarded, np.sort(delivered), departing, land_idx, held, events)

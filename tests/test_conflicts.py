@@ -205,10 +205,12 @@ def _sample(draw, n):
 @settings(max_examples=200, deadline=None)
 @given(histories())
 def test_tracker_events_equal_brute_force(samples):
-    tracker = EncounterTracker()
+    tracker = EncounterTracker(continuous=False)
+    swept = EncounterTracker()  # continuous time: its samples-only count is this rule's
     got = {name: [] for name in DEFAULT_THRESHOLDS}
     for t, x, y, level, airborne in samples:
         events = tracker.update(t, x, y, level, airborne)
+        swept.update(t, x, y, level, airborne)
         assert set(events) == set(DEFAULT_THRESHOLDS)
         for name, ev in events.items():
             got[name] += list(zip(ev.t.tolist(), ev.i.tolist(), ev.j.tolist(),
@@ -218,6 +220,8 @@ def test_tracker_events_equal_brute_force(samples):
     for name in DEFAULT_THRESHOLDS:
         assert got[name] == want[name]  # in (t, i, j) order
         assert tracker.counts[name] == len(want[name])
+        assert tracker.sampled_counts[name] == swept.sampled_counts[name] == len(want[name])
+        assert swept.counts[name] >= len(want[name])  # sampling can only miss encounters
     # The active pairs are those in conflict at the last sample.
     t, x, y, level, airborne = samples[-1]
     for name, radius in DEFAULT_THRESHOLDS.items():
@@ -234,7 +238,7 @@ def _pair_track(tracker, t, gap, *, airborne=(True, True), level=(0, 0)):
 
 
 def test_an_encounter_counts_once_until_separation_is_regained():
-    tracker = EncounterTracker()
+    tracker = EncounterTracker(continuous=False)
     gaps = [2000.0, 900.0, 100.0, 100.0, 500.0, 926.0, 925.0, 149.0, 150.0, 149.9]
     new = []
     for t, gap in enumerate(gaps):
@@ -247,7 +251,7 @@ def test_an_encounter_counts_once_until_separation_is_regained():
 
 
 def test_landing_or_level_change_ends_an_encounter():
-    tracker = EncounterTracker()
+    tracker = EncounterTracker(continuous=False)
     _pair_track(tracker, 0.0, 100.0)
     _pair_track(tracker, 10.0, 100.0, airborne=(True, False))  # agent 1 lands
     ev = _pair_track(tracker, 20.0, 100.0)  # takes off again right there: a new encounter

@@ -1,0 +1,251 @@
+"""Encounters in continuous time and the authors' cooldown rule, against literal references.
+
+* The continuous tracker against a brute force that sub-samples every step finely (positions
+  interpolated on the straight segment the model flies) and walks every pair through the
+  sub-samples.
+* Hand-made crossings that pass between two samples.
+* :class:`CooldownCounter` against the authors' rule written out with a dense n x n matrix.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from atnp_sumo.conflicts import (
+    DEFAULT_THRESHOLDS,
+    LOS_M,
+    NMAC_M,
+    CooldownCounter,
+    EncounterTracker,
+    close_pairs,
+)
+from atnp_sumo.kinematics import advance
+
+DT, SPEED = 10.0, 90.0
+STEP_M = DT * SPEED
+
+
+def random_traffic(rng, n=30, steps=40, levels=2, side=8000.0):
+    """Samples (t, x, y, level, airborne) of agents flying the unicycle model with random turns,
+    landing and taking off at random (a takeoff is a fresh position on a random level)."""
+    x, y = rng.uniform(0, side, n), rng.uniform(0, side, n)
+    heading = rng.uniform(-np.pi, np.pi, n)
+    level = rng.integers(0, levels, n)
+    airborne = rng.random(n) < 0.8
+    samples = [(0.0, x.copy(), y.copy(), level.copy(), airborne.copy())]
+    for k in range(1, steps + 1):
+        omega = rng.choice([-0.04, 0.0, 0.04], n)
+        x, y, heading = advance(x, y, heading, omega, speed=SPEED, dt=DT, omega_max=0.04,
+                                mask=airborne)
+        # Keep the traffic inside the box: turn around at the walls.
+        out = (x < 0) | (x > side) | (y < 0) | (y > side)
+        heading = np.where(out, np.angle(np.exp(1j * (heading + np.pi))), heading)
+        land = airborne & (rng.random(n) < 0.03)
+        takeoff = ~airborne & (rng.random(n) < 0.2)
+        airborne = (airborne & ~land) | takeoff
+        x = np.where(takeoff, rng.uniform(0, side, n), x)
+        y = np.where(takeoff, rng.uniform(0, side, n), y)
+        level = np.where(takeoff, rng.integers(0, levels, n), level)
+        samples.append((k * DT, x.copy(), y.copy(), level.copy(), airborne.copy()))
+    return samples
+
+
+def subsampled_entries(samples, radius, m):
+    """Brute force: per step, the pairs that enter ``radius`` at one of ``m`` sub-samples.
+
+    Inside a step an agent airborne on its level at both ends is on the straight segment between
+    the two samples; one that took off is there only at the step's end (the last sub-sample), one
+    that lands is gone after the step's start. Returns {(step, i, j)}.
+    """
+    entries = set()
+    n = len(samples[0][1])
+    inside = np.zeros((n, n), dtype=bool)
+    t0, x0, y0, lev0, air0 = samples[0]
+    for i in range(n):
+        for j in range(i + 1, n):
+            inside[i, j] = (air0[i] and air0[j] and lev0[i] == lev0[j]
+                            and np.hypot(x0[j] - x0[i], y0[j] - y0[i]) < radius)
+            if inside[i, j]:
+                entries.add((0, i, j))  # the first sample starts its encounters
+    for k in range(1, len(samples)):
+        _, xa, ya, la, aa = samples[k - 1]
+        _, xb, yb, lb, ab = samples[k]
+        across = aa & ab & (la == lb)
+        for sub in range(1, m + 1):
+            s = sub / m
+            present = ab if sub == m else across
+            px = np.where(across, xa + s * (xb - xa), xb)
+            py = np.where(across, ya + s * (yb - ya), yb)
+            d = np.hypot(px[None, :] - px[:, None], py[None, :] - py[:, None])
+            now = (present[:, None] & present[None, :] & (lb[:, None] == lb[None, :])
+                   & (d < radius))
+            now = np.triu(now, 1)
+            for i, j in zip(*np.nonzero(now & ~inside), strict=True):
+                entries.add((k, int(i), int(j)))
+            inside = now
+    return entries
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_continuous_encounters_equal_a_fine_subsampling(seed):
+    rng = np.random.default_rng(seed)
+    samples = random_traffic(rng)
+    tracker = EncounterTracker()
+    ours = {name: {} for name in DEFAULT_THRESHOLDS}
+    for k, (t, x, y, level, airborne) in enumerate(samples):
+        events = tracker.update(t, x, y, level, airborne)
+        for name, ev in events.items():
+            for i, j, d, te in zip(ev.i.tolist(), ev.j.tolist(), ev.distance.tolist(),
+                                   ev.t.tolist(), strict=True):
+                ours[name][(k, i, j)] = d
+                assert (k - 1) * DT - 1e-9 <= te <= k * DT + 1e-9 or k == 0
+    m = 100
+    for name, radius in DEFAULT_THRESHOLDS.items():
+        ref = subsampled_entries(samples, radius, m)
+        assert ref <= set(ours[name])  # every entry the fine sampling sees, at its step
+        # What only the exact minimum finds is a graze shorter than a sub-step: its minimum is
+        # within the separation change of one sub-step (at most 2 step lengths / m) of the radius.
+        for key in set(ours[name]) - ref:
+            assert ours[name][key] > radius - 2 * STEP_M / m
+        assert tracker.counts[name] == len(ours[name])
+        assert tracker.counts[name] >= tracker.sampled_counts[name]
+    # This traffic is dense enough that sampling misses some (the point of the exercise).
+    assert tracker.counts["nmac"] + tracker.counts["los"] > (
+        tracker.sampled_counts["nmac"] + tracker.sampled_counts["los"])
+
+
+def fly_pair(tracker, a0, a1, b0, b1, *, t0=0.0):
+    """Two agents on one level sampled at the ends of one step (plus nothing else)."""
+    level, airborne = np.zeros(2, np.int64), np.ones(2, bool)
+    tracker.update(t0, np.array([a0[0], b0[0]]), np.array([a0[1], b0[1]]), level, airborne)
+    return tracker.update(t0 + DT, np.array([a1[0], b1[0]]), np.array([a1[1], b1[1]]), level,
+                          airborne)
+
+
+def test_head_on_pass_between_samples_is_an_nmac():
+    # 1,000 m apart before, 800 m apart after (passed each other): at the samples only a LOS.
+    tracker = EncounterTracker()
+    ev = fly_pair(tracker, (0.0, 0.0), (900.0, 0.0), (1000.0, 60.0), (100.0, 60.0))
+    assert tracker.sampled_counts == {"los": 1, "nmac": 0}
+    assert tracker.counts == {"los": 1, "nmac": 1}
+    nmac = ev["nmac"]
+    # Closest approach: relative motion closes 1,000 m at 1,800 m per step -> s = 5/9.
+    assert nmac.t[0] == pytest.approx(DT * 1000 / 1800)
+    assert nmac.distance[0] == pytest.approx(60.0)
+    assert (nmac.x[0], nmac.y[0]) == (pytest.approx(500.0), pytest.approx(30.0))
+    # The LOS started between the samples too: it is dated inside the step.
+    assert 0.0 < ev["los"].t[0] < DT
+
+
+def test_offset_head_on_that_both_samples_miss_is_a_los():
+    # 500 m abeam: 1,030 m apart before and after the pass, 500 m at mid-step.
+    tracker = EncounterTracker()
+    ev = fly_pair(tracker, (0.0, 0.0), (900.0, 0.0), (900.0, 500.0), (0.0, 500.0))
+    assert tracker.sampled_counts == {"los": 0, "nmac": 0}
+    assert tracker.counts == {"los": 1, "nmac": 0}
+    assert ev["los"].t[0] == pytest.approx(DT / 2)
+    assert ev["los"].distance[0] == pytest.approx(500.0)
+
+
+def test_an_encounter_that_goes_on_is_not_counted_again():
+    tracker = EncounterTracker()
+    level, airborne = np.zeros(2, np.int64), np.ones(2, bool)
+    # Side by side 500 m apart, flying together: one LOS for the whole time.
+    for k in range(10):
+        x = np.array([k * STEP_M, k * STEP_M])
+        tracker.update(k * DT, x, np.array([0.0, 500.0]), level, airborne)
+    assert tracker.counts == {"los": 1, "nmac": 0}
+
+
+def test_a_takeoff_is_checked_at_the_step_end_only():
+    tracker = EncounterTracker()
+    level = np.zeros(2, np.int64)
+    # Agent 1 stands at the pad that agent 0 overflies during the step, then takes off away.
+    tracker.update(0.0, np.array([-450.0, 0.0]), np.zeros(2), level, np.array([True, False]))
+    tracker.update(DT, np.array([450.0, 0.0]), np.array([0.0, 5000.0]), level,
+                   np.array([True, True]))
+    assert tracker.counts == {"los": 0, "nmac": 0}
+
+
+def test_refining_dt_does_not_change_the_count():
+    # The same straight-line traffic sampled every 10 s and every 1 s: the same encounters.
+    rng = np.random.default_rng(5)
+    n = 25
+    x0, y0 = rng.uniform(0, 6000, n), rng.uniform(0, 6000, n)
+    h = rng.uniform(-np.pi, np.pi, n)
+    counts = []
+    for sub in (1, 10):
+        tracker = EncounterTracker()
+        for k in range(20 * sub + 1):
+            t = k * DT / sub
+            tracker.update(t, x0 + SPEED * t * np.cos(h), y0 + SPEED * t * np.sin(h),
+                           np.zeros(n, np.int64), np.ones(n, bool))
+        counts.append(dict(tracker.counts))
+    assert counts[0] == counts[1]
+    assert counts[0]["los"] > 0
+
+
+# ----------------------------------------------------------------------------------------------
+# The authors' cooldown rule, literally
+
+
+def dense_cooldown(samples, thresholds, cooldown_s=60.0, reset_s=20.0):
+    n = len(samples[0][1])
+    cd = np.zeros((n, n))
+    cd[~samples[0][4], :] = reset_s  # the fleet starts on the ground
+    counts = {name: 0 for name in thresholds}
+    t_prev = samples[0][0]
+    for t, x, y, level, airborne in samples[1:]:
+        cd = np.maximum(cd - (t - t_prev), 0.0)
+        t_prev = t
+        los_hits = []
+        for a in range(n):
+            for b in range(n):
+                if a == b or not (airborne[a] and airborne[b]) or level[a] != level[b]:
+                    continue
+                d = np.hypot(x[b] - x[a], y[b] - y[a])
+                if cd[a, b] == 0.0:
+                    for name, r in thresholds.items():
+                        if d < r:
+                            counts[name] += 1
+                    if d < thresholds["los"]:
+                        los_hits.append((a, b))
+        for a, b in los_hits:
+            cd[a, b] = cooldown_s
+        cd[~airborne, :] = reset_s
+    return {name: c / 2.0 for name, c in counts.items()}
+
+
+@pytest.mark.parametrize("seed", [1, 4])
+def test_cooldown_counter_equals_the_literal_rule(seed):
+    rng = np.random.default_rng(seed)
+    samples = random_traffic(rng, n=18, steps=40, side=5000.0)
+    samples[0] = (0.0, *samples[0][1:3], samples[0][3], np.zeros(18, bool))  # all on the ground
+    counter = CooldownCounter()
+    counter.start(0.0, 18)
+    for t, x, y, level, airborne in samples[1:]:
+        i, j, d = close_pairs(x, y, level, airborne, LOS_M)
+        counter.update(t, i, j, d, airborne)
+    want = dense_cooldown(samples, DEFAULT_THRESHOLDS)
+    assert counter.counts == want
+    assert want["los"] > 0
+
+
+def test_cooldown_by_hand():
+    # A pair that stays 100 m apart for 15 checks: events at the 2nd check (the first is skipped:
+    # both just took off), then every 60 s: checks 2, 8, 14 -> 3 LOS and 3 NMAC per order.
+    counter = CooldownCounter({"los": LOS_M, "nmac": NMAC_M})
+    counter.start(0.0, 2)
+    for k in range(1, 16):
+        counter.update(k * DT, np.array([0]), np.array([1]), np.array([100.0]),
+                       np.ones(2, bool))
+    assert counter.counts == {"los": 3.0, "nmac": 3.0}
+    # Agent 1 lands and takes off again: only its row (1, 0) is reset, so the next check counts
+    # the order (0, 1) if its cooldown has run out, but not (1, 0): half an event.
+    counter = CooldownCounter()
+    counter.start(0.0, 2)
+    counter.update(10.0, np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0),
+                   np.array([True, False]))
+    counter.update(20.0, np.array([0]), np.array([1]), np.array([500.0]), np.ones(2, bool))
+    assert counter.counts["los"] == 0.5
