@@ -46,7 +46,7 @@ def test_candidates_are_the_k_best_of_the_full_matrix():
     w = make_world(vx, vy, np.ones(m), rng.integers(0, m, n), [0.0] * p, origins, dests)
     w.passengers.released = p
     w.passengers.state[:] = WAITING
-    policy = ProposedAssignment(k=10)
+    policy = ProposedAssignment(k=10, candidates="all")
     policy.assign(w)
     full = matching_costs(w, w.passengers.waiting())
     assert full.shape == (n, p)
@@ -89,7 +89,7 @@ def test_choice_minimises_the_l1_distance_among_the_candidates():
                        origins, dests)
         w.passengers.released = p
         w.passengers.state[:] = WAITING
-        policy = ProposedAssignment(k=10)
+        policy = ProposedAssignment(k=10, candidates="all")
         policy.assign(w)
         assert policy.last_scores.min() == pytest.approx(brute_force_choice(w, 10))
         chosen = np.flatnonzero(w.fleet.assigned >= 0)
@@ -189,3 +189,93 @@ def test_twins_vary_the_served_passengers_before_their_pairing():
     assert len(set(sets[:6])) == 6
     assert all(list(g.cols) == sorted(g.cols) for g in got[:6])
     assert len({(tuple(g.rows), tuple(g.cols)) for g in got}) == 8
+
+
+# ----------------------------------------------------------------------------------------------
+# Distinct candidates, idle rebalancing, the cheapest choice after the demand (the authors' code)
+
+
+def distinct_levels(cost, k):
+    """The authors' rule over the full ranking: keep a Murty solution only when its cost
+    differs from the last kept by more than 1e-5."""
+    out, last = [], -np.inf
+    for a in k_best_assignments(cost, 5000):
+        if a.cost > last + 1e-5:
+            out.append(a.cost)
+            last = a.cost
+    return out[:k]
+
+
+def test_distinct_candidates_have_the_distinct_costs_of_the_full_ranking():
+    from atnp_sumo.control.proposed import distinct_candidates
+
+    rng = np.random.default_rng(33)
+    for _ in range(25):
+        m = int(rng.integers(2, 4))
+        n, p = int(rng.integers(1, 5)), int(rng.integers(1, 6))
+        vx, vy = rng.uniform(0, 20_000, m), rng.uniform(0, 20_000, m)
+        origins = rng.integers(0, m, p)
+        dests = (origins + 1) % m
+        w = make_world(vx, vy, np.ones(m), rng.integers(0, m, n), [0.0] * p, origins, dests)
+        w.passengers.released = p
+        w.passengers.state[:] = WAITING
+        waiting = w.passengers.waiting()
+        full = matching_costs(w, waiting)
+        k = int(rng.integers(1, 8))
+        got = distinct_candidates(w, waiting, k)
+        assert [g.cost for g in got] == pytest.approx(distinct_levels(full, k))
+        for g in got:
+            assert len(g.rows) == len(g.cols) == min(n, p)
+            assert len(set(g.cols.tolist())) == len(g.cols)
+            assert g.cost == pytest.approx(full[g.rows, g.cols].sum())
+            # first come, first served: at each vertiport the oldest passengers are taken
+            for v in np.unique(origins[g.cols]).tolist():
+                here = np.flatnonzero(origins == v)
+                taken = np.sort(g.cols[origins[g.cols] == v])
+                assert taken.tolist() == here[: len(taken)].tolist()
+
+
+def test_idle_agents_fill_the_slots_round_robin_by_closeness():
+    from atnp_sumo.control.proposed import desired_slots, rebalance_idle
+
+    # rates 5 : 3 : 2 over 4 agents -> round(2, 1.2, 0.8) = (2, 1, 1); sums to 4.
+    assert desired_slots(np.array([5.0, 3.0, 2.0]), 4).tolist() == [2, 1, 1]
+    # the largest vertiport absorbs the rounding: 3 x round(1/3 * 2) = 3 -> the largest gets -1
+    assert desired_slots(np.array([1.0, 1.0, 1.1]), 2).tolist() == [1, 1, 0]
+    vx, vy = [0.0, 10_000.0, 20_000.0], [0.0, 0.0, 0.0]
+    w = make_world(vx, vy, [5.0, 3.0, 2.0], [0, 0, 0, 0], [], [], [])
+    rebalance_idle(w, np.arange(4))
+    # round 1: vertiport 0 keeps agent 0, vertiport 1 takes agent 1, vertiport 2 agent 2;
+    # round 2: vertiport 0 takes agent 3 (its second slot).
+    assert w.fleet.target.tolist() == [0, 1, 2, 0]
+    # a flying agent near vertiport 2 is the one vertiport 2 takes
+    w = make_world(vx, vy, [5.0, 3.0, 2.0], [0, 0], [], [], [])
+    w.fleet.grounded_at[1] = -1
+    w.fleet.x[1] = 19_000.0
+    rebalance_idle(w, np.arange(2))
+    assert w.fleet.target.tolist() == [0, 1]  # vertiport 0: agent 0; vertiport 1: agent 1
+    w.fleet.x[1] = 1_000.0
+    rebalance_idle(w, np.arange(2))
+    assert w.fleet.target.tolist() == [0, 1]
+
+
+def test_rebalancing_spreads_an_idle_fleet_and_stay_does_not():
+    vx, vy = [0.0, 10_000.0, 20_000.0], [0.0, 0.0, 0.0]
+    for idle, want in (("rebalance", [0, 1, 2, 0]), ("stay", [0, 0, 0, 0])):
+        w = make_world(vx, vy, [5.0, 3.0, 2.0], [0, 0, 0, 0], [100.0], [1], [2])
+        ProposedAssignment(k=10, idle=idle).assign(w)  # nobody waits yet
+        assert w.fleet.target.tolist() == want
+
+
+def test_cheapest_after_demand_takes_the_cheapest_candidate_once_all_have_arrived():
+    vx, vy = [0.0, 5000.0, 5200.0, 40_000.0], [0.0, 0.0, 0.0, 0.0]
+    for released, want in ((2, 0), (3, 0)):
+        w = make_world(vx, vy, [1.0, 0.1, 0.1, 10.0], [0], [0.0, 0.0, 50.0], [1, 2, 3],
+                       [0, 3, 0])
+        w.passengers.released = released
+        w.passengers.state[:released] = WAITING
+        policy = ProposedAssignment(k=10, cheapest_after_demand=True)
+        policy.assign(w)
+        # before the last arrival the distribution choice (passenger 1, to vertiport 3);
+        # after it the cheapest (passenger 0 at 5.0 km)
+        assert w.fleet.assigned[0] == (1 if released == 2 else want)

@@ -98,17 +98,7 @@ def _selections(members: list[int], r: int):
 
 def matching_costs(world: AirWorld, waiting: np.ndarray) -> np.ndarray:
     """GetCosts: (agents, waiting passengers) distances [m]."""
-    f, pax = world.fleet, world.passengers
-    vx, vy = world.vertiport_x, world.vertiport_y
-    # Where each agent starts its trip to a new passenger, and the distance already owed.
-    start_x, start_y = f.x.copy(), f.y.copy()
-    owed = np.zeros(f.n)
-    carrying = np.flatnonzero(f.passenger >= 0)
-    dest = pax.destination[f.passenger[carrying]]
-    owed[carrying] = np.hypot(vx[dest] - f.x[carrying], vy[dest] - f.y[carrying])
-    start_x[carrying], start_y[carrying] = vx[dest], vy[dest]
-    to_vertiport = np.hypot(start_x[:, None] - vx[None, :], start_y[:, None] - vy[None, :])
-    return owed[:, None] + to_vertiport[:, pax.origin[waiting]]
+    return matching_costs_by_vertiport(world)[:, world.passengers.origin[waiting]]
 
 
 def desired_distribution(rates: np.ndarray, n: int) -> np.ndarray:
@@ -127,19 +117,145 @@ def resting_vertiports(world: AirWorld) -> np.ndarray:
     return end
 
 
+def desired_slots(rates: np.ndarray, n: int) -> np.ndarray:
+    """The authors' slots: ``round(n x share)`` per vertiport, the largest vertiport absorbing
+    the rounding so that the slots sum to ``n``."""
+    share = np.asarray(rates, float) / np.sum(rates)
+    slots = np.round(n * share).astype(np.int64)
+    slots[int(np.argmax(share))] += n - int(slots.sum())
+    return np.maximum(slots, 0)
+
+
+def rebalance_idle(world: AirWorld, idle: np.ndarray) -> None:
+    """Send the agents left without a passenger toward slots of the desired distribution.
+
+    The authors' rule: slots from :func:`desired_slots`; the vertiports are visited round-robin
+    in index order (our maps number them in generation order, densest first), and each, while
+    it has slots left, takes the closest idle agent not yet placed (ties to the lower agent
+    index). A grounded agent placed at its own vertiport stays; the others fly there.
+    """
+    f = world.fleet
+    idle = np.asarray(idle, dtype=np.int64)
+    if len(idle) == 0:
+        return
+    slots = desired_slots(world.arrival_rate_per_h, f.n)
+    dist = np.hypot(f.x[idle, None] - world.vertiport_x[None, :],
+                    f.y[idle, None] - world.vertiport_y[None, :])
+    placed = np.zeros(len(idle), dtype=bool)
+    left = len(idle)
+    while left and slots.any():
+        for v in range(world.m):
+            if slots[v] == 0:
+                continue
+            a = int(np.argmin(np.where(placed, np.inf, dist[:, v])))
+            f.target[idle[a]] = v
+            placed[a] = True
+            slots[v] -= 1
+            left -= 1
+            if left == 0:
+                break
+    park_idle(world, idle[~placed])  # only if the slots ran out (they sum to n)
+
+
+def distinct_candidates(world: AirWorld, waiting: np.ndarray, k: int) -> list:
+    """The ``k`` cheapest agent -> vertiport assignments of pairwise distinct cost
+    (:func:`~atnp_sumo.control.transport.k_best_flows`), as agent x passenger assignments.
+
+    Agents with identical cost rows form one class, the waiting passengers of a vertiport one
+    column. Within a candidate, each vertiport's longest-waiting passengers are served (its
+    queue's order), paired with the agents sent there in index order: the cost and the
+    destinations' counts do not depend on the pairing, the passengers served do (first come,
+    first served).
+    """
+    from math import fsum
+
+    from atnp_sumo.control.murty import Assignment
+    from atnp_sumo.control.transport import k_best_flows
+
+    f, pax = world.fleet, world.passengers
+    origins = pax.origin[waiting]
+    vertiports, capacity = np.unique(origins, return_counts=True)
+    per_vertiport = matching_costs_by_vertiport(world)[:, vertiports]
+    classes, row_class, supply = np.unique(per_vertiport, axis=0, return_inverse=True,
+                                           return_counts=True)
+    row_class = row_class.reshape(-1)
+    queues = [np.flatnonzero(origins == v) for v in vertiports]  # columns of waiting, oldest first
+    members = [np.flatnonzero(row_class == r) for r in range(len(classes))]
+    out = []
+    for _, flow in k_best_flows(classes, supply, capacity, k):
+        sent: list[list[int]] = [[] for _ in vertiports]
+        for r, agents in enumerate(members):
+            counts = flow[r]
+            cut = np.cumsum(counts)
+            for c in np.flatnonzero(counts).tolist():
+                sent[c].extend(agents[cut[c] - counts[c]: cut[c]].tolist())
+        rows, cols = [], []
+        for c, agents in enumerate(sent):
+            agents.sort()
+            rows.extend(agents)
+            cols.extend(queues[c][: len(agents)].tolist())
+        rows_a, cols_a = np.asarray(rows, dtype=np.intp), np.asarray(cols, dtype=np.intp)
+        order = np.argsort(rows_a)
+        rows_a, cols_a = rows_a[order], cols_a[order]
+        total = fsum(per_vertiport[rows_a, np.searchsorted(vertiports, origins[cols_a])].tolist())
+        out.append(Assignment(total, rows_a, cols_a))
+    return out
+
+
+def matching_costs_by_vertiport(world: AirWorld) -> np.ndarray:
+    """GetCosts per origin vertiport: (agents, vertiports) [m]; a passenger's column is its
+    origin's."""
+    f, pax = world.fleet, world.passengers
+    vx, vy = world.vertiport_x, world.vertiport_y
+    start_x, start_y = f.x.copy(), f.y.copy()
+    owed = np.zeros(f.n)
+    carrying = np.flatnonzero(f.passenger >= 0)
+    dest = pax.destination[f.passenger[carrying]]
+    owed[carrying] = np.hypot(vx[dest] - f.x[carrying], vy[dest] - f.y[carrying])
+    start_x[carrying], start_y[carrying] = vx[dest], vy[dest]
+    to_vertiport = np.hypot(start_x[:, None] - vx[None, :], start_y[:, None] - vy[None, :])
+    return owed[:, None] + to_vertiport
+
+
+CANDIDATES = ("distinct", "all")
+IDLE = ("rebalance", "stay")
+
+
 class ProposedAssignment(AssignmentPolicy):
-    """Murty k-best candidates, final choice by distribution matching, re-matched every step."""
+    """Murty k-best candidates, final choice by distribution matching, re-matched every step.
+
+    ``candidates``: ``"distinct"`` (k candidates of distinct cost, the authors' behaviour) or
+    ``"all"`` (the k best agent x passenger matchings, relabelled twins included). ``idle``:
+    ``"rebalance"`` (agents the chosen matching leaves free fly toward slots of the desired
+    distribution, the authors' behaviour) or ``"stay"`` (they stay where they landed).
+    ``cheapest_after_demand``: once every passenger has arrived, take the cheapest candidate
+    instead of the best-distributed one (the authors' code does; the paper does not say so).
+    """
 
     name = "proposed"
     rematches = True
 
-    def __init__(self, k: int = 10):
+    def __init__(self, k: int = 10, *, candidates: str = "distinct", idle: str = "rebalance",
+                 cheapest_after_demand: bool = False):
         if k < 1:
             raise ValueError(f"k must be >= 1, got {k}")
+        if candidates not in CANDIDATES:
+            raise ValueError(f"candidates must be one of {CANDIDATES}, got {candidates!r}")
+        if idle not in IDLE:
+            raise ValueError(f"idle must be one of {IDLE}, got {idle!r}")
         self.k = k
+        self.candidates = candidates
+        self.idle = idle
+        self.cheapest_after_demand = bool(cheapest_after_demand)
         self.last_candidates = 0  # for reports and tests
         self.last_scores = np.empty(0)
         self.last_costs: list[float] = []
+
+    def _place_idle(self, world: AirWorld, idle: np.ndarray) -> None:
+        if self.idle == "rebalance":
+            rebalance_idle(world, idle)
+        else:
+            park_idle(world, idle)
 
     def assign(self, world: AirWorld) -> None:
         f, pax = world.fleet, world.passengers
@@ -150,10 +266,13 @@ class ProposedAssignment(AssignmentPolicy):
         waiting = pax.waiting()
         free = np.flatnonzero(f.passenger < 0)
         if len(waiting) == 0:
-            park_idle(world, free)
+            self._place_idle(world, free)
             return
-        cost = matching_costs(world, waiting)
-        candidates = k_best_candidates(cost, pax.origin[waiting], self.k)
+        if self.candidates == "distinct":
+            candidates = distinct_candidates(world, waiting, self.k)
+        else:
+            cost = matching_costs(world, waiting)
+            candidates = k_best_candidates(cost, pax.origin[waiting], self.k)
         self.last_costs = [c.cost for c in candidates]
         base = resting_vertiports(world)
         target = desired_distribution(world.arrival_rate_per_h, f.n)
@@ -162,11 +281,14 @@ class ProposedAssignment(AssignmentPolicy):
             end = base.copy()
             end[cand.rows] = pax.destination[waiting[cand.cols]]
             scores[c] = np.abs(np.bincount(end, minlength=world.m) - target).sum()
-        best = candidates[int(np.argmin(scores))]  # argmin: first (cheapest) of equal scores
         self.last_candidates, self.last_scores = len(candidates), scores
+        if self.cheapest_after_demand and pax.released == len(pax):
+            best = candidates[0]
+        else:
+            best = candidates[int(np.argmin(scores))]  # argmin: first (cheapest) of equal scores
         agents, chosen = best.rows, waiting[best.cols]
         f.assigned[agents] = chosen
         pax.agent[chosen] = agents
         heading_out = f.passenger[agents] < 0
         f.target[agents[heading_out]] = pax.origin[chosen[heading_out]]
-        park_idle(world, free[f.assigned[free] < 0])
+        self._place_idle(world, free[f.assigned[free] < 0])

@@ -1,0 +1,234 @@
+"""The k best *distinct* agent -> vertiport assignments (Murty's partition over flows).
+
+The proposed assignment's costs depend only on where an agent is and which vertiport a passenger
+waits at, so the waiting passengers of a vertiport are interchangeable, and so are agents with
+identical cost rows (idle agents standing at one vertiport). Murty's algorithm on the agent x
+passenger matrix then lists the same matching many times over with passengers or agents
+relabelled (all at one cost). The authors' code draws Murty solutions until the cost changes by
+more than 1e-5, so its k candidates have k distinct costs; this module computes that set
+directly, without listing the relabellings.
+
+The problem, as a transportation problem
+----------------------------------------
+Row class ``r`` (agents with one cost row) has ``supply[r]`` agents, column class ``c`` (a
+vertiport) has ``capacity[c]`` waiting passengers, ``cost[r, c]`` is the cost of one of r's
+agents serving one of c's passengers. A solution is an integer flow ``F[r, c]`` that serves
+``min(agents, passengers)`` passengers: when there are more agents than passengers a zero-cost
+dummy column of capacity ``agents - passengers`` takes the agents left free, so every row ships
+exactly its supply and no column exceeds its capacity. Different flows are different candidates;
+flows of equal cost (to 1e-5, the authors' tolerance) are one candidate, the first found.
+
+The partition
+-------------
+A node is the set of flows with ``L <= F <= U`` entry-wise. For its optimum ``S``, let
+``e_1..e_q`` be the entries with ``S[e] > L[e]`` (row-major order). Child ``i`` is
+``F[e_j] >= S[e_j]`` for ``j < i`` and ``F[e_i] <= S[e_i] - 1``. Every other flow ``T`` of the
+node has some row whose shipment differs, hence some entry with ``T[e] < S[e]`` (rows ship fixed
+totals); the first such ``e_i`` puts ``T`` in child ``i`` and in no other. So the children
+partition the node minus ``S``, and popping optima from a heap lists flows in cost order.
+
+Solving a child
+---------------
+A child tightens one upper bound by one unit, so its optimum is ``S`` plus the cheapest cycle in
+``S``'s residual graph that pushes one unit back over ``e_i = (r, c)``: ``-cost[r, c]`` plus the
+shortest path from row ``r`` to column ``c`` (forward over entries below their upper bound,
+backward over entries above their lower bound, and through the columns' spare capacity). The
+residual graph of an optimum has no negative cycle, so the path is found by Bellman-Ford over the
+columns, with an agent's move from one column to another as an edge. Children are put on the heap
+with a lower bound first (the same path with the inherited lower bounds ignored, for every child
+of a node at once from one all-pairs table) and solved exactly only when they reach the top.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+COST_TOLERANCE = 1e-5  # [cost units] flows closer than this in cost count as one (the authors')
+_BIG = np.iinfo(np.int64).max // 4
+
+
+@dataclass
+class _Node:
+    cost: float
+    flow: np.ndarray  # (R, C) int64
+    lower: np.ndarray  # (R, C) int64
+    upper: np.ndarray  # (R, C) int64
+    exact: bool  # cost is the node's optimum (else a lower bound; flow is the parent's)
+    edge: tuple[int, int] | None = None  # the tightened entry (lazy nodes)
+
+
+def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE
+                 ) -> list[tuple[float, np.ndarray]]:
+    """The ``k`` cheapest flows of pairwise distinct cost (see the module docstring).
+
+    ``cost`` is ``(R, C)`` finite, ``supply`` ``(R,)`` and ``capacity`` ``(C,)`` non-negative
+    integers. Returns ``[(cost, F)]`` in increasing cost, ``F`` of shape ``(R, C)``; rows ship
+    their supply in full when ``sum(supply) <= sum(capacity)``, otherwise every column is filled
+    and the rest of the supply is left unshipped. Fewer than ``k`` when fewer flows exist.
+    """
+    cost = np.asarray(cost, dtype=np.float64)
+    supply = np.asarray(supply, dtype=np.int64)
+    capacity = np.asarray(capacity, dtype=np.int64)
+    if cost.ndim != 2 or cost.shape != (supply.size, capacity.size):
+        raise ValueError(f"cost must be (len(supply), len(capacity)), got {cost.shape}")
+    if not np.isfinite(cost).all():
+        raise ValueError("cost must be finite")
+    if (supply < 0).any() or (capacity < 0).any():
+        raise ValueError("supply and capacity must be >= 0")
+    if k < 1:
+        raise ValueError(f"k must be >= 1, got {k}")
+    R, C = cost.shape
+    spare = int(supply.sum()) - int(capacity.sum())
+    if spare > 0:  # more agents than passengers: a free dummy column takes the rest
+        cost = np.hstack([cost, np.zeros((R, 1))])
+        capacity = np.append(capacity, spare)
+    solver = _Solver(cost, supply, capacity)
+    root = solver.root()
+    out: list[tuple[float, np.ndarray]] = []
+    heap: list = []
+    counter = itertools.count()
+    heapq.heappush(heap, (root.cost, next(counter), root))
+    last = -np.inf
+    while heap and len(out) < k:
+        _, _, node = heapq.heappop(heap)
+        if not node.exact:
+            solved = solver.solve(node)
+            if solved is not None:
+                heapq.heappush(heap, (solved.cost, next(counter), solved))
+            continue
+        if node.cost > last + tol:
+            out.append((node.cost, node.flow[:, : C].copy()))
+            last = node.cost
+            if len(out) == k:
+                break
+        for child in solver.children(node):
+            heapq.heappush(heap, (child.cost, next(counter), child))
+    return out
+
+
+class _Solver:
+    def __init__(self, cost, supply, capacity):
+        self.cost = cost
+        self.supply = supply
+        self.capacity = capacity
+        self.R, self.C = cost.shape
+
+    def root(self) -> _Node:
+        """The optimum by the Hungarian algorithm on the agent x slot expansion."""
+        rows = np.repeat(np.arange(self.R), self.supply)
+        slots = np.repeat(np.arange(self.C), np.minimum(self.capacity, rows.size))
+        rr, cc = linear_sum_assignment(self.cost[rows][:, slots])
+        flow = np.zeros((self.R, self.C), np.int64)
+        np.add.at(flow, (rows[rr], slots[cc]), 1)
+        lower = np.zeros_like(flow)
+        upper = np.broadcast_to(self.supply[:, None], flow.shape).copy()
+        total = float(np.sum(self.cost[rows[rr], slots[cc]]))
+        return _Node(total, flow, lower, upper, True)
+
+    # -- the residual graph, collapsed onto the columns (plus a sink node C) ------------------
+
+    def _moves(self, flow, lower, upper):
+        """``W[c1, c2]``: the cheapest move of one unit from column c1 to c2, and its row."""
+        C = self.C
+        movable = flow > lower  # a unit may leave this entry
+        open_ = flow < upper  # a unit may enter this entry
+        leave = np.where(movable, -self.cost, np.inf)
+        enter = np.where(open_, self.cost, np.inf)
+        both = leave[:, :, None] + enter[:, None, :]  # (R, C, C)
+        via = np.argmin(both, axis=0)
+        W = np.take_along_axis(both, via[None], axis=0)[0]
+        W[np.arange(C), np.arange(C)] = np.inf
+        G = np.full((C + 1, C + 1), np.inf)
+        G[:C, :C] = W
+        load = flow.sum(axis=0)
+        G[:C, C] = np.where(load < self.capacity, 0.0, np.inf)  # a column takes one more
+        G[C, :C] = np.where(load > 0, 0.0, np.inf)  # a column gives one up
+        return G, via, load
+
+    def _path(self, flow, lower, upper, r, c):
+        """Shortest path from row r to column c (its cost and edges), or None."""
+        G, via, _ = self._moves(flow, lower, upper)
+        C = self.C
+        dist = np.full(C + 1, np.inf)
+        start_ok = flow[r] < upper[r]
+        dist[:C] = np.where(start_ok, self.cost[r], np.inf)
+        dist[c] = np.inf if not start_ok[c] else dist[c]
+        pred = np.full(C + 1, -1)  # -1: reached from the row directly
+        for _ in range(C + 1):
+            cand = dist[:, None] + G
+            best = np.argmin(cand, axis=0)
+            value = cand[best, np.arange(C + 1)]
+            finite = np.isfinite(dist)
+            better = value < np.where(finite, dist - 1e-9 * (1.0 + np.abs(np.where(finite, dist,
+                                                                                    0.0))), np.inf)
+            if not better.any():
+                break
+            dist = np.where(better, value, dist)
+            pred = np.where(better, best, pred)
+        if not np.isfinite(dist[c]):
+            return None
+        edges = []
+        node, seen = c, 0
+        while node != -1 and seen <= C + 1:
+            edges.append((int(pred[node]), int(node)))
+            node = int(pred[node])
+            seen += 1
+        edges.reverse()
+        return float(dist[c]), edges, via
+
+    def _apply(self, flow, r, c, edges, via):
+        new = flow.copy()
+        new[r, c] -= 1
+        C = self.C
+        for a, b in edges:
+            if a == -1:  # the row's own unit enters its first column
+                if b < C:
+                    new[r, b] += 1
+            elif a < C and b < C:
+                row = int(via[a, b])
+                new[row, a] -= 1
+                new[row, b] += 1
+            # edges into or out of the sink only move spare capacity
+        return new
+
+    def solve(self, node: _Node) -> _Node | None:
+        r, c = node.edge
+        found = self._path(node.flow, node.lower, node.upper, r, c)
+        if found is None:
+            return None
+        dist, edges, via = found
+        flow = self._apply(node.flow, r, c, edges, via)
+        total = float(np.sum(flow * self.cost))
+        return _Node(total, flow, node.lower, node.upper, True)
+
+    def children(self, node: _Node):
+        flow, lower, upper = node.flow, node.lower, node.upper
+        entries = np.argwhere(flow > lower)
+        if entries.size == 0:
+            return []
+        # Lower bounds: the same path with the children's own lower bounds ignored, from one
+        # all-pairs table of the node's residual graph.
+        G, _, _ = self._moves(flow, lower, upper)
+        C = self.C
+        apsp = G.copy()
+        np.fill_diagonal(apsp, 0.0)
+        for m in range(C + 1):
+            apsp = np.minimum(apsp, apsp[:, m:m + 1] + apsp[m:m + 1, :])
+        out = []
+        prefix_lower = lower.copy()
+        for r, c in entries.tolist():
+            if flow[r, c] - 1 >= lower[r, c]:
+                up = upper.copy()
+                up[r, c] = flow[r, c] - 1
+                # the row's first step, then on to c directly or through the sink
+                first = np.where(flow[r] < up[r], self.cost[r], np.inf)
+                bound = node.cost - self.cost[r, c] + float(np.min(first + apsp[:C, c]))
+                if np.isfinite(bound):
+                    out.append(_Node(bound, flow, prefix_lower.copy(), up, False, (r, c)))
+            prefix_lower[r, c] = flow[r, c]  # later children keep this entry at least as is
+        return out
