@@ -89,6 +89,15 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "flight_level": Key(str, "density", "flight level selection (single, random, density)"),
         "trajectory": Key(str, "mcts", "trajectory planner (greedy, mcts)"),
         "k_best": Key(int, 10, "Murty candidate matchings k", minimum=1),
+        "candidates": Key(str, "distinct", "proposed: 'distinct' = k candidates of distinct "
+                          "cost (the authors' code), 'all' = the k best matchings, relabelled "
+                          "twins included", choices=("distinct", "all")),
+        "idle": Key(str, "rebalance", "proposed: agents the matching leaves free fly toward "
+                    "slots of the desired distribution ('rebalance', the authors' code) or stay "
+                    "where they landed ('stay')", choices=("rebalance", "stay")),
+        "cheapest_after_demand": Key(bool, False, "proposed: once every passenger has arrived, "
+                                     "take the cheapest candidate instead of the best-"
+                                     "distributed one (the authors' code; not in the paper)"),
         "level_lookahead_s": Key(float, 200.0, "flight-level selection lookahead", above=0.0),
         "level_sigma0_m": Key(float, 463.0, "density: spread of a predicted position at step 0 "
                               "(LOS / 2)", above=0.0),
@@ -102,6 +111,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                 above=0.0),
         "mcts_iterations": Key(int, 50, "UCT iterations per search", minimum=1),
         "mcts_depth": Key(int, 4, "UCT maximum depth", minimum=1),
+        "mcts_distance_reward": Key(str, "negative", "MCTS step reward for the distance d to "
+                                    "the target: 'negative' = -d / (v dt), 'inverse' = "
+                                    "(v dt) / d (the paper's 'inversely proportional')",
+                                    choices=("negative", "inverse")),
     },
     "ground": {
         "taxis": Key(int, 0, "ground taxi fleet (--mode ground/both); 0 = the air fleet's size",

@@ -23,6 +23,11 @@ A cell is found with :func:`paper_value` from the settings of one group of runs:
     paper_value("nyc", "air.los_per_agent_hour", {"control.assignment": "proposed",
                 "control.trajectory": "mcts", "air.agents": 40, "map.vertiports": 12})
     # -> (0.182, 0.053)
+
+The paper's rows count by the authors' rules, not by ours: :data:`PAPER_RULE_METRICS` names
+the results.csv columns counted the same way and the row of the paper each one reproduces
+(``air.los_per_agent_paper`` -> ``air.los_per_agent_hour``'s row); :func:`paper_value` accepts
+either name.
 """
 
 from __future__ import annotations
@@ -43,6 +48,39 @@ PAPER_METRICS: dict[str, str] = {
 }
 
 NMAC, LOS, PASSENGERS, WAIT_MEAN, WAIT_MAX, TRIP_RATIO = PAPER_METRICS
+
+
+@dataclass(frozen=True)
+class PaperRuleMetric:
+    """A metric counted by the paper's own rules: its row label and the key of
+    :data:`PAPER_METRICS` whose published values it reproduces."""
+
+    label: str
+    published: str
+
+
+NMAC_PAPER, LOS_PAPER = "air.nmac_per_agent_paper", "air.los_per_agent_paper"
+TRIP_RATIO_PAPER = "air.trip_ratio_paper"
+
+#: The metrics that follow the paper's counting rules (facts of the authors' public code, see
+#: atnp_sumo.metrics), in the order of its table rows. The paper's "NMACs / (hr agent)" row holds
+#: cooldown-counted events per agent per run (not per hour), its "Trip ratio" a distance ratio;
+#: passengers and waits are counted the same way under both rules, so they map to themselves.
+PAPER_RULE_METRICS: dict[str, PaperRuleMetric] = {
+    NMAC_PAPER: PaperRuleMetric(PAPER_METRICS[NMAC], NMAC),
+    LOS_PAPER: PaperRuleMetric(PAPER_METRICS[LOS], LOS),
+    PASSENGERS: PaperRuleMetric(PAPER_METRICS[PASSENGERS], PASSENGERS),
+    WAIT_MEAN: PaperRuleMetric(PAPER_METRICS[WAIT_MEAN], WAIT_MEAN),
+    WAIT_MAX: PaperRuleMetric(PAPER_METRICS[WAIT_MAX], WAIT_MAX),
+    TRIP_RATIO_PAPER: PaperRuleMetric(PAPER_METRICS[TRIP_RATIO], TRIP_RATIO),
+}
+
+
+def published_metric(metric: str) -> str:
+    """The key the paper's cells are stored under for ``metric``: a paper-rule metric's
+    :attr:`PaperRuleMetric.published`, any other metric itself."""
+    rule = PAPER_RULE_METRICS.get(metric)
+    return metric if rule is None else rule.published
 
 
 @dataclass(frozen=True)
@@ -236,10 +274,11 @@ TABLES: dict[str, PaperTable] = {
 
 def paper_value(table: str, metric: str, settings: Mapping[str, object]) -> Stat | None:
     """The paper's ``(mean, std)`` for ``metric`` (a results.csv column such as
-    ``air.los_per_agent_hour``) in table ``table`` (a key of :data:`TABLES`) for the runs with
+    ``air.los_per_agent_hour``, or a paper-rule metric such as ``air.los_per_agent_paper``,
+    which looks up the same row) in table ``table`` (a key of :data:`TABLES`) for the runs with
     ``settings`` (scenario key -> value, e.g. the row and column values of a report cell), or
     None when the paper has no such cell.
 
     Raises KeyError for an unknown table.
     """
-    return TABLES[table].value(metric, settings)
+    return TABLES[table].value(published_metric(metric), settings)

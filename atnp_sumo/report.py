@@ -12,7 +12,8 @@ The ``[report]`` section::
     paper = "nyc"                 # optional: a table of atnp_sumo.paper to print beside ours
     rows = ["control.assignment"] # row groups inside each metric block
     columns = ["control.trajectory", "air.agents", "map.vertiports"]  # one header row each
-    metrics = [...]               # optional: results.csv columns; default the paper's six
+    metrics = [...]               # optional: results.csv columns, one table of them; default
+                                  # the paper's six (twice, by both rules, when paper is set)
     plot_x = "air.agents"         # optional: x axis of the plots
     plot_series = "..."           # optional: one line per value; default the first of rows
     plot_panels = "..."           # optional: one panel per value; default control.trajectory
@@ -23,14 +24,23 @@ cell (its rows and columns values must pick one group) and holds the mean, the p
 standard deviation (ddof = 0) and the number of seeds of each metric. report.md holds, in order:
 
 - a title and one line naming the scenario, the seeds and the runs per status;
-- one markdown table in the paper's layout: a header row per ``columns`` key (its label, an
+- one line per metric row saying how it is counted (:data:`RULES`);
+- markdown tables in the paper's layout: a header row per ``columns`` key (its label, an
   empty cell, then the key's value in each column), a ``*Metric* | *Assignment*`` row, then per
   metric a block of one row per ``rows`` value. A cell is ``0.180 ± 0.024 (paper 0.182 ±
-  0.053)``: ours, then the paper's value for the same setting (atnp_sumo.paper) when it has
-  one; ``[n=2]`` after ours when fewer seeds contribute than to the fullest cell; ``—`` when no
-  run of the cell finished. Decimals as in the paper (3 for rates and the trip ratio, 1 for
-  passengers per hour, 0 for seconds);
-- links to the plots (``plots/<metric>.png``, relative to report.md);
+  0.053)``: ours, then the paper's value for the same setting (atnp_sumo.paper) when the table
+  shows the paper's values and the paper has the cell; ``[n=2]`` after ours when fewer seeds
+  contribute than to the fullest cell; ``—`` when no run of the cell finished. Decimals as in
+  the paper (3 for rates and the trip ratio, 1 for passengers per hour, 0 for seconds).
+
+  With ``paper`` set and no ``metrics``, two tables: "Under the paper's rules" (the
+  ``paper.PAPER_RULE_METRICS``, counted as the authors' code counts, each cell beside the
+  paper's value of the row it reproduces) and "Under our rules" (the paper's six metric keys,
+  counted our way, without the paper's values: they count differently). A results.csv from
+  before the paper-rule metrics has only the second, and a note says so. Otherwise one table
+  (of ``metrics``, or the paper's six), the paper's values beside the metrics it has;
+- links to the plots (``plots/<metric>.png``, relative to report.md), one per tabulated metric,
+  the paper's points on those of a table that shows the paper's values;
 - the cells with fewer seeds, and metrics some seeds left empty;
 - the runs that did not finish (run_id, status, error).
 
@@ -95,6 +105,40 @@ METRIC_DECIMALS = {
     paper.NMAC: 3, paper.LOS: 3, paper.PASSENGERS: 1,
     paper.WAIT_MEAN: 0, paper.WAIT_MAX: 0, paper.TRIP_RATIO: 3,
 }
+# A paper-rule metric is printed like the paper's row it reproduces.
+METRIC_DECIMALS.update({metric: METRIC_DECIMALS[rule.published]
+                        for metric, rule in paper.PAPER_RULE_METRICS.items()})
+
+PAPER_RULE, OUR_RULE, BOTH_RULES = "paper's rule", "our rule", "both rules"
+
+#: How each tabulated metric is counted, one line each in the report: (rule, description).
+#: The paper-rule counts are facts of the authors' public code (see atnp_sumo.metrics).
+RULES: dict[str, tuple[str, str]] = {
+    paper.NMAC_PAPER: (PAPER_RULE, "NMAC events counted at step ends over ordered pairs with "
+                                   "the authors' 60 s pair cooldown, halved, divided by the "
+                                   "number of agents (per agent per run, not per hour)"),
+    paper.LOS_PAPER: (PAPER_RULE, "LOS events counted the same way: at step ends over ordered "
+                                  "pairs with the 60 s pair cooldown, halved, divided by the "
+                                  "number of agents (not by hours)"),
+    paper.PASSENGERS: (BOTH_RULES, "passengers delivered per agent per simulated hour"),
+    paper.WAIT_MEAN: (BOTH_RULES, "mean wait from a passenger's arrival at its vertiport to its "
+                                  "pickup (one still waiting at the end counts with its wait "
+                                  "so far)"),
+    paper.WAIT_MAX: (BOTH_RULES, "the longest of those waits"),
+    paper.TRIP_RATIO_PAPER: (PAPER_RULE, "distance flown with the passenger over (straight "
+                                         "distance between the vertiports − 2 × landing "
+                                         "radius)"),
+    paper.NMAC: (OUR_RULE, "NMAC encounters in continuous time (closest approach inside each "
+                           "step; a pair counts once until it separates again), per agent per "
+                           "simulated hour"),
+    paper.LOS: (OUR_RULE, "LOS encounters in continuous time, counted the same way, per agent "
+                          "per simulated hour"),
+    paper.TRIP_RATIO: (OUR_RULE, "time on board over the shortest possible flight time in this "
+                                 "model"),
+}
+
+PAPER_RULES_HEADING = "Under the paper's rules"
+OUR_RULES_HEADING = "Under our rules"
 
 # A y axis goes logarithmic when its positive values span more than this ratio (two decades).
 LOG_SPAN = 100.0
@@ -394,6 +438,77 @@ def build_layout(groups: Sequence[Group], settings: ReportSettings) -> Layout:
                   _combinations(groups, settings.columns), cells)
 
 
+@dataclass(frozen=True)
+class MetricTable:
+    """One table of the report: its heading (None when it is the only one), what its cells
+    compare with, its metrics (columns of results.csv, in row order) and the paper table whose
+    values go beside its cells (None: no paper values)."""
+
+    heading: str | None
+    intro: str | None
+    metrics: tuple[str, ...]
+    paper: str | None
+
+
+def _missing_note(metric: str) -> str:
+    return f"`{metric}` is not in {RESULTS} (no run reported it)"
+
+
+def report_tables(settings: ReportSettings, metric_columns: Sequence[str],
+                  ) -> tuple[list[MetricTable], list[str]]:
+    """The tables to print, each with the metrics that are columns of results.csv, and one
+    note per table or metric left out for lack of its columns."""
+    def present(metrics):
+        return tuple(m for m in metrics if m in metric_columns)
+
+    if settings.metrics_given or settings.paper is None:
+        return ([MetricTable(None, None, present(settings.metrics), settings.paper)],
+                [_missing_note(m) for m in settings.metrics if m not in metric_columns])
+    caption = paper.TABLES[settings.paper]
+    tables, notes = [], []
+    # Passengers and waits count alike under both rules; the other paper-rule metrics are what
+    # tell a results.csv written since they were counted.
+    paper_only = [m for m in paper.PAPER_RULE_METRICS if m not in paper.PAPER_METRICS]
+    if any(m in metric_columns for m in paper_only):
+        tables.append(MetricTable(
+            PAPER_RULES_HEADING,
+            f"Counted as the authors' public code counts, so comparable with the paper: "
+            f"\"(paper m ± s)\" is the published value for the same setting in the paper's "
+            f"table \"{caption.caption}\" ({caption.label}); cells the paper did not run have "
+            f"none.",
+            present(paper.PAPER_RULE_METRICS), settings.paper))
+        notes += [_missing_note(m) for m in paper.PAPER_RULE_METRICS if m not in metric_columns]
+    else:
+        absent = ", ".join(f"`{m}`" for m in paper_only)
+        notes.append(f"No table \"{PAPER_RULES_HEADING}\": {RESULTS} has none of {absent} "
+                     f"(runs from before they were counted), so no cell has the paper's value "
+                     f"beside it.")
+    tables.append(MetricTable(
+        OUR_RULES_HEADING,
+        "Counted our way (see above); the paper's values are not beside these cells, since its "
+        "rows count by the authors' rules, not ours.",
+        present(paper.PAPER_METRICS), None))
+    notes += [_missing_note(m) for m in paper.PAPER_METRICS
+              if m not in metric_columns and _missing_note(m) not in notes]
+    return tables, notes
+
+
+def table_metrics(tables: Sequence[MetricTable]) -> list[str]:
+    """Every metric of the tables once, in the order they first appear."""
+    return list(dict.fromkeys(m for table in tables for m in table.metrics))
+
+
+def plot_papers(tables: Sequence[MetricTable]) -> dict[str, str | None]:
+    """Per metric, the paper table whose points its plot shows: that of a table that prints the
+    paper's values beside the metric, else None."""
+    papers: dict[str, str | None] = {}
+    for table in tables:
+        for metric in table.metrics:
+            if papers.get(metric) is None:
+                papers[metric] = table.paper
+    return papers
+
+
 # ---------------------------------------------------------------------------------------------
 # Markdown
 
@@ -403,7 +518,16 @@ def key_label(key: str) -> str:
 
 
 def metric_label(metric: str) -> str:
-    return paper.PAPER_METRICS.get(metric, metric)
+    """A metric's row label: the paper's row label for its metrics under either rule."""
+    rule = paper.PAPER_RULE_METRICS.get(metric)
+    return rule.label if rule is not None else paper.PAPER_METRICS.get(metric, metric)
+
+
+def metric_title(metric: str) -> str:
+    """The row label plus the rule when the two rules count the metric differently, so that
+    plots and notes outside a table's heading tell them apart."""
+    rule = RULES.get(metric, (BOTH_RULES, ""))[0]
+    return metric_label(metric) + ("" if rule == BOTH_RULES else f", {rule}")
 
 
 def metric_decimals(metric: str) -> int:
@@ -465,13 +589,13 @@ def cell_text(group: Group | None, metric: str, paper_table: str | None, full_n:
 
 
 def render_markdown(settings: ReportSettings, results: Results, groups: Sequence[Group],
-                    layout: Layout | None, plot_links: Mapping[str, str], notes: Sequence[str],
-                    ) -> str:
+                    layout: Layout | None, tables: Sequence[MetricTable],
+                    plot_links: Mapping[str, str], notes: Sequence[str]) -> str:
     """The whole report.md text."""
     counts: dict[str, int] = {}
     for run in results.runs:
         counts[run.status] = counts.get(run.status, 0) + 1
-    shown_metrics = [m for m in settings.metrics if m in results.metric_columns]
+    shown_metrics = table_metrics(tables)
     full_n = max((len(group.runs) for group in groups), default=0)
     lines = [f"# {settings.title}", ""]
     where = [f"scenario `{settings.scenario}`"] if settings.scenario else []
@@ -496,23 +620,30 @@ def render_markdown(settings: ReportSettings, results: Results, groups: Sequence
         explain = (f"Each cell is our mean ± std over seeds (population standard deviation, "
                    f"ddof = 0, as the paper's tables appear to use) of the runs with status ok; "
                    f"{full_n} seeds per cell unless marked [n=k].")
-        if settings.paper is not None:
-            table = paper.TABLES[settings.paper]
+        lone_paper = tables[0].paper if len(tables) == 1 else None
+        if lone_paper is not None:
+            table = paper.TABLES[lone_paper]
             explain += (f" \"(paper m ± s)\" is the published value for the same setting in "
                         f"the paper's table \"{table.caption}\" ({table.label}); cells the "
                         f"paper did not run have none.")
         explain += (" Decimals as in the paper: 3 for rates and the trip ratio, 1 for "
                     "passengers per hour, 0 for seconds.")
         lines += [explain, ""]
-        lines += _table_lines(settings, layout, shown_metrics, full_n)
-        lines.append("")
+        lines += _rule_lines(tables, shown_metrics)
+        for metric_table in tables:
+            if metric_table.heading is not None:
+                lines += [f"## {metric_table.heading}", ""]
+            if metric_table.intro is not None:
+                lines += [metric_table.intro, ""]
+            lines += _table_lines(layout, metric_table.metrics, metric_table.paper, full_n)
+            lines.append("")
     lines += [f"- {note}" for note in notes]
     if notes:
         lines.append("")
     if plot_links:
         lines += ["## Plots", ""]
         for metric, link in plot_links.items():
-            lines += [f"![{metric_label(metric)}]({link})", ""]
+            lines += [f"![{metric_title(metric)}]({link})", ""]
     if layout is not None:
         lines += ["## Cells with fewer seeds", ""]
         short = _short_cells(layout, shown_metrics, full_n,
@@ -557,15 +688,36 @@ def _short_cells(layout: Layout, metrics: Sequence[str], full_n: int,
                 seeds = ", ".join(format_value(s) for s in group.seeds)
                 items.append(f"- {where}: {len(group.runs)} of {full_n} seeds ok "
                              f"(seeds {seeds})")
-            gaps = [f"{metric_label(m)} from {group.count(m)}" for m in metrics
+            gaps = [f"{metric_title(m)} from {group.count(m)}" for m in metrics
                     if group.count(m) < len(group.runs)]
             if gaps:
-                items.append(f"- {where}: {', '.join(gaps)} of its {len(group.runs)} seeds "
+                # "; " since a title may hold a comma ("Trip ratio, our rule").
+                items.append(f"- {where}: {'; '.join(gaps)} of its {len(group.runs)} seeds "
                              f"(the others left the value empty)")
     return items
 
 
-def _table_lines(settings: ReportSettings, layout: Layout, metrics: Sequence[str],
+def _rule_lines(tables: Sequence[MetricTable], metrics: Sequence[str]) -> list[str]:
+    """One line per tabulated metric with a known rule, saying how it is counted; with two
+    tables, a sentence first on why there are two."""
+    known = [m for m in metrics if m in RULES]
+    if not known:
+        return []
+    if len(tables) > 1:
+        intro = ("The paper's rows count by its authors' rules (their public code), which differ "
+                 "from ours for the NMAC and LOS rates and the trip ratio, so the runs are "
+                 "tabulated twice: under the paper's rules beside its published values, then "
+                 "under our rules on their own. How each row counts:")
+    else:
+        intro = "How each row counts:"
+    lines = [intro, ""]
+    for metric in known:
+        rule, description = RULES[metric]
+        lines.append(f"- **{metric_label(metric)}**, {rule}: {description}")
+    return [*lines, ""]
+
+
+def _table_lines(layout: Layout, metrics: Sequence[str], paper_table: str | None,
                  full_n: int) -> list[str]:
     width = len(layout.columns)
     lines = []
@@ -578,7 +730,7 @@ def _table_lines(settings: ReportSettings, layout: Layout, metrics: Sequence[str
     lines.append(_markdown_row(["*Metric*", f"*{rows_label}*", *[""] * width]))
     for metric in metrics:
         for i, row in enumerate(layout.rows):
-            cells = [cell_text(layout.cells.get((row, column)), metric, settings.paper, full_n,
+            cells = [cell_text(layout.cells.get((row, column)), metric, paper_table, full_n,
                                {**dict(zip(layout.row_keys, row, strict=True)),
                                 **dict(zip(layout.column_keys, column, strict=True))})
                      for column in layout.columns]
@@ -607,9 +759,10 @@ class Line:
 
 
 def plot_lines(groups: Sequence[Group], settings: ReportSettings, metric: str,
-               panel_value: object) -> list[Line]:
+               panel_value: object, paper_table: str | None) -> list[Line]:
     """The lines of one panel: one per ``plot_series`` value, split further by any other swept
-    key that varies at a fixed x (keys such as vertiports that follow the x value do not)."""
+    key that varies at a fixed x (keys such as vertiports that follow the x value do not). The
+    paper's values come from ``paper_table`` (None: none)."""
     x_key, series_key, panel_key = settings.plot_x, settings.plot_series, settings.plot_panels
     members = [g for g in groups if panel_key is None or g.settings[panel_key] == panel_value]
     if not members:
@@ -637,8 +790,8 @@ def plot_lines(groups: Sequence[Group], settings: ReportSettings, metric: str,
         line_groups.sort(key=lambda g: rank[x_key][g.settings[x_key]])
         words = [format_value(v) if k == series_key else f"{key_label(k).lower()} "
                  f"{format_value(v)}" for k, v in zip(line_keys, ident, strict=True)]
-        published = [None if settings.paper is None
-                     else paper.paper_value(settings.paper, metric, g.settings)
+        published = [None if paper_table is None
+                     else paper.paper_value(paper_table, metric, g.settings)
                      for g in line_groups]
         lines.append(Line(", ".join(words) or "ours", [g.settings[x_key] for g in line_groups],
                           [g.stats[metric] for g in line_groups], published))
@@ -681,9 +834,10 @@ def _y_scale(lines: Sequence[Line]) -> tuple[str, dict]:
 
 
 def draw_metric_plot(path: Path, groups: Sequence[Group], settings: ReportSettings,
-                     metric: str) -> None:
+                     metric: str, paper_table: str | None) -> None:
     """One PNG: ``metric`` against ``plot_x``, a line with std error bars per series, one panel
-    per ``plot_panels`` value; the paper's values as hollow markers on dashed lines."""
+    per ``plot_panels`` value; the values of ``paper_table`` (None: none) as hollow markers on
+    dashed lines."""
     plt = _pyplot()
     panels = [None] if settings.plot_panels is None else _ordered_values(
         groups, settings.plot_panels)
@@ -702,7 +856,7 @@ def draw_metric_plot(path: Path, groups: Sequence[Group], settings: ReportSettin
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     series_colour: dict[str, str] = {}
     for ax, panel in zip(axes[0], panels, strict=True):
-        lines = plot_lines(groups, settings, metric, panel)
+        lines = plot_lines(groups, settings, metric, panel, paper_table)
         xs_here = sorted({position[x] for line in lines for x in line.x})
         # A lone x value gets a unit-wide axis (a decade's third on a log axis).
         spread = xs_here[-1] - xs_here[0] if len(xs_here) > 1 else (0.6 if log_x else 1.0)
@@ -741,7 +895,7 @@ def draw_metric_plot(path: Path, groups: Sequence[Group], settings: ReportSettin
         elif xs_here:
             ax.set_xticks(xs_here, [format_value(v) for v in x_values if position[v] in xs_here])
         ax.set_xlabel(key_label(settings.plot_x) + (" (log scale)" if log_x else ""))
-        ax.set_ylabel(metric_label(metric) + ("" if scale == "linear" else f" ({scale} scale)"))
+        ax.set_ylabel(metric_title(metric) + ("" if scale == "linear" else f" ({scale} scale)"))
         if panel is not None:
             ax.set_title(f"{key_label(settings.plot_panels)}: {format_value(panel)}")
         ax.grid(True, which="major", alpha=0.35)
@@ -760,7 +914,7 @@ def draw_metric_plot(path: Path, groups: Sequence[Group], settings: ReportSettin
                       else key_label(settings.plot_series))
         else:
             ax.text(0.5, 0.5, "no data", transform=ax.transAxes, ha="center", va="center")
-    fig.suptitle(f"{settings.title}: {metric_label(metric)} (mean ± std over seeds)")
+    fig.suptitle(f"{settings.title}: {metric_title(metric)} (mean ± std over seeds)")
     fig.tight_layout()
     _save_atomic(fig, path, format="png")
 
@@ -806,11 +960,10 @@ def make_report(directory: str | Path, output: str | Path | None = None) -> tupl
     report_path = directory / REPORT if output is None else Path(output)
     if not report_path.parent.is_dir() or report_path.is_dir():
         raise InputError("not a file in an existing folder", file=report_path)
-    groups = group_runs(results, settings.metrics)
+    tables, notes = report_tables(settings, results.metric_columns)
+    metrics = table_metrics(tables)
+    groups = group_runs(results, metrics)
     layout = build_layout(groups, settings) if groups else None
-    notes = [f"`{metric}` is not in {RESULTS} (no run reported it)"
-             for metric in settings.metrics if metric not in results.metric_columns]
-    metrics = [m for m in settings.metrics if m in results.metric_columns]
     plot_dir = directory / PLOTS
     plots: dict[str, Path] = {}
     if groups and settings.plot_x in results.swept_keys:
@@ -819,11 +972,12 @@ def make_report(directory: str | Path, output: str | Path | None = None) -> tupl
         notes.append(f"no plots: `{settings.plot_x}` (plot_x) is not a swept key")
     links = {metric: Path(os.path.relpath(path, report_path.parent.resolve())).as_posix()
              for metric, path in ((m, p.resolve()) for m, p in plots.items())}
-    text = render_markdown(settings, results, groups, layout, links, notes)
+    text = render_markdown(settings, results, groups, layout, tables, links, notes)
     if plots:
         plot_dir.mkdir(exist_ok=True)
+    papers = plot_papers(tables)
     for metric, path in plots.items():
-        draw_metric_plot(path, groups, settings, metric)
+        draw_metric_plot(path, groups, settings, metric, papers[metric])
     atomic_write_text(report_path, text)
     return report_path, list(plots.values())
 

@@ -33,14 +33,18 @@ their right, as the rules of the air prescribe.
 
 Reward (agent ``i``'s own, per step; ``step_m = v * dt``)
 --------------------------------------------------------
-* flying: ``-d / step_m`` with ``d`` the distance to the target after the step (minus the steps
-  still to fly, so a detour costs about what it costs in time);
+* flying, ``distance_reward = "negative"`` (the default): ``-d / step_m`` with ``d`` the distance
+  to the target after the step (minus the steps still to fly, so a detour costs about what it
+  costs in time); ``"inverse"``: ``step_m / d``, the paper's "inversely proportional to the
+  distance" (its constant is not given; ours makes it 1 one step from the target). The choice
+  and its measured effect are in ``docs/results.md``;
 * plus :data:`R_LOS` if the agent ends the step strictly within LOS of an airborne agent on its
   level, or :data:`R_NMAC` instead if within NMAC (once per step, however many neighbours);
 * landing: :data:`R_LAND`, and the episode ends (nothing after it, no conflict: the agent is on
   the pad at the end of the step).
 
-Returns are discounted by :data:`DISCOUNT` per step. A node expanded above the maximum depth is
+The constants -100 (LOS), -300 (NMAC), +100 (landing) and the discount are ours: the paper gives
+none of them. Returns are discounted by :data:`DISCOUNT` per step. A node expanded above the maximum depth is
 evaluated by a **greedy rollout** of agent ``i`` (with orbit escape and landing) down to ``depth``
 steps from the root; there is no heuristic value beyond the horizon. UCB1 picks among expanded
 children with ``Q + c sqrt(ln N / n)``, ``c =`` :data:`EXPLORATION` (in the reward's units, steps
@@ -96,6 +100,7 @@ TAKEOFF_HEADINGS = (0.0, math.pi / 2, math.pi, -math.pi / 2)  # [rad]; -pi/2 is 
 NEIGHBOUR_SLACK_M = 1.0
 _SAME = 1e-12  # [rad/s or rad] a discrete action this close to the greedy one duplicates it
 
+DISTANCE_REWARDS = ("negative", "inverse")
 _LAND = None  # the "land" action in a node's action list
 _TWO_PI = 2.0 * math.pi
 
@@ -274,7 +279,8 @@ class MctsTrajectory(TrajectoryPolicy):
     def __init__(self, rng: np.random.Generator, *, lookahead_s: float = LOOKAHEAD_S,
                  iterations: int = ITERATIONS, depth: int = DEPTH,
                  exploration: float = EXPLORATION, r_los: float = R_LOS, r_nmac: float = R_NMAC,
-                 r_land: float = R_LAND, discount: float = DISCOUNT, passes: int = 1):
+                 r_land: float = R_LAND, discount: float = DISCOUNT, passes: int = 1,
+                 distance_reward: str = "negative"):
         if not isinstance(rng, np.random.Generator):
             raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
         _check_real("lookahead_s", lookahead_s, positive=True)
@@ -285,6 +291,10 @@ class MctsTrajectory(TrajectoryPolicy):
         for name, value in (("r_los", r_los), ("r_nmac", r_nmac), ("r_land", r_land)):
             if not math.isfinite(value):
                 raise ValueError(f"{name} must be finite, got {value!r}")
+        if distance_reward not in DISTANCE_REWARDS:
+            raise ValueError(f"distance_reward must be one of {DISTANCE_REWARDS}, "
+                             f"got {distance_reward!r}")
+        self.distance_reward = distance_reward
         if not (math.isfinite(discount) and 0.0 < discount <= 1.0):
             raise ValueError(f"discount must lie in (0, 1], got {discount!r}")
         self.rng = rng
@@ -312,7 +322,8 @@ class MctsTrajectory(TrajectoryPolicy):
         ``mcts_depth``); the rest keep this module's constants."""
         return cls(rng, lookahead_s=settings.get("mcts_lookahead_s", LOOKAHEAD_S),
                    iterations=settings.get("mcts_iterations", ITERATIONS),
-                   depth=settings.get("mcts_depth", DEPTH))
+                   depth=settings.get("mcts_depth", DEPTH),
+                   distance_reward=settings.get("mcts_distance_reward", "negative"))
 
     def lookahead_steps(self, params: AirParams) -> int:
         """Steps of the trigger rollout: ``lookahead_s / dt``, rounded up (at least 1)."""
@@ -360,6 +371,7 @@ class MctsTrajectory(TrajectoryPolicy):
         depth, gamma = self.depth, self.discount
         c_sqrt_log, inv_sqrt = self._c_sqrt_log, self._inv_sqrt
         r_los, r_nmac, r_land = self.r_los, self.r_nmac, self.r_land
+        inverse = self.distance_reward == "inverse"
         p = roll.params
         los2, nmac2 = p.los_m ** 2, p.nmac_m ** 2
         dt, step_m, w, d_land = kernel.dt, kernel.step_m, kernel.omega_max, kernel.d_land
@@ -384,7 +396,8 @@ class MctsTrajectory(TrajectoryPolicy):
             h = h + omega * dt
             x = x + step_m * cos(h)
             y = y + step_m * sin(h)
-            r = -hypot(tx - x, ty - y) / step_m
+            d = hypot(tx - x, ty - y)
+            r = step_m / max(d, 1.0) if inverse else -d / step_m
             near_k = others[k]
             if near_k:
                 closest = min([(qx - x) * (qx - x) + (qy - y) * (qy - y) for qx, qy in near_k])

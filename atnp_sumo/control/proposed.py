@@ -105,13 +105,22 @@ def desired_distribution(rates: np.ndarray, n: int) -> np.ndarray:
     return np.asarray(rates, float) / np.sum(rates) * n
 
 
-def resting_vertiports(world: AirWorld) -> np.ndarray:
-    """Where each agent ends up if it is given no new passenger (see the module docstring)."""
+def resting_vertiports(world: AirWorld, *, follow_targets: bool = False) -> np.ndarray:
+    """Where each agent ends up if it is given no new passenger (see the module docstring).
+
+    ``follow_targets`` (idle rebalancing): a flying agent counts at the vertiport it is flying
+    to, since a free agent keeps flying toward its slot. Counting it at the nearest vertiport
+    instead makes the choice flip between two agents from one step to the next while each
+    turns toward the other's goal, and neither arrives (seen with 3 agents on 4 vertiports).
+    """
     f = world.fleet
     end = np.where(f.grounded_at >= 0, f.grounded_at, -1)
     flying = np.flatnonzero(f.grounded_at < 0)
     if len(flying):
         end[flying] = nearest_vertiport(world, flying)
+        if follow_targets:
+            heading = flying[f.target[flying] >= 0]
+            end[heading] = f.target[heading]
     carrying = f.passenger >= 0
     end[carrying] = world.passengers.destination[f.passenger[carrying]]
     return end
@@ -172,32 +181,35 @@ def distinct_candidates(world: AirWorld, waiting: np.ndarray, k: int) -> list:
     from atnp_sumo.control.murty import Assignment
     from atnp_sumo.control.transport import k_best_flows
 
-    f, pax = world.fleet, world.passengers
+    pax = world.passengers
     origins = pax.origin[waiting]
-    vertiports, capacity = np.unique(origins, return_counts=True)
+    vertiports, column, capacity = np.unique(origins, return_inverse=True, return_counts=True)
     per_vertiport = matching_costs_by_vertiport(world)[:, vertiports]
     classes, row_class, supply = np.unique(per_vertiport, axis=0, return_inverse=True,
                                            return_counts=True)
     row_class = row_class.reshape(-1)
-    queues = [np.flatnonzero(origins == v) for v in vertiports]  # columns of waiting, oldest first
-    members = [np.flatnonzero(row_class == r) for r in range(len(classes))]
+    n_rows, n_cols = classes.shape
+    # Agents by class, lowest index first; waiting passengers by vertiport, oldest first.
+    agents_by_class = np.argsort(row_class, kind="stable")
+    rank_in_class = np.arange(row_class.size) - np.repeat(np.cumsum(supply) - supply, supply)
+    queue = np.argsort(column, kind="stable")
+    queue_start = np.cumsum(capacity) - capacity
     out = []
     for _, flow in k_best_flows(classes, supply, capacity, k):
-        sent: list[list[int]] = [[] for _ in vertiports]
-        for r, agents in enumerate(members):
-            counts = flow[r]
-            cut = np.cumsum(counts)
-            for c in np.flatnonzero(counts).tolist():
-                sent[c].extend(agents[cut[c] - counts[c]: cut[c]].tolist())
-        rows, cols = [], []
-        for c, agents in enumerate(sent):
-            agents.sort()
-            rows.extend(agents)
-            cols.extend(queues[c][: len(agents)].tolist())
-        rows_a, cols_a = np.asarray(rows, dtype=np.intp), np.asarray(cols, dtype=np.intp)
-        order = np.argsort(rows_a)
-        rows_a, cols_a = rows_a[order], cols_a[order]
-        total = fsum(per_vertiport[rows_a, np.searchsorted(vertiports, origins[cols_a])].tolist())
+        # Class r sends its first units (agents in index order) to its columns in order.
+        sent = flow.sum(axis=1)
+        keep = rank_in_class < sent[row_class[agents_by_class]]
+        agents = agents_by_class[keep]
+        cols = np.repeat(np.tile(np.arange(n_cols), n_rows), flow.ravel())
+        # At each vertiport the agents sent there, in index order, take its oldest passengers.
+        order = np.lexsort((agents, cols))
+        agents, cols = agents[order], cols[order]
+        rank = np.arange(cols.size) - np.searchsorted(cols, cols)
+        passengers = queue[queue_start[cols] + rank]
+        by_agent = np.argsort(agents)
+        rows_a = agents[by_agent].astype(np.intp)
+        cols_a = passengers[by_agent].astype(np.intp)
+        total = fsum(per_vertiport[rows_a, column[cols_a]].tolist())
         out.append(Assignment(total, rows_a, cols_a))
     return out
 
@@ -274,7 +286,7 @@ class ProposedAssignment(AssignmentPolicy):
             cost = matching_costs(world, waiting)
             candidates = k_best_candidates(cost, pax.origin[waiting], self.k)
         self.last_costs = [c.cost for c in candidates]
-        base = resting_vertiports(world)
+        base = resting_vertiports(world, follow_targets=self.idle == "rebalance")
         target = desired_distribution(world.arrival_rate_per_h, f.n)
         scores = np.empty(len(candidates))
         for c, cand in enumerate(candidates):

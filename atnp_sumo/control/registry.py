@@ -20,7 +20,10 @@ Factory = Callable[[dict, np.random.Generator], object]
 ASSIGNMENT: dict[str, Factory] = {
     "greedy": lambda settings, rng: GreedyAssignment(),
     "first-dispatch": lambda settings, rng: FirstDispatch(),
-    "proposed": lambda settings, rng: ProposedAssignment(k=settings["k_best"]),
+    "proposed": lambda settings, rng: ProposedAssignment(
+        k=settings["k_best"], candidates=settings.get("candidates", "distinct"),
+        idle=settings.get("idle", "rebalance"),
+        cheapest_after_demand=settings.get("cheapest_after_demand", False)),
 }
 FLIGHT_LEVEL: dict[str, Factory] = {
     "single": lambda settings, rng: SingleLevel(),

@@ -59,7 +59,7 @@ class _Node:
     lower: np.ndarray  # (R, C) int64
     upper: np.ndarray  # (R, C) int64
     exact: bool  # cost is the node's optimum (else a lower bound; flow is the parent's)
-    edge: tuple[int, int] | None = None  # the tightened entry (lazy nodes)
+    edge: tuple | None = None  # lazy nodes: (parent, i, rows, cols) of the parent's entries
 
 
 def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE
@@ -133,18 +133,29 @@ class _Solver:
     # -- the residual graph, collapsed onto the columns (plus a sink node C) ------------------
 
     def _moves(self, flow, lower, upper):
-        """``W[c1, c2]``: the cheapest move of one unit from column c1 to c2, and its row."""
+        """``G[c1, c2]``: the cheapest move of one unit from column c1 to c2 (sink = node C:
+        into spare capacity, out of a loaded column), and ``via[c1, c2]``, the moving row."""
         C = self.C
-        movable = flow > lower  # a unit may leave this entry
-        open_ = flow < upper  # a unit may enter this entry
-        leave = np.where(movable, -self.cost, np.inf)
-        enter = np.where(open_, self.cost, np.inf)
-        both = leave[:, :, None] + enter[:, None, :]  # (R, C, C)
-        via = np.argmin(both, axis=0)
-        W = np.take_along_axis(both, via[None], axis=0)[0]
-        W[np.arange(C), np.arange(C)] = np.inf
+        rows, cols = np.nonzero(flow > lower)  # units that may leave their entry, by column
+        enter = np.where(flow[rows] < upper[rows], self.cost[rows], np.inf)
+        gain = enter - self.cost[rows, cols][:, None]  # (M, C): move that unit to column c2
         G = np.full((C + 1, C + 1), np.inf)
-        G[:C, :C] = W
+        via = np.zeros((C, C), dtype=np.int64)
+        if rows.size:
+            order = np.argsort(cols, kind="stable")
+            rows, cols, gain = rows[order], cols[order], gain[order]
+            starts = np.flatnonzero(np.r_[True, cols[1:] != cols[:-1]])
+            present = cols[starts]
+            best = np.minimum.reduceat(gain, starts, axis=0)  # (groups, C)
+            G[present, :C] = best
+            # the first unit of each group reaching its minimum
+            group = np.repeat(np.arange(starts.size), np.diff(np.r_[starts, rows.size]))
+            hit = gain == best[group]
+            first = np.where(hit, np.arange(rows.size)[:, None], rows.size)
+            pick = np.minimum.reduceat(first, starts, axis=0)
+            pick = np.minimum(pick, rows.size - 1)
+            via[present, :] = rows[pick]
+        G[np.arange(C), np.arange(C)] = np.inf
         load = flow.sum(axis=0)
         G[:C, C] = np.where(load < self.capacity, 0.0, np.inf)  # a column takes one more
         G[C, :C] = np.where(load > 0, 0.0, np.inf)  # a column gives one up
@@ -197,38 +208,39 @@ class _Solver:
         return new
 
     def solve(self, node: _Node) -> _Node | None:
-        r, c = node.edge
-        found = self._path(node.flow, node.lower, node.upper, r, c)
+        parent, i, rows, cols = node.edge
+        # The child's bounds, made only now: the earlier entries kept, entry i one unit less.
+        lower = parent.lower.copy()
+        lower[rows[:i], cols[:i]] = parent.flow[rows[:i], cols[:i]]
+        upper = parent.upper.copy()
+        r, c = int(rows[i]), int(cols[i])
+        upper[r, c] = parent.flow[r, c] - 1
+        found = self._path(parent.flow, lower, upper, r, c)
         if found is None:
             return None
-        dist, edges, via = found
-        flow = self._apply(node.flow, r, c, edges, via)
+        _, edges, via = found
+        flow = self._apply(parent.flow, r, c, edges, via)
         total = float(np.sum(flow * self.cost))
-        return _Node(total, flow, node.lower, node.upper, True)
+        return _Node(total, flow, lower, upper, True)
 
-    def children(self, node: _Node):
+    def children(self, node: _Node) -> list[_Node]:
+        """The node's children, each keyed by a lower bound of its optimum and solved later."""
         flow, lower, upper = node.flow, node.lower, node.upper
         entries = np.argwhere(flow > lower)
         if entries.size == 0:
             return []
+        rows, cols = entries[:, 0], entries[:, 1]
         # Lower bounds: the same path with the children's own lower bounds ignored, from one
-        # all-pairs table of the node's residual graph.
+        # all-pairs table of the node's residual graph (Floyd-Warshall over the columns).
         G, _, _ = self._moves(flow, lower, upper)
         C = self.C
         apsp = G.copy()
         np.fill_diagonal(apsp, 0.0)
         for m in range(C + 1):
             apsp = np.minimum(apsp, apsp[:, m:m + 1] + apsp[m:m + 1, :])
-        out = []
-        prefix_lower = lower.copy()
-        for r, c in entries.tolist():
-            if flow[r, c] - 1 >= lower[r, c]:
-                up = upper.copy()
-                up[r, c] = flow[r, c] - 1
-                # the row's first step, then on to c directly or through the sink
-                first = np.where(flow[r] < up[r], self.cost[r], np.inf)
-                bound = node.cost - self.cost[r, c] + float(np.min(first + apsp[:C, c]))
-                if np.isfinite(bound):
-                    out.append(_Node(bound, flow, prefix_lower.copy(), up, False, (r, c)))
-            prefix_lower[r, c] = flow[r, c]  # later children keep this entry at least as is
-        return out
+        first_ok = flow[rows] < upper[rows]  # (E, C): where the row's unit may go first
+        first_ok[np.arange(len(rows)), cols] = False
+        first = np.where(first_ok, self.cost[rows], np.inf) + apsp[:C, cols].T
+        bounds = node.cost - self.cost[rows, cols] + first.min(axis=1)
+        return [_Node(float(bounds[i]), flow, lower, upper, False, (node, i, rows, cols))
+                for i in np.flatnonzero(np.isfinite(bounds)).tolist()]
