@@ -81,7 +81,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "arrival_rate_scale": Key(float, 1.0, "factor on the paper's nominal network rate",
                                   above=0.0),
         "time_cap_s": Key(float, 0.0, "stop the run here even if passengers remain; 0 = "
-                          "auto (3 x the last arrival + 2 h)", minimum=0.0),
+                          "auto (2 x the last arrival + 2 h, airrun.time_cap_s)", minimum=0.0),
     },
     "control": {
         "assignment": Key(str, "proposed", "agent-passenger assignment (greedy, first-dispatch, "

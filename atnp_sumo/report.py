@@ -440,8 +440,8 @@ def build_layout(groups: Sequence[Group], settings: ReportSettings) -> Layout:
 
 @dataclass(frozen=True)
 class MetricTable:
-    """One table of the report: its heading (None when it is the only one), what its cells
-    compare with, its metrics (columns of results.csv, in row order) and the paper table whose
+    """One table of the report: its heading and a line on how to read it (None when it is the
+    only table), its metrics (columns of results.csv, in row order) and the paper table whose
     values go beside its cells (None: no paper values)."""
 
     heading: str | None
@@ -464,7 +464,7 @@ def report_tables(settings: ReportSettings, metric_columns: Sequence[str],
     if settings.metrics_given or settings.paper is None:
         return ([MetricTable(None, None, present(settings.metrics), settings.paper)],
                 [_missing_note(m) for m in settings.metrics if m not in metric_columns])
-    caption = paper.TABLES[settings.paper]
+    published = paper.TABLES[settings.paper]
     tables, notes = [], []
     # Passengers and waits count alike under both rules; the other paper-rule metrics are what
     # tell a results.csv written since they were counted.
@@ -474,8 +474,8 @@ def report_tables(settings: ReportSettings, metric_columns: Sequence[str],
             PAPER_RULES_HEADING,
             f"Counted as the authors' public code counts, so comparable with the paper: "
             f"\"(paper m ± s)\" is the published value for the same setting in the paper's "
-            f"table \"{caption.caption}\" ({caption.label}); cells the paper did not run have "
-            f"none.",
+            f"table \"{published.caption}\" ({published.label}); cells the paper did not run "
+            f"have none.",
             present(paper.PAPER_RULE_METRICS), settings.paper))
         notes += [_missing_note(m) for m in paper.PAPER_RULE_METRICS if m not in metric_columns]
     else:

@@ -50,3 +50,15 @@ def test_a_passenger_arriving_during_the_last_step_counts_as_waiting():
     w.t = 10.0  # the arrival at 5 s is released only at the next decision
     m = air_metrics(w, 0, 0)
     assert m["passengers_waiting"] == 1 and m["wait_mean_s"] == 5.0
+
+
+def test_the_time_cap_rule_is_the_documented_one():
+    from pathlib import Path
+
+    from atnp_sumo.airrun import time_cap_s
+    from atnp_sumo.config import SCHEMA, load_scenario
+
+    scenario = load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / "nyc")
+    demand = Demand(np.array([0.0, 1000.0, 4000.0]), np.array([0, 1, 0]), np.array([1, 0, 1]))
+    assert time_cap_s(scenario, demand) == 2 * 4000.0 + 7200.0
+    assert "2 x the last arrival + 2 h" in SCHEMA["demand"]["time_cap_s"].doc

@@ -110,7 +110,7 @@ def test_our_rule_cells_are_mean_and_population_std_without_the_paper(sweep_dir)
     assert cells_of(metric_row(ours, "Trip ratio", "proposed"))[2:] == [
         "1.400 ± 0.041", "1.500 ± 0.100 [n=2]"]
     assert "(paper" not in ours
-    assert ours.splitlines()[2] == (
+    assert ours.splitlines()[1] == (
         "Counted our way (see above); the paper's values are not beside these cells, since its "
         "rows count by the authors' rules, not ours.")
 
@@ -146,7 +146,7 @@ def test_paper_rule_cells_are_beside_the_papers_values(sweep_dir):
     # Every cell of this table has the paper's value (the paper ran all four settings).
     assert len(table_cells(rules)) == 6 * 2 * 2
     assert all("(paper " in cell for cell in table_cells(rules))
-    assert rules.splitlines()[2].startswith(
+    assert rules.splitlines()[1].startswith(
         "Counted as the authors' public code counts, so comparable with the paper: \"(paper m ± "
         "s)\" is the published value for the same setting in the paper's table \"Simulation "
         "results for the New York City map\" (fig:results_nyc)")
@@ -191,7 +191,7 @@ def test_old_results_without_paper_rule_columns_give_our_table_and_a_note(sweep_
     ours = section(text, OUR_RULES)
     assert cells_of(metric_row(ours, "LOSs / (hr agent)", "proposed"))[2:] == [
         "0.180 ± 0.024", "20.000 ± 1.000 [n=2]"]
-    assert len(table_cells(text)) == 6 * 2 * 2
+    assert len(table_cells(ours)) == 6 * 2 * 2
     assert "(paper" not in text
     notes = [line for line in ours.splitlines() if line.startswith("- ")]
     assert notes == [
@@ -274,9 +274,11 @@ def test_an_empty_metric_value_is_left_out_and_noted(sweep_dir):
         "195 ± 5 [n=2]")
     # Listed once although both tables show it.
     short = section(text, "Cells with fewer seeds")
-    assert short.strip().splitlines()[1:] == [
+    assert short.strip().splitlines() == [
         "- assignment greedy; trajectory mcts, agents 40, vertiports 12: Avg wait time (s) "
-        "from 2 of its 3 seeds (the others left the value empty)"]
+        "from 2 of its 3 seeds (the others left the value empty)",
+        "- assignment proposed; trajectory greedy, agents 100, vertiports 16: 2 of 3 seeds ok "
+        "(seeds 1, 2)"]
 
 
 def test_empty_values_of_metrics_that_differ_by_rule_name_the_rule(sweep_dir):

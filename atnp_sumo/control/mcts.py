@@ -44,8 +44,8 @@ Reward (agent ``i``'s own, per step; ``step_m = v * dt``)
   the pad at the end of the step).
 
 The constants -100 (LOS), -300 (NMAC), +100 (landing) and the discount are ours: the paper gives
-none of them. Returns are discounted by :data:`DISCOUNT` per step. A node expanded above the maximum depth is
-evaluated by a **greedy rollout** of agent ``i`` (with orbit escape and landing) down to ``depth``
+none of them. Returns are discounted by :data:`DISCOUNT` per step. A node expanded above the
+maximum depth is evaluated by a **greedy rollout** of agent ``i`` (with orbit escape and landing) down to ``depth``
 steps from the root; there is no heuristic value beyond the horizon. UCB1 picks among expanded
 children with ``Q + c sqrt(ln N / n)``, ``c =`` :data:`EXPLORATION` (in the reward's units, steps
 of flight); untried actions are expanded first, in the fixed order above. The decision is the root
