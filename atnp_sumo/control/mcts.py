@@ -45,13 +45,14 @@ Reward (agent ``i``'s own, per step; ``step_m = v * dt``)
 
 The constants -100 (LOS), -300 (NMAC), +100 (landing) and the discount are ours: the paper gives
 none of them. Returns are discounted by :data:`DISCOUNT` per step. A node expanded above the
-maximum depth is evaluated by a **greedy rollout** of agent ``i`` (with orbit escape and landing) down to ``depth``
-steps from the root; there is no heuristic value beyond the horizon. UCB1 picks among expanded
-children with ``Q + c sqrt(ln N / n)``, ``c =`` :data:`EXPLORATION` (in the reward's units, steps
-of flight); untried actions are expanded first, in the fixed order above. The decision is the root
-child with the highest mean return (ties to the earlier action). Dynamics and the others' plans
-are deterministic and no choice is random, so the search is deterministic without using the
-generator (kept for the protocol and for future stochastic variants).
+maximum depth is evaluated by a **greedy rollout** of agent ``i`` (with orbit escape and
+landing) down to ``depth`` steps from the root; there is no heuristic value beyond the horizon.
+UCB1 picks among expanded children with ``Q + c sqrt(ln N / n)``, ``c =`` :data:`EXPLORATION`
+(in the reward's units, steps of flight); untried actions are expanded first, in the fixed order
+above. The decision is the root child with the highest mean return (ties to the earlier action).
+Dynamics and the others' plans are deterministic and no choice is random, so the search is
+deterministic without using the generator (kept for the protocol and for future stochastic
+variants).
 
 Simulating only what is needed
 ------------------------------
