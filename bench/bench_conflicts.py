@@ -4,7 +4,9 @@ Agents fly the paper's unicycle (90 m/s, dt = 10 s, random turn rates) over a sq
 (120 km by default), spread uniformly over 1 or 4 flight levels. For each fleet size it times
 
 - ``close_pairs`` at the LOS radius (one cKDTree per level),
-- ``EncounterTracker.update`` (close_pairs once at the largest radius + LOS/NMAC bookkeeping),
+- ``EncounterTracker.update`` in continuous time (closest approach inside every step, the
+  default) and sampled at the step ends only (``continuous=False``), with their ratio measured
+  in the same run,
 - an O(n^2) numpy brute force for the same pairs (only up to ``--brute-max`` agents),
 - the bookkeeping alone, done with sorted int64 keys (as the tracker does) and with a Python set
   of ``(i, j)`` tuples, on the pairs actually found,
@@ -57,7 +59,9 @@ def fleet_trajectory(n, levels, side, steps, rng):
     for _ in range(steps):
         omega = rng.uniform(-OMEGA_MAX, OMEGA_MAX, n)
         x, y, heading = advance(x, y, heading, omega, speed=SPEED, dt=DT, omega_max=OMEGA_MAX)
-        x, y = np.mod(x, side), np.mod(y, side)  # wrap around to keep the density constant
+        # Mirror at the walls to keep the density constant (no jumps: the tracker follows each
+        # agent's segment between two samples, and a wrap-around would be a 120 km segment).
+        x, y = side - np.abs(side - np.abs(x)), side - np.abs(side - np.abs(y))
         samples.append((x, y))
     return samples, level, airborne
 
@@ -113,6 +117,9 @@ def bench_row(n, levels, options, rng) -> str:
     )
     tracker = EncounterTracker()
     track = per_step_ms(lambda k, x, y: tracker.update(10.0 * k, x, y, level, airborne), samples)
+    at_samples = EncounterTracker(continuous=False)
+    sampled = per_step_ms(lambda k, x, y: at_samples.update(10.0 * k, x, y, level, airborne),
+                          samples)
     if n <= options.brute_max:
         brute = per_step_ms(
             lambda _k, x, y: brute_close_pairs(x, y, level, airborne, LOS_M), samples
@@ -127,7 +134,8 @@ def bench_row(n, levels, options, rng) -> str:
     keys_ms, set_ms = bookkeeping_ms(found, n)
     pairs = np.mean([f[0].size for f in found])
     return (
-        f"{n:7d} {levels:6d} {pairs:9.1f} {kd:11.3f} {track:8.3f} {brute_cols} "
+        f"{n:7d} {levels:6d} {pairs:9.1f} {kd:11.3f} {track:8.3f} {sampled:8.3f} "
+        f"{track / sampled:6.2f} {brute_cols} "
         f"{keys_ms:7.3f} {set_ms:7.3f}"
     )
 
@@ -137,10 +145,12 @@ def main(options) -> None:
     print(f"{options.side_km:g} km square, 90% of agents airborne, {options.steps} steps per row")
     print(
         f"{'agents':>7} {'levels':>6} {'LOS pairs':>9} {'close_pairs':>11} {'tracker':>8} "
+        f"{'sampled':>8} {'ratio':>6} "
         f"{'brute':>8} {'brute/kd':>8} {'keys':>7} {'set':>7}"
     )
     print(
         f"{'':>7} {'':>6} {'per step':>9} {'ms/step':>11} {'ms/step':>8} {'ms/step':>8} "
+        f"{'':>6} {'ms/step':>8} "
         f"{'ratio':>8} {'ms/step':>7} {'ms/step':>7}"
     )
     for n in options.agents:

@@ -4,8 +4,9 @@
 
 docs/results.md marks where each table goes with ``<!-- table: results/NAME/report.md -->`` and
 ``<!-- end table -->``; everything between is replaced by the first markdown table of that
-report (``python -m atnp_sumo.report results/NAME`` writes it). The discussion around the
-markers is written by hand.
+report (``python -m atnp_sumo.report results/NAME`` writes it), or its N-th with
+``report.md#N`` (a report with a paper table set has the paper's rules first, ours second).
+The discussion around the markers is written by hand.
 """
 
 from __future__ import annotations
@@ -19,10 +20,13 @@ DOC = PROJECT / "docs" / "results.md"
 MARKER = re.compile(r"(<!-- table: (?P<path>\S+) -->\n)(.*?)(<!-- end table -->)", re.S)
 
 
-def first_table(report: Path) -> str:
+def nth_table(report: Path, n: int = 1) -> str:
     lines = report.read_text(encoding="utf-8").splitlines()
-    start = next(i for i, line in enumerate(lines) if line.startswith("|"))
-    end = next((i for i in range(start, len(lines)) if not lines[i].startswith("|")), len(lines))
+    end = 0
+    for _ in range(n):
+        start = next(i for i in range(end, len(lines)) if lines[i].startswith("|"))
+        end = next((i for i in range(start, len(lines)) if not lines[i].startswith("|")),
+                   len(lines))
     return "\n".join(lines[start:end]) + "\n"
 
 
@@ -30,10 +34,15 @@ def main() -> int:
     text = DOC.read_text(encoding="utf-8")
 
     def fill(match: re.Match) -> str:
-        report = PROJECT / match.group("path")
+        path, _, index = match.group("path").partition("#")
+        report = PROJECT / path
         if not report.is_file():
             sys.exit(f"error: {report}: missing (run python -m atnp_sumo.report first)")
-        return match.group(1) + first_table(report) + match.group(4)
+        try:
+            table = nth_table(report, int(index or 1))
+        except StopIteration:
+            sys.exit(f"error: {report}: has no table {index}")
+        return match.group(1) + table + match.group(4)
 
     new, count = MARKER.subn(fill, text)
     DOC.write_text(new, encoding="utf-8")

@@ -214,3 +214,35 @@ def test_first_dispatch_claims_stay_binding():
     sim = AirTaxiSim(w, FirstDispatch(), SingleLevel(), GreedyTrajectory())
     report = sim.step()
     assert report.boarded.tolist() == [] and w.passengers.agent[0] == 1
+
+
+def test_the_three_conflict_counts_of_a_busy_run_against_their_references():
+    """A busy greedy run, recorded sample by sample: the continuous count equals a fine
+    sub-sampling of the recorded segments (up to grazes), the sampled count the step-end rule,
+    and the cooldown count the authors' rule written out."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_conflicts_continuous import dense_cooldown, subsampled_entries
+
+    rng = np.random.default_rng(4)
+    m, n = 4, 14
+    vx, vy = rng.uniform(0, 12_000, m), rng.uniform(0, 12_000, m)
+    demand = poisson_demand(np.full(m, 60.0), 60, rng)
+    w = AirWorld(PARAMS, vx, vy, np.ones(m), FleetState.grounded(rng.integers(0, m, n), vx, vy),
+                 Passengers.from_demand(demand))
+    sim = AirTaxiSim(w, GreedyAssignment(), SingleLevel(), GreedyTrajectory())
+    f = w.fleet
+    samples = [(0.0, f.x.copy(), f.y.copy(), f.level.copy(), f.flying.copy())]
+    for _ in range(150):
+        sim.step()
+        samples.append((w.t, f.x.copy(), f.y.copy(), f.level.copy(), f.flying.copy()))
+    counts, sampled = sim.tracker.counts, sim.tracker.sampled_counts
+    for name, radius in (("los", PARAMS.los_m), ("nmac", PARAMS.nmac_m)):
+        fine = subsampled_entries(samples, radius, 50)
+        assert len(fine) <= counts[name] <= len(fine) + 2  # a graze can hide from 50 samples
+        assert sampled[name] <= counts[name]
+    assert counts["los"] > sampled["los"] > 0
+    assert sim.cooldown.counts == dense_cooldown(samples, {"los": PARAMS.los_m,
+                                                            "nmac": PARAMS.nmac_m})
