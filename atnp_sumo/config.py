@@ -115,6 +115,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                     "the target: 'negative' = -d / (v dt), 'inverse' = "
                                     "(v dt) / d (the paper's 'inversely proportional')",
                                     choices=("negative", "inverse")),
+        "mcts_conflict_check": Key(str, "samples", "MCTS and its trigger see conflicts at the "
+                                   "step ends ('samples', as the authors' planner) or at any "
+                                   "moment of a step ('continuous', the closest approach)",
+                                   choices=("samples", "continuous")),
     },
     "ground": {
         "taxis": Key(int, 0, "ground taxi fleet (--mode ground/both); 0 = the air fleet's size",

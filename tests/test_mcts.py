@@ -486,3 +486,40 @@ def test_bad_settings_are_rejected(kwargs):
 def test_rng_must_be_a_generator():
     with pytest.raises(ValueError, match="Generator"):
         MctsTrajectory(np.random.RandomState(0))
+
+
+# ----------------------------------------------------------------------------------------------
+# Conflicts between samples (control.mcts_conflict_check = "continuous")
+
+
+def test_the_trigger_can_see_a_pass_between_samples():
+    from atnp_sumo.control.base import Actions
+    from atnp_sumo.control.mcts import JointRollout
+
+    # Head-on 500 m abeam, 1,030 m apart at both samples of the step where they pass.
+    w = grounded_world([0, 30_000], [0, 500], [0, 1], [0.0, 0.0], [0, 1], [1, 0])
+    f = w.fleet
+    f.grounded_at[:] = -1
+    f.x[:] = [10_000.0, 10_900.0]
+    f.y[:] = [0.0, 500.0]
+    f.heading[:] = [0.0, np.pi]
+    f.target[:] = [1, 0]
+    roll = JointRollout(w, Actions.idle(2), 3)
+    assert roll.conflicted(3).tolist() == []
+    assert roll.conflicted(3, continuous=True).tolist() == [0, 1]
+
+
+def test_continuous_checks_cut_the_conflicts_that_samples_hide():
+    sampled_policy, swept_policy = mcts(), mcts(conflict_check="continuous")
+    sampled, _ = run(busy_world(), sampled_policy)
+    swept, _ = run(busy_world(), swept_policy)
+    assert sampled.finished and swept.finished
+    assert swept_policy.stats["conflicted"] >= sampled_policy.stats["conflicted"]
+    # The metric counts in continuous time: the planner that checks the same way does better.
+    assert swept.tracker.counts["los"] <= sampled.tracker.counts["los"]
+    assert swept.tracker.counts["nmac"] == 0
+
+
+def test_conflict_check_is_checked():
+    with pytest.raises(ValueError, match="conflict_check"):
+        mcts(conflict_check="sometimes")

@@ -40,6 +40,10 @@ Reward (agent ``i``'s own, per step; ``step_m = v * dt``)
   and its measured effect are in ``docs/results.md``;
 * plus :data:`R_LOS` if the agent ends the step strictly within LOS of an airborne agent on its
   level, or :data:`R_NMAC` instead if within NMAC (once per step, however many neighbours);
+  with ``conflict_check = "continuous"`` (scenario key ``control.mcts_conflict_check``), if it
+  comes that close at any moment of the step (closest approach on the straight segments between
+  samples, as :mod:`atnp_sumo.conflicts` counts), and the trigger uses the same rule. The
+  default, ``"samples"``, checks the step ends as the authors' planner does;
 * landing: :data:`R_LAND`, and the episode ends (nothing after it, no conflict: the agent is on
   the pad at the end of the step).
 
@@ -102,6 +106,7 @@ NEIGHBOUR_SLACK_M = 1.0
 _SAME = 1e-12  # [rad/s or rad] a discrete action this close to the greedy one duplicates it
 
 DISTANCE_REWARDS = ("negative", "inverse")
+CONFLICT_CHECKS = ("samples", "continuous")
 _LAND = None  # the "land" action in a node's action list
 _TWO_PI = 2.0 * math.pi
 
@@ -176,9 +181,11 @@ class JointRollout:
             raise ValueError(f"agent {agent} is not airborne after this step")
         return k
 
-    def conflicted(self, steps: int | None = None) -> np.ndarray:
+    def conflicted(self, steps: int | None = None, *, continuous: bool = False) -> np.ndarray:
         """Participants (local indices, ascending) strictly within LOS of another on a compatible
-        level, both airborne, at some sample 1..``steps`` (default: all)."""
+        level, both airborne, at some sample 1..``steps`` (default: all). ``continuous``: at
+        some moment of steps 1..``steps``, the closest approach on the straight segments between
+        samples where both were airborne at both ends (the end sample otherwise)."""
         steps = self.steps if steps is None else min(int(steps), self.steps)
         p = self.params
         n = len(self)
@@ -194,7 +201,13 @@ class JointRollout:
         keep = _compatible(self.level[i], self.level[j])
         i, j = i[keep], j[keep]
         xs, ys, up = self.x[1:steps + 1], self.y[1:steps + 1], self.airborne[1:steps + 1]
-        close = (np.hypot(xs[:, j] - xs[:, i], ys[:, j] - ys[:, i]) < p.los_m) & up[:, i] & up[:, j]
+        gap = np.hypot(xs[:, j] - xs[:, i], ys[:, j] - ys[:, i])
+        if continuous:
+            was = self.airborne[:steps]
+            across = was[:, i] & was[:, j]
+            gap = np.where(across, _segment_gap(self.x[:steps], self.y[:steps], xs, ys, i, j),
+                           gap)
+        close = (gap < p.los_m) & up[:, i] & up[:, j]
         hit = close.any(axis=0)
         return np.unique(np.concatenate((i[hit], j[hit]))).astype(np.int64)
 
@@ -232,6 +245,18 @@ class JointRollout:
 def joint_rollout(world: AirWorld, actions: Actions, steps: int) -> JointRollout:
     """The participants of ``actions`` flown for ``steps`` steps (see :class:`JointRollout`)."""
     return JointRollout(world, actions, steps)
+
+
+def _segment_gap(x0, y0, x1, y1, i, j):
+    """Closest approach of pairs (i, j) on the straight segments from samples (x0, y0) to
+    (x1, y1), rows over steps (as :func:`atnp_sumo.conflicts.swept_pairs`)."""
+    rx, ry = x0[:, j] - x0[:, i], y0[:, j] - y0[:, i]
+    dvx = (x1[:, j] - x0[:, j]) - (x1[:, i] - x0[:, i])
+    dvy = (y1[:, j] - y0[:, j]) - (y1[:, i] - y0[:, i])
+    a = dvx * dvx + dvy * dvy
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.where(a > 0.0, np.clip(-(rx * dvx + ry * dvy) / a, 0.0, 1.0), 1.0)
+    return np.hypot(rx + s * dvx, ry + s * dvy)
 
 
 def _compatible(a, b):
@@ -281,7 +306,7 @@ class MctsTrajectory(TrajectoryPolicy):
                  iterations: int = ITERATIONS, depth: int = DEPTH,
                  exploration: float = EXPLORATION, r_los: float = R_LOS, r_nmac: float = R_NMAC,
                  r_land: float = R_LAND, discount: float = DISCOUNT, passes: int = 1,
-                 distance_reward: str = "negative"):
+                 distance_reward: str = "negative", conflict_check: str = "samples"):
         if not isinstance(rng, np.random.Generator):
             raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
         _check_real("lookahead_s", lookahead_s, positive=True)
@@ -296,6 +321,10 @@ class MctsTrajectory(TrajectoryPolicy):
             raise ValueError(f"distance_reward must be one of {DISTANCE_REWARDS}, "
                              f"got {distance_reward!r}")
         self.distance_reward = distance_reward
+        if conflict_check not in CONFLICT_CHECKS:
+            raise ValueError(f"conflict_check must be one of {CONFLICT_CHECKS}, "
+                             f"got {conflict_check!r}")
+        self.continuous = conflict_check == "continuous"
         if not (math.isfinite(discount) and 0.0 < discount <= 1.0):
             raise ValueError(f"discount must lie in (0, 1], got {discount!r}")
         self.rng = rng
@@ -324,7 +353,8 @@ class MctsTrajectory(TrajectoryPolicy):
         return cls(rng, lookahead_s=settings.get("mcts_lookahead_s", LOOKAHEAD_S),
                    iterations=settings.get("mcts_iterations", ITERATIONS),
                    depth=settings.get("mcts_depth", DEPTH),
-                   distance_reward=settings.get("mcts_distance_reward", "negative"))
+                   distance_reward=settings.get("mcts_distance_reward", "negative"),
+                   conflict_check=settings.get("mcts_conflict_check", "samples"))
 
     def lookahead_steps(self, params: AirParams) -> int:
         """Steps of the trigger rollout: ``lookahead_s / dt``, rounded up (at least 1)."""
@@ -335,7 +365,7 @@ class MctsTrajectory(TrajectoryPolicy):
         p = world.params
         lookahead = self.lookahead_steps(p)
         roll = JointRollout(world, actions, max(lookahead, self.depth))
-        conflicted = roll.conflicted(lookahead)
+        conflicted = roll.conflicted(lookahead, continuous=self.continuous)
         searched = conflicted[roll.has_target[conflicted]]  # no target, no reward: fly straight
         self.stats["steps"] += 1
         self.stats["conflicted"] += int(conflicted.size)
@@ -386,14 +416,42 @@ class MctsTrajectory(TrajectoryPolicy):
         # LOS + k * step_m to that point can be within LOS of it then.
         near = roll.neighbours(li, depth)
         others = []
+        continuous = self.continuous
         for k in range(1, depth + 1):
             qx, qy = roll.x[k, near], roll.y[k, near]
             reach = p.los_m + k * step_m + NEIGHBOUR_SLACK_M
-            keep = roll.airborne[k, near] & (np.hypot(qx - x0, qy - y0) < reach)
-            others.append(tuple(zip(qx[keep].tolist(), qy[keep].tolist(), strict=True)))
+            if not continuous:
+                keep = roll.airborne[k, near] & (np.hypot(qx - x0, qy - y0) < reach)
+                others.append(tuple(zip(qx[keep].tolist(), qy[keep].tolist(), strict=True)))
+                continue
+            # Segments from sample k - 1 to k; a neighbour not airborne at k - 1 (taking off)
+            # is seen at sample k only (its start is put there).
+            px, py = roll.x[k - 1, near], roll.y[k - 1, near]
+            across = roll.airborne[k - 1, near]
+            px, py = np.where(across, px, qx), np.where(across, py, qy)
+            keep = roll.airborne[k, near] & (np.minimum(np.hypot(qx - x0, qy - y0),
+                                                        np.hypot(px - x0, py - y0))
+                                             < reach + step_m)
+            others.append(tuple(zip(px[keep].tolist(), py[keep].tolist(), qx[keep].tolist(),
+                                    qy[keep].tolist(), strict=True)))
 
-        def fly(x, y, h, omega, k):
+        def closest_on_segments(sx, sy, x, y, near_k):
+            # Squared closest approach of agent i (from (sx, sy) to (x, y)) to each neighbour's
+            # segment over the same step.
+            ux, uy = x - sx, y - sy
+            best = math.inf
+            for ax, ay, bx, by in near_k:
+                rx, ry = ax - sx, ay - sy
+                vx, vy = (bx - ax) - ux, (by - ay) - uy
+                a = vx * vx + vy * vy
+                s = 1.0 if a <= 0.0 else min(1.0, max(0.0, -(rx * vx + ry * vy) / a))
+                gx, gy = rx + s * vx, ry + s * vy
+                best = min(best, gx * gx + gy * gy)
+            return best
+
+        def fly(x, y, h, omega, k, seen_from_end=False):
             # Step k (0-based) of agent i; returns the new state and the step's reward.
+            sx, sy = x, y
             h = h + omega * dt
             x = x + step_m * cos(h)
             y = y + step_m * sin(h)
@@ -401,7 +459,14 @@ class MctsTrajectory(TrajectoryPolicy):
             r = step_m / max(d, 1.0) if inverse else -d / step_m
             near_k = others[k]
             if near_k:
-                closest = min([(qx - x) * (qx - x) + (qy - y) * (qy - y) for qx, qy in near_k])
+                if not continuous:
+                    closest = min([(qx - x) * (qx - x) + (qy - y) * (qy - y)
+                                   for qx, qy in near_k])
+                elif seen_from_end:  # a takeoff: seen at the step's end only
+                    closest = min([(bx - x) * (bx - x) + (by - y) * (by - y)
+                                   for _, _, bx, by in near_k])
+                else:
+                    closest = closest_on_segments(sx, sy, x, y, near_k)
                 if closest < nmac2:
                     r += r_nmac
                 elif closest < los2:
@@ -448,7 +513,7 @@ class MctsTrajectory(TrajectoryPolicy):
                         x, y, h, r, leaf = nx[node], ny[node], nh[node], r_land, True
                     else:
                         if node == 0 and departing:  # takeoff heading, then one straight step
-                            x, y, h, r = fly(x0, y0, action, 0.0, 0)
+                            x, y, h, r = fly(x0, y0, action, 0.0, 0, True)
                         else:
                             x, y, h, r = fly(nx[node], ny[node], nh[node], action, k - 1)
                         leaf = k >= depth
