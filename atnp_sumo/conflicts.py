@@ -151,11 +151,29 @@ def swept_pairs(x0, y0, x1, y1, level, airborne, across, radius: float) -> StepP
         idx = flying[flying_levels == lev]
         if idx.size < 2:
             continue
-        reach = (radius + 2.0 * float(half[idx].max())) * _QUERY_SLACK + 1e-6
+        # Two segments can only meet within the radius if their midpoints are closer than the
+        # radius plus both half lengths. One query at the radius plus twice the usual half
+        # length finds every pair of usual segments; the few longer ones (a jump between
+        # samples) are queried one by one at their own reach, so they cannot widen the query
+        # of everyone else.
+        h = half[idx]
+        usual = min(float(h.max()), float(np.percentile(h, 99)) if idx.size >= 100 else np.inf)
         tree = cKDTree(np.column_stack((mx[idx], my[idx])), balanced_tree=False)
+        reach = (radius + 2.0 * usual) * _QUERY_SLACK + 1e-6
         pairs = tree.query_pairs(reach, output_type="ndarray")
-        found_i.append(idx[pairs[:, 0]])
-        found_j.append(idx[pairs[:, 1]])
+        a, b = pairs[:, 0], pairs[:, 1]
+        long_ = np.flatnonzero(h > usual)
+        if long_.size:
+            widest = float(h.max())
+            hits = tree.query_ball_point(np.column_stack((mx[idx[long_]], my[idx[long_]])),
+                                         (radius + h[long_] + widest) * _QUERY_SLACK + 1e-6)
+            extra_a = np.repeat(long_, [len(hit) for hit in hits])
+            extra_b = np.concatenate([np.asarray(hit, dtype=np.int64) for hit in hits])
+            lo, hi = np.minimum(extra_a, extra_b), np.maximum(extra_a, extra_b)
+            keys = np.unique(np.concatenate([a * idx.size + b, (lo * idx.size + hi)[lo < hi]]))
+            a, b = keys // idx.size, keys % idx.size
+        found_i.append(idx[a])
+        found_j.append(idx[b])
     if not found_i:
         f, k = np.empty(0, np.float64), np.empty(0, np.int64)
         return StepPairs(k, k, f, f, f, f, f, np.empty(0, bool))

@@ -249,3 +249,28 @@ def test_cooldown_by_hand():
                    np.array([True, False]))
     counter.update(20.0, np.array([0]), np.array([1]), np.array([500.0]), np.ones(2, bool))
     assert counter.counts["los"] == 0.5
+
+
+def test_a_long_jump_does_not_hide_or_flood_pairs():
+    # 300 agents flying; one jumps 50 km between two samples through the middle of the others.
+    rng = np.random.default_rng(9)
+    n = 300
+    x0, y0 = rng.uniform(0, 30_000, n), rng.uniform(0, 30_000, n)
+    h = rng.uniform(-np.pi, np.pi, n)
+    x1, y1 = x0 + STEP_M * np.cos(h), y0 + STEP_M * np.sin(h)
+    x0[0], y0[0], x1[0], y1[0] = -10_000.0, 15_000.0, 40_000.0, 15_000.0
+    level, airborne = np.zeros(n, np.int64), np.ones(n, bool)
+    from atnp_sumo.conflicts import swept_pairs
+
+    got = swept_pairs(x0, y0, x1, y1, level, airborne, airborne, LOS_M)
+    want = []
+    for i in range(n):
+        for j in range(i + 1, n):
+            s = np.linspace(0.0, 1.0, 2001)
+            d = np.hypot((x0[j] - x0[i]) + s * ((x1[j] - x0[j]) - (x1[i] - x0[i])),
+                         (y0[j] - y0[i]) + s * ((y1[j] - y0[j]) - (y1[i] - y0[i])))
+            if d.min() < LOS_M - 1.0:
+                want.append((i, j))
+    pairs = set(zip(got.i.tolist(), got.j.tolist(), strict=True))
+    assert set(want) <= pairs
+    assert any(i == 0 for i, _ in pairs)  # the jumper's pairs are found
