@@ -215,9 +215,14 @@ class AirRun:
         return out.getvalue()
 
     def metrics(self) -> dict:
-        return air_metrics(self.world, self.counts["los"], self.counts["nmac"],
-                           sampled=self.sim.tracker.sampled_counts,
-                           cooldown=self.sim.cooldown.counts)
+        air = air_metrics(self.world, self.counts["los"], self.counts["nmac"],
+                          sampled=self.sim.tracker.sampled_counts,
+                          cooldown=self.sim.cooldown.counts)
+        assignment = self.sim.assignment
+        if hasattr(assignment, "matchings"):  # the proposed assignment's candidate sets
+            air["candidate_sets"] = int(assignment.matchings)
+            air["candidate_sets_truncated"] = int(assignment.truncated)
+        return air
 
     def finish(self, *, interrupted: bool, wall_time_s: float, extra: dict | None = None
                ) -> dict:

@@ -260,6 +260,8 @@ class ProposedAssignment(AssignmentPolicy):
         self.idle = idle
         self.cheapest_after_demand = bool(cheapest_after_demand)
         self.last_candidates = 0  # for reports and tests
+        self.matchings = 0  # candidate sets made (steps with someone waiting)
+        self.truncated = 0  # distinct sets cut short by the tie bound (see transport.k_best_flows)
         self.last_scores = np.empty(0)
         self.last_costs: list[float] = []
 
@@ -281,10 +283,15 @@ class ProposedAssignment(AssignmentPolicy):
             self._place_idle(world, free)
             return
         if self.candidates == "distinct":
+            from atnp_sumo.control import transport
+
+            before = transport.STATS["truncated"]
             candidates = distinct_candidates(world, waiting, self.k)
+            self.truncated += transport.STATS["truncated"] - before
         else:
             cost = matching_costs(world, waiting)
             candidates = k_best_candidates(cost, pax.origin[waiting], self.k)
+        self.matchings += 1
         self.last_costs = [c.cost for c in candidates]
         base = resting_vertiports(world, follow_targets=self.idle == "rebalance")
         target = desired_distribution(world.arrival_rate_per_h, f.n)

@@ -49,7 +49,8 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 COST_TOLERANCE = 1e-5  # [cost units] flows closer than this in cost count as one (the authors')
-_BIG = np.iinfo(np.int64).max // 4
+#: How often :func:`k_best_flows` ran and how often it stopped at ``max_pops`` (per process).
+STATS = {"calls": 0, "truncated": 0}
 
 
 @dataclass
@@ -62,9 +63,15 @@ class _Node:
     edge: tuple | None = None  # lazy nodes: (parent, i, rows, cols) of the parent's entries
 
 
-def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE
-                 ) -> list[tuple[float, np.ndarray]]:
+def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
+                 max_pops: int | None = None) -> list[tuple[float, np.ndarray]]:
     """The ``k`` cheapest flows of pairwise distinct cost (see the module docstring).
+
+    ``max_pops`` (default ``50 k``) bounds the nodes taken from the heap. Flows of exactly equal
+    cost that are not relabellings of each other (agents carrying passengers to one destination
+    have cost rows that differ by a constant, so swapping them ties) are each a node, and their
+    number can grow combinatorially; when the bound is reached the distinct costs found so far
+    are returned (always at least the optimum), and ``STATS["truncated"]`` counts it.
 
     ``cost`` is ``(R, C)`` finite, ``supply`` ``(R,)`` and ``capacity`` ``(C,)`` non-negative
     integers. Returns ``[(cost, F)]`` in increasing cost, ``F`` of shape ``(R, C)``; rows ship
@@ -94,7 +101,14 @@ def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE
     counter = itertools.count()
     heapq.heappush(heap, (root.cost, next(counter), root))
     last = -np.inf
+    pops = 0
+    limit = 50 * k if max_pops is None else int(max_pops)
+    STATS["calls"] += 1
     while heap and len(out) < k:
+        pops += 1
+        if pops > limit and out:
+            STATS["truncated"] += 1
+            break
         _, _, node = heapq.heappop(heap)
         if not node.exact:
             solved = solver.solve(node)
