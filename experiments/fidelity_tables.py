@@ -114,14 +114,17 @@ def main(argv=None) -> int:
     parser.add_argument("--sweeps", nargs="*", type=Path,
                         default=[PROJECT / "results" / "paper-nyc",
                                  PROJECT / "results" / "paper-bayarea"])
-    parser.add_argument("--ablation", type=Path, default=PROJECT / "results" / "ablation-fidelity")
+    parser.add_argument("--ablation", nargs="*", type=Path,
+                        default=[PROJECT / "results" / "ablation-fidelity",
+                                 PROJECT / "results" / "ablation-extra"])
     options = parser.parse_args(argv)
     out = []
     for sweep in options.sweeps:
         if (sweep / "results.csv").is_file():
             out += sampled_table(sweep)
-    if (options.ablation / "results.csv").is_file():
-        out += ablation_table(options.ablation)
+    for ablation in options.ablation:
+        if (ablation / "results.csv").is_file():
+            out += ablation_table(ablation)
     print("\n".join(out))
     return 0
 
