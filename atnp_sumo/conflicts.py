@@ -350,7 +350,7 @@ class CooldownCounter:
         airborne agents on one level within the largest threshold at ``t`` (``i < j``)."""
         airborne = np.asarray(airborne, dtype=bool)
         if self._n is None:
-            self.start(t, airborne.size)
+            raise ValueError("call start() with the run's first time before the first update")
         n = self._n
         a = np.concatenate([i, j]).astype(np.int64)
         b = np.concatenate([j, i]).astype(np.int64)

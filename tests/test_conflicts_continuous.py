@@ -166,6 +166,14 @@ def test_a_takeoff_is_checked_at_the_step_end_only():
     tracker.update(DT, np.array([450.0, 0.0]), np.array([0.0, 5000.0]), level,
                    np.array([True, True]))
     assert tracker.counts == {"los": 0, "nmac": 0}
+    # A takeoff ending 850 m abeam of the other's mid-step point, 962 m from its end point:
+    # seen at the end only, it is no LOS (held fixed at its end for the whole step, it would be).
+    tracker = EncounterTracker()
+    tracker.update(0.0, np.array([-450.0, 0.0]), np.array([0.0, 0.0]), level,
+                   np.array([True, False]))
+    tracker.update(DT, np.array([450.0, 0.0]), np.array([0.0, 850.0]), level,
+                   np.array([True, True]))
+    assert tracker.counts == {"los": 0, "nmac": 0}
 
 
 def test_refining_dt_does_not_change_the_count():
@@ -230,6 +238,12 @@ def test_cooldown_counter_equals_the_literal_rule(seed):
     want = dense_cooldown(samples, DEFAULT_THRESHOLDS)
     assert counter.counts == want
     assert want["los"] > 0
+
+
+def test_cooldown_needs_the_start():
+    with pytest.raises(ValueError, match="start"):
+        CooldownCounter().update(10.0, np.array([0]), np.array([1]), np.array([100.0]),
+                                 np.ones(2, bool))
 
 
 def test_cooldown_by_hand():

@@ -510,11 +510,25 @@ def test_the_trigger_can_see_a_pass_between_samples():
 
 
 def test_continuous_checks_cut_the_conflicts_that_samples_hide():
+    from atnp_sumo.control.mcts import JointRollout
+    from atnp_sumo.control.trajectory import greedy_actions
+
+    # On one rollout the continuous trigger flags everyone the sampled one does, and more.
+    w = busy_world()
+    sim = AirTaxiSim(w, GreedyAssignment(), SingleLevel(), GreedyTrajectory())
+    more = 0
+    for _ in range(40):
+        sim.step()
+        roll = JointRollout(w, greedy_actions(w), 6)
+        at_samples, between = set(roll.conflicted(6).tolist()), set(
+            roll.conflicted(6, continuous=True).tolist())
+        assert at_samples <= between
+        more += len(between - at_samples)
+    assert more > 0
     sampled_policy, swept_policy = mcts(), mcts(conflict_check="continuous")
     sampled, _ = run(busy_world(), sampled_policy)
     swept, _ = run(busy_world(), swept_policy)
     assert sampled.finished and swept.finished
-    assert swept_policy.stats["conflicted"] >= sampled_policy.stats["conflicted"]
     # The metric counts in continuous time: the planner that checks the same way does better.
     assert swept.tracker.counts["los"] <= sampled.tracker.counts["los"]
     assert swept.tracker.counts["nmac"] == 0

@@ -257,6 +257,13 @@ def test_idle_agents_fill_the_slots_round_robin_by_closeness():
     w.fleet.x[1] = 1_000.0
     rebalance_idle(w, np.arange(2))
     assert w.fleet.target.tolist() == [0, 1]
+    # closeness decides, not the agent's index: vertiport 0 takes the agent standing on it
+    w = make_world(vx, vy, [5.0, 3.0, 2.0], [2, 0], [], [], [])
+    rebalance_idle(w, np.arange(2))
+    assert w.fleet.target.tolist() == [1, 0]
+    # more vertiports than agents: the slots still sum to the fleet
+    slots = desired_slots(np.array([1.0] * 9 + [1.2]), 6)
+    assert slots.sum() == 6 and slots.min() >= 0
 
 
 def test_rebalancing_spreads_an_idle_fleet_and_stay_does_not():

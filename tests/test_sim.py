@@ -246,3 +246,19 @@ def test_the_three_conflict_counts_of_a_busy_run_against_their_references():
     assert counts["los"] > sampled["los"] > 0
     assert sim.cooldown.counts == dense_cooldown(samples, {"los": PARAMS.los_m,
                                                             "nmac": PARAMS.nmac_m})
+
+
+def test_trip_ratio_by_the_papers_rule_on_straight_flights():
+    from atnp_sumo.metrics import air_metrics
+
+    # 20 km flown straight, the landing hop included: 20,000 / (20,000 - 2 x 1,700).
+    w = world([0, 20_000], [0, 0], [0], [5.0], [0], [1])
+    run(AirTaxiSim(w, GreedyAssignment(), SingleLevel(), GreedyTrajectory()))
+    m = air_metrics(w, 0, 0)
+    assert m["trip_ratio_paper"] == pytest.approx(20_000 / 16_600)
+    assert m["trip_ratio_mean"] == 1.0 and m["trip_ratio_paper_excluded"] == 0
+    # a 3 km route is shorter than 2 d_land: left out of the paper's ratio and counted
+    w = world([0, 3_000], [0, 0], [0], [5.0], [0], [1])
+    run(AirTaxiSim(w, GreedyAssignment(), SingleLevel(), GreedyTrajectory()))
+    m = air_metrics(w, 0, 0)
+    assert m["trip_ratio_paper"] is None and m["trip_ratio_paper_excluded"] == 1

@@ -428,19 +428,21 @@ class MctsTrajectory(TrajectoryPolicy):
             # is seen at sample k only (its start is put there).
             px, py = roll.x[k - 1, near], roll.y[k - 1, near]
             across = roll.airborne[k - 1, near]
-            px, py = np.where(across, px, qx), np.where(across, py, qy)
             keep = roll.airborne[k, near] & (np.minimum(np.hypot(qx - x0, qy - y0),
                                                         np.hypot(px - x0, py - y0))
                                              < reach + step_m)
             others.append(tuple(zip(px[keep].tolist(), py[keep].tolist(), qx[keep].tolist(),
-                                    qy[keep].tolist(), strict=True)))
+                                    qy[keep].tolist(), across[keep].tolist(), strict=True)))
 
         def closest_on_segments(sx, sy, x, y, near_k):
             # Squared closest approach of agent i (from (sx, sy) to (x, y)) to each neighbour's
             # segment over the same step.
             ux, uy = x - sx, y - sy
             best = math.inf
-            for ax, ay, bx, by in near_k:
+            for ax, ay, bx, by, was_up in near_k:
+                if not was_up:  # a neighbour taking off: seen at the step's end only
+                    best = min(best, (bx - x) * (bx - x) + (by - y) * (by - y))
+                    continue
                 rx, ry = ax - sx, ay - sy
                 vx, vy = (bx - ax) - ux, (by - ay) - uy
                 a = vx * vx + vy * vy
@@ -464,7 +466,7 @@ class MctsTrajectory(TrajectoryPolicy):
                                    for qx, qy in near_k])
                 elif seen_from_end:  # a takeoff: seen at the step's end only
                     closest = min([(bx - x) * (bx - x) + (by - y) * (by - y)
-                                   for _, _, bx, by in near_k])
+                                   for _, _, bx, by, _ in near_k])
                 else:
                     closest = closest_on_segments(sx, sy, x, y, near_k)
                 if closest < nmac2:

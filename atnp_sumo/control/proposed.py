@@ -131,8 +131,16 @@ def desired_slots(rates: np.ndarray, n: int) -> np.ndarray:
     the rounding so that the slots sum to ``n``."""
     share = np.asarray(rates, float) / np.sum(rates)
     slots = np.round(n * share).astype(np.int64)
-    slots[int(np.argmax(share))] += n - int(slots.sum())
-    return np.maximum(slots, 0)
+    largest = int(np.argmax(share))
+    slots[largest] += n - int(slots.sum())
+    # With fewer agents than vertiports the largest may not absorb it all: the surplus then
+    # comes off the smallest shares holding a slot (not in the paper's settings, n >= 2 m).
+    order = [v for v in np.argsort(share, kind="stable").tolist() if v != largest]
+    while slots[largest] < 0:
+        v = next(v for v in order if slots[v] > 0)  # exists: the slots sum to n >= 0
+        slots[v] -= 1
+        slots[largest] += 1
+    return slots
 
 
 def rebalance_idle(world: AirWorld, idle: np.ndarray) -> None:

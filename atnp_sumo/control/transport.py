@@ -199,7 +199,9 @@ class _Solver:
             return None
         edges = []
         node, seen = c, 0
-        while node != -1 and seen <= C + 1:
+        while node != -1:
+            if seen > C + 1:  # only a rounding artefact could close a cycle of predecessors
+                raise RuntimeError("k_best_flows: the shortest path's predecessors form a cycle")
             edges.append((int(pred[node]), int(node)))
             node = int(pred[node])
             seen += 1
