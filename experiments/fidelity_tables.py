@@ -80,7 +80,7 @@ def describe(row: dict) -> str:
         words = [f"{row['control.assignment']} assignment"]
     else:
         words = [f"idle {row['control.idle']}", f"candidates {row['control.candidates']}"]
-        if row.get("control.cheapest_after_demand") == "True":
+        if str(row.get("control.cheapest_after_demand")).lower() == "true":
             words.append("cheapest after demand")
     if row.get("control.mcts_distance_reward") == "inverse":
         words.append("inverse reward")

@@ -192,7 +192,10 @@ def test_ctrl_c_on_dask_stops_the_running_runs_too(tmp_path):
     proc = start_sweep(path, "--dask-local", 2, "--output-dir", out)
     wait_for(lambda: bool(run_pids("passengers100000")))
     run_pid = run_pids("passengers100000")[0]
-    time.sleep(2.0)
+    # Stop it once it is stepping (its trip log is open), not while it is still starting up:
+    # on a loaded machine two seconds may not reach the loop.
+    wait_for(lambda: (out / "passengers100000" / "air-tripinfo.xml").exists(), timeout=120)
+    time.sleep(1.0)
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 130, stderr
