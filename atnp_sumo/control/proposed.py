@@ -35,11 +35,14 @@ agent-vertiport distances and expanded by indexing.
 
 from __future__ import annotations
 
+from math import fsum
+
 import numpy as np
 
+from atnp_sumo.control import transport
 from atnp_sumo.control.assignment import nearest_vertiport, park_idle
 from atnp_sumo.control.base import AssignmentPolicy
-from atnp_sumo.control.murty import k_best_assignments
+from atnp_sumo.control.murty import Assignment, k_best_assignments
 from atnp_sumo.world import AirWorld
 
 
@@ -184,11 +187,6 @@ def distinct_candidates(world: AirWorld, waiting: np.ndarray, k: int) -> list:
     destinations' counts do not depend on the pairing, the passengers served do (first come,
     first served).
     """
-    from math import fsum
-
-    from atnp_sumo.control.murty import Assignment
-    from atnp_sumo.control.transport import k_best_flows
-
     pax = world.passengers
     origins = pax.origin[waiting]
     vertiports, column, capacity = np.unique(origins, return_inverse=True, return_counts=True)
@@ -203,7 +201,7 @@ def distinct_candidates(world: AirWorld, waiting: np.ndarray, k: int) -> list:
     queue = np.argsort(column, kind="stable")
     queue_start = np.cumsum(capacity) - capacity
     out = []
-    for _, flow in k_best_flows(classes, supply, capacity, k):
+    for _, flow in transport.k_best_flows(classes, supply, capacity, k):
         # Class r sends its first units (agents in index order) to its columns in order.
         sent = flow.sum(axis=1)
         keep = rank_in_class < sent[row_class[agents_by_class]]
@@ -291,8 +289,6 @@ class ProposedAssignment(AssignmentPolicy):
             self._place_idle(world, free)
             return
         if self.candidates == "distinct":
-            from atnp_sumo.control import transport
-
             before = transport.STATS["truncated"]
             candidates = distinct_candidates(world, waiting, self.k)
             self.truncated += transport.STATS["truncated"] - before
