@@ -1,7 +1,42 @@
 """atnp_sumo: air-taxi networks (the paper's ATNP) over real cities, co-simulated with Eclipse SUMO.
 
-Importing this package needs neither SUMO nor ``SUMO_HOME``: only ``atnp_sumo.sumo`` touches
-libsumo, TraCI, sumolib or SUMO's binaries, and it is imported lazily by the commands that need it.
+The Python API is two names (``docs/api.md``)::
+
+    from atnp_sumo import load_scenario, run
+
+    result = run(load_scenario("scenarios/nyc"), overrides={"air.agents": 5}, sumo=False)
+
+``run`` is the module of ``python -m atnp_sumo.run``, callable as :func:`atnp_sumo.api.run`.
+
+The packages, each importing only those before it (``tests/test_layout.py`` checks it):
+
+* core modules ``errors``, ``files``, ``lifetime``, ``config``: errors, atomic files, the
+  scenario schema;
+* ``maps``: regions, population, land, roads, and the vertiport maps generated from them;
+* ``air``: the air model (fleet, kinematics, conflicts, demand, simulator, metrics);
+* ``control``: the three decision phases (assignment, flight level, trajectory);
+* ``output``: files in SUMO's formats, their readers, figures;
+* ``sumo``: the one boundary to SUMO (libsumo, TraCI, sumolib, SUMO's programs);
+* ``runs``: how one run happens (:mod:`atnp_sumo.runs.pipeline`), for the API and the CLI;
+* ``experiments``: sweeps, reports, the paper's tables, figures of finished runs.
+
+The command-line entry points stay at the top: ``run``, ``scenario``, ``sweep``, ``report``,
+``plot``, ``build``, ``config``. Importing this package needs neither SUMO nor ``SUMO_HOME``.
 """
 
 __version__ = "0.1.0"
+
+__all__ = ["load_scenario", "run"]
+
+
+def __getattr__(name: str):
+    # Lazy, so that importing a subpackage (the air model, say) loads nothing else.
+    if name == "load_scenario":
+        from atnp_sumo.api import load_scenario
+
+        return load_scenario
+    if name == "run":
+        import atnp_sumo.run  # a callable module: see atnp_sumo.run
+
+        return atnp_sumo.run
+    raise AttributeError(f"module 'atnp_sumo' has no attribute {name!r}")

@@ -5,9 +5,9 @@
 * ``land.npz``: land share per population cell and a fine land mask (GSHHG via roaring-landmask,
   minus ``waterways.toml``);
 * ``population.npz`` and ``places.csv``: the embedded population default (GeoNames, see
-  :mod:`atnp_sumo.geonames`);
-* ``roads.net.xml.gz``: the ground road network (see :mod:`atnp_sumo.roads`), rebuilt only when its
-  inputs changed.
+  :mod:`atnp_sumo.maps.geonames`);
+* ``roads.net.xml.gz``: the ground road network (see :mod:`atnp_sumo.maps.roads`), rebuilt only
+  when its inputs changed.
 
 Needs the ``build`` extra (``pip install -e '.[build]'``).
 """
@@ -19,7 +19,7 @@ import sys
 import time
 
 from atnp_sumo.errors import InputError
-from atnp_sumo.regions import DEFAULT_NETWORKS_DIR, load_region
+from atnp_sumo.maps.regions import DEFAULT_NETWORKS_DIR, load_region
 
 STEPS = ("land", "population", "roads")
 #: [m] resolution of the committed fine land mask, per region size
@@ -27,7 +27,7 @@ MASK_CELL_M = {"nyc": 50.0, "bayarea": 100.0}
 
 
 def build_land(region):
-    from atnp_sumo.land import LandGrid, LandModel
+    from atnp_sumo.maps.land import LandGrid, LandModel
 
     model = LandModel(region)
     grid = LandGrid.build(model, region.cell_m, MASK_CELL_M.get(region.name, 100.0))
@@ -36,8 +36,12 @@ def build_land(region):
 
 
 def build_population(region):
-    from atnp_sumo.geonames import population_from_places, read_geonames_places, write_places_csv
-    from atnp_sumo.land import LandGrid
+    from atnp_sumo.maps.geonames import (
+        population_from_places,
+        read_geonames_places,
+        write_places_csv,
+    )
+    from atnp_sumo.maps.land import LandGrid
 
     land = LandGrid.load(region.directory / "land.npz")
     places = read_geonames_places(region)
@@ -47,10 +51,32 @@ def build_population(region):
     return grid
 
 
-def build_roads(region, force=False):
-    from atnp_sumo.roads import build_region_network
+def build_roads(region, force=False) -> str:
+    """Build ``roads.net.xml.gz`` unless it is current. Returns a one-line description."""
+    from atnp_sumo.maps.land import LandModel
+    from atnp_sumo.maps.roads import (
+        inputs_digest,
+        lattice_roads,
+        load_crossings,
+        load_road_settings,
+        network_is_current,
+        network_path,
+    )
+    from atnp_sumo.sumo.netbuild import build_network
 
-    return build_region_network(region, force=force)
+    if not force and network_is_current(region):
+        return "up to date"
+    settings = load_road_settings(region.directory / "roads.toml")
+    crossings = load_crossings(region.directory / "crossings.toml")
+    land = LandModel(region)
+    spec = lattice_roads(region, settings, land.is_land, crossings)
+    nodes = {"id": spec.node_id, "x": spec.node_x, "y": spec.node_y}
+    edges = {"id": spec.edge_id, "from": spec.edge_from, "to": spec.edge_to,
+             "type": spec.edge_type, "shape": spec.edge_shape}
+    build_network(region, nodes, edges, network_path(region), edge_types=settings.edge_types())
+    (region.directory / "roads.inputs.sha256").write_text(inputs_digest(region) + "\n")
+    return (f"{len(spec.node_id)} nodes, {len(spec.edge_id)} edges, "
+            f"{len(spec.crossings_used)}/{len(crossings)} crossings used")
 
 
 def main(argv=None) -> int:

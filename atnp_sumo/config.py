@@ -303,7 +303,7 @@ def reference_markdown() -> str:
 def main(argv=None) -> int:
     import argparse
 
-    from atnp_sumo.xmlutil import atomic_write_text
+    from atnp_sumo.files import atomic_write_text
 
     parser = argparse.ArgumentParser(prog="python -m atnp_sumo.config",
                                      description="Print or write the scenario.toml reference.")

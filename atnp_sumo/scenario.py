@@ -11,7 +11,6 @@ stderr and exit code 2; nothing is written unless everything succeeded.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
@@ -19,73 +18,9 @@ import numpy as np
 
 from atnp_sumo.config import Scenario, load_scenario
 from atnp_sumo.errors import InputError
-from atnp_sumo.vertiport_map import (
-    VertiportTable,
-    build_map,
-    vertiports_csv_text,
-    write_text_atomic,
-)
-
-ADDITIONAL_FILE = "vertiports.add.xml"
-CSV_FILE = "vertiports.csv"
-#: [m] how far from a vertiport its ground-trip road position may lie
-ROAD_SEARCH_RADIUS_M = 5000.0
-
-
-def network_file(table: VertiportTable) -> Path:
-    from atnp_sumo.roads import network_path
-
-    path = network_path(table.region)
-    if not path.is_file():
-        raise InputError(f"network file missing (build it: python -m atnp_sumo.build "
-                         f"{table.region.name})", file=path)
-    return path
-
-
-def attach_road_positions(table: VertiportTable) -> VertiportTable:
-    """The nearest drivable road position of every vertiport, for ground trips."""
-    from dataclasses import replace
-
-    from atnp_sumo.sumo.additional import nearest_road_positions
-
-    net = network_file(table)
-    edges, positions, _ = nearest_road_positions(net, table.x, table.y,
-                                                 max_radius_m=ROAD_SEARCH_RADIUS_M)
-    missing = [table.ids[k] for k, e in enumerate(edges) if not e]
-    if missing:
-        raise InputError(f"no drivable road within {ROAD_SEARCH_RADIUS_M / 1000:g} km of "
-                         f"vertiport(s) {', '.join(missing)}", file=net)
-    return replace(table, road_edge=list(edges), road_pos=np.asarray(positions, float))
-
-
-def check_output_dir(path: Path, what: str = "--output-dir") -> Path:
-    path = Path(path)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"cannot create ({exc.strerror})", key=what, value=str(path)) from None
-    if not os.access(path, os.W_OK):
-        raise InputError("not writable", key=what, value=str(path))
-    return path
-
-
-def write_map_files(table: VertiportTable, scenario: Scenario, out_dir: Path,
-                    sumo_options: dict | None = None) -> list[Path]:
-    """Write the additional file, the CSV and the .sumocfg; each atomically, CSV last.
-    ``sumo_options`` go into the .sumocfg (e.g. the ground taxis' route file and outputs)."""
-    from atnp_sumo.sumo.additional import write_vertiports_additional
-    from atnp_sumo.sumo.config import write_sumocfg
-
-    net = network_file(table)
-    add_path = out_dir / ADDITIONAL_FILE
-    write_vertiports_additional(add_path, table.ids, table.x, table.y, table.lon, table.lat,
-                                table.arrival_rate_per_h, table.road_edge, table.road_pos)
-    cfg_path = out_dir / f"{scenario.name}.sumocfg"
-    write_sumocfg(cfg_path, net_file=net, additional_files=[add_path], begin=0, end=3600,
-                  step_length=scenario["sumo.step_length_s"], extra=sumo_options)
-    csv_path = out_dir / CSV_FILE
-    write_text_atomic(csv_path, vertiports_csv_text(table))
-    return [add_path, csv_path, cfg_path]
+from atnp_sumo.files import check_output_dir
+from atnp_sumo.maps.vertiport_map import build_map
+from atnp_sumo.sumo.mapfiles import attach_road_positions, network_file, write_map_files
 
 
 def _apply(scenario: Scenario, args) -> Scenario:
@@ -102,8 +37,8 @@ def cmd_build(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from atnp_sumo.land import LandGrid
-    from atnp_sumo.plots import plot_scenario_map
+    from atnp_sumo.maps.land import LandGrid
+    from atnp_sumo.output.plots import plot_scenario_map
     from atnp_sumo.sumo.roadgraph import RoadGraph
 
     scenario = _apply(load_scenario(args.scenario), args)

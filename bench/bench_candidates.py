@@ -17,10 +17,10 @@ import time
 
 import numpy as np
 
+from atnp_sumo.air.demand import Demand
+from atnp_sumo.air.fleet import FleetState
+from atnp_sumo.air.world import WAITING, AirParams, AirWorld, Passengers
 from atnp_sumo.control.proposed import distinct_candidates, k_best_candidates, matching_costs
-from atnp_sumo.demand import Demand
-from atnp_sumo.fleet import FleetState
-from atnp_sumo.world import WAITING, AirParams, AirWorld, Passengers
 
 CASES = [(40, 12, 20), (100, 16, 60), (300, 20, 150), (1000, 20, 400)]  # agents, vertiports, pax
 

@@ -22,8 +22,8 @@ import time
 
 import numpy as np
 
-from atnp_sumo.conflicts import LOS_M, NMAC_M, EncounterTracker, close_pairs
-from atnp_sumo.kinematics import advance
+from atnp_sumo.air.conflicts import LOS_M, NMAC_M, EncounterTracker, close_pairs
+from atnp_sumo.air.kinematics import advance
 
 SPEED, DT, OMEGA_MAX = 90.0, 10.0, 0.04
 

@@ -15,10 +15,10 @@ import time
 
 import numpy as np
 
+from atnp_sumo.air.demand import Demand
+from atnp_sumo.air.fleet import FleetState
+from atnp_sumo.air.world import AirParams, AirWorld, Passengers
 from atnp_sumo.control.density import DensityLevel
-from atnp_sumo.demand import Demand
-from atnp_sumo.fleet import FleetState
-from atnp_sumo.world import AirParams, AirWorld, Passengers
 
 
 def get_options(args=None):

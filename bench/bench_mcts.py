@@ -3,7 +3,7 @@
 Each case builds vertiports with Algorithm GenerateVertiports on the region's committed
 population grid (``networks/<region>/population.npz``) and the paper's nominal arrival rates,
 starts the agents at the vertiports in proportion to their rates (as a run does), and steps
-:class:`~atnp_sumo.sim.AirTaxiSim` with greedy assignment, a single flight level and the
+:class:`~atnp_sumo.air.sim.AirTaxiSim` with greedy assignment, a single flight level and the
 planner. It prints, per case, the milliseconds per decision step spent in ``plan()`` (mean, 95th
 percentile, max), the whole step (assignment + plan + dynamics + conflicts) and the real-time
 factor that gives, the agents searched per step, and the LOS / NMAC encounters against the same
@@ -27,17 +27,17 @@ from pathlib import Path
 
 import numpy as np
 
-from atnp_sumo.airrun import initial_vertiports
+from atnp_sumo.air.demand import poisson_demand
+from atnp_sumo.air.fleet import FleetState
+from atnp_sumo.air.sim import AirTaxiSim
+from atnp_sumo.air.world import DELIVERED, AirParams, AirWorld, Passengers
 from atnp_sumo.control.assignment import GreedyAssignment
 from atnp_sumo.control.flightlevels import SingleLevel
 from atnp_sumo.control.mcts import MctsTrajectory
 from atnp_sumo.control.trajectory import GreedyTrajectory
-from atnp_sumo.demand import poisson_demand
-from atnp_sumo.fleet import FleetState
-from atnp_sumo.population import PopulationGrid
-from atnp_sumo.sim import AirTaxiSim
-from atnp_sumo.vertiports import arrival_rates, generate_vertiports, nominal_network_rate_per_h
-from atnp_sumo.world import DELIVERED, AirParams, AirWorld, Passengers
+from atnp_sumo.maps.population import PopulationGrid
+from atnp_sumo.maps.vertiports import arrival_rates, generate_vertiports, nominal_network_rate_per_h
+from atnp_sumo.runs.airrun import initial_vertiports
 
 NETWORKS = Path(__file__).resolve().parents[1] / "networks"
 CASES = {  # name: (region folder, agents, vertiports, target ms per step for everything)

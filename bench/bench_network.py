@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from atnp_sumo.land import LandGrid
-from atnp_sumo.population import PopulationGrid
-from atnp_sumo.regions import load_region
-from atnp_sumo.roads import network_path
+from atnp_sumo.maps.land import LandGrid
+from atnp_sumo.maps.population import PopulationGrid
+from atnp_sumo.maps.regions import load_region
+from atnp_sumo.maps.roads import network_path
 from atnp_sumo.sumo.roadgraph import RoadGraph
 
 PROJECT = Path(__file__).resolve().parents[1]

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from atnp_sumo.population import PopulationGrid
-from atnp_sumo.vertiports import arrival_rates, generate_vertiports, nominal_network_rate_per_h
+from atnp_sumo.maps.population import PopulationGrid
+from atnp_sumo.maps.vertiports import arrival_rates, generate_vertiports, nominal_network_rate_per_h
 
 NETWORKS = Path(__file__).resolve().parents[1] / "networks"
 CASES = [  # region, vertiports, synthetic cells per side, synthetic cell [m]

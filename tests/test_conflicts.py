@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from atnp_sumo.conflicts import (
+from atnp_sumo.air.conflicts import (
     DEFAULT_THRESHOLDS,
     LOS_M,
     NMAC_M,

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from atnp_sumo.conflicts import (
+from atnp_sumo.air.conflicts import (
     DEFAULT_THRESHOLDS,
     LOS_M,
     NMAC_M,
@@ -20,7 +20,7 @@ from atnp_sumo.conflicts import (
     EncounterTracker,
     close_pairs,
 )
-from atnp_sumo.kinematics import advance
+from atnp_sumo.air.kinematics import advance
 
 DT, SPEED = 10.0, 90.0
 STEP_M = DT * SPEED
@@ -274,7 +274,7 @@ def test_a_long_jump_does_not_hide_or_flood_pairs():
     x1, y1 = x0 + STEP_M * np.cos(h), y0 + STEP_M * np.sin(h)
     x0[0], y0[0], x1[0], y1[0] = -10_000.0, 15_000.0, 40_000.0, 15_000.0
     level, airborne = np.zeros(n, np.int64), np.ones(n, bool)
-    from atnp_sumo.conflicts import swept_pairs
+    from atnp_sumo.air.conflicts import swept_pairs
 
     got = swept_pairs(x0, y0, x1, y1, level, airborne, airborne, LOS_M)
     want = []

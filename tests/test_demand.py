@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from atnp_sumo.demand import poisson_demand
+from atnp_sumo.air.demand import poisson_demand
 
 
 def test_schedule_is_sorted_and_destinations_differ():

@@ -8,8 +8,13 @@ import time
 import numpy as np
 import pytest
 
+from atnp_sumo.air.demand import Demand
+from atnp_sumo.air.fleet import FleetState
+from atnp_sumo.air.kinematics import wrap_angle
+from atnp_sumo.air.policy import AssignmentPolicy
+from atnp_sumo.air.sim import AirTaxiSim
+from atnp_sumo.air.world import AirParams, AirWorld, Passengers
 from atnp_sumo.control.assignment import GreedyAssignment
-from atnp_sumo.control.base import AssignmentPolicy
 from atnp_sumo.control.density import (
     DensityLevel,
     Prediction,
@@ -22,11 +27,6 @@ from atnp_sumo.control.density import (
 )
 from atnp_sumo.control.flightlevels import SingleLevel
 from atnp_sumo.control.trajectory import GreedyTrajectory
-from atnp_sumo.demand import Demand
-from atnp_sumo.fleet import FleetState
-from atnp_sumo.kinematics import wrap_angle
-from atnp_sumo.sim import AirTaxiSim
-from atnp_sumo.world import AirParams, AirWorld, Passengers
 
 LOS = AirParams().los_m
 SIGMAS = step_sigmas(20, 10.0)

@@ -23,7 +23,7 @@ import shapely  # noqa: E402
 from scipy import ndimage  # noqa: E402
 from shapely.geometry import LineString  # noqa: E402
 
-from atnp_sumo.regions import load_region  # noqa: E402
+from atnp_sumo.maps.regions import load_region  # noqa: E402
 
 NETWORKS = Path(__file__).resolve().parents[1] / "networks"
 REGIONS = ("nyc", "bayarea")

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from atnp_sumo.fleet import FleetState
-from atnp_sumo.kinematics import (
+from atnp_sumo.air.fleet import FleetState
+from atnp_sumo.air.kinematics import (
     advance,
     bearing,
     distance,

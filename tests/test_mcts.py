@@ -7,8 +7,13 @@ import math
 import numpy as np
 import pytest
 
+from atnp_sumo.air.demand import Demand, poisson_demand
+from atnp_sumo.air.fleet import FleetState
+from atnp_sumo.air.kinematics import bearing, wrap_angle
+from atnp_sumo.air.policy import AssignmentPolicy, TrajectoryPolicy
+from atnp_sumo.air.sim import AirTaxiSim
+from atnp_sumo.air.world import DELIVERED, AirParams, AirWorld, Passengers
 from atnp_sumo.control.assignment import GreedyAssignment
-from atnp_sumo.control.base import AssignmentPolicy, TrajectoryPolicy
 from atnp_sumo.control.flightlevels import RandomLevel, SingleLevel
 from atnp_sumo.control.mcts import (
     DEPTH,
@@ -24,11 +29,6 @@ from atnp_sumo.control.trajectory import (
     greedy_omega,
     orbit_trapped,
 )
-from atnp_sumo.demand import Demand, poisson_demand
-from atnp_sumo.fleet import FleetState
-from atnp_sumo.kinematics import bearing, wrap_angle
-from atnp_sumo.sim import AirTaxiSim
-from atnp_sumo.world import DELIVERED, AirParams, AirWorld, Passengers
 
 PARAMS = AirParams()
 LOS, NMAC, STEP = PARAMS.los_m, PARAMS.nmac_m, PARAMS.step_m
@@ -493,7 +493,7 @@ def test_rng_must_be_a_generator():
 
 
 def test_the_trigger_can_see_a_pass_between_samples():
-    from atnp_sumo.control.base import Actions
+    from atnp_sumo.air.policy import Actions
     from atnp_sumo.control.mcts import JointRollout
 
     # Head-on 500 m abeam, 1,030 m apart at both samples of the step where they pass.

@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from atnp_sumo.demand import Demand
-from atnp_sumo.fleet import FleetState
-from atnp_sumo.metrics import air_metrics
-from atnp_sumo.world import DELIVERED, RIDING, WAITING, AirParams, AirWorld, Passengers
+from atnp_sumo.air.demand import Demand
+from atnp_sumo.air.fleet import FleetState
+from atnp_sumo.air.metrics import air_metrics
+from atnp_sumo.air.world import DELIVERED, RIDING, WAITING, AirParams, AirWorld, Passengers
 
 
 def test_metrics_by_hand():
@@ -55,8 +55,8 @@ def test_a_passenger_arriving_during_the_last_step_counts_as_waiting():
 def test_the_time_cap_rule_is_the_documented_one():
     from pathlib import Path
 
-    from atnp_sumo.airrun import time_cap_s
     from atnp_sumo.config import SCHEMA, load_scenario
+    from atnp_sumo.runs.airrun import time_cap_s
 
     scenario = load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / "nyc")
     demand = Demand(np.array([0.0, 1000.0, 4000.0]), np.array([0, 1, 0]), np.array([1, 0, 1]))

@@ -81,17 +81,26 @@ def float_matrices(draw, max_side=6):
 # Against brute force
 
 
-@settings(max_examples=300, deadline=None)
-@given(C=tie_matrices(), k=st.integers(1, 12), method=st.sampled_from(METHODS))
-def test_integer_costs_match_brute_force(C, k, method):
+def k_best_and_truth(C, k, method):
+    """The k best assignments of C (checked valid) and the brute-force ranking; None, once it is
+    checked that k_best_assignments says so, when C has no assignment."""
     truth = brute_force(C)
     if not truth:
         with pytest.raises(ValueError, match="infeasible"):
             k_best_assignments(C, k, method=method)
-        return
+        return None
     result = k_best_assignments(C, k, method=method)
     assert_valid(C, result)
-    assert [a.cost for a in result] == [c for c, _ in truth[:k]]  # integer sums are exact
+    return result, truth
+
+
+@settings(max_examples=300, deadline=None)
+@given(C=tie_matrices(), k=st.integers(1, 12), method=st.sampled_from(METHODS))
+def test_integer_costs_match_brute_force(C, k, method):
+    checked = k_best_and_truth(C, k, method)
+    if checked is not None:
+        result, truth = checked
+        assert [a.cost for a in result] == [c for c, _ in truth[:k]]  # integer sums are exact
 
 
 @settings(max_examples=150, deadline=None)
@@ -109,13 +118,10 @@ def test_large_k_returns_every_assignment_once(C, method):
 @settings(max_examples=300, deadline=None)
 @given(C=float_matrices(), k=st.integers(1, 12), method=st.sampled_from(METHODS))
 def test_float_costs_match_brute_force(C, k, method):
-    truth = brute_force(C)
-    if not truth:
-        with pytest.raises(ValueError, match="infeasible"):
-            k_best_assignments(C, k, method=method)
+    checked = k_best_and_truth(C, k, method)
+    if checked is None:
         return
-    result = k_best_assignments(C, k, method=method)
-    assert_valid(C, result)
+    result, truth = checked
     expected = [c for c, _ in truth[:k]]
     assert len(result) == len(expected)
     np.testing.assert_allclose([a.cost for a in result], expected, rtol=0, atol=1e-9)

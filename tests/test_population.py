@@ -3,15 +3,15 @@ import pytest
 from shapely.geometry import Point, Polygon
 
 from atnp_sumo.errors import InputError
-from atnp_sumo.geonames import (
+from atnp_sumo.maps.geonames import (
     FOOTPRINT_DENSITY,
     Places,
     footprint_radius_m,
     nest_places,
     spread_people,
 )
-from atnp_sumo.population import PopulationGrid
-from atnp_sumo.regions import load_region
+from atnp_sumo.maps.population import PopulationGrid
+from atnp_sumo.maps.regions import load_region
 
 
 def places(rows):

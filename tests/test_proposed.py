@@ -5,14 +5,14 @@ import itertools
 import numpy as np
 import pytest
 
+from atnp_sumo.air.demand import Demand, poisson_demand
+from atnp_sumo.air.fleet import FleetState
+from atnp_sumo.air.sim import AirTaxiSim
+from atnp_sumo.air.world import DELIVERED, RIDING, WAITING, AirParams, AirWorld, Passengers
 from atnp_sumo.control.flightlevels import SingleLevel
 from atnp_sumo.control.murty import k_best_assignments
 from atnp_sumo.control.proposed import ProposedAssignment, matching_costs
 from atnp_sumo.control.trajectory import GreedyTrajectory
-from atnp_sumo.demand import Demand, poisson_demand
-from atnp_sumo.fleet import FleetState
-from atnp_sumo.sim import AirTaxiSim
-from atnp_sumo.world import DELIVERED, RIDING, WAITING, AirParams, AirWorld, Passengers
 
 P = AirParams()
 

@@ -12,8 +12,8 @@ import shapely
 import tifffile
 
 from atnp_sumo.errors import InputError
-from atnp_sumo.rasters import load_population_raster
-from atnp_sumo.regions import load_region
+from atnp_sumo.maps.rasters import load_population_raster
+from atnp_sumo.maps.regions import load_region
 
 GPW_NODATA = -3.40282306073709653e38  # what GPWv4 stores over water
 

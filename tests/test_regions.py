@@ -3,7 +3,7 @@ import pyproj
 import pytest
 
 from atnp_sumo.errors import InputError
-from atnp_sumo.regions import load_region, region_from_mapping
+from atnp_sumo.maps.regions import load_region, region_from_mapping
 
 # Real places each square must hold (lon, lat of their centres).
 NYC_PLACES = {

@@ -1,4 +1,5 @@
-"""The sweep report (atnp_sumo.report) and the paper's values it prints (atnp_sumo.paper).
+"""The sweep report (atnp_sumo.report) and the paper's values it prints
+(atnp_sumo.experiments.paper).
 
 The fixture tests/data/report-fixture/ is a hand-made sweep directory: NYC, assignments greedy
 and proposed, fleet columns mcts 40/12 and greedy 100/16, seeds 1-3, the run proposed / greedy
@@ -21,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from atnp_sumo import paper, report
+from atnp_sumo.experiments import paper, report
 
 PROJECT = Path(__file__).resolve().parents[1]
 FIXTURE = PROJECT / "tests" / "data" / "report-fixture"

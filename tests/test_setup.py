@@ -27,7 +27,7 @@ def test_ci_runs_the_readme_test_command():
     assert match and match.group(1) == readme_commands()[1]
 
 
-def test_the_air_core_imports_without_sumo():
+def test_the_air_core_imports_and_runs_without_sumo():
     # A child process where importing any SUMO module fails and SUMO_HOME is unset.
     code = """
 import builtins, sys
@@ -37,8 +37,13 @@ def guarded(name, *args, **kwargs):
         raise ImportError('no SUMO here: ' + name)
     return real(name, *args, **kwargs)
 builtins.__import__ = guarded
-import atnp_sumo, atnp_sumo.sim, atnp_sumo.airrun, atnp_sumo.metrics, atnp_sumo.control.registry
-import atnp_sumo.vertiport_map, atnp_sumo.config, atnp_sumo.output.tripinfo, atnp_sumo.sumo
+import atnp_sumo, atnp_sumo.air.sim, atnp_sumo.runs.airrun, atnp_sumo.air.metrics
+import atnp_sumo.control.registry, atnp_sumo.maps.vertiport_map, atnp_sumo.config
+import atnp_sumo.output.tripinfo, atnp_sumo.sumo, atnp_sumo.runs.pipeline, atnp_sumo.api
+from atnp_sumo import load_scenario, run
+result = run(load_scenario("scenarios/nyc"), overrides={"air.agents": 2, "demand.passengers": 4,
+             "control.trajectory": "greedy", "control.flight_level": "single"}, sumo=False)
+assert result.summary["air"]["passengers_delivered"] == 4
 print('ok')
 """
     env = {"PATH": "/usr/bin:/bin", "PYTHONPATH": str(PROJECT)}

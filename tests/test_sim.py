@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
+from atnp_sumo.air.demand import Demand, poisson_demand
+from atnp_sumo.air.fleet import FleetState
+from atnp_sumo.air.sim import AirTaxiSim
+from atnp_sumo.air.world import DELIVERED, RIDING, WAITING, AirParams, AirWorld, Passengers
 from atnp_sumo.control.assignment import FirstDispatch, GreedyAssignment
 from atnp_sumo.control.flightlevels import RandomLevel, SingleLevel
 from atnp_sumo.control.trajectory import GreedyTrajectory, orbit_trapped
-from atnp_sumo.demand import Demand, poisson_demand
-from atnp_sumo.fleet import FleetState
-from atnp_sumo.sim import AirTaxiSim
-from atnp_sumo.world import DELIVERED, RIDING, WAITING, AirParams, AirWorld, Passengers
 
 PARAMS = AirParams()
 
@@ -189,15 +189,21 @@ def test_the_clock_is_a_whole_number_of_steps():
     assert w.t == 20_000 * 0.1  # a float sum of 0.1 would be 1999.9999999997
 
 
-def test_an_idle_agent_boards_a_passenger_provisionally_claimed_from_afar():
-    from atnp_sumo.control.proposed import ProposedAssignment
-
+def claimed_from_afar():
+    """A passenger waiting at vertiport 0 beside idle agent 0, whom last step's matching gave to
+    agent 1, 60 km away."""
     w = world([0, 30_000, 60_000], [0, 0, 0], [0, 2], [0.0], [0], [1])
     w.passengers.released = 1
     w.passengers.state[0] = WAITING
-    # last step's matching gave the passenger to agent 1, 60 km away
     w.fleet.assigned[1] = 0
     w.passengers.agent[0] = 1
+    return w
+
+
+def test_an_idle_agent_boards_a_passenger_provisionally_claimed_from_afar():
+    from atnp_sumo.control.proposed import ProposedAssignment
+
+    w = claimed_from_afar()
     sim = AirTaxiSim(w, ProposedAssignment(), SingleLevel(), GreedyTrajectory())
     report = sim.step()
     assert report.boarded.tolist() == [0]
@@ -206,11 +212,7 @@ def test_an_idle_agent_boards_a_passenger_provisionally_claimed_from_afar():
 
 
 def test_first_dispatch_claims_stay_binding():
-    w = world([0, 30_000, 60_000], [0, 0, 0], [0, 2], [0.0], [0], [1])
-    w.passengers.released = 1
-    w.passengers.state[0] = WAITING
-    w.fleet.assigned[1] = 0
-    w.passengers.agent[0] = 1
+    w = claimed_from_afar()
     sim = AirTaxiSim(w, FirstDispatch(), SingleLevel(), GreedyTrajectory())
     report = sim.step()
     assert report.boarded.tolist() == [] and w.passengers.agent[0] == 1
@@ -249,7 +251,7 @@ def test_the_three_conflict_counts_of_a_busy_run_against_their_references():
 
 
 def test_trip_ratio_by_the_papers_rule_on_straight_flights():
-    from atnp_sumo.metrics import air_metrics
+    from atnp_sumo.air.metrics import air_metrics
 
     # 20 km flown straight, the landing hop included: 20,000 / (20,000 - 2 x 1,700).
     w = world([0, 20_000], [0, 0], [0], [5.0], [0], [1])

@@ -10,7 +10,12 @@ from pathlib import Path
 import pytest
 
 from atnp_sumo.errors import InputError
-from atnp_sumo.sweep import load_sweep, results_csv_text, summary_metrics, summary_status
+from atnp_sumo.experiments.sweep import (
+    load_sweep,
+    results_csv_text,
+    summary_metrics,
+    summary_status,
+)
 
 PROJECT = Path(__file__).resolve().parents[1]
 

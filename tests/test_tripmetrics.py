@@ -2,7 +2,7 @@
 
 import pytest
 
-from atnp_sumo.tripmetrics import tripinfo_metrics
+from atnp_sumo.output.tripmetrics import tripinfo_metrics
 
 SAMPLE = """<?xml version="1.0" encoding="UTF-8"?>
 <tripinfos>

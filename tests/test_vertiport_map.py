@@ -8,9 +8,9 @@ import shapely
 from shapely.geometry import Polygon
 
 from atnp_sumo.config import load_scenario
-from atnp_sumo.land import LandGrid
-from atnp_sumo.vertiport_map import build_map
-from atnp_sumo.vertiports import nominal_network_rate_per_h
+from atnp_sumo.maps.land import LandGrid
+from atnp_sumo.maps.vertiport_map import build_map
+from atnp_sumo.maps.vertiports import nominal_network_rate_per_h
 
 PROJECT = Path(__file__).resolve().parents[1]
 MANHATTAN = Polygon([

@@ -11,8 +11,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy import stats
 
-from atnp_sumo.population import PopulationGrid
-from atnp_sumo.vertiports import (
+from atnp_sumo.maps.population import PopulationGrid
+from atnp_sumo.maps.vertiports import (
     RATE_FLOOR_FRACTION,
     VertiportMap,
     arrival_rates,

@@ -8,8 +8,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from atnp_sumo.control.base import AssignmentPolicy
-from atnp_sumo.world import AirWorld
+from atnp_sumo.air.policy import AssignmentPolicy
+from atnp_sumo.air.world import AirWorld
 
 
 def distances_to_vertiports(world: AirWorld, agents: np.ndarray, vertiports: np.ndarray

@@ -4,7 +4,7 @@ Prediction
 ----------
 Over a lookahead of ``K = round(lookahead_s / dt)`` steps (200 s / 10 s = 20) every airborne
 agent is predicted to fly the greedy plan toward its current target
-(:func:`atnp_sumo.kinematics.greedy_rollout`; an airborne agent without a target flies straight
+(:func:`atnp_sumo.air.kinematics.greedy_rollout`; an airborne agent without a target flies straight
 on), and every departing agent from its vertiport on the bearing to its target (the greedy
 takeoff). Sample ``k = 1..K`` is the position at ``t + k dt``, when the simulator checks conflicts.
 An agent counts at a sample while it is still airborne there: from the sample after the one at
@@ -77,9 +77,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from atnp_sumo.control.base import FlightLevelPolicy
-from atnp_sumo.kinematics import bearing, greedy_rollout
-from atnp_sumo.world import AirWorld
+from atnp_sumo.air.kinematics import bearing, greedy_rollout
+from atnp_sumo.air.policy import FlightLevelPolicy
+from atnp_sumo.air.world import AirWorld
 
 LOOKAHEAD_S = 200.0  # [s] the paper's flight level lookahead
 SIGMA0_M = 463.0  # [m] spread of the prediction at lookahead 0 (LOS / 2)

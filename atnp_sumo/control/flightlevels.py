@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from atnp_sumo.control.base import FlightLevelPolicy
-from atnp_sumo.world import AirWorld
+from atnp_sumo.air.policy import FlightLevelPolicy
+from atnp_sumo.air.world import AirWorld
 
 
 class SingleLevel(FlightLevelPolicy):

@@ -42,7 +42,7 @@ Reward (agent ``i``'s own, per step; ``step_m = v * dt``)
   level, or :data:`R_NMAC` instead if within NMAC (once per step, however many neighbours);
   with ``conflict_check = "continuous"`` (scenario key ``control.mcts_conflict_check``), if it
   comes that close at any moment of the step (closest approach on the straight segments between
-  samples, as :mod:`atnp_sumo.conflicts` counts), and the trigger uses the same rule. The
+  samples, as :mod:`atnp_sumo.air.conflicts` counts), and the trigger uses the same rule. The
   default, ``"samples"``, checks the step ends as the authors' planner does;
 * landing: :data:`R_LAND`, and the episode ends (nothing after it, no conflict: the agent is on
   the pad at the end of the step).
@@ -74,10 +74,10 @@ a few hundred participants; ``bench/bench_mcts.py`` measures both.
 
 Flight levels of departing agents
 ---------------------------------
-:class:`~atnp_sumo.sim.AirTaxiSim` asks the flight-level policy only after the trajectory plan (it
-needs the takeoffs), so a departing agent's level is unknown here: it is treated as being on every
-level (``level == -1`` in the rollout). That is conservative: a takeoff may be steered around an
-agent that ends up on another level, and a held agent is planned as if it left.
+:class:`~atnp_sumo.air.sim.AirTaxiSim` asks the flight-level policy only after the trajectory plan
+(it needs the takeoffs), so a departing agent's level is unknown here: it is treated as being on
+every level (``level == -1`` in the rollout). That is conservative: a takeoff may be steered around
+an agent that ends up on another level, and a held agent is planned as if it left.
 """
 
 from __future__ import annotations
@@ -87,10 +87,10 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
-from atnp_sumo.control.base import Actions, TrajectoryPolicy
+from atnp_sumo.air.kinematics import advance, greedy_turn_rate, min_turn_radius
+from atnp_sumo.air.policy import Actions, TrajectoryPolicy
+from atnp_sumo.air.world import AirParams, AirWorld
 from atnp_sumo.control.trajectory import greedy_actions, orbit_trapped
-from atnp_sumo.kinematics import advance, greedy_turn_rate, min_turn_radius
-from atnp_sumo.world import AirParams, AirWorld
 
 R_LOS = -100.0  # reward of a step that ends strictly within LOS of an agent on i's level
 R_NMAC = -300.0  # replaces R_LOS for a step that ends strictly within NMAC
@@ -120,8 +120,8 @@ class JointRollout:
     fleet indices); row ``k`` of ``x, y, airborne`` is the sample after ``k`` steps (row 0 is now,
     where departing agents are still grounded). An agent lands (and stops being airborne) at the
     first decision where it is strictly within d_land of its target; one without a target flies
-    straight. This is exactly what :class:`~atnp_sumo.sim.AirTaxiSim` does with the greedy policy
-    and fixed targets.
+    straight. This is exactly what :class:`~atnp_sumo.air.sim.AirTaxiSim` does with the greedy
+    policy and fixed targets.
     """
 
     def __init__(self, world: AirWorld, actions: Actions, steps: int):
@@ -249,7 +249,7 @@ def joint_rollout(world: AirWorld, actions: Actions, steps: int) -> JointRollout
 
 def _segment_gap(x0, y0, x1, y1, i, j):
     """Closest approach of pairs (i, j) on the straight segments from samples (x0, y0) to
-    (x1, y1), rows over steps (as :func:`atnp_sumo.conflicts.swept_pairs`)."""
+    (x1, y1), rows over steps (as :func:`atnp_sumo.air.conflicts.swept_pairs`)."""
     rx, ry = x0[:, j] - x0[:, i], y0[:, j] - y0[:, i]
     dvx = (x1[:, j] - x0[:, j]) - (x1[:, i] - x0[:, i])
     dvy = (y1[:, j] - y0[:, j]) - (y1[:, i] - y0[:, i])

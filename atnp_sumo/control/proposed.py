@@ -16,7 +16,7 @@
 4. **Dynamic reassignment**: the matching is redone every step from scratch. An agent not yet
    carrying its assigned passenger may be switched to another; an agent carrying one may be given
    its next passenger in advance. A passenger is never dropped (it stays waiting until boarded)
-   and never served twice (boarding happens once, see :mod:`atnp_sumo.sim`).
+   and never served twice (boarding happens once, see :mod:`atnp_sumo.air.sim`).
 
 **Structure used for speed.** A passenger's cost column depends only on its origin vertiport, so
 the waiting passengers of one vertiport are interchangeable columns, and an optimal assignment that
@@ -39,11 +39,11 @@ from math import fsum
 
 import numpy as np
 
+from atnp_sumo.air.policy import AssignmentPolicy
+from atnp_sumo.air.world import AirWorld
 from atnp_sumo.control import transport
 from atnp_sumo.control.assignment import nearest_vertiport, park_idle
-from atnp_sumo.control.base import AssignmentPolicy
 from atnp_sumo.control.murty import Assignment, k_best_assignments
-from atnp_sumo.world import AirWorld
 
 
 def k_best_candidates(cost: np.ndarray, column_class: np.ndarray, k: int) -> list:

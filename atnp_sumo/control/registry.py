@@ -6,8 +6,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from atnp_sumo.air.policy import AssignmentPolicy, FlightLevelPolicy, TrajectoryPolicy
 from atnp_sumo.control.assignment import FirstDispatch, GreedyAssignment
-from atnp_sumo.control.base import AssignmentPolicy, FlightLevelPolicy, TrajectoryPolicy
 from atnp_sumo.control.density import DensityLevel
 from atnp_sumo.control.flightlevels import RandomLevel, SingleLevel
 from atnp_sumo.control.mcts import MctsTrajectory

@@ -3,9 +3,9 @@
 Flying: turn toward the target's bearing within omega_max, land when strictly within d_land of
 the target. Grounded with a target elsewhere: take off on the target's bearing.
 
-**Orbit escape** (our addition; see :mod:`atnp_sumo.kinematics`): with the paper's parameters the
-turning radius (2.27 km) exceeds d_land (1.7 km), so an agent whose target sits near the centre of
-its turning circle orbits it for ever under the plain greedy rule. That happens after a
+**Orbit escape** (our addition; see :mod:`atnp_sumo.air.kinematics`): with the paper's parameters
+the turning radius (2.27 km) exceeds d_land (1.7 km), so an agent whose target sits near the centre
+of its turning circle orbits it for ever under the plain greedy rule. That happens after a
 re-assignment in flight or a collision-avoidance manoeuvre. When the target lies inside that trap
 (its distance from the turning-circle centre is below ``R - d_land``), the plan flies straight
 (omega = 0) instead, which moves the circle off the target; the next steps turn in and land.
@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from atnp_sumo.control.base import Actions, TrajectoryPolicy
-from atnp_sumo.kinematics import bearing, greedy_turn_rate, min_turn_radius
-from atnp_sumo.world import AirParams, AirWorld
+from atnp_sumo.air.kinematics import bearing, greedy_turn_rate, min_turn_radius
+from atnp_sumo.air.policy import Actions, TrajectoryPolicy
+from atnp_sumo.air.world import AirParams, AirWorld
 
 
 def orbit_trapped(x, y, heading, tx, ty, params: AirParams) -> np.ndarray:

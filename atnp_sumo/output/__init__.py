@@ -6,7 +6,11 @@
 - :func:`write_summary_json`: the run summary, written atomically.
 
 The XML files validate against SUMO's own schemas (``tripinfo_file.xsd``, ``fcd_file.xsd``) and
-are byte-identical for identical calls. Nothing here imports SUMO.
+are byte-identical for identical calls. Nothing here imports SUMO. Beside the writers:
+``tripmetrics`` reads tripinfo files (ours and SUMO's) into the same metrics, ``plots`` draws
+the figures, ``xmlutil`` holds the XML helpers shared with :mod:`atnp_sumo.sumo`.
+
+May import: the core modules only.
 """
 
 from atnp_sumo.output.events import ConflictLog

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from atnp_sumo.output.xmlstream import StreamingFile, XmlStreamWriter, escape_attr, fixed
-from atnp_sumo.xmlutil import bad_ids
+from atnp_sumo.output.xmlutil import bad_ids
 
 SCHEMA = "fcd_file.xsd"
 ROOT = "fcd-export"

@@ -2,7 +2,7 @@
 
 :func:`write_summary_json` converts the data first (so an unserialisable value fails before
 anything is written), then writes a temporary file in the target folder and renames it over the
-target (:func:`atnp_sumo.xmlutil.atomic_open`): readers see the old file or the new one, never
+target (:func:`atnp_sumo.files.atomic_open`): readers see the old file or the new one, never
 half of either, and a failure leaves the old file as it was.
 
 Determinism: keys sorted, two-blank indent, a final newline; floats rounded to ``digits``
@@ -19,13 +19,14 @@ import math
 from collections.abc import Mapping
 from pathlib import Path, PurePath
 
-from atnp_sumo.xmlutil import atomic_open
+from atnp_sumo.files import atomic_open
 
 DEFAULT_DIGITS = 6
 
 
-def write_summary_json(path: str | Path, data: Mapping, *, digits: int = DEFAULT_DIGITS) -> None:
-    """Write ``data`` to ``path`` as JSON, atomically (see the module docstring).
+def write_summary_json(path: str | Path, data: Mapping, *, digits: int = DEFAULT_DIGITS) -> dict:
+    """Write ``data`` to ``path`` as JSON, atomically (see the module docstring); returns what
+    was written, as plain JSON values.
 
     Raises TypeError for values JSON cannot hold (and leaves ``path`` untouched).
     """
@@ -33,6 +34,7 @@ def write_summary_json(path: str | Path, data: Mapping, *, digits: int = DEFAULT
     text = json.dumps(clean, sort_keys=True, indent=2, allow_nan=False, ensure_ascii=False)
     with atomic_open(path) as out:
         out.write(text + "\n")
+    return clean
 
 
 def to_json_value(value, digits: int = DEFAULT_DIGITS):

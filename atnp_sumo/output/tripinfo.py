@@ -52,7 +52,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from atnp_sumo.output.xmlstream import StreamingFile, XmlStreamWriter, element_text, fixed
-from atnp_sumo.xmlutil import bad_ids
+from atnp_sumo.output.xmlutil import bad_ids
 
 SCHEMA = "tripinfo_file.xsd"
 ROOT = "tripinfos"

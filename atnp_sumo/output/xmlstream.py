@@ -37,7 +37,7 @@ import re
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
-from atnp_sumo.xmlutil import GENERATOR, SCHEMA_URL, XSI, fixed  # noqa: F401 - fixed is ours too
+from atnp_sumo.output.xmlutil import GENERATOR, SCHEMA_URL, XSI, fixed  # noqa: F401 - fixed is ours too
 
 # Characters that XML 1.0 cannot hold, not even as a character reference.
 _FORBIDDEN = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")

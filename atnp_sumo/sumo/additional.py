@@ -27,8 +27,9 @@ from scipy.sparse.csgraph import connected_components
 from sumolib.net.lane import SUMO_VEHICLE_CLASSES, get_allowed
 
 from atnp_sumo.errors import InputError
+from atnp_sumo.files import atomic_open
+from atnp_sumo.output.xmlutil import attr, bad_ids, fmt, header
 from atnp_sumo.sumo.netcache import cached_arrays, pack_lines, unpack_lines
-from atnp_sumo.xmlutil import atomic_open, attr, bad_ids, fmt, header
 
 VERTIPORT_TYPE = "vertiport"
 ROAD_TYPE = "vertiport_road"

@@ -13,10 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from atnp_sumo.population import PopulationGrid
+from atnp_sumo.files import atomic_write_text
+from atnp_sumo.maps.population import PopulationGrid
+from atnp_sumo.output.xmlutil import attr
 from atnp_sumo.sumo.binaries import run_tool
 from atnp_sumo.sumo.roadgraph import RoadGraph
-from atnp_sumo.xmlutil import atomic_write_text, attr
 
 #: a floor on the weight of an edge (relative to the densest), so every road gets some traffic
 WEIGHT_FLOOR = 0.01

@@ -16,8 +16,9 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from atnp_sumo.errors import InputError
+from atnp_sumo.files import atomic_write_text
+from atnp_sumo.output.xmlutil import attr, header
 from atnp_sumo.sumo.binaries import xsd_dir
-from atnp_sumo.xmlutil import atomic_write_text, attr, header
 
 _XSD = "{http://www.w3.org/2001/XMLSchema}"
 _OWN_ARGUMENTS = {"net-file", "additional-files", "begin", "end", "step-length"}

@@ -30,7 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from atnp_sumo.xmlutil import atomic_write_text, attr, fmt, header
+from atnp_sumo.files import atomic_write_text
+from atnp_sumo.output.xmlutil import attr, fmt, header
 
 DISPATCH_ALGORITHMS = ("greedy", "greedyClosest", "greedyShared", "routeExtension")
 TAXI_TYPE = "groundtaxi"

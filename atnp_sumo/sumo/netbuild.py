@@ -33,9 +33,9 @@ from pathlib import Path
 import numpy as np
 
 from atnp_sumo.errors import InputError
-from atnp_sumo.regions import Region
+from atnp_sumo.maps.regions import Region
+from atnp_sumo.output.xmlutil import attr, bad_ids, fmt, header
 from atnp_sumo.sumo.binaries import run_tool, sumo_home
-from atnp_sumo.xmlutil import attr, bad_ids, fmt, header
 
 #: netconvert options for synthetic networks, each with the reason.
 SYNTHETIC_OPTIONS = (

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from atnp_sumo.regions import Region, load_region
+from atnp_sumo.maps.regions import Region, load_region
 
 #: The OpenStreetMap extract the import tests use, in ../shared next to the project root.
 WEST_OAKLAND = (Path(__file__).resolve().parents[3] / "shared" / "data" / "osm"

@@ -13,11 +13,12 @@ import sumolib
 import xmlschema
 
 from atnp_sumo.errors import InputError
+from atnp_sumo.files import atomic_open
+from atnp_sumo.output.xmlutil import bad_ids, fmt, header
 from atnp_sumo.sumo.additional import nearest_road_positions, write_vertiports_additional
 from atnp_sumo.sumo.binaries import SumoError, binary, run_tool, tool_environment, xsd_dir
 from atnp_sumo.sumo.config import option_sections, write_sumocfg
 from atnp_sumo.sumo.netbuild import build_network
-from atnp_sumo.xmlutil import atomic_open, bad_ids, fmt, header
 
 
 def brute_force_nearest(net_path, x, y, vclasses=("passenger", "taxi")):

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from atnp_sumo.tripmetrics import tripinfo_metrics
+from atnp_sumo.output.tripmetrics import tripinfo_metrics
 
 SMALL = ("--agents", 4, "--vertiports", 4, "--passengers", 12, "--quiet", "--seed", 3)
 

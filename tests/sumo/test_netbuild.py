@@ -11,7 +11,7 @@ import pytest
 import sumolib
 
 from atnp_sumo.errors import InputError
-from atnp_sumo.regions import load_region
+from atnp_sumo.maps.regions import load_region
 from atnp_sumo.sumo import netbuild
 from atnp_sumo.sumo.binaries import SumoError, binary, run_tool, sumo_home, tools_dir, xsd_dir
 from atnp_sumo.sumo.netbuild import build_network, import_osm, read_location

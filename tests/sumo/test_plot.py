@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from atnp_sumo import plot
+from atnp_sumo.experiments import plot
 
 PROJECT = Path(__file__).resolve().parents[2]
 SMALL_RUN = ("--agents", 10, "--vertiports", 5, "--passengers", 60, "--levels", 2,

@@ -5,9 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from atnp_sumo.land import LandGrid
-from atnp_sumo.regions import load_region
-from atnp_sumo.roads import load_crossings, load_road_settings, network_is_current, network_path
+from atnp_sumo.maps.land import LandGrid
+from atnp_sumo.maps.regions import load_region
+from atnp_sumo.maps.roads import (
+    load_crossings,
+    load_road_settings,
+    network_is_current,
+    network_path,
+)
 from atnp_sumo.sumo.netbuild import read_location
 from atnp_sumo.sumo.roadgraph import RoadGraph
 
@@ -78,7 +83,7 @@ MAJOR_CROSSINGS = {
 
 def test_the_crossings_carry_roads(network):
     region, graph, _ = network
-    from atnp_sumo.roads import crossing_edge_id
+    from atnp_sumo.maps.roads import crossing_edge_id
 
     ids = set(graph.edge_id.tolist())
     crossings = {c.name: c for c in load_crossings(region.directory / "crossings.toml")}

@@ -114,8 +114,8 @@ def test_bad_input_is_one_clear_line(tmp_path, cli, case):
 
 
 def test_more_vertiports_than_populated_cells(tmp_path, cli):
-    from atnp_sumo.rasters import load_population_raster
-    from atnp_sumo.regions import load_region
+    from atnp_sumo.maps.rasters import load_population_raster
+    from atnp_sumo.maps.regions import load_region
 
     raster = grid_with_three_people_cells(tmp_path)
     populated = int((load_population_raster(raster, load_region("nyc")).people > 0).sum())

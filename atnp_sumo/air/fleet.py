@@ -5,7 +5,7 @@ column-wise, plus the controller's bookkeeping (``target``, ``assigned``). Eleme
 array describes agent ``a``. Indices are 0-based and ``-1`` means "none", where the paper uses
 1-based indices and 0 for "none": the paper's ``k_i = 0`` (flying) is ``grounded_at == -1`` here.
 
-A step of the air model is array arithmetic over these fields (see :mod:`atnp_sumo.kinematics`);
+A step of the air model is array arithmetic over these fields (see :mod:`atnp_sumo.air.kinematics`);
 nothing in this package keeps a per-agent Python object.
 """
 

@@ -11,12 +11,12 @@ Three counting rules, all fed by the same samples (one per step end):
 * **Encounters in continuous time** (:class:`EncounterTracker`, ``continuous=True``, the
   project's metric). Within a step the model moves every agent on a straight segment at constant
   speed (the paper's unicycle equations turn first and then fly straight, see
-  :mod:`atnp_sumo.kinematics`), so the separation of a pair that is airborne on one level at both
-  ends of a step is exactly ``|r0 + s dv|`` for ``s`` in [0, 1]: a convex function whose minimum
-  (the closest point of approach, CPA) is found in closed form. An encounter starts when that
-  minimum falls below the threshold while the pair was not already inside it at the step's start;
-  it is dated and placed at the CPA. An agent that takes off during the step is checked at the
-  step's end only (it climbs from the pad to its level during the step); one that lands leaves
+  :mod:`atnp_sumo.air.kinematics`), so the separation of a pair that is airborne on one level at
+  both ends of a step is exactly ``|r0 + s dv|`` for ``s`` in [0, 1]: a convex function whose
+  minimum (the closest point of approach, CPA) is found in closed form. An encounter starts when
+  that minimum falls below the threshold while the pair was not already inside it at the step's
+  start; it is dated and placed at the CPA. An agent that takes off during the step is checked at
+  the step's end only (it climbs from the pad to its level during the step); one that lands leaves
   its level during the step and is not checked (its last airborne sample was the step's start).
   Candidate pairs come from one ``cKDTree`` per level over the segments' midpoints, queried at the
   threshold plus the longest segment (two segments whose midpoints are farther apart than the

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from atnp_sumo.errors import InputError
-from atnp_sumo.regions import Region
+from atnp_sumo.maps.regions import Region
 
 
 @dataclass(frozen=True)

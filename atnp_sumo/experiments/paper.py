@@ -63,9 +63,9 @@ NMAC_PAPER, LOS_PAPER = "air.nmac_per_agent_paper", "air.los_per_agent_paper"
 TRIP_RATIO_PAPER = "air.trip_ratio_paper"
 
 #: The metrics that follow the paper's counting rules (facts of the authors' public code, see
-#: atnp_sumo.metrics), in the order of its table rows. The paper's "NMACs / (hr agent)" row holds
-#: cooldown-counted events per agent per run (not per hour), its "Trip ratio" a distance ratio;
-#: passengers and waits are counted the same way under both rules, so they map to themselves.
+#: atnp_sumo.air.metrics), in the order of its table rows. The paper's "NMACs / (hr agent)" row
+#: holds cooldown-counted events per agent per run (not per hour), its "Trip ratio" a distance
+#: ratio; passengers and waits are counted the same way under both rules, so they map to themselves.
 PAPER_RULE_METRICS: dict[str, PaperRuleMetric] = {
     NMAC_PAPER: PaperRuleMetric(PAPER_METRICS[NMAC], NMAC),
     LOS_PAPER: PaperRuleMetric(PAPER_METRICS[LOS], LOS),

@@ -18,7 +18,7 @@ A step advances the world from ``t`` to ``t + dt`` in this order (all array oper
    land are put on their target vertiport at ``t + dt`` (a passenger whose destination it is is
    delivered then); the others move by the paper's unicycle equations.
 7. **Conflicts** between airborne agents over the step (LOS, NMAC encounters in continuous
-   time, see :mod:`atnp_sumo.conflicts`), and the authors' cooldown count at ``t + dt``.
+   time, see :mod:`atnp_sumo.air.conflicts`), and the authors' cooldown count at ``t + dt``.
 
 :meth:`AirTaxiSim.step` returns a :class:`StepReport` of what happened, so writers and the SUMO
 mirror never reach into the simulator.
@@ -30,10 +30,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from atnp_sumo.conflicts import CooldownCounter, Encounters, EncounterTracker
-from atnp_sumo.control.base import AssignmentPolicy, FlightLevelPolicy, TrajectoryPolicy
-from atnp_sumo.kinematics import advance
-from atnp_sumo.world import DELIVERED, RIDING, WAITING, AirWorld
+from atnp_sumo.air.conflicts import CooldownCounter, Encounters, EncounterTracker
+from atnp_sumo.air.kinematics import advance
+from atnp_sumo.air.policy import AssignmentPolicy, FlightLevelPolicy, TrajectoryPolicy
+from atnp_sumo.air.world import DELIVERED, RIDING, WAITING, AirWorld
 
 
 @dataclass

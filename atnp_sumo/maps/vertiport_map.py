@@ -9,16 +9,15 @@ from __future__ import annotations
 import csv
 import io
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from atnp_sumo.config import Scenario
 from atnp_sumo.errors import InputError
-from atnp_sumo.land import LandGrid
-from atnp_sumo.population import PopulationGrid
-from atnp_sumo.regions import Region, load_region
-from atnp_sumo.vertiports import arrival_rates, generate_vertiports, nominal_network_rate_per_h
+from atnp_sumo.maps.land import LandGrid
+from atnp_sumo.maps.population import PopulationGrid
+from atnp_sumo.maps.regions import Region, load_region
+from atnp_sumo.maps.vertiports import arrival_rates, generate_vertiports, nominal_network_rate_per_h
 
 POPULATION_FILE = "population.npz"
 LAND_FILE = "land.npz"
@@ -47,7 +46,7 @@ def load_population(scenario: Scenario, region: Region) -> PopulationGrid:
     source = scenario["map.population"]
     if source == "embedded":
         return PopulationGrid.load(region.directory / POPULATION_FILE)
-    from atnp_sumo.rasters import load_population_raster
+    from atnp_sumo.maps.rasters import load_population_raster
 
     path = (scenario.directory / source).resolve()
     if not path.is_file():
@@ -96,9 +95,3 @@ def vertiports_csv_text(table: VertiportTable) -> str:
             f"{table.road_pos[k]:.2f}" if table.road_pos is not None else "",
         ])
     return out.getvalue()
-
-
-def write_text_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)

@@ -1,7 +1,7 @@
 """Protocols of the three phases and the joint action they produce.
 
-Each phase reads the :class:`~atnp_sumo.world.AirWorld` and returns arrays; the simulator applies
-them. The do-nothing behaviour is each base class itself (BlueSky's pattern): a real method
+Each phase reads the :class:`~atnp_sumo.air.world.AirWorld` and returns arrays; the simulator
+applies them. The do-nothing behaviour is each base class itself (BlueSky's pattern): a real method
 overrides one function.
 """
 
@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from atnp_sumo.world import AirWorld
+from atnp_sumo.air.world import AirWorld
 
 
 @dataclass
@@ -35,7 +35,7 @@ class AssignmentPolicy:
     name = "none"
     #: True for policies that redo every assignment each step (``proposed``): their claims on
     #: passengers are provisional, so an idle agent standing at a claimed passenger's vertiport
-    #: may board it when the claiming agent is elsewhere (see :mod:`atnp_sumo.sim`).
+    #: may board it when the claiming agent is elsewhere (see :mod:`atnp_sumo.air.sim`).
     rematches = False
 
     def assign(self, world: AirWorld) -> None:

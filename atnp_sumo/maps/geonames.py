@@ -35,8 +35,8 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from atnp_sumo.population import PopulationGrid
-from atnp_sumo.regions import Region
+from atnp_sumo.maps.population import PopulationGrid
+from atnp_sumo.maps.regions import Region
 
 #: [people / km^2] density that sets a place's footprint radius (documented above).
 FOOTPRINT_DENSITY = 5000.0

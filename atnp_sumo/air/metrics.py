@@ -1,12 +1,13 @@
 """The paper's metrics, defined once (Evaluation Metrics section).
 
-* **NMAC and LOS per agent-hour**: encounters in continuous time (see :mod:`atnp_sumo.conflicts`)
-  divided by the number of agents times the simulated hours (the paper normalises "by hour and
-  number of agents"; we use the whole fleet's hours, airborne or not). ``los_events_sampled`` /
-  ``nmac_events_sampled`` count the same encounters seen at the step ends only.
+* **NMAC and LOS per agent-hour**: encounters in continuous time (see
+  :mod:`atnp_sumo.air.conflicts`) divided by the number of agents times the simulated hours (the
+  paper normalises "by hour and number of agents"; we use the whole fleet's hours, airborne or
+  not). ``los_events_sampled`` / ``nmac_events_sampled`` count the same encounters seen at the step
+  ends only.
 * **The paper's own rules** (facts of the authors' public code, not of the paper's text):
   ``los_events_cooldown`` / ``nmac_events_cooldown`` count with the authors' pair cooldown
-  (:class:`~atnp_sumo.conflicts.CooldownCounter`, halved ordered-pair events), and the paper's
+  (:class:`~atnp_sumo.air.conflicts.CooldownCounter`, halved ordered-pair events), and the paper's
   tables' "per (hr agent)" columns are those counts **divided by the number of agents only**:
   ``los_per_agent_paper``, ``nmac_per_agent_paper``. ``trip_ratio_paper`` is the distance flown
   with the passenger over (straight distance between the vertiports - 2 d_land), averaged over
@@ -18,7 +19,7 @@
   arrived does not count. Mean and max over all that count.
 * **Trip ratio**: a delivered passenger's realised time on board (pickup to delivery, ground
   holding included) over the shortest possible flight for its route in this model,
-  :meth:`~atnp_sumo.world.AirParams.min_flight_time_s` of the straight distance between the two
+  :meth:`~atnp_sumo.air.world.AirParams.min_flight_time_s` of the straight distance between the two
   vertiports: ``(floor((D - d_land) / (v dt)) + 2) dt``. It is >= 1 by construction.
 """
 
@@ -28,7 +29,7 @@ import math
 
 import numpy as np
 
-from atnp_sumo.world import DELIVERED, AirWorld
+from atnp_sumo.air.world import DELIVERED, AirWorld
 
 
 def _finite(value: float) -> float | None:

@@ -1,6 +1,6 @@
 """Vertiport maps (the paper's Algorithm GenerateVertiports) and per-vertiport arrival rates.
 
-Generation, for ``m`` vertiports over a :class:`~atnp_sumo.population.PopulationGrid`:
+Generation, for ``m`` vertiports over a :class:`~atnp_sumo.maps.population.PopulationGrid`:
 
 1. Each vertiport should serve ``target = total / m`` people.
 2. Vertiport ``k`` is drawn from the *remaining* population: a cell is picked with probability
@@ -49,7 +49,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from atnp_sumo.population import PopulationGrid
+from atnp_sumo.maps.population import PopulationGrid
 
 #: Paper's vertiport landing radius d_land [m]: the default minimum vertiport separation.
 LANDING_RADIUS_M = 1700.0

@@ -156,8 +156,8 @@ def plot_comparison(path: Path, series: dict[str, tuple[np.ndarray, np.ndarray]]
 class Backdrop:
     """What the map figures draw beneath their data: the region, its people, land and roads."""
 
-    region: object  # atnp_sumo.regions.Region
-    population: object  # atnp_sumo.population.PopulationGrid
+    region: object  # atnp_sumo.maps.regions.Region
+    population: object  # atnp_sumo.maps.population.PopulationGrid
     road_shapes: list  # (k, 2) arrays [m], one per road edge
     road_types: np.ndarray  # (E,) str
     land_mask: np.ndarray | None = None  # (k, k) bool over the region square, row 0 = south

@@ -1,6 +1,7 @@
 """The air model's state: parameters, vertiports, the fleet and the passengers, as arrays.
 
-Controllers read an :class:`AirWorld` and return decisions; only :mod:`atnp_sumo.sim` changes it.
+Controllers read an :class:`AirWorld` and return decisions; only :mod:`atnp_sumo.air.sim` changes
+it.
 """
 
 from __future__ import annotations
@@ -9,8 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from atnp_sumo.demand import Demand
-from atnp_sumo.fleet import FleetState
+from atnp_sumo.air.demand import Demand
+from atnp_sumo.air.fleet import FleetState
 
 # Passenger states
 FUTURE, WAITING, RIDING, DELIVERED = 0, 1, 2, 3

@@ -5,7 +5,7 @@ The default network is generated offline from data committed under ``networks/<r
 * ``roads.toml``: lattice spacing, which lattice lines are freeways, speeds and lanes;
 * ``crossings.toml``: the real bridges and tunnels (name, kind, road class, lon/lat path whose
   first and last points are the landings on each shore);
-* the land model (GSHHG minus ``waterways.toml``, see :mod:`atnp_sumo.land`).
+* the land model (GSHHG minus ``waterways.toml``, see :mod:`atnp_sumo.maps.land`).
 
 Every lattice node must be on land and every lattice segment must stay on land along its whole
 length (sampled every ``LAND_SAMPLE_M``), so roads meet water only where a crossing spans it. Each
@@ -30,7 +30,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from atnp_sumo.errors import InputError
-from atnp_sumo.regions import Region
+from atnp_sumo.maps.regions import Region
 
 #: [m] spacing of the land checks along a road segment (narrower than any carved channel).
 LAND_SAMPLE_M = 25.0
@@ -251,12 +251,13 @@ def lattice_roads(region: Region, settings: RoadSettings, is_land, crossings: li
     )
 
 
-def _inputs_digest(region: Region) -> str:
+def inputs_digest(region: Region) -> str:
     """A digest of everything the network is built from: the region's data files and the code
     that turns them into a network (this module and the netconvert options)."""
     h = hashlib.sha256(GENERATOR_VERSION.encode())
-    package = Path(__file__).resolve().parent
-    for source in (package / "roads.py", package / "sumo" / "netbuild.py", package / "land.py"):
+    package = Path(__file__).resolve().parents[1]
+    for source in (package / "maps" / "roads.py", package / "sumo" / "netbuild.py",
+                   package / "maps" / "land.py"):
         h.update(source.read_bytes())
     for name in ("region.toml", "roads.toml", "crossings.toml", "waterways.toml"):
         path = region.directory / name
@@ -272,24 +273,4 @@ def network_path(region: Region) -> Path:
 def network_is_current(region: Region) -> bool:
     digest_file = region.directory / "roads.inputs.sha256"
     return (network_path(region).is_file() and digest_file.is_file()
-            and digest_file.read_text().strip() == _inputs_digest(region))
-
-
-def build_region_network(region: Region, *, force: bool = False) -> str:
-    """Build ``roads.net.xml.gz`` unless it is current. Returns a one-line description."""
-    if not force and network_is_current(region):
-        return "up to date"
-    from atnp_sumo.land import LandModel
-    from atnp_sumo.sumo.netbuild import build_network
-
-    settings = load_road_settings(region.directory / "roads.toml")
-    crossings = load_crossings(region.directory / "crossings.toml")
-    land = LandModel(region)
-    spec = lattice_roads(region, settings, land.is_land, crossings)
-    nodes = {"id": spec.node_id, "x": spec.node_x, "y": spec.node_y}
-    edges = {"id": spec.edge_id, "from": spec.edge_from, "to": spec.edge_to,
-             "type": spec.edge_type, "shape": spec.edge_shape}
-    build_network(region, nodes, edges, network_path(region), edge_types=settings.edge_types())
-    (region.directory / "roads.inputs.sha256").write_text(_inputs_digest(region) + "\n")
-    return (f"{len(spec.node_id)} nodes, {len(spec.edge_id)} edges, "
-            f"{len(spec.crossings_used)}/{len(crossings)} crossings used")
+            and digest_file.read_text().strip() == inputs_digest(region))

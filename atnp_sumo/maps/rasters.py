@@ -36,8 +36,8 @@ import pyproj
 import tifffile
 
 from atnp_sumo.errors import InputError
-from atnp_sumo.population import PopulationGrid
-from atnp_sumo.regions import Region
+from atnp_sumo.maps.population import PopulationGrid
+from atnp_sumo.maps.regions import Region
 
 #: File-name endings this module reads.
 GEOTIFF_SUFFIXES = (".tif", ".tiff")

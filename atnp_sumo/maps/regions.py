@@ -21,7 +21,7 @@ import pyproj
 from atnp_sumo.errors import InputError, read_toml
 
 #: Where the committed region folders live when running from a checkout (or an editable install).
-DEFAULT_NETWORKS_DIR = Path(__file__).resolve().parents[1] / "networks"
+DEFAULT_NETWORKS_DIR = Path(__file__).resolve().parents[2] / "networks"
 
 _REGION_KEYS = {
     "name": str,

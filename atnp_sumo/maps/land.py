@@ -21,7 +21,7 @@ import shapely
 from shapely.geometry import LineString
 
 from atnp_sumo.errors import InputError
-from atnp_sumo.regions import Region
+from atnp_sumo.maps.regions import Region
 
 
 @dataclass(frozen=True)

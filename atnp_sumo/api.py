@@ -1,0 +1,132 @@
+"""The Python API: a run from a script or a notebook, made the way the command line makes it.
+
+::
+
+    from atnp_sumo import load_scenario, run
+
+    result = run(load_scenario("scenarios/nyc"), overrides={"air.agents": 5}, sumo=False)
+    result.summary["air"]["passengers_delivered"]   # the dict of summary.json
+    result.passengers                               # one row per passenger
+    result.files["air-tripinfo.xml"]                # the written files, by name
+
+``python -m atnp_sumo.run`` calls :func:`run` too, so there is one way a run happens. Bad input
+raises :class:`~atnp_sumo.errors.InputError` (whose text is the command line's one-line error),
+a SUMO failure :class:`~atnp_sumo.sumo.binaries.SumoError`. See ``docs/api.md``.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from atnp_sumo.config import Scenario
+from atnp_sumo.config import load_scenario as _load_scenario
+from atnp_sumo.errors import InputError
+from atnp_sumo.files import check_output_dir
+from atnp_sumo.maps.vertiport_map import VertiportTable
+
+__all__ = ["RunResult", "load_scenario", "run"]
+
+
+def load_scenario(directory: str | Path) -> Scenario:
+    """The scenario in ``directory`` (a folder holding ``scenario.toml``), checked against the
+    schema of ``docs/scenario.md``."""
+    return _load_scenario(directory)
+
+
+@dataclass
+class RunResult:
+    """What a run left: its summary, its per-passenger table and the paths of its files."""
+
+    summary: dict
+    output_dir: Path
+    files: dict[str, Path]
+    passenger_arrays: dict[str, np.ndarray] = field(repr=False)
+    #: the run's vertiport map (ids, network x/y, lon/lat, arrival rates)
+    vertiports: VertiportTable = field(repr=False)
+    #: the warnings the command line prints (disconnected roads, SUMO's warnings)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def interrupted(self) -> bool:
+        return bool(self.summary["interrupted"])
+
+    @property
+    def passengers(self):
+        """One row per passenger of the schedule (the columns of ``passengers.csv``): a pandas
+        DataFrame when pandas is installed, else :attr:`passenger_arrays`."""
+        try:
+            import pandas
+        except ImportError:
+            return self.passenger_arrays
+        return pandas.DataFrame(self.passenger_arrays)
+
+    def table(self) -> str:
+        """The results table the command line prints."""
+        from atnp_sumo.runs.summary import results_table
+
+        return results_table(self.summary)
+
+
+def check_controllers(scenario: Scenario, flags: Mapping[str, bool] | None = None) -> None:
+    """Every phase names a known controller; ``flags[phase]`` says the name came from the
+    command line (the error then names the flag, not the file)."""
+    from atnp_sumo.control.registry import PHASES
+
+    for phase, table in PHASES.items():
+        name = scenario[f"control.{phase}"]
+        if name not in table:
+            from_cli = bool((flags or {}).get(phase))
+            raise InputError(
+                f"unknown {phase.replace('_', ' ')} controller (expected one of "
+                f"{', '.join(table)})", file=None if from_cli else scenario.source,
+                key="--" + phase.replace("_", "-") if from_cli else f"control.{phase}",
+                value=name)
+
+
+def run(scenario: Scenario | str | Path, overrides: Mapping[str, Any] | None = None,
+        sumo: bool = True, output_dir: str | Path | None = None, *, gui: bool = False,
+        quiet: bool = True, notify: Callable[[str], None] | None = None,
+        output_flag: str = "output_dir") -> RunResult:
+    """Run ``scenario`` (a :class:`Scenario` or its folder) and return what it left.
+
+    ``overrides`` sets scenario keys by their dotted names (``{"air.agents": 5}``), checked
+    like the file. ``sumo=True`` co-simulates with SUMO (ground taxis included, as the
+    scenario's ``mode`` says); ``sumo=False`` steps the air model alone, without SUMO, in mode
+    ``air``. ``output_dir=None`` writes into a new temporary folder (``result.output_dir``).
+    ``quiet=False`` draws the progress line on stderr; ``notify`` receives each warning as it
+    happens (they are in ``result.notes`` too). Ctrl-C stops the run after the current step:
+    the result then says ``interrupted``. ``output_flag`` is what errors call the output folder
+    (the command line says ``--output-dir``).
+    """
+    from atnp_sumo.runs.pipeline import check_step_length, execute
+    from atnp_sumo.runs.recorder import passenger_columns
+
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    if overrides:
+        scenario = scenario.with_overrides(dict(overrides), origin="overrides")
+    check_controllers(scenario)
+    if sumo:
+        check_step_length(scenario)
+    if output_dir is None:
+        output_dir = tempfile.mkdtemp(prefix=f"atnp_sumo-{scenario.name}-")
+    out = check_output_dir(output_dir, output_flag)
+    notes: list[str] = []
+
+    def note(line: str) -> None:
+        notes.append(line)
+        if notify is not None:
+            notify(line)
+
+    done = execute(scenario, out, sumo=sumo, gui=gui, quiet=quiet, notify=note)
+    files = {name: out / name for name in done.summary["files"] if (out / name).is_file()}
+    for extra in sorted(out.glob("*.png")):
+        files.setdefault(extra.name, extra)
+    return RunResult(done.summary, out, files, passenger_columns(done.air_run), done.table,
+                     notes)

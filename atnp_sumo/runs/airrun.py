@@ -1,0 +1,134 @@
+"""One air-taxi run: the world built from a scenario and its map, and stepped.
+
+No SUMO and no files here: :mod:`atnp_sumo.sumo.cosim` drives :meth:`AirRun.advance` from
+SUMO's clock (or :func:`atnp_sumo.runs.pipeline.fly_alone` without SUMO, or a test directly);
+:class:`~atnp_sumo.runs.recorder.AirRecorder` writes the files as the run goes, and
+:func:`~atnp_sumo.runs.summary.run_summary` makes ``summary.json``. The files of a run (in its
+output folder), all complete at every moment:
+
+* ``air-tripinfo.xml``: one ``<personinfo>`` per delivered passenger (when delivered) and, at the
+  end, one ``<tripinfo vType="airtaxi">`` per air taxi with its ``<taxi>`` totals;
+* ``air-fcd.xml``: every airborne taxi at every dt (network x/y, altitude z of its flight
+  level, SUMO angle, speed); ``air-fcd-geo.xml``: the same with lon/lat as x/y, as SUMO's
+  ``--fcd-output.geo`` writes (SUMO's FCD schema has no separate lon/lat attributes);
+* ``conflicts.csv``: every LOS and NMAC encounter, appended per step;
+* ``passengers.csv``: every passenger of the schedule with origin, destination and times;
+* ``summary.json``: configuration, seed, metrics (:mod:`atnp_sumo.air.metrics`), wall time.
+
+The file names are here, with the run that produces their content.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from atnp_sumo.air.demand import Demand, poisson_demand
+from atnp_sumo.air.fleet import FleetState
+from atnp_sumo.air.metrics import air_metrics
+from atnp_sumo.air.sim import AirTaxiSim, StepReport
+from atnp_sumo.air.world import DELIVERED, AirParams, AirWorld, Passengers
+from atnp_sumo.config import Scenario
+from atnp_sumo.control.registry import build_controllers
+from atnp_sumo.maps.vertiport_map import VertiportTable
+
+TRIPINFO = "air-tripinfo.xml"
+FCD = "air-fcd.xml"
+FCD_GEO = "air-fcd-geo.xml"
+CONFLICTS = "conflicts.csv"
+PASSENGERS = "passengers.csv"
+SUMMARY = "summary.json"
+
+
+def air_params(scenario: Scenario) -> AirParams:
+    return AirParams(
+        dt_s=scenario["air.dt_s"], speed_m_s=scenario["air.speed_m_s"],
+        omega_max_rad_s=scenario["air.omega_max_rad_s"],
+        landing_radius_m=scenario["air.landing_radius_m"], los_m=scenario["air.los_m"],
+        nmac_m=scenario["air.nmac_m"], flight_levels=scenario["air.flight_levels"],
+    )
+
+
+def passenger_count(scenario: Scenario) -> int:
+    return scenario["demand.passengers"] or (scenario["demand.passengers_per_agent"]
+                                             * scenario["air.agents"])
+
+
+def initial_vertiports(rates: np.ndarray, n: int) -> np.ndarray:
+    """Spread n agents over the vertiports in proportion to their arrival rates (the paper's
+    desired distribution), by largest remainder; ties go to the lower vertiport index."""
+    share = np.asarray(rates, float) / np.sum(rates) * n
+    count = np.floor(share).astype(np.int64)
+    left = n - int(count.sum())
+    order = np.lexsort((np.arange(len(share)), -(share - count)))
+    count[order[:left]] += 1
+    return np.repeat(np.arange(len(share)), count)
+
+
+def time_cap_s(scenario: Scenario, demand: Demand) -> float:
+    """The run stops here if passengers remain: the scenario's cap, or 2 x the last arrival
+    plus 2 h (ample for any fleet that keeps up with its demand)."""
+    cap = scenario["demand.time_cap_s"]
+    if cap > 0:
+        return cap
+    last = float(demand.time_s[-1]) if len(demand) else 0.0
+    return 2.0 * last + 7200.0
+
+
+class AirRun:
+    """Builds the world, the demand and the controllers from a scenario and its vertiport map,
+    and steps them. Observers (``observers``, called with each step's report) record the run."""
+
+    def __init__(self, scenario: Scenario, table: VertiportTable, rng: np.random.Generator, *,
+                 fly: bool = True):
+        self.scenario = scenario
+        self.table = table
+        params = air_params(scenario)
+        self.demand = poisson_demand(table.arrival_rate_per_h, passenger_count(scenario), rng)
+        start = initial_vertiports(table.arrival_rate_per_h, scenario["air.agents"])
+        fleet = FleetState.grounded(start, table.x, table.y)
+        self.start_vertiport = start
+        self.world = AirWorld(params, table.x, table.y, table.arrival_rate_per_h, fleet,
+                              Passengers.from_demand(self.demand))
+        assignment, level, trajectory = build_controllers(dict(scenario.values["control"]), rng)
+        self.sim = AirTaxiSim(self.world, assignment, level, trajectory)
+        self.agent_ids = [f"air{a}" for a in range(fleet.n)]
+        self.passenger_ids = self.demand.ids()
+        self.cap_s = time_cap_s(scenario, self.demand)
+        # fly=False (``--mode ground``): the same demand, but no air fleet and no air files.
+        self.fly = fly
+        self.holds = np.zeros(fleet.n, dtype=np.int64)  # steps each agent was held on the ground
+        self.counts = {"los": 0, "nmac": 0}
+        self.observers: list[Callable[[StepReport], None]] = []
+
+    @property
+    def t(self) -> float:
+        return self.world.t
+
+    @property
+    def done(self) -> bool:
+        return self.sim.finished or self.world.t >= self.cap_s
+
+    @property
+    def delivered_all(self) -> bool:
+        return bool(np.all(self.world.passengers.state == DELIVERED))
+
+    def advance(self) -> StepReport:
+        report = self.sim.step()
+        self.holds[report.held] += 1
+        for kind, events in report.events.items():
+            self.counts[kind] += len(events)
+        for observe in self.observers:
+            observe(report)
+        return report
+
+    def metrics(self) -> dict:
+        air = air_metrics(self.world, self.counts["los"], self.counts["nmac"],
+                          sampled=self.sim.tracker.sampled_counts,
+                          cooldown=self.sim.cooldown.counts)
+        assignment = self.sim.assignment
+        if hasattr(assignment, "matchings"):  # the proposed assignment's candidate sets
+            air["candidate_sets"] = int(assignment.matchings)
+            air["candidate_sets_truncated"] = int(assignment.truncated)
+        return air

@@ -1,0 +1,78 @@
+"""``summary.json``: what a run was (configuration, seed, version) and what it measured."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from atnp_sumo import __version__
+from atnp_sumo.runs.airrun import SUMMARY, AirRun
+
+
+def run_summary(run: AirRun, out_dir: Path, *, interrupted: bool, wall_time_s: float,
+                extra: dict | None = None) -> dict:
+    """The summary of ``run``, whose files are complete in ``out_dir``. ``extra`` (the mode,
+    SUMO's timing, the ground block) is added at the top level."""
+    air = run.metrics()
+    air["end_reason"] = ("interrupted" if interrupted else "all delivered" if run.delivered_all
+                         else "time cap")
+    air["time_cap_s"] = run.cap_s
+    # the run's clock is SUMO's: it may go on after the air side is done (ground taxis)
+    sim_end = max(run.world.t, float((extra or {}).get("timing_s", {}).get("end_time_s", 0)))
+    files = {p.name for p in Path(out_dir).iterdir()
+             if p.is_file() and not p.name.startswith(".")}
+    summary = {
+        "atnp_sumo_version": __version__,
+        "scenario": str(run.scenario.directory),
+        "seed": run.scenario["seed"],
+        "config": run.scenario.flat(),
+        "wall_time_s": wall_time_s,
+        "sim_time_s": sim_end,
+        "real_time_factor": (sim_end / wall_time_s) if wall_time_s > 0 else None,
+        "interrupted": interrupted,
+        "files": sorted(files | {SUMMARY}),
+    }
+    if run.fly:
+        summary["air"] = air
+    if extra:
+        summary.update(extra)
+    return summary
+
+
+def results_table(summary: dict) -> str:
+    """Air and ground side by side (whichever ran), same metric names."""
+
+    def show(value, fmt):
+        return "-" if value is None else format(value, fmt)
+
+    air, ground = summary.get("air"), summary.get("ground")
+    rows = [("", "air" if air else None, "ground" if ground else None)]
+
+    def row(label, air_text, ground_text):
+        rows.append((label, air_text if air else None, ground_text if ground else None))
+
+    a, g = air or {}, ground or {}
+    row("passengers delivered", f"{a.get('passengers_delivered')} / {a.get('passengers_total')}",
+        f"{g.get('passengers_delivered')} / {g.get('passengers_total')}")
+    row("end", a.get("end_reason"), g.get("end_reason"))
+    row("simulated time", f"{a.get('sim_time_s', 0) / 3600:.2f} h",
+        f"{g.get('sim_time_s', 0) / 3600:.2f} h")
+    row("LOS events (per agent-hour)",
+        f"{a.get('los_events')} ({show(a.get('los_per_agent_hour'), '.3f')})", "-")
+    row("NMAC events (per agent-hour)",
+        f"{a.get('nmac_events')} ({show(a.get('nmac_per_agent_hour'), '.3f')})", "-")
+    row("passengers per vehicle-hour", show(a.get("passengers_per_agent_hour"), ".2f"),
+        show(g.get("passengers_per_vehicle_hour"), ".2f"))
+    row("wait mean / max", f"{show(a.get('wait_mean_s'), '.0f')} s / "
+        f"{show(a.get('wait_max_s'), '.0f')} s", f"{show(g.get('wait_mean_s'), '.0f')} s / "
+        f"{show(g.get('wait_max_s'), '.0f')} s")
+    row("door-to-door mean", f"{show(a.get('door_to_door_mean_s'), '.0f')} s",
+        f"{show(g.get('door_to_door_mean_s'), '.0f')} s")
+    row("trip ratio mean (time, paper)", show(a.get("trip_ratio_mean"), ".3f"), "-")
+    row("route / straight line mean", show(a.get("route_ratio_mean"), ".3f"),
+        show(g.get("route_ratio_mean"), ".3f"))
+    rows.append(("wall time", f"{summary['wall_time_s']:.1f} s "
+                 f"({show(summary['real_time_factor'], ',.0f')}x real time)", None))
+    width = max(len(r[0]) for r in rows)
+    col = max(len(r[1] or "") for r in rows)
+    return "\n".join(
+        f"  {r[0]:<{width}}  {r[1] or '':<{col}}  {r[2] or ''}".rstrip() for r in rows)

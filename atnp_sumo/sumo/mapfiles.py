@@ -1,0 +1,58 @@
+"""The SUMO mirror of a vertiport map: the POI additional file, the CSV, the ``.sumocfg``, and
+each vertiport's nearest road position for ground trips."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from atnp_sumo.config import Scenario
+from atnp_sumo.errors import InputError
+from atnp_sumo.files import atomic_write_text
+from atnp_sumo.maps.roads import network_path
+from atnp_sumo.maps.vertiport_map import VertiportTable, vertiports_csv_text
+from atnp_sumo.sumo.additional import nearest_road_positions, write_vertiports_additional
+from atnp_sumo.sumo.config import write_sumocfg
+
+ADDITIONAL_FILE = "vertiports.add.xml"
+CSV_FILE = "vertiports.csv"
+#: [m] how far from a vertiport its ground-trip road position may lie
+ROAD_SEARCH_RADIUS_M = 5000.0
+
+
+def network_file(table: VertiportTable) -> Path:
+    path = network_path(table.region)
+    if not path.is_file():
+        raise InputError(f"network file missing (build it: python -m atnp_sumo.build "
+                         f"{table.region.name})", file=path)
+    return path
+
+
+def attach_road_positions(table: VertiportTable) -> VertiportTable:
+    """The nearest drivable road position of every vertiport, for ground trips."""
+    net = network_file(table)
+    edges, positions, _ = nearest_road_positions(net, table.x, table.y,
+                                                 max_radius_m=ROAD_SEARCH_RADIUS_M)
+    missing = [table.ids[k] for k, e in enumerate(edges) if not e]
+    if missing:
+        raise InputError(f"no drivable road within {ROAD_SEARCH_RADIUS_M / 1000:g} km of "
+                         f"vertiport(s) {', '.join(missing)}", file=net)
+    return replace(table, road_edge=list(edges), road_pos=np.asarray(positions, float))
+
+
+def write_map_files(table: VertiportTable, scenario: Scenario, out_dir: Path,
+                    sumo_options: dict | None = None) -> list[Path]:
+    """Write the additional file, the CSV and the .sumocfg; each atomically, CSV last.
+    ``sumo_options`` go into the .sumocfg (e.g. the ground taxis' route file and outputs)."""
+    net = network_file(table)
+    add_path = out_dir / ADDITIONAL_FILE
+    write_vertiports_additional(add_path, table.ids, table.x, table.y, table.lon, table.lat,
+                                table.arrival_rate_per_h, table.road_edge, table.road_pos)
+    cfg_path = out_dir / f"{scenario.name}.sumocfg"
+    write_sumocfg(cfg_path, net_file=net, additional_files=[add_path], begin=0, end=3600,
+                  step_length=scenario["sumo.step_length_s"], extra=sumo_options)
+    csv_path = out_dir / CSV_FILE
+    atomic_write_text(csv_path, vertiports_csv_text(table))
+    return [add_path, csv_path, cfg_path]

@@ -1,0 +1,87 @@
+"""The Python API of docs/api.md: the documented example runs as written, and the API's run is
+the command line's run."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from atnp_sumo import load_scenario, run
+from atnp_sumo.errors import InputError
+
+PROJECT = Path(__file__).resolve().parents[1]
+
+
+def doc_blocks() -> list[str]:
+    text = (PROJECT / "docs" / "api.md").read_text()
+    return re.findall(r"```python\n(.*?)```", text, flags=re.S)
+
+
+def test_the_documented_example_runs(monkeypatch, capsys):
+    example = next(b for b in doc_blocks() if "tests/test_api.py" in b or "small =" in b)
+    monkeypatch.chdir(PROJECT)
+    exec(compile(example, "docs/api.md", "exec"), {})
+    printed = capsys.readouterr().out
+    assert "greedy: 30/30 delivered" in printed and "proposed: 30/30 delivered" in printed
+
+
+def small(tmp_path, **more):
+    return {"air.agents": 4, "demand.passengers": 20, "control.flight_level": "single",
+            "control.trajectory": "greedy", **more}
+
+
+def test_result_holds_the_summary_file_and_the_passenger_table(tmp_path):
+    result = run(PROJECT / "scenarios" / "nyc", overrides=small(tmp_path), sumo=False,
+                 output_dir=tmp_path / "out")
+    assert result.output_dir == tmp_path / "out"
+    on_disk = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert json.loads(json.dumps(result.summary)) == on_disk
+    assert result.summary["mode"] == "air" and result.summary["sumo"] is False
+    cols = result.passenger_arrays
+    assert len(cols["id"]) == 20 and set(cols["state"]) == {"delivered"}
+    # the table is passengers.csv, column for column
+    lines = (tmp_path / "out" / "passengers.csv").read_text().splitlines()
+    assert lines[0].split(",") == list(cols)
+    first = lines[1].split(",")
+    assert first[0] == cols["id"][0] and float(first[4]) == pytest.approx(cols["pickup_s"][0],
+                                                                           abs=0.005)
+    assert set(result.files) >= {"air-tripinfo.xml", "passengers.csv", "summary.json",
+                                 "vertiports.csv"}
+    assert all(p.is_file() for p in result.files.values())
+    assert np.all(cols["dropoff_s"] >= cols["pickup_s"])
+
+
+def test_output_dir_none_makes_a_fresh_folder():
+    a = run(PROJECT / "scenarios" / "nyc", overrides=small(None), sumo=False)
+    b = run(PROJECT / "scenarios" / "nyc", overrides=small(None), sumo=False)
+    assert a.output_dir != b.output_dir
+    # same seed, same bytes
+    for name in ("air-tripinfo.xml", "air-fcd.xml", "passengers.csv", "conflicts.csv"):
+        assert a.files[name].read_bytes() == b.files[name].read_bytes(), name
+
+
+def test_bad_overrides_raise_the_command_lines_error():
+    nyc = load_scenario(PROJECT / "scenarios" / "nyc")
+    with pytest.raises(InputError, match=r"overrides: air.agents = 0: must be >= 1"):
+        run(nyc, overrides={"air.agents": 0}, sumo=False)
+    with pytest.raises(InputError, match="unknown setting"):
+        run(nyc, overrides={"air.agentz": 3}, sumo=False)
+    with pytest.raises(InputError, match="unknown trajectory controller"):
+        run(nyc, overrides={"control.trajectory": "teleport"}, sumo=False)
+
+
+def test_the_air_files_do_not_depend_on_sumo(tmp_path):
+    """SUMO's clock drives the air model but never feeds back into it: the same scenario with
+    and without SUMO gives byte-identical air files."""
+    settings = small(tmp_path, mode="air")
+    with_sumo = run(PROJECT / "scenarios" / "nyc", overrides=settings, output_dir=tmp_path / "s")
+    alone = run(PROJECT / "scenarios" / "nyc", overrides=settings, sumo=False,
+                output_dir=tmp_path / "a")
+    for name in ("air-tripinfo.xml", "air-fcd.xml", "air-fcd-geo.xml", "conflicts.csv",
+                 "passengers.csv"):
+        assert with_sumo.files[name].read_bytes() == alone.files[name].read_bytes(), name
+    assert "nyc.sumocfg" in with_sumo.files and "nyc.sumocfg" not in alone.files
