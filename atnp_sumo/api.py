@@ -26,11 +26,10 @@ import numpy as np
 
 from atnp_sumo.config import Scenario
 from atnp_sumo.config import load_scenario as _load_scenario
-from atnp_sumo.errors import InputError
-from atnp_sumo.files import check_output_dir
+from atnp_sumo.errors import InputError, RunStopped
 from atnp_sumo.maps.vertiport_map import VertiportTable
 
-__all__ = ["RunResult", "load_scenario", "run"]
+__all__ = ["RunResult", "RunStopped", "load_scenario", "run"]
 
 
 def load_scenario(directory: str | Path) -> Scenario:
@@ -92,7 +91,7 @@ def check_controllers(scenario: Scenario, flags: Mapping[str, bool] | None = Non
 def run(scenario: Scenario | str | Path, overrides: Mapping[str, Any] | None = None,
         sumo: bool = True, output_dir: str | Path | None = None, *, gui: bool = False,
         quiet: bool = True, notify: Callable[[str], None] | None = None,
-        output_flag: str = "output_dir") -> RunResult:
+        overwrite: bool = False, output_flag: str = "output_dir") -> RunResult:
     """Run ``scenario`` (a :class:`Scenario` or its folder) and return what it left.
 
     ``overrides`` sets scenario keys by their dotted names (``{"air.agents": 5}``), checked
@@ -101,11 +100,14 @@ def run(scenario: Scenario | str | Path, overrides: Mapping[str, Any] | None = N
     ``air``. ``output_dir=None`` writes into a new temporary folder (``result.output_dir``).
     ``quiet=False`` draws the progress line on stderr; ``notify`` receives each warning as it
     happens (they are in ``result.notes`` too). Ctrl-C stops the run after the current step:
-    the result then says ``interrupted``. ``output_flag`` is what errors call the output folder
+    the result then says ``interrupted`` (before the first step, :class:`RunStopped` is raised
+    and no summary written). ``output_flag`` is what errors call the output folder
     (the command line says ``--output-dir``).
     """
-    from atnp_sumo.runs.pipeline import check_step_length, execute
+    from atnp_sumo.runs.folder import RunFolder
+    from atnp_sumo.runs.pipeline import StopRequest, check_step_length, execute
     from atnp_sumo.runs.recorder import passenger_columns
+    from atnp_sumo.runs.resources import check_memory
 
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
@@ -114,9 +116,10 @@ def run(scenario: Scenario | str | Path, overrides: Mapping[str, Any] | None = N
     check_controllers(scenario)
     if sumo:
         check_step_length(scenario)
+    check_memory(scenario, sumo=sumo)
     if output_dir is None:
         output_dir = tempfile.mkdtemp(prefix=f"atnp_sumo-{scenario.name}-")
-    out = check_output_dir(output_dir, output_flag)
+    out = Path(output_dir)
     notes: list[str] = []
 
     def note(line: str) -> None:
@@ -124,7 +127,10 @@ def run(scenario: Scenario | str | Path, overrides: Mapping[str, Any] | None = N
         if notify is not None:
             notify(line)
 
-    done = execute(scenario, out, sumo=sumo, gui=gui, quiet=quiet, notify=note)
+    with StopRequest().installed() as stop, \
+            RunFolder(out, overwrite=overwrite, sumocfg=f"{scenario.name}.sumocfg",
+                      what=output_flag):
+        done = execute(scenario, out, sumo=sumo, gui=gui, quiet=quiet, notify=note, stop=stop)
     files = {name: out / name for name in done.summary["files"] if (out / name).is_file()}
     for extra in sorted(out.glob("*.png")):
         files.setdefault(extra.name, extra)

@@ -109,4 +109,8 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except KeyboardInterrupt:  # every file is written atomically: nothing half-written stays
+        print("\ninterrupted", file=sys.stderr)
+        sys.exit(130)

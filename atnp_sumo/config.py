@@ -9,6 +9,7 @@ the paper's Experiment Parameters. Units are SI and spelled in the key names.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,16 +29,23 @@ class Key:
     above: float | None = None  # exclusive lower bound
     choices: tuple[str, ...] | None = None
     allow_inf: bool = False
+    #: a string key's values must match this (names used as file and folder names)
+    pattern: str | None = None
 
+
+#: a single file or folder name: letters, digits, ``. _ + -``, not starting with a dot or a dash
+SAFE_NAME = r"[A-Za-z0-9_+][A-Za-z0-9._+-]{0,99}"
 
 # Controller names are checked against the registry when the simulation is built; here a name
 # only needs to be a string, so this module stays free of the controllers.
 SCHEMA: dict[str, dict[str, Key]] = {
     "": {
-        "region": Key(str, None, "region folder under networks/ (nyc, bayarea)"),
-        "name": Key(str, None, "scenario name; the .sumocfg is <name>.sumocfg (default: folder)"),
+        "region": Key(str, None, "region folder under networks/ (nyc, bayarea)",
+                      pattern=SAFE_NAME),
+        "name": Key(str, None, "scenario name; the .sumocfg is <name>.sumocfg (default: folder)",
+                    pattern=SAFE_NAME),
         "seed": Key(int, 1, "seed of the run's one random generator (map, demand, controllers)",
-                    minimum=0),
+                    minimum=0, maximum=2**31 - 1),
         "networks_dir": Key(str, "../../networks",
                             "folder holding the region folders, relative to the scenario"),
         "mode": Key(str, "both", "air taxis only, SUMO ground taxis only, or both serving the "
@@ -45,50 +53,54 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "map": {
         "vertiports": Key(int, 12, "number of vertiports m (Algorithm GenerateVertiports)",
-                          minimum=2),
+                          minimum=2, maximum=5000),
         "population": Key(str, "embedded",
                           "'embedded' (GeoNames default) or a GeoTIFF / ESRI ASCII grid "
                           "population-count raster, relative to the scenario"),
         "min_separation_m": Key(float, 1700.0,
                                 "no two vertiports closer than this (the landing radius)",
-                                minimum=0.0),
+                                minimum=0.0, maximum=1e6),
         "max_radius_m": Key(float, 0.0,
                             "cap on a vertiport's served-circle radius; 0 = a quarter of the side",
-                            minimum=0.0),
+                            minimum=0.0, maximum=1e7),
         "rate_smoothing_m": Key(float, 2000.0,
                                 "Gaussian sigma of the density that sets arrival rates",
-                                above=0.0),
+                                above=0.0, maximum=1e6),
     },
     "air": {
-        "agents": Key(int, 40, "fleet size n", minimum=1),
-        "flight_levels": Key(int, 1, "number of flight levels F", minimum=1),
-        "dt_s": Key(float, 10.0, "decision and kinematics step", above=0.0),
-        "speed_m_s": Key(float, 90.0, "cruise speed v", above=0.0),
-        "omega_max_rad_s": Key(float, 0.04, "maximum turn rate", above=0.0),
+        "agents": Key(int, 40, "fleet size n", minimum=1, maximum=1_000_000),
+        "flight_levels": Key(int, 1, "number of flight levels F", minimum=1, maximum=100),
+        "dt_s": Key(float, 10.0, "decision and kinematics step", minimum=0.01, maximum=600.0),
+        "speed_m_s": Key(float, 90.0, "cruise speed v", above=0.0, maximum=1000.0),
+        "omega_max_rad_s": Key(float, 0.04, "maximum turn rate", above=0.0, maximum=10.0),
         "landing_radius_m": Key(float, 1700.0, "d_land: landing allowed within this distance",
-                                above=0.0),
-        "los_m": Key(float, 926.0, "loss of separation distance (0.5 nmi)", above=0.0),
-        "nmac_m": Key(float, 150.0, "near mid-air collision distance (500 ft)", above=0.0),
-        "lowest_level_m": Key(float, 300.0, "altitude of flight level 0 (FCD z)", minimum=0.0),
+                                above=0.0, maximum=100_000.0),
+        "los_m": Key(float, 926.0, "loss of separation distance (0.5 nmi)", above=0.0,
+                     maximum=100_000.0),
+        "nmac_m": Key(float, 150.0, "near mid-air collision distance (500 ft)", above=0.0,
+                      maximum=100_000.0),
+        "lowest_level_m": Key(float, 300.0, "altitude of flight level 0 (FCD z)", minimum=0.0,
+                              maximum=20_000.0),
         "level_spacing_m": Key(float, 150.0, "vertical distance between flight levels",
-                               above=0.0),
+                               above=0.0, maximum=1000.0),
     },
     "demand": {
         "passengers_per_agent": Key(int, 10, "passengers per run = this x agents (paper: 10n)",
-                                    minimum=1),
+                                    minimum=1, maximum=10_000),
         "passengers": Key(int, 0, "passengers per run; 0 = passengers_per_agent x agents",
-                          minimum=0),
+                          minimum=0, maximum=10_000_000),
         "arrival_rate_scale": Key(float, 1.0, "factor on the paper's nominal network rate",
-                                  above=0.0),
+                                  above=0.0, maximum=1e6),
         "time_cap_s": Key(float, 0.0, "stop the run here even if passengers remain; 0 = "
-                          "auto (2 x the last arrival + 2 h, airrun.time_cap_s)", minimum=0.0),
+                          "auto (2 x the last arrival + 2 h, airrun.time_cap_s)", minimum=0.0,
+                          maximum=1e7),
     },
     "control": {
         "assignment": Key(str, "proposed", "agent-passenger assignment (greedy, first-dispatch, "
                           "proposed)"),
         "flight_level": Key(str, "density", "flight level selection (single, random, density)"),
         "trajectory": Key(str, "mcts", "trajectory planner (greedy, mcts)"),
-        "k_best": Key(int, 10, "Murty candidate matchings k", minimum=1),
+        "k_best": Key(int, 10, "Murty candidate matchings k", minimum=1, maximum=1000),
         "candidates": Key(str, "distinct", "proposed: 'distinct' = k candidates of distinct "
                           "cost (the authors' code), 'all' = the k best matchings, relabelled "
                           "twins included", choices=("distinct", "all")),
@@ -98,19 +110,21 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "cheapest_after_demand": Key(bool, False, "proposed: once every passenger has arrived, "
                                      "take the cheapest candidate instead of the best-"
                                      "distributed one (the authors' code; not in the paper)"),
-        "level_lookahead_s": Key(float, 200.0, "flight-level selection lookahead", above=0.0),
+        "level_lookahead_s": Key(float, 200.0, "flight-level selection lookahead", above=0.0,
+                                 maximum=3600.0),
         "level_sigma0_m": Key(float, 463.0, "density: spread of a predicted position at step 0 "
-                              "(LOS / 2)", above=0.0),
+                              "(LOS / 2)", above=0.0, maximum=1e5),
         "level_sigma_growth_m_s": Key(float, 7.5, "density: growth of that spread per second "
-                                      "of lookahead", minimum=0.0),
+                                      "of lookahead", minimum=0.0, maximum=1000.0),
         "level_hold_threshold": Key(float, 4.0, "density: hold an agent on the ground when its "
                                     "best level's risk (expected LOS agent-steps over the "
                                     "lookahead) exceeds this; inf = never hold", minimum=0.0,
                                     allow_inf=True),
         "mcts_lookahead_s": Key(float, 60.0, "greedy rollout that decides who runs MCTS",
-                                above=0.0),
-        "mcts_iterations": Key(int, 50, "UCT iterations per search", minimum=1),
-        "mcts_depth": Key(int, 4, "UCT maximum depth", minimum=1),
+                                above=0.0, maximum=3600.0),
+        "mcts_iterations": Key(int, 50, "UCT iterations per search", minimum=1,
+                               maximum=100_000),
+        "mcts_depth": Key(int, 4, "UCT maximum depth", minimum=1, maximum=100),
         "mcts_distance_reward": Key(str, "negative", "MCTS step reward for the distance d to "
                                     "the target: 'negative' = -d / (v dt), 'inverse' = "
                                     "(v dt) / d (the paper's 'inversely proportional')",
@@ -122,22 +136,23 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "ground": {
         "taxis": Key(int, 0, "ground taxi fleet (--mode ground/both); 0 = the air fleet's size",
-                     minimum=0),
+                     minimum=0, maximum=100_000),
         "dispatch": Key(str, "greedy", "SUMO's taxi dispatch algorithm", choices=(
             "greedy", "greedyClosest", "greedyShared", "routeExtension")),
         "background_vehicles_per_hour": Key(float, 0.0, "ordinary cars between population-"
                                             "weighted random edges (randomTrips.py + duarouter)",
-                                            minimum=0.0),
+                                            minimum=0.0, maximum=100_000.0),
         "pickup_duration_s": Key(float, 0.0, "a ground taxi's stop to pick a passenger up (SUMO's "
                                  "device.taxi.pickUpDuration); 0 = instant boarding, as by air",
-                                 minimum=0.0),
+                                 minimum=0.0, maximum=3600.0),
         "dropoff_duration_s": Key(float, 0.0, "a ground taxi's stop to drop a passenger off, "
                                   "counted in the ride (device.taxi.dropOffDuration; SUMO's own "
-                                  "default is 60); 0 = instant, as by air", minimum=0.0),
+                                  "default is 60); 0 = instant, as by air", minimum=0.0,
+                                  maximum=3600.0),
     },
     "sumo": {
         "step_length_s": Key(float, 1.0, "SUMO's step; the air model acts every air.dt_s of it",
-                             above=0.0),
+                             minimum=0.001, maximum=600.0),
         "mirror_pois": Key(bool, True, "mirror the air taxis as SUMO POIs (seen in sumo-gui)"),
     },
     "output": {
@@ -209,9 +224,14 @@ def _check(spec: Key, value: Any, source: str | Path, dotted: str) -> Any:
     if spec.minimum is not None and value < spec.minimum:
         raise InputError(f"must be >= {spec.minimum:g}", file=source, key=dotted, value=value)
     if spec.maximum is not None and value > spec.maximum:
-        raise InputError(f"must be <= {spec.maximum:g}", file=source, key=dotted, value=value)
+        raise InputError(f"must be <= {_number(spec.maximum)}", file=source, key=dotted,
+                         value=value)
     if spec.above is not None and not value > spec.above:
         raise InputError(f"must be > {spec.above:g}", file=source, key=dotted, value=value)
+    if spec.pattern is not None and not re.fullmatch(spec.pattern, value):
+        raise InputError("must be a plain name: letters, digits and . _ + - (not starting with "
+                         "a dot or a dash, at most 100 characters)", file=source, key=dotted,
+                         value=value)
     if spec.choices is not None and value not in spec.choices:
         raise InputError(f"must be one of {', '.join(spec.choices)}", file=source, key=dotted,
                          value=value)
@@ -286,17 +306,39 @@ be 0 s to pick up and 60 s to drop off. Both modes stop at the same time cap
 """
 
 
+def _number(value: float) -> str:
+    return f"{int(value):,}" if float(value).is_integer() and abs(value) < 1e12 else f"{value:g}"
+
+
+def _allowed(spec: Key) -> str:
+    """The limits of a key, as docs/scenario.md shows them."""
+    if spec.kind is bool:
+        return "true, false"
+    if spec.choices:
+        return ", ".join(spec.choices)
+    if spec.pattern is not None:
+        return "a plain name"
+    if spec.kind is str:
+        return "any"
+    low = (f">= {_number(spec.minimum)}" if spec.minimum is not None
+           else f"> {_number(spec.above)}" if spec.above is not None else "")
+    high = f"<= {_number(spec.maximum)}" if spec.maximum is not None else ""
+    if spec.allow_inf:
+        high = "inf allowed"
+    return ", ".join(part for part in (low, high) if part) or "any"
+
+
 def reference_markdown() -> str:
     """``docs/scenario.md``: every key of :data:`SCHEMA` with its type, default and meaning."""
-    lines = [DOCS_INTRO, "| key | type | default | meaning |", "| --- | --- | --- | --- |"]
+    lines = [DOCS_INTRO, "| key | type | default | allowed | meaning |",
+             "| --- | --- | --- | --- | --- |"]
     for section, keys in SCHEMA.items():
         for key, spec in keys.items():
             dotted = f"{section}.{key}" if section else key
             default = {"region": "required", "name": "folder name"}.get(dotted, repr(spec.default))
             meaning = spec.doc
-            if spec.choices:
-                meaning += f" (one of {', '.join(spec.choices)})"
-            lines.append(f"| `{dotted}` | {spec.kind.__name__} | {default} | {meaning} |")
+            lines.append(f"| `{dotted}` | {spec.kind.__name__} | {default} | {_allowed(spec)} "
+                         f"| {meaning} |")
     return "\n".join(lines) + "\n" + DOCS_GROUND
 
 

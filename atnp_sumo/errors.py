@@ -36,6 +36,11 @@ class InputError(Exception):
         return ": ".join(parts)
 
 
+class RunStopped(Exception):  # noqa: N818 - a stop, not an error
+    """A signal stopped a run before its first step: no valid summary is possible, so none is
+    written (the command line prints this and exits with 130)."""
+
+
 def read_toml(path: str | Path) -> dict:
     """The TOML file at ``path`` as a dict; a file that is not valid UTF-8 TOML is an
     :class:`InputError` naming it (callers check that the file exists, with their own words)."""

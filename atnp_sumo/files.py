@@ -27,7 +27,12 @@ def atomic_open(path: str | Path) -> Iterator[TextIO]:
     so that the bytes depend on the content only.
     """
     path = Path(path)
-    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    if path.is_dir():
+        raise InputError("is a folder, not a file", file=path)
+    try:
+        fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise InputError(f"cannot write ({exc.strerror})", file=path) from None
     tmp = Path(tmp_name)
     try:
         with os.fdopen(fd, "wb") as raw:

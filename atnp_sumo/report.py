@@ -8,4 +8,8 @@ import sys
 from atnp_sumo.experiments.report import main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except KeyboardInterrupt:  # every file is written atomically: nothing half-written stays
+        print("\ninterrupted", file=sys.stderr)
+        sys.exit(130)

@@ -7,7 +7,9 @@
 
 Command-line values override ``scenario.toml``; ``--set KEY=VALUE`` overrides any of its keys
 (dotted, as in ``docs/scenario.md``; VALUE is read as a TOML value, bare words as strings).
-Outputs go to ``--output-dir`` (default ``output/<scenario name>`` under the current folder);
+Outputs go to ``--output-dir`` (default ``output/<scenario name>`` under the current folder, or
+``output/<scenario name>-2``, ... when that holds an earlier run); a folder that holds a
+scenario, or another run's files without ``--overwrite``, is refused;
 see :mod:`atnp_sumo.runs.airrun`. The run itself is :func:`atnp_sumo.api.run`. Bad input: one line
 on stderr, exit code 2. Interrupted (Ctrl-C, SIGTERM): files stay well-formed, the summary says
 ``"interrupted": true``, exit code 130.
@@ -24,7 +26,7 @@ from pathlib import Path
 from atnp_sumo.api import check_controllers
 from atnp_sumo.config import Scenario, load_scenario
 from atnp_sumo.control.registry import PHASES
-from atnp_sumo.errors import InputError
+from atnp_sumo.errors import InputError, RunStopped
 from atnp_sumo.runs.summary import results_table
 
 # flag -> scenario key
@@ -60,6 +62,8 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="settings",
                    help="override any scenario.toml key, e.g. --set control.k_best=5 "
                         "--set output.fcd=false (repeatable)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the files of an earlier run in the output folder (only those)")
     p.add_argument("--gui", action="store_true", help="watch in sumo-gui (through TraCI)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or results table")
     return p
@@ -102,6 +106,15 @@ def main(argv=None) -> int:
 
     die_with_parent()  # started by a sweep: go when it goes
     args = get_parser().parse_args(argv)
+    from atnp_sumo.runs.pipeline import StopRequest
+
+    # Signals are caught from here: before the run (it then stops before its first step) and
+    # during it; run as a command, to the very exit (a late Ctrl-C is no traceback either).
+    with StopRequest().installed():
+        return _main(args)
+
+
+def _main(args) -> int:
     from atnp_sumo.sumo.binaries import SumoError
 
     try:
@@ -113,6 +126,9 @@ def main(argv=None) -> int:
     except SumoError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except RunStopped as stopped:
+        print(f"\n{stopped}", file=sys.stderr)
+        return 130
 
 
 def run(scenario: Scenario, args) -> int:
@@ -120,10 +136,15 @@ def run(scenario: Scenario, args) -> int:
     prints the results table unless ``--quiet``. Returns the exit code."""
     from atnp_sumo.api import run as api_run
 
-    out_dir = Path(args.output_dir) if args.output_dir else Path("output") / scenario.name
+    if args.output_dir:
+        out_dir = Path(args.output_dir)
+    else:  # our own default: a run already there stays, this one goes beside it
+        from atnp_sumo.runs.folder import fresh_folder
+
+        out_dir = fresh_folder(Path("output") / scenario.name)
     result = api_run(scenario, output_dir=out_dir, gui=args.gui, quiet=args.quiet,
                      notify=None if args.quiet else lambda line: print(line, file=sys.stderr),
-                     output_flag="--output-dir")
+                     overwrite=args.overwrite, output_flag="--output-dir")
     if not args.quiet:
         summary = result.summary
         print(f"{scenario.name} ({summary['mode']}): {scenario['control.assignment']} / "
@@ -149,4 +170,10 @@ sys.modules[__name__].__class__ = _CommandModule
 
 
 if __name__ == "__main__":
+    import signal
+
+    from atnp_sumo.runs.pipeline import StopRequest
+
+    for _sig in (signal.SIGINT, signal.SIGTERM):  # kept to the exit: see main()
+        signal.signal(_sig, StopRequest.shared())
     sys.exit(main())

@@ -132,6 +132,13 @@ def test_summary_status_tells_complete_from_interrupted(tmp_path):
     assert summary_status(tmp_path)[0] == "missing"  # the ground block is missing
     (tmp_path / "summary.json").write_text('{"interrupted": false, "mode": "air", "air": {')
     assert summary_status(tmp_path)[0] == "missing"
+    done = {"interrupted": False, "mode": "air", "air": {}}
+    for extra, status in (({"status": "complete"}, "ok"), ({"status": "failed"}, "failed"),
+                          ({"status": "running"}, "missing"),
+                          ({"timing_s": {"air_steps": 0}}, "ok"),  # older: SUMO stepped
+                          ({}, "missing")):  # older, without timing: SUMO never started
+        (tmp_path / "summary.json").write_text(json.dumps({**done, **extra}))
+        assert summary_status(tmp_path)[0] == status, extra
 
 
 def test_ids_do_not_depend_on_how_many_seeds_or_values_are_run(tmp_path):
@@ -146,7 +153,9 @@ def test_a_summary_made_with_other_settings_is_not_reused(tmp_path):
     expected = sweep.scenario.with_overrides(sweep.runs[0].settings).flat()
     config = dict(expected)
     del config["output.ground_fcd"]  # a key added after the run: its default is assumed
-    summary = {"interrupted": False, "mode": "air", "air": {}, "config": config}
+    # an older summary (no "status"): trusted because SUMO stepped (it has timing figures)
+    summary = {"interrupted": False, "mode": "air", "air": {}, "config": config,
+               "timing_s": {"air_steps": 3}}
     (tmp_path / "summary.json").write_text(json.dumps(summary))
     assert summary_status(tmp_path, expected)[0] == "ok"
     config["demand.passengers"] = 500

@@ -129,6 +129,24 @@ def _slug(key: str, value: Any) -> str:
     return re.sub(r"[^A-Za-z0-9.+-]+", "-", text).strip("-")
 
 
+#: names the sweep itself uses in its folder: no run may be called so
+RESERVED_NAMES = frozenset({RESULTS, SWEEP_COPY, LOGS, "plots", "report.md", ".sweep.lock"})
+MAX_RUN_ID = 120
+
+
+def safe_run_id(text: str, settings: dict[str, Any]) -> str:
+    """``text`` as a single safe folder name: only ``A-Za-z0-9 . + _ -``, not starting with a
+    dot or a dash (so never ``.``, ``..`` or hidden), not a name the sweep uses, at most
+    MAX_RUN_ID characters (longer ids keep their start and gain a hash of the settings)."""
+    name = re.sub(r"[^A-Za-z0-9.+_-]+", "-", text).lstrip(".-") or "run"
+    digest = hashlib.sha1(json.dumps(settings, sort_keys=True, default=str).encode()).hexdigest()
+    if len(name) > MAX_RUN_ID:
+        name = f"{name[:MAX_RUN_ID - 9]}_{digest[:8]}"
+    if name in RESERVED_NAMES:
+        name = f"run_{name}"
+    return name
+
+
 def _run_ids(settings_list: list[dict[str, Any]], fixed: dict[str, Any],
              axes: list[str]) -> list[str]:
     """Readable ids from the keys the file makes axes (always, even with one value: cutting
@@ -141,7 +159,8 @@ def _run_ids(settings_list: list[dict[str, Any]], fixed: dict[str, Any],
                 varying.append(key)
     varying = [k for k in varying if k in axes
                or len({json.dumps(s.get(k), sort_keys=True) for s in settings_list}) > 1]
-    ids = ["_".join(_slug(k, s[k]) for k in varying if k in s) or "run" for s in settings_list]
+    ids = [safe_run_id("_".join(_slug(k, s[k]) for k in varying if k in s), s)
+           for s in settings_list]
     seen: dict[str, int] = {}
     for run_id in ids:
         seen[run_id] = seen.get(run_id, 0) + 1
@@ -243,7 +262,7 @@ def _toml_value(value: Any) -> str:
 
 def run_command(scenario_dir: Path, out_dir: Path, settings: dict[str, Any]) -> list[str]:
     command = [sys.executable, "-m", "atnp_sumo.run", str(scenario_dir),
-               "--output-dir", str(out_dir), "--quiet"]
+               "--output-dir", str(out_dir), "--quiet", "--overwrite"]
     for key, value in settings.items():
         command += ["--set", f"{key}={_toml_value(value)}"]
     return command
@@ -251,17 +270,26 @@ def run_command(scenario_dir: Path, out_dir: Path, settings: dict[str, Any]) -> 
 
 def summary_status(out_dir: Path, expected: dict[str, Any] | None = None
                    ) -> tuple[str, dict | None]:
-    """("ok", summary) for a run whose summary is complete, else ("missing" | "interrupted" |
-    "changed", whatever summary there is). ``expected``: the run's resolved settings
-    (:meth:`Scenario.flat`); a summary made with other settings (the sweep file or the base
+    """("ok", summary) for a run whose summary is complete, else ("missing" | "failed" |
+    "interrupted" | "changed", whatever summary there is). ``expected``: the run's resolved
+    settings (:meth:`Scenario.flat`); a summary made with other settings (the sweep file or the base
     scenario changed since) is "changed". A key the summary lacks counts as its default: it did
     not exist yet when the run was made."""
     try:
         summary = json.loads((out_dir / "summary.json").read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return "missing", None
-    if not isinstance(summary, dict) or summary.get("interrupted") is not False:
-        return "interrupted", summary if isinstance(summary, dict) else None
+    if not isinstance(summary, dict):
+        return "missing", None
+    if summary.get("status") == "failed":
+        return "failed", summary
+    if summary.get("interrupted") is not False or summary.get("status") == "interrupted":
+        return "interrupted", summary
+    # a summary of this version says "complete"; an older one is trusted only if SUMO stepped
+    # (a run whose SUMO failed to start once wrote a complete-looking summary without timing)
+    legacy_complete = "status" not in summary and "timing_s" in summary
+    if summary.get("status") != "complete" and not legacy_complete:
+        return "missing", summary
     mode = summary.get("mode", "air")
     if ("air" not in summary and mode != "ground") or ("ground" not in summary and mode != "air"):
         return "missing", summary
@@ -301,10 +329,7 @@ def execute_run(scenario_dir: str, out_dir: str, log_path: str, settings: dict[s
     out, log = Path(out_dir), Path(log_path)
     if should_stop():
         return {"status": "pending", "error": "", "wall_time_s": None, "summary": None}
-    if out.exists():  # an earlier, unfinished attempt: start clean
-        import shutil
-
-        shutil.rmtree(out)
+    # an earlier, unfinished attempt's files: the run replaces them (--overwrite), and only them
     log.parent.mkdir(parents=True, exist_ok=True)
     project = str(Path(atnp_sumo.__file__).resolve().parents[1])
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
@@ -342,7 +367,8 @@ def execute_run(scenario_dir: str, out_dir: str, log_path: str, settings: dict[s
         if code is not None and code < 0:
             error = f"killed by {signal.Signals(-code).name}"
         else:
-            error = _last_error_line(log) or f"exit code {code}"
+            error = ((summary or {}).get("error") if status == "failed" else None) \
+                or _last_error_line(log) or f"exit code {code}"
     return {"status": status, "error": error, "wall_time_s": wall, "summary": summary}
 
 

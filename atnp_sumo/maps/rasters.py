@@ -162,6 +162,11 @@ def _region_outline(region: Region, points_per_edge: int = 41) -> tuple[np.ndarr
     return x, y
 
 
+#: the most raster cells read over a region (and the widest row): 50 M cells is a 120 km square
+#: at 17 m, far finer than any population grid; a header claiming more is refused
+MAX_WINDOW_CELLS = 50_000_000
+
+
 def _window_over_region(georef: _Georef, region: Region, path: Path) -> _Window:
     """The raster rows and columns whose cells may overlap the square, plus one cell of margin."""
     to_source = pyproj.Transformer.from_crs(pyproj.CRS(region.crs), georef.crs, always_xy=True)
@@ -186,10 +191,17 @@ def _window_over_region(georef: _Georef, region: Region, path: Path) -> _Window:
             f"{need_y[1]:.6g}] (in {georef.crs.to_string()})", file=path)
     cols = sorted(((need_x[0] - georef.x0) / georef.dx, (need_x[1] - georef.x0) / georef.dx))
     rows = sorted(((need_y[0] - georef.y0) / georef.dy, (need_y[1] - georef.y0) / georef.dy))
-    return _Window(
+    window = _Window(
         r0=max(0, math.floor(rows[0]) - 1), r1=min(georef.nrows, math.ceil(rows[1]) + 1),
         c0=max(0, math.floor(cols[0]) - 1), c1=min(georef.ncols, math.ceil(cols[1]) + 1),
     )
+    cells = (window.r1 - window.r0) * (window.c1 - window.c0)
+    if cells > MAX_WINDOW_CELLS or georef.ncols > MAX_WINDOW_CELLS:
+        # checked before any array is made: a header can claim any size
+        raise InputError(f"the raster's cells over the region ({cells:,} of "
+                         f"{georef.nrows:,} x {georef.ncols:,}) exceed the limit of "
+                         f"{MAX_WINDOW_CELLS:,}: resample it coarser", file=path)
+    return window
 
 
 def _people_from_values(values: np.ndarray, nodata: float | None) -> np.ndarray:

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from atnp_sumo.errors import InputError
+
 
 def _pyplot():
     import matplotlib
@@ -28,13 +30,18 @@ def _save_atomic(fig, path: Path, **savefig) -> None:
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp.png")
     try:
+        if path.is_dir():
+            raise InputError("is a folder, not a file", file=path)
         fig.savefig(tmp, **savefig)
+        tmp.replace(path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise InputError(f"cannot write ({exc.strerror or exc})", file=path) from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
     finally:
         plt.close(fig)
-    tmp.replace(path)
 
 
 #: Road styles (type, colour, line width, legend label); the muted set keeps blue for the tracks.
@@ -146,7 +153,10 @@ def plot_comparison(path: Path, series: dict[str, tuple[np.ndarray, np.ndarray]]
         ax.set_ylabel("share of passengers")
         ax.set_ylim(0, 1.02)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="lower right")
+        if ax.get_legend_handles_labels()[0]:  # nobody delivered yet: no curve, no legend
+            ax.legend(fontsize=8, loc="lower right")
+        else:
+            ax.text(0.5, 0.5, "no passenger delivered", ha="center", transform=ax.transAxes)
     fig.suptitle(title)
     fig.tight_layout()
     _save_atomic(fig, path)

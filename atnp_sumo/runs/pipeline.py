@@ -9,6 +9,8 @@ step, so every file holds whole steps.
 
 from __future__ import annotations
 
+import contextlib
+import os
 import signal
 import sys
 import threading
@@ -20,13 +22,13 @@ from pathlib import Path
 import numpy as np
 
 from atnp_sumo.config import Scenario
-from atnp_sumo.errors import InputError
+from atnp_sumo.errors import InputError, RunStopped
 from atnp_sumo.files import atomic_write_text
 from atnp_sumo.maps.vertiport_map import VertiportTable, build_map, vertiports_csv_text
 from atnp_sumo.output.summary import write_summary_json
 from atnp_sumo.runs.airrun import SUMMARY, TRIPINFO, AirRun, initial_vertiports
 from atnp_sumo.runs.recorder import AirRecorder
-from atnp_sumo.runs.summary import run_summary
+from atnp_sumo.runs.summary import failed_summary, run_summary
 
 GROUND_ROUTES = "ground.rou.xml"
 GROUND_TRIPINFO = "ground-tripinfo.xml"
@@ -76,16 +78,47 @@ class Progress:
 
 
 class StopRequest:
-    """Ctrl-C and SIGTERM ask the run to stop after the current step (so every file holds
-    whole steps); a second Ctrl-C stops at once."""
+    """Ctrl-C and SIGTERM ask the run to stop after the current step, so every file holds whole
+    steps. Further signals change nothing: the run is already on its way out, and breaking off
+    while it closes its files would leave them invalid (one line on stderr says so)."""
+
+    _shared: StopRequest | None = None
 
     def __init__(self):
         self.requested = False
+        self.signals = 0
+
+    @classmethod
+    def shared(cls) -> StopRequest:
+        """The process's one request, for a handler installed for good (a command's)."""
+        if cls._shared is None:
+            cls._shared = cls()
+        return cls._shared
 
     def __call__(self, signum, frame):
-        if self.requested and signum == signal.SIGINT:
-            raise KeyboardInterrupt
+        self.signals += 1
+        if self.requested:
+            os.write(2, b"\nalready stopping: finishing the step and closing the files\n")
         self.requested = True
+
+    @contextlib.contextmanager
+    def installed(self):
+        """Catch SIGINT and SIGTERM in the block (main thread only: elsewhere, as on a Dask
+        worker's thread, there is nothing to catch). Inside a block that already catches them
+        (the command line's, around loading and the run), that block's request is the one."""
+        if threading.current_thread() is not threading.main_thread():
+            yield self
+            return
+        current = signal.getsignal(signal.SIGINT)
+        if isinstance(current, StopRequest):
+            yield current
+            return
+        previous = {sig: signal.signal(sig, self) for sig in (signal.SIGTERM, signal.SIGINT)}
+        try:
+            yield self
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
 
 
 @dataclass
@@ -123,58 +156,70 @@ def fly_alone(air_run: AirRun, *, on_step=None, should_stop=lambda: False) -> di
 
 
 def execute(scenario: Scenario, output_dir: Path, *, sumo: bool = True, gui: bool = False,
-            quiet: bool = True, notify: Callable[[str], None] = lambda line: None) -> Execution:
-    """Run ``scenario`` into ``output_dir`` (which must exist); ``notify`` receives the
-    warnings a user should see. ``sumo=False`` flies the air model alone (mode "air")."""
+            quiet: bool = True, notify: Callable[[str], None] = lambda line: None,
+            stop: StopRequest | None = None) -> Execution:
+    """Run ``scenario`` into ``output_dir`` (claimed: see :mod:`atnp_sumo.runs.folder`);
+    ``notify`` receives the warnings a user should see. ``sumo=False`` flies the air model
+    alone (mode "air"). ``stop.requested`` (set by a signal) ends the run after its current
+    step.
+
+    ``summary.json`` is written last, once every other file is complete: ``"status":
+    "complete"`` or ``"interrupted"``. A run that fails after its first step writes ``"status":
+    "failed"`` with the error, then raises it. Before the first step no summary is possible:
+    a failure (SUMO cannot start, say) just raises, and a stop raises
+    :class:`~atnp_sumo.errors.RunStopped`.
+    """
+    stop = stop or StopRequest()
     if not sumo:
         scenario = scenario.with_overrides({"mode": "air"}, origin="sumo=False")
     out_dir = Path(output_dir)
-    rng = np.random.default_rng(scenario["seed"])  # the run's one generator
-    table = build_map(scenario, rng)
-    if sumo:
-        from atnp_sumo.sumo.mapfiles import attach_road_positions
-
-        table = attach_road_positions(table)
-
     started = time.perf_counter()
-    mode = scenario["mode"]
-    air_run = AirRun(scenario, table, rng, fly=mode != "ground")
-    recorder = AirRecorder(air_run, out_dir)
-    ground = None
-    if sumo:
-        ground = _prepare_sumo(scenario, table, air_run, out_dir, gui, notify)
-    else:
-        atomic_write_text(out_dir / VERTIPORTS_CSV, vertiports_csv_text(table))
-    watch = ground.watch if ground is not None else None
-    progress = Progress(len(air_run.demand), quiet, air=mode != "ground", ground=watch)
-    stop = StopRequest()
-    # signal handlers belong to the main thread; elsewhere (a worker thread) nothing to catch
-    catch = threading.current_thread() is threading.main_thread()
-    previous = ({sig: signal.signal(sig, stop) for sig in (signal.SIGTERM, signal.SIGINT)}
-                if catch else {})
-    interrupted = False
-    timing = {}
-    session = ground.session if ground is not None else None
+    air_run = recorder = None
+    stepped = [False]  # whether a step was simulated: before that, no summary is possible
     try:
-        if session is None:
-            timing = fly_alone(air_run, on_step=progress, should_stop=lambda: stop.requested)
-        else:
-            from atnp_sumo.sumo.cosim import co_simulate
+        rng = np.random.default_rng(scenario["seed"])  # the run's one generator
+        table = build_map(scenario, rng)
+        if sumo:
+            from atnp_sumo.sumo.mapfiles import attach_road_positions
 
-            session.start()
-            timing = co_simulate(session, air_run, mirror=scenario["sumo.mirror_pois"],
-                                 on_step=progress, should_stop=lambda: stop.requested,
-                                 ground_done=watch)
+            table = attach_road_positions(table)
+        _check_stop(stop)
+        mode = scenario["mode"]
+        air_run = AirRun(scenario, table, rng, fly=mode != "ground")
+        recorder = AirRecorder(air_run, out_dir)
+        ground = None
+        if sumo:
+            ground = _prepare_sumo(scenario, table, air_run, out_dir, gui, notify)
+        else:
+            atomic_write_text(out_dir / VERTIPORTS_CSV, vertiports_csv_text(table))
+        _check_stop(stop)
+        watch = ground.watch if ground is not None else None
+        progress = Progress(len(air_run.demand), quiet, air=mode != "ground", ground=watch)
+
+        def on_step(run) -> None:
+            stepped[0] = True
+            progress(run)
+
+        session = ground.session if ground is not None else None
+        timing = {}
+        try:
+            if session is None:
+                timing = fly_alone(air_run, on_step=on_step, should_stop=lambda: stop.requested)
+            else:
+                from atnp_sumo.sumo.cosim import co_simulate
+
+                session.start()
+                timing = co_simulate(session, air_run, mirror=scenario["sumo.mirror_pois"],
+                                     on_step=on_step, should_stop=lambda: stop.requested,
+                                     ground_done=watch)
+        finally:
+            if session is not None:
+                session.close()
+                _normalise_sumo_outputs(out_dir)
+            progress.close()
         interrupted = stop.requested
-    except KeyboardInterrupt:
-        interrupted = True
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        if session is not None:
-            session.close()
-        progress.close()
-        wall = time.perf_counter() - started
+        if interrupted and not stepped[0]:
+            raise RunStopped("stopped by a signal before the first step: no summary written")
         extra = {"mode": mode}
         if timing:
             extra["timing_s"] = timing
@@ -189,15 +234,48 @@ def execute(scenario: Scenario, output_dir: Path, *, sumo: bool = True, gui: boo
                 notify(f"warning: SUMO gave up on {len(stranded)} passenger(s) no ground taxi "
                        "could reach or deliver (summary: ground.unroutable_passengers)")
         recorder.finish()
-        summary = run_summary(air_run, out_dir, interrupted=interrupted, wall_time_s=wall,
-                              extra=extra)
-        summary = write_summary_json(out_dir / SUMMARY, summary)  # as written
         if mode == "both":
             write_comparison_plot(out_dir, scenario)
-        if ground is not None and ground.counts is not None and extra["ground"]["sumo_warnings"]:
+        summary = run_summary(air_run, out_dir, interrupted=interrupted,
+                              wall_time_s=time.perf_counter() - started, extra=extra)
+        summary = write_summary_json(out_dir / SUMMARY, summary)  # last, as written
+        if "ground" in extra and extra["ground"]["sumo_warnings"]:
             notify(f"note: SUMO wrote {extra['ground']['sumo_warnings']} warning(s) to "
                    f"{out_dir / SUMO_LOG}")
-    return Execution(summary, air_run, table, out_dir, interrupted)
+        return Execution(summary, air_run, table, out_dir, interrupted)
+    except RunStopped:
+        if recorder is not None:
+            recorder.finish()  # whatever was opened ends valid
+        raise
+    except Exception as exc:
+        stop.requested = True  # a signal from now on changes nothing
+        if recorder is not None:
+            with contextlib.suppress(Exception):  # the first error is the one to report
+                recorder.finish()
+        if stepped[0]:  # before the first step there is nothing to summarise
+            write_summary_json(out_dir / SUMMARY, failed_summary(
+                scenario, out_dir, exc, wall_time_s=time.perf_counter() - started))
+        raise
+
+
+#: the XML files SUMO and its tools write into a run's folder
+SUMO_XML_OUTPUTS = (GROUND_TRIPINFO, GROUND_FCD, "ground-persons-fcd.xml", "background.trips.xml",
+                    "background.rou.xml", "background.rou.alt.xml")
+
+
+def _normalise_sumo_outputs(out_dir: Path) -> None:
+    """SUMO's files without the date and configuration of their header comment (same seed,
+    same bytes); see :func:`atnp_sumo.sumo.ground.normalise_sumo_header`."""
+    from atnp_sumo.sumo.ground import normalise_sumo_header
+
+    for name in SUMO_XML_OUTPUTS:
+        if (out_dir / name).is_file():
+            normalise_sumo_header(out_dir / name)
+
+
+def _check_stop(stop: StopRequest) -> None:
+    if stop.requested:
+        raise RunStopped("stopped by a signal before the first step: no summary written")
 
 
 @dataclass

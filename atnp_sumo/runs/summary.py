@@ -5,7 +5,35 @@ from __future__ import annotations
 from pathlib import Path
 
 from atnp_sumo import __version__
+from atnp_sumo.config import Scenario
+from atnp_sumo.errors import InputError
 from atnp_sumo.runs.airrun import SUMMARY, AirRun
+from atnp_sumo.sumo.binaries import SumoError
+
+
+def _files(out_dir: Path) -> list[str]:
+    return sorted({p.name for p in Path(out_dir).iterdir()
+                   if p.is_file() and not p.name.startswith(".")} | {SUMMARY})
+
+
+def failed_summary(scenario: Scenario, out_dir: Path, error: BaseException, *,
+                   wall_time_s: float) -> dict:
+    """The summary of a run that failed: what it was, ``"status": "failed"`` and the error's
+    one line; no metrics (the files it left are whatever it wrote before the failure)."""
+    line = (str(error).strip().splitlines() or [type(error).__name__])[0]
+    if not isinstance(error, InputError | SumoError):
+        line = f"{type(error).__name__}: {line}"
+    return {
+        "atnp_sumo_version": __version__,
+        "scenario": str(scenario.directory),
+        "seed": scenario["seed"],
+        "config": scenario.flat(),
+        "wall_time_s": wall_time_s,
+        "interrupted": False,
+        "status": "failed",
+        "error": line,
+        "files": _files(out_dir),
+    }
 
 
 def run_summary(run: AirRun, out_dir: Path, *, interrupted: bool, wall_time_s: float,
@@ -18,8 +46,6 @@ def run_summary(run: AirRun, out_dir: Path, *, interrupted: bool, wall_time_s: f
     air["time_cap_s"] = run.cap_s
     # the run's clock is SUMO's: it may go on after the air side is done (ground taxis)
     sim_end = max(run.world.t, float((extra or {}).get("timing_s", {}).get("end_time_s", 0)))
-    files = {p.name for p in Path(out_dir).iterdir()
-             if p.is_file() and not p.name.startswith(".")}
     summary = {
         "atnp_sumo_version": __version__,
         "scenario": str(run.scenario.directory),
@@ -29,7 +55,8 @@ def run_summary(run: AirRun, out_dir: Path, *, interrupted: bool, wall_time_s: f
         "sim_time_s": sim_end,
         "real_time_factor": (sim_end / wall_time_s) if wall_time_s > 0 else None,
         "interrupted": interrupted,
-        "files": sorted(files | {SUMMARY}),
+        "status": "interrupted" if interrupted else "complete",
+        "files": _files(out_dir),
     }
     if run.fly:
         summary["air"] = air

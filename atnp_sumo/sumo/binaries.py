@@ -74,6 +74,8 @@ def tool_environment() -> dict[str, str]:
 def _first_error_line(stderr: str) -> str:
     """The line of a SUMO program's error output that says what went wrong."""
     lines = [line.strip() for line in stderr.splitlines() if line.strip()]
+    if any(line.startswith("Traceback (most recent call last)") for line in lines):
+        return lines[-1]  # a Python tool (randomTrips.py, ...) died: its exception says why
     for line in lines:
         if line.startswith("Error:"):
             return line[len("Error:"):].strip()

@@ -9,10 +9,14 @@ just means no cache.
 from __future__ import annotations
 
 import hashlib
+import xml.etree.ElementTree as ET
+import zlib
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+
+from atnp_sumo.errors import InputError
 
 
 def network_digest(net_path: Path) -> str:
@@ -32,7 +36,13 @@ def cached_arrays(net_path: Path, kind: str, query: str,
                     return {name: data[name] for name in data.files if name != "key"}
         except (OSError, KeyError, ValueError):
             pass  # rebuilt below
-    arrays = build()
+    try:
+        arrays = build()
+    except (OSError, EOFError, zlib.error, ET.ParseError, StopIteration) as exc:
+        # truncated, not gzip, not XML: one line naming the file, not a parser's traceback
+        detail = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise InputError(f"not a readable SUMO network ({detail}); rebuild it: python -m "
+                         "atnp_sumo.build REGION", file=net_path) from None
     tmp = cache.with_name(f".{cache.name}.tmp.npz")
     try:
         np.savez_compressed(tmp, key=key, **arrays)

@@ -9,11 +9,18 @@ from __future__ import annotations
 
 import contextlib
 import os
+import subprocess
+import sys
+import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
 
 from atnp_sumo.sumo.binaries import SumoError, binary, sumo_home
+
+#: [s] how long sumo-gui may take to accept the TraCI connection
+GUI_START_S = 15.0
 
 
 def _sumo_exceptions():
@@ -42,6 +49,8 @@ class SumoSession:
             "--no-step-log", "true",
             "--duration-log.disable", "true",
             "--end", "1e9",  # the air model decides when the run ends
+            # sumo-gui: start at once and close at the end, so the run can write its summary
+            *(("--start", "--quit-on-end") if self.gui else ()),
             *self.extra_args,
         ]
 
@@ -51,13 +60,7 @@ class SumoSession:
         # SUMO looks up its own data (schemas, type maps) through SUMO_HOME.
         os.environ.setdefault("SUMO_HOME", str(sumo_home()))
         if self.gui:
-            import traci as backend
-
-            try:
-                backend.start(self.command(), label=self.label)
-            except (*_sumo_exceptions(), OSError) as exc:
-                raise SumoError(f"sumo-gui failed to start: {exc}") from None
-            self.conn = backend.getConnection(self.label)
+            self.conn = self._start_gui()
         else:
             import libsumo as backend
 
@@ -69,6 +72,42 @@ class SumoSession:
                                 ) from None
             self.conn = backend
         return self.conn
+
+    def _start_gui(self):
+        """sumo-gui through TraCI, failing within GUI_START_S when it cannot run (no display):
+        its process is watched while the connection is tried, instead of traci.start's 60
+        retries of a second."""
+        import traci
+        from sumolib.miscutils import getFreeSocketPort
+
+        if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
+                                                      or os.environ.get("WAYLAND_DISPLAY")):
+            raise SumoError("sumo-gui needs a display, and DISPLAY is not set (run without "
+                            "--gui, or under Xvfb: xvfb-run python -m atnp_sumo.run ...)")
+        port = getFreeSocketPort()
+        with tempfile.TemporaryFile(mode="w+") as errors:
+            proc = subprocess.Popen([*self.command(), "--remote-port", str(port)],
+                                    stdout=subprocess.DEVNULL, stderr=errors)
+            deadline = time.monotonic() + GUI_START_S
+            while True:
+                if proc.poll() is not None:
+                    errors.seek(0)
+                    lines = [line.strip() for line in errors.read().splitlines() if line.strip()]
+                    raise SumoError("sumo-gui failed to start: "
+                                    + (lines[-1] if lines else f"exit code {proc.returncode}"))
+                try:
+                    traci.init(port, numRetries=0, label=self.label, proc=proc)
+                    break
+                except traci.exceptions.FatalTraCIError:  # not listening yet
+                    if time.monotonic() > deadline:
+                        proc.kill()
+                        proc.wait()
+                        raise SumoError(f"sumo-gui did not start within {GUI_START_S:g} s"
+                                        ) from None
+                    time.sleep(0.05)
+                except traci.exceptions.TraCIException:
+                    continue  # the process ended meanwhile: poll() says why
+        return traci.getConnection(self.label)
 
     def time(self) -> float:
         return float(self.conn.simulation.getTime())

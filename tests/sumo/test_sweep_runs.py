@@ -148,9 +148,10 @@ def test_ctrl_c_stops_the_runs_in_flight_keeps_the_table_and_a_rerun_finishes(tm
     path = sweep_file(tmp_path, '[[block]]\n"demand.passengers" = [12, 100000]\n')
     out = tmp_path / "out"
     proc = start_sweep(path, "--workers", 2, "--output-dir", out)
+    trips = out / "passengers100000" / "air-tripinfo.xml"
     wait_for(lambda: bool(run_pids("passengers100000"))
-             and (out / "passengers12" / "summary.json").exists())
-    time.sleep(1.0)
+             and (out / "passengers12" / "summary.json").exists()
+             and trips.exists() and "<personinfo" in trips.read_text())  # it is stepping
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 130, stderr
@@ -192,10 +193,10 @@ def test_ctrl_c_on_dask_stops_the_running_runs_too(tmp_path):
     proc = start_sweep(path, "--dask-local", 2, "--output-dir", out)
     wait_for(lambda: bool(run_pids("passengers100000")))
     run_pid = run_pids("passengers100000")[0]
-    # Stop it once it is stepping (its trip log is open), not while it is still starting up:
-    # on a loaded machine two seconds may not reach the loop.
-    wait_for(lambda: (out / "passengers100000" / "air-tripinfo.xml").exists(), timeout=120)
-    time.sleep(1.0)
+    # Stop it once it is stepping (a passenger delivered), not while it is still starting up:
+    # stopped before its first step, a run writes no summary.
+    trips = out / "passengers100000" / "air-tripinfo.xml"
+    wait_for(lambda: trips.exists() and "<personinfo" in trips.read_text(), timeout=120)
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 130, stderr

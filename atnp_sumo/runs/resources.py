@@ -1,0 +1,89 @@
+"""What a run will need, checked before anything is allocated.
+
+The scenario's keys have their own limits (``docs/scenario.md``); this is the check of their
+combination: a memory estimate made from the sizes alone, refused with one line when it exceeds
+what the machine has free. The estimate is deliberately rough and on the high side; its terms
+are the arrays that grow with the sizes:
+
+* the fixed part: Python, numpy, scipy and, with SUMO, the road network (``BASE_BYTES``);
+* per passenger: the schedule, the passenger arrays and their ids (``PASSENGER_BYTES``);
+* per agent: the fleet arrays, the ids and the controllers' per-agent state (``AGENT_BYTES``);
+* agent x vertiport cost matrices of the assignment and the flight levels (8 bytes a cell,
+  ``MATRIX_COPIES`` of them, times the flight levels);
+* the proposed assignment: agent x waiting-passenger cost matrices, taken as agents x agents;
+* SUMO's ground side: a person for every passenger and a taxi per ground taxi
+  (``SUMO_OBJECT_BYTES`` each).
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+
+from atnp_sumo.config import Scenario
+from atnp_sumo.errors import InputError
+
+BASE_BYTES = 600e6
+PASSENGER_BYTES = 400.0
+AGENT_BYTES = 4000.0
+MATRIX_COPIES = 4
+SUMO_OBJECT_BYTES = 20e3
+#: refuse when the estimate is above this share of the memory available
+HEADROOM = 0.8
+
+
+def estimate_bytes(scenario: Scenario, *, sumo: bool = True) -> dict[str, float]:
+    """The estimate's terms, in bytes (see the module docstring)."""
+    n = scenario["air.agents"]
+    m = scenario["map.vertiports"]
+    levels = scenario["air.flight_levels"]
+    passengers = scenario["demand.passengers"] or scenario["demand.passengers_per_agent"] * n
+    terms = {
+        "base": BASE_BYTES,
+        "passengers": PASSENGER_BYTES * passengers,
+        "agents": AGENT_BYTES * n,
+        "agent x vertiport matrices": 8.0 * MATRIX_COPIES * n * m * levels,
+    }
+    if scenario["control.assignment"] == "proposed":
+        terms["proposed assignment matrices"] = 8.0 * MATRIX_COPIES * n * float(n)
+    if sumo and scenario["mode"] != "air":
+        taxis = scenario["ground.taxis"] or n
+        terms["SUMO persons and taxis"] = SUMO_OBJECT_BYTES * (passengers + taxis)
+    return terms
+
+
+def available_bytes() -> float:
+    """The memory this process may still use: the kernel's MemAvailable, or less when an
+    address-space limit (``ulimit -v``) is set."""
+    available = float("inf")
+    try:
+        with open("/proc/meminfo", encoding="ascii") as info:
+            for line in info:
+                if line.startswith("MemAvailable:"):
+                    available = float(line.split()[1]) * 1024
+                    break
+    except OSError:
+        pages = os.sysconf("SC_AVPHYS_PAGES") if hasattr(os, "sysconf") else -1
+        if pages > 0:
+            available = float(pages * os.sysconf("SC_PAGE_SIZE"))
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    if soft != resource.RLIM_INFINITY:
+        available = min(available, float(soft))
+    return available
+
+
+def check_memory(scenario: Scenario, *, sumo: bool = True,
+                 available: float | None = None) -> float:
+    """Raise an :class:`InputError` naming the largest term when the run would need more than
+    ``HEADROOM`` of the available memory; returns the estimate (bytes)."""
+    terms = estimate_bytes(scenario, sumo=sumo)
+    need = sum(terms.values())
+    have = available_bytes() if available is None else available
+    if need > HEADROOM * have:
+        largest = max(terms, key=terms.get)
+        raise InputError(
+            f"this run needs about {need / 1e9:,.1f} GB of memory ({largest}: "
+            f"{terms[largest] / 1e9:,.1f} GB), more than the {have / 1e9:,.1f} GB available; "
+            "make it smaller (docs/scenario.md: limits)", file=scenario.source,
+            key="air.agents", value=scenario["air.agents"])
+    return need

@@ -1,0 +1,170 @@
+"""Signals at several moments of a run, and SIGKILL: a stopped run leaves valid files (checked
+against SUMO's XSDs) and a summary only when it stepped; a killed one leaves no summary that
+claims anything, and a new run into its folder needs --overwrite."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from conftest import PROJECT, SMALL, run_subprocess
+
+NYC = PROJECT / "scenarios" / "nyc"
+#: a run long enough to be caught in the middle: many passengers, air and ground
+LONG = ("--agents", "20", "--passengers", "5000", "--vertiports", "6", "--quiet",
+        "--set", "control.trajectory=greedy", "--set", "control.flight_level=single",
+        "--set", "control.assignment=greedy")
+SCHEMAS = {"air-tripinfo.xml": "tripinfo_file.xsd", "air-fcd.xml": "fcd_file.xsd",
+           "air-fcd-geo.xml": "fcd_file.xsd", "ground-tripinfo.xml": "tripinfo_file.xsd",
+           "vertiports.add.xml": "additional_file.xsd", "ground.rou.xml": "routes_file.xsd"}
+
+
+def start(out: Path, *args) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "atnp_sumo.run", str(NYC), "--output-dir",
+                             str(out), *map(str, args)], cwd=PROJECT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def wait_for(predicate, timeout: float = 120.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert time.monotonic() < deadline, "the run never got there"
+        time.sleep(0.05)
+
+
+def stepping(out: Path):
+    """True once the run has written a few steps of FCD."""
+    fcd = out / "air-fcd.xml"
+    return lambda: fcd.exists() and fcd.stat().st_size > 20_000
+
+
+def assert_valid_files(out: Path, xsd_errors) -> None:
+    for name, schema in SCHEMAS.items():
+        if (out / name).exists():
+            assert xsd_errors(out / name, schema) == [], name
+    assert not [p.name for p in out.iterdir() if p.name.endswith(".tmp")]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_while_loading_stops_before_the_first_step_without_a_summary(tmp_path, sig):
+    out = tmp_path / "out"
+    proc = start(out, *LONG)
+    wait_for(lambda: (out / "air-tripinfo.xml").exists())  # files opened, SUMO starting
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "before the first step" in err and "Traceback" not in err
+    assert not (out / "summary.json").exists()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_mid_run_leaves_valid_files_and_an_interrupted_summary(tmp_path, sig,
+                                                                        xsd_errors):
+    out = tmp_path / "out"
+    proc = start(out, *LONG)
+    wait_for(stepping(out))
+    sent = time.monotonic()
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert time.monotonic() - sent < 10, "the run took too long to stop"
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and summary["interrupted"] is True
+    assert summary["air"]["end_reason"] == "interrupted"
+    assert set(summary["files"]) <= {p.name for p in out.iterdir()}
+    assert_valid_files(out, xsd_errors)
+
+
+def test_repeated_ctrl_c_during_shutdown_still_leaves_valid_files(tmp_path, xsd_errors):
+    out = tmp_path / "out"
+    proc = start(out, *LONG)
+    wait_for(stepping(out))
+    for _ in range(8):  # a user hammering Ctrl-C while the run closes its files
+        proc.send_signal(signal.SIGINT)
+        time.sleep(0.15)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    # (signals that arrive while SUMO steps are delivered once, after the step)
+    assert not [line for line in err.splitlines() if line and "already stopping" not in line
+                and "before the first step" not in line], err
+    assert json.loads((out / "summary.json").read_text())["status"] == "interrupted"
+    assert_valid_files(out, xsd_errors)
+
+
+def test_sigkill_leaves_no_summary_and_the_folder_needs_overwrite(tmp_path):
+    out = tmp_path / "out"
+    first = run_subprocess("run", NYC, "--output-dir", out, *SMALL)
+    assert first.returncode == 0, first.stderr
+    proc = start(out, "--overwrite", *LONG)
+    wait_for(lambda: not (out / "summary.json").exists())  # claimed: the earlier run removed
+    wait_for(stepping(out))
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=60)
+    # the earlier run's summary was removed before anything was written: not complete
+    assert not (out / "summary.json").exists()
+    again = run_subprocess("run", NYC, "--output-dir", out, *SMALL)
+    assert again.returncode == 2 and "--overwrite" in again.stderr
+    assert not (out / "summary.json").exists()
+    redone = run_subprocess("run", NYC, "--output-dir", out, "--overwrite", *SMALL)
+    assert redone.returncode == 0, redone.stderr
+    assert json.loads((out / "summary.json").read_text())["status"] == "complete"
+    assert not [p.name for p in out.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_gui_without_a_display_fails_fast_with_one_line_and_no_summary(tmp_path):
+    out = tmp_path / "out"
+    for display in (None, ":99"):
+        env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
+        if display:
+            env["DISPLAY"] = display
+        started = time.monotonic()
+        done = subprocess.run([sys.executable, "-m", "atnp_sumo.run", str(NYC), "--output-dir",
+                               str(out), "--gui", "--overwrite", *SMALL], cwd=PROJECT,
+                              capture_output=True, text=True, timeout=60, env=env)
+        assert time.monotonic() - started < 15
+        assert done.returncode == 2, done.stderr
+        lines = done.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error: ") and "display" in lines[0]
+        assert not (out / "summary.json").exists()
+
+
+def test_same_seed_same_bytes_for_every_file_but_the_documented_ones(tmp_path):
+    """Two same-seed runs in different folders, air and ground with background traffic: every
+    file is byte-identical except summary.json's wall-clock figures and SUMO's message log
+    (docs/reliability.md)."""
+    args = ("--agents", "4", "--passengers", "12", "--vertiports", "4", "--quiet", "--set",
+            "ground.background_vehicles_per_hour=120", "--set", "output.ground_fcd=true")
+    for name in ("a", "b"):
+        (tmp_path / name).mkdir()
+        done = subprocess.run([sys.executable, "-m", "atnp_sumo.run", str(NYC), "--output-dir",
+                               "out", *args], cwd=tmp_path / name, capture_output=True,
+                              text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+    a, b = tmp_path / "a" / "out", tmp_path / "b" / "out"
+    names = sorted(p.name for p in a.iterdir())
+    assert names == sorted(p.name for p in b.iterdir())
+    differ = [n for n in names if (a / n).read_bytes() != (b / n).read_bytes()]
+    assert set(differ) <= {"summary.json", "sumo-messages.log"}, differ
+    sa, sb = (json.loads((d / "summary.json").read_text()) for d in (a, b))
+    for s in (sa, sb):
+        for key in ("wall_time_s", "real_time_factor", "timing_s"):
+            s.pop(key)
+    assert sa == sb
+
+
+def test_the_stop_request_ignores_further_signals_and_says_so(capfd):
+    from atnp_sumo.runs.pipeline import StopRequest
+
+    stop = StopRequest()
+    stop(signal.SIGINT, None)
+    assert stop.requested and capfd.readouterr().err == ""
+    stop(signal.SIGINT, None)  # no KeyboardInterrupt: the files are being closed
+    stop(signal.SIGTERM, None)
+    assert stop.requested and stop.signals == 3
+    assert capfd.readouterr().err.count("already stopping") == 2
