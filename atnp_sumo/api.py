@@ -104,8 +104,9 @@ def run(scenario: Scenario | str | Path, overrides: Mapping[str, Any] | None = N
     and no summary written). ``output_flag`` is what errors call the output folder
     (the command line says ``--output-dir``).
     """
+    from atnp_sumo.lifetime import StopRequest
     from atnp_sumo.runs.folder import RunFolder
-    from atnp_sumo.runs.pipeline import StopRequest, check_step_length, execute
+    from atnp_sumo.runs.pipeline import execute, prepare
     from atnp_sumo.runs.recorder import passenger_columns
     from atnp_sumo.runs.resources import check_memory
 
@@ -114,12 +115,7 @@ def run(scenario: Scenario | str | Path, overrides: Mapping[str, Any] | None = N
     if overrides:
         scenario = scenario.with_overrides(dict(overrides), origin="overrides")
     check_controllers(scenario)
-    if sumo:
-        check_step_length(scenario)
     check_memory(scenario, sumo=sumo)
-    if output_dir is None:
-        output_dir = tempfile.mkdtemp(prefix=f"atnp_sumo-{scenario.name}-")
-    out = Path(output_dir)
     notes: list[str] = []
 
     def note(line: str) -> None:
@@ -127,12 +123,14 @@ def run(scenario: Scenario | str | Path, overrides: Mapping[str, Any] | None = N
         if notify is not None:
             notify(line)
 
-    with StopRequest().installed() as stop, \
-            RunFolder(out, overwrite=overwrite, sumocfg=f"{scenario.name}.sumocfg",
-                      what=output_flag):
-        done = execute(scenario, out, sumo=sumo, gui=gui, quiet=quiet, notify=note, stop=stop)
+    with StopRequest().installed() as stop:
+        prepared = prepare(scenario, sumo=sumo, gui=gui)  # bad input stops here: no files
+        if output_dir is None:
+            output_dir = tempfile.mkdtemp(prefix=f"atnp_sumo-{scenario.name}-")
+        out = Path(output_dir)
+        with RunFolder(out, overwrite=overwrite, sumocfg=f"{scenario.name}.sumocfg",
+                       what=output_flag) as folder:
+            done = execute(prepared, folder, quiet=quiet, notify=note, stop=stop)
     files = {name: out / name for name in done.summary["files"] if (out / name).is_file()}
-    for extra in sorted(out.glob("*.png")):
-        files.setdefault(extra.name, extra)
     return RunResult(done.summary, out, files, passenger_columns(done.air_run), done.table,
                      notes)

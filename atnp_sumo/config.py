@@ -90,7 +90,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "passengers": Key(int, 0, "passengers per run; 0 = passengers_per_agent x agents",
                           minimum=0, maximum=10_000_000),
         "arrival_rate_scale": Key(float, 1.0, "factor on the paper's nominal network rate",
-                                  above=0.0, maximum=1e6),
+                                  minimum=1e-3, maximum=1e6),
         "time_cap_s": Key(float, 0.0, "stop the run here even if passengers remain; 0 = "
                           "auto (2 x the last arrival + 2 h, airrun.time_cap_s)", minimum=0.0,
                           maximum=1e7),

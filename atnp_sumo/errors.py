@@ -36,6 +36,9 @@ class InputError(Exception):
         return ": ".join(parts)
 
 
+STOPPED_BEFORE_START = "stopped by a signal before the first step: no summary written"
+
+
 class RunStopped(Exception):  # noqa: N818 - a stop, not an error
     """A signal stopped a run before its first step: no valid summary is possible, so none is
     written (the command line prints this and exits with 130)."""

@@ -17,6 +17,11 @@ on stderr, exit code 2. Interrupted (Ctrl-C, SIGTERM): files stay well-formed, t
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # before anything else: from here on a signal is a stop request
+    from atnp_sumo.lifetime import StopRequest
+
+    StopRequest.install_for_good()
+
 import argparse
 import sys
 import tomllib
@@ -106,10 +111,10 @@ def main(argv=None) -> int:
 
     die_with_parent()  # started by a sweep: go when it goes
     args = get_parser().parse_args(argv)
-    from atnp_sumo.runs.pipeline import StopRequest
+    from atnp_sumo.lifetime import StopRequest
 
-    # Signals are caught from here: before the run (it then stops before its first step) and
-    # during it; run as a command, to the very exit (a late Ctrl-C is no traceback either).
+    # Signals are caught from here (as a command: from its first line to its exit): before
+    # the run, which then stops before its first step, and during it.
     with StopRequest().installed():
         return _main(args)
 
@@ -120,10 +125,7 @@ def _main(args) -> int:
     try:
         scenario = apply_overrides(load_scenario(args.scenario), args)
         return run(scenario, args)
-    except InputError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    except SumoError as err:
+    except (InputError, SumoError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except RunStopped as stopped:
@@ -170,10 +172,4 @@ sys.modules[__name__].__class__ = _CommandModule
 
 
 if __name__ == "__main__":
-    import signal
-
-    from atnp_sumo.runs.pipeline import StopRequest
-
-    for _sig in (signal.SIGINT, signal.SIGTERM):  # kept to the exit: see main()
-        signal.signal(_sig, StopRequest.shared())
     sys.exit(main())

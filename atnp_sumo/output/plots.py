@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,21 +26,28 @@ WATER_COLOUR = "#c9dff0"
 
 
 def _save_atomic(fig, path: Path, **savefig) -> None:
-    """Save ``fig`` to a hidden temporary name beside ``path``, then rename it over ``path``:
-    readers never see half a PNG, and a failed save leaves no file behind."""
+    """Save ``fig`` to a hidden temporary file beside ``path`` (a fresh one: never through a
+    link planted there), then rename it over ``path``: readers never see half a PNG, and a
+    failed save leaves no file behind."""
     plt = _pyplot()
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp.png")
+    tmp = None
     try:
         if path.is_dir():
             raise InputError("is a folder, not a file", file=path)
-        fig.savefig(tmp, **savefig)
+        fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        tmp = Path(name)
+        with os.fdopen(fd, "wb") as out:
+            fig.savefig(out, format=path.suffix.lstrip(".") or "png", **savefig)
+        os.chmod(tmp, 0o644)
         tmp.replace(path)
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
         raise InputError(f"cannot write ({exc.strerror or exc})", file=path) from None
     except BaseException:
-        tmp.unlink(missing_ok=True)
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
         raise
     finally:
         plt.close(fig)

@@ -46,27 +46,37 @@ def _listed_in_summary(directory: Path) -> set[str]:
                                                                                        "..")}
 
 
-def run_files(directory: Path, sumocfg: str | None = None) -> list[Path]:
-    """The files of a run in ``directory``: known names, the files its summary lists, and
-    the temporary files of an interrupted write of any of them. Only regular files."""
+def run_entries(directory: Path, sumocfg: str | None = None) -> list[os.DirEntry]:
+    """The entries of ``directory`` named as a run's files: known names, the files its summary
+    lists, and the temporary files of an interrupted write of any of them; of any type (a
+    symbolic link or a folder under such a name is refused or unlinked, never followed)."""
     names = set(RUN_FILES) | _listed_in_summary(directory)
     if sumocfg:
         names.add(sumocfg)
-    found = []
     try:
         entries = list(os.scandir(directory))
     except OSError:
         return []
+    found = []
     for entry in entries:
         temporary = _TEMPORARY.match(entry.name)
-        ours = entry.name in names or (temporary and temporary.group("name") in names)
-        if ours and entry.is_file(follow_symlinks=False):
-            found.append(Path(entry.path))
-    return sorted(found)
+        if entry.name in names or (temporary and temporary.group("name") in names):
+            found.append(entry)
+    return sorted(found, key=lambda e: e.name)
+
+
+def run_files(directory: Path, sumocfg: str | None = None) -> list[Path]:
+    """The regular files among :func:`run_entries`."""
+    return [Path(e.path) for e in run_entries(directory, sumocfg)
+            if e.is_file(follow_symlinks=False)]
 
 
 class RunFolder:
-    """``with RunFolder(path, overwrite=...) as folder:`` claims ``path`` for one run."""
+    """``with RunFolder(path, overwrite=...) as folder:`` claims ``path`` for one run.
+
+    ``foreign`` is what the folder held once claimed (the user's files: never listed as the
+    run's, never removed); :meth:`written` is what this run added; :meth:`discard` removes
+    that again (a run that never stepped has nothing worth keeping)."""
 
     def __init__(self, path: str | Path, *, overwrite: bool = False, sumocfg: str | None = None,
                  what: str = "--output-dir"):
@@ -74,6 +84,8 @@ class RunFolder:
         self.overwrite = overwrite
         self.sumocfg = sumocfg
         self.what = what
+        self.foreign: set[str] = set()
+        self.created = False
         self._lock = None
 
     def __enter__(self) -> RunFolder:
@@ -81,44 +93,72 @@ class RunFolder:
             raise InputError(f"holds a scenario ({SCENARIO_FILE}); a run writes into a folder "
                              "of its own", key=self.what, value=str(self.path))
         self._refuse_earlier_run()  # before writing anything: a refused run leaves no trace
+        self.created = not self.path.exists()
         check_output_dir(self.path, self.what)
         lock_path = self.path / LOCK_FILE
-        lock = open(lock_path, "a")  # noqa: SIM115 (held until __exit__)
+        try:
+            # never through a link planted under the lock's name
+            fd = os.open(lock_path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+        except OSError as exc:
+            raise InputError(f"cannot create its lock file ({exc.strerror})", key=self.what,
+                             value=str(self.path)) from None
+        lock = os.fdopen(fd, "r+")
         try:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
             # the file locked must still be the folder's lock file (not one a finishing run
             # just unlinked), or two runs could each hold a lock
             if os.fstat(lock.fileno()).st_ino != os.stat(lock_path).st_ino:
-                raise OSError("lock file replaced")
-        except OSError:
+                raise BlockingIOError("lock file replaced")
+        except BlockingIOError:
             lock.close()
             raise InputError("another run is writing into this folder", key=self.what,
+                             value=str(self.path)) from None
+        except OSError as exc:
+            lock.close()
+            raise InputError(f"cannot lock it ({exc.strerror})", key=self.what,
                              value=str(self.path)) from None
         self._lock = lock
         try:
             self._refuse_earlier_run()  # again, now that no other run can write here
             self._clear()
+            self.foreign = {e.name for e in os.scandir(self.path)} - {LOCK_FILE}
         except BaseException:
             self._release()
             raise
         return self
 
-    def _earlier_files(self) -> list[Path]:
-        return [p for p in run_files(self.path, self.sumocfg) if p.name != LOCK_FILE]
+    def _earlier(self) -> list[os.DirEntry]:
+        return [e for e in run_entries(self.path, self.sumocfg) if e.name != LOCK_FILE]
 
     def _refuse_earlier_run(self) -> None:
-        earlier = self._earlier_files()
+        earlier = self._earlier()
+        folders = [e.name for e in earlier if e.is_dir(follow_symlinks=False)]
+        if folders:
+            raise InputError(f"holds a folder named like a run's file ({folders[0]}); move it",
+                             key=self.what, value=str(self.path))
         if earlier and not self.overwrite:
-            names = ", ".join(p.name for p in earlier[:3]) + (", ..." if len(earlier) > 3 else "")
+            names = ", ".join(e.name for e in earlier[:3]) + (", ..." if len(earlier) > 3 else "")
             raise InputError(f"holds the files of an earlier run ({names}); --overwrite "
                              "replaces them", key=self.what, value=str(self.path))
 
     def _clear(self) -> None:
-        earlier = self._earlier_files()
-        summary = self.path / SUMMARY
-        summary.unlink(missing_ok=True)  # first: the folder must never look complete
-        for path in earlier:
-            path.unlink(missing_ok=True)
+        earlier = self._earlier()
+        (self.path / SUMMARY).unlink(missing_ok=True)  # first: never looks complete meanwhile
+        for entry in earlier:
+            Path(entry.path).unlink(missing_ok=True)  # a link goes, not what it points to
+
+    def written(self) -> list[str]:
+        """The plain files this run has written so far (names, sorted; hidden ones left out)."""
+        return sorted(e.name for e in os.scandir(self.path)
+                      if e.name not in self.foreign and not e.name.startswith(".")
+                      and e.is_file(follow_symlinks=False))
+
+    def discard(self) -> None:
+        """Remove what this run wrote (and the folder, if the run made it and it is empty)."""
+        for entry in os.scandir(self.path):
+            ours = entry.name not in self.foreign and entry.name != LOCK_FILE
+            if ours and entry.is_file(follow_symlinks=False):
+                Path(entry.path).unlink(missing_ok=True)
 
     def _release(self) -> None:
         if self._lock is not None:
@@ -127,6 +167,9 @@ class RunFolder:
                 (self.path / LOCK_FILE).unlink()
             self._lock.close()
             self._lock = None
+            if self.created:
+                with contextlib.suppress(OSError):
+                    self.path.rmdir()  # only if empty: the run discarded everything
 
     def __exit__(self, *exc) -> None:
         self._release()
@@ -136,7 +179,7 @@ def fresh_folder(base: Path) -> Path:
     """``base`` if it holds no run's files, else the first of ``base-2``, ``base-3``, ... that
     holds none: the command line's default folder, so that running again loses nothing."""
     candidate, n = Path(base), 1
-    while run_files(candidate):
+    while run_entries(candidate):
         n += 1
         candidate = Path(base).with_name(f"{Path(base).name}-{n}")
     return candidate

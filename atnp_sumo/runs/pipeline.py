@@ -10,10 +10,7 @@ step, so every file holds whole steps.
 from __future__ import annotations
 
 import contextlib
-import os
-import signal
 import sys
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -22,11 +19,13 @@ from pathlib import Path
 import numpy as np
 
 from atnp_sumo.config import Scenario
-from atnp_sumo.errors import InputError, RunStopped
+from atnp_sumo.errors import STOPPED_BEFORE_START, InputError, RunStopped
 from atnp_sumo.files import atomic_write_text
+from atnp_sumo.lifetime import StopRequest
 from atnp_sumo.maps.vertiport_map import VertiportTable, build_map, vertiports_csv_text
 from atnp_sumo.output.summary import write_summary_json
 from atnp_sumo.runs.airrun import SUMMARY, TRIPINFO, AirRun, initial_vertiports
+from atnp_sumo.runs.folder import RunFolder
 from atnp_sumo.runs.recorder import AirRecorder
 from atnp_sumo.runs.summary import failed_summary, run_summary
 
@@ -77,50 +76,6 @@ class Progress:
             sys.stderr.write("\n")
 
 
-class StopRequest:
-    """Ctrl-C and SIGTERM ask the run to stop after the current step, so every file holds whole
-    steps. Further signals change nothing: the run is already on its way out, and breaking off
-    while it closes its files would leave them invalid (one line on stderr says so)."""
-
-    _shared: StopRequest | None = None
-
-    def __init__(self):
-        self.requested = False
-        self.signals = 0
-
-    @classmethod
-    def shared(cls) -> StopRequest:
-        """The process's one request, for a handler installed for good (a command's)."""
-        if cls._shared is None:
-            cls._shared = cls()
-        return cls._shared
-
-    def __call__(self, signum, frame):
-        self.signals += 1
-        if self.requested:
-            os.write(2, b"\nalready stopping: finishing the step and closing the files\n")
-        self.requested = True
-
-    @contextlib.contextmanager
-    def installed(self):
-        """Catch SIGINT and SIGTERM in the block (main thread only: elsewhere, as on a Dask
-        worker's thread, there is nothing to catch). Inside a block that already catches them
-        (the command line's, around loading and the run), that block's request is the one."""
-        if threading.current_thread() is not threading.main_thread():
-            yield self
-            return
-        current = signal.getsignal(signal.SIGINT)
-        if isinstance(current, StopRequest):
-            yield current
-            return
-        previous = {sig: signal.signal(sig, self) for sig in (signal.SIGTERM, signal.SIGINT)}
-        try:
-            yield self
-        finally:
-            for sig, handler in previous.items():
-                signal.signal(sig, handler)
-
-
 @dataclass
 class Execution:
     """What :func:`execute` leaves: the summary (as written), the run and its map."""
@@ -138,6 +93,10 @@ def check_step_length(scenario: Scenario) -> None:
     if abs(ratio - round(ratio)) > 1e-9:
         raise InputError("air.dt_s must be a whole number of SUMO steps", file=scenario.source,
                          key="sumo.step_length_s", value=step)
+    if ratio > MAX_SUMO_STEPS_PER_AIR_STEP:
+        raise InputError(f"air.dt_s is {ratio:,.0f} SUMO steps, more than "
+                         f"{MAX_SUMO_STEPS_PER_AIR_STEP:,} (a signal waits for SUMO's step)",
+                         file=scenario.source, key="sumo.step_length_s", value=step)
 
 
 def fly_alone(air_run: AirRun, *, on_step=None, should_stop=lambda: False) -> dict:
@@ -155,41 +114,78 @@ def fly_alone(air_run: AirRun, *, on_step=None, should_stop=lambda: False) -> di
             "end_time_s": air_run.t}
 
 
-def execute(scenario: Scenario, output_dir: Path, *, sumo: bool = True, gui: bool = False,
-            quiet: bool = True, notify: Callable[[str], None] = lambda line: None,
+@dataclass
+class Prepared:
+    """What a run computes before it writes anything: its map, its demand and controllers (the
+    air run), from the run's one generator."""
+
+    scenario: Scenario
+    table: VertiportTable
+    air_run: AirRun
+    sumo: bool
+    gui: bool
+
+
+#: the most air steps a run may take (its time cap over dt): beyond, it would run for days
+MAX_STEPS = 10_000_000
+#: the most SUMO steps in one air step: SUMO's step cannot be interrupted, so this bounds how
+#: long a signal waits
+MAX_SUMO_STEPS_PER_AIR_STEP = 10_000
+
+
+def prepare(scenario: Scenario, *, sumo: bool = True, gui: bool = False) -> Prepared:
+    """Everything a run can check before it claims its folder: bad input is refused here,
+    with nothing written. ``sumo=False`` flies the air model alone (mode "air")."""
+    if not sumo:
+        scenario = scenario.with_overrides({"mode": "air"}, origin="sumo=False")
+    else:
+        check_step_length(scenario)
+    rng = np.random.default_rng(scenario["seed"])  # the run's one generator
+    table = build_map(scenario, rng)
+    if sumo:
+        from atnp_sumo.sumo.mapfiles import attach_road_positions
+
+        table = attach_road_positions(table)
+    air_run = AirRun(scenario, table, rng, fly=scenario["mode"] != "ground")
+    steps = air_run.cap_s / scenario["air.dt_s"]
+    if steps > MAX_STEPS:
+        raise InputError(f"the run would take {steps:,.0f} steps of air.dt_s (its time cap "
+                         f"{air_run.cap_s:,.0f} s), more than {MAX_STEPS:,}: raise air.dt_s or "
+                         "the demand, or set demand.time_cap_s", file=scenario.source,
+                         key="air.dt_s", value=scenario["air.dt_s"])
+    if sumo and gui:
+        from atnp_sumo.sumo.session import check_display
+
+        check_display()
+    return Prepared(scenario, table, air_run, sumo, gui)
+
+
+def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
+            notify: Callable[[str], None] = lambda line: None,
             stop: StopRequest | None = None) -> Execution:
-    """Run ``scenario`` into ``output_dir`` (claimed: see :mod:`atnp_sumo.runs.folder`);
-    ``notify`` receives the warnings a user should see. ``sumo=False`` flies the air model
-    alone (mode "air"). ``stop.requested`` (set by a signal) ends the run after its current
-    step.
+    """Run ``prepared`` into the claimed ``folder`` (:mod:`atnp_sumo.runs.folder`); ``notify``
+    receives the warnings a user should see. ``stop.requested`` (set by a signal) ends the run
+    after its current step.
 
     ``summary.json`` is written last, once every other file is complete: ``"status":
     "complete"`` or ``"interrupted"``. A run that fails after its first step writes ``"status":
-    "failed"`` with the error, then raises it. Before the first step no summary is possible:
-    a failure (SUMO cannot start, say) just raises, and a stop raises
-    :class:`~atnp_sumo.errors.RunStopped`.
+    "failed"`` with the error, then raises it. Before the first step nothing is worth keeping:
+    the run removes what it wrote and raises (a stop: :class:`~atnp_sumo.errors.RunStopped`).
     """
     stop = stop or StopRequest()
-    if not sumo:
-        scenario = scenario.with_overrides({"mode": "air"}, origin="sumo=False")
-    out_dir = Path(output_dir)
+    scenario, table, air_run, sumo = (prepared.scenario, prepared.table, prepared.air_run,
+                                      prepared.sumo)
+    out_dir = folder.path
     started = time.perf_counter()
-    air_run = recorder = None
+    recorder = None
     stepped = [False]  # whether a step was simulated: before that, no summary is possible
     try:
-        rng = np.random.default_rng(scenario["seed"])  # the run's one generator
-        table = build_map(scenario, rng)
-        if sumo:
-            from atnp_sumo.sumo.mapfiles import attach_road_positions
-
-            table = attach_road_positions(table)
         _check_stop(stop)
         mode = scenario["mode"]
-        air_run = AirRun(scenario, table, rng, fly=mode != "ground")
         recorder = AirRecorder(air_run, out_dir)
         ground = None
         if sumo:
-            ground = _prepare_sumo(scenario, table, air_run, out_dir, gui, notify)
+            ground = _prepare_sumo(scenario, table, air_run, out_dir, prepared.gui, notify)
         else:
             atomic_write_text(out_dir / VERTIPORTS_CSV, vertiports_csv_text(table))
         _check_stop(stop)
@@ -219,7 +215,7 @@ def execute(scenario: Scenario, output_dir: Path, *, sumo: bool = True, gui: boo
             progress.close()
         interrupted = stop.requested
         if interrupted and not stepped[0]:
-            raise RunStopped("stopped by a signal before the first step: no summary written")
+            raise RunStopped(STOPPED_BEFORE_START)
         extra = {"mode": mode}
         if timing:
             extra["timing_s"] = timing
@@ -236,25 +232,24 @@ def execute(scenario: Scenario, output_dir: Path, *, sumo: bool = True, gui: boo
         recorder.finish()
         if mode == "both":
             write_comparison_plot(out_dir, scenario)
-        summary = run_summary(air_run, out_dir, interrupted=interrupted,
+        summary = run_summary(air_run, folder.written(), interrupted=interrupted,
                               wall_time_s=time.perf_counter() - started, extra=extra)
         summary = write_summary_json(out_dir / SUMMARY, summary)  # last, as written
         if "ground" in extra and extra["ground"]["sumo_warnings"]:
             notify(f"note: SUMO wrote {extra['ground']['sumo_warnings']} warning(s) to "
                    f"{out_dir / SUMO_LOG}")
         return Execution(summary, air_run, table, out_dir, interrupted)
-    except RunStopped:
-        if recorder is not None:
-            recorder.finish()  # whatever was opened ends valid
-        raise
     except Exception as exc:
         stop.requested = True  # a signal from now on changes nothing
-        if recorder is not None:
-            with contextlib.suppress(Exception):  # the first error is the one to report
-                recorder.finish()
-        if stepped[0]:  # before the first step there is nothing to summarise
-            write_summary_json(out_dir / SUMMARY, failed_summary(
-                scenario, out_dir, exc, wall_time_s=time.perf_counter() - started))
+        with contextlib.suppress(Exception):  # the first error is the one to report
+            if recorder is not None:
+                recorder.finish()  # whatever was opened ends valid
+            if not stepped[0]:
+                folder.discard()  # nothing was simulated: nothing to keep
+            elif not isinstance(exc, RunStopped):
+                write_summary_json(out_dir / SUMMARY, failed_summary(
+                    scenario, folder.written(), exc,
+                    wall_time_s=time.perf_counter() - started))
         raise
 
 
@@ -275,7 +270,7 @@ def _normalise_sumo_outputs(out_dir: Path) -> None:
 
 def _check_stop(stop: StopRequest) -> None:
     if stop.requested:
-        raise RunStopped("stopped by a signal before the first step: no summary written")
+        raise RunStopped(STOPPED_BEFORE_START)
 
 
 @dataclass
@@ -327,7 +322,7 @@ def _prepare_sumo(scenario: Scenario, table: VertiportTable, air_run: AirRun, ou
             fcd=out_dir / GROUND_FCD if scenario["output.ground_fcd"] else None,
             fcd_period_s=scenario["air.dt_s"])}
         ground_watch = GroundWatch(ground_counts["depart_s"])
-    map_files = write_map_files(table, scenario, out_dir, sumo_options)
+    map_files = write_map_files(table, scenario, out_dir, sumo_options, absolute_net=True)
     sumocfg = next(p for p in map_files if p.suffix == ".sumocfg")
     session = SumoSession(sumocfg, gui=gui,
                           step_length_s=scenario["sumo.step_length_s"])

@@ -10,7 +10,9 @@ are the arrays that grow with the sizes:
 * per agent: the fleet arrays, the ids and the controllers' per-agent state (``AGENT_BYTES``);
 * agent x vertiport cost matrices of the assignment and the flight levels (8 bytes a cell,
   ``MATRIX_COPIES`` of them, times the flight levels);
-* the proposed assignment: agent x waiting-passenger cost matrices, taken as agents x agents;
+* the proposed and first-dispatch assignments' agent x waiting-passenger cost matrices, the
+  waiting passengers taken as many as the agents (at most all passengers);
+* density flight levels: departing x airborne risk matrices, a tenth of the fleet departing;
 * SUMO's ground side: a person for every passenger and a taxi per ground taxi
   (``SUMO_OBJECT_BYTES`` each).
 """
@@ -44,8 +46,12 @@ def estimate_bytes(scenario: Scenario, *, sumo: bool = True) -> dict[str, float]
         "agents": AGENT_BYTES * n,
         "agent x vertiport matrices": 8.0 * MATRIX_COPIES * n * m * levels,
     }
-    if scenario["control.assignment"] == "proposed":
-        terms["proposed assignment matrices"] = 8.0 * MATRIX_COPIES * n * float(n)
+    assignment = scenario["control.assignment"]
+    if assignment in ("proposed", "first-dispatch"):  # greedy's is agent x vertiport, above
+        waiting = min(float(n), float(passengers))
+        terms[f"{assignment} assignment matrices"] = 8.0 * MATRIX_COPIES * n * waiting
+    if scenario["control.flight_level"] == "density":
+        terms["density level matrices"] = 8.0 * 3 * (0.1 * n) * n * levels
     if sumo and scenario["mode"] != "air":
         taxis = scenario["ground.taxis"] or n
         terms["SUMO persons and taxis"] = SUMO_OBJECT_BYTES * (passengers + taxis)
@@ -69,6 +75,20 @@ def available_bytes() -> float:
     soft, _ = resource.getrlimit(resource.RLIMIT_AS)
     if soft != resource.RLIM_INFINITY:
         available = min(available, float(soft))
+    # a container's limit (cgroup v2, else v1), less what the group already uses
+    for limit_file, usage_file in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+                                   ("/sys/fs/cgroup/memory/memory.limit_in_bytes",
+                                    "/sys/fs/cgroup/memory/memory.usage_in_bytes")):
+        try:
+            with open(limit_file, encoding="ascii") as f:
+                limit = f.read().strip()
+            with open(usage_file, encoding="ascii") as f:
+                usage = float(f.read().strip())
+        except (OSError, ValueError):
+            continue
+        if limit.isdigit() and float(limit) < 2**60:
+            available = min(available, float(limit) - usage)
+        break
     return available
 
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from atnp_sumo import __version__
 from atnp_sumo.config import Scenario
 from atnp_sumo.errors import InputError
@@ -11,12 +9,7 @@ from atnp_sumo.runs.airrun import SUMMARY, AirRun
 from atnp_sumo.sumo.binaries import SumoError
 
 
-def _files(out_dir: Path) -> list[str]:
-    return sorted({p.name for p in Path(out_dir).iterdir()
-                   if p.is_file() and not p.name.startswith(".")} | {SUMMARY})
-
-
-def failed_summary(scenario: Scenario, out_dir: Path, error: BaseException, *,
+def failed_summary(scenario: Scenario, written: list[str], error: BaseException, *,
                    wall_time_s: float) -> dict:
     """The summary of a run that failed: what it was, ``"status": "failed"`` and the error's
     one line; no metrics (the files it left are whatever it wrote before the failure)."""
@@ -32,14 +25,15 @@ def failed_summary(scenario: Scenario, out_dir: Path, error: BaseException, *,
         "interrupted": False,
         "status": "failed",
         "error": line,
-        "files": _files(out_dir),
+        "files": sorted({*written, SUMMARY}),
     }
 
 
-def run_summary(run: AirRun, out_dir: Path, *, interrupted: bool, wall_time_s: float,
+def run_summary(run: AirRun, written: list[str], *, interrupted: bool, wall_time_s: float,
                 extra: dict | None = None) -> dict:
-    """The summary of ``run``, whose files are complete in ``out_dir``. ``extra`` (the mode,
-    SUMO's timing, the ground block) is added at the top level."""
+    """The summary of ``run``, whose files (``written``: the names of those it wrote, the
+    user's own files in its folder left out) are complete. ``extra`` (the mode, SUMO's timing,
+    the ground block) is added at the top level."""
     air = run.metrics()
     air["end_reason"] = ("interrupted" if interrupted else "all delivered" if run.delivered_all
                          else "time cap")
@@ -56,7 +50,7 @@ def run_summary(run: AirRun, out_dir: Path, *, interrupted: bool, wall_time_s: f
         "real_time_factor": (sim_end / wall_time_s) if wall_time_s > 0 else None,
         "interrupted": interrupted,
         "status": "interrupted" if interrupted else "complete",
-        "files": _files(out_dir),
+        "files": sorted({*written, SUMMARY}),
     }
     if run.fly:
         summary["air"] = air

@@ -12,6 +12,8 @@ import importlib.util
 import os
 import subprocess
 import sys
+import tempfile
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -74,15 +76,46 @@ def tool_environment() -> dict[str, str]:
 def _first_error_line(stderr: str) -> str:
     """The line of a SUMO program's error output that says what went wrong."""
     lines = [line.strip() for line in stderr.splitlines() if line.strip()]
-    if any(line.startswith("Traceback (most recent call last)") for line in lines):
-        return lines[-1]  # a Python tool (randomTrips.py, ...) died: its exception says why
     for line in lines:
         if line.startswith("Error:"):
             return line[len("Error:"):].strip()
+    if any(line.startswith("Traceback (most recent call last)") for line in lines):
+        return lines[-1]  # a Python tool (randomTrips.py, ...) died: its exception says why
     for line in lines:
         if not line.startswith(("Warning:", "Quitting", "pj_obj_create")):
             return line
     return ""
+
+
+def _run_stoppable(command: list[str], timeout: float | None) -> subprocess.CompletedProcess:
+    """Run ``command`` to its end, in a session of its own (a Ctrl-C at the terminal is the
+    run's to handle, not the tool's); when a signal asks the run to stop meanwhile, the tool
+    is ended and :class:`~atnp_sumo.errors.RunStopped` raised."""
+    from atnp_sumo.errors import STOPPED_BEFORE_START, RunStopped
+    from atnp_sumo.lifetime import StopRequest
+
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+        proc = subprocess.Popen(command, stdout=out, stderr=err, text=True,
+                                env=tool_environment(), start_new_session=True)
+        deadline = None if timeout is None else time.monotonic() + timeout
+        try:
+            while True:
+                try:
+                    code = proc.wait(timeout=0.2)
+                    break
+                except subprocess.TimeoutExpired:
+                    stop = StopRequest.current()
+                    if deadline is not None and time.monotonic() > deadline:
+                        raise
+                    if stop is not None and stop.requested:
+                        raise RunStopped(STOPPED_BEFORE_START) from None
+        except BaseException:  # stopped, timed out, or Ctrl-C without our handler: no orphan
+            proc.kill()
+            proc.wait()
+            raise
+        out.seek(0)
+        err.seek(0)
+        return subprocess.CompletedProcess(command, code, out.read(), err.read())
 
 
 def run_tool(args: Sequence[str | os.PathLike], *, what: str,
@@ -107,8 +140,7 @@ def run_tool(args: Sequence[str | os.PathLike], *, what: str,
     command += [str(arg) for arg in args[1:]]
     tool = Path(name).name
     try:
-        proc = subprocess.run(command, capture_output=True, text=True, env=tool_environment(),
-                              timeout=timeout, check=False)
+        proc = _run_stoppable(command, timeout)
     except subprocess.TimeoutExpired:
         raise SumoError(f"{tool} failed ({what}): no result after {timeout} s") from None
     except OSError as exc:

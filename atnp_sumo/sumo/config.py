@@ -63,10 +63,13 @@ def _value(option: str, value: object) -> str:
 def write_sumocfg(path: str | Path, *, net_file: str | Path,
                   additional_files: Sequence[str | Path] = (), begin: float = 0,
                   end: float | None = None, step_length: float = 1.0,
-                  extra: Mapping[str, object] | None = None) -> None:
+                  extra: Mapping[str, object] | None = None,
+                  absolute_net: bool = False) -> None:
     """Write a SUMO configuration to ``path`` atomically.
 
-    File paths are written relative to the configuration's folder, the way SUMO resolves them.
+    File paths are written relative to the configuration's folder, the way SUMO resolves them;
+    ``absolute_net`` writes the network's absolute path instead (a run's folder: the same bytes
+    wherever the folder is, and it still loads when moved).
     ``begin``, ``end`` and ``step_length`` are seconds (``end=None``: run until no traffic is
     left). ``extra`` maps further option names (as on SUMO's command line, without ``--``) to
     values: booleans, numbers, strings, or sequences (written comma-separated). Paths in
@@ -77,7 +80,8 @@ def write_sumocfg(path: str | Path, *, net_file: str | Path,
     if not (math.isfinite(step_length) and step_length > 0):
         raise InputError("must be > 0", key="step-length", value=step_length)
     options: dict[str, str] = {
-        "net-file": _relative(net_file, folder),
+        "net-file": (Path(net_file).resolve().as_posix() if absolute_net
+                     else _relative(net_file, folder)),
         "begin": _value("begin", float(begin)),
         "step-length": _value("step-length", float(step_length)),
     }

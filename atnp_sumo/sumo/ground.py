@@ -28,6 +28,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -211,9 +212,11 @@ def normalise_sumo_header(path: Path) -> bool:
         clean, count = _SUMO_HEADER.subn(_header_note, prolog)
         if count == 0:
             return False
-        tmp = path.with_name(f".{path.name}.header.tmp")
+        fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        tmp = Path(name)
         try:
-            with open(tmp, "wb") as dst:
+            os.chmod(tmp, 0o644)
+            with os.fdopen(fd, "wb") as dst:
                 dst.write(clean + head[len(prolog):])
                 shutil.copyfileobj(src, dst, 1 << 20)
             os.replace(tmp, path)

@@ -43,16 +43,19 @@ def attach_road_positions(table: VertiportTable) -> VertiportTable:
 
 
 def write_map_files(table: VertiportTable, scenario: Scenario, out_dir: Path,
-                    sumo_options: dict | None = None) -> list[Path]:
+                    sumo_options: dict | None = None, *, absolute_net: bool = False
+                    ) -> list[Path]:
     """Write the additional file, the CSV and the .sumocfg; each atomically, CSV last.
-    ``sumo_options`` go into the .sumocfg (e.g. the ground taxis' route file and outputs)."""
+    ``sumo_options`` go into the .sumocfg (e.g. the ground taxis' route file and outputs);
+    ``absolute_net``: the network by its absolute path (a run's folder, not a scenario's)."""
     net = network_file(table)
     add_path = out_dir / ADDITIONAL_FILE
     write_vertiports_additional(add_path, table.ids, table.x, table.y, table.lon, table.lat,
                                 table.arrival_rate_per_h, table.road_edge, table.road_pos)
     cfg_path = out_dir / f"{scenario.name}.sumocfg"
     write_sumocfg(cfg_path, net_file=net, additional_files=[add_path], begin=0, end=3600,
-                  step_length=scenario["sumo.step_length_s"], extra=sumo_options)
+                  step_length=scenario["sumo.step_length_s"], extra=sumo_options,
+                  absolute_net=absolute_net)
     csv_path = out_dir / CSV_FILE
     atomic_write_text(csv_path, vertiports_csv_text(table))
     return [add_path, csv_path, cfg_path]

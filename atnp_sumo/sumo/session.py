@@ -23,6 +23,15 @@ from atnp_sumo.sumo.binaries import SumoError, binary, sumo_home
 GUI_START_S = 15.0
 
 
+def check_display() -> None:
+    """sumo-gui needs a display: refuse at once when there is none to name (an unreachable
+    one shows when sumo-gui exits, within a fraction of a second)."""
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
+                                                  or os.environ.get("WAYLAND_DISPLAY")):
+        raise SumoError("sumo-gui needs a display, and DISPLAY is not set (run without "
+                        "--gui, or under Xvfb: xvfb-run python -m atnp_sumo.run ...)")
+
+
 def _sumo_exceptions():
     import traci
 
@@ -33,12 +42,13 @@ class SumoSession:
     """Start SUMO on a ``.sumocfg``; ``conn`` is the libsumo module or the TraCI connection."""
 
     def __init__(self, sumocfg: Path, *, gui: bool = False, step_length_s: float = 1.0,
-                 extra_args: tuple[str, ...] = (), label: str = "atnp"):
+                 extra_args: tuple[str, ...] = (), label: str | None = None):
         self.sumocfg = Path(sumocfg)
         self.gui = gui
         self.step_length_s = step_length_s
         self.extra_args = tuple(extra_args)
-        self.label = label
+        # TraCI's connections are per process and by label: one of its own per session
+        self.label = label or f"atnp-{os.getpid()}-{id(self):x}"
         self.conn = None
 
     def command(self) -> list[str]:
@@ -80,16 +90,19 @@ class SumoSession:
         import traci
         from sumolib.miscutils import getFreeSocketPort
 
-        if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
-                                                      or os.environ.get("WAYLAND_DISPLAY")):
-            raise SumoError("sumo-gui needs a display, and DISPLAY is not set (run without "
-                            "--gui, or under Xvfb: xvfb-run python -m atnp_sumo.run ...)")
+        check_display()
         port = getFreeSocketPort()
         with tempfile.TemporaryFile(mode="w+") as errors:
+            # a session of its own: a Ctrl-C at the terminal is the run's, which closes SUMO
             proc = subprocess.Popen([*self.command(), "--remote-port", str(port)],
-                                    stdout=subprocess.DEVNULL, stderr=errors)
+                                    stdout=subprocess.DEVNULL, stderr=errors,
+                                    start_new_session=True)
             deadline = time.monotonic() + GUI_START_S
             while True:
+                if time.monotonic() > deadline:
+                    proc.kill()
+                    proc.wait()
+                    raise SumoError(f"sumo-gui did not start within {GUI_START_S:g} s")
                 if proc.poll() is not None:
                     errors.seek(0)
                     lines = [line.strip() for line in errors.read().splitlines() if line.strip()]
@@ -99,14 +112,13 @@ class SumoSession:
                     traci.init(port, numRetries=0, label=self.label, proc=proc)
                     break
                 except traci.exceptions.FatalTraCIError:  # not listening yet
-                    if time.monotonic() > deadline:
+                    time.sleep(0.05)
+                except traci.exceptions.TraCIException as exc:
+                    if "already active" in str(exc):
                         proc.kill()
                         proc.wait()
-                        raise SumoError(f"sumo-gui did not start within {GUI_START_S:g} s"
-                                        ) from None
-                    time.sleep(0.05)
-                except traci.exceptions.TraCIException:
-                    continue  # the process ended meanwhile: poll() says why
+                        raise SumoError(f"sumo-gui failed to start: {exc}") from None
+                    time.sleep(0.05)  # the process ended meanwhile: poll() says why
         return traci.getConnection(self.label)
 
     def time(self) -> float:

@@ -75,6 +75,7 @@ def test_a_raster_header_claiming_absurd_sizes_is_refused_before_allocating(
     code, _, err = run_in_process("run", [folder, "--output-dir", tmp_path / "out", *SMALL])
     assert_one_line_error(code, err, "big.asc")
     assert time.perf_counter() - started < 20
+    assert not (tmp_path / "out").exists()  # refused before the folder was claimed
 
 
 def test_a_sumo_that_fails_to_start_leaves_no_summary(monkeypatch, tmp_path):
@@ -87,7 +88,7 @@ def test_a_sumo_that_fails_to_start_leaves_no_summary(monkeypatch, tmp_path):
     out = tmp_path / "out"
     code, _, err = run_in_process("run", [NYC, "--output-dir", out, *SMALL])
     assert_one_line_error(code, err, "fault injected")
-    assert not (out / "summary.json").exists()  # nothing ran: nothing to claim
+    assert not out.exists()  # nothing ran: what it had written is gone, and its folder
     assert summary_status(out)[0] == "missing"  # a sweep's resume runs it again
 
 

@@ -60,6 +60,47 @@ def test_overwrite_removes_only_the_earlier_runs_files(tmp_path):
     assert (tmp_path / "escape.txt").read_text() == "outside"
 
 
+def test_a_real_rerun_with_overwrite_keeps_the_users_files(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "my-notes.txt").write_text("mine")
+    first = run_in_process("run", [NYC, "--output-dir", out, *SMALL])
+    assert first[0] == 0, first[2]
+    listed = json.loads((out / "summary.json").read_text())["files"]
+    assert "my-notes.txt" not in listed  # the summary lists what the run wrote, only that
+    again = run_in_process("run", [NYC, "--output-dir", out, "--overwrite", *SMALL])
+    assert again[0] == 0, again[2]
+    assert (out / "my-notes.txt").read_text() == "mine"
+    assert not (out / LOCK_FILE).exists()  # released
+
+
+@pytest.mark.parametrize("name", ["ground-tripinfo.xml", "sumo-messages.log", "air-fcd.xml",
+                                  LOCK_FILE])
+def test_a_run_never_writes_through_a_link_named_like_its_files(tmp_path, name):
+    out, victim = tmp_path / "out", tmp_path / "victim.txt"
+    out.mkdir()
+    victim.write_text("keep")
+    os.symlink(victim, out / name)
+    code, _, err = run_in_process("run", [NYC, "--output-dir", out, *SMALL])
+    if name == LOCK_FILE:
+        assert_one_line_error(code, err, "lock")
+    else:
+        assert_one_line_error(code, err, "earlier run", name)
+        code, _, err = run_in_process("run", [NYC, "--output-dir", out, "--overwrite", *SMALL])
+        assert code == 0, err
+        assert not (out / name).is_symlink()  # the link went, not its target
+    assert victim.read_text() == "keep"
+
+
+def test_a_folder_named_like_a_run_file_is_refused_even_with_overwrite(tmp_path):
+    out = tmp_path / "out"
+    (out / "air-fcd.xml").mkdir(parents=True)
+    (out / "air-fcd.xml" / "inside.txt").write_text("keep")
+    code, _, err = run_in_process("run", [NYC, "--output-dir", out, "--overwrite", *SMALL])
+    assert_one_line_error(code, err, "folder named like a run's file")
+    assert (out / "air-fcd.xml" / "inside.txt").read_text() == "keep"
+
+
 def test_a_symlink_named_like_a_run_file_is_not_followed(tmp_path):
     out, precious = tmp_path / "out", tmp_path / "precious.xml"
     out.mkdir()

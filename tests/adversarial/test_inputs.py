@@ -7,7 +7,7 @@ from __future__ import annotations
 import time
 
 import pytest
-from conftest import assert_one_line_error, run_in_process, scenario_text
+from conftest import PROJECT, assert_one_line_error, run_in_process, scenario_text
 
 from atnp_sumo.config import SCHEMA
 
@@ -80,6 +80,31 @@ def test_sizes_within_each_limit_but_too_big_together_are_refused_by_the_memory_
     folder = make_scenario(air={"agents": 200_000}, control={"assignment": "proposed"})
     code, _, err = run_in_process("run", [folder, "--output-dir", tmp_path / "out"])
     assert_one_line_error(code, err, "GB of memory", "proposed assignment matrices")
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("overrides", [
+    {},  # the default NYC run
+    {"air.agents": 300, "map.vertiports": 20},  # the Bay Area sweeps' largest
+    {"air.agents": 1000, "map.vertiports": 20},  # issue 13's proposed/density/mcts target
+    {"air.agents": 10_000, "map.vertiports": 100},  # issue 13's full controller
+    {"air.agents": 100_000, "map.vertiports": 500, "control.assignment": "greedy",
+     "control.flight_level": "single", "control.trajectory": "greedy", "mode": "air"},
+])
+def test_the_memory_estimate_lets_the_documented_sizes_run_on_16_gb(overrides):
+    from atnp_sumo import load_scenario
+    from atnp_sumo.runs.resources import check_memory
+
+    scenario = load_scenario(PROJECT / "scenarios" / "nyc").with_overrides(overrides)
+    assert check_memory(scenario, available=16e9) < 0.8 * 16e9
+
+
+def test_a_demand_too_thin_to_end_is_refused_before_stepping(make_scenario, tmp_path):
+    folder = make_scenario(air={"dt_s": 0.01}, demand={"arrival_rate_scale": 0.001})
+    code, _, err = run_in_process("run", [folder, "--output-dir", tmp_path / "out",
+                                          "--mode", "air", "--agents", "3", "--passengers",
+                                          "50", "--set", "sumo.step_length_s=0.01"])
+    assert_one_line_error(code, err, "steps of air.dt_s")
     assert not (tmp_path / "out").exists()
 
 

@@ -22,7 +22,9 @@ LONG = ("--agents", "20", "--passengers", "5000", "--vertiports", "6", "--quiet"
         "--set", "control.assignment=greedy")
 SCHEMAS = {"air-tripinfo.xml": "tripinfo_file.xsd", "air-fcd.xml": "fcd_file.xsd",
            "air-fcd-geo.xml": "fcd_file.xsd", "ground-tripinfo.xml": "tripinfo_file.xsd",
-           "vertiports.add.xml": "additional_file.xsd", "ground.rou.xml": "routes_file.xsd"}
+           "ground-fcd.xml": "fcd_file.xsd", "ground-persons-fcd.xml": "fcd_file.xsd",
+           "vertiports.add.xml": "additional_file.xsd", "ground.rou.xml": "routes_file.xsd",
+           "background.trips.xml": "routes_file.xsd", "background.rou.xml": "routes_file.xsd"}
 
 
 def start(out: Path, *args) -> subprocess.Popen:
@@ -44,11 +46,15 @@ def stepping(out: Path):
     return lambda: fcd.exists() and fcd.stat().st_size > 20_000
 
 
-def assert_valid_files(out: Path, xsd_errors) -> None:
+def assert_valid_files(out: Path, xsd_errors, expected=("air-tripinfo.xml",
+                                                         "ground-tripinfo.xml")) -> None:
+    """Every XML the run left validates; ``expected`` must be there; no temporary file left."""
+    for name in expected:
+        assert (out / name).exists(), name
     for name, schema in SCHEMAS.items():
         if (out / name).exists():
             assert xsd_errors(out / name, schema) == [], name
-    assert not [p.name for p in out.iterdir() if p.name.endswith(".tmp")]
+    assert not [p.name for p in out.iterdir() if p.name.startswith(".")]
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
@@ -90,9 +96,10 @@ def test_repeated_ctrl_c_during_shutdown_still_leaves_valid_files(tmp_path, xsd_
         time.sleep(0.15)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "Traceback" not in err, err
-    # (signals that arrive while SUMO steps are delivered once, after the step)
-    assert not [line for line in err.splitlines() if line and "already stopping" not in line
-                and "before the first step" not in line], err
+    # (signals that arrive while SUMO steps are delivered once, after the step; SUMO may add
+    # its own warnings about the taxis it was stopped with)
+    assert not [line for line in err.splitlines() if line and not line.startswith("Warning:")
+                and "already stopping" not in line], err
     assert json.loads((out / "summary.json").read_text())["status"] == "interrupted"
     assert_valid_files(out, xsd_errors)
 
@@ -131,26 +138,27 @@ def test_gui_without_a_display_fails_fast_with_one_line_and_no_summary(tmp_path)
         assert done.returncode == 2, done.stderr
         lines = done.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("error: ") and "display" in lines[0]
-        assert not (out / "summary.json").exists()
+        assert not out.exists()  # no summary, and no files a next run would have to replace
 
 
-def test_same_seed_same_bytes_for_every_file_but_the_documented_ones(tmp_path):
+def test_same_seed_same_bytes_for_every_file_but_the_documented_ones(tmp_path, xsd_errors):
     """Two same-seed runs in different folders, air and ground with background traffic: every
     file is byte-identical except summary.json's wall-clock figures and SUMO's message log
     (docs/reliability.md)."""
     args = ("--agents", "4", "--passengers", "12", "--vertiports", "4", "--quiet", "--set",
             "ground.background_vehicles_per_hour=120", "--set", "output.ground_fcd=true")
-    for name in ("a", "b"):
-        (tmp_path / name).mkdir()
+    a, b = tmp_path / "a" / "out", tmp_path / "b" / "deeper" / "still" / "out"
+    for folder in (a, b):  # at different depths, each run from its own working folder
+        folder.parent.mkdir(parents=True)
         done = subprocess.run([sys.executable, "-m", "atnp_sumo.run", str(NYC), "--output-dir",
-                               "out", *args], cwd=tmp_path / name, capture_output=True,
+                               "out", *args], cwd=folder.parent, capture_output=True,
                               text=True, timeout=300)
         assert done.returncode == 0, done.stderr
-    a, b = tmp_path / "a" / "out", tmp_path / "b" / "out"
     names = sorted(p.name for p in a.iterdir())
     assert names == sorted(p.name for p in b.iterdir())
     differ = [n for n in names if (a / n).read_bytes() != (b / n).read_bytes()]
     assert set(differ) <= {"summary.json", "sumo-messages.log"}, differ
+    assert_valid_files(a, xsd_errors, expected=list(SCHEMAS))  # after a normal end
     sa, sb = (json.loads((d / "summary.json").read_text()) for d in (a, b))
     for s in (sa, sb):
         for key in ("wall_time_s", "real_time_factor", "timing_s"):
@@ -159,7 +167,7 @@ def test_same_seed_same_bytes_for_every_file_but_the_documented_ones(tmp_path):
 
 
 def test_the_stop_request_ignores_further_signals_and_says_so(capfd):
-    from atnp_sumo.runs.pipeline import StopRequest
+    from atnp_sumo.lifetime import StopRequest
 
     stop = StopRequest()
     stop(signal.SIGINT, None)
