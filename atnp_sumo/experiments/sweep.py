@@ -355,7 +355,8 @@ def execute_run(scenario_dir: str, out_dir: str, log_path: str, settings: dict[s
     status, summary = summary_status(out)
     # the run's own wall time when it wrote one (as for runs found done on a resume)
     wall = (summary or {}).get("wall_time_s") or time.perf_counter() - started
-    if status == "ok" and code == 0:
+    # complete is complete, even if the sweep's stop reached the run as it was exiting
+    if status == "ok" and (code == 0 or (stopped and error is None)):
         return {"status": "ok", "error": "", "wall_time_s": wall, "summary": summary}
     if error is not None:
         status = "failed"  # timed out: stopped by us, its files whole but unfinished

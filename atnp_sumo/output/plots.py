@@ -38,7 +38,8 @@ def _save_atomic(fig, path: Path, **savefig) -> None:
         fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         tmp = Path(name)
         with os.fdopen(fd, "wb") as out:
-            fig.savefig(out, format=path.suffix.lstrip(".") or "png", **savefig)
+            fmt = savefig.pop("format", None) or path.suffix.lstrip(".") or "png"
+            fig.savefig(out, format=fmt, **savefig)
         os.chmod(tmp, 0o644)
         tmp.replace(path)
     except OSError as exc:
