@@ -55,13 +55,10 @@ import numpy as np
 
 from atnp_sumo.config import SCHEMA, Scenario, load_scenario
 from atnp_sumo.errors import InputError
-
-SUMMARY = "summary.json"
-FCD = "air-fcd.xml"
-AIR_TRIPINFO = "air-tripinfo.xml"
-GROUND_TRIPINFO = "ground-tripinfo.xml"
-PASSENGERS = "passengers.csv"
-VERTIPORTS = "vertiports.csv"
+from atnp_sumo.runs.airrun import FCD, PASSENGERS, SUMMARY
+from atnp_sumo.runs.airrun import TRIPINFO as AIR_TRIPINFO
+from atnp_sumo.runs.pipeline import GROUND_TRIPINFO
+from atnp_sumo.runs.pipeline import VERTIPORTS_CSV as VERTIPORTS
 
 WINDOW_S = 60.0  # [s] the paper's track window
 DENSITY_STEPS = (1, 10, 20)  # lookahead samples of the paper's density figure

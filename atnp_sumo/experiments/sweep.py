@@ -54,6 +54,7 @@ from typing import Any
 from atnp_sumo.config import SCHEMA, Scenario, load_scenario
 from atnp_sumo.errors import InputError, read_toml
 from atnp_sumo.lifetime import PARENT_ENV
+from atnp_sumo.runs.airrun import SUMMARY
 
 RESULTS = "results.csv"
 SWEEP_COPY = "sweep.toml"
@@ -276,7 +277,7 @@ def summary_status(out_dir: Path, expected: dict[str, Any] | None = None
     scenario changed since) is "changed". A key the summary lacks counts as its default: it did
     not exist yet when the run was made."""
     try:
-        summary = json.loads((out_dir / "summary.json").read_text(encoding="utf-8"))
+        summary = json.loads((out_dir / SUMMARY).read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return "missing", None
     if not isinstance(summary, dict):

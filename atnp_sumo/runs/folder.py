@@ -21,9 +21,9 @@ from pathlib import Path
 from atnp_sumo.config import SCENARIO_FILE
 from atnp_sumo.errors import InputError
 from atnp_sumo.files import check_output_dir
+from atnp_sumo.runs.airrun import SUMMARY
 
 LOCK_FILE = ".atnp_sumo.lock"
-SUMMARY = "summary.json"
 #: every name a run may write into its folder (besides ``<scenario name>.sumocfg``)
 RUN_FILES = (
     "air-tripinfo.xml", "air-fcd.xml", "air-fcd-geo.xml", "conflicts.csv", "passengers.csv",

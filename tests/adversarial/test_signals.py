@@ -156,6 +156,10 @@ def test_same_seed_same_bytes_for_every_file_but_the_documented_ones(tmp_path, x
         assert done.returncode == 0, done.stderr
     names = sorted(p.name for p in a.iterdir())
     assert names == sorted(p.name for p in b.iterdir())
+    from atnp_sumo.runs.folder import RUN_FILES
+
+    # every file a run with every output on writes is one --overwrite knows to replace
+    assert set(names) <= set(RUN_FILES) | {"nyc.sumocfg"}, set(names) - set(RUN_FILES)
     differ = [n for n in names if (a / n).read_bytes() != (b / n).read_bytes()]
     assert set(differ) <= {"summary.json", "sumo-messages.log"}, differ
     assert_valid_files(a, xsd_errors, expected=list(SCHEMAS))  # after a normal end
