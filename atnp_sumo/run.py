@@ -23,6 +23,7 @@ if __name__ == "__main__":  # before anything else: from here on a signal is a s
     StopRequest.install_for_good()
 
 import argparse
+import os
 import sys
 import tomllib
 import types
@@ -172,4 +173,10 @@ sys.modules[__name__].__class__ = _CommandModule
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    code = main()
+    # The work is done and every file closed. The interpreter's own shutdown would put the
+    # default signal handlers back, and a late Ctrl-C would then turn a finished run into a
+    # killed one (exit -2): leave without it.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
