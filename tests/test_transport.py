@@ -112,14 +112,12 @@ def test_many_small_problems_equal_enumeration():
 def test_exact_ties_between_different_flows_are_bounded():
     # Twelve agents whose rows differ by a constant (carrying passengers to one destination),
     # twelve vertiports: every permutation of the agents over the same columns ties, 12! flows.
-    import atnp_sumo.control.transport as transport
-
     rng = np.random.default_rng(3)
     base = rng.uniform(0, 10_000, 12)
     owed = rng.uniform(0, 5_000, 12)
     cost = owed[:, None] + base[None, :]
-    before = dict(transport.STATS)
     got = k_best_flows(cost, np.ones(12, np.int64), np.ones(12, np.int64), 3, max_pops=200)
     assert 1 <= len(got) <= 3
     assert got[0][0] == pytest.approx(owed.sum() + base.sum())  # every full assignment
-    assert transport.STATS["truncated"] == before["truncated"] + 1
+    assert got.truncated
+    assert not k_best_flows(cost[:3, :3], np.ones(3, np.int64), np.ones(3, np.int64), 3).truncated

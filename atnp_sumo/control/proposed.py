@@ -177,7 +177,14 @@ def rebalance_idle(world: AirWorld, idle: np.ndarray) -> None:
     park_idle(world, idle[~placed])  # only if the slots ran out (they sum to n)
 
 
-def distinct_candidates(world: AirWorld, waiting: np.ndarray, k: int) -> list:
+class Candidates(list):
+    """:func:`distinct_candidates`' assignments; ``truncated``: the tie bound cut the search
+    short (see :func:`~atnp_sumo.control.transport.k_best_flows`)."""
+
+    truncated: bool = False
+
+
+def distinct_candidates(world: AirWorld, waiting: np.ndarray, k: int) -> Candidates:
     """The ``k`` cheapest agent -> vertiport assignments of pairwise distinct cost
     (:func:`~atnp_sumo.control.transport.k_best_flows`), as agent x passenger assignments.
 
@@ -200,8 +207,10 @@ def distinct_candidates(world: AirWorld, waiting: np.ndarray, k: int) -> list:
     rank_in_class = np.arange(row_class.size) - np.repeat(np.cumsum(supply) - supply, supply)
     queue = np.argsort(column, kind="stable")
     queue_start = np.cumsum(capacity) - capacity
-    out = []
-    for _, flow in transport.k_best_flows(classes, supply, capacity, k):
+    flows = transport.k_best_flows(classes, supply, capacity, k)
+    out = Candidates()
+    out.truncated = flows.truncated
+    for _, flow in flows:
         # Class r sends its first units (agents in index order) to its columns in order.
         sent = flow.sum(axis=1)
         keep = rank_in_class < sent[row_class[agents_by_class]]
@@ -289,9 +298,8 @@ class ProposedAssignment(AssignmentPolicy):
             self._place_idle(world, free)
             return
         if self.candidates == "distinct":
-            before = transport.STATS["truncated"]
             candidates = distinct_candidates(world, waiting, self.k)
-            self.truncated += transport.STATS["truncated"] - before
+            self.truncated += candidates.truncated
         else:
             cost = matching_costs(world, waiting)
             candidates = k_best_candidates(cost, pax.origin[waiting], self.k)

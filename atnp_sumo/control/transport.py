@@ -49,8 +49,12 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 COST_TOLERANCE = 1e-5  # [cost units] flows closer than this in cost count as one (the authors')
-#: How often :func:`k_best_flows` ran and how often it stopped at ``max_pops`` (per process).
-STATS = {"calls": 0, "truncated": 0}
+
+
+class Flows(list):
+    """:func:`k_best_flows`'s ``[(cost, F)]``; ``truncated`` says it stopped at ``max_pops``."""
+
+    truncated: bool = False
 
 
 @dataclass
@@ -64,14 +68,14 @@ class _Node:
 
 
 def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
-                 max_pops: int | None = None) -> list[tuple[float, np.ndarray]]:
+                 max_pops: int | None = None) -> Flows:
     """The ``k`` cheapest flows of pairwise distinct cost (see the module docstring).
 
     ``max_pops`` (default ``50 k``) bounds the nodes taken from the heap. Flows of exactly equal
     cost that are not relabellings of each other (agents carrying passengers to one destination
     have cost rows that differ by a constant, so swapping them ties) are each a node, and their
     number can grow combinatorially; when the bound is reached the distinct costs found so far
-    are returned (always at least the optimum), and ``STATS["truncated"]`` counts it.
+    are returned (always at least the optimum), and the result's ``truncated`` says so.
 
     ``cost`` is ``(R, C)`` finite, ``supply`` ``(R,)`` and ``capacity`` ``(C,)`` non-negative
     integers. Returns ``[(cost, F)]`` in increasing cost, ``F`` of shape ``(R, C)``; rows ship
@@ -96,18 +100,17 @@ def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
         capacity = np.append(capacity, spare)
     solver = _Solver(cost, supply, capacity)
     root = solver.root()
-    out: list[tuple[float, np.ndarray]] = []
+    out = Flows()
     heap: list = []
     counter = itertools.count()
     heapq.heappush(heap, (root.cost, next(counter), root))
     last = -np.inf
     pops = 0
     limit = 50 * k if max_pops is None else int(max_pops)
-    STATS["calls"] += 1
     while heap and len(out) < k:
         pops += 1
         if pops > limit and out:
-            STATS["truncated"] += 1
+            out.truncated = True
             break
         _, _, node = heapq.heappop(heap)
         if not node.exact:
