@@ -143,7 +143,7 @@ def safe_run_id(text: str, settings: dict[str, Any]) -> str:
     digest = hashlib.sha1(json.dumps(settings, sort_keys=True, default=str).encode()).hexdigest()
     if len(name) > MAX_RUN_ID:
         name = f"{name[:MAX_RUN_ID - 9]}_{digest[:8]}"
-    if name in RESERVED_NAMES:
+    if name.lower() in {n.lower() for n in RESERVED_NAMES}:
         name = f"run_{name}"
     return name
 
@@ -162,11 +162,12 @@ def _run_ids(settings_list: list[dict[str, Any]], fixed: dict[str, Any],
                or len({json.dumps(s.get(k), sort_keys=True) for s in settings_list}) > 1]
     ids = [safe_run_id("_".join(_slug(k, s[k]) for k in varying if k in s), s)
            for s in settings_list]
+    # compared without case: "A" and "a" are one folder on macOS's and Windows' file systems
     seen: dict[str, int] = {}
     for run_id in ids:
-        seen[run_id] = seen.get(run_id, 0) + 1
+        seen[run_id.lower()] = seen.get(run_id.lower(), 0) + 1
     for i, settings in enumerate(settings_list):
-        if seen[ids[i]] > 1:
+        if seen[ids[i].lower()] > 1:
             digest = hashlib.sha1(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:6]
             ids[i] = f"{ids[i]}_{digest}"
     return ids

@@ -149,21 +149,24 @@ def test_an_output_file_path_that_is_a_folder(tmp_path, command, flag):
     assert list(folder.iterdir()) == []
 
 
-HOSTILE = [".", "..", "a/b", "../../x", "logs", "results.csv", "sweep.toml", "plots",
-           "report.md", "-rf", "", " ", "x" * 500, "é", "\x00", ".hidden", "a\\b"]
+HOSTILE = [".", "..", "a/b", "../../x", "logs", "LOGS", "Results.CSV", "results.csv",
+           "sweep.toml", "plots", "report.md", "-rf", "", " ", "x" * 500, "é", "\x00", ".hidden",
+           "a\\b"]
 
 
 @pytest.mark.parametrize("value", HOSTILE, ids=[repr(v)[:20] for v in HOSTILE])
 def test_a_run_id_is_always_one_safe_folder_name(value):
     rid = safe_run_id(value, {"k": value})
     assert rid == Path(rid).name and rid not in ("", ".", "..")
-    assert not rid.startswith((".", "-")) and rid not in RESERVED_NAMES
+    assert not rid.startswith((".", "-"))
+    assert rid.lower() not in {n.lower() for n in RESERVED_NAMES}
     assert len(rid) <= 120 and set(rid) <= set(
         "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789.+_-")
 
 
 def test_hostile_axis_values_give_distinct_safe_run_ids(tmp_path):
-    values = ", ".join(f'"{v}"' for v in (".", "..", "a/b", "logs", "results.csv", "a-b"))
+    values = ", ".join(f'"{v}"' for v in (".", "..", "a/b", "logs", "results.csv", "a-b",
+                                          "A-B"))
     sweep_file = tmp_path / "s.toml"
     sweep_file.write_text(f'scenario = "{NYC}"\n[[block]]\n"name" = [{values}]\n')
     # names are checked as scenario values: the sweep refuses them before any run
@@ -171,6 +174,7 @@ def test_hostile_axis_values_give_distinct_safe_run_ids(tmp_path):
     assert_one_line_error(code, err, "name")
     sweep_file.write_text(f'scenario = "{NYC}"\n[[block]]\n"map.population" = [{values}]\n')
     ids = [r.run_id for r in load_sweep(sweep_file).runs]
-    assert len(set(ids)) == len(ids) == 6
+    assert len({i.lower() for i in ids}) == len(ids) == 7  # distinct even without case
     for rid in ids:
-        assert rid == Path(rid).name and not rid.startswith(".") and rid not in RESERVED_NAMES
+        assert rid == Path(rid).name and not rid.startswith(".")
+        assert rid.lower() not in {n.lower() for n in RESERVED_NAMES}
