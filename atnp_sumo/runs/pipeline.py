@@ -83,8 +83,6 @@ class Execution:
     summary: dict
     air_run: AirRun
     table: VertiportTable
-    output_dir: Path
-    interrupted: bool
 
 
 def check_step_length(scenario: Scenario) -> None:
@@ -238,7 +236,7 @@ def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
         if "ground" in extra and extra["ground"]["sumo_warnings"]:
             notify(f"note: SUMO wrote {extra['ground']['sumo_warnings']} warning(s) to "
                    f"{out_dir / SUMO_LOG}")
-        return Execution(summary, air_run, table, out_dir, interrupted)
+        return Execution(summary, air_run, table)
     except Exception as exc:
         stop.requested = True  # a signal from now on changes nothing
         with contextlib.suppress(Exception):  # the first error is the one to report
