@@ -107,6 +107,7 @@ _SAME = 1e-12  # [rad/s or rad] a discrete action this close to the greedy one d
 
 DISTANCE_REWARDS = ("negative", "inverse")
 CONFLICT_CHECKS = ("samples", "continuous")
+ENGINES = ("compiled", "reference")  # numba (control/mcts_kernel.py) or the Python oracle
 _LAND = None  # the "land" action in a node's action list
 _TWO_PI = 2.0 * math.pi
 
@@ -306,7 +307,8 @@ class MctsTrajectory(TrajectoryPolicy):
                  iterations: int = ITERATIONS, depth: int = DEPTH,
                  exploration: float = EXPLORATION, r_los: float = R_LOS, r_nmac: float = R_NMAC,
                  r_land: float = R_LAND, discount: float = DISCOUNT, passes: int = 1,
-                 distance_reward: str = "negative", conflict_check: str = "samples"):
+                 distance_reward: str = "negative", conflict_check: str = "samples",
+                 engine: str = "compiled"):
         if not isinstance(rng, np.random.Generator):
             raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
         _check_real("lookahead_s", lookahead_s, positive=True)
@@ -325,6 +327,9 @@ class MctsTrajectory(TrajectoryPolicy):
             raise ValueError(f"conflict_check must be one of {CONFLICT_CHECKS}, "
                              f"got {conflict_check!r}")
         self.continuous = conflict_check == "continuous"
+        if engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+        self.engine = engine
         if not (math.isfinite(discount) and 0.0 < discount <= 1.0):
             raise ValueError(f"discount must lie in (0, 1], got {discount!r}")
         self.rng = rng
@@ -354,7 +359,8 @@ class MctsTrajectory(TrajectoryPolicy):
                    iterations=settings.get("mcts_iterations", ITERATIONS),
                    depth=settings.get("mcts_depth", DEPTH),
                    distance_reward=settings.get("mcts_distance_reward", "negative"),
-                   conflict_check=settings.get("mcts_conflict_check", "samples"))
+                   conflict_check=settings.get("mcts_conflict_check", "samples"),
+                   engine=settings.get("mcts_engine", "compiled"))
 
     def lookahead_steps(self, params: AirParams) -> int:
         """Steps of the trigger rollout: ``lookahead_s / dt``, rounded up (at least 1)."""
@@ -375,7 +381,18 @@ class MctsTrajectory(TrajectoryPolicy):
             return actions
         greedy_omega = actions.omega.copy()
         greedy_heading = actions.takeoff_heading.copy()
-        kernel = _Kernel(p)
+        if self.engine == "compiled":
+            self._plan_compiled(roll, searched, actions, greedy_omega, greedy_heading)
+        else:
+            self._plan_reference(roll, searched, actions, greedy_omega, greedy_heading)
+        changed = (actions.omega != greedy_omega) | (actions.takeoff_heading != greedy_heading)
+        self.stats["changed"] += int(np.count_nonzero(changed))
+        return actions
+
+    def _plan_reference(self, roll: JointRollout, searched: np.ndarray, actions: Actions,
+                        greedy_omega: np.ndarray, greedy_heading: np.ndarray) -> None:
+        # Alternating maximisation, one Python search at a time: the oracle of the compiled one.
+        kernel = _Kernel(roll.params)
         for _ in range(self.passes):
             for li in searched.tolist():
                 agent = int(roll.agents[li])
@@ -391,9 +408,48 @@ class MctsTrajectory(TrajectoryPolicy):
                     roll.refly(li, heading=choice)
                 else:
                     roll.refly(li, omega=choice)
-        changed = (actions.omega != greedy_omega) | (actions.takeoff_heading != greedy_heading)
-        self.stats["changed"] += int(np.count_nonzero(changed))
-        return actions
+
+    def _plan_compiled(self, roll: JointRollout, searched: np.ndarray, actions: Actions,
+                       greedy_omega: np.ndarray, greedy_heading: np.ndarray) -> None:
+        # The same alternating maximisation in one compiled call (control/mcts_kernel.py).
+        from atnp_sumo.control import mcts_kernel
+
+        p = roll.params
+        kernel = _Kernel(p)
+        agents = roll.agents[searched]
+        departing = roll.departing[searched]
+        greedy = np.where(departing, greedy_heading[agents], greedy_omega[agents])
+        # Each search's root actions, in the reference's order: its greedy action, then the
+        # discrete ones that differ from it.
+        w = kernel.omega_max
+        discrete = np.where(departing[:, None], np.array([TAKEOFF_HEADINGS]),
+                            np.array([[0.0, -w, w, np.nan]]))
+        distinct = np.abs(discrete - greedy[:, None]) > _SAME  # NaN compares False: dropped
+        root = np.full((searched.size, mcts_kernel.MAX_CHILDREN), np.nan)
+        root[:, 0] = greedy
+        order = np.argsort(~distinct, axis=1, kind="stable")
+        count = distinct.sum(axis=1)
+        root[:, 1:] = np.take_along_axis(discrete, order, axis=1)
+        root[:, 1:][np.arange(4)[None, :] >= count[:, None]] = np.nan
+        root_count = 1 + count
+        # refly() wraps a takeoff heading the way the simulator does.
+        wrapped = np.angle(np.exp(1j * np.nan_to_num(root)))
+        current = np.where(departing, actions.takeoff_heading[agents], actions.omega[agents])
+        reach = p.los_m + 2.0 * self.depth * p.step_m + NEIGHBOUR_SLACK_M
+        start, index = mcts_kernel.neighbourhoods(
+            np.vstack((roll.x[0], roll.y[0])), roll.level.astype(np.int64),
+            np.ascontiguousarray(roll.airborne[1]), searched.astype(np.int64), reach)
+        searches = mcts_kernel.plan_searches(
+            roll.x, roll.y, roll.airborne, roll.heading0, roll.departing, roll.tx, roll.ty,
+            searched.astype(np.int64), current, root, wrapped, root_count.astype(np.int64),
+            start, index, self.passes, self.iterations, self.depth, kernel.dt, kernel.step_m,
+            kernel.omega_max, kernel.d_land, kernel.radius, kernel.half_turn, kernel.trap,
+            p.los_m, NEIGHBOUR_SLACK_M, p.los_m ** 2, p.nmac_m ** 2, self.r_los, self.r_nmac,
+            self.r_land, self.discount, self.distance_reward == "inverse", self.continuous,
+            np.asarray(self._c_sqrt_log), np.asarray(self._inv_sqrt))
+        self.stats["searches"] += int(searches)
+        actions.takeoff_heading[agents[departing]] = current[departing]
+        actions.omega[agents[~departing]] = current[~departing]
 
     # ------------------------------------------------------------------------------------------
     # One UCT search for participant li; returns its chosen omega or takeoff heading.

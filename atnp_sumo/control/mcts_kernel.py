@@ -1,0 +1,416 @@
+"""The UCT searches of :mod:`atnp_sumo.control.mcts`, compiled with numba.
+
+:meth:`MctsTrajectory._search <atnp_sumo.control.mcts.MctsTrajectory._search>` is the reference:
+this module runs the same search, operation for operation, so a plan is bit-identical to it (the
+tests compare the two on random worlds and whole runs). What makes that hold:
+
+* **The same floating-point operations in the same order.** numba compiles without fast-math,
+  so LLVM neither reorders nor fuses them; ``min``/``max`` are written as the comparisons Python
+  makes (the first of equal values wins), so even the sign of a zero turn rate is the same.
+* **The same elementary functions.** ``cos``, ``sin`` and ``atan2`` call the C library as
+  CPython does. CPython's ``math.hypot`` is its own algorithm (scaled, compensated, with a
+  correction step), not the C library's, and differs from it in the last bit for about 0.1 % of
+  arguments; :func:`cpython_hypot` is that algorithm. ``numpy.hypot``, which the reference uses
+  for neighbourhoods, is the C library's, as numba's ``math.hypot`` is. ``math.remainder`` is
+  exact in IEEE arithmetic; :func:`ieee_remainder` is CPython's way of computing it.
+
+Everything a search needs is passed in flat arrays: the joint rollout's samples (changed in place
+by the re-flights, as :meth:`JointRollout.refly <atnp_sumo.control.mcts.JointRollout.refly>`
+does), the neighbourhoods in compressed rows, and each searched agent's root actions. The tree
+lives in arrays allocated once per call, sized by the iteration count (a search expands at most
+one node per iteration). Compiled functions are cached on disk beside this file (numba's
+``cache=True``), so only the first run on a machine pays the compilation (a few seconds).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_TWO_PI = 2.0 * math.pi
+_HALF_PI = math.pi / 2
+_LAND = 0  # root-free action lists: 0 = "land", 1..3 = the turn rates 0, -omega_max, +omega_max
+_DBL_MIN = 2.2250738585072014e-308
+MAX_CHILDREN = 5  # a departing root: its greedy heading and the paper's four
+
+
+@njit(cache=True)
+def _split(x):
+    t = x * 134217729.0  # Veltkamp's constant, 2 ** 27 + 1
+    hi = t - (t - x)
+    return hi, x - hi
+
+
+@njit(cache=True)
+def _exact_square(x):
+    # Dekker's product: hi + lo == x * x exactly.
+    xh, xl = _split(x)
+    p = xh * xh
+    q = xh * xl + xl * xh
+    hi = p + q
+    return hi, p - hi + q + xl * xl
+
+
+@njit(cache=True)
+def cpython_hypot(a, b):
+    """``math.hypot(a, b)`` as CPython 3.11+ computes it (``vector_norm`` for two coordinates)."""
+    a = abs(a)
+    b = abs(b)
+    largest = b if b > a else a
+    if math.isinf(a) or math.isinf(b):
+        return math.inf
+    if math.isnan(a) or math.isnan(b):
+        return math.nan
+    if largest == 0.0:
+        return largest
+    _, exponent = math.frexp(largest)
+    if exponent < -1023:  # subnormal: scale up first, as CPython does
+        return _DBL_MIN * _hypot_normal(a / _DBL_MIN, b / _DBL_MIN, largest / _DBL_MIN)
+    return _hypot_normal(a, b, largest)
+
+
+@njit(cache=True)
+def _hypot_normal(a, b, largest):
+    _, exponent = math.frexp(largest)
+    scale = math.ldexp(1.0, -exponent)
+    csum, frac1, frac2 = 1.0, 0.0, 0.0
+    for x in (a * scale, b * scale):
+        hi, lo = _exact_square(x)
+        total = csum + hi
+        frac2 += (csum - total) + hi
+        csum = total
+        frac1 += lo
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
+    hi, lo = _exact_square(h)
+    hi, lo = -hi, -lo
+    total = csum + hi
+    frac2 += (csum - total) + hi
+    csum = total
+    frac1 += lo
+    x = csum - 1.0 + (frac1 + frac2)
+    h += x / (2.0 * h)
+    return h / scale
+
+
+@njit(cache=True)
+def ieee_remainder(x, y):
+    """``math.remainder(x, y)`` for finite ``x`` and ``y > 0`` (exact, as CPython computes it)."""
+    absx = abs(x)
+    absy = abs(y)
+    m = np.fmod(absx, absy)
+    c = absy - m
+    if m < c:
+        r = m
+    elif m > c:
+        r = -c
+    else:
+        r = m - 2.0 * np.fmod(0.5 * (absx - m), absy)
+    return math.copysign(1.0, x) * r
+
+
+@njit(cache=True)
+def greedy_turn(x, y, h, tx, ty, dt, omega_max, radius, half_turn, trap):
+    """:meth:`atnp_sumo.control.mcts._Kernel.greedy`: the greedy turn rate with orbit escape."""
+    error = ieee_remainder(math.atan2(ty - y, tx - x) - h, _TWO_PI)
+    omega = error / dt
+    if -omega_max > omega:
+        omega = -omega_max
+    if omega_max < omega:
+        omega = omega_max
+    side = 1.0 if error >= 0.0 else -1.0
+    if trap > 0.0 and math.isfinite(radius):
+        centre = h + side * (_HALF_PI + half_turn)
+        cx = x + radius * math.cos(centre)
+        cy = y + radius * math.sin(centre)
+        if cpython_hypot(tx - cx, ty - cy) < trap:
+            return 0.0
+    return omega
+
+
+@njit(cache=True)
+def neighbourhoods(x0, level, airborne1, searched, reach):
+    """For each searched participant, the others on a compatible level, airborne after the first
+    step and closer than ``reach`` now (``numpy.hypot``), ascending; as compressed rows
+    ``(start, index)``. A uniform grid of cells a little wider than ``reach`` finds them."""
+    n = x0.shape[1]
+    cell = reach * 1.001 + 1.0
+    cx = np.floor(x0[0] / cell).astype(np.int64)
+    cy = np.floor(x0[1] / cell).astype(np.int64)
+    span = np.int64(1) << 31
+    key = (cx + span) * (2 * span) + (cy + span)
+    order = np.argsort(key, kind="mergesort")
+    sorted_key = key[order]
+    start = np.zeros(searched.size + 1, np.int64)
+    found = np.empty(16, np.int64)
+    count = 0
+    scratch = np.empty(n, np.int64)
+    for s in range(searched.size):
+        li = searched[s]
+        m = 0
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                k = (cx[li] + dx + span) * (2 * span) + (cy[li] + dy + span)
+                lo = np.searchsorted(sorted_key, k, side="left")
+                hi = np.searchsorted(sorted_key, k, side="right")
+                for q in range(lo, hi):
+                    j = order[q]
+                    if j == li or not airborne1[j]:
+                        continue
+                    if not (level[j] == level[li] or level[j] < 0 or level[li] < 0):
+                        continue
+                    if math.hypot(x0[0, j] - x0[0, li], x0[1, j] - x0[1, li]) < reach:
+                        scratch[m] = j
+                        m += 1
+        block = np.sort(scratch[:m])
+        if count + m > found.size:
+            grown = np.empty(max(2 * found.size, count + m), np.int64)
+            grown[:count] = found[:count]
+            found = grown
+        found[count:count + m] = block
+        count += m
+        start[s + 1] = count
+    return start, found[:count]
+
+
+@njit(cache=True)
+def _fly(x, y, h, omega, k, seen_from_end, tx, ty, dt, step_m, inverse, continuous, los2,
+         nmac2, r_los, r_nmac, ox0, oy0, ox1, oy1, oacross, ocount):
+    # Step k (0-based) of the searched agent: the new state and the step's reward.
+    sx, sy = x, y
+    h = h + omega * dt
+    x = x + step_m * math.cos(h)
+    y = y + step_m * math.sin(h)
+    d = cpython_hypot(tx - x, ty - y)
+    r = step_m / (1.0 if d < 1.0 else d) if inverse else -d / step_m
+    m = ocount[k]
+    if m > 0:
+        closest = math.inf
+        if not continuous or seen_from_end:
+            for q in range(m):
+                ex = ox1[k, q] - x
+                ey = oy1[k, q] - y
+                g = ex * ex + ey * ey
+                if g < closest:
+                    closest = g
+        else:
+            ux, uy = x - sx, y - sy
+            for q in range(m):
+                if not oacross[k, q]:  # a neighbour taking off: seen at the step's end only
+                    ex = ox1[k, q] - x
+                    ey = oy1[k, q] - y
+                    g = ex * ex + ey * ey
+                else:
+                    rx, ry = ox0[k, q] - sx, oy0[k, q] - sy
+                    vx, vy = (ox1[k, q] - ox0[k, q]) - ux, (oy1[k, q] - oy0[k, q]) - uy
+                    a = vx * vx + vy * vy
+                    if a <= 0.0:
+                        s = 1.0
+                    else:
+                        # Python's min(1.0, max(0.0, v)): the first of equal values wins.
+                        s = -(rx * vx + ry * vy) / a
+                        s = s if s > 0.0 else 0.0
+                        s = s if s < 1.0 else 1.0
+                    gx, gy = rx + s * vx, ry + s * vy
+                    g = gx * gx + gy * gy
+                if g < closest:
+                    closest = g
+        if closest < nmac2:
+            r += r_nmac
+        elif closest < los2:
+            r += r_los
+    return x, y, h, r
+
+
+@njit(cache=True)
+def plan_searches(rx, ry, airborne, heading0, departing, tx, ty, searched, current,
+                  root_actions, root_wrapped, root_count, near_start, near_index,
+                  passes, iterations, depth, dt, step_m, omega_max, d_land, radius, half_turn,
+                  trap, los_m, slack, los2, nmac2, r_los, r_nmac, r_land, gamma, inverse,
+                  continuous, c_sqrt_log, inv_sqrt):
+    """Alternating maximisation over ``searched`` (participant indices): one UCT search each,
+    ``passes`` times, re-flying an agent whose action changes. ``current`` (the joint action of
+    each searched agent: a turn rate, or a takeoff heading for a departing one) is updated in
+    place, as are the rollout's ``rx, ry, airborne``. Returns the number of searches run."""
+    steps = rx.shape[0] - 1
+    width = 1
+    for s in range(searched.size):
+        width = max(width, near_start[s + 1] - near_start[s])
+    ox0 = np.empty((depth, width))
+    oy0 = np.empty((depth, width))
+    ox1 = np.empty((depth, width))
+    oy1 = np.empty((depth, width))
+    oacross = np.empty((depth, width), np.bool_)
+    ocount = np.zeros(depth, np.int64)
+    nodes = iterations + 1
+    nx = np.empty(nodes)
+    ny = np.empty(nodes)
+    nh = np.empty(nodes)
+    nr = np.empty(nodes)
+    nk = np.empty(nodes, np.int64)
+    nleaf = np.empty(nodes, np.bool_)
+    nkind = np.empty(nodes, np.int64)  # 0 root, 1 flying, 2 within d_land (land offered)
+    nkids = np.empty((nodes, MAX_CHILDREN), np.int64)
+    nnkids = np.empty(nodes, np.int64)
+    nN = np.empty(nodes, np.int64)
+    nW = np.empty(nodes)
+    nQ = np.empty(nodes)
+    nB = np.empty(nodes)
+    path = np.empty(depth + 2, np.int64)
+    turns = np.array([0.0, -omega_max, omega_max])
+    searches = 0
+    for _ in range(passes):
+        for s in range(searched.size):
+            li = searched[s]
+            x0, y0, h0 = rx[0, li], ry[0, li], heading0[li]
+            gx, gy = tx[li], ty[li]
+            is_departing = departing[li]
+            # The neighbourhood's samples 1..depth that could be within LOS of the agent.
+            for k in range(1, depth + 1):
+                reach = los_m + k * step_m + slack
+                m = 0
+                for q in range(near_start[s], near_start[s + 1]):
+                    j = near_index[q]
+                    if not airborne[k, j]:
+                        continue
+                    dq = math.hypot(rx[k, j] - x0, ry[k, j] - y0)
+                    if continuous:
+                        dp = math.hypot(rx[k - 1, j] - x0, ry[k - 1, j] - y0)
+                        if not ((dq if not (dp < dq) else dp) < reach + step_m):
+                            continue
+                    elif not dq < reach:
+                        continue
+                    ox0[k - 1, m] = rx[k - 1, j]
+                    oy0[k - 1, m] = ry[k - 1, j]
+                    ox1[k - 1, m] = rx[k, j]
+                    oy1[k - 1, m] = ry[k, j]
+                    oacross[k - 1, m] = airborne[k - 1, j]
+                    m += 1
+                ocount[k - 1] = m
+            n_root = root_count[s]
+            # Node 0 is the root (the agent now); a node is the state after the action that led
+            # to it, and nr is that step's reward.
+            nx[0], ny[0], nh[0], nr[0], nk[0] = x0, y0, h0, 0.0, 0
+            nleaf[0], nkind[0], nnkids[0] = False, 0, 0
+            nN[0], nW[0], nQ[0], nB[0] = 0, 0.0, 0.0, 0.0
+            used = 1
+            for _it in range(iterations):
+                node = 0
+                plen = 1
+                path[0] = 0
+                tail = 0.0
+                while not nleaf[node]:
+                    kind = nkind[node]
+                    n_acts = n_root if kind == 0 else (3 if kind == 1 else 4)
+                    if nnkids[node] < n_acts:
+                        a = nnkids[node]
+                        k = nk[node] + 1
+                        if kind == 2 and a == _LAND:
+                            x, y, h, r, leaf = nx[node], ny[node], nh[node], r_land, True
+                        else:
+                            if kind == 0:
+                                action = root_actions[s, a]
+                            elif kind == 1:
+                                action = turns[a]
+                            else:
+                                action = turns[a - 1]
+                            if node == 0 and is_departing:
+                                x, y, h, r = _fly(x0, y0, action, 0.0, 0, True, gx, gy, dt,
+                                                  step_m, inverse, continuous, los2, nmac2,
+                                                  r_los, r_nmac, ox0, oy0, ox1, oy1, oacross,
+                                                  ocount)
+                            else:
+                                x, y, h, r = _fly(nx[node], ny[node], nh[node], action, k - 1,
+                                                  False, gx, gy, dt, step_m, inverse,
+                                                  continuous, los2, nmac2, r_los, r_nmac, ox0,
+                                                  oy0, ox1, oy1, oacross, ocount)
+                            leaf = k >= depth
+                        child = used
+                        used += 1
+                        nx[child], ny[child], nh[child], nr[child], nk[child] = x, y, h, r, k
+                        nleaf[child] = leaf
+                        nnkids[child] = 0
+                        nN[child], nW[child], nQ[child], nB[child] = 0, 0.0, 0.0, 0.0
+                        if not leaf:
+                            near_target = cpython_hypot(gx - x, gy - y) < d_land
+                            nkind[child] = 2 if near_target else 1
+                            # The greedy rollout from the new node down to the horizon.
+                            value, weight = 0.0, 1.0
+                            kk = k
+                            landed = False
+                            while kk < depth:
+                                if cpython_hypot(gx - x, gy - y) < d_land:
+                                    tail = value + weight * r_land
+                                    landed = True
+                                    break
+                                omega = greedy_turn(x, y, h, gx, gy, dt, omega_max, radius,
+                                                    half_turn, trap)
+                                x, y, h, rr = _fly(x, y, h, omega, kk, False, gx, gy, dt,
+                                                   step_m, inverse, continuous, los2, nmac2,
+                                                   r_los, r_nmac, ox0, oy0, ox1, oy1,
+                                                   oacross, ocount)
+                                value += weight * rr
+                                weight *= gamma
+                                kk += 1
+                            if not landed:
+                                tail = value
+                        nkids[node, nnkids[node]] = child
+                        nnkids[node] += 1
+                        path[plen] = child
+                        plen += 1
+                        break
+                    # UCB1: Q + c sqrt(ln N / n); the first maximum wins ties.
+                    bonus = c_sqrt_log[nN[node]]
+                    best = nkids[node, 0]
+                    best_ucb = nQ[best] + bonus * nB[best]
+                    for c in range(1, nnkids[node]):
+                        kid = nkids[node, c]
+                        u = nQ[kid] + bonus * nB[kid]
+                        if u > best_ucb:
+                            best, best_ucb = kid, u
+                    node = best
+                    path[plen] = node
+                    plen += 1
+                # Back up: the return from each node on the path includes its own step's reward.
+                value = tail
+                for p in range(plen - 1, -1, -1):
+                    node = path[p]
+                    if node:
+                        value = nr[node] + gamma * value
+                    n = nN[node] + 1
+                    nN[node] = n
+                    nW[node] += value
+                    nQ[node] = nW[node] / n
+                    nB[node] = inv_sqrt[n]
+            best_a = 0
+            best_q = nQ[nkids[0, 0]]
+            for c in range(1, nnkids[0]):
+                q = nQ[nkids[0, c]]
+                if q > best_q:
+                    best_a, best_q = c, q
+            searches += 1
+            choice = root_actions[s, best_a]
+            if choice == current[s]:
+                continue  # the rollout already flies this action
+            current[s] = choice
+            # Re-fly the agent greedily from its new first step, as later searches see it.
+            px, py = x0, y0
+            if is_departing:
+                h = root_wrapped[s, best_a]
+                omega = 0.0
+            else:
+                h = h0
+                omega = choice
+            live = True
+            for k in range(steps):
+                if k > 0:
+                    if cpython_hypot(gx - px, gy - py) < d_land:
+                        live = False
+                    omega = greedy_turn(px, py, h, gx, gy, dt, omega_max, radius, half_turn,
+                                        trap)
+                h += omega * dt
+                px += step_m * math.cos(h)
+                py += step_m * math.sin(h)
+                rx[k + 1, li], ry[k + 1, li], airborne[k + 1, li] = px, py, live
+    return searches

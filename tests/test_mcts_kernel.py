@@ -1,0 +1,120 @@
+"""The compiled MCTS (control/mcts_kernel.py) against its oracle, the pure-Python reference
+search: the elementary functions bit for bit, then whole plans and whole runs."""
+
+import copy
+import math
+
+import numpy as np
+import pytest
+
+from atnp_sumo.air.world import AirParams
+from atnp_sumo.control import mcts_kernel
+from atnp_sumo.control.mcts import NEIGHBOUR_SLACK_M, JointRollout, MctsTrajectory, _Kernel
+from atnp_sumo.control.trajectory import greedy_actions
+from tests.test_mcts import Recorder, busy_world, random_world, run
+
+
+def test_hypot_is_cpythons_to_the_last_bit():
+    rng = np.random.default_rng(0)
+    n = 200_000
+    a = rng.normal(size=n) * rng.choice([1e-3, 1.0, 1e3, 1e5, 1e150], n)
+    b = rng.normal(size=n) * rng.choice([1e-2, 1.0, 1e4, 1e-150], n)
+    special = [0.0, -0.0, 5e-324, -3e-310, 1e-308, 1.7e308, math.inf, -math.inf, math.nan, 3.0]
+    a = np.concatenate((a, np.repeat(special, len(special))))
+    b = np.concatenate((b, np.tile(special, len(special))))
+    ours = np.array([mcts_kernel.cpython_hypot(x, y) for x, y in zip(a, b, strict=True)])
+    theirs = np.array([math.hypot(x, y) for x, y in zip(a.tolist(), b.tolist(), strict=True)])
+    assert np.array_equal(ours, theirs, equal_nan=True)
+    # The C library's hypot (numpy's) does differ from CPython's: the reason for this function.
+    assert np.count_nonzero(np.hypot(a[:n], b[:n]) != theirs[:n]) > 0
+
+
+def test_remainder_is_exact():
+    rng = np.random.default_rng(1)
+    x = np.concatenate((rng.normal(size=100_000) * rng.choice([1.0, 10.0, 1e3], 100_000),
+                        [0.0, -0.0, math.pi, -math.pi, 2 * math.pi, 3 * math.pi, -3 * math.pi]))
+    ours = np.array([mcts_kernel.ieee_remainder(v, 2 * math.pi) for v in x])
+    theirs = np.array([math.remainder(v, 2 * math.pi) for v in x.tolist()])
+    assert np.array_equal(ours, theirs)
+    assert np.array_equal(np.signbit(ours), np.signbit(theirs))
+
+
+@pytest.mark.parametrize("params", [AirParams(), AirParams(landing_radius_m=3000.0)])
+def test_greedy_turn_is_the_reference_kernel(params):
+    kernel = _Kernel(params)
+    rng = np.random.default_rng(2)
+    for _ in range(20_000):
+        x, y, tx, ty = rng.uniform(-5000, 5000, 4)
+        h = rng.uniform(-4, 4)
+        ours = mcts_kernel.greedy_turn(x, y, h, tx, ty, kernel.dt, kernel.omega_max,
+                                       kernel.radius, kernel.half_turn, kernel.trap)
+        theirs = kernel.greedy(x, y, h, tx, ty)
+        assert ours == theirs and math.copysign(1, ours) == math.copysign(1, theirs)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_neighbourhoods_are_the_reference_ones(seed):
+    world = random_world(np.random.default_rng(seed), n=300, side=40_000.0, levels=2)
+    roll = JointRollout(world, greedy_actions(world), 6)
+    searched = np.arange(len(roll), dtype=np.int64)
+    depth = 4
+    reach = world.params.los_m + 2.0 * depth * world.params.step_m + NEIGHBOUR_SLACK_M
+    start, index = mcts_kernel.neighbourhoods(
+        np.vstack((roll.x[0], roll.y[0])), roll.level.astype(np.int64),
+        np.ascontiguousarray(roll.airborne[1]), searched, reach)
+    for li in searched:
+        expected = roll.neighbours(int(li), depth)
+        np.testing.assert_array_equal(index[start[li]:start[li + 1]], expected)
+    assert start[-1] > len(roll)  # the worlds are dense enough to test something
+
+
+SETTINGS = [
+    {},
+    {"conflict_check": "continuous"},
+    {"distance_reward": "inverse"},
+    {"iterations": 3},
+    {"iterations": 200, "depth": 6, "passes": 2},
+    {"depth": 1, "lookahead_s": 20.0},
+]
+
+
+@pytest.mark.parametrize("settings", SETTINGS,
+                         ids=lambda s: ",".join(map(str, s.items())) or "default")
+@pytest.mark.parametrize("seed", range(5))
+def test_a_plan_is_the_reference_plan_bit_for_bit(settings, seed):
+    world = random_world(np.random.default_rng(seed), n=60, side=12_000.0, levels=2)
+    plans = {}
+    for engine in ("compiled", "reference"):
+        policy = MctsTrajectory(np.random.default_rng(0), engine=engine, **settings)
+        plans[engine] = (policy.plan(copy.deepcopy(world)), policy.stats)
+    (ours, our_stats), (theirs, their_stats) = plans["compiled"], plans["reference"]
+    assert our_stats == their_stats
+    assert their_stats["searches"] > 0
+    for name in ("omega", "land", "takeoff", "takeoff_heading"):
+        np.testing.assert_array_equal(getattr(ours, name), getattr(theirs, name))
+
+
+@pytest.mark.parametrize("check", ["samples", "continuous"])
+def test_a_run_is_the_reference_run_bit_for_bit(check):
+    runs = {}
+    for engine in ("compiled", "reference"):
+        policy = Recorder(MctsTrajectory(np.random.default_rng(0), engine=engine,
+                                         conflict_check=check))
+        sim, separations = run(busy_world(n=12, passengers=60), policy, max_steps=300)
+        runs[engine] = (policy, sim, separations)
+    (a, sim_a, sep_a), (b, sim_b, sep_b) = runs["compiled"], runs["reference"]
+    assert a.policy.stats == b.policy.stats and a.policy.stats["changed"] > 0
+    assert len(a.actions) == len(b.actions)
+    for x, y in zip(a.actions, b.actions, strict=True):
+        for name in ("omega", "land", "takeoff", "takeoff_heading"):
+            np.testing.assert_array_equal(getattr(x, name), getattr(y, name))
+    np.testing.assert_array_equal(sep_a, sep_b)
+    assert sim_a.tracker.counts == sim_b.tracker.counts
+
+
+def test_the_engine_is_checked():
+    with pytest.raises(ValueError, match="engine"):
+        MctsTrajectory(np.random.default_rng(0), engine="fast")
+    assert MctsTrajectory.from_settings({"mcts_engine": "reference"},
+                                        np.random.default_rng(0)).engine == "reference"
+    assert MctsTrajectory(np.random.default_rng(0)).engine == "compiled"
