@@ -133,9 +133,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                    "step ends ('samples', as the authors' planner) or at any "
                                    "moment of a step ('continuous', the closest approach)",
                                    choices=("samples", "continuous")),
-        "mcts_engine": Key(str, "compiled", "how the UCT searches run: 'compiled' (numba, "
-                           "bit-identical to the reference) or 'reference' (the pure-Python "
-                           "oracle, about 100x slower)", choices=("compiled", "reference")),
+        "engine": Key(str, "compiled", "how MCTS, its trigger and the density risks run: "
+                      "'compiled' (numba; MCTS bit-identical to the reference, density risks "
+                      "equal to rounding) or 'reference' (the numpy / pure-Python oracles, many "
+                      "times slower)", choices=("compiled", "reference")),
     },
     "ground": {
         "taxis": Key(int, 0, "ground taxi fleet (--mode ground/both); 0 = the air fleet's size",

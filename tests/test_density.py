@@ -455,3 +455,43 @@ def test_300_agents_4_levels_is_fast():
         policy.choose(w, departing)
         times.append(time.perf_counter() - start)
     assert np.median(times) < 0.25
+
+
+# ----------------------------------------------------------------------------------------------
+# The compiled risks (control/density_kernel.py) against the dense numpy reference
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_compiled_risks_equal_the_dense_reference(seed):
+    from atnp_sumo.control.density_kernel import level_risk
+
+    rng = np.random.default_rng(seed)
+    levels = int(rng.integers(1, 5))
+    w, departing = random_world(rng, n=400, levels=levels, side=float(rng.choice([15e3, 120e3])))
+    airborne = np.flatnonzero(w.fleet.flying)
+    cand, sky = predict(w, departing, SIGMAS.size), predict(w, airborne, SIGMAS.size)
+    sky_level = w.fleet.level[airborne]
+    on_level = (sky_level[:, None] == np.arange(levels)[None, :]).astype(float)
+    expected = pair_risk(cand, sky, SIGMAS, LOS) @ on_level
+    got = level_risk(cand.positions, cand.airborne, sky.positions, sky.airborne,
+                     sky_level.astype(np.int64), levels, SIGMAS, LOS)
+    np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-14)
+    mutual = level_risk(cand.positions, cand.airborne, cand.positions, cand.airborne,
+                        np.arange(departing.size, dtype=np.int64), departing.size, SIGMAS, LOS)
+    np.testing.assert_allclose(mutual, pair_risk(cand, cand, SIGMAS, LOS), rtol=1e-12,
+                               atol=1e-14)
+    assert expected.max() > 0.1  # close pairs exist
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_compiled_decisions_are_the_reference_decisions(seed):
+    rng = np.random.default_rng(100 + seed)
+    w, departing = random_world(rng, n=int(rng.choice([60, 400])), levels=int(rng.integers(1, 5)),
+                                side=float(rng.choice([15e3, 40e3])))
+    threshold = float(rng.choice([0.3, 1.0, 4.0, math.inf]))
+    compiled = DensityLevel(hold_threshold=threshold)
+    reference = DensityLevel(hold_threshold=threshold, engine="reference")
+    np.testing.assert_array_equal(compiled.choose(w, departing), reference.choose(w, departing))
+    np.testing.assert_allclose(compiled.last_risk, reference.last_risk, rtol=1e-12, atol=1e-14)
+    with pytest.raises(ValueError, match="engine"):
+        DensityLevel(engine="fast")

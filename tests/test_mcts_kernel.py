@@ -115,6 +115,18 @@ def test_a_run_is_the_reference_run_bit_for_bit(check):
 def test_the_engine_is_checked():
     with pytest.raises(ValueError, match="engine"):
         MctsTrajectory(np.random.default_rng(0), engine="fast")
-    assert MctsTrajectory.from_settings({"mcts_engine": "reference"},
+    assert MctsTrajectory.from_settings({"engine": "reference"},
                                         np.random.default_rng(0)).engine == "reference"
     assert MctsTrajectory(np.random.default_rng(0)).engine == "compiled"
+
+
+@pytest.mark.parametrize("continuous", [False, True])
+@pytest.mark.parametrize("seed", range(6))
+def test_the_compiled_trigger_flags_the_reference_set(seed, continuous):
+    world = random_world(np.random.default_rng(seed), n=400, side=30_000.0, levels=2)
+    roll = JointRollout(world, greedy_actions(world), 6)
+    for steps in (1, 3, 6):
+        expected = roll.conflicted(steps, continuous=continuous)
+        got = roll.conflicted(steps, continuous=continuous, compiled=True)
+        np.testing.assert_array_equal(got, expected)
+        assert 0 < expected.size < len(roll)

@@ -121,3 +121,45 @@ def test_exact_ties_between_different_flows_are_bounded():
     assert got[0][0] == pytest.approx(owed.sum() + base.sum())  # every full assignment
     assert got.truncated
     assert not k_best_flows(cost[:3, :3], np.ones(3, np.int64), np.ones(3, np.int64), 3).truncated
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_many_agents_few_passengers_equal_enumeration(seed):
+    # The root solves only the rows among each column's cheapest units; the rest are free.
+    rng = np.random.default_rng(300 + seed)
+    R, C = 8, int(rng.integers(1, 3))
+    supply = np.ones(R, np.int64)
+    capacity = rng.integers(1, 3, C)
+    cost = (rng.uniform(0, 100, (R, C)) if seed % 2 else rng.integers(0, 4, (R, C)).astype(float))
+    flows = all_flows(cost, supply, capacity)
+    want, last = [], -np.inf
+    for value in sorted(flows.values()):
+        if value > last + 1e-5:
+            want.append(value)
+            last = value
+    got = k_best_flows(cost, supply, capacity, 10)
+    # Integer costs over 8 agents tie combinatorially: the tie bound may stop early, with a
+    # prefix of the right costs (and says so).
+    expected = want[:len(got)] if got.truncated else want[:10]
+    assert [c for c, _ in got] == pytest.approx(expected, abs=1e-9)
+    for c, flow in got:
+        assert flows[tuple(flow.ravel())] == pytest.approx(c)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_root_is_the_full_hungarian_optimum_at_scale(seed):
+    from scipy.optimize import linear_sum_assignment
+
+    rng = np.random.default_rng(seed)
+    R, C = 400, 6
+    supply = rng.integers(1, 4, R)
+    capacity = rng.integers(1, 12, C)
+    cost = rng.uniform(0, 5e4, (R, C))
+    cost[rng.random(R) < 0.3] += rng.uniform(0, 2e4)  # rows that differ by a constant: ties
+    rows = np.repeat(np.arange(R), supply)
+    slots = np.repeat(np.arange(C), capacity)
+    rr, cc = linear_sum_assignment(cost[rows][:, slots])
+    best = k_best_flows(cost, supply, capacity, 1)[0]
+    assert best[0] == pytest.approx(cost[rows[rr], slots[cc]].sum(), rel=1e-12)
+    assert best[1].sum() == capacity.sum()
+    assert (best[1].sum(axis=1) <= supply).all() and (best[1].sum(axis=0) == capacity).all()

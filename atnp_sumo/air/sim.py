@@ -26,6 +26,7 @@ mirror never reach into the simulator.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,6 +35,26 @@ from atnp_sumo.air.conflicts import CooldownCounter, Encounters, EncounterTracke
 from atnp_sumo.air.kinematics import advance
 from atnp_sumo.air.policy import AssignmentPolicy, FlightLevelPolicy, TrajectoryPolicy
 from atnp_sumo.air.world import DELIVERED, RIDING, WAITING, AirWorld
+
+
+# The phases of a step, timed for the benchmarks and summary.json's timing_s.phases_s.
+PHASES = ("assignment", "trajectory", "levels", "dynamics", "conflicts")
+
+
+class PhaseClock:
+    """Wall time per named phase: ``start()``, then ``lap(name)`` at the end of each phase."""
+
+    def __init__(self, names):
+        self.totals = dict.fromkeys(names, 0.0)
+        self._last = 0.0
+
+    def start(self) -> None:
+        self._last = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.totals[name] += now - self._last
+        self._last = now
 
 
 @dataclass
@@ -65,6 +86,12 @@ class AirTaxiSim:
         # counts milliseconds; a float sum of dt would slip past it after thousands of steps).
         self.steps = 0
         self.t0 = world.t
+        self._clock = PhaseClock(PHASES)
+
+    @property
+    def phase_s(self) -> dict[str, float]:
+        """Wall seconds spent so far in each phase of :meth:`step` (:data:`PHASES`)."""
+        return dict(self._clock.totals)
 
     @property
     def finished(self) -> bool:
@@ -133,6 +160,8 @@ class AirTaxiSim:
         w = self.world
         f, p, pax = w.fleet, w.params, w.passengers
         dt = p.dt_s
+        clock = self._clock
+        clock.start()
         self._release_arrivals()
         boarded = self._board()
         self.assignment.assign(w)
@@ -142,12 +171,15 @@ class AirTaxiSim:
         # Agents with a passenger always fly to its destination, whatever the policy did.
         riding = f.passenger >= 0
         f.target[riding] = pax.destination[f.passenger[riding]]
+        clock.lap("assignment")
 
         actions = self.trajectory.plan(w)
+        clock.lap("trajectory")
         departing = np.flatnonzero(actions.takeoff & (f.grounded_at >= 0))
         held = np.empty(0, np.int64)
         if len(departing):
             levels = np.asarray(self.flight_level.choose(w, departing), dtype=np.int64)
+            clock.lap("levels")
             held = departing[levels < 0]
             departing, levels = departing[levels >= 0], levels[levels >= 0]
             f.level[departing] = levels
@@ -188,10 +220,12 @@ class AirTaxiSim:
         f.passenger[arrived] = -1
 
         airborne = f.flying
+        clock.lap("dynamics")
         events = self.tracker.update(t_end, f.x, f.y, f.level, airborne)
         pairs = self.tracker.last_pairs
         close = pairs.d_end < max(p.los_m, p.nmac_m)
         self.cooldown.update(t_end, pairs.i[close], pairs.j[close], pairs.d_end[close], airborne)
+        clock.lap("conflicts")
         w.t = t_end
         self.steps += 1
         return StepReport(t_end, boarded, np.sort(delivered), departing, land_idx, held, events)

@@ -45,8 +45,10 @@ The small-disc form over-counts when the spread is close to LOS (two coincident 
 limit of wide spreads and keeps the risk a plain sum of Gaussians. The risk is tied to dt = 10 s
 (a finer step samples more often and scores proportionally more).
 
-**The decision uses this closed form** (no grid, no truncation, dense over all pairs: at sigma up
-to 2 km, a 4-5 sigma cutoff around each agent covers a large part of a 40 km city anyway).
+**The decision uses this closed form** (no grid). The reference, :func:`pair_risk`, sums it
+densely over all pairs; the default engine (:mod:`atnp_sumo.control.density_kernel`, compiled)
+skips the pairs whose term is below 1e-16 (farther apart than about 12 sigma), which at city
+scale is most of them, and agrees with the reference to rounding.
 :func:`grid_path_risk` reads the same risk off :func:`density_grids`; the tests check that the
 two agree within the grid's discretisation error.
 
@@ -88,6 +90,7 @@ HOLD_THRESHOLD = 4.0  # [expected LOS agent-steps] hold when the best level's ri
 TIE_TOLERANCE = 1e-3  # [expected LOS agent-steps] risks this close count as equal
 CELL_M = 500.0  # [m] density grid cell (plots and the grid cross-check only)
 
+ENGINES = ("compiled", "reference")  # control/density_kernel.py, or pair_risk (numpy, dense)
 _STRAIGHT_ON_M = 1e7  # [m] a target this far ahead along the heading = fly straight
 
 
@@ -254,7 +257,7 @@ class DensityLevel(FlightLevelPolicy):
     def __init__(self, *, lookahead_s: float = LOOKAHEAD_S, sigma0_m: float = SIGMA0_M,
                  sigma_growth_m_per_s: float = SIGMA_GROWTH_M_PER_S,
                  hold_threshold: float = HOLD_THRESHOLD, tie_tolerance: float = TIE_TOLERANCE,
-                 cell_m: float = CELL_M):
+                 cell_m: float = CELL_M, engine: str = "compiled"):
         _check_positive(lookahead_s, "lookahead_s")
         step_sigmas(1, 1.0, sigma0_m, sigma_growth_m_per_s)  # validates both
         if math.isnan(hold_threshold) or hold_threshold < 0:
@@ -263,6 +266,9 @@ class DensityLevel(FlightLevelPolicy):
         if not (math.isfinite(tie_tolerance) and tie_tolerance >= 0):
             raise ValueError(f"tie_tolerance must be finite and >= 0, got {tie_tolerance!r}")
         _check_positive(cell_m, "cell_m")
+        if engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+        self.engine = engine
         self.lookahead_s = float(lookahead_s)
         self.sigma0_m = float(sigma0_m)
         self.sigma_growth_m_per_s = float(sigma_growth_m_per_s)
@@ -293,6 +299,25 @@ class DensityLevel(FlightLevelPolicy):
         since[has] = pax.time_s[served[has]]
         return np.lexsort((departing, since))
 
+    def _choose_compiled(self, world: AirWorld, departing, sky, sky_level, order, sigmas):
+        # The same decision with control/density_kernel.py. Departing agents stand at their
+        # vertiport and take off toward their target, so agents sharing both share a path:
+        # each distinct path is predicted and scored once (at city scale hundreds of held
+        # agents share a few dozen).
+        from atnp_sumo.control.density_kernel import decide, level_risk
+
+        f, p = world.fleet, world.params
+        key = f.grounded_at[departing] * (world.m + 1) + f.target[departing] + 1
+        _, first, path_of = np.unique(key, return_index=True, return_inverse=True)
+        path_of = path_of.reshape(-1)
+        paths = predict(world, departing[first], sigmas.size)
+        risk = level_risk(paths.positions, paths.airborne, sky.positions, sky.airborne,
+                          sky_level.astype(np.int64), int(p.flight_levels), sigmas, p.los_m)
+        mutual = level_risk(paths.positions, paths.airborne, paths.positions, paths.airborne,
+                            np.arange(first.size, dtype=np.int64), first.size, sigmas, p.los_m)
+        return decide(risk[path_of], np.ascontiguousarray(mutual[np.ix_(path_of, path_of)]),
+                      order.astype(np.int64), self.hold_threshold, self.tie_tolerance)
+
     def choose(self, world: AirWorld, departing: np.ndarray) -> np.ndarray:
         f, p = world.fleet, world.params
         departing = _check_agents(departing, f.n)
@@ -306,13 +331,19 @@ class DensityLevel(FlightLevelPolicy):
                              f"only {levels_n} flight levels")
         sigmas = self.sigmas(p.dt_s)
         steps = sigmas.size
-        cand = predict(world, departing, steps)
         sky = predict(world, airborne, steps)
+        order = self.order(world, departing)
+        if self.engine == "compiled":
+            chosen, seen = self._choose_compiled(world, departing, sky, sky_level, order,
+                                                 sigmas)
+            self.last_order = order
+            self.last_risk = seen
+            return chosen
+        cand = predict(world, departing, steps)
         # Risk from the airborne agents, per level: (d, F).
         on_level = (sky_level[:, None] == np.arange(levels_n)[None, :]).astype(np.float64)
         risk = pair_risk(cand, sky, sigmas, p.los_m) @ on_level
         mutual = pair_risk(cand, cand, sigmas, p.los_m)  # (d, d), added as agents commit
-        order = self.order(world, departing)
         seen = np.empty_like(risk)
         chosen = np.full(departing.size, -1, dtype=np.int64)
         for i in order:

@@ -182,11 +182,13 @@ class JointRollout:
             raise ValueError(f"agent {agent} is not airborne after this step")
         return k
 
-    def conflicted(self, steps: int | None = None, *, continuous: bool = False) -> np.ndarray:
+    def conflicted(self, steps: int | None = None, *, continuous: bool = False,
+                   compiled: bool = False) -> np.ndarray:
         """Participants (local indices, ascending) strictly within LOS of another on a compatible
         level, both airborne, at some sample 1..``steps`` (default: all). ``continuous``: at
         some moment of steps 1..``steps``, the closest approach on the straight segments between
-        samples where both were airborne at both ends (the end sample otherwise)."""
+        samples where both were airborne at both ends (the end sample otherwise). ``compiled``:
+        the same set from :func:`atnp_sumo.control.mcts_kernel.conflicted`."""
         steps = self.steps if steps is None else min(int(steps), self.steps)
         p = self.params
         n = len(self)
@@ -194,6 +196,13 @@ class JointRollout:
             return np.empty(0, np.int64)
         # Nobody moves more than step_m per step: pairs farther apart now cannot meet in time.
         reach = p.los_m + 2.0 * steps * p.step_m + NEIGHBOUR_SLACK_M
+        if compiled:
+            from atnp_sumo.control import mcts_kernel
+
+            hit = mcts_kernel.conflicted(self.x, self.y, self.airborne,
+                                         self.level.astype(np.int64), steps, p.los_m, reach,
+                                         continuous)
+            return np.flatnonzero(hit).astype(np.int64)
         tree = cKDTree(np.column_stack((self.x[0], self.y[0])), balanced_tree=False)
         pairs = tree.query_pairs(reach, output_type="ndarray")
         if not len(pairs):
@@ -360,7 +369,7 @@ class MctsTrajectory(TrajectoryPolicy):
                    depth=settings.get("mcts_depth", DEPTH),
                    distance_reward=settings.get("mcts_distance_reward", "negative"),
                    conflict_check=settings.get("mcts_conflict_check", "samples"),
-                   engine=settings.get("mcts_engine", "compiled"))
+                   engine=settings.get("engine", "compiled"))
 
     def lookahead_steps(self, params: AirParams) -> int:
         """Steps of the trigger rollout: ``lookahead_s / dt``, rounded up (at least 1)."""
@@ -371,7 +380,8 @@ class MctsTrajectory(TrajectoryPolicy):
         p = world.params
         lookahead = self.lookahead_steps(p)
         roll = JointRollout(world, actions, max(lookahead, self.depth))
-        conflicted = roll.conflicted(lookahead, continuous=self.continuous)
+        conflicted = roll.conflicted(lookahead, continuous=self.continuous,
+                                     compiled=self.engine == "compiled")
         searched = conflicted[roll.has_target[conflicted]]  # no target, no reward: fly straight
         self.stats["steps"] += 1
         self.stats["conflicted"] += int(conflicted.size)

@@ -414,3 +414,59 @@ def plan_searches(rx, ry, airborne, heading0, departing, tx, ty, searched, curre
                 py += step_m * math.sin(h)
                 rx[k + 1, li], ry[k + 1, li], airborne[k + 1, li] = px, py, live
     return searches
+
+
+@njit(cache=True)
+def cell_index(x, y, cell):
+    # Agents sorted by grid cell: (cell x, cell y, key per agent, order, sorted keys).
+    cx = np.floor(x / cell).astype(np.int64)
+    cy = np.floor(y / cell).astype(np.int64)
+    span = np.int64(1) << 31
+    key = (cx + span) * (2 * span) + (cy + span)
+    order = np.argsort(key, kind="mergesort")
+    return cx, cy, order, key[order]
+
+
+@njit(cache=True)
+def conflicted(x, y, airborne, level, steps, los_m, reach, continuous):
+    """:meth:`JointRollout.conflicted <atnp_sumo.control.mcts.JointRollout.conflicted>`: which
+    participants come strictly within ``los_m`` of another on a compatible level, both airborne,
+    at samples 1..``steps`` (or, ``continuous``, on the segments between them). Pairs farther
+    apart than ``reach`` now are never examined; the rest get the reference's arithmetic."""
+    n = x.shape[1]
+    hit = np.zeros(n, np.bool_)
+    cell = reach * 1.001 + 1.0
+    cx, cy, order, sorted_key = cell_index(x[0], y[0], cell)
+    span = np.int64(1) << 31
+    for i in range(n):
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                k = (cx[i] + dx + span) * (2 * span) + (cy[i] + dy + span)
+                lo = np.searchsorted(sorted_key, k, side="left")
+                hi = np.searchsorted(sorted_key, k, side="right")
+                for q in range(lo, hi):
+                    j = order[q]
+                    if j <= i or (hit[i] and hit[j]):
+                        continue
+                    if not (level[i] == level[j] or level[i] < 0 or level[j] < 0):
+                        continue
+                    for s in range(1, steps + 1):
+                        if not (airborne[s, i] and airborne[s, j]):
+                            continue
+                        if continuous and airborne[s - 1, i] and airborne[s - 1, j]:
+                            rx = x[s - 1, j] - x[s - 1, i]
+                            ry = y[s - 1, j] - y[s - 1, i]
+                            dvx = (x[s, j] - x[s - 1, j]) - (x[s, i] - x[s - 1, i])
+                            dvy = (y[s, j] - y[s - 1, j]) - (y[s, i] - y[s - 1, i])
+                            a = dvx * dvx + dvy * dvy
+                            f = 1.0
+                            if a > 0.0:
+                                f = min(max(-(rx * dvx + ry * dvy) / a, 0.0), 1.0)
+                            gap = math.hypot(rx + f * dvx, ry + f * dvy)
+                        else:
+                            gap = math.hypot(x[s, j] - x[s, i], y[s, j] - y[s, i])
+                        if gap < los_m:
+                            hit[i] = True
+                            hit[j] = True
+                            break
+    return hit

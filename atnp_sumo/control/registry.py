@@ -31,7 +31,8 @@ FLIGHT_LEVEL: dict[str, Factory] = {
     "density": lambda settings, rng: DensityLevel(
         lookahead_s=settings["level_lookahead_s"], sigma0_m=settings["level_sigma0_m"],
         sigma_growth_m_per_s=settings["level_sigma_growth_m_s"],
-        hold_threshold=settings["level_hold_threshold"]),
+        hold_threshold=settings["level_hold_threshold"],
+        engine=settings.get("engine", "compiled")),
 }
 TRAJECTORY: dict[str, Factory] = {
     "greedy": lambda settings, rng: GreedyTrajectory(),

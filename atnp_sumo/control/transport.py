@@ -63,8 +63,7 @@ class _Node:
     flow: np.ndarray  # (R, C) int64
     lower: np.ndarray  # (R, C) int64
     upper: np.ndarray  # (R, C) int64
-    exact: bool  # cost is the node's optimum (else a lower bound; flow is the parent's)
-    edge: tuple | None = None  # lazy nodes: (parent, i, rows, cols) of the parent's entries
+    exact: bool = True  # cost is the node's optimum (children wait on the heap as tuples)
 
 
 def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
@@ -98,7 +97,7 @@ def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
     if spare > 0:  # more agents than passengers: a free dummy column takes the rest
         cost = np.hstack([cost, np.zeros((R, 1))])
         capacity = np.append(capacity, spare)
-    solver = _Solver(cost, supply, capacity)
+    solver = _Solver(cost, supply, capacity, dummy=spare > 0)
     root = solver.root()
     out = Flows()
     heap: list = []
@@ -113,7 +112,7 @@ def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
             out.truncated = True
             break
         _, _, node = heapq.heappop(heap)
-        if not node.exact:
+        if isinstance(node, tuple):  # a child keyed by its lower bound: solve it now
             solved = solver.solve(node)
             if solved is not None:
                 heapq.heappush(heap, (solved.cost, next(counter), solved))
@@ -123,28 +122,57 @@ def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
             last = node.cost
             if len(out) == k:
                 break
-        for child in solver.children(node):
-            heapq.heappush(heap, (child.cost, next(counter), child))
+        bounds, entries = solver.children(node)
+        for i in entries:
+            heapq.heappush(heap, (bounds[i], next(counter), (node, i, entries.rows,
+                                                              entries.cols)))
     return out
 
 
 class _Solver:
-    def __init__(self, cost, supply, capacity):
+    def __init__(self, cost, supply, capacity, *, dummy: bool = False):
+        self.dummy = dummy  # the last column is the free one that takes the agents left over
         self.cost = cost
         self.supply = supply
         self.capacity = capacity
         self.R, self.C = cost.shape
 
     def root(self) -> _Node:
-        """The optimum by the Hungarian algorithm on the agent x slot expansion."""
-        rows = np.repeat(np.arange(self.R), self.supply)
-        slots = np.repeat(np.arange(self.C), np.minimum(self.capacity, rows.size))
+        """The optimum by the Hungarian algorithm on the agent x slot expansion.
+
+        With a dummy column (more agents than passengers: ``spare`` is its capacity) only the
+        rows among the ``served`` cheapest units of some real column need to take part, where
+        ``served`` is the real columns' total capacity: if an optimum sent one unit of any other
+        row ``r`` to a real column ``c``, one of those cheaper rows would have a unit on the
+        dummy (they hold at least ``served`` units, and fewer than ``served`` serve real
+        columns), and swapping the two costs nothing more. The rest go to the dummy. At a
+        thousand agents and a few dozen waiting passengers that turns a 1,000 x 1,000 matrix
+        into a few hundred rows.
+        """
+        rows_in = np.arange(self.R)
+        if self.dummy:
+            served = int(self.capacity[:-1].sum())
+            keep = np.zeros(self.R, dtype=bool)
+            for c in range(self.C - 1):
+                order = np.argsort(self.cost[:, c], kind="stable")
+                enough = np.searchsorted(np.cumsum(self.supply[order]), served)
+                keep[order[:enough + 1]] = True
+            rows_in = np.flatnonzero(keep)
+        supply = self.supply[rows_in]
+        capacity = self.capacity.copy()
+        if self.dummy:  # the dummy takes what the rows taking part do not ship to real columns
+            capacity[-1] = max(0, int(supply.sum()) - served)
+        rows = np.repeat(rows_in, supply)
+        slots = np.repeat(np.arange(self.C), np.minimum(capacity, rows.size))
         rr, cc = linear_sum_assignment(self.cost[rows][:, slots])
         flow = np.zeros((self.R, self.C), np.int64)
         np.add.at(flow, (rows[rr], slots[cc]), 1)
+        total = float(np.sum(self.cost[rows[rr], slots[cc]]))
+        if self.dummy:  # the rows left out ship everything to the dummy, at no cost
+            left = np.setdiff1d(np.arange(self.R), rows_in)
+            flow[left, -1] = self.supply[left]
         lower = np.zeros_like(flow)
         upper = np.broadcast_to(self.supply[:, None], flow.shape).copy()
-        total = float(np.sum(self.cost[rows[rr], slots[cc]]))
         return _Node(total, flow, lower, upper, True)
 
     # -- the residual graph, collapsed onto the columns (plus a sink node C) ------------------
@@ -226,8 +254,10 @@ class _Solver:
             # edges into or out of the sink only move spare capacity
         return new
 
-    def solve(self, node: _Node) -> _Node | None:
-        parent, i, rows, cols = node.edge
+    def solve(self, child: tuple) -> _Node | None:
+        """The optimum of the child ``(parent, i, rows, cols)``: the parent's entries
+        ``rows[:i], cols[:i]`` kept, entry ``i`` one unit less (None if infeasible)."""
+        parent, i, rows, cols = child
         # The child's bounds, made only now: the earlier entries kept, entry i one unit less.
         lower = parent.lower.copy()
         lower[rows[:i], cols[:i]] = parent.flow[rows[:i], cols[:i]]
@@ -242,12 +272,13 @@ class _Solver:
         total = float(np.sum(flow * self.cost))
         return _Node(total, flow, lower, upper, True)
 
-    def children(self, node: _Node) -> list[_Node]:
-        """The node's children, each keyed by a lower bound of its optimum and solved later."""
+    def children(self, node: _Node):
+        """The node's children, each keyed by a lower bound of its optimum and solved later:
+        ``(bounds, entries)``, the bounds as floats and the children with finite ones."""
         flow, lower, upper = node.flow, node.lower, node.upper
         entries = np.argwhere(flow > lower)
         if entries.size == 0:
-            return []
+            return [], _Entries()
         rows, cols = entries[:, 0], entries[:, 1]
         # Lower bounds: the same path with the children's own lower bounds ignored, from one
         # all-pairs table of the node's residual graph (Floyd-Warshall over the columns).
@@ -261,5 +292,13 @@ class _Solver:
         first_ok[np.arange(len(rows)), cols] = False
         first = np.where(first_ok, self.cost[rows], np.inf) + apsp[:C, cols].T
         bounds = node.cost - self.cost[rows, cols] + first.min(axis=1)
-        return [_Node(float(bounds[i]), flow, lower, upper, False, (node, i, rows, cols))
-                for i in np.flatnonzero(np.isfinite(bounds)).tolist()]
+        return bounds.tolist(), _Entries(np.flatnonzero(np.isfinite(bounds)).tolist(), rows,
+                                         cols)
+
+
+class _Entries(list):
+    """Indices of a node's children worth solving, with the node's entries they refer to."""
+
+    def __init__(self, indices=(), rows=None, cols=None):
+        super().__init__(indices)
+        self.rows, self.cols = rows, cols

@@ -20,6 +20,8 @@ The file names are here, with the run that produces their content.
 
 from __future__ import annotations
 
+import time
+
 from collections.abc import Callable
 
 import numpy as np
@@ -101,6 +103,7 @@ class AirRun:
         self.holds = np.zeros(fleet.n, dtype=np.int64)  # steps each agent was held on the ground
         self.counts = {"los": 0, "nmac": 0}
         self.observers: list[Callable[[StepReport], None]] = []
+        self.output_s = 0.0  # wall seconds in the observers
 
     @property
     def t(self) -> float:
@@ -119,9 +122,16 @@ class AirRun:
         self.holds[report.held] += 1
         for kind, events in report.events.items():
             self.counts[kind] += len(events)
+        start = time.perf_counter()
         for observe in self.observers:
             observe(report)
+        self.output_s += time.perf_counter() - start
         return report
+
+    @property
+    def phase_s(self) -> dict[str, float]:
+        """Wall seconds per phase of the air model's steps, and ``output`` (the observers)."""
+        return {**self.sim.phase_s, "output": self.output_s}
 
     def metrics(self) -> dict:
         air = air_metrics(self.world, self.counts["los"], self.counts["nmac"],

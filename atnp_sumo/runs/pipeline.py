@@ -216,6 +216,7 @@ def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
             raise RunStopped(STOPPED_BEFORE_START)
         extra = {"mode": mode}
         if timing:
+            timing["phases_s"] = {k: round(v, 6) for k, v in air_run.phase_s.items()}
             extra["timing_s"] = timing
         if not sumo:
             extra["sumo"] = False

@@ -1,0 +1,88 @@
+"""The density flight-level risks of :mod:`atnp_sumo.control.density`, compiled with numba.
+
+:func:`atnp_sumo.control.density.pair_risk` (numpy, dense over every pair) is the reference.
+Here each candidate path meets only the agents near it: at lookahead sample ``k`` a pair farther
+apart than ``sqrt(CUTOFF) * 2 sigma_k`` adds ``r^2 / (4 sigma_k^2) exp(-CUTOFF)`` or less, under
+``1e-16`` with ``CUTOFF = 37``, so the risks agree with the reference to rounding (the tests allow
+1e-12) while the work grows with the neighbours instead of the fleet. A uniform grid per sample,
+cells as wide as the cutoff, finds them. The sums run per level straight into the ``(paths,
+levels)`` table the decision reads.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from atnp_sumo.control.mcts_kernel import cell_index
+
+CUTOFF = 37.0  # exp(-37) = 8.5e-17: a pair beyond sqrt(CUTOFF) * 2 sigma adds nothing visible
+
+
+@njit(cache=True)
+def level_risk(cand_pos, cand_air, other_pos, other_air, other_column, columns, sigmas, los_m):
+    """``out[c, other_column[o]] += sum_k [both airborne] r^2/(4 s_k^2) exp(-d^2/(4 s_k^2))``,
+    shape ``(candidates, columns)``; ``other_column`` < 0 leaves an agent out."""
+    steps, n_cand = cand_air.shape
+    out = np.zeros((n_cand, columns))
+    n_other = other_air.shape[1]
+    if n_cand == 0 or n_other == 0:
+        return out
+    span = np.int64(1) << 31
+    for k in range(steps):
+        inv = 1.0 / (4.0 * sigmas[k] ** 2)
+        weight = los_m * los_m * inv
+        reach = math.sqrt(CUTOFF / inv)
+        cx, cy, order, sorted_key = cell_index(other_pos[k, :, 0], other_pos[k, :, 1],
+                                               reach * 1.001 + 1.0)
+        for c in range(n_cand):
+            if not cand_air[k, c]:
+                continue
+            px, py = cand_pos[k, c, 0], cand_pos[k, c, 1]
+            ccx = np.int64(math.floor(px / (reach * 1.001 + 1.0)))
+            ccy = np.int64(math.floor(py / (reach * 1.001 + 1.0)))
+            for dx in (-1, 0, 1):
+                for dy in (-1, 0, 1):
+                    key = (ccx + dx + span) * (2 * span) + (ccy + dy + span)
+                    lo = np.searchsorted(sorted_key, key, side="left")
+                    hi = np.searchsorted(sorted_key, key, side="right")
+                    for q in range(lo, hi):
+                        o = order[q]
+                        col = other_column[o]
+                        if col < 0 or not other_air[k, o]:
+                            continue
+                        ex = px - other_pos[k, o, 0]
+                        ey = py - other_pos[k, o, 1]
+                        d2 = (ex * ex + ey * ey) * inv
+                        if d2 < CUTOFF:
+                            out[c, col] += weight * math.exp(-d2)
+    return out
+
+
+@njit(cache=True)
+def decide(risk, mutual, order, hold_threshold, tie_tolerance):
+    """The decision loop of :meth:`DensityLevel.choose
+    <atnp_sumo.control.density.DensityLevel.choose>`, compiled (the same operations): agents in
+    ``order`` take their least-risk level (ties within ``tie_tolerance`` to the lowest) or are
+    held (-1) above ``hold_threshold``; a committed path adds its column of ``mutual`` to that
+    level. ``risk`` is updated in place; returns ``(chosen, seen)``."""
+    d, levels = risk.shape
+    seen = np.empty_like(risk)
+    chosen = np.full(d, -1, np.int64)
+    for i in order:
+        best = risk[i, 0]
+        for f in range(1, levels):
+            if risk[i, f] < best:
+                best = risk[i, f]
+        seen[i] = risk[i]
+        if best > hold_threshold:
+            continue
+        level = 0
+        while not risk[i, level] <= best + tie_tolerance:
+            level += 1
+        chosen[i] = level
+        for a in range(d):
+            risk[a, level] += mutual[a, i]
+    return chosen, seen
