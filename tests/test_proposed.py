@@ -266,6 +266,31 @@ def test_idle_agents_fill_the_slots_round_robin_by_closeness():
     assert slots.sum() == 6 and slots.min() >= 0
 
 
+@pytest.mark.parametrize("seed", range(10))
+def test_compiled_rebalancing_makes_the_reference_choices(seed):
+    from atnp_sumo.control.proposed import rebalance_idle
+
+    rng = np.random.default_rng(seed)
+    m = int(rng.integers(2, 15))
+    n = int(rng.integers(1, 400))
+    vx, vy = rng.uniform(0, 30_000, m), rng.uniform(0, 30_000, m)
+    if seed % 3 == 0:  # exact distance ties: agents stacked on vertiports
+        vx[1:], vy[1:] = np.round(vx[1:], -4), np.round(vy[1:], -4)
+    rates = rng.uniform(1, 10, m)
+    at = rng.integers(0, m, n)
+    flying = rng.random(n) < 0.5
+    x = rng.uniform(0, 30_000, flying.sum())
+    idle = np.sort(rng.choice(n, size=max(1, n // 2), replace=False))
+    targets = []
+    for compiled in (True, False):
+        w = make_world(vx, vy, rates, at.tolist(), [], [], [])
+        w.fleet.grounded_at[flying] = -1
+        w.fleet.x[flying] = x
+        rebalance_idle(w, idle, compiled=compiled)
+        targets.append(w.fleet.target.copy())
+    np.testing.assert_array_equal(targets[0], targets[1])
+
+
 def test_rebalancing_spreads_an_idle_fleet_and_stay_does_not():
     vx, vy = [0.0, 10_000.0, 20_000.0], [0.0, 0.0, 0.0]
     for idle, want in (("rebalance", [0, 1, 2, 0]), ("stay", [0, 0, 0, 0])):

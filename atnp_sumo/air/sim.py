@@ -36,7 +36,6 @@ from atnp_sumo.air.kinematics import advance
 from atnp_sumo.air.policy import AssignmentPolicy, FlightLevelPolicy, TrajectoryPolicy
 from atnp_sumo.air.world import DELIVERED, RIDING, WAITING, AirWorld
 
-
 # The phases of a step, timed for the benchmarks and summary.json's timing_s.phases_s.
 PHASES = ("assignment", "trajectory", "levels", "dynamics", "conflicts")
 

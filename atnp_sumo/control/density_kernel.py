@@ -14,14 +14,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from atnp_sumo.control.mcts_kernel import cell_index
 
 CUTOFF = 37.0  # exp(-37) = 8.5e-17: a pair beyond sqrt(CUTOFF) * 2 sigma adds nothing visible
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def level_risk(cand_pos, cand_air, other_pos, other_air, other_column, columns, sigmas, los_m):
     """``out[c, other_column[o]] += sum_k [both airborne] r^2/(4 s_k^2) exp(-d^2/(4 s_k^2))``,
     shape ``(candidates, columns)``; ``other_column`` < 0 leaves an agent out."""
@@ -37,7 +37,7 @@ def level_risk(cand_pos, cand_air, other_pos, other_air, other_column, columns, 
         reach = math.sqrt(CUTOFF / inv)
         cx, cy, order, sorted_key = cell_index(other_pos[k, :, 0], other_pos[k, :, 1],
                                                reach * 1.001 + 1.0)
-        for c in range(n_cand):
+        for c in prange(n_cand):  # rows are independent: the same sums in parallel
             if not cand_air[k, c]:
                 continue
             px, py = cand_pos[k, c, 0], cand_pos[k, c, 1]

@@ -201,7 +201,7 @@ class JointRollout:
 
             hit = mcts_kernel.conflicted(self.x, self.y, self.airborne,
                                          self.level.astype(np.int64), steps, p.los_m, reach,
-                                         continuous)
+                                         continuous, p.step_m)
             return np.flatnonzero(hit).astype(np.int64)
         tree = cKDTree(np.column_stack((self.x[0], self.y[0])), balanced_tree=False)
         pairs = tree.query_pairs(reach, output_type="ndarray")

@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 _TWO_PI = 2.0 * math.pi
 _HALF_PI = math.pi / 2
@@ -111,6 +111,13 @@ def ieee_remainder(x, y):
 
 
 @njit(cache=True)
+def _farther(dx, dy, r):
+    """Certainly ``hypot(dx, dy) >= r``, from the squares alone (1 m of slack for rounding)."""
+    reach = r + 1.0
+    return dx * dx + dy * dy > reach * reach
+
+
+@njit(cache=True)
 def greedy_turn(x, y, h, tx, ty, dt, omega_max, radius, half_turn, trap):
     """:meth:`atnp_sumo.control.mcts._Kernel.greedy`: the greedy turn rate with orbit escape."""
     error = ieee_remainder(math.atan2(ty - y, tx - x) - h, _TWO_PI)
@@ -121,6 +128,10 @@ def greedy_turn(x, y, h, tx, ty, dt, omega_max, radius, half_turn, trap):
         omega = omega_max
     side = 1.0 if error >= 0.0 else -1.0
     if trap > 0.0 and math.isfinite(radius):
+        # The turning circle's centre is `radius` from the agent, so a target farther than
+        # radius + trap cannot be trapped: skip the trigonometry (1 m covers rounding).
+        if _farther(tx - x, ty - y, radius + trap):
+            return omega
         centre = h + side * (_HALF_PI + half_turn)
         cx = x + radius * math.cos(centre)
         cy = y + radius * math.sin(centre)
@@ -130,48 +141,48 @@ def greedy_turn(x, y, h, tx, ty, dt, omega_max, radius, half_turn, trap):
 
 
 @njit(cache=True)
+def _near(li, x0, level, airborne1, reach, cx, cy, order, sorted_key, out):
+    # The neighbours of participant li (see neighbourhoods), unsorted, into out; their count.
+    span = np.int64(1) << 31
+    m = 0
+    for dx in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            k = (cx[li] + dx + span) * (2 * span) + (cy[li] + dy + span)
+            lo = np.searchsorted(sorted_key, k, side="left")
+            hi = np.searchsorted(sorted_key, k, side="right")
+            for q in range(lo, hi):
+                j = order[q]
+                if j == li or not airborne1[j]:
+                    continue
+                if not (level[j] == level[li] or level[j] < 0 or level[li] < 0):
+                    continue
+                if math.hypot(x0[0, j] - x0[0, li], x0[1, j] - x0[1, li]) < reach:
+                    if out.size:
+                        out[m] = j
+                    m += 1
+    return m
+
+
+@njit(cache=True, parallel=True)
 def neighbourhoods(x0, level, airborne1, searched, reach):
     """For each searched participant, the others on a compatible level, airborne after the first
     step and closer than ``reach`` now (``numpy.hypot``), ascending; as compressed rows
-    ``(start, index)``. A uniform grid of cells a little wider than ``reach`` finds them."""
-    n = x0.shape[1]
-    cell = reach * 1.001 + 1.0
-    cx = np.floor(x0[0] / cell).astype(np.int64)
-    cy = np.floor(x0[1] / cell).astype(np.int64)
-    span = np.int64(1) << 31
-    key = (cx + span) * (2 * span) + (cy + span)
-    order = np.argsort(key, kind="mergesort")
-    sorted_key = key[order]
+    ``(start, index)``. A uniform grid of cells a little wider than ``reach`` finds them; one
+    parallel pass counts, a second fills."""
+    cx, cy, order, sorted_key = cell_index(x0[0], x0[1], reach * 1.001 + 1.0)
+    count = np.zeros(searched.size, np.int64)
+    none = np.empty(0, np.int64)
+    for s in prange(searched.size):
+        count[s] = _near(searched[s], x0, level, airborne1, reach, cx, cy, order, sorted_key,
+                         none)
     start = np.zeros(searched.size + 1, np.int64)
-    found = np.empty(16, np.int64)
-    count = 0
-    scratch = np.empty(n, np.int64)
-    for s in range(searched.size):
-        li = searched[s]
-        m = 0
-        for dx in (-1, 0, 1):
-            for dy in (-1, 0, 1):
-                k = (cx[li] + dx + span) * (2 * span) + (cy[li] + dy + span)
-                lo = np.searchsorted(sorted_key, k, side="left")
-                hi = np.searchsorted(sorted_key, k, side="right")
-                for q in range(lo, hi):
-                    j = order[q]
-                    if j == li or not airborne1[j]:
-                        continue
-                    if not (level[j] == level[li] or level[j] < 0 or level[li] < 0):
-                        continue
-                    if math.hypot(x0[0, j] - x0[0, li], x0[1, j] - x0[1, li]) < reach:
-                        scratch[m] = j
-                        m += 1
-        block = np.sort(scratch[:m])
-        if count + m > found.size:
-            grown = np.empty(max(2 * found.size, count + m), np.int64)
-            grown[:count] = found[:count]
-            found = grown
-        found[count:count + m] = block
-        count += m
-        start[s + 1] = count
-    return start, found[:count]
+    start[1:] = np.cumsum(count)
+    index = np.empty(start[-1], np.int64)
+    for s in prange(searched.size):
+        block = index[start[s]:start[s + 1]]
+        _near(searched[s], x0, level, airborne1, reach, cx, cy, order, sorted_key, block)
+        block.sort()
+    return start, index
 
 
 @njit(cache=True)
@@ -224,19 +235,17 @@ def _fly(x, y, h, omega, k, seen_from_end, tx, ty, dt, step_m, inverse, continuo
 
 
 @njit(cache=True)
-def plan_searches(rx, ry, airborne, heading0, departing, tx, ty, searched, current,
-                  root_actions, root_wrapped, root_count, near_start, near_index,
-                  passes, iterations, depth, dt, step_m, omega_max, d_land, radius, half_turn,
-                  trap, los_m, slack, los2, nmac2, r_los, r_nmac, r_land, gamma, inverse,
-                  continuous, c_sqrt_log, inv_sqrt):
-    """Alternating maximisation over ``searched`` (participant indices): one UCT search each,
-    ``passes`` times, re-flying an agent whose action changes. ``current`` (the joint action of
-    each searched agent: a turn rate, or a takeoff heading for a departing one) is updated in
-    place, as are the rollout's ``rx, ry, airborne``. Returns the number of searches run."""
+def _search_and_refly(s, rx, ry, airborne, heading0, departing, tx, ty, searched, current,
+                      root_actions, root_wrapped, root_count, near_start, near_index,
+                      iterations, depth, dt, step_m, omega_max, d_land, radius, half_turn,
+                      trap, los_m, slack, los2, nmac2, r_los, r_nmac, r_land, gamma, inverse,
+                      continuous, c_sqrt_log, inv_sqrt):
+    # One UCT search for searched agent s; if its choice differs from current[s], it becomes
+    # the agent's action and its row of the rollout is re-flown. Reads only the rows of s's
+    # neighbourhood, writes only row s and current[s].
+    li = searched[s]
     steps = rx.shape[0] - 1
-    width = 1
-    for s in range(searched.size):
-        width = max(width, near_start[s + 1] - near_start[s])
+    width = max(1, near_start[s + 1] - near_start[s])
     ox0 = np.empty((depth, width))
     oy0 = np.empty((depth, width))
     ox1 = np.empty((depth, width))
@@ -259,161 +268,184 @@ def plan_searches(rx, ry, airborne, heading0, departing, tx, ty, searched, curre
     nB = np.empty(nodes)
     path = np.empty(depth + 2, np.int64)
     turns = np.array([0.0, -omega_max, omega_max])
-    searches = 0
+    x0, y0, h0 = rx[0, li], ry[0, li], heading0[li]
+    gx, gy = tx[li], ty[li]
+    is_departing = departing[li]
+    # The neighbourhood's samples 1..depth that could be within LOS of the agent.
+    for k in range(1, depth + 1):
+        reach = los_m + k * step_m + slack
+        m = 0
+        for q in range(near_start[s], near_start[s + 1]):
+            j = near_index[q]
+            if not airborne[k, j]:
+                continue
+            dq = math.hypot(rx[k, j] - x0, ry[k, j] - y0)
+            if continuous:
+                dp = math.hypot(rx[k - 1, j] - x0, ry[k - 1, j] - y0)
+                if not ((dq if not (dp < dq) else dp) < reach + step_m):
+                    continue
+            elif not dq < reach:
+                continue
+            ox0[k - 1, m] = rx[k - 1, j]
+            oy0[k - 1, m] = ry[k - 1, j]
+            ox1[k - 1, m] = rx[k, j]
+            oy1[k - 1, m] = ry[k, j]
+            oacross[k - 1, m] = airborne[k - 1, j]
+            m += 1
+        ocount[k - 1] = m
+    n_root = root_count[s]
+    # Node 0 is the root (the agent now); a node is the state after the action that led
+    # to it, and nr is that step's reward.
+    nx[0], ny[0], nh[0], nr[0], nk[0] = x0, y0, h0, 0.0, 0
+    nleaf[0], nkind[0], nnkids[0] = False, 0, 0
+    nN[0], nW[0], nQ[0], nB[0] = 0, 0.0, 0.0, 0.0
+    used = 1
+    for _it in range(iterations):
+        node = 0
+        plen = 1
+        path[0] = 0
+        tail = 0.0
+        while not nleaf[node]:
+            kind = nkind[node]
+            n_acts = n_root if kind == 0 else (3 if kind == 1 else 4)
+            if nnkids[node] < n_acts:
+                a = nnkids[node]
+                k = nk[node] + 1
+                if kind == 2 and a == _LAND:
+                    x, y, h, r, leaf = nx[node], ny[node], nh[node], r_land, True
+                else:
+                    if kind == 0:
+                        action = root_actions[s, a]
+                    elif kind == 1:
+                        action = turns[a]
+                    else:
+                        action = turns[a - 1]
+                    if node == 0 and is_departing:
+                        x, y, h, r = _fly(x0, y0, action, 0.0, 0, True, gx, gy, dt,
+                                          step_m, inverse, continuous, los2, nmac2,
+                                          r_los, r_nmac, ox0, oy0, ox1, oy1, oacross,
+                                          ocount)
+                    else:
+                        x, y, h, r = _fly(nx[node], ny[node], nh[node], action, k - 1,
+                                          False, gx, gy, dt, step_m, inverse,
+                                          continuous, los2, nmac2, r_los, r_nmac, ox0,
+                                          oy0, ox1, oy1, oacross, ocount)
+                    leaf = k >= depth
+                child = used
+                used += 1
+                nx[child], ny[child], nh[child], nr[child], nk[child] = x, y, h, r, k
+                nleaf[child] = leaf
+                nnkids[child] = 0
+                nN[child], nW[child], nQ[child], nB[child] = 0, 0.0, 0.0, 0.0
+                if not leaf:
+                    near_target = (not _farther(gx - x, gy - y, d_land)
+                                   and cpython_hypot(gx - x, gy - y) < d_land)
+                    nkind[child] = 2 if near_target else 1
+                    # The greedy rollout from the new node down to the horizon.
+                    value, weight = 0.0, 1.0
+                    kk = k
+                    landed = False
+                    while kk < depth:
+                        if (not _farther(gx - x, gy - y, d_land)
+                                and cpython_hypot(gx - x, gy - y) < d_land):
+                            tail = value + weight * r_land
+                            landed = True
+                            break
+                        omega = greedy_turn(x, y, h, gx, gy, dt, omega_max, radius,
+                                            half_turn, trap)
+                        x, y, h, rr = _fly(x, y, h, omega, kk, False, gx, gy, dt,
+                                           step_m, inverse, continuous, los2, nmac2,
+                                           r_los, r_nmac, ox0, oy0, ox1, oy1,
+                                           oacross, ocount)
+                        value += weight * rr
+                        weight *= gamma
+                        kk += 1
+                    if not landed:
+                        tail = value
+                nkids[node, nnkids[node]] = child
+                nnkids[node] += 1
+                path[plen] = child
+                plen += 1
+                break
+            # UCB1: Q + c sqrt(ln N / n); the first maximum wins ties.
+            bonus = c_sqrt_log[nN[node]]
+            best = nkids[node, 0]
+            best_ucb = nQ[best] + bonus * nB[best]
+            for c in range(1, nnkids[node]):
+                kid = nkids[node, c]
+                u = nQ[kid] + bonus * nB[kid]
+                if u > best_ucb:
+                    best, best_ucb = kid, u
+            node = best
+            path[plen] = node
+            plen += 1
+        # Back up: the return from each node on the path includes its own step's reward.
+        value = tail
+        for p in range(plen - 1, -1, -1):
+            node = path[p]
+            if node:
+                value = nr[node] + gamma * value
+            n = nN[node] + 1
+            nN[node] = n
+            nW[node] += value
+            nQ[node] = nW[node] / n
+            nB[node] = inv_sqrt[n]
+    best_a = 0
+    best_q = nQ[nkids[0, 0]]
+    for c in range(1, nnkids[0]):
+        q = nQ[nkids[0, c]]
+        if q > best_q:
+            best_a, best_q = c, q
+    choice = root_actions[s, best_a]
+    if choice == current[s]:
+        return  # the rollout already flies this action
+    current[s] = choice
+    # Re-fly the agent greedily from its new first step, as later searches see it.
+    px, py = x0, y0
+    if is_departing:
+        h = root_wrapped[s, best_a]
+        omega = 0.0
+    else:
+        h = h0
+        omega = choice
+    live = True
+    for k in range(steps):
+        if k > 0:
+            if not _farther(gx - px, gy - py, d_land) and cpython_hypot(gx - px,
+                                                                     gy - py) < d_land:
+                live = False
+            omega = greedy_turn(px, py, h, gx, gy, dt, omega_max, radius, half_turn,
+                                trap)
+        h += omega * dt
+        px += step_m * math.cos(h)
+        py += step_m * math.sin(h)
+        rx[k + 1, li], ry[k + 1, li], airborne[k + 1, li] = px, py, live
+
+
+@njit(cache=True)
+def plan_searches(rx, ry, airborne, heading0, departing, tx, ty, searched, current,
+                  root_actions, root_wrapped, root_count, near_start, near_index,
+                  passes, iterations, depth, dt, step_m, omega_max, d_land, radius, half_turn,
+                  trap, los_m, slack, los2, nmac2, r_los, r_nmac, r_land, gamma, inverse,
+                  continuous, c_sqrt_log, inv_sqrt):
+    """Alternating maximisation over ``searched`` (participant indices, ascending): one UCT
+    search each, in order, ``passes`` times, re-flying an agent whose action changes.
+    ``current`` (the joint action of each searched agent: a turn rate, or a takeoff heading for
+    a departing one) is updated in place, as are the rollout's ``rx, ry, airborne``. Returns the
+    number of searches run.
+
+    (Searches whose neighbourhoods do not meet could run in parallel, in waves; measured on
+    two cores at 1,000 agents the chains of neighbours in the formations over vertiports are
+    so long, 128 waves for 546 searches, that the threads' start-up per wave cost more than
+    they saved. So the searches run one after the other, as in the reference.)"""
     for _ in range(passes):
         for s in range(searched.size):
-            li = searched[s]
-            x0, y0, h0 = rx[0, li], ry[0, li], heading0[li]
-            gx, gy = tx[li], ty[li]
-            is_departing = departing[li]
-            # The neighbourhood's samples 1..depth that could be within LOS of the agent.
-            for k in range(1, depth + 1):
-                reach = los_m + k * step_m + slack
-                m = 0
-                for q in range(near_start[s], near_start[s + 1]):
-                    j = near_index[q]
-                    if not airborne[k, j]:
-                        continue
-                    dq = math.hypot(rx[k, j] - x0, ry[k, j] - y0)
-                    if continuous:
-                        dp = math.hypot(rx[k - 1, j] - x0, ry[k - 1, j] - y0)
-                        if not ((dq if not (dp < dq) else dp) < reach + step_m):
-                            continue
-                    elif not dq < reach:
-                        continue
-                    ox0[k - 1, m] = rx[k - 1, j]
-                    oy0[k - 1, m] = ry[k - 1, j]
-                    ox1[k - 1, m] = rx[k, j]
-                    oy1[k - 1, m] = ry[k, j]
-                    oacross[k - 1, m] = airborne[k - 1, j]
-                    m += 1
-                ocount[k - 1] = m
-            n_root = root_count[s]
-            # Node 0 is the root (the agent now); a node is the state after the action that led
-            # to it, and nr is that step's reward.
-            nx[0], ny[0], nh[0], nr[0], nk[0] = x0, y0, h0, 0.0, 0
-            nleaf[0], nkind[0], nnkids[0] = False, 0, 0
-            nN[0], nW[0], nQ[0], nB[0] = 0, 0.0, 0.0, 0.0
-            used = 1
-            for _it in range(iterations):
-                node = 0
-                plen = 1
-                path[0] = 0
-                tail = 0.0
-                while not nleaf[node]:
-                    kind = nkind[node]
-                    n_acts = n_root if kind == 0 else (3 if kind == 1 else 4)
-                    if nnkids[node] < n_acts:
-                        a = nnkids[node]
-                        k = nk[node] + 1
-                        if kind == 2 and a == _LAND:
-                            x, y, h, r, leaf = nx[node], ny[node], nh[node], r_land, True
-                        else:
-                            if kind == 0:
-                                action = root_actions[s, a]
-                            elif kind == 1:
-                                action = turns[a]
-                            else:
-                                action = turns[a - 1]
-                            if node == 0 and is_departing:
-                                x, y, h, r = _fly(x0, y0, action, 0.0, 0, True, gx, gy, dt,
-                                                  step_m, inverse, continuous, los2, nmac2,
-                                                  r_los, r_nmac, ox0, oy0, ox1, oy1, oacross,
-                                                  ocount)
-                            else:
-                                x, y, h, r = _fly(nx[node], ny[node], nh[node], action, k - 1,
-                                                  False, gx, gy, dt, step_m, inverse,
-                                                  continuous, los2, nmac2, r_los, r_nmac, ox0,
-                                                  oy0, ox1, oy1, oacross, ocount)
-                            leaf = k >= depth
-                        child = used
-                        used += 1
-                        nx[child], ny[child], nh[child], nr[child], nk[child] = x, y, h, r, k
-                        nleaf[child] = leaf
-                        nnkids[child] = 0
-                        nN[child], nW[child], nQ[child], nB[child] = 0, 0.0, 0.0, 0.0
-                        if not leaf:
-                            near_target = cpython_hypot(gx - x, gy - y) < d_land
-                            nkind[child] = 2 if near_target else 1
-                            # The greedy rollout from the new node down to the horizon.
-                            value, weight = 0.0, 1.0
-                            kk = k
-                            landed = False
-                            while kk < depth:
-                                if cpython_hypot(gx - x, gy - y) < d_land:
-                                    tail = value + weight * r_land
-                                    landed = True
-                                    break
-                                omega = greedy_turn(x, y, h, gx, gy, dt, omega_max, radius,
-                                                    half_turn, trap)
-                                x, y, h, rr = _fly(x, y, h, omega, kk, False, gx, gy, dt,
-                                                   step_m, inverse, continuous, los2, nmac2,
-                                                   r_los, r_nmac, ox0, oy0, ox1, oy1,
-                                                   oacross, ocount)
-                                value += weight * rr
-                                weight *= gamma
-                                kk += 1
-                            if not landed:
-                                tail = value
-                        nkids[node, nnkids[node]] = child
-                        nnkids[node] += 1
-                        path[plen] = child
-                        plen += 1
-                        break
-                    # UCB1: Q + c sqrt(ln N / n); the first maximum wins ties.
-                    bonus = c_sqrt_log[nN[node]]
-                    best = nkids[node, 0]
-                    best_ucb = nQ[best] + bonus * nB[best]
-                    for c in range(1, nnkids[node]):
-                        kid = nkids[node, c]
-                        u = nQ[kid] + bonus * nB[kid]
-                        if u > best_ucb:
-                            best, best_ucb = kid, u
-                    node = best
-                    path[plen] = node
-                    plen += 1
-                # Back up: the return from each node on the path includes its own step's reward.
-                value = tail
-                for p in range(plen - 1, -1, -1):
-                    node = path[p]
-                    if node:
-                        value = nr[node] + gamma * value
-                    n = nN[node] + 1
-                    nN[node] = n
-                    nW[node] += value
-                    nQ[node] = nW[node] / n
-                    nB[node] = inv_sqrt[n]
-            best_a = 0
-            best_q = nQ[nkids[0, 0]]
-            for c in range(1, nnkids[0]):
-                q = nQ[nkids[0, c]]
-                if q > best_q:
-                    best_a, best_q = c, q
-            searches += 1
-            choice = root_actions[s, best_a]
-            if choice == current[s]:
-                continue  # the rollout already flies this action
-            current[s] = choice
-            # Re-fly the agent greedily from its new first step, as later searches see it.
-            px, py = x0, y0
-            if is_departing:
-                h = root_wrapped[s, best_a]
-                omega = 0.0
-            else:
-                h = h0
-                omega = choice
-            live = True
-            for k in range(steps):
-                if k > 0:
-                    if cpython_hypot(gx - px, gy - py) < d_land:
-                        live = False
-                    omega = greedy_turn(px, py, h, gx, gy, dt, omega_max, radius, half_turn,
-                                        trap)
-                h += omega * dt
-                px += step_m * math.cos(h)
-                py += step_m * math.sin(h)
-                rx[k + 1, li], ry[k + 1, li], airborne[k + 1, li] = px, py, live
-    return searches
+            _search_and_refly(s, rx, ry, airborne, heading0, departing, tx, ty, searched,
+                              current, root_actions, root_wrapped, root_count, near_start,
+                              near_index, iterations, depth, dt, step_m, omega_max, d_land,
+                              radius, half_turn, trap, los_m, slack, los2, nmac2, r_los,
+                              r_nmac, r_land, gamma, inverse, continuous, c_sqrt_log, inv_sqrt)
+    return passes * searched.size
 
 
 @njit(cache=True)
@@ -427,8 +459,8 @@ def cell_index(x, y, cell):
     return cx, cy, order, key[order]
 
 
-@njit(cache=True)
-def conflicted(x, y, airborne, level, steps, los_m, reach, continuous):
+@njit(cache=True, parallel=True)
+def conflicted(x, y, airborne, level, steps, los_m, reach, continuous, step_m):
     """:meth:`JointRollout.conflicted <atnp_sumo.control.mcts.JointRollout.conflicted>`: which
     participants come strictly within ``los_m`` of another on a compatible level, both airborne,
     at samples 1..``steps`` (or, ``continuous``, on the segments between them). Pairs farther
@@ -438,7 +470,8 @@ def conflicted(x, y, airborne, level, steps, los_m, reach, continuous):
     cell = reach * 1.001 + 1.0
     cx, cy, order, sorted_key = cell_index(x[0], y[0], cell)
     span = np.int64(1) << 31
-    for i in range(n):
+    # Each participant's pairs with later ones in parallel; a flag only ever turns True.
+    for i in prange(n):
         for dx in (-1, 0, 1):
             for dy in (-1, 0, 1):
                 k = (cx[i] + dx + span) * (2 * span) + (cy[i] + dy + span)
@@ -468,5 +501,10 @@ def conflicted(x, y, airborne, level, steps, los_m, reach, continuous):
                         if gap < los_m:
                             hit[i] = True
                             hit[j] = True
+                            break
+                        # Each moves at most step_m a step: a pair this far apart at sample s
+                        # cannot close to LOS in the steps left (1 m for rounding).
+                        if (math.hypot(x[s, j] - x[s, i], y[s, j] - y[s, i])
+                                > los_m + 2.0 * (steps - s) * step_m + 1.0):
                             break
     return hit

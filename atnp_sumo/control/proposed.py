@@ -146,13 +146,15 @@ def desired_slots(rates: np.ndarray, n: int) -> np.ndarray:
     return slots
 
 
-def rebalance_idle(world: AirWorld, idle: np.ndarray) -> None:
+def rebalance_idle(world: AirWorld, idle: np.ndarray, *, compiled: bool = True) -> None:
     """Send the agents left without a passenger toward slots of the desired distribution.
 
     The authors' rule: slots from :func:`desired_slots`; the vertiports are visited round-robin
     in index order (our maps number them in generation order, densest first), and each, while
     it has slots left, takes the closest idle agent not yet placed (ties to the lower agent
     index). A grounded agent placed at its own vertiport stays; the others fly there.
+    ``compiled``: the same choices from :mod:`atnp_sumo.control.assignment_kernel` (this
+    function's loop is its reference).
     """
     f = world.fleet
     idle = np.asarray(idle, dtype=np.int64)
@@ -161,6 +163,14 @@ def rebalance_idle(world: AirWorld, idle: np.ndarray) -> None:
     slots = desired_slots(world.arrival_rate_per_h, f.n)
     dist = np.hypot(f.x[idle, None] - world.vertiport_x[None, :],
                     f.y[idle, None] - world.vertiport_y[None, :])
+    if compiled:
+        from atnp_sumo.control.assignment_kernel import round_robin
+
+        where = round_robin(np.argsort(dist, axis=0, kind="stable"), slots)
+        placed = where >= 0
+        f.target[idle[placed]] = where[placed]
+        park_idle(world, idle[~placed])
+        return
     placed = np.zeros(len(idle), dtype=bool)
     left = len(idle)
     while left and slots.any():
@@ -263,13 +273,16 @@ class ProposedAssignment(AssignmentPolicy):
     rematches = True
 
     def __init__(self, k: int = 10, *, candidates: str = "distinct", idle: str = "rebalance",
-                 cheapest_after_demand: bool = False):
+                 cheapest_after_demand: bool = False, engine: str = "compiled"):
         if k < 1:
             raise ValueError(f"k must be >= 1, got {k}")
         if candidates not in CANDIDATES:
             raise ValueError(f"candidates must be one of {CANDIDATES}, got {candidates!r}")
         if idle not in IDLE:
             raise ValueError(f"idle must be one of {IDLE}, got {idle!r}")
+        if engine not in ("compiled", "reference"):
+            raise ValueError(f"engine must be 'compiled' or 'reference', got {engine!r}")
+        self.engine = engine
         self.k = k
         self.candidates = candidates
         self.idle = idle
@@ -282,7 +295,7 @@ class ProposedAssignment(AssignmentPolicy):
 
     def _place_idle(self, world: AirWorld, idle: np.ndarray) -> None:
         if self.idle == "rebalance":
-            rebalance_idle(world, idle)
+            rebalance_idle(world, idle, compiled=self.engine == "compiled")
         else:
             park_idle(world, idle)
 

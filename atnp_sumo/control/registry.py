@@ -23,7 +23,8 @@ ASSIGNMENT: dict[str, Factory] = {
     "proposed": lambda settings, rng: ProposedAssignment(
         k=settings["k_best"], candidates=settings.get("candidates", "distinct"),
         idle=settings.get("idle", "rebalance"),
-        cheapest_after_demand=settings.get("cheapest_after_demand", False)),
+        cheapest_after_demand=settings.get("cheapest_after_demand", False),
+        engine=settings.get("engine", "compiled")),
 }
 FLIGHT_LEVEL: dict[str, Factory] = {
     "single": lambda settings, rng: SingleLevel(),

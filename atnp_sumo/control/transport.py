@@ -42,7 +42,6 @@ of a node at once from one all-pairs table) and solved exactly only when they re
 from __future__ import annotations
 
 import heapq
-import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -100,9 +99,12 @@ def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
     solver = _Solver(cost, supply, capacity, dummy=spare > 0)
     root = solver.root()
     out = Flows()
-    heap: list = []
-    counter = itertools.count()
-    heapq.heappush(heap, (root.cost, next(counter), root))
+    # Heap entries are (key, tick, item); ticks are unique, so items are never compared. An
+    # item is an exact node, or a node's children in bound order (_Children): only their
+    # cheapest untried one is on the heap, under the tick it would have had if all had been
+    # pushed at once, so the order of pops is exactly that of pushing every child.
+    heap: list = [(root.cost, 0, root)]
+    tick = 1
     last = -np.inf
     pops = 0
     limit = 50 * k if max_pops is None else int(max_pops)
@@ -111,21 +113,27 @@ def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
         if pops > limit and out:
             out.truncated = True
             break
-        _, _, node = heapq.heappop(heap)
-        if isinstance(node, tuple):  # a child keyed by its lower bound: solve it now
-            solved = solver.solve(node)
+        _, _, item = heapq.heappop(heap)
+        if isinstance(item, _Children):  # the cheapest child by its lower bound: solve it now
+            child = item.take()
+            if item.left:
+                heapq.heappush(heap, item.entry())
+            solved = solver.solve(child)
             if solved is not None:
-                heapq.heappush(heap, (solved.cost, next(counter), solved))
+                heapq.heappush(heap, (solved.cost, tick, solved))
+                tick += 1
             continue
+        node = item
         if node.cost > last + tol:
             out.append((node.cost, node.flow[:, : C].copy()))
             last = node.cost
             if len(out) == k:
                 break
         bounds, entries = solver.children(node)
-        for i in entries:
-            heapq.heappush(heap, (bounds[i], next(counter), (node, i, entries.rows,
-                                                              entries.cols)))
+        if entries:
+            children = _Children(node, bounds, entries, tick)
+            tick += len(entries)
+            heapq.heappush(heap, children.entry())
     return out
 
 
@@ -294,6 +302,30 @@ class _Solver:
         bounds = node.cost - self.cost[rows, cols] + first.min(axis=1)
         return bounds.tolist(), _Entries(np.flatnonzero(np.isfinite(bounds)).tolist(), rows,
                                          cols)
+
+
+class _Children:
+    """A node's children waiting on the heap, cheapest lower bound first (ties by entry)."""
+
+    def __init__(self, node: _Node, bounds: list, entries: _Entries, first_tick: int):
+        self.node, self.entries, self.first_tick = node, entries, first_tick
+        self.bounds = np.asarray(bounds)[entries]
+        self.order = np.argsort(self.bounds, kind="stable").tolist()
+        self.bounds = self.bounds.tolist()
+        self.next = 0
+
+    @property
+    def left(self) -> bool:
+        return self.next < len(self.order)
+
+    def entry(self) -> tuple:
+        q = self.order[self.next]
+        return (self.bounds[q], self.first_tick + q, self)
+
+    def take(self) -> tuple:
+        q = self.order[self.next]
+        self.next += 1
+        return (self.node, self.entries[q], self.entries.rows, self.entries.cols)
 
 
 class _Entries(list):

@@ -21,7 +21,6 @@ The file names are here, with the run that produces their content.
 from __future__ import annotations
 
 import time
-
 from collections.abc import Callable
 
 import numpy as np

@@ -1,0 +1,42 @@
+"""The authors' round-robin rebalancing of idle agents (:func:`atnp_sumo.control.proposed
+.rebalance_idle`), compiled with numba.
+
+The reference visits the vertiports in index order, each taking the closest idle agent not yet
+placed (``argmin``: ties to the lower index), round after round. Here each vertiport walks its
+own list of idle agents sorted by distance once (a stable sort keeps the ``argmin`` ties) past
+those placed already, so the work is a sort per vertiport instead of a scan per placement: the
+same choices, at 10,000 idle agents in milliseconds rather than seconds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def round_robin(by_distance, slots):
+    """Vertiport of each idle agent (-1: none), given ``by_distance[:, v]``, the idle agents'
+    positions sorted by distance to vertiport ``v`` (stable), and the ``slots`` per vertiport."""
+    idle, m = by_distance.shape
+    slots = slots.copy()
+    placed = np.full(idle, -1, np.int64)
+    cursor = np.zeros(m, np.int64)
+    left = idle
+    open_slots = 0
+    for v in range(m):
+        open_slots += slots[v]
+    while left and open_slots:
+        for v in range(m):
+            if slots[v] == 0:
+                continue
+            while placed[by_distance[cursor[v], v]] >= 0:
+                cursor[v] += 1
+            a = by_distance[cursor[v], v]
+            placed[a] = v
+            slots[v] -= 1
+            open_slots -= 1
+            left -= 1
+            if left == 0:
+                break
+    return placed
