@@ -157,21 +157,29 @@ def swept_pairs(x0, y0, x1, y1, level, airborne, across, radius: float) -> StepP
         # samples) are queried one by one at their own reach, so they cannot widen the query
         # of everyone else.
         h = half[idx]
-        usual = min(float(h.max()), float(np.percentile(h, 99)) if idx.size >= 100 else np.inf)
+        # Segments within a millionth of the 99th percentile are "usual": every flown segment
+        # is one step long, give or take rounding, and only a real jump should be long.
+        usual = min(float(h.max()),
+                    float(np.percentile(h, 99)) * (1 + 1e-6) if idx.size >= 100 else np.inf)
         tree = cKDTree(np.column_stack((mx[idx], my[idx])), balanced_tree=False)
         reach = (radius + 2.0 * usual) * _QUERY_SLACK + 1e-6
         pairs = tree.query_pairs(reach, output_type="ndarray")
         a, b = pairs[:, 0], pairs[:, 1]
-        long_ = np.flatnonzero(h > usual)
+        is_long = h > usual
+        long_ = np.flatnonzero(is_long)
         if long_.size:
+            # The long segments' pairs come from their own queries: drop them from the
+            # usual query's (where some were found already) and add each once.
             widest = float(h.max())
             hits = tree.query_ball_point(np.column_stack((mx[idx[long_]], my[idx[long_]])),
                                          (radius + h[long_] + widest) * _QUERY_SLACK + 1e-6)
             extra_a = np.repeat(long_, [len(hit) for hit in hits])
             extra_b = np.concatenate([np.asarray(hit, dtype=np.int64) for hit in hits])
             lo, hi = np.minimum(extra_a, extra_b), np.maximum(extra_a, extra_b)
-            keys = np.unique(np.concatenate([a * idx.size + b, (lo * idx.size + hi)[lo < hi]]))
-            a, b = keys // idx.size, keys % idx.size
+            extra = np.unique((lo * idx.size + hi)[lo < hi])
+            plain = ~(is_long[a] | is_long[b])
+            a = np.concatenate((a[plain], extra // idx.size))
+            b = np.concatenate((b[plain], extra % idx.size))
         found_i.append(idx[a])
         found_j.append(idx[b])
     if not found_i:
