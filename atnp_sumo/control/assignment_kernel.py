@@ -40,3 +40,15 @@ def round_robin(by_distance, slots):
             if left == 0:
                 break
     return placed
+
+
+_warm = False
+
+
+def warm_up() -> None:
+    """Load (or compile) :func:`round_robin` for the types the policy passes. Once per
+    process."""
+    global _warm
+    if not _warm:
+        round_robin(np.zeros((1, 1), np.int64), np.ones(1, np.int64))
+        _warm = True

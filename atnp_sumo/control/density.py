@@ -269,6 +269,10 @@ class DensityLevel(FlightLevelPolicy):
         if engine not in ENGINES:
             raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
         self.engine = engine
+        if engine == "compiled":
+            from atnp_sumo.control import density_kernel
+
+            density_kernel.warm_up()
         self.lookahead_s = float(lookahead_s)
         self.sigma0_m = float(sigma0_m)
         self.sigma_growth_m_per_s = float(sigma_growth_m_per_s)
@@ -311,9 +315,11 @@ class DensityLevel(FlightLevelPolicy):
         _, first, path_of = np.unique(key, return_index=True, return_inverse=True)
         path_of = path_of.reshape(-1)
         paths = predict(world, departing[first], sigmas.size)
-        risk = level_risk(paths.positions, paths.airborne, sky.positions, sky.airborne,
+        c = np.ascontiguousarray
+        path_pos, path_air = c(paths.positions), c(paths.airborne)
+        risk = level_risk(path_pos, path_air, c(sky.positions), c(sky.airborne),
                           sky_level.astype(np.int64), int(p.flight_levels), sigmas, p.los_m)
-        mutual = level_risk(paths.positions, paths.airborne, paths.positions, paths.airborne,
+        mutual = level_risk(path_pos, path_air, path_pos, path_air,
                             np.arange(first.size, dtype=np.int64), first.size, sigmas, p.los_m)
         return decide(risk[path_of], np.ascontiguousarray(mutual[np.ix_(path_of, path_of)]),
                       order.astype(np.int64), self.hold_threshold, self.tie_tolerance)

@@ -14,14 +14,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from atnp_sumo.control.mcts_kernel import cell_index
 
 CUTOFF = 37.0  # exp(-37) = 8.5e-17: a pair beyond sqrt(CUTOFF) * 2 sigma adds nothing visible
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def level_risk(cand_pos, cand_air, other_pos, other_air, other_column, columns, sigmas, los_m):
     """``out[c, other_column[o]] += sum_k [both airborne] r^2/(4 s_k^2) exp(-d^2/(4 s_k^2))``,
     shape ``(candidates, columns)``; ``other_column`` < 0 leaves an agent out."""
@@ -37,7 +37,7 @@ def level_risk(cand_pos, cand_air, other_pos, other_air, other_column, columns, 
         reach = math.sqrt(CUTOFF / inv)
         cx, cy, order, sorted_key = cell_index(other_pos[k, :, 0], other_pos[k, :, 1],
                                                reach * 1.001 + 1.0)
-        for c in prange(n_cand):  # rows are independent: the same sums in parallel
+        for c in range(n_cand):
             if not cand_air[k, c]:
                 continue
             px, py = cand_pos[k, c, 0], cand_pos[k, c, 1]
@@ -86,3 +86,20 @@ def decide(risk, mutual, order, hold_threshold, tie_tolerance):
         for a in range(d):
             risk[a, level] += mutual[a, i]
     return chosen, seen
+
+
+_warm = False
+
+
+def warm_up() -> None:
+    """Load (or compile) this module's functions for the types the policy passes, on a tiny
+    problem, so that a run's first step does not pay for it. Once per process."""
+    global _warm
+    if _warm:
+        return
+    pos = np.zeros((1, 1, 2))
+    air = np.ones((1, 1), np.bool_)
+    risk = level_risk(pos, air, pos.copy(), air.copy(), np.zeros(1, np.int64), 1,
+                      np.ones(1), 1.0)
+    decide(risk, np.zeros((1, 1)), np.zeros(1, np.int64), 1.0, 1.0)
+    _warm = True

@@ -356,6 +356,10 @@ class MctsTrajectory(TrajectoryPolicy):
             self._inv_sqrt = 1.0 / np.sqrt(counts)
         self._c_sqrt_log = self._c_sqrt_log.tolist()
         self._inv_sqrt = self._inv_sqrt.tolist()
+        if engine == "compiled":
+            from atnp_sumo.control import mcts_kernel
+
+            mcts_kernel.warm_up()
         self.stats = {"steps": 0, "conflicted": 0, "searches": 0, "changed": 0,
                       "max_conflicted": 0}
         self.last_searched = np.empty(0, np.int64)

@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 _TWO_PI = 2.0 * math.pi
 _HALF_PI = math.pi / 2
@@ -157,32 +157,29 @@ def _near(li, x0, level, airborne1, reach, cx, cy, order, sorted_key, out):
                 if not (level[j] == level[li] or level[j] < 0 or level[li] < 0):
                     continue
                 if math.hypot(x0[0, j] - x0[0, li], x0[1, j] - x0[1, li]) < reach:
-                    if out.size:
-                        out[m] = j
+                    out[m] = j
                     m += 1
     return m
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def neighbourhoods(x0, level, airborne1, searched, reach):
     """For each searched participant, the others on a compatible level, airborne after the first
     step and closer than ``reach`` now (``numpy.hypot``), ascending; as compressed rows
-    ``(start, index)``. A uniform grid of cells a little wider than ``reach`` finds them; one
-    parallel pass counts, a second fills."""
+    ``(start, index)``. A uniform grid of cells a little wider than ``reach`` finds them."""
     cx, cy, order, sorted_key = cell_index(x0[0], x0[1], reach * 1.001 + 1.0)
-    count = np.zeros(searched.size, np.int64)
-    none = np.empty(0, np.int64)
-    for s in prange(searched.size):
-        count[s] = _near(searched[s], x0, level, airborne1, reach, cx, cy, order, sorted_key,
-                         none)
     start = np.zeros(searched.size + 1, np.int64)
-    start[1:] = np.cumsum(count)
-    index = np.empty(start[-1], np.int64)
-    for s in prange(searched.size):
-        block = index[start[s]:start[s + 1]]
-        _near(searched[s], x0, level, airborne1, reach, cx, cy, order, sorted_key, block)
-        block.sort()
-    return start, index
+    found = np.empty(max(16, 4 * searched.size), np.int64)
+    scratch = np.empty(x0.shape[1], np.int64)
+    for s in range(searched.size):
+        m = _near(searched[s], x0, level, airborne1, reach, cx, cy, order, sorted_key, scratch)
+        if start[s] + m > found.size:
+            grown = np.empty(max(2 * found.size, start[s] + m), np.int64)
+            grown[:start[s]] = found[:start[s]]
+            found = grown
+        found[start[s]:start[s] + m] = np.sort(scratch[:m])
+        start[s + 1] = start[s] + m
+    return start, found[:start[-1]]
 
 
 @njit(cache=True)
@@ -434,10 +431,11 @@ def plan_searches(rx, ry, airborne, heading0, departing, tx, ty, searched, curre
     a departing one) is updated in place, as are the rollout's ``rx, ry, airborne``. Returns the
     number of searches run.
 
-    (Searches whose neighbourhoods do not meet could run in parallel, in waves; measured on
-    two cores at 1,000 agents the chains of neighbours in the formations over vertiports are
-    so long, 128 waves for 546 searches, that the threads' start-up per wave cost more than
-    they saved. So the searches run one after the other, as in the reference.)"""
+    (Searches whose neighbourhoods do not meet could run in parallel, in waves. Measured on
+    two cores at 1,000 agents, the chains of neighbours in the formations over vertiports are
+    long, 128 waves for 546 searches, and the threads' start-up per wave cost about what they
+    saved; on a shared machine, or beside a second sweep worker, threads also compete for the
+    cores. So everything here runs on one thread, as in the reference.)"""
     for _ in range(passes):
         for s in range(searched.size):
             _search_and_refly(s, rx, ry, airborne, heading0, departing, tx, ty, searched,
@@ -459,7 +457,7 @@ def cell_index(x, y, cell):
     return cx, cy, order, key[order]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def conflicted(x, y, airborne, level, steps, los_m, reach, continuous, step_m):
     """:meth:`JointRollout.conflicted <atnp_sumo.control.mcts.JointRollout.conflicted>`: which
     participants come strictly within ``los_m`` of another on a compatible level, both airborne,
@@ -470,8 +468,7 @@ def conflicted(x, y, airborne, level, steps, los_m, reach, continuous, step_m):
     cell = reach * 1.001 + 1.0
     cx, cy, order, sorted_key = cell_index(x[0], y[0], cell)
     span = np.int64(1) << 31
-    # Each participant's pairs with later ones in parallel; a flag only ever turns True.
-    for i in prange(n):
+    for i in range(n):
         for dx in (-1, 0, 1):
             for dy in (-1, 0, 1):
                 k = (cx[i] + dx + span) * (2 * span) + (cy[i] + dy + span)
@@ -508,3 +505,30 @@ def conflicted(x, y, airborne, level, steps, los_m, reach, continuous, step_m):
                                 > los_m + 2.0 * (steps - s) * step_m + 1.0):
                             break
     return hit
+
+
+_warm = False
+
+
+def warm_up() -> None:
+    """Load (or compile) every function of this module for the argument types the planner
+    passes, on a tiny problem, so that a run's first step does not pay for it. Once per
+    process; the planner calls it when it is made."""
+    global _warm
+    if _warm:
+        return
+    steps, n = 2, 2
+    x = np.zeros((steps + 1, n))
+    up = np.ones((steps + 1, n), np.bool_)
+    one = np.ones(n)
+    flags = np.zeros(n, np.bool_)
+    searched = np.zeros(1, np.int64)
+    level = np.zeros(n, np.int64)
+    start, index = neighbourhoods(np.zeros((2, n)), level, np.ones(n, np.bool_), searched, 1.0)
+    conflicted(x, x.copy(), up, level, 1, 1.0, 1.0, False, 1.0)
+    root = np.zeros((1, MAX_CHILDREN))
+    plan_searches(x, x.copy(), up, one, flags, one, one, searched, np.zeros(1), root,
+                  root.copy(), np.ones(1, np.int64), start, index, 1, 1, 1, 1.0, 1.0, 1.0,
+                  1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, False, False,
+                  np.ones(3), np.ones(3))
+    _warm = True

@@ -166,7 +166,7 @@ def rebalance_idle(world: AirWorld, idle: np.ndarray, *, compiled: bool = True) 
     if compiled:
         from atnp_sumo.control.assignment_kernel import round_robin
 
-        where = round_robin(np.argsort(dist, axis=0, kind="stable"), slots)
+        where = round_robin(np.argsort(dist, axis=0, kind="stable"), slots.astype(np.int64))
         placed = where >= 0
         f.target[idle[placed]] = where[placed]
         park_idle(world, idle[~placed])
@@ -283,6 +283,10 @@ class ProposedAssignment(AssignmentPolicy):
         if engine not in ("compiled", "reference"):
             raise ValueError(f"engine must be 'compiled' or 'reference', got {engine!r}")
         self.engine = engine
+        if engine == "compiled" and idle == "rebalance":
+            from atnp_sumo.control import assignment_kernel
+
+            assignment_kernel.warm_up()
         self.k = k
         self.candidates = candidates
         self.idle = idle
