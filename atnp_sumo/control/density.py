@@ -321,8 +321,8 @@ class DensityLevel(FlightLevelPolicy):
                           sky_level.astype(np.int64), int(p.flight_levels), sigmas, p.los_m)
         mutual = level_risk(path_pos, path_air, path_pos, path_air,
                             np.arange(first.size, dtype=np.int64), first.size, sigmas, p.los_m)
-        return decide(risk[path_of], np.ascontiguousarray(mutual[np.ix_(path_of, path_of)]),
-                      order.astype(np.int64), self.hold_threshold, self.tie_tolerance)
+        return decide(risk, mutual, path_of.astype(np.int64), order.astype(np.int64),
+                      self.hold_threshold, self.tie_tolerance)
 
     def choose(self, world: AirWorld, departing: np.ndarray) -> np.ndarray:
         f, p = world.fleet, world.params

@@ -62,31 +62,35 @@ def level_risk(cand_pos, cand_air, other_pos, other_air, other_column, columns, 
 
 
 @njit(cache=True)
-def decide(risk, mutual, order, hold_threshold, tie_tolerance):
+def decide(path_risk, path_mutual, path_of, order, hold_threshold, tie_tolerance):
     """The decision loop of :meth:`DensityLevel.choose
-    <atnp_sumo.control.density.DensityLevel.choose>`, compiled (the same operations): agents in
-    ``order`` take their least-risk level (ties within ``tie_tolerance`` to the lowest) or are
-    held (-1) above ``hold_threshold``; a committed path adds its column of ``mutual`` to that
-    level. ``risk`` is updated in place; returns ``(chosen, seen)``."""
-    d, levels = risk.shape
-    seen = np.empty_like(risk)
+    <atnp_sumo.control.density.DensityLevel.choose>`, compiled: agents in ``order`` take their
+    least-risk level (ties within ``tie_tolerance`` to the lowest) or are held (-1) above
+    ``hold_threshold``; a committed agent adds its path's column of ``path_mutual`` to that
+    level. Risks are kept per distinct path (``path_of[agent]``): agents on one path have equal
+    rows in the reference at every moment (the same start, the same additions in the same
+    order), so one row each gives the same numbers with ``paths x paths`` memory instead of
+    ``agents x agents``. ``path_risk`` is updated in place; returns ``(chosen, seen)``."""
+    d = path_of.size
+    paths, levels = path_risk.shape
+    seen = np.empty((d, levels))
     chosen = np.full(d, -1, np.int64)
     for i in order:
-        best = risk[i, 0]
+        row = path_of[i]
+        best = path_risk[row, 0]
         for f in range(1, levels):
-            if risk[i, f] < best:
-                best = risk[i, f]
-        seen[i] = risk[i]
+            if path_risk[row, f] < best:
+                best = path_risk[row, f]
+        seen[i] = path_risk[row]
         if best > hold_threshold:
             continue
         level = 0
-        while not risk[i, level] <= best + tie_tolerance:
+        while not path_risk[row, level] <= best + tie_tolerance:
             level += 1
         chosen[i] = level
-        for a in range(d):
-            risk[a, level] += mutual[a, i]
+        for a in range(paths):
+            path_risk[a, level] += path_mutual[a, row]
     return chosen, seen
-
 
 _warm = False
 
@@ -101,5 +105,5 @@ def warm_up() -> None:
     air = np.ones((1, 1), np.bool_)
     risk = level_risk(pos, air, pos.copy(), air.copy(), np.zeros(1, np.int64), 1,
                       np.ones(1), 1.0)
-    decide(risk, np.zeros((1, 1)), np.zeros(1, np.int64), 1.0, 1.0)
+    decide(risk, np.zeros((1, 1)), np.zeros(1, np.int64), np.zeros(1, np.int64), 1.0, 1.0)
     _warm = True
