@@ -115,6 +115,12 @@ def run(scenario: Scenario | str | Path, overrides: Mapping[str, Any] | None = N
     if overrides:
         scenario = scenario.with_overrides(dict(overrides), origin="overrides")
     check_controllers(scenario)
+    if not scenario["sumo.enabled"]:
+        if scenario["mode"] != "air":
+            raise InputError(f"needs mode = \"air\" (mode is {scenario['mode']!r}): the "
+                             "ground side is SUMO's", file=scenario.source, key="sumo.enabled",
+                             value=False)
+        sumo = False
     check_memory(scenario, sumo=sumo)
     notes: list[str] = []
 

@@ -158,6 +158,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "step_length_s": Key(float, 1.0, "SUMO's step; the air model acts every air.dt_s of it",
                              minimum=0.001, maximum=600.0),
         "mirror_pois": Key(bool, True, "mirror the air taxis as SUMO POIs (seen in sumo-gui)"),
+        "enabled": Key(bool, True, "co-simulate with SUMO; false: the air model alone (mode "
+                       "air only; the same air files byte for byte, without SUMO's start-up, "
+                       "for air-only sweeps)"),
     },
     "output": {
         "fcd": Key(bool, True, "write air-fcd.xml (and air-fcd-geo.xml with lon/lat)"),

@@ -85,3 +85,18 @@ def test_the_air_files_do_not_depend_on_sumo(tmp_path):
                  "passengers.csv"):
         assert with_sumo.files[name].read_bytes() == alone.files[name].read_bytes(), name
     assert "nyc.sumocfg" in with_sumo.files and "nyc.sumocfg" not in alone.files
+
+
+def test_sumo_enabled_false_runs_the_air_model_alone(tmp_path):
+    settings = small(tmp_path, mode="air", **{"sumo.enabled": False})
+    alone = run(PROJECT / "scenarios" / "nyc", overrides=settings, output_dir=tmp_path / "k")
+    flag = run(PROJECT / "scenarios" / "nyc", overrides=small(tmp_path, mode="air"), sumo=False,
+               output_dir=tmp_path / "f")
+    assert alone.summary["sumo"] is False and "nyc.sumocfg" not in alone.files
+    for name in ("air-tripinfo.xml", "passengers.csv", "conflicts.csv"):
+        assert alone.files[name].read_bytes() == flag.files[name].read_bytes(), name
+    # The ground side needs SUMO: refused before anything is written.
+    with pytest.raises(InputError, match=r"sumo\.enabled.*mode = \"air\""):
+        run(PROJECT / "scenarios" / "nyc", overrides=small(tmp_path, **{"sumo.enabled": False}),
+            output_dir=tmp_path / "both")
+    assert not (tmp_path / "both").exists()
