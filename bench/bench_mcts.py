@@ -13,7 +13,9 @@ cProfile of the planner's calls.
 Cases: ``nyc`` (40 agents, 12 vertiports, 40 km square) and ``bay`` (300 agents, 20 vertiports,
 120 km). The project's targets: nyc >= 500x real time (< 20 ms per 10 s step for everything),
 bay >= 100x (< 100 ms). Run from the repository root:
-``python -m bench.bench_mcts [--cases nyc bay] [--steps 360] [--profile]``.
+``python -m bench.bench_mcts [--cases nyc bay] [--steps 360] [--profile] [--reference]``
+(``--reference`` also runs the pure-Python reference search on the same worlds and prints the
+speed ratio and whether the results are the same).
 """
 
 from __future__ import annotations
@@ -52,6 +54,8 @@ def get_options(args=None):
     parser.add_argument("--steps", type=int, default=360, help="decision steps (dt each) per run")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--profile", action="store_true", help="cProfile the planner's calls")
+    parser.add_argument("--reference", action="store_true",
+                        help="also run the pure-Python reference search and compare")
     return parser.parse_args(args)
 
 
@@ -129,6 +133,16 @@ def main(options) -> None:
               f"{counts['delivered']:5d}/{greedy['delivered']:<5d}")
         print(f"      target < {target_ms:g} ms per step: "
               f"{'met' if step_s.mean() * 1e3 < target_ms else 'MISSED'}; stats {policy.stats}")
+        if options.reference:
+            # The pure-Python oracle on the same world, in the same process: the plans must be
+            # the same, so the speed ratio is the whole difference.
+            reference = MctsTrajectory(np.random.default_rng(options.seed), engine="reference")
+            slow, _, same = run(build_world(region, n, m, options.seed), reference,
+                                options.steps)
+            ratio = np.sum(slow.seconds) / np.sum(timed.seconds)
+            print(f"      reference engine: {np.mean(slow.seconds) * 1e3:.2f} ms per plan, "
+                  f"{ratio:.0f}x the compiled one; same results: "
+                  f"{same == counts and reference.stats == policy.stats}")
         if profiler is not None:
             out = io.StringIO()
             pstats.Stats(profiler, stream=out).sort_stats("tottime").print_stats(14)

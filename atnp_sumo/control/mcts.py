@@ -68,9 +68,15 @@ the samples of its *neighbourhood* only: the participants on a compatible level 
 ``LOS + 2 * depth * step_m`` now (everyone moves exactly ``step_m`` per step, so nobody farther can
 come within LOS in ``depth`` steps). The tree then simulates one agent with scalar arithmetic;
 nothing copies the world or the fleet. (Scalar, not numpy: for one agent and a handful of
-neighbours, numpy's per-call cost exceeds the arithmetic.) A search costs about 0.5 ms in CPython
-(50 iterations of at most ``depth`` steps each, mostly UCT bookkeeping), the trigger about 1 ms for
-a few hundred participants; ``bench/bench_mcts.py`` measures both.
+neighbours, numpy's per-call cost exceeds the arithmetic.)
+
+Two engines run this search (``engine``, scenario key ``control.engine``): ``"compiled"``, the
+default, is :mod:`atnp_sumo.control.mcts_kernel` (numba), bit-identical to ``"reference"``,
+:meth:`MctsTrajectory._search` in pure Python, which the tests keep as the oracle. A search costs
+about 20-25 us compiled (at 1,000 agents, 50 iterations, a few dozen neighbours; most of it is
+the exact trigonometry of the rollouts) against about 0.5-1 ms in CPython; the trigger and the
+neighbourhoods are compiled too. ``bench/bench_mcts.py`` and ``bench/bench_scale.py`` measure
+them.
 
 Flight levels of departing agents
 ---------------------------------
