@@ -100,3 +100,16 @@ def test_sumo_enabled_false_runs_the_air_model_alone(tmp_path):
         run(PROJECT / "scenarios" / "nyc", overrides=small(tmp_path, **{"sumo.enabled": False}),
             output_dir=tmp_path / "both")
     assert not (tmp_path / "both").exists()
+
+
+def test_the_summary_times_each_phase_of_the_air_model(tmp_path):
+    result = run(PROJECT / "scenarios" / "nyc", overrides=small(tmp_path, mode="air"),
+                 sumo=False, output_dir=tmp_path / "p")
+    timing = result.summary["timing_s"]
+    phases = timing["phases_s"]
+    assert set(phases) == {"assignment", "trajectory", "levels", "dynamics", "conflicts",
+                           "output"}
+    assert all(v >= 0 for v in phases.values())
+    # The phases are parts of the loop's air time (the clock's own overhead is the rest).
+    assert 0 < sum(phases.values()) <= timing["air_s"] + 1e-6
+    assert phases["output"] > 0 and phases["dynamics"] > 0

@@ -29,6 +29,16 @@ def all_flows(cost, supply, capacity):
     return flows
 
 
+def distinct_costs(flows) -> list[float]:
+    """The authors' rule over every flow's cost: keep one only if it exceeds the last kept."""
+    want, last = [], -np.inf
+    for value in sorted(flows.values()):
+        if value > last + 1e-5:
+            want.append(value)
+            last = value
+    return want
+
+
 @pytest.mark.parametrize("seed", range(12))
 def test_k_best_flows_equal_enumeration(seed):
     rng = np.random.default_rng(seed)
@@ -99,12 +109,7 @@ def test_many_small_problems_equal_enumeration():
             capacity[0] = 1
         cost = (rng.uniform(0, 100, (len(supply), C)) if trial % 2
                 else rng.integers(0, 5, (len(supply), C)).astype(float))
-        flows = all_flows(cost, supply, capacity)
-        want, last = [], -np.inf
-        for value in sorted(flows.values()):
-            if value > last + 1e-5:
-                want.append(value)
-                last = value
+        want = distinct_costs(all_flows(cost, supply, capacity))
         got = k_best_flows(cost, supply, capacity, 12)
         assert [c for c, _ in got] == pytest.approx(want[:12], abs=1e-9)
 
@@ -132,11 +137,7 @@ def test_many_agents_few_passengers_equal_enumeration(seed):
     capacity = rng.integers(1, 3, C)
     cost = (rng.uniform(0, 100, (R, C)) if seed % 2 else rng.integers(0, 4, (R, C)).astype(float))
     flows = all_flows(cost, supply, capacity)
-    want, last = [], -np.inf
-    for value in sorted(flows.values()):
-        if value > last + 1e-5:
-            want.append(value)
-            last = value
+    want = distinct_costs(flows)
     got = k_best_flows(cost, supply, capacity, 10)
     # Integer costs over 8 agents tie combinatorially: the tie bound may stop early, with a
     # prefix of the right costs (and says so).

@@ -16,7 +16,7 @@ import math
 import numpy as np
 from numba import njit
 
-from atnp_sumo.control.mcts_kernel import cell_index
+from atnp_sumo.control.mcts_kernel import cell_index, cell_members
 
 CUTOFF = 37.0  # exp(-37) = 8.5e-17: a pair beyond sqrt(CUTOFF) * 2 sigma adds nothing visible
 
@@ -30,7 +30,6 @@ def level_risk(cand_pos, cand_air, other_pos, other_air, other_column, columns, 
     n_other = other_air.shape[1]
     if n_cand == 0 or n_other == 0:
         return out
-    span = np.int64(1) << 31
     for k in range(steps):
         inv = 1.0 / (4.0 * sigmas[k] ** 2)
         weight = los_m * los_m * inv
@@ -45,9 +44,7 @@ def level_risk(cand_pos, cand_air, other_pos, other_air, other_column, columns, 
             ccy = np.int64(math.floor(py / (reach * 1.001 + 1.0)))
             for dx in (-1, 0, 1):
                 for dy in (-1, 0, 1):
-                    key = (ccx + dx + span) * (2 * span) + (ccy + dy + span)
-                    lo = np.searchsorted(sorted_key, key, side="left")
-                    hi = np.searchsorted(sorted_key, key, side="right")
+                    lo, hi = cell_members(sorted_key, ccx + dx, ccy + dy)
                     for q in range(lo, hi):
                         o = order[q]
                         col = other_column[o]

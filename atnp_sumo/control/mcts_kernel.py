@@ -34,6 +34,7 @@ _HALF_PI = math.pi / 2
 _LAND = 0  # root-free action lists: 0 = "land", 1..3 = the turn rates 0, -omega_max, +omega_max
 _DBL_MIN = 2.2250738585072014e-308
 MAX_CHILDREN = 5  # a departing root: its greedy heading and the paper's four
+_SPAN = np.int64(1) << 31  # grid cells as one int64 key: (cx + span) * 2 span + (cy + span)
 
 
 @njit(cache=True)
@@ -143,13 +144,10 @@ def greedy_turn(x, y, h, tx, ty, dt, omega_max, radius, half_turn, trap):
 @njit(cache=True)
 def _near(li, x0, level, airborne1, reach, cx, cy, order, sorted_key, out):
     # The neighbours of participant li (see neighbourhoods), unsorted, into out; their count.
-    span = np.int64(1) << 31
     m = 0
     for dx in (-1, 0, 1):
         for dy in (-1, 0, 1):
-            k = (cx[li] + dx + span) * (2 * span) + (cy[li] + dy + span)
-            lo = np.searchsorted(sorted_key, k, side="left")
-            hi = np.searchsorted(sorted_key, k, side="right")
+            lo, hi = cell_members(sorted_key, cx[li] + dx, cy[li] + dy)
             for q in range(lo, hi):
                 j = order[q]
                 if j == li or not airborne1[j]:
@@ -448,13 +446,26 @@ def plan_searches(rx, ry, airborne, heading0, departing, tx, ty, searched, curre
 
 @njit(cache=True)
 def cell_index(x, y, cell):
-    # Agents sorted by grid cell: (cell x, cell y, key per agent, order, sorted keys).
+    # Agents sorted by grid cell: (cell x, cell y, the agents in cell order, their sorted keys).
     cx = np.floor(x / cell).astype(np.int64)
     cy = np.floor(y / cell).astype(np.int64)
-    span = np.int64(1) << 31
-    key = (cx + span) * (2 * span) + (cy + span)
+    key = _cell_key(cx, cy)
     order = np.argsort(key, kind="mergesort")
     return cx, cy, order, key[order]
+
+
+@njit(cache=True)
+def _cell_key(cx, cy):
+    return (cx + _SPAN) * (2 * _SPAN) + (cy + _SPAN)
+
+
+@njit(cache=True)
+def cell_members(sorted_key, cx, cy):
+    """``(lo, hi)``: the positions in :func:`cell_index`'s order of the agents in cell
+    ``(cx, cy)``."""
+    key = _cell_key(cx, cy)
+    return (np.searchsorted(sorted_key, key, side="left"),
+            np.searchsorted(sorted_key, key, side="right"))
 
 
 @njit(cache=True)
@@ -467,13 +478,10 @@ def conflicted(x, y, airborne, level, steps, los_m, reach, continuous, step_m):
     hit = np.zeros(n, np.bool_)
     cell = reach * 1.001 + 1.0
     cx, cy, order, sorted_key = cell_index(x[0], y[0], cell)
-    span = np.int64(1) << 31
     for i in range(n):
         for dx in (-1, 0, 1):
             for dy in (-1, 0, 1):
-                k = (cx[i] + dx + span) * (2 * span) + (cy[i] + dy + span)
-                lo = np.searchsorted(sorted_key, k, side="left")
-                hi = np.searchsorted(sorted_key, k, side="right")
+                lo, hi = cell_members(sorted_key, cx[i] + dx, cy[i] + dy)
                 for q in range(lo, hi):
                     j = order[q]
                     if j <= i or (hit[i] and hit[j]):
