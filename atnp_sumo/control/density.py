@@ -250,6 +250,8 @@ class DensityLevel(FlightLevelPolicy):
 
     After each :meth:`choose`, ``last_order`` holds the positions in ``departing`` in the order
     they were decided and ``last_risk`` the ``(len(departing), F)`` risks each saw when deciding.
+    ``engine``: ``"compiled"`` (:mod:`atnp_sumo.control.density_kernel`, one path per vertiport
+    and destination) or ``"reference"`` (:func:`pair_risk`, dense numpy, one row per agent).
     """
 
     name = "density"

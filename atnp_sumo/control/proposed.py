@@ -267,6 +267,9 @@ class ProposedAssignment(AssignmentPolicy):
     distribution, the authors' behaviour) or ``"stay"`` (they stay where they landed).
     ``cheapest_after_demand``: once every passenger has arrived, take the cheapest candidate
     instead of the best-distributed one (the authors' code does; the paper does not say so).
+    ``engine``: ``"compiled"`` rebalances idle agents with
+    :mod:`atnp_sumo.control.assignment_kernel`, ``"reference"`` with the Python loop (the same
+    choices).
     """
 
     name = "proposed"
