@@ -61,8 +61,7 @@ class _Node:
     cost: float
     flow: np.ndarray  # (R, C) int64
     lower: np.ndarray  # (R, C) int64
-    upper: np.ndarray  # (R, C) int64
-    exact: bool = True  # cost is the node's optimum (children wait on the heap as tuples)
+    upper: np.ndarray  # (R, C) int64 (cost is the node's optimum; children wait as _Children)
 
 
 def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
@@ -181,7 +180,7 @@ class _Solver:
             flow[left, -1] = self.supply[left]
         lower = np.zeros_like(flow)
         upper = np.broadcast_to(self.supply[:, None], flow.shape).copy()
-        return _Node(total, flow, lower, upper, True)
+        return _Node(total, flow, lower, upper)
 
     # -- the residual graph, collapsed onto the columns (plus a sink node C) ------------------
 
@@ -278,7 +277,7 @@ class _Solver:
         _, edges, via = found
         flow = self._apply(parent.flow, r, c, edges, via)
         total = float(np.sum(flow * self.cost))
-        return _Node(total, flow, lower, upper, True)
+        return _Node(total, flow, lower, upper)
 
     def children(self, node: _Node):
         """The node's children, each keyed by a lower bound of its optimum and solved later:
