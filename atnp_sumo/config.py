@@ -31,6 +31,8 @@ class Key:
     allow_inf: bool = False
     #: a string key's values must match this (names used as file and folder names)
     pattern: str | None = None
+    #: words a number key also takes (``ground.taxis = "auto"``)
+    words: tuple[str, ...] = ()
 
 
 #: a single file or folder name: letters, digits, ``. _ + -``, not starting with a dot or a dash
@@ -94,6 +96,22 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "time_cap_s": Key(float, 0.0, "stop the run here even if passengers remain; 0 = "
                           "auto (2 x the last arrival + 2 h, airrun.time_cap_s)", minimum=0.0,
                           maximum=1e7),
+        "trips": Key(str, "vertiport", "'vertiport': passengers appear at vertiports (the "
+                     "paper); 'door-to-door': travellers between population-weighted doors, "
+                     "with access and egress legs in SUMO and the car and ground-taxi "
+                     "alternatives (--trips, [door], docs/door-to-door.md)",
+                     choices=("vertiport", "door-to-door")),
+    },
+    "door": {
+        "walk_limit_m": Key(float, 1000.0, "door to door: a ground leg up to this road distance "
+                            "is walked, a longer one ridden (door.ride)", minimum=0.0,
+                            maximum=100_000.0),
+        "ride": Key(str, "taxi", "door to door: how a leg beyond the walking limit is ridden: "
+                    "a SUMO ground taxi of the door fleet, or the traveller's own car",
+                    choices=("taxi", "car")),
+        "taxis": Key(int, 0, "door to door: SUMO ground taxis serving the access and egress "
+                     "legs (door.ride = taxi); 0 = the air fleet's size", minimum=0,
+                     maximum=100_000),
     },
     "control": {
         "assignment": Key(str, "proposed", "agent-passenger assignment (greedy, first-dispatch, "
@@ -139,8 +157,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
                       "times slower)", choices=("compiled", "reference")),
     },
     "ground": {
-        "taxis": Key(int, 0, "ground taxi fleet (--mode ground/both); 0 = the air fleet's size",
-                     minimum=0, maximum=100_000),
+        "taxis": Key(int, 0, "ground taxi fleet (--mode ground/both); 0 = the air fleet's size; "
+                     "'auto' (door to door): the smallest fleet whose mean wait is no worse "
+                     "than the air side's, found by re-running SUMO (docs/door-to-door.md)",
+                     minimum=0, maximum=100_000, words=("auto",)),
         "dispatch": Key(str, "greedy", "SUMO's taxi dispatch algorithm", choices=(
             "greedy", "greedyClosest", "greedyShared", "routeExtension")),
         "background_vehicles_per_hour": Key(float, 0.0, "ordinary cars between population-"
@@ -217,6 +237,12 @@ class Scenario:
 
 
 def _check(spec: Key, value: Any, source: str | Path, dotted: str) -> Any:
+    if spec.words and isinstance(value, str):
+        if value not in spec.words:
+            raise InputError(f"must be {'an' if spec.kind is int else 'a'} "
+                             f"{spec.kind.__name__} or {' or '.join(spec.words)}", file=source,
+                             key=dotted, value=value)
+        return value
     if spec.kind is float and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
     if spec.kind is bool:
@@ -332,7 +358,8 @@ def _allowed(spec: Key) -> str:
     high = f"<= {_number(spec.maximum)}" if spec.maximum is not None else ""
     if spec.allow_inf:
         high = "inf allowed"
-    return ", ".join(part for part in (low, high) if part) or "any"
+    words = [repr(w) for w in spec.words]
+    return ", ".join(part for part in (low, high, *words) if part) or "any"
 
 
 def reference_markdown() -> str:

@@ -2,7 +2,8 @@
 
     python -m atnp_sumo.run SCENARIO_DIR [--output-dir DIR] [--seed N] [--agents N]
         [--vertiports M] [--passengers P] [--assignment NAME] [--flight-level NAME]
-        [--trajectory NAME] [--levels F] [--mode air|ground|both] [--ground-taxis N]
+        [--trajectory NAME] [--levels F] [--mode air|ground|both] [--ground-taxis N|auto]
+        [--trips vertiport|door-to-door]
         [--dispatch NAME] [--set KEY=VALUE ...] [--gui] [--quiet]
 
 Command-line values override ``scenario.toml``; ``--set KEY=VALUE`` overrides any of its keys
@@ -41,7 +42,7 @@ OVERRIDES = {
     "passengers": "demand.passengers", "assignment": "control.assignment",
     "flight_level": "control.flight_level", "trajectory": "control.trajectory",
     "levels": "air.flight_levels", "ground_taxis": "ground.taxis", "dispatch": "ground.dispatch",
-    "mode": "mode",
+    "mode": "mode", "trips": "demand.trips",
 }
 
 
@@ -61,7 +62,12 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", choices=("air", "ground", "both"),
                    help="air taxis, SUMO ground taxis serving the same passengers, or both in "
                         "one run (default: the scenario's mode, both unless it says otherwise)")
-    p.add_argument("--ground-taxis", type=int, help="ground fleet size (default: the air fleet's)")
+    p.add_argument("--ground-taxis", type=_taxis,
+                   help="ground fleet size (default: the air fleet's), or 'auto' (door to "
+                        "door: the smallest fleet as fast to board as the air taxis)")
+    p.add_argument("--trips", choices=("vertiport", "door-to-door"),
+                   help="passengers appear at vertiports (the paper), or travel door to door "
+                        "with their ground legs in SUMO (default: the scenario's)")
     p.add_argument("--dispatch",
                    help="SUMO's taxi dispatch algorithm: greedy, greedyClosest, greedyShared, "
                         "routeExtension (default: greedy)")
@@ -73,6 +79,15 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--gui", action="store_true", help="watch in sumo-gui (through TraCI)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or results table")
     return p
+
+
+def _taxis(text: str):
+    if text == "auto":
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or 'auto', got {text!r}") from None
 
 
 def parse_setting(text: str) -> tuple[str, object]:

@@ -94,7 +94,7 @@ class AirTaxiSim:
 
     @property
     def finished(self) -> bool:
-        return bool(np.all(self.world.passengers.state == DELIVERED))
+        return bool(np.all(self.world.passengers.settled))
 
     def _release_arrivals(self) -> None:
         pax, t = self.world.passengers, self.world.t

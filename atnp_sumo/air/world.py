@@ -13,8 +13,9 @@ import numpy as np
 from atnp_sumo.air.demand import Demand
 from atnp_sumo.air.fleet import FleetState
 
-# Passenger states
-FUTURE, WAITING, RIDING, DELIVERED = 0, 1, 2, 3
+# Passenger states. CANCELLED: a door-to-door passenger who will never reach the origin
+# vertiport (no road to it, or stranded by SUMO on the way); the run does not wait for them.
+FUTURE, WAITING, RIDING, DELIVERED, CANCELLED = 0, 1, 2, 3, 4
 
 
 @dataclass(frozen=True)
@@ -64,10 +65,41 @@ class Passengers:
         self.dropoff_s = np.full(p, np.nan)
         self.flown_m = np.zeros(p)
         self.released = 0  # passengers [0, released) have arrived (time_s is sorted)
+        self.arrived = 0  # with arrivals told during the run (arrive()): slots told so far
 
     @classmethod
     def from_demand(cls, demand: Demand) -> Passengers:
         return cls(demand.time_s.copy(), demand.origin.copy(), demand.destination.copy())
+
+    def arrive(self, slot: int, t: float) -> int:
+        """A passenger whose arrival was not known in advance (``time_s`` inf: door to door,
+        told by SUMO) is at its origin vertiport at ``t``: it moves to the next free slot, so
+        that ``time_s`` stays sorted and slots ``[0, arrived)`` are those that have arrived.
+        Returns the slot it now holds; the caller swaps its own slot bookkeeping the same way
+        (:meth:`swap_order`)."""
+        free = self.arrived
+        if not (free <= slot < len(self)) or self.state[slot] != FUTURE:
+            raise ValueError(f"slot {slot} is not a future passenger")
+        # slots from `free` on hold only future or cancelled passengers: nothing else to swap
+        if t < (self.time_s[free - 1] if free else -np.inf):
+            raise ValueError(f"arrival at {t} before the last one")
+        if slot != free:
+            for column in (self.time_s, self.origin, self.destination, self.state):
+                column[[free, slot]] = column[[slot, free]]
+        self.time_s[free] = t
+        self.arrived = free + 1
+        return free
+
+    def cancel(self, slot: int) -> None:
+        """A future passenger who will never arrive (door to door: see CANCELLED)."""
+        if self.state[slot] != FUTURE or np.isfinite(self.time_s[slot]):
+            raise ValueError(f"slot {slot} is not a future passenger of unknown arrival")
+        self.state[slot] = CANCELLED
+
+    @property
+    def settled(self) -> np.ndarray:
+        """Delivered or cancelled: nothing more will happen to them."""
+        return (self.state == DELIVERED) | (self.state == CANCELLED)
 
     def __len__(self) -> int:
         return len(self.time_s)

@@ -57,6 +57,7 @@ from atnp_sumo.config import SCHEMA, Scenario, load_scenario
 from atnp_sumo.errors import InputError
 from atnp_sumo.runs.airrun import FCD, PASSENGERS, SUMMARY
 from atnp_sumo.runs.airrun import TRIPINFO as AIR_TRIPINFO
+from atnp_sumo.runs.door import DOOR_TRIPS
 from atnp_sumo.runs.pipeline import GROUND_TRIPINFO
 from atnp_sumo.runs.pipeline import VERTIPORTS_CSV as VERTIPORTS
 
@@ -549,6 +550,11 @@ def prepare_figures(run: RunFolder, *, time_s: float | None, replay: bool
         why = ("a ground-only run" if s["mode"] == "ground"
                else "output.fcd was off" if not s["output.fcd"] else "missing")
         notes.append(f"no {FCD} ({why}): no tracks.png or density.png")
+    door = s["demand.trips"] == "door-to-door"
+    if door and replay:
+        replay = False  # SUMO fed the air demand: the air model alone cannot replay it
+        notes.append("door to door: the air demand came from SUMO during the run, so the air "
+                     "model cannot be replayed alone: no density.png")
     if record is not None:
         step = choose_step(record, time_s, s["air.dt_s"])
         vertiports = read_vertiports(run.path(VERTIPORTS))
@@ -564,7 +570,7 @@ def prepare_figures(run: RunFolder, *, time_s: float | None, replay: bool
                              "density.png (pick another --time)")
             else:
                 figures.append(("density.png", density))
-        else:
+        elif not door:
             notes.append("--no-replay: no density.png")
     if run.path(AIR_TRIPINFO).is_file() and run.path(GROUND_TRIPINFO).is_file():
         figures.append(("comparison.png", comparison_figure(run)))
@@ -575,7 +581,49 @@ def prepare_figures(run: RunFolder, *, time_s: float | None, replay: bool
         figures.append(("timeline.png", timeline_figure(run, record, step)))
     else:
         notes.append(f"no {PASSENGERS}: no timeline.png")
+    if run.path(DOOR_TRIPS).is_file():
+        figures += door_figures(run)
+    elif door:
+        notes.append(f"no {DOOR_TRIPS}: no door-to-door figures")
     return figures, notes
+
+
+def door_figures(run: RunFolder) -> list[tuple[str, Callable[[Path], None]]]:
+    """door-time-saved.png, door-legs.png and door-map.png from door-trips.csv."""
+    from atnp_sumo.output.plots import plot_door_legs, plot_door_map, plot_door_time_saved
+    from atnp_sumo.runs.door import read_door_trips
+
+    trips = read_door_trips(run.path(DOOR_TRIPS))
+    if not trips:
+        return []
+    block = run.summary.get("door_to_door") or {}
+    saved = trips["car_total_s"] - trips["total_s"]
+    label = f"{run.label}: door to door"
+    vertiports = read_vertiports(run.path(VERTIPORTS))
+    delivered = np.isfinite(trips["total_s"])
+
+    def mean(values):
+        values = values[np.isfinite(values)]
+        return float(values.mean()) if len(values) else None
+
+    legs = {k: mean(trips[k][delivered]) for k in ("access_s", "vertiport_wait_s", "flight_s",
+                                                   "egress_s")}
+    return [
+        ("door-time-saved.png", partial(
+            plot_door_time_saved, title=f"{label}: time saved by air against the car, per "
+            "traveller", straight_m=trips["straight_m"], saved_s=saved,
+            access_mode=trips["access_mode"], break_even_m=block.get("break_even_straight_m"))),
+        ("door-legs.png", partial(
+            plot_door_legs, title=f"{label}: where the time goes ({int(delivered.sum())} "
+            "travellers by air)", legs_s=legs, car_s=mean(trips["car_total_s"]),
+            taxi_s=mean(trips["taxi_total_s"]), taxi_wait_s=mean(trips["taxi_wait_s"]))),
+        ("door-map.png", partial(
+            plot_door_map, backdrop=region_backdrop(run.scenario),
+            title=f"{label}: origins coloured by the time air saves against the car",
+            origin_x=trips["origin_x"],
+            origin_y=trips["origin_y"], saved_s=saved, vertiport_x=vertiports.x,
+            vertiport_y=vertiports.y, vertiport_ids=vertiports.ids)),
+    ]
 
 
 # ----------------------------------------------------------------------------------------------

@@ -400,11 +400,11 @@ def _last_error_line(log: Path) -> str:
 
 def summary_metrics(summary: dict | None) -> dict[str, Any]:
     """The scalar metrics of a summary: ``sim_time_s``, ``real_time_factor``, ``air.*``,
-    ``ground.*``."""
+    ``ground.*``, ``door_to_door.*``."""
     if not summary:
         return {}
     metrics = {k: summary.get(k) for k in ("sim_time_s", "real_time_factor") if k in summary}
-    for block in ("air", "ground"):
+    for block in ("air", "ground", "door_to_door"):
         for key, value in (summary.get(block) or {}).items():
             if value is None or isinstance(value, bool | int | float | str):
                 metrics[f"{block}.{key}"] = value

@@ -366,3 +366,121 @@ def plot_timeline(path: Path, *, title: str, times_s, arrived, air_states=None, 
     axes[-1, 0].set_xlim(left=0)
     fig.suptitle(title, fontsize=11)
     _save_atomic(fig, path)
+
+
+# ----------------------------------------------------------------------------------------------
+# Door to door
+
+
+DOOR_COLOURS = {"access": "#8c6d31", "wait": "#e6ab02", "flight": "#1f77b4",
+                "egress": "#a6761d", "car": "#555555", "taxi": "#ff7f0e"}
+
+
+def plot_door_time_saved(path: Path, *, title: str, straight_m, saved_s, access_mode,
+                         break_even_m: float | None) -> None:
+    """Time saved by air over the car (car - air) against the straight door-to-door distance,
+    one dot per traveller (by access mode), the least-squares line and the break-even mark."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8.5, 5.0), dpi=120)
+    d_km = np.asarray(straight_m, float) / 1000.0
+    saved_min = np.asarray(saved_s, float) / 60.0
+    modes = np.asarray(access_mode, dtype=object)
+    ok = np.isfinite(d_km) & np.isfinite(saved_min)
+    markers = {"walk": ("o", "#2ca02c"), "taxi": ("s", DOOR_COLOURS["taxi"]),
+               "car": ("^", DOOR_COLOURS["car"])}
+    for mode, (marker, colour) in markers.items():
+        pick = ok & (modes == mode)
+        if pick.any():
+            ax.scatter(d_km[pick], saved_min[pick], s=14, marker=marker, color=colour,
+                       alpha=0.7, linewidths=0, label=f"access by {mode} (n = {pick.sum()})")
+    if ok.sum() >= 3 and np.ptp(d_km[ok]) > 0:
+        slope, intercept = np.polyfit(d_km[ok], saved_min[ok], 1)
+        xs = np.array([d_km[ok].min(), d_km[ok].max()])
+        ax.plot(xs, intercept + slope * xs, color="black", linewidth=1.2,
+                label=f"least squares: {slope * 60:+.0f} s per km")
+    ax.axhline(0.0, color="#999999", linewidth=0.8)
+    if break_even_m is not None:
+        ax.axvline(break_even_m / 1000.0, color=VERTIPORT_RED, linestyle="--", linewidth=1.2,
+                   label=f"break-even {break_even_m / 1000:.1f} km")
+    if not ok.any():
+        ax.text(0.5, 0.5, "no traveller with both an air and a car trip", ha="center",
+                transform=ax.transAxes)
+    ax.set_xlabel("straight distance door to door [km]")
+    ax.set_ylabel("time saved by air vs car [min] (> 0: air faster)")
+    ax.grid(alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8, loc="upper left")
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    _save_atomic(fig, path)
+
+
+def plot_door_legs(path: Path, *, title: str, legs_s: dict[str, float | None],
+                   car_s: float | None, taxi_s: float | None, taxi_wait_s: float | None) -> None:
+    """Mean door-to-door time: the air trip stacked by leg (access, wait, flight, egress)
+    beside the car and the ground taxi (its wait stacked under its ride)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7.0, 4.6), dpi=120)
+
+    def minutes(v):
+        return 0.0 if v is None else float(v) / 60.0
+
+    bottom = 0.0
+    for leg, key in (("access", "access_s"), ("wait", "vertiport_wait_s"),
+                     ("flight", "flight_s"), ("egress", "egress_s")):
+        height = minutes(legs_s.get(key))
+        ax.bar(0, height, bottom=bottom, color=DOOR_COLOURS[leg], width=0.6,
+               label=f"{leg} {height:.1f} min")
+        bottom += height
+    ax.bar(1, minutes(car_s), color=DOOR_COLOURS["car"], width=0.6,
+           label=f"car {minutes(car_s):.1f} min")
+    wait = minutes(taxi_wait_s)
+    ax.bar(2, wait, color="#ffbb78", width=0.6, label=f"taxi wait {wait:.1f} min")
+    ax.bar(2, max(minutes(taxi_s) - wait, 0.0), bottom=wait, color=DOOR_COLOURS["taxi"],
+           width=0.6, label=f"taxi ride {max(minutes(taxi_s) - wait, 0.0):.1f} min")
+    ax.set_xticks([0, 1, 2], ["air taxi", "car", "ground taxi"])
+    ax.set_ylabel("mean door-to-door time [min]")
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    _save_atomic(fig, path)
+
+
+def plot_door_map(path: Path, backdrop: Backdrop, *, title: str, origin_x, origin_y, saved_s,
+                  vertiport_x, vertiport_y, vertiport_ids) -> None:
+    """The travellers' origins over the region, coloured by the time air saves them against
+    the car (grey: no comparison), and the vertiports."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(9.0, 8.0), dpi=120)
+    _draw_backdrop(fig, ax, region=backdrop.region, population=backdrop.population,
+                   road_shapes=backdrop.road_shapes, road_types=backdrop.road_types,
+                   land_mask=backdrop.land_mask, crossing=backdrop.crossing, muted=True)
+    x, y = np.asarray(origin_x, float) / 1000.0, np.asarray(origin_y, float) / 1000.0
+    saved = np.asarray(saved_s, float) / 60.0
+    ok = np.isfinite(saved)
+    ax.scatter(x[~ok], y[~ok], s=10, c="#bbbbbb", linewidths=0, zorder=5,
+               label="no air and car trip to compare")
+    if ok.any():
+        limit = max(float(np.nanmax(np.abs(saved[ok]))), 1.0)
+        dots = ax.scatter(x[ok], y[ok], s=16, c=saved[ok], cmap="RdYlGn", vmin=-limit,
+                          vmax=limit, linewidths=0.2, edgecolors="#333333", zorder=6)
+        fig.colorbar(dots, ax=ax, shrink=0.7, label="time saved by air vs car [min]")
+    vx, vy = np.asarray(vertiport_x) / 1000.0, np.asarray(vertiport_y) / 1000.0
+    ax.scatter(vx, vy, s=120, marker="P", c=VERTIPORT_RED, edgecolors="white", linewidths=1.0,
+               zorder=7, label="vertiports")
+    for k, vid in enumerate(vertiport_ids):
+        ax.annotate(vid, (vx[k], vy[k]), xytext=(6, 6), textcoords="offset points",
+                    fontsize=7, color="#7f1010", zorder=8)
+    side = backdrop.region.side_m / 1000.0
+    ax.set_xlim(0, side)
+    ax.set_ylim(0, side)
+    ax.set_aspect("equal")
+    ax.set_xlabel(f"x [km] ({backdrop.region.crs}, offset)")
+    ax.set_ylabel("y [km]")
+    _geographic_ticks(ax, backdrop.region, (0, side), (0, side))
+    ax.set_title(title, fontsize=10)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.07), ncol=2, fontsize=8,
+              frameon=False)
+    fig.tight_layout()
+    _save_atomic(fig, path, bbox_inches="tight")

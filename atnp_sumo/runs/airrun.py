@@ -82,11 +82,17 @@ class AirRun:
     and steps them. Observers (``observers``, called with each step's report) record the run."""
 
     def __init__(self, scenario: Scenario, table: VertiportTable, rng: np.random.Generator, *,
-                 fly: bool = True):
+                 fly: bool = True, demand: Demand | None = None,
+                 passenger_ids: list[str] | None = None, cap_s: float | None = None):
+        """``demand`` replaces the Poisson schedule (door to door: arrival times inf, told
+        during the run through :meth:`arrive`), ``passenger_ids`` its ids (default ``p0``,
+        ...) and ``cap_s`` the time cap (default :func:`time_cap_s`)."""
         self.scenario = scenario
         self.table = table
         params = air_params(scenario)
-        self.demand = poisson_demand(table.arrival_rate_per_h, passenger_count(scenario), rng)
+        if demand is None:
+            demand = poisson_demand(table.arrival_rate_per_h, passenger_count(scenario), rng)
+        self.demand = demand
         start = initial_vertiports(table.arrival_rate_per_h, scenario["air.agents"])
         fleet = FleetState.grounded(start, table.x, table.y)
         self.start_vertiport = start
@@ -95,8 +101,9 @@ class AirRun:
         assignment, level, trajectory = build_controllers(dict(scenario.values["control"]), rng)
         self.sim = AirTaxiSim(self.world, assignment, level, trajectory)
         self.agent_ids = [f"air{a}" for a in range(fleet.n)]
-        self.passenger_ids = self.demand.ids()
-        self.cap_s = time_cap_s(scenario, self.demand)
+        self.passenger_ids = list(passenger_ids) if passenger_ids else self.demand.ids()
+        self._slot = {pid: j for j, pid in enumerate(self.passenger_ids)}
+        self.cap_s = time_cap_s(scenario, self.demand) if cap_s is None else cap_s
         # fly=False (``--mode ground``): the same demand, but no air fleet and no air files.
         self.fly = fly
         self.holds = np.zeros(fleet.n, dtype=np.int64)  # steps each agent was held on the ground
@@ -115,6 +122,20 @@ class AirRun:
     @property
     def delivered_all(self) -> bool:
         return bool(np.all(self.world.passengers.state == DELIVERED))
+
+    def arrive(self, passenger_id: str, t: float) -> None:
+        """The passenger is at its origin vertiport at ``t`` (told during the run: door to
+        door). Slots are kept in arrival order (:meth:`Passengers.arrive`), ids with them."""
+        old = self._slot[passenger_id]
+        new = self.world.passengers.arrive(old, t)
+        if new != old:
+            ids = self.passenger_ids
+            ids[new], ids[old] = ids[old], ids[new]
+            self._slot[ids[new]], self._slot[ids[old]] = new, old
+
+    def cancel(self, passenger_id: str) -> None:
+        """The passenger will never reach the origin vertiport: the run does not wait."""
+        self.world.passengers.cancel(self._slot[passenger_id])
 
     def advance(self) -> StepReport:
         report = self.sim.step()

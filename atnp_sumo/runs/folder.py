@@ -22,6 +22,7 @@ from atnp_sumo.config import SCENARIO_FILE
 from atnp_sumo.errors import InputError
 from atnp_sumo.files import check_output_dir
 from atnp_sumo.runs.airrun import SUMMARY
+from atnp_sumo.runs.door import DOOR_FILES
 
 LOCK_FILE = ".atnp_sumo.lock"
 #: every name a run may write into its folder (besides ``<scenario name>.sumocfg``)
@@ -30,7 +31,7 @@ RUN_FILES = (
     "vertiports.csv", "vertiports.add.xml", "ground.rou.xml", "ground-tripinfo.xml",
     "ground-fcd.xml", "ground-persons-fcd.xml", "sumo-messages.log", "comparison.png",
     "background-weights.src.xml", "background-weights.dst.xml", "background.trips.xml",
-    "background.rou.xml", "background.rou.alt.xml", SUMMARY,
+    "background.rou.xml", "background.rou.alt.xml", SUMMARY, *DOOR_FILES,
 )
 # what atomic_open leaves behind when a run is killed mid-write: ".<name>.<random>.tmp"
 _TEMPORARY = re.compile(r"^\.(?P<name>[^/]+)\.[A-Za-z0-9_]+\.tmp$")

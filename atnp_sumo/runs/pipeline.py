@@ -46,13 +46,18 @@ class Progress:
         self.ground = ground  # a GroundWatch, which counts SUMO's deliveries
         self.start = time.perf_counter()
         self.last = 0.0
+        self.drew_done = False
 
     def __call__(self, run) -> None:
         if self.quiet:
             return
         now = time.perf_counter()
-        if now - self.last < 0.5 and not run.done:
+        # a finished air run is drawn at once, then again only twice a second: door-to-door
+        # runs go on stepping SUMO one second at a time for the travellers still on the ground
+        final = run.done and not self.drew_done
+        if now - self.last < 0.5 and not final:
             return
+        self.drew_done = self.drew_done or run.done
         self.last = now
         counts = []
         if self.air:
@@ -122,6 +127,7 @@ class Prepared:
     air_run: AirRun
     sumo: bool
     gui: bool
+    door: object = None  # a DoorSetup (door-to-door trips), else None
 
 
 #: the most air steps a run may take (its time cap over dt): beyond, it would run for days
@@ -134,6 +140,9 @@ MAX_SUMO_STEPS_PER_AIR_STEP = 10_000
 def prepare(scenario: Scenario, *, sumo: bool = True, gui: bool = False) -> Prepared:
     """Everything a run can check before it claims its folder: bad input is refused here,
     with nothing written. ``sumo=False`` flies the air model alone (mode "air")."""
+    from atnp_sumo.runs.door import check_door_scenario, is_door_to_door, plan_run
+
+    check_door_scenario(scenario, sumo=sumo)
     if not sumo:
         scenario = scenario.with_overrides({"mode": "air"}, origin="sumo=False")
     else:
@@ -144,7 +153,13 @@ def prepare(scenario: Scenario, *, sumo: bool = True, gui: bool = False) -> Prep
         from atnp_sumo.sumo.mapfiles import attach_road_positions
 
         table = attach_road_positions(table)
-    air_run = AirRun(scenario, table, rng, fly=scenario["mode"] != "ground")
+    door = None
+    if is_door_to_door(scenario):
+        door = plan_run(scenario, table, rng)  # from the generator, after the map
+        air_run = AirRun(scenario, table, rng, demand=door.demand, passenger_ids=door.plan.ids,
+                         cap_s=door.cap_s)
+    else:
+        air_run = AirRun(scenario, table, rng, fly=scenario["mode"] != "ground")
     steps = air_run.cap_s / scenario["air.dt_s"]
     if steps > MAX_STEPS:
         raise InputError(f"the run would take {steps:,.0f} steps of air.dt_s (its time cap "
@@ -155,7 +170,7 @@ def prepare(scenario: Scenario, *, sumo: bool = True, gui: bool = False) -> Prep
         from atnp_sumo.sumo.session import check_display
 
         check_display()
-    return Prepared(scenario, table, air_run, sumo, gui)
+    return Prepared(scenario, table, air_run, sumo, gui, door)
 
 
 def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
@@ -183,7 +198,8 @@ def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
         recorder = AirRecorder(air_run, out_dir)
         ground = None
         if sumo:
-            ground = _prepare_sumo(scenario, table, air_run, out_dir, prepared.gui, notify)
+            ground = _prepare_sumo(scenario, table, air_run, out_dir, prepared.gui, notify,
+                                   prepared.door)
         else:
             atomic_write_text(out_dir / VERTIPORTS_CSV, vertiports_csv_text(table))
         _check_stop(stop)
@@ -203,9 +219,11 @@ def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
                 from atnp_sumo.sumo.cosim import co_simulate
 
                 session.start()
+                door_side = ground.door_side
                 timing = co_simulate(session, air_run, mirror=scenario["sumo.mirror_pois"],
                                      on_step=on_step, should_stop=lambda: stop.requested,
-                                     ground_done=watch)
+                                     ground_done=door_side.done if door_side else watch,
+                                     door=door_side)
         finally:
             if session is not None:
                 session.close()
@@ -220,7 +238,10 @@ def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
             extra["timing_s"] = timing
         if not sumo:
             extra["sumo"] = False
-        if ground is not None and ground.counts is not None:
+        if ground is not None and ground.door_side is not None:
+            extra["door_to_door"] = _finish_door(prepared, ground, out_dir, timing, stop,
+                                                 notify)
+        elif ground is not None and ground.counts is not None:
             order = {pid: i for i, pid in enumerate(air_run.passenger_ids)}
             stranded = sorted(watch.stranded, key=order.__getitem__)
             extra["ground"] = ground_summary(out_dir, table, air_run, ground.counts, stranded,
@@ -254,7 +275,7 @@ def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
 
 #: the XML files SUMO and its tools write into a run's folder
 SUMO_XML_OUTPUTS = (GROUND_TRIPINFO, GROUND_FCD, "ground-persons-fcd.xml", "background.trips.xml",
-                    "background.rou.xml", "background.rou.alt.xml")
+                    "background.rou.xml", "background.rou.alt.xml", "ground-taxi-tripinfo.xml")
 
 
 def _normalise_sumo_outputs(out_dir: Path) -> None:
@@ -277,16 +298,98 @@ class _SumoSide:
     session: object
     counts: dict | None  # the ground fleet's counts (None: no ground taxis)
     watch: object | None
+    door_side: object = None  # door to door: the DoorSide
+    door_inputs: dict | None = None  # and what write_sumo_inputs counted
+    background: list | None = None  # route files of the background traffic
+
+
+def _background(scenario: Scenario, table: VertiportTable, out_dir: Path, end_s: float,
+                roads=None) -> list[str]:
+    if scenario["ground.background_vehicles_per_hour"] <= 0:
+        return []
+    from atnp_sumo.maps.roads import network_path
+    from atnp_sumo.sumo.background import write_background_traffic
+
+    return [write_background_traffic(
+        out_dir, network_path(table.region), table.population,
+        vehicles_per_hour=scenario["ground.background_vehicles_per_hour"],
+        end_s=end_s, seed=scenario["seed"], graph=roads).name]
+
+
+def _prepare_door_sumo(scenario: Scenario, table: VertiportTable, air_run: AirRun,
+                       out_dir: Path, gui: bool, notify, door) -> _SumoSide:
+    """Door to door: the fleets, the alternatives, the background, the map files, the
+    ``.sumocfg`` and the (not yet started) session; the DoorSide that drives the legs."""
+    from atnp_sumo.runs.door import write_sumo_inputs
+    from atnp_sumo.sumo.doorside import DOOR_SUMO_OPTIONS, DoorSide
+    from atnp_sumo.sumo.ground import ground_sumo_options
+    from atnp_sumo.sumo.mapfiles import write_map_files
+    from atnp_sumo.sumo.session import SumoSession
+
+    plan = door.plan
+    files, inputs = write_sumo_inputs(out_dir, scenario, table, plan)
+    unreachable = int((~plan.reachable).sum())
+    if unreachable:
+        notify(f"warning: {unreachable} traveller(s) can reach no vertiport pair by road; "
+               "they get no air trip (summary: door_to_door.unreachable_passengers)")
+    background = _background(scenario, table, out_dir, air_run.cap_s)
+    sumo_options = {"route-files": ",".join(files + background), **ground_sumo_options(
+        tripinfo=out_dir / GROUND_TRIPINFO, dispatch=scenario["ground.dispatch"],
+        seed=scenario["seed"], message_log=out_dir / SUMO_LOG,
+        fcd=out_dir / GROUND_FCD if scenario["output.ground_fcd"] else None,
+        fcd_period_s=scenario["air.dt_s"]), **DOOR_SUMO_OPTIONS}
+    map_files = write_map_files(table, scenario, out_dir, sumo_options, absolute_net=True)
+    sumocfg = next(p for p in map_files if p.suffix == ".sumocfg")
+    session = SumoSession(sumocfg, gui=gui, step_length_s=scenario["sumo.step_length_s"])
+    side = DoorSide(plan, table, air_run, alternatives=inputs["alternatives"])
+    return _SumoSide(session, None, side, door_side=side, door_inputs=inputs,
+                     background=background)
+
+
+def _finish_door(prepared: Prepared, ground: _SumoSide, out_dir: Path, timing: dict,
+                 stop: StopRequest, notify) -> dict:
+    """After the co-simulation: size the ground taxis if asked, write door-trips.csv and
+    the itineraries; the door_to_door block."""
+    from atnp_sumo.runs.door import size_ground_taxis, write_door_outputs
+
+    scenario, table, air_run = prepared.scenario, prepared.table, prepared.air_run
+    plan, side = prepared.door.plan, ground.door_side
+    _normalise_sumo_outputs(out_dir)
+    extra = {"taxi_fleet": ground.door_inputs["alt_taxis"], "taxi_fleet_sized": False,
+             "no_road_between_doors": len(ground.door_inputs["no_road"])}
+    if scenario["ground.taxis"] == "auto" and not stop.requested:
+        pax = air_run.world.passengers
+        picked = np.isfinite(pax.pickup_s)
+        wait = None
+        if picked.any():
+            arrival = side.access_arrival_s[[side.index[air_run.passenger_ids[j]]
+                                             for j in np.flatnonzero(picked).tolist()]]
+            wait = float(np.mean(pax.pickup_s[picked] - arrival))
+        notify("sizing the ground-taxi fleet (ground.taxis = auto) by re-running SUMO ...")
+        extra.update(size_ground_taxis(out_dir, scenario, table, plan, wait,
+                                       ground.background or [], air_run.cap_s,
+                                       should_stop=lambda: stop.requested))
+        _normalise_sumo_outputs(out_dir)
+    if side.stranded or side.unroutable:
+        notify(f"warning: SUMO stranded {len(side.stranded)} and could not route "
+               f"{len(side.unroutable)} door-to-door leg(s) (summary: door_to_door)")
+    extra["stranded_alternatives"] = sum(1 for p in side.stranded if p.endswith((".car",
+                                                                                 ".taxi")))
+    block = write_door_outputs(out_dir, plan, table, air_run, side, extra)
+    block["end_time_s"] = float(timing.get("end_time_s", 0.0)) if timing else 0.0
+    return block
 
 
 def _prepare_sumo(scenario: Scenario, table: VertiportTable, air_run: AirRun, out_dir: Path,
-                  gui: bool, notify) -> _SumoSide:
+                  gui: bool, notify, door=None) -> _SumoSide:
     """The ground routes, the map files and the ``.sumocfg`` of a co-simulated run, and its
     (not yet started) SUMO session."""
     from atnp_sumo.sumo.ground import GroundWatch, ground_sumo_options, write_ground_routes
     from atnp_sumo.sumo.mapfiles import write_map_files
     from atnp_sumo.sumo.session import SumoSession
 
+    if door is not None:
+        return _prepare_door_sumo(scenario, table, air_run, out_dir, gui, notify, door)
     ground_counts, sumo_options, ground_watch = None, None, None
     if scenario["mode"] != "air":
         from atnp_sumo.maps.roads import network_path
@@ -307,14 +410,8 @@ def _prepare_sumo(scenario: Scenario, table: VertiportTable, air_run: AirRun, ou
             notify(f"warning: {len(ground_counts['unroutable'])} passenger(s) cannot travel by "
                    "road between their vertiports (disconnected road network); the ground "
                    "fleet skips them (summary: ground.unroutable_passengers)")
-        route_files = [GROUND_ROUTES]
-        if scenario["ground.background_vehicles_per_hour"] > 0:
-            from atnp_sumo.sumo.background import write_background_traffic
-
-            route_files.append(write_background_traffic(
-                out_dir, network_path(table.region), table.population,
-                vehicles_per_hour=scenario["ground.background_vehicles_per_hour"],
-                end_s=air_run.cap_s, seed=scenario["seed"], graph=roads).name)
+        route_files = [GROUND_ROUTES, *_background(scenario, table, out_dir, air_run.cap_s,
+                                                   roads)]
         sumo_options = {"route-files": ",".join(route_files), **ground_sumo_options(
             tripinfo=out_dir / GROUND_TRIPINFO, dispatch=scenario["ground.dispatch"],
             seed=scenario["seed"], message_log=out_dir / SUMO_LOG,

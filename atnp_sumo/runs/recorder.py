@@ -126,7 +126,7 @@ class AirRecorder:
                 writer.close()
 
 
-PASSENGER_STATES = {0: "future", 1: "waiting", 2: "riding", 3: "delivered"}
+PASSENGER_STATES = {0: "future", 1: "waiting", 2: "riding", 3: "delivered", 4: "cancelled"}
 
 
 def passenger_columns(run: AirRun) -> dict[str, np.ndarray]:
@@ -154,7 +154,7 @@ def passengers_csv(run: AirRun) -> str:
     writer.writerow(list(columns))
 
     def fmt(v):
-        return "" if np.isnan(v) else f"{v:.2f}"
+        return "" if not np.isfinite(v) else f"{v:.2f}"
 
     for j in range(len(columns["id"])):
         writer.writerow([

@@ -53,8 +53,13 @@ def estimate_bytes(scenario: Scenario, *, sumo: bool = True) -> dict[str, float]
     if scenario["control.flight_level"] == "density":
         terms["density level matrices"] = 8.0 * 3 * (0.1 * n) * n * levels
     if sumo and scenario["mode"] != "air":
-        taxis = scenario["ground.taxis"] or n
-        terms["SUMO persons and taxis"] = SUMO_OBJECT_BYTES * (passengers + taxis)
+        taxis = scenario["ground.taxis"]
+        taxis = n if taxis in (0, "auto") else taxis  # auto: sized in re-runs, one at a time
+        persons = passengers
+        if scenario["demand.trips"] == "door-to-door":  # four SUMO persons per traveller
+            persons = 4 * passengers
+            taxis += scenario["door.taxis"] or n
+        terms["SUMO persons and taxis"] = SUMO_OBJECT_BYTES * (persons + taxis)
     return terms
 
 

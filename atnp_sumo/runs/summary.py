@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from atnp_sumo import __version__
+from atnp_sumo.air.world import CANCELLED
 from atnp_sumo.config import Scenario
 from atnp_sumo.errors import InputError
 from atnp_sumo.runs.airrun import SUMMARY, AirRun
@@ -36,7 +39,10 @@ def run_summary(run: AirRun, written: list[str], *, interrupted: bool, wall_time
     the ground block) is added at the top level."""
     air = run.metrics()
     air["end_reason"] = ("interrupted" if interrupted else "all delivered" if run.delivered_all
-                         else "time cap")
+                         else "all delivered or cancelled" if run.sim.finished else "time cap")
+    cancelled = int(np.count_nonzero(run.world.passengers.state == CANCELLED))
+    if cancelled:  # door to door: travellers who never reached their vertiport
+        air["passengers_cancelled"] = cancelled
     air["time_cap_s"] = run.cap_s
     # the run's clock is SUMO's: it may go on after the air side is done (ground taxis)
     sim_end = max(run.world.t, float((extra or {}).get("timing_s", {}).get("end_time_s", 0)))
@@ -91,6 +97,24 @@ def results_table(summary: dict) -> str:
     row("trip ratio mean (time, paper)", show(a.get("trip_ratio_mean"), ".3f"), "-")
     row("route / straight line mean", show(a.get("route_ratio_mean"), ".3f"),
         show(g.get("route_ratio_mean"), ".3f"))
+    door = summary.get("door_to_door")
+    if door:
+        rows.append(("door to door", "air", "car / ground taxi"))
+        rows.append(("  travellers delivered", f"{door['passengers_delivered']} / "
+                     f"{door['passengers_total']}", f"{door.get('car_delivered')} / "
+                     f"{door.get('taxi_delivered')}"))
+        rows.append(("  total time mean", f"{show(door['air_total_mean_s'], '.0f')} s",
+                     f"{show(door['car_total_mean_s'], '.0f')} s / "
+                     f"{show(door['taxi_total_mean_s'], '.0f')} s"))
+        rows.append(("  access / wait / flight / egress",
+                     " / ".join(show(door[k], ".0f") for k in (
+                         "access_mean_s", "vertiport_wait_mean_s", "flight_mean_s",
+                         "egress_mean_s")) + " s", None))
+        rows.append(("  faster than by car", show(door["share_faster_than_car"], ".0%"),
+                     None))
+        rows.append(("  break-even straight distance",
+                     "-" if door["break_even_straight_m"] is None
+                     else f"{door['break_even_straight_m'] / 1000:.1f} km", None))
     rows.append(("wall time", f"{summary['wall_time_s']:.1f} s "
                  f"({show(summary['real_time_factor'], ',.0f')}x real time)", None))
     width = max(len(r[0]) for r in rows)

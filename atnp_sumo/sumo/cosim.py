@@ -16,9 +16,13 @@ from atnp_sumo.sumo.session import AirMirror, SumoSession
 
 
 class AirStepListener(StepListener):
+    """``door`` (a :class:`~atnp_sumo.sumo.doorside.DoorSide`): door-to-door travellers, told
+    of every SUMO step before the air model moves and of every air step after it."""
+
     def __init__(self, session: SumoSession, air_run, mirror: AirMirror | None,
-                 should_stop=lambda: False):
+                 should_stop=lambda: False, door=None):
         self.session = session
+        self.door = door
         self.should_stop = should_stop
         self.air_run = air_run
         self.mirror = mirror
@@ -31,6 +35,9 @@ class AirStepListener(StepListener):
         dt = run.world.params.dt_s
         # Half a SUMO step of slack: the air clock is k * dt exactly, SUMO's counts milliseconds.
         slack = 0.5 * self.session.step_length_s
+        door = self.door
+        if door is not None:
+            door.before_air(self.session.conn, now)
         while run.t + dt <= now + slack and not run.done and not self.should_stop():
             start = time.perf_counter()
             report = run.advance()
@@ -38,6 +45,8 @@ class AirStepListener(StepListener):
             self.air_steps += 1
             if self.mirror is not None:
                 self._mirror(report)
+            if door is not None:
+                door.after_air(self.session.conn, report)
         return True
 
     def _mirror(self, report) -> None:
@@ -51,23 +60,28 @@ class AirStepListener(StepListener):
 
 
 def co_simulate(session: SumoSession, air_run, *, mirror: bool = True, on_step=None,
-                should_stop=lambda: False, ground_done=None) -> dict:
+                should_stop=lambda: False, ground_done=None, door=None) -> dict:
     """Run SUMO and the air model together until both are done, or until ``should_stop()`` says
     so between two steps (a signal asked to stop: every file then holds whole steps only).
 
     The air model takes part when ``air_run.fly``; ``ground_done(conn) -> bool``, when given,
     says whether SUMO's ground taxis have delivered everyone. Both stop at the air run's time
-    cap. ``on_step(air_run)`` is called after every dt of SUMO time (progress). Returns timing
-    figures."""
+    cap. ``on_step(air_run)`` is called after every dt of SUMO time (progress). With ``door``
+    (door-to-door travellers) SUMO moves one of its own steps at a time, since SUMO reports a
+    person's arrival only for the step it happened in. Returns timing figures."""
     conn = session.conn
     fly = air_run.fly
     listener = None
     if fly:
         f = air_run.world.fleet
         poi_mirror = AirMirror(conn, air_run.agent_ids, f.x, f.y) if mirror else None
-        listener = AirStepListener(session, air_run, poi_mirror, should_stop)
+        listener = AirStepListener(session, air_run, poi_mirror, should_stop, door)
         listener_id = conn.addStepListener(listener)
     dt = air_run.world.params.dt_s
+    stride = dt
+    if door is not None:
+        stride = session.step_length_s
+        door.before_air(conn, session.time())  # those leaving in the first step
 
     def finished() -> bool:
         if session.time() >= air_run.cap_s - 1e-9:
@@ -78,7 +92,7 @@ def co_simulate(session: SumoSession, air_run, *, mirror: bool = True, on_step=N
     start = time.perf_counter()
     try:
         while not finished() and not should_stop():
-            session.step_to(session.time() + dt)
+            session.step_to(session.time() + stride)
             if on_step is not None:
                 on_step(air_run)
     finally:
