@@ -293,9 +293,11 @@ def summary_status(out_dir: Path, expected: dict[str, Any] | None = None
     if summary.get("status") != "complete" and not legacy_complete:
         return "missing", summary
     mode = summary.get("mode", "air")
-    if ("air" not in summary and mode != "ground") or ("ground" not in summary and mode != "air"):
+    door = "door_to_door" in summary  # door to door: that block is the ground side
+    if ("air" not in summary and mode != "ground") or (
+            "ground" not in summary and not door and mode != "air"):
         return "missing", summary
-    if mode == "both" and not (out_dir / "comparison.png").is_file():
+    if mode == "both" and not door and not (out_dir / "comparison.png").is_file():
         return "missing", summary  # written after the summary: the run stopped in between
     if expected is not None:
         from atnp_sumo.output.summary import to_json_value

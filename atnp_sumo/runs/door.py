@@ -74,6 +74,7 @@ class DoorSetup:
     plan: object  # DoorPlan
     demand: Demand
     cap_s: float
+    rng: np.random.Generator  # the run's one generator, for the background traffic
 
 
 def plan_run(scenario: Scenario, table: VertiportTable, rng: np.random.Generator) -> DoorSetup:
@@ -98,7 +99,7 @@ def plan_run(scenario: Scenario, table: VertiportTable, rng: np.random.Generator
     if cap <= 0:
         longest = np.nanmax(plan.estimate_s) if reachable.any() else 0.0
         cap = 2.0 * (float(plan.depart_s[-1]) if count else 0.0) + 7200.0 + 2.0 * longest
-    return DoorSetup(plan, demand, float(cap))
+    return DoorSetup(plan, demand, float(cap), rng)
 
 
 def drivable(table: VertiportTable, plan) -> np.ndarray:
@@ -235,6 +236,9 @@ def door_columns(out_dir: Path, plan, table: VertiportTable, air_run, door_side,
             status[k] = "access unroutable"
         elif pid + ACCESS in stranded:
             status[k] = "access stranded"
+        elif access is None and depart > door_side.now:
+            status[k] = "not departed"  # the run ended (a stop) before they left
+            continue
         elif access is None or math.isnan(access.arrival):
             status[k] = "on access"
             continue

@@ -250,7 +250,7 @@ def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
                 notify(f"warning: SUMO gave up on {len(stranded)} passenger(s) no ground taxi "
                        "could reach or deliver (summary: ground.unroutable_passengers)")
         recorder.finish()
-        if mode == "both":
+        if mode == "both" and prepared.door is None:  # door to door: plot draws its own
             write_comparison_plot(out_dir, scenario)
         summary = run_summary(air_run, folder.written(), interrupted=interrupted,
                               wall_time_s=time.perf_counter() - started, extra=extra)
@@ -332,7 +332,16 @@ def _prepare_door_sumo(scenario: Scenario, table: VertiportTable, air_run: AirRu
     if unreachable:
         notify(f"warning: {unreachable} traveller(s) can reach no vertiport pair by road; "
                "they get no air trip (summary: door_to_door.unreachable_passengers)")
-    background = _background(scenario, table, out_dir, air_run.cap_s)
+    background = []
+    if scenario["ground.background_vehicles_per_hour"] > 0:
+        from atnp_sumo.maps.roads import network_path
+        from atnp_sumo.sumo.background import write_background_trips
+        from atnp_sumo.sumo.roadgraph import RoadGraph
+
+        background = [write_background_trips(
+            out_dir, RoadGraph.from_net(network_path(table.region)), table.population,
+            vehicles_per_hour=scenario["ground.background_vehicles_per_hour"],
+            end_s=air_run.cap_s, rng=door.rng).name]
     sumo_options = {"route-files": ",".join(files + background), **ground_sumo_options(
         tripinfo=out_dir / GROUND_TRIPINFO, dispatch=scenario["ground.dispatch"],
         seed=scenario["seed"], message_log=out_dir / SUMO_LOG,
@@ -358,13 +367,12 @@ def _finish_door(prepared: Prepared, ground: _SumoSide, out_dir: Path, timing: d
     extra = {"taxi_fleet": ground.door_inputs["alt_taxis"], "taxi_fleet_sized": False,
              "no_road_between_doors": len(ground.door_inputs["no_road"])}
     if scenario["ground.taxis"] == "auto" and not stop.requested:
-        pax = air_run.world.passengers
-        picked = np.isfinite(pax.pickup_s)
-        wait = None
-        if picked.any():
-            arrival = side.access_arrival_s[[side.index[air_run.passenger_ids[j]]
-                                             for j in np.flatnonzero(picked).tolist()]]
-            wait = float(np.mean(pax.pickup_s[picked] - arrival))
+        from atnp_sumo.runs.door import TAXI_TRIPINFO, door_columns
+
+        # the target: the mean vertiport wait as door-trips.csv gives it (from SUMO's arrival)
+        waits = door_columns(out_dir, plan, table, air_run, side,
+                             out_dir / TAXI_TRIPINFO)["vertiport_wait_s"]
+        wait = float(np.nanmean(waits)) if np.isfinite(waits).any() else None
         notify("sizing the ground-taxi fleet (ground.taxis = auto) by re-running SUMO ...")
         extra.update(size_ground_taxis(out_dir, scenario, table, plan, wait,
                                        ground.background or [], air_run.cap_s,

@@ -54,3 +54,44 @@ def write_background_traffic(out_dir: Path, net_path: Path, population: Populati
               "--prefix", "bg", "--vehicle-class", "passenger", "--min-distance", "1000",
               "--validate"], what="background traffic")
     return routes
+
+
+def write_background_trips(out_dir: Path, graph: RoadGraph, population: PopulationGrid, *,
+                           vehicles_per_hour: float, end_s: float, rng: np.random.Generator,
+                           min_distance_m: float = 1000.0) -> Path:
+    """The same background traffic drawn in-process, for door-to-door runs: Poisson departures
+    at ``vehicles_per_hour`` until ``end_s``, origin and destination edges drawn by the same
+    population weights (:func:`edge_weights`) from the network's largest strongly connected
+    piece, at least ``min_distance_m`` apart (straight, between edge middles), from the run's
+    generator. Written as ``<trip>`` elements that SUMO routes when it inserts each car, so a
+    run pays only for the cars it meets; randomTrips.py and duarouter take ~40 s for a NYC day
+    before the run starts (measured), this a fraction of a second."""
+    from scipy.sparse.csgraph import connected_components
+
+    ids, weights = edge_weights(graph, population)
+    _, label = connected_components(graph._matrix(), directed=True, connection="strong")
+    largest = np.bincount(label).argmax()
+    usable = (label[graph.edge_from] == largest) & (label[graph.edge_to] == largest)
+    pool = np.flatnonzero(usable)
+    p = weights[pool] / weights[pool].sum()
+    mid = np.array([s[len(s) // 2] if len(s) > 2 else s.mean(axis=0)
+                    for s in graph.edge_shapes])
+    count = int(rng.poisson(vehicles_per_hour * end_s / 3600.0))
+    depart = np.sort(rng.uniform(0.0, end_s, size=count))
+    origin = rng.choice(pool, size=count, p=p)
+    destination = rng.choice(pool, size=count, p=p)
+    for _ in range(100):  # redraw the destinations that are too close
+        near = np.hypot(*(mid[origin] - mid[destination]).T) < min_distance_m
+        if not near.any():
+            break
+        destination[near] = rng.choice(pool, size=int(near.sum()), p=p)
+    keep = np.hypot(*(mid[origin] - mid[destination]).T) >= min_distance_m
+    lines = ['<routes xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" '
+             'xsi:noNamespaceSchemaLocation="http://sumo.dlr.de/xsd/routes_file.xsd">']
+    lines += [f'    <trip id="bg{k}" depart="{t:.2f}" from={attr(ids[o])} to={attr(ids[d])}/>'
+              for k, (t, o, d) in enumerate(zip(depart[keep], origin[keep], destination[keep],
+                                                strict=True))]
+    lines.append("</routes>")
+    path = out_dir / "background.trips.xml"
+    atomic_write_text(path, "\n".join(lines) + "\n")
+    return path

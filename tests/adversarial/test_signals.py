@@ -87,6 +87,32 @@ def test_a_signal_mid_run_leaves_valid_files_and_an_interrupted_summary(tmp_path
     assert_valid_files(out, xsd_errors)
 
 
+def test_a_signal_mid_door_to_door_run_keeps_every_traveller(tmp_path, xsd_errors):
+    """Door to door: stopped mid-run, door-trips.csv still lists every traveller (where each
+    was), and the itineraries and SUMO's persons are valid."""
+    import csv
+
+    out = tmp_path / "out"
+    proc = start(out, "--trips", "door-to-door", "--agents", "6", "--vertiports", "5",
+                 "--passengers", "300", "--quiet", "--set", "door.ride=\"car\"",
+                 "--set", "ground.taxis=4", "--set", "control.trajectory=greedy")
+    wait_for(lambda: (out / "air-tripinfo.xml").exists()
+             and (out / "air-tripinfo.xml").stat().st_size > 3_000)  # some flights done
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    with (out / "door-trips.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == summary["door_to_door"]["passengers_total"] == 300
+    assert {r["status"] for r in rows} - {"delivered", "on access", "waiting", "flying",
+                                          "on egress", "unreachable", "not departed"} == set()
+    assert "not departed" in {r["status"] for r in rows}  # stopped early: some never left
+    assert xsd_errors(out / "door-plans.rou.xml", "routes_file.xsd") == []
+    assert_valid_files(out, xsd_errors)
+
+
 def test_repeated_ctrl_c_during_shutdown_still_leaves_valid_files(tmp_path, xsd_errors):
     out = tmp_path / "out"
     proc = start(out, *LONG)

@@ -228,3 +228,37 @@ def test_travellers_no_road_serves_are_counted_and_stranded_ones_noticed(islands
     assert door["end_time_s"] <= last + 3600 + 4 * 300
     delivered = [r for r in table if r["status"] == "delivered"]
     assert delivered and door["passengers_delivered"] == len(delivered)
+
+
+def test_ground_taxis_auto_finds_the_smallest_fleet_as_quick_to_board(cli, tmp_path,
+                                                                       xsd_errors):
+    done = cli("run", "scenarios/nyc", "--output-dir", tmp_path, "--trips", "door-to-door",
+               "--agents", 6, "--vertiports", 5, "--passengers", 24, "--seed", 4, "--quiet",
+               "--set", "demand.arrival_rate_scale=0.2", "--set", "door.ride=\"car\"",
+               "--set", "air.speed_m_s=30", "--ground-taxis", "auto")
+    assert done.returncode == 0, done.stderr
+    door = json.loads((tmp_path / "summary.json").read_text())["door_to_door"]
+    with (tmp_path / "ground-taxi-sizing.csv").open() as f:
+        trials = {int(r["taxis"]): r for r in csv.DictReader(f)}
+    assert door["taxi_fleet_sized"] and door["taxi_sizing_runs"] == len(trials) >= 2
+    target = door["taxi_fleet_target_wait_s"]
+    assert target == pytest.approx(door["vertiport_wait_mean_s"])
+    for r in trials.values():
+        assert (r["meets_target"] == "true") == (float(r["wait_mean_s"]) <= target)
+    meeting = [n for n, r in trials.items() if r["meets_target"] == "true"]
+    chosen = door["taxi_fleet"]
+    if door["taxi_fleet_met_target"]:
+        assert chosen == min(meeting)
+        assert chosen == 1 or trials.get(chosen - 1, {}).get("meets_target") == "false"
+    else:
+        assert not meeting and chosen == max(trials) == 24  # a taxi per traveller
+    # the chosen fleet's own SUMO output is the taxi alternative of door-trips.csv
+    path = tmp_path / "ground-taxi-tripinfo.xml"
+    assert xsd_errors(path, "tripinfo_file.xsd") == []
+    taxis = personinfos(path)
+    assert len(taxis) == 24 and all(p.endswith(".taxi") for p in taxis)
+    vehicles = {t.get("id") for t in ET.parse(path).getroot().findall("tripinfo")}
+    assert len(vehicles) == chosen
+    waits = [float(r["taxi_wait_s"]) for r in rows(tmp_path) if r["taxi_wait_s"]]
+    assert np.mean(waits) == pytest.approx(float(trials[chosen]["wait_mean_s"]), abs=0.01)
+    assert not (tmp_path / "ground-taxi-trial.xml").exists()
