@@ -88,6 +88,10 @@ def plan_run(scenario: Scenario, table: VertiportTable, rng: np.random.Generator
     count = passenger_count(scenario)
     rate = float(np.sum(table.arrival_rate_per_h))
     params = air_params(scenario)
+    if not table.population.total > 0:
+        raise InputError("the population grid holds nobody: no door-to-door travellers to "
+                         "draw", file=scenario.source, key="map.population",
+                         value=scenario["map.population"])
     plan = plan_door_trips(table, roads, net, count=count, rate_per_h=rate, rng=rng,
                            walk_limit_m=scenario["door.walk_limit_m"], ride=scenario["door.ride"],
                            flight_time_s=params.min_flight_time_s,
@@ -330,6 +334,25 @@ def break_even_m(straight_m: np.ndarray, saved_s: np.ndarray) -> float | None:
     return float(crossing) if x.min() <= crossing <= x.max() else None
 
 
+def break_even_status(straight_m: np.ndarray, saved_s: np.ndarray) -> str:
+    """What :func:`break_even_m` found: ``"crossing"``, ``"air faster at every distance"``,
+    ``"air slower at every distance"`` (the line's sign over the distances seen), or ``"too
+    few travellers"``."""
+    ok = np.isfinite(straight_m) & np.isfinite(saved_s)
+    x, y = straight_m[ok], saved_s[ok]
+    if len(x) < 3 or np.ptp(x) <= 0:
+        return "too few travellers"
+    if break_even_m(x, y) is not None:
+        return "crossing"
+    slope, intercept = np.polyfit(x, y, 1)
+    ends = intercept + slope * np.array([x.min(), x.max()])
+    if ends.min() > 0:
+        return "air faster at every distance"
+    if ends.max() < 0:
+        return "air slower at every distance"
+    return "slower with distance"  # the line falls through zero: air gains on short trips
+
+
 def _mean(values) -> float | None:
     values = np.asarray(values, float)
     values = values[np.isfinite(values)]
@@ -358,6 +381,7 @@ def door_summary(columns: dict[str, np.ndarray], extra: dict) -> dict:
         "time_saved_vs_car_mean_s": _mean(saved[both]),
         "share_faster_than_car": float((saved[both] > 0).mean()) if both.any() else None,
         "break_even_straight_m": break_even_m(columns["straight_m"][both], saved[both]),
+        "break_even_status": break_even_status(columns["straight_m"][both], saved[both]),
         "access_mean_s": _mean(columns["access_s"]),
         "vertiport_wait_mean_s": _mean(columns["vertiport_wait_s"]),
         "flight_mean_s": _mean(columns["flight_s"]),
@@ -383,9 +407,12 @@ def door_summary(columns: dict[str, np.ndarray], extra: dict) -> dict:
 
 # --- sizing the ground-taxi fleet ----------------------------------------------------------
 def _taxi_trial(out_dir: Path, net: Path, route_files: list[str], taxis: int, scenario,
-                table, depart_s: list[float], cap_s: float) -> tuple[float | None, int, float]:
-    """One SUMO run of the taxi alternative alone with ``taxis`` taxis: (mean wait of those
-    delivered, delivered, wall s). Writes SIZING_TRIAL."""
+                table, depart_s: list[float], cap_s: float, should_stop
+                ) -> tuple[float | None, int, float]:
+    """One SUMO run of the taxi alternative (with the car alternative and the background
+    traffic, as in the main run) with ``taxis`` taxis: (mean wait of the taxi travellers,
+    those still waiting at the end counted with their wait so far; taxi travellers delivered;
+    wall s). Writes SIZING_TRIAL."""
     import libsumo
 
     from atnp_sumo.sumo.binaries import SumoError, binary, sumo_home
@@ -403,7 +430,7 @@ def _taxi_trial(out_dir: Path, net: Path, route_files: list[str], taxis: int, sc
                **DOOR_SUMO_OPTIONS}
     command = [str(binary("sumo")), "-n", str(net), "-r", ",".join(
         [SIZING_FLEET, *route_files]), "--no-step-log", "true", "--duration-log.disable",
-        "true", "--end", "1e9"]
+        "true", "--end", "1e9", "--step-length", f"{scenario['sumo.step_length_s']:g}"]
     for key, value in options.items():
         command += [f"--{key}", value]
     os.environ.setdefault("SUMO_HOME", str(sumo_home()))
@@ -416,15 +443,17 @@ def _taxi_trial(out_dir: Path, net: Path, route_files: list[str], taxis: int, sc
             raise SumoError(f"sumo failed to size the ground taxis: {exc}") from None
         watch = GroundWatch(depart_s)
         try:
-            while not watch(libsumo) and libsumo.simulation.getTime() < cap_s:
+            while (not watch(libsumo) and libsumo.simulation.getTime() < cap_s
+                   and not should_stop()):
                 libsumo.simulationStep(libsumo.simulation.getTime() + 10.0)
         finally:
             libsumo.close()
     finally:
         os.chdir(cwd)
     records = read_personinfos(out_dir / SIZING_TRIAL, (".taxi",))
-    waits = [r.wait for r in records.values() if not math.isnan(r.arrival)]
-    return (float(np.mean(waits)) if waits else None), len(waits), time.perf_counter() - start
+    waits = [r.wait for r in records.values()]  # unfinished: SUMO writes the wait so far
+    delivered = sum(1 for r in records.values() if not math.isnan(r.arrival))
+    return (float(np.mean(waits)) if waits else None), delivered, time.perf_counter() - start
 
 
 def size_ground_taxis(out_dir: Path, scenario, table, plan, target_wait_s: float | None,
@@ -433,6 +462,8 @@ def size_ground_taxis(out_dir: Path, scenario, table, plan, target_wait_s: float
     """``ground.taxis = "auto"``: the smallest taxi fleet whose mean wait for the taxi
     alternative is no worse than ``target_wait_s`` (the air side's mean vertiport wait).
 
+    A fleet meets the target when its mean wait (those never picked up counted with their wait
+    until the trial ended) is at most the target and it delivers every taxi traveller.
     The wait falls as the fleet grows (more taxis, closer and free sooner), so the search
     doubles from the air fleet's size until a fleet meets the target (or every traveller has a
     taxi of its own), then bisects between the last fleet that failed and the first that met it.
@@ -442,8 +473,10 @@ def size_ground_taxis(out_dir: Path, scenario, table, plan, target_wait_s: float
     from atnp_sumo.maps.roads import network_path
 
     net = network_path(table.region)
-    routes = [DOOR_TAXI, *background]
-    persons = [float(t) for t in plan.depart_s]
+    routes = [DOOR_TAXI, DOOR_CAR, *background]
+    can_drive = drivable(table, plan)
+    persons = [float(t) for t in plan.depart_s[can_drive]] * 2  # by taxi and by car
+    expected = int(can_drive.sum())
     target = float("inf") if target_wait_s is None else target_wait_s
     ceiling = max(len(plan), 1)
     tried: dict[int, tuple] = {}
@@ -451,8 +484,10 @@ def size_ground_taxis(out_dir: Path, scenario, table, plan, target_wait_s: float
     def meets(n: int) -> bool:
         if n not in tried:
             wait, delivered, wall = _taxi_trial(out_dir, net, routes, n, scenario, table,
-                                                persons, cap_s)
-            good = wait is not None and wait <= target and delivered > 0
+                                                persons, cap_s, should_stop)
+            # a fleet meets the target only if it also delivers every taxi traveller
+            good = (wait is not None and wait <= target and delivered == expected
+                    and not should_stop())
             tried[n] = (wait, delivered, wall, good)
             best = min((m for m, t in tried.items() if t[3]), default=None)
             if good and best == n or not good and not any(t[3] for t in tried.values()) and (
@@ -480,11 +515,12 @@ def size_ground_taxis(out_dir: Path, scenario, table, plan, target_wait_s: float
                 high = mid
             else:
                 low = mid
-    chosen = high if high is not None else max(tried)
-    lines = ["taxis,wait_mean_s,delivered,wall_s,meets_target"]
+    chosen = high if high is not None else max(tried, default=0)
+    # no wall times here: the same seed gives the same bytes (they are in the summary)
+    lines = ["taxis,wait_mean_s,delivered,meets_target"]
     for m in sorted(tried):
-        wait, delivered, wall, good = tried[m]
-        lines.append(f"{m},{'' if wait is None else f'{wait:.2f}'},{delivered},{wall:.2f},"
+        wait, delivered, _, good = tried[m]
+        lines.append(f"{m},{'' if wait is None else f'{wait:.2f}'},{delivered},"
                      f"{str(good).lower()}")
     atomic_write_text(out_dir / TAXI_SIZING, "\n".join(lines) + "\n")
     for name in (SIZING_FLEET, SIZING_LOG):

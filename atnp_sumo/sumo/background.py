@@ -63,9 +63,11 @@ def write_background_trips(out_dir: Path, graph: RoadGraph, population: Populati
     at ``vehicles_per_hour`` until ``end_s``, origin and destination edges drawn by the same
     population weights (:func:`edge_weights`) from the network's largest strongly connected
     piece, at least ``min_distance_m`` apart (straight, between edge middles), from the run's
-    generator. Written as ``<trip>`` elements that SUMO routes when it inserts each car, so a
-    run pays only for the cars it meets; randomTrips.py and duarouter take ~40 s for a NYC day
-    before the run starts (measured), this a fraction of a second."""
+    generator. Written as ``<trip>`` elements (``background.trips.xml``, returned) that SUMO
+    routes when it inserts each car. Measured on NYC: randomTrips.py takes 28 s to draw such
+    trips, this a fraction of a second. Routing them first with duarouter (12 s for the 6,000
+    of a run's time cap) made a whole run only 6 % faster than SUMO routing the 2,250 cars a
+    run meets, so SUMO routes them."""
     from scipy.sparse.csgraph import connected_components
 
     ids, weights = edge_weights(graph, population)

@@ -139,11 +139,17 @@ def choose_vertiports(access_s: np.ndarray, flight_s: np.ndarray, egress_s: np.n
     traveller; ties go to the lowest o, then d. Returns o, d (-1: no finite pair) and the
     estimate."""
     p, m = access_s.shape
-    total = access_s[:, :, None] + flight_s[None, :, :] + egress_s[:, None, :]
-    total[:, np.arange(m), np.arange(m)] = np.inf
-    flat = total.reshape(p, m * m)
-    best = np.argmin(flat, axis=1)
-    estimate = flat[np.arange(p), best]
+    best = np.empty(p, dtype=np.int64)
+    estimate = np.empty(p)
+    chunk = max(1, int(2e7 // max(m * m, 1)))  # at most ~160 MB of (chunk, m, m) at a time
+    for start in range(0, p, chunk):
+        stop = min(start + chunk, p)
+        total = (access_s[start:stop, :, None] + flight_s[None, :, :]
+                 + egress_s[start:stop, None, :])
+        total[:, np.arange(m), np.arange(m)] = np.inf
+        flat = total.reshape(stop - start, m * m)
+        best[start:stop] = np.argmin(flat, axis=1)
+        estimate[start:stop] = flat[np.arange(stop - start), best[start:stop]]
     o, d = np.divmod(best, m)
     bad = ~np.isfinite(estimate)
     return np.where(bad, -1, o), np.where(bad, -1, d), estimate

@@ -42,6 +42,7 @@ from atnp_sumo.sumo.ground import TAXI_TYPE
 KEEP_UNREACHABLE_S = 3600.0
 DOOR_LINE = "taxi:door"
 ALT_LINE = "taxi:alt"
+DOOR_PREFIX, ALT_PREFIX = "dtaxi", "gtaxi"  # the fleets' vehicle ids
 ACCESS, EGRESS, BY_CAR, BY_TAXI = ".access", ".egress", ".car", ".taxi"
 #: SUMO options a door-to-door run adds. A* finds the same shortest routes as SUMO's default
 #: Dijkstra with fewer edges searched: SUMO's taxi dispatch routes every idle taxi to every
@@ -128,6 +129,7 @@ class DoorSide:
         self.suspects: set[str] = set()
         self.live: set[str] = set()  # access and egress persons in SUMO now
         self.alternatives_left = alternatives  # alternative persons not arrived yet
+        self.counted: set[str] = set()  # alternatives counted off (arrived or stranded)
         self.check_period_s = check_period_s
         self.next_check_s = check_period_s
         self.egress_added = 0
@@ -144,9 +146,26 @@ class DoorSide:
     # --- adding persons -------------------------------------------------------------------
     def _add_leg(self, conn, person: str, edge: str, pos: float, to_edge: str, to_pos: float,
                  mode: str, depart: float) -> bool:
-        """One person on one leg; False (and recorded) when SUMO finds no way."""
+        """One person on one leg; False (and recorded) when SUMO finds no way or refuses the
+        leg (libsumo raises; the person, if added, is taken out again)."""
+        try:
+            return self._try_leg(conn, person, edge, pos, to_edge, to_pos, mode, depart)
+        except Exception as exc:  # libsumo's TraCIException: a leg SUMO cannot take
+            if exc.__class__.__name__ != "TraCIException":
+                raise
+            self.unroutable[person] = f"refused by SUMO: {str(exc).strip()[:200]}"
+            self.live.discard(person)
+            if person in conn.person.getIDList():
+                conn.person.remove(person)
+            return False
+
+    def _try_leg(self, conn, person: str, edge: str, pos: float, to_edge: str, to_pos: float,
+                 mode: str, depart: float) -> bool:
         import libsumo
 
+        if edge == to_edge and to_pos < pos and mode != WALK:
+            self.unroutable[person] = "destination behind the start on one road edge"
+            return False
         if mode == WALK:
             stages = conn.simulation.findIntermodalRoute(edge, to_edge, modes="", depart=depart,
                                                          departPos=pos, arrivalPos=to_pos)
@@ -203,7 +222,8 @@ class DoorSide:
                 else:
                     self.egress_done += 1
                     self.delivered += 1
-            elif person.endswith((BY_CAR, BY_TAXI)):
+            elif person.endswith((BY_CAR, BY_TAXI)) and person not in self.counted:
+                self.counted.add(person)
                 self.alternatives_left -= 1
         if now >= self.next_check_s:
             self.next_check_s = now + self.check_period_s
@@ -231,13 +251,19 @@ class DoorSide:
     # --- faults -----------------------------------------------------------------------------
     def _check_stranded(self, conn) -> None:
         """Loose: riding next, with no vehicle and either no reservation (SUMO aborted it) or
-        one no taxi has taken for longer than SUMO keeps unreachable ones (a pickup no taxi
-        can reach may stay open for good). Loose at two checks in a row: stranded."""
+        one no taxi has taken for longer than SUMO keeps unreachable ones while taxis of its
+        fleet stand idle (a pickup no taxi can reach may stay open for good; a busy fleet is
+        not a fault). Loose at two checks in a row: stranded."""
         reserved = set()
         now = float(conn.simulation.getTime())
+        idle = conn.vehicle.getTaxiFleet(0)  # empty taxis, both fleets
+        idle_lines = {ALT_LINE if v.startswith(ALT_PREFIX) else DOOR_LINE for v in idle}
         for reservation in conn.person.getTaxiReservations(0):
             unassigned = reservation.state in (1, 2)  # new / retrieved, not yet assigned
-            if not (unassigned and now - reservation.reservationTime > KEEP_UNREACHABLE_S):
+            line = ALT_LINE if any(p.endswith(BY_TAXI) for p in reservation.persons) \
+                else DOOR_LINE
+            if not (unassigned and line in idle_lines
+                    and now - reservation.reservationTime > KEEP_UNREACHABLE_S):
                 reserved.update(reservation.persons)
         loose = set()
         for person in conn.person.getIDList():
@@ -256,12 +282,19 @@ class DoorSide:
                     self.air_run.cancel(person[: -len(ACCESS)])
                 else:
                     self.egress_done += 1
-            elif person.endswith((BY_CAR, BY_TAXI)):
+            elif person.endswith((BY_CAR, BY_TAXI)) and person not in self.counted:
+                self.counted.add(person)
                 self.alternatives_left -= 1
 
     # --- the end ----------------------------------------------------------------------------
     def done(self, conn) -> bool:
         """Every traveller has left and SUMO is done with all of them but the stranded; the air
-        side is the air run's own ``done``."""
-        return (self.next >= len(self.plan) and not self.live
-                and self.alternatives_left <= 0 and self.egress_done >= self.egress_added)
+        side is the air run's own ``done``. Besides our own counts, SUMO's: once everyone has
+        departed, no person left in SUMO but the stranded (a person SUMO discarded, e.g. a
+        plan it could not route, never arrives and must not hold the run to its time cap)."""
+        if self.next < len(self.plan) or self.egress_done < self.egress_added:
+            return False
+        if not self.live and self.alternatives_left <= 0:
+            return True
+        departed = self.now > self.last_depart_s + 1.0
+        return departed and conn.person.getIDCount() <= len(self.stranded)

@@ -200,7 +200,7 @@ def test_travellers_no_road_serves_are_counted_and_stranded_ones_noticed(islands
         '[demand]\ntrips = "door-to-door"\npassengers = 80\narrival_rate_scale = 0.3\n'
         '[door]\nride = "car"\n'
         '[control]\nassignment = "greedy"\nflight_level = "single"\ntrajectory = "greedy"\n'
-        '[ground]\ntaxis = 6\n')
+        '[ground]\ntaxis = 30\n')
     out = tmp_path / "out"
     done = cli("run", scenario, "--output-dir", out, "--quiet")
     assert done.returncode == 0, done.stderr
@@ -230,12 +230,14 @@ def test_travellers_no_road_serves_are_counted_and_stranded_ones_noticed(islands
     assert delivered and door["passengers_delivered"] == len(delivered)
 
 
+AUTO = ("--trips", "door-to-door", "--agents", 6, "--vertiports", 5, "--passengers", 24,
+        "--seed", 4, "--quiet", "--set", "demand.arrival_rate_scale=0.2",
+        "--set", "door.ride=\"car\"", "--set", "air.speed_m_s=30", "--ground-taxis", "auto")
+
+
 def test_ground_taxis_auto_finds_the_smallest_fleet_as_quick_to_board(cli, tmp_path,
                                                                        xsd_errors):
-    done = cli("run", "scenarios/nyc", "--output-dir", tmp_path, "--trips", "door-to-door",
-               "--agents", 6, "--vertiports", 5, "--passengers", 24, "--seed", 4, "--quiet",
-               "--set", "demand.arrival_rate_scale=0.2", "--set", "door.ride=\"car\"",
-               "--set", "air.speed_m_s=30", "--ground-taxis", "auto")
+    done = cli("run", "scenarios/nyc", "--output-dir", tmp_path, *AUTO)
     assert done.returncode == 0, done.stderr
     door = json.loads((tmp_path / "summary.json").read_text())["door_to_door"]
     with (tmp_path / "ground-taxi-sizing.csv").open() as f:
@@ -244,7 +246,8 @@ def test_ground_taxis_auto_finds_the_smallest_fleet_as_quick_to_board(cli, tmp_p
     target = door["taxi_fleet_target_wait_s"]
     assert target == pytest.approx(door["vertiport_wait_mean_s"])
     for r in trials.values():
-        assert (r["meets_target"] == "true") == (float(r["wait_mean_s"]) <= target)
+        assert (r["meets_target"] == "true") == (float(r["wait_mean_s"]) <= target
+                                                 and int(r["delivered"]) == 24)
     meeting = [n for n, r in trials.items() if r["meets_target"] == "true"]
     chosen = door["taxi_fleet"]
     if door["taxi_fleet_met_target"]:
@@ -255,10 +258,17 @@ def test_ground_taxis_auto_finds_the_smallest_fleet_as_quick_to_board(cli, tmp_p
     # the chosen fleet's own SUMO output is the taxi alternative of door-trips.csv
     path = tmp_path / "ground-taxi-tripinfo.xml"
     assert xsd_errors(path, "tripinfo_file.xsd") == []
-    taxis = personinfos(path)
-    assert len(taxis) == 24 and all(p.endswith(".taxi") for p in taxis)
+    persons = personinfos(path)  # the taxi alternative, among the car alternative's traffic
+    assert sorted(persons) == sorted([f"p{k}.taxi" for k in range(24)]
+                                     + [f"p{k}.car" for k in range(24)])
     vehicles = {t.get("id") for t in ET.parse(path).getroot().findall("tripinfo")}
-    assert len(vehicles) == chosen
+    assert len({v for v in vehicles if v.startswith("gtaxi")}) == chosen
     waits = [float(r["taxi_wait_s"]) for r in rows(tmp_path) if r["taxi_wait_s"]]
     assert np.mean(waits) == pytest.approx(float(trials[chosen]["wait_mean_s"]), abs=0.01)
     assert not (tmp_path / "ground-taxi-trial.xml").exists()
+    # the search and its files are the seed's: the same bytes again
+    again = tmp_path / "again"
+    done = cli("run", "scenarios/nyc", "--output-dir", again, *AUTO)
+    assert done.returncode == 0, done.stderr
+    for name in ("ground-taxi-sizing.csv", "ground-taxi-tripinfo.xml", "door-trips.csv"):
+        assert (again / name).read_bytes() == (tmp_path / name).read_bytes(), name
