@@ -59,7 +59,9 @@ def _parse_shape(text: str) -> np.ndarray:
 
 
 def _usable_lanes(net_path: Path, vclasses: tuple[str, ...], strongly_connected: bool) -> _Lanes:
-    """:func:`_parse_usable_lanes`, cached beside the network as ``<net>.lanes.npz``."""
+    """:func:`_parse_usable_lanes`, cached beside the network as ``<net>.lanes.npz`` (the
+    strongly connected piece: vertiports) or ``<net>.lanes-all.npz`` (every piece: doors), so
+    that runs of both kinds never rewrite each other's cache."""
 
     def build():
         lanes = _parse_usable_lanes(net_path, vclasses, strongly_connected)
@@ -67,7 +69,8 @@ def _usable_lanes(net_path: Path, vclasses: tuple[str, ...], strongly_connected:
                 "lengths": np.asarray(lanes.lengths, dtype=float),
                 **pack_lines([np.asarray(line.coords)[:, :2] for line in lanes.lines])}
 
-    data = cached_arrays(net_path, "lanes", f"{','.join(sorted(vclasses))}|{strongly_connected}",
+    kind = "lanes" if strongly_connected else "lanes-all"
+    data = cached_arrays(net_path, kind, f"{','.join(sorted(vclasses))}|{strongly_connected}",
                          build)
     return _Lanes(list(data["edge_ids"]), list(data["lengths"]), unpack_lines(data))
 
