@@ -76,19 +76,8 @@ class DoorPlan:
 
 
 def _graphs(roads: RoadGraph) -> tuple[csr_matrix, csr_matrix]:
-    """Junction graphs weighted by length [m] and by free-flow time [s] (parallel edges: the
-    shortest / fastest)."""
-    n = len(roads.node_xy)
-
-    def matrix(weight):
-        order = np.lexsort((weight, roads.edge_to, roads.edge_from))
-        f, t, w = roads.edge_from[order], roads.edge_to[order], weight[order]
-        first = np.ones(len(f), dtype=bool)
-        first[1:] = (f[1:] != f[:-1]) | (t[1:] != t[:-1])
-        return csr_matrix((w[first], (f[first], t[first])), shape=(n, n))
-
-    speed = np.maximum(roads.edge_speed, 0.1)
-    return matrix(roads.edge_length), matrix(roads.edge_length / speed)
+    """Junction graphs weighted by length [m] and by free-flow time [s]."""
+    return roads._matrix(), roads._matrix(roads.edge_length / np.maximum(roads.edge_speed, 0.1))
 
 
 def leg_costs(roads: RoadGraph, vp_edge: list[str], vp_pos: np.ndarray, edge: list[str],

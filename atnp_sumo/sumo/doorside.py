@@ -35,7 +35,7 @@ import numpy as np
 from atnp_sumo.files import atomic_write_text
 from atnp_sumo.output.xmlutil import attr, fmt, header
 from atnp_sumo.sumo.doorplan import CAR, TAXI, WALK, DoorPlan
-from atnp_sumo.sumo.ground import TAXI_TYPE
+from atnp_sumo.sumo.ground import taxi_fleet_xml, taxi_type_xml
 
 #: [s] SUMO's device.taxi.dispatch-keep-unreachable default: how long it keeps a reservation
 #: no taxi can reach before it gives up on it
@@ -50,23 +50,6 @@ ACCESS, EGRESS, BY_CAR, BY_TAXI = ".access", ".egress", ".car", ".taxi"
 DOOR_SUMO_OPTIONS = {"pedestrian.model": "nonInteracting", "ignore-route-errors": "true",
                      "routing-algorithm": "astar"}
 _STAGE_DRIVING = 3
-
-
-def taxi_fleet_xml(prefix: str, line: str, vertiports: np.ndarray, road_edge: list[str],
-                   road_pos: np.ndarray) -> list[str]:
-    """``<vehicle>`` lines of one taxi fleet parked at vertiports' road positions."""
-    return [f'    <vehicle id="{prefix}{i}" type="{TAXI_TYPE}" depart="0.00" '
-            f'departPos={attr(fmt(road_pos[vp]))} line={attr(line)}>'
-            f'<route edges={attr(road_edge[vp])}/></vehicle>'
-            for i, vp in enumerate(np.asarray(vertiports).tolist())]
-
-
-def taxi_type_xml(pickup_s: float, dropoff_s: float) -> list[str]:
-    return [f'    <vType id="{TAXI_TYPE}" vClass="taxi" personCapacity="1" color="255,200,0">',
-            '        <param key="has.taxi.device" value="true"/>',
-            f'        <param key="device.taxi.pickUpDuration" value={attr(fmt(pickup_s))}/>',
-            f'        <param key="device.taxi.dropOffDuration" value={attr(fmt(dropoff_s))}/>',
-            "    </vType>"]
 
 
 def write_fleets(path: Path, fleets: list[tuple[str, str, np.ndarray]], road_edge, road_pos,

@@ -41,6 +41,25 @@ TAXI_TYPE = "groundtaxi"
 AGGREGATE_WARNINGS = 10  # SUMO prints this many warnings of one kind, then one total line
 
 
+def taxi_type_xml(pickup_s: float, dropoff_s: float) -> list[str]:
+    """The ground taxis' ``<vType>``: vClass taxi, one seat, the taxi device, the pick-up and
+    drop-off durations."""
+    return [f'    <vType id="{TAXI_TYPE}" vClass="taxi" personCapacity="1" color="255,200,0">',
+            '        <param key="has.taxi.device" value="true"/>',
+            f'        <param key="device.taxi.pickUpDuration" value={attr(fmt(pickup_s))}/>',
+            f'        <param key="device.taxi.dropOffDuration" value={attr(fmt(dropoff_s))}/>',
+            "    </vType>"]
+
+
+def taxi_fleet_xml(prefix: str, line: str, vertiports: np.ndarray, road_edge: list[str],
+                   road_pos: np.ndarray) -> list[str]:
+    """``<vehicle>`` lines of one taxi fleet parked at vertiports' road positions."""
+    return [f'    <vehicle id="{prefix}{i}" type="{TAXI_TYPE}" depart="0.00" '
+            f'departPos={attr(fmt(road_pos[vp]))} line={attr(line)}>'
+            f'<route edges={attr(road_edge[vp])}/></vehicle>'
+            for i, vp in enumerate(np.asarray(vertiports).tolist())]
+
+
 def write_ground_routes(path: Path, *, road_edge: list[str], road_pos: np.ndarray,
                         taxi_vertiports: np.ndarray, passenger_ids: list[str],
                         time_s: np.ndarray, origin: np.ndarray, destination: np.ndarray,
@@ -51,19 +70,9 @@ def write_ground_routes(path: Path, *, road_edge: list[str], road_pos: np.ndarra
     origin and
     destination share one road edge, or ``reachable[o, d]`` (vertiport road edge o can drive to
     d, e.g. :meth:`RoadGraph.edge_reachability`) is False on a disconnected network)."""
-    lines = [header("routes", "routes_file.xsd").rstrip("\n")]
-    lines.append(f'    <vType id="{TAXI_TYPE}" vClass="taxi" personCapacity="1" '
-                 'color="255,200,0">')
-    lines.append('        <param key="has.taxi.device" value="true"/>')
-    lines.append('        <param key="device.taxi.pickUpDuration" '
-                 f'value={attr(fmt(pickup_duration_s))}/>')
-    lines.append('        <param key="device.taxi.dropOffDuration" '
-                 f'value={attr(fmt(dropoff_duration_s))}/>')
-    lines.append("    </vType>")
-    for i, vp in enumerate(np.asarray(taxi_vertiports).tolist()):
-        lines.append(f'    <vehicle id="gtaxi{i}" type="{TAXI_TYPE}" depart="0.00" '
-                     f'departPos={attr(fmt(road_pos[vp]))} line="taxi">'
-                     f'<route edges={attr(road_edge[vp])}/></vehicle>')
+    lines = [header("routes", "routes_file.xsd").rstrip("\n"),
+             *taxi_type_xml(pickup_duration_s, dropoff_duration_s),
+             *taxi_fleet_xml("gtaxi", "taxi", taxi_vertiports, road_edge, road_pos)]
     unroutable, depart_s = [], []
     for j, pid in enumerate(passenger_ids):
         o, d = int(origin[j]), int(destination[j])

@@ -42,11 +42,13 @@ class RoadGraph:
                    edge_length=data["edge_length"], edge_speed=data["edge_speed"],
                    edge_type=data["edge_type"], edge_shapes=unpack_lines(data))
 
-    def _matrix(self) -> csr_matrix:
+    def _matrix(self, weight: np.ndarray | None = None) -> csr_matrix:
+        """The junction graph weighted by ``weight`` per edge (default: length [m])."""
         n = len(self.node_xy)
-        # Parallel edges between the same junctions: csr sums duplicates, so keep the shortest.
-        order = np.lexsort((self.edge_length, self.edge_to, self.edge_from))
-        f, t, w = self.edge_from[order], self.edge_to[order], self.edge_length[order]
+        weight = self.edge_length if weight is None else np.asarray(weight, float)
+        # Parallel edges between the same junctions: csr sums duplicates, so keep the lightest.
+        order = np.lexsort((weight, self.edge_to, self.edge_from))
+        f, t, w = self.edge_from[order], self.edge_to[order], weight[order]
         first = np.ones(len(f), dtype=bool)
         first[1:] = (f[1:] != f[:-1]) | (t[1:] != t[:-1])
         return csr_matrix((w[first], (f[first], t[first])), shape=(n, n))
