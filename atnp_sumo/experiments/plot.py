@@ -572,7 +572,9 @@ def prepare_figures(run: RunFolder, *, time_s: float | None, replay: bool
                 figures.append(("density.png", density))
         elif not door:
             notes.append("--no-replay: no density.png")
-    if run.path(AIR_TRIPINFO).is_file() and run.path(GROUND_TRIPINFO).is_file():
+    if door:
+        notes.append("door to door: no comparison.png (door-legs.png compares the modes)")
+    elif run.path(AIR_TRIPINFO).is_file() and run.path(GROUND_TRIPINFO).is_file():
         figures.append(("comparison.png", comparison_figure(run)))
     else:
         notes.append(f"comparison.png needs both {AIR_TRIPINFO} and {GROUND_TRIPINFO} "

@@ -373,7 +373,7 @@ def plot_timeline(path: Path, *, title: str, times_s, arrived, air_states=None, 
 
 
 DOOR_COLOURS = {"access": "#8c6d31", "wait": "#e6ab02", "flight": "#1f77b4",
-                "egress": "#a6761d", "car": "#555555", "taxi": "#ff7f0e"}
+                "egress": "#6a3d9a", "car": "#555555", "taxi": "#ff7f0e"}
 
 
 def plot_door_time_saved(path: Path, *, title: str, straight_m, saved_s, access_mode,
@@ -444,7 +444,7 @@ def plot_door_legs(path: Path, *, title: str, legs_s: dict[str, float | None],
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.set_title(title, fontsize=10)
     fig.tight_layout()
-    _save_atomic(fig, path)
+    _save_atomic(fig, path, bbox_inches="tight")
 
 
 def plot_door_map(path: Path, backdrop: Backdrop, *, title: str, origin_x, origin_y, saved_s,
