@@ -144,18 +144,25 @@ def write_sumo_inputs(out_dir: Path, scenario: Scenario, table: VertiportTable, 
                       ) -> tuple[list[str], dict]:
     """The route files of a door-to-door run: the taxi fleets, the car alternative and the
     taxi alternative. Returns the route files the main SUMO run loads and counts."""
-    from atnp_sumo.sumo.doorside import ALT_LINE, DOOR_LINE, write_alternatives, write_fleets
+    from atnp_sumo.sumo.doorside import (
+        ALT_LINE,
+        ALT_PREFIX,
+        DOOR_LINE,
+        DOOR_PREFIX,
+        write_alternatives,
+        write_fleets,
+    )
 
     agents = scenario["air.agents"]
     rates = table.arrival_rate_per_h
     auto = scenario["ground.taxis"] == "auto"
     fleets = []
     if scenario["door.ride"] == "taxi":
-        fleets.append(("dtaxi", DOOR_LINE, initial_vertiports(rates, scenario["door.taxis"]
+        fleets.append((DOOR_PREFIX, DOOR_LINE, initial_vertiports(rates, scenario["door.taxis"]
                                                               or agents)))
     alt_taxis = 0 if auto else (scenario["ground.taxis"] or agents)
     if alt_taxis:
-        fleets.append(("gtaxi", ALT_LINE, initial_vertiports(rates, alt_taxis)))
+        fleets.append((ALT_PREFIX, ALT_LINE, initial_vertiports(rates, alt_taxis)))
     durations = {"pickup_s": scenario["ground.pickup_duration_s"],
                  "dropoff_s": scenario["ground.dropoff_duration_s"]}
     files = []
@@ -416,11 +423,11 @@ def _taxi_trial(out_dir: Path, net: Path, route_files: list[str], taxis: int, sc
     import libsumo
 
     from atnp_sumo.sumo.binaries import SumoError, binary, sumo_home
-    from atnp_sumo.sumo.doorside import ALT_LINE, DOOR_SUMO_OPTIONS, write_fleets
+    from atnp_sumo.sumo.doorside import ALT_LINE, ALT_PREFIX, DOOR_SUMO_OPTIONS, write_fleets
     from atnp_sumo.sumo.ground import GroundWatch, ground_sumo_options
 
     start = time.perf_counter()
-    write_fleets(out_dir / SIZING_FLEET, [("gtaxi", ALT_LINE, initial_vertiports(
+    write_fleets(out_dir / SIZING_FLEET, [(ALT_PREFIX, ALT_LINE, initial_vertiports(
         table.arrival_rate_per_h, taxis))], table.road_edge, table.road_pos,
         pickup_s=scenario["ground.pickup_duration_s"],
         dropoff_s=scenario["ground.dropoff_duration_s"])
