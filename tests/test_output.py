@@ -338,8 +338,9 @@ def test_tripinfo_is_valid_and_sumolib_reads_the_values(tmp_path, schemas):
     assert ride.waitingTime == "30.25"  # boarding - appearing
     assert ride.duration == "210.25"  # arrival - boarding
     assert (ride.routeLength, ride.timeLoss, ride.arrivalPos) == ("8123.46", "3.00", "0.00")
+    # SUMO's meaning: duration = arrival - depart, wait included; traveltime = duration - wait
     assert (p0.duration, p0.waitingTime, p0.timeLoss, p0.traveltime) == (
-        "210.25", "30.25", "3.00", "210.25")
+        "240.50", "30.25", "3.00", "210.25")
     never = p1.ride[0]  # never picked up: SUMO's -1 for what did not happen
     assert (never.vehicle, never.depart, never.arrival, never.waitingTime, never.duration) == (
         "", "-1", "-1", "-1", "-1")

@@ -14,9 +14,11 @@ timeLoss traveltime>`` with one ``<ride waitingTime vehicle depart arrival arriv
 routeLength timeLoss/>``. As in SUMO, ``personinfo@depart`` is when the passenger appears (here:
 at the origin vertiport, requesting a flight); ``ride@depart`` is boarding, ``ride@waitingTime``
 the wait from appearing to boarding, ``ride@duration`` the time on board (arrival - boarding),
-and the personinfo totals are SUMO's sums over the plan's stages: with a single ride,
-``duration = traveltime = ride@duration``, ``waitingTime = ride@waitingTime``,
-``timeLoss = ride@timeLoss``. The passenger's whole trip time is ``waitingTime + duration``.
+and the personinfo totals mean what SUMO's do (checked against a SUMO-written personinfo in
+the tests): ``duration`` = arrival - ``depart``, the wait included; ``waitingTime`` =
+``ride@waitingTime``; ``traveltime`` = ``duration - waitingTime`` (= ``ride@duration``, time
+on board); ``timeLoss = ride@timeLoss``. A passenger not yet arrived has ``duration`` and
+``traveltime`` -1, as SUMO writes an unfinished person.
 ``arrivalPos`` is 0 (a vertiport pad has no position along a lane). A passenger never picked up
 gets ``vehicle=""`` and ``-1`` for the times that did not happen.
 
@@ -133,15 +135,19 @@ class TripinfoWriter(StreamingFile):
             "routeLength": _length(ride["routeLength"], "routeLength"),
             "timeLoss": _time(time_loss, "timeLoss"),
         }
+        # SUMO's personinfo: duration = arrival - depart (waiting included), traveltime = that
+        # minus the waiting; -1 for a person not arrived. The ride's own duration is in-vehicle.
+        total = None if arrived is None else arrived - float(depart)
+        travel = None if total is None or waiting is None else total - float(waiting)
         person_attrs = {
             "id": str(id),
             "depart": depart_text,
             "type": str(type),
             "speedFactor": _positive(speedFactor, "speedFactor"),
-            "duration": ride_attrs["duration"],
+            "duration": _time(total, "duration"),
             "waitingTime": ride_attrs["waitingTime"],
             "timeLoss": ride_attrs["timeLoss"],
-            "traveltime": ride_attrs["duration"],
+            "traveltime": _time(travel, "traveltime"),
         }
         self._xml.write_raw(element_text("personinfo", person_attrs, [("ride", ride_attrs)]))
 

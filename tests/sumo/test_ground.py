@@ -62,6 +62,37 @@ def test_same_passengers_on_both_sides(both_run):
     assert len(taxis) == 4 and {t.get("type") for t in taxis} == {"groundtaxi"}
 
 
+def test_air_personinfo_means_what_sumos_own_personinfo_means(both_run):
+    """The same person ride written by SUMO (ground) and by us (air): every personinfo
+    attribute stands in the same relation to its ride, attribute by attribute."""
+
+    def relations(path):
+        out = []
+        for p in ET.parse(path).getroot().findall("personinfo"):
+            ride = p.find("ride")
+            if float(ride.get("arrival")) < 0:
+                continue
+            depart, arrival = float(p.get("depart")), float(ride.get("arrival"))
+            out.append({
+                "duration is arrival - depart": float(p.get("duration")) - (arrival - depart),
+                "waitingTime is the ride's": float(p.get("waitingTime"))
+                - float(ride.get("waitingTime")),
+                "traveltime is duration - waitingTime": float(p.get("traveltime"))
+                - (float(p.get("duration")) - float(p.get("waitingTime"))),
+                "ride duration is arrival - boarding": float(ride.get("duration"))
+                - (arrival - float(ride.get("depart"))),
+                "timeLoss is the ride's": float(p.get("timeLoss")) - float(ride.get("timeLoss")),
+            })
+        return out
+
+    sumo, ours = relations(both_run / "ground-tripinfo.xml"), relations(
+        both_run / "air-tripinfo.xml")
+    assert sumo and ours
+    for name in sumo[0]:
+        assert max(abs(r[name]) for r in sumo) < 0.011, f"SUMO itself: {name}"
+        assert max(abs(r[name]) for r in ours) < 0.011, name
+
+
 def test_ground_outputs_come_from_sumo_and_agree_with_the_summary(both_run, xsd_errors):
     path = both_run / "ground-tripinfo.xml"
     assert xsd_errors(path, "tripinfo_file.xsd") == []
