@@ -179,7 +179,7 @@ def write_sumo_inputs(out_dir: Path, scenario: Scenario, table: VertiportTable, 
         files.append(DOOR_TAXI)
         alternatives += len(plan) - len(no_taxi)
     return files, {"alternatives": alternatives, "no_road": no_car, "alt_taxis": alt_taxis,
-                   "durations": durations}
+                   "durations": durations, "drivable": can_drive}
 
 
 # --- SUMO's personinfos ------------------------------------------------------------------------
@@ -464,8 +464,8 @@ def _taxi_trial(out_dir: Path, net: Path, route_files: list[str], taxis: int, sc
 
 
 def size_ground_taxis(out_dir: Path, scenario, table, plan, target_wait_s: float | None,
-                      background: list[str], cap_s: float, *, should_stop=lambda: False
-                      ) -> dict:
+                      background: list[str], cap_s: float, can_drive: np.ndarray, *,
+                      should_stop=lambda: False) -> dict:
     """``ground.taxis = "auto"``: the smallest taxi fleet whose mean wait for the taxi
     alternative is no worse than ``target_wait_s`` (the air side's mean vertiport wait).
 
@@ -474,14 +474,14 @@ def size_ground_taxis(out_dir: Path, scenario, table, plan, target_wait_s: float
     The wait falls as the fleet grows (more taxis, closer and free sooner), so the search
     doubles from the air fleet's size until a fleet meets the target (or every traveller has a
     taxi of its own), then bisects between the last fleet that failed and the first that met it.
-    Each trial is a SUMO run of the taxi alternative alone, with the background traffic; the
+    ``can_drive``: :func:`drivable`, as the route files were written. Each trial is a SUMO
+    run of the taxi alternative alone, with the background traffic; the
     trials are listed in ``ground-taxi-sizing.csv`` and the chosen fleet's SUMO tripinfo is
     ``ground-taxi-tripinfo.xml``."""
     from atnp_sumo.maps.roads import network_path
 
     net = network_path(table.region)
     routes = [DOOR_TAXI, DOOR_CAR, *background]
-    can_drive = drivable(table, plan)
     persons = [float(t) for t in plan.depart_s[can_drive]] * 2  # by taxi and by car
     expected = int(can_drive.sum())
     target = float("inf") if target_wait_s is None else target_wait_s

@@ -376,6 +376,7 @@ def _finish_door(prepared: Prepared, ground: _SumoSide, out_dir: Path, timing: d
         notify("sizing the ground-taxi fleet (ground.taxis = auto) by re-running SUMO ...")
         extra.update(size_ground_taxis(out_dir, scenario, table, plan, wait,
                                        ground.background or [], air_run.cap_s,
+                                       ground.door_inputs["drivable"],
                                        should_stop=lambda: stop.requested))
         _normalise_sumo_outputs(out_dir)
     if side.stranded or side.unroutable:
