@@ -171,3 +171,28 @@ def _text(value) -> str:
     if any(c in text for c in ',"\n\r'):
         return '"' + text.replace('"', '""') + '"'
     return text
+
+
+def read_conflict_log(path: str | Path) -> dict[str, np.ndarray]:
+    """The events of a ``conflicts.csv``: arrays ``time_s``, ``kind``, ``x_m``, ``y_m`` in the
+    file's order (a missing position is NaN). Raises ValueError naming the line that is not
+    one of ours."""
+    import csv
+
+    path = Path(path)
+    with open(path, newline="", encoding="utf-8") as handle:
+        rows = list(csv.reader(handle))
+    if not rows or tuple(rows[0]) != HEADER:
+        raise ValueError(f"{path}: not a conflict log (its header is not {','.join(HEADER)})")
+    time, kind, x, y = [], [], [], []
+    for line, row in enumerate(rows[1:], start=2):
+        try:
+            time.append(float(row[0]))
+            kind.append(row[1])
+            x.append(float(row[6]) if row[6] else math.nan)
+            y.append(float(row[7]) if row[7] else math.nan)
+        except (ValueError, IndexError):
+            raise ValueError(f"{path}: line {line} is not an event: {','.join(row)[:80]!r}"
+                             ) from None
+    return {"time_s": np.asarray(time, dtype=np.float64), "kind": np.asarray(kind, dtype=object),
+            "x_m": np.asarray(x, dtype=np.float64), "y_m": np.asarray(y, dtype=np.float64)}

@@ -206,6 +206,12 @@ class AirRun:
     def t(self) -> float:
         return self.world.t
 
+    def altitude_m(self) -> np.ndarray:
+        """Every agent's altitude [m]: its flight level's height when flying, 0 on the ground."""
+        s, f = self.scenario, self.world.fleet
+        level_m = s["air.lowest_level_m"] + s["air.level_spacing_m"] * np.maximum(f.level, 0)
+        return np.where(f.flying, level_m, 0.0)
+
     @property
     def done(self) -> bool:
         return self.sim.finished or self.world.t >= self.cap_s

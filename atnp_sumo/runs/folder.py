@@ -27,8 +27,9 @@ from atnp_sumo.runs.door import DOOR_FILES
 LOCK_FILE = ".atnp_sumo.lock"
 #: every name a run may write into its folder (besides ``<scenario name>.sumocfg``)
 RUN_FILES = (
-    "air-tripinfo.xml", "air-fcd.xml", "air-fcd-geo.xml", "conflicts.csv", "passengers.csv",
-    "vertiports.csv", "vertiports.add.xml", "ground.rou.xml", "ground-tripinfo.xml",
+    "air-tripinfo.xml", "air-fcd.xml", "air-fcd-geo.xml", "air-states.csv", "conflicts.csv",
+    "passengers.csv", "vertiports.csv", "vertiports.add.xml", "ground.rou.xml",
+    "ground-tripinfo.xml",
     "ground-fcd.xml", "ground-persons-fcd.xml", "sumo-messages.log", "comparison.png",
     "background-weights.src.xml", "background-weights.dst.xml", "background.trips.xml",
     "background.rou.xml", "background.rou.alt.xml", "vertiport-events.csv", "air-battery.xml",

@@ -17,6 +17,8 @@ import numpy as np
 from atnp_sumo.air.sim import StepReport
 from atnp_sumo.air.world import DELIVERED
 from atnp_sumo.files import atomic_write_text
+from atnp_sumo.output.airstates import FILE_NAME as STATES_FILE
+from atnp_sumo.output.airstates import StateLog, taxi_states
 from atnp_sumo.output.events import ConflictLog
 from atnp_sumo.output.fcd import FcdWriter
 from atnp_sumo.output.operations import BATTERY_FILE, EVENTS_FILE, BatteryWriter, VertiportEventLog
@@ -34,10 +36,11 @@ class AirRecorder:
         self.tripinfo = TripinfoWriter(self.path(TRIPINFO)) if fly else None
         self.conflicts = (ConflictLog(self.path(CONFLICTS))
                           if scenario["output.conflict_log"] and fly else None)
-        self.fcd = self.fcd_geo = None
+        self.fcd = self.fcd_geo = self.states = None
         if scenario["output.fcd"] and fly:
             self.fcd = FcdWriter(self.path(FCD))
             self.fcd_geo = FcdWriter(self.path(FCD_GEO), geo=True)
+            self.states = StateLog(self.path(STATES_FILE), run.agent_ids)
         ops = run.world.ops
         self.vertiport_events = (VertiportEventLog(self.path(EVENTS_FILE))
                                  if ops is not None and fly else None)
@@ -47,6 +50,10 @@ class AirRecorder:
         self._altitude = (scenario["air.lowest_level_m"] + scenario["air.level_spacing_m"]
                           * np.arange(run.world.params.flight_levels))
         self.finished = False
+        if self.states is not None:  # where every taxi starts
+            f = run.world.fleet
+            self.states.write_changes(run.world.t, taxi_states(f.flying, f.passenger, []),
+                                      f.x, f.y, run.altitude_m())
         run.observers.append(self.record)
 
     def path(self, name: str) -> Path:
@@ -65,6 +72,8 @@ class AirRecorder:
             lon, lat = run.table.region.to_lonlat(f.x[airborne], f.y[airborne])
             self.fcd_geo.write_step(report.t_end, ids, f.x[airborne], f.y[airborne], z,
                                     f.heading[airborne], speed, lon=lon, lat=lat)
+            state = taxi_states(f.flying, f.passenger, report.held)
+            self.states.write_changes(report.t_end, state, f.x, f.y, run.altitude_m())
         if self.vertiport_events is not None:
             self.vertiport_events.write_events(report.operations, run.table.ids, run.agent_ids)
         if self.battery is not None:
@@ -138,7 +147,7 @@ class AirRecorder:
         self.finished = True
 
     def close(self) -> None:
-        for writer in (self.tripinfo, self.conflicts, self.fcd, self.fcd_geo,
+        for writer in (self.tripinfo, self.conflicts, self.fcd, self.fcd_geo, self.states,
                        self.vertiport_events, self.battery):
             if writer is not None:
                 writer.close()

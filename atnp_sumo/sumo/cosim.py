@@ -12,7 +12,10 @@ import time
 import numpy as np
 from traci.step import StepListener
 
-from atnp_sumo.sumo.session import AirMirror, SumoSession
+from atnp_sumo.output.airstates import taxi_states
+from atnp_sumo.output.fcd import sumo_angle_deg
+from atnp_sumo.sumo.airview import AirMirror
+from atnp_sumo.sumo.session import SumoSession
 
 
 class AirStepListener(StepListener):
@@ -51,12 +54,10 @@ class AirStepListener(StepListener):
 
     def _mirror(self, report) -> None:
         f = self.air_run.world.fleet
-        state = np.where(f.flying, np.where(f.passenger >= 0, AirMirror.OCCUPIED, AirMirror.EMPTY),
-                         AirMirror.IDLE)
-        state[report.held] = AirMirror.HELD
-        moved = np.flatnonzero(f.flying)
-        moved = np.union1d(moved, report.landed)
-        self.mirror.update(f.x, f.y, state, moved)
+        moved = np.union1d(np.flatnonzero(f.flying), report.landed)
+        state = taxi_states(f.flying, f.passenger, report.held)
+        self.mirror.update(f.x, f.y, state, moved, angle=sumo_angle_deg(f.heading),
+                           z=self.air_run.altitude_m())
 
 
 def co_simulate(session: SumoSession, air_run, *, mirror: bool = True, on_step=None,
@@ -74,7 +75,8 @@ def co_simulate(session: SumoSession, air_run, *, mirror: bool = True, on_step=N
     listener = None
     if fly:
         f = air_run.world.fleet
-        poi_mirror = AirMirror(conn, air_run.agent_ids, f.x, f.y) if mirror else None
+        poi_mirror = (AirMirror(conn, air_run.agent_ids, f.x, f.y, icon=session.air_icon)
+                      if mirror else None)
         listener = AirStepListener(session, air_run, poi_mirror, should_stop, door)
         listener_id = conn.addStepListener(listener)
     dt = air_run.world.params.dt_s

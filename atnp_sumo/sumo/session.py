@@ -15,8 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
+from atnp_sumo.sumo.airview import write_gui_files
 from atnp_sumo.sumo.binaries import SumoError, binary, sumo_home
 
 #: [s] how long sumo-gui may take to accept the TraCI connection
@@ -61,15 +60,23 @@ class SumoSession:
 
     def __init__(self, sumocfg: Path, *, gui: bool = False, step_length_s: float = 1.0,
                  extra_args: tuple[str, ...] = (), label: str | None = None,
-                 interface: str = "auto"):
+                 interface: str = "auto", end_s: float | None = None,
+                 output_prefix: str | None = ""):
         self.sumocfg = Path(sumocfg)
         self.gui = gui
         self.interface = resolve_interface(interface, gui=gui)
         self.step_length_s = step_length_s
         self.extra_args = tuple(extra_args)
+        # a run's end is the air model's (None: SUMO is stepped until told to stop); its outputs
+        # carry no prefix (None: the configuration's own, as for a replay)
+        self.end_s = end_s
+        self.output_prefix = output_prefix
         # TraCI's connections are per process and by label: one of its own per session
         self.label = label or f"atnp-{os.getpid()}-{id(self):x}"
         self.conn = None
+        # sumo-gui's view settings and the air taxis' arrow, in a folder of the session's own
+        self._gui_dir: tempfile.TemporaryDirectory | None = None
+        self.gui_settings = self.air_icon = None
 
     def command(self) -> list[str]:
         return [
@@ -78,11 +85,13 @@ class SumoSession:
             "--step-length", f"{self.step_length_s:g}",
             "--no-step-log", "true",
             "--duration-log.disable", "true",
-            "--end", "1e9",  # the air model decides when the run ends
+            "--end", "1e9" if self.end_s is None else f"{self.end_s:g}",
             # a run folder's configuration prefixes its outputs for replays; the run does not
-            "--output-prefix", "",
+            *(("--output-prefix", self.output_prefix) if self.output_prefix is not None
+              else ()),
             # sumo-gui: start at once and close at the end, so the run can write its summary
             *(("--start", "--quit-on-end") if self.gui else ()),
+            *(("--gui-settings-file", str(self.gui_settings)) if self.gui_settings else ()),
             *self.extra_args,
         ]
 
@@ -115,6 +124,8 @@ class SumoSession:
         name = "sumo-gui" if self.gui else "sumo"
         if self.gui:
             check_display()
+            self._gui_dir = tempfile.TemporaryDirectory(prefix="atnp-gui-")
+            self.gui_settings, self.air_icon = write_gui_files(Path(self._gui_dir.name))
         port = getFreeSocketPort()
         with tempfile.TemporaryFile(mode="w+") as errors:
             # a session of its own: a Ctrl-C at the terminal is the run's, which closes SUMO
@@ -155,12 +166,14 @@ class SumoSession:
             raise SumoError(f"sumo failed at t = {self.time():g} s: {exc}") from None
 
     def close(self) -> None:
-        if self.conn is None:
-            return
         conn, self.conn = self.conn, None
-        # Already closed, or the GUI window was shut: nothing is left to do.
-        with contextlib.suppress(Exception):
-            conn.close()
+        if conn is not None:
+            # Already closed, or the GUI window was shut: nothing is left to do.
+            with contextlib.suppress(Exception):
+                conn.close()
+        gui_dir, self._gui_dir = self._gui_dir, None
+        if gui_dir is not None:
+            gui_dir.cleanup()
 
     def __enter__(self):
         self.start()
@@ -169,30 +182,3 @@ class SumoSession:
     def __exit__(self, *exc):
         self.close()
         return False
-
-
-class AirMirror:
-    """Air taxis as SUMO POIs (type ``airtaxi``) that move every dt, coloured by state, so
-    sumo-gui shows the fleet over the map. Vertiport POIs come from the additional file."""
-
-    # State codes -> RGBA: grounded idle, flying empty, flying with a passenger, held.
-    IDLE, EMPTY, OCCUPIED, HELD = 0, 1, 2, 3
-    COLOURS = ((150, 150, 150, 255), (30, 110, 220, 255), (20, 170, 60, 255),
-               (240, 150, 20, 255))
-
-    def __init__(self, conn, agent_ids: list[str], x, y):
-        self.conn = conn
-        self.ids = list(agent_ids)
-        self._state = np.zeros(len(self.ids), dtype=np.int64)
-        for aid, xi, yi in zip(self.ids, x, y, strict=True):
-            conn.poi.add(aid, float(xi), float(yi), self.COLOURS[self.IDLE], poiType="airtaxi",
-                         layer=110, width=300.0, height=300.0)
-
-    def update(self, x, y, state: np.ndarray, moved: np.ndarray) -> None:
-        """Move the agents in ``moved`` (indices) and recolour those whose state changed."""
-        poi = self.conn.poi
-        for a in moved.tolist():
-            poi.setPosition(self.ids[a], float(x[a]), float(y[a]))
-        for a in np.flatnonzero(state != self._state).tolist():
-            poi.setColor(self.ids[a], self.COLOURS[int(state[a])])
-        self._state = state.copy()

@@ -13,7 +13,8 @@ CHILD = """
 import sys
 import numpy as np
 from atnp_sumo.sumo.binaries import SumoError
-from atnp_sumo.sumo.session import AirMirror, SumoSession
+from atnp_sumo.sumo.airview import AirMirror
+from atnp_sumo.sumo.session import SumoSession
 cfg = sys.argv[1]
 s = SumoSession(cfg, step_length_s=1.0)
 try:
@@ -26,7 +27,7 @@ s.step_to(30.0)
 print("time", s.time())
 mirror = AirMirror(conn, ["air0", "air1"], np.array([1000.0, 2000.0]), np.array([500.0, 500.0]))
 mirror.update(np.array([1500.0, 2000.0]), np.array([800.0, 500.0]),
-              np.array([AirMirror.OCCUPIED, AirMirror.IDLE]), np.array([0]))
+              np.array([2, 0]), np.array([0]))
 print("pos", conn.poi.getPosition("air0"), conn.poi.getType("air0"))
 print("colour", conn.poi.getColor("air0"), conn.poi.getColor("air1"))
 s.close(); s.close()
@@ -45,7 +46,7 @@ def test_session_steps_mirrors_and_closes_twice():
     out = run_child(PROJECT / "scenarios" / "nyc" / "nyc.sumocfg")
     assert "time 30.0" in out
     assert "pos (1500.0, 800.0) airtaxi" in out
-    assert "colour (20, 170, 60, 255) (150, 150, 150, 255)" in out
+    assert "colour (0, 158, 115, 255) (150, 150, 150, 255)" in out
     assert "closed twice" in out
 
 

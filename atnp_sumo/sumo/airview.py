@@ -1,0 +1,129 @@
+"""The air fleet drawn in SUMO: one POI of type ``airtaxi`` per taxi, coloured by its state, turned
+along its heading, with its altitude as a parameter, and a legend. The live run (``--gui``) and
+``atnp_sumo.replay`` draw through the same :class:`AirMirror`.
+
+In sumo-gui a POI with an image is drawn as that image, tinted with the POI's colour and turned
+by its ``angle`` (SUMO's: degrees clockwise from north): :func:`write_gui_files` makes a white
+arrow pointing north and a view-settings file (``-g``) that writes each POI's ``label``
+parameter beside it. Plain ``sumo`` keeps the same POIs, only nobody looks at them.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from atnp_sumo.output.airstates import GROUNDED, STATE_COLOURS, STATE_LABELS, STATE_NAMES
+from atnp_sumo.sumo.additional import ROAD_COLOR, VERTIPORT_COLOR, VERTIPORT_TYPE
+
+AIR_TAXI_TYPE = "airtaxi"
+#: drawn sizes [m]: large enough to see over a 40 km city at the default zoom
+TAXI_SIZE_M = 700.0
+VERTIPORT_SIZE_M = 900.0
+TAXI_LAYER = 120  # above the vertiports (110)
+LEGEND_PREFIX = "legend:"
+LABEL = "label"  # the parameter the view settings write beside every POI
+ICON_NAME = "airtaxi-arrow.png"
+SETTINGS_NAME = "atnp-view.xml"
+
+
+def _rgb(text: str) -> tuple[int, int, int, int]:
+    r, g, b = (int(v) for v in text.split(","))
+    return r, g, b, 255
+
+
+#: the legend's lines: what it shows, its colour (the taxis' states, then the vertiports)
+LEGEND = (*zip(STATE_LABELS, STATE_COLOURS, strict=True),
+          ("vertiport", _rgb(VERTIPORT_COLOR)), ("vertiport's road access", _rgb(ROAD_COLOR)))
+
+
+def write_gui_files(directory: Path) -> tuple[Path, Path]:
+    """The arrow image and the view settings sumo-gui needs to draw the fleet, in ``directory``;
+    returns (settings, icon)."""
+    import matplotlib.image as mpimg  # only for sumo-gui: a PNG without another dependency
+
+    n = 64
+    row, col = np.mgrid[0:n, 0:n] / (n - 1)  # row 0 is the top of the image: the arrow's tip
+    arrow = (np.abs(col - 0.5) <= 0.42 * row) & (row <= 0.95)
+    notch = (row > 0.7) & (np.abs(col - 0.5) <= 0.42 * (row - 0.7) * 2.2)
+    image = np.zeros((n, n, 4))
+    image[arrow & ~notch] = (1.0, 1.0, 1.0, 1.0)
+    icon = directory / ICON_NAME
+    mpimg.imsave(icon, image)
+    settings = directory / SETTINGS_NAME
+    settings.write_text(
+        '<viewsettings>\n'
+        '    <scheme name="atnp_sumo">\n'
+        '        <background backgroundColor="white" showGrid="0"/>\n'
+        f'        <pois poiName_show="0" poiText_show="1" poiTextParam="{LABEL}"'
+        ' poiText_size="14" poiText_color="black" poiText_bgColor="255,255,255,160"'
+        ' poiText_constantSize="1"/>\n'
+        '        <legend showSizeLegend="1"/>\n'
+        '    </scheme>\n'
+        '</viewsettings>\n', encoding="utf-8")
+    return settings, icon
+
+
+class AirMirror:
+    """The taxis ``agent_ids`` as POIs, placed at ``x, y`` [m] on the ground; :meth:`update`
+    moves, turns and recolours them. ``icon`` (sumo-gui) is the arrow image; ``legend`` puts
+    one labelled POI per state and for the vertiports in the network's top-left corner."""
+
+    GROUNDED = GROUNDED
+    COLOURS = STATE_COLOURS
+
+    def __init__(self, conn, agent_ids: list[str], x, y, *, icon: Path | None = None,
+                 legend: bool = True):
+        self.conn = conn
+        self.ids = list(agent_ids)
+        n = len(self.ids)
+        self._state = np.full(n, GROUNDED, dtype=np.int64)
+        self._z = np.zeros(n)
+        poi = conn.poi
+        image = str(icon) if icon is not None else ""
+        for aid, xi, yi in zip(self.ids, x, y, strict=True):
+            poi.add(aid, float(xi), float(yi), STATE_COLOURS[GROUNDED], poiType=AIR_TAXI_TYPE,
+                    layer=TAXI_LAYER, imgFile=image, width=TAXI_SIZE_M, height=TAXI_SIZE_M)
+            poi.setParameter(aid, "state", STATE_NAMES[GROUNDED])
+            poi.setParameter(aid, "altitude", "0")
+            poi.setParameter(aid, LABEL, aid)
+        for vid in poi.getIDList():
+            if poi.getType(vid) == VERTIPORT_TYPE:
+                poi.setWidth(vid, VERTIPORT_SIZE_M)
+                poi.setHeight(vid, VERTIPORT_SIZE_M)
+                poi.setParameter(vid, LABEL, vid)
+        if legend:
+            self._add_legend()
+
+    def _add_legend(self) -> None:
+        (xmin, _), (xmax, ymax) = self.conn.simulation.getNetBoundary()
+        gap = 0.035 * (xmax - xmin)
+        for k, (label, colour) in enumerate(LEGEND):
+            pid = f"{LEGEND_PREFIX}{k}"
+            self.conn.poi.add(pid, xmin + gap, ymax - gap * (k + 1), colour,
+                              poiType="legend", layer=TAXI_LAYER, width=0.6 * gap,
+                              height=0.6 * gap)
+            self.conn.poi.setParameter(pid, LABEL, label)
+
+    def update(self, x, y, state: np.ndarray, moved: np.ndarray, *, angle=None, z=None) -> None:
+        """Move the agents in ``moved`` (indices) to ``x, y`` and turn them to ``angle`` (SUMO's
+        degrees, arrays over all agents); recolour those whose ``state`` changed; ``z`` [m]
+        (altitude) updates their ``altitude`` parameter and label when it changed."""
+        poi = self.conn.poi
+        for a in moved.tolist():
+            poi.setPosition(self.ids[a], float(x[a]), float(y[a]))
+        if angle is not None:
+            for a in moved.tolist():
+                poi.setAngle(self.ids[a], float(angle[a]))
+        for a in np.flatnonzero(state != self._state).tolist():
+            poi.setColor(self.ids[a], STATE_COLOURS[int(state[a])])
+            poi.setParameter(self.ids[a], "state", STATE_NAMES[int(state[a])])
+        self._state = np.asarray(state).copy()
+        if z is not None:
+            z = np.asarray(z, dtype=np.float64)
+            for a in np.flatnonzero(np.abs(z - self._z) > 0.005).tolist():
+                aid = self.ids[a]
+                poi.setParameter(aid, "altitude", f"{z[a]:.0f}")
+                poi.setParameter(aid, LABEL, f"{aid} {z[a]:.0f} m" if z[a] > 0 else aid)
+            self._z = z.copy()
