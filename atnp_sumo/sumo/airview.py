@@ -14,14 +14,23 @@ from pathlib import Path
 
 import numpy as np
 
-from atnp_sumo.output.airstates import GROUNDED, STATE_COLOURS, STATE_LABELS, STATE_NAMES
-from atnp_sumo.sumo.additional import ROAD_COLOR, VERTIPORT_COLOR, VERTIPORT_TYPE
+from atnp_sumo.output.airstates import (
+    EVENT_COLOURS,
+    GROUNDED,
+    STATE_COLOURS,
+    STATE_LABELS,
+    STATE_NAMES,
+)
+from atnp_sumo.sumo.additional import ROAD_COLOR, ROAD_TYPE, VERTIPORT_COLOR, VERTIPORT_TYPE
 
 AIR_TAXI_TYPE = "airtaxi"
 #: drawn sizes [m]: large enough to see over a 40 km city at the default zoom
-TAXI_SIZE_M = 700.0
-VERTIPORT_SIZE_M = 900.0
+TAXI_SIZE_M = 1200.0
+VERTIPORT_SIZE_M = 700.0
+ROAD_ACCESS_SIZE_M = 350.0
 TAXI_LAYER = 120  # above the vertiports (110)
+FLASH_SIZE_M = 1800.0  # an encounter's mark: about the LOS distance across
+FLASH_LAYER = 115  # under the taxis
 LEGEND_PREFIX = "legend:"
 LABEL = "label"  # the parameter the view settings write beside every POI
 ICON_NAME = "airtaxi-arrow.png"
@@ -35,7 +44,9 @@ def _rgb(text: str) -> tuple[int, int, int, int]:
 
 #: the legend's lines: what it shows, its colour (the taxis' states, then the vertiports)
 LEGEND = (*zip(STATE_LABELS, STATE_COLOURS, strict=True),
-          ("vertiport", _rgb(VERTIPORT_COLOR)), ("vertiport's road access", _rgb(ROAD_COLOR)))
+          ("vertiport", _rgb(VERTIPORT_COLOR)), ("vertiport's road access", _rgb(ROAD_COLOR)),
+          ("loss of separation (LOS)", EVENT_COLOURS["los"]),
+          ("near mid-air collision (NMAC)", EVENT_COLOURS["nmac"]))
 
 
 def write_gui_files(directory: Path) -> tuple[Path, Path]:
@@ -57,7 +68,7 @@ def write_gui_files(directory: Path) -> tuple[Path, Path]:
         '    <scheme name="atnp_sumo">\n'
         '        <background backgroundColor="white" showGrid="0"/>\n'
         f'        <pois poiName_show="0" poiText_show="1" poiTextParam="{LABEL}"'
-        ' poiText_size="14" poiText_color="black" poiText_bgColor="255,255,255,160"'
+        ' poiText_size="40" poiText_color="black" poiText_bgColor="255,255,255,160"'
         ' poiText_constantSize="1"/>\n'
         '        <legend showSizeLegend="1"/>\n'
         '    </scheme>\n'
@@ -80,6 +91,8 @@ class AirMirror:
         n = len(self.ids)
         self._state = np.full(n, GROUNDED, dtype=np.int64)
         self._z = np.zeros(n)
+        self._flashes: list[tuple[float, str]] = []  # (until [s], POI id), oldest first
+        self._flash_count = 0
         poi = conn.poi
         image = str(icon) if icon is not None else ""
         for aid, xi, yi in zip(self.ids, x, y, strict=True):
@@ -88,11 +101,14 @@ class AirMirror:
             poi.setParameter(aid, "state", STATE_NAMES[GROUNDED])
             poi.setParameter(aid, "altitude", "0")
             poi.setParameter(aid, LABEL, aid)
-        for vid in poi.getIDList():
-            if poi.getType(vid) == VERTIPORT_TYPE:
-                poi.setWidth(vid, VERTIPORT_SIZE_M)
-                poi.setHeight(vid, VERTIPORT_SIZE_M)
-                poi.setParameter(vid, LABEL, vid)
+        for pid in poi.getIDList():
+            kind = poi.getType(pid)
+            size = {VERTIPORT_TYPE: VERTIPORT_SIZE_M, ROAD_TYPE: ROAD_ACCESS_SIZE_M}.get(kind)
+            if size is not None:
+                poi.setWidth(pid, size)
+                poi.setHeight(pid, size)
+            if kind == VERTIPORT_TYPE:
+                poi.setParameter(pid, LABEL, pid)
         if legend:
             self._add_legend()
 
@@ -127,3 +143,24 @@ class AirMirror:
                 poi.setParameter(aid, "altitude", f"{z[a]:.0f}")
                 poi.setParameter(aid, LABEL, f"{aid} {z[a]:.0f} m" if z[a] > 0 else aid)
             self._z = z.copy()
+
+    @property
+    def state(self) -> np.ndarray:
+        """The state each taxi is drawn in."""
+        return self._state
+
+    def flash(self, t: float, kinds, x, y, *, hold_s: float = 30.0) -> None:
+        """Mark the encounters ``kinds`` (``los``, ``nmac``) at ``x, y`` [m] until ``t + hold_s``
+        and remove the marks whose time is over."""
+        poi = self.conn.poi
+        while self._flashes and self._flashes[0][0] <= t:
+            poi.remove(self._flashes.pop(0)[1])
+        for kind, xi, yi in zip(list(kinds), np.asarray(x).tolist(), np.asarray(y).tolist(),
+                                strict=True):
+            pid = f"{kind}:{self._flash_count}"
+            self._flash_count += 1
+            poi.add(pid, float(xi), float(yi), EVENT_COLOURS.get(kind, (255, 0, 0, 255)),
+                    poiType=f"encounter-{kind}", layer=FLASH_LAYER, width=FLASH_SIZE_M,
+                    height=FLASH_SIZE_M)
+            poi.setParameter(pid, LABEL, str(kind).upper())
+            self._flashes.append((t + hold_s, pid))

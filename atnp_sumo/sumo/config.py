@@ -125,12 +125,14 @@ _SHORT = {"c": "configuration-file", "n": "net-file", "r": "route-files",
 
 
 def user_sumo_options(entries: Sequence[str], *, origin: str | Path, ours: Mapping[str, str],
-                      protected_files: Sequence[str]) -> dict[str, str]:
+                      protected_files: Sequence[str], fixed: frozenset[str] = COSIM_OPTIONS,
+                      what: str = "the co-simulation") -> dict[str, str]:
     """``["summary-output=sumo-summary.xml", ...]`` (``[sumo] options``, ``--sumo-option``)
     as SUMO options for the run's configuration, after the checks: ``KEY=VALUE`` with a
     leading ``--`` allowed, an option SUMO knows, not one the co-simulation sets itself
-    (:data:`COSIM_OPTIONS`, or any it has set for this run: ``ours``), and no value naming
-    one of the run's own files (``protected_files``). Raises InputError naming the entry."""
+    (``fixed``, by default :data:`COSIM_OPTIONS`, or any it has set for this run: ``ours``),
+    and no value naming one of the run's own files (``protected_files``). Raises InputError
+    naming the entry; ``what`` names who sets the fixed options, in that message."""
     known = option_sections()
     protected = set(protected_files)
     out: dict[str, str] = {}
@@ -143,8 +145,8 @@ def user_sumo_options(entries: Sequence[str], *, origin: str | Path, ours: Mappi
         if key not in known:
             raise InputError("not an option of sumo (see sumo --help)", file=origin,
                              key=f"sumo.options {key}", value=value)
-        if key in COSIM_OPTIONS or key in ours:
-            raise InputError("set by the co-simulation itself; it cannot be changed",
+        if key in fixed or key in ours:
+            raise InputError(f"set by {what} itself; it cannot be changed",
                              file=origin, key=f"sumo.options {key}", value=value)
         named = {Path(v.strip()).name for v in value.split(",") if v.strip()}
         if named & protected:

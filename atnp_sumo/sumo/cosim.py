@@ -58,6 +58,10 @@ class AirStepListener(StepListener):
         state = taxi_states(f.flying, f.passenger, report.held)
         self.mirror.update(f.x, f.y, state, moved, angle=sumo_angle_deg(f.heading),
                            z=self.air_run.altitude_m())
+        events = [(kind, e) for kind, e in report.events.items() if len(e)]
+        self.mirror.flash(report.t_end, [kind for kind, e in events for _ in range(len(e))],
+                          np.concatenate([e.x for _, e in events] or [np.empty(0)]),
+                          np.concatenate([e.y for _, e in events] or [np.empty(0)]))
 
 
 def co_simulate(session: SumoSession, air_run, *, mirror: bool = True, on_step=None,

@@ -27,8 +27,8 @@ def check_display() -> None:
     one shows when sumo-gui exits, within a fraction of a second)."""
     if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
                                                   or os.environ.get("WAYLAND_DISPLAY")):
-        raise SumoError("sumo-gui needs a display, and DISPLAY is not set (run without "
-                        "--gui, or under Xvfb: xvfb-run python -m atnp_sumo.run ...)")
+        raise SumoError("sumo-gui needs a display, and DISPLAY is not set (leave out --gui, "
+                        "replay with --headless, or run under Xvfb: xvfb-run python -m ...)")
 
 
 def _sumo_exceptions():

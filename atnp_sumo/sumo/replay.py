@@ -1,0 +1,285 @@
+"""A finished run played again in SUMO: the ground side from the run folder's own ``.sumocfg``
+(SUMO simulates it again, to the same end, as the run did), the air fleet from ``air-fcd.xml``
+and ``air-states.csv`` as ``airtaxi`` POIs drawn by :class:`~atnp_sumo.sumo.airview.AirMirror`,
+the same drawing as the live ``--gui``, with the run's LOS and NMAC encounters flashed.
+
+SUMO's outputs of a replay never replace the run's: every output file the configuration (or a
+``--sumo-option``) names is written as ``replay-<name>``, in the run folder or ``output_dir``.
+An air-only run has no configuration: the replay then loads the region's road network and the
+run's vertiports on their own.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import tempfile
+import xml.etree.ElementTree as ET
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from atnp_sumo.errors import InputError
+from atnp_sumo.files import atomic_write_text
+from atnp_sumo.output.airstates import FILE_NAME as STATES_FILE
+from atnp_sumo.output.airstates import GROUNDED, AirPlayback, TrackError
+from atnp_sumo.output.events import FILE_NAME as CONFLICTS_FILE
+from atnp_sumo.output.events import read_conflict_log
+from atnp_sumo.output.xmlutil import attr, header
+from atnp_sumo.sumo.additional import VERTIPORT_COLOR, VERTIPORT_LAYER, VERTIPORT_TYPE
+from atnp_sumo.sumo.airview import AirMirror
+from atnp_sumo.sumo.binaries import SumoError
+from atnp_sumo.sumo.mapfiles import REPLAY_PREFIX
+from atnp_sumo.sumo.session import SumoSession
+
+FCD_FILE = "air-fcd.xml"
+SUMMARY_FILE = "summary.json"
+#: sumo options a replay sets itself: its clock, its inputs, its connection
+REPLAY_OPTIONS = frozenset({
+    "configuration-file", "net-file", "route-files", "additional-files", "begin", "end",
+    "step-length", "seed", "random", "remote-port", "num-clients", "save-configuration",
+    "quit-on-end", "start", "output-prefix", "device.taxi.dispatch-algorithm",
+    "device.taxi.dispatch-period", "device.taxi.idle-algorithm",
+})
+_LOG_OPTIONS = ("log", "message-log", "error-log")
+VIEW = "View #0"
+
+
+def is_output_file_option(key: str) -> bool:
+    """Whether the sumo option ``key`` names a file SUMO writes."""
+    return key.endswith("-output") or key in _LOG_OPTIONS
+
+
+@dataclass
+class ReplayResult:
+    end_s: float
+    steps: int
+    taxis: int
+    outputs: list[Path] = field(default_factory=list)
+    screenshot: Path | None = None
+    #: at the screenshot: the view's (xmin, ymin, xmax, ymax) [m] and the taxis drawn
+    view: dict | None = None
+    interrupted: bool = False
+
+
+def find_config(run_dir: Path) -> Path | None:
+    """The run's ``<scenario>.sumocfg``: the one its summary lists, else the only one there."""
+    listed = []
+    with contextlib.suppress(OSError, ValueError, AttributeError, TypeError):
+        files = json.loads((run_dir / SUMMARY_FILE).read_text(encoding="utf-8"))["files"]
+        listed = [run_dir / f for f in files if isinstance(f, str) and f.endswith(".sumocfg")
+                  and f == Path(f).name]
+    found = [p for p in listed if p.is_file()] or sorted(run_dir.glob("*.sumocfg"))
+    if len(found) > 1:
+        raise InputError(f"holds {len(found)} SUMO configurations "
+                         f"({', '.join(p.name for p in found)}): which run is it?", file=run_dir)
+    return found[0] if found else None
+
+
+def _config_values(cfg: Path) -> dict[str, str]:
+    try:
+        root = ET.parse(cfg).getroot()
+    except (ET.ParseError, OSError) as exc:
+        raise InputError(f"not a readable SUMO configuration ({exc})", file=cfg) from None
+    return {option.tag: option.get("value", "") for section in root for option in section}
+
+
+def _air_only_config(run_dir: Path, work: Path) -> Path:
+    """A configuration for an air-only run: the region's network and the run's vertiports."""
+    from atnp_sumo.maps.regions import load_region
+    from atnp_sumo.maps.roads import network_path
+
+    summary = run_dir / SUMMARY_FILE
+    try:
+        region_name = json.loads(summary.read_text(encoding="utf-8"))["config"]["region"]
+    except (OSError, ValueError, KeyError, TypeError):
+        raise InputError("no SUMO configuration, and no summary naming the region to show",
+                         file=run_dir) from None
+    net = network_path(load_region(str(region_name)))
+    if not net.is_file():
+        raise InputError(f"the region's road network is missing (python -m atnp_sumo.build "
+                         f"{region_name})", file=net)
+    import csv
+
+    rows = []
+    with contextlib.suppress(OSError), open(run_dir / "vertiports.csv", newline="",
+                                            encoding="utf-8") as handle:
+        rows = list(csv.DictReader(handle))
+    pois = "".join(f'    <poi id={attr(r["id"])} type="{VERTIPORT_TYPE}" '
+                   f'color="{VERTIPORT_COLOR}" layer="{VERTIPORT_LAYER}" x="{r["x"]}" '
+                   f'y="{r["y"]}"/>\n' for r in rows if {"id", "x", "y"} <= set(r))
+    additional = work / "vertiports.add.xml"
+    atomic_write_text(additional, header("additional") + pois + "</additional>\n")
+    cfg = work / "air-only.sumocfg"
+    atomic_write_text(cfg, header("sumoConfiguration") + "    <input>\n"
+                      f"        <net-file value={attr(str(net))}/>\n"
+                      f"        <additional-files value={attr(str(additional))}/>\n"
+                      "    </input>\n</sumoConfiguration>\n")
+    return cfg
+
+
+class _Flashes:
+    """The run's encounters, each shown for ``hold_s`` after it happened."""
+
+    def __init__(self, path: Path, hold_s: float):
+        self.hold_s = hold_s
+        try:
+            log = read_conflict_log(path) if path.is_file() else None
+        except (OSError, ValueError) as exc:
+            raise InputError(str(exc), file=path) from None
+        if log is None:
+            log = {"time_s": np.empty(0), "kind": np.empty(0, object), "x_m": np.empty(0),
+                   "y_m": np.empty(0)}
+        keep = np.isfinite(log["x_m"]) & np.isfinite(log["y_m"])
+        self.log = {k: v[keep] for k, v in log.items()}
+        self._next = 0
+
+    def new(self, t: float) -> slice:
+        """The events that happened up to ``t`` not returned before."""
+        stop = int(np.searchsorted(self.log["time_s"], t, side="right"))
+        out, self._next = slice(self._next, stop), max(stop, self._next)
+        return out
+
+
+def replay(run_dir: str | Path, *, gui: bool = True, begin_s: float = 0.0,
+           end_s: float | None = None, output_dir: str | Path | None = None,
+           sumo_options: Mapping[str, str] | None = None, interface: str = "auto",
+           screenshot: str | Path | None = None, window_size: tuple[int, int] = (1200, 900),
+           delay_ms: float = 0.0, should_stop: Callable[[], bool] = lambda: False
+           ) -> ReplayResult:
+    """Play the run in ``run_dir`` again from 0 to ``end_s`` (default: the run's end), drawing
+    the air fleet from ``begin_s`` on; in sumo-gui (``gui``) or plain sumo. ``screenshot``
+    (sumo-gui only): a picture of the view at ``end_s``, then the replay ends. Raises
+    InputError for a folder that cannot be replayed, SumoError when SUMO fails."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise InputError("no such run folder", file=run_dir)
+    if screenshot is not None and not gui:
+        raise InputError("a screenshot needs sumo-gui (leave out --headless)", key="--screenshot",
+                         value=str(screenshot))
+    cfg = find_config(run_dir)
+    playback = None
+    if (run_dir / FCD_FILE).is_file() or (run_dir / STATES_FILE).is_file():
+        try:
+            playback = AirPlayback(run_dir)
+        except TrackError as exc:
+            raise InputError(str(exc)) from None
+    if cfg is None and playback is None:
+        raise InputError(f"neither a SUMO configuration nor an air flight record ({FCD_FILE}): "
+                         "not a run folder", file=run_dir)
+    out_dir = run_dir if output_dir is None else Path(output_dir)
+    if not out_dir.is_dir():
+        raise InputError("no such folder", key="--output-dir", value=str(out_dir))
+    with tempfile.TemporaryDirectory(prefix="atnp-replay-") as work:
+        if cfg is None:
+            cfg = _air_only_config(run_dir, Path(work))
+            outputs: dict[str, str] = {}
+            run_end = playback.end_s
+        else:
+            values = _config_values(cfg)
+            outputs = {k: v for k, v in values.items() if is_output_file_option(k) and v}
+            try:
+                run_end = float(values.get("end", "nan"))
+            except ValueError:
+                run_end = math.nan
+            if not math.isfinite(run_end):
+                run_end = playback.end_s if playback is not None else math.nan
+            if not math.isfinite(run_end):
+                raise InputError("its configuration has no end time", file=cfg)
+        end = run_end if end_s is None else float(end_s)
+        _check_window(begin_s, end, run_end)
+        for key, value in (sumo_options or {}).items():
+            if key in REPLAY_OPTIONS:
+                raise InputError("set by the replay itself", key=f"--sumo-option {key}",
+                                 value=value)
+            if is_output_file_option(key):
+                outputs[key] = value
+        extra = {k: v for k, v in (sumo_options or {}).items() if k not in outputs}
+        written = {k: out_dir / f"{REPLAY_PREFIX}{Path(v).name}" for k, v in outputs.items()}
+        args = [a for k, v in {**extra, **{k: str(p) for k, p in written.items()}}.items()
+                for a in (f"--{k}", v)]
+        if gui:
+            args += ["--window-size", f"{window_size[0]},{window_size[1]}",
+                     "--delay", f"{delay_ms:g}"]
+        step_s = _step_length(cfg)
+        session = SumoSession(cfg, gui=gui, step_length_s=step_s, extra_args=tuple(args),
+                              interface=interface, end_s=end, output_prefix="")
+        try:
+            result = _play(session, playback, run_dir, begin_s, end, step_s, screenshot,
+                           should_stop)
+        finally:
+            session.close()
+    result.outputs = sorted(p for p in written.values() if p.is_file())
+    return result
+
+
+def _check_window(begin_s: float, end_s: float, run_end: float) -> None:
+    if not (math.isfinite(begin_s) and begin_s >= 0):
+        raise InputError("must be a time >= 0 [s]", key="--begin", value=begin_s)
+    if not (math.isfinite(end_s) and end_s > begin_s):
+        raise InputError(f"must be after --begin ({begin_s:g} s)", key="--end", value=end_s)
+    if end_s > run_end + 1e-9:
+        raise InputError(f"is after the run's end ({run_end:g} s)", key="--end", value=end_s)
+
+
+def _step_length(cfg: Path) -> float:
+    try:
+        return float(_config_values(cfg).get("step-length", "1"))
+    except ValueError:
+        raise InputError("step-length is not a number", file=cfg) from None
+
+
+def _play(session: SumoSession, playback: AirPlayback | None, run_dir: Path, begin_s: float,
+          end_s: float, step_s: float, screenshot, should_stop) -> ReplayResult:
+    conn = session.start()
+    mirror = flashes = None
+    if playback is not None:
+        playback.at(0.0)
+        mirror = AirMirror(conn, playback.ids, playback.x, playback.y, icon=session.air_icon)
+        flashes = _Flashes(run_dir / CONFLICTS_FILE, hold_s=30.0)
+    n_steps = int(math.floor(end_s / step_s + 1e-9))
+    first = int(math.ceil(begin_s / step_s - 1e-9))
+    result = ReplayResult(end_s=end_s, steps=0, taxis=len(playback.ids) if playback else 0)
+    if first > 1:
+        session.step_to((first - 1) * step_s)  # SUMO alone, as fast as it goes
+    for k in range(max(first, 1), n_steps + 1):
+        if should_stop():
+            result.interrupted = True
+            break
+        t = k * step_s
+        if screenshot is not None and k == n_steps:
+            path = Path(screenshot).resolve()
+            conn.gui.screenshot(VIEW, str(path))  # taken when the step below is drawn
+            result.screenshot = path
+            result.view = _view(conn, playback, t - step_s)  # what the picture shows
+        session.step_to(t)
+        result.steps += 1
+        if mirror is not None:
+            _draw(mirror, playback, flashes, t)
+    return result
+
+
+def _draw(mirror: AirMirror, playback: AirPlayback, flashes: _Flashes, t: float) -> None:
+    playback.at(t)
+    moved = np.flatnonzero((playback.state != GROUNDED) | (playback.state != mirror.state))
+    mirror.update(playback.x, playback.y, playback.state, moved, angle=playback.angle,
+                  z=playback.z)
+    new = flashes.new(t)
+    log = flashes.log
+    mirror.flash(t, log["kind"][new], log["x_m"][new], log["y_m"][new], hold_s=flashes.hold_s)
+
+
+def _view(conn, playback: AirPlayback | None, t: float) -> dict:
+    (xmin, ymin), (xmax, ymax) = conn.gui.getBoundary(VIEW)
+    view = {"boundary": [xmin, ymin, xmax, ymax], "time_s": t, "taxis": []}
+    if playback is not None:
+        view["taxis"] = [{"id": aid, "x": float(x), "y": float(y), "state": int(s)}
+                         for aid, x, y, s in zip(playback.ids, playback.x, playback.y,
+                                                 playback.state, strict=True)]
+    return view
+
+
+__all__ = ["ReplayResult", "SumoError", "find_config", "replay"]

@@ -1,0 +1,402 @@
+"""`python -m atnp_sumo.replay RUN_DIR`: the playback of the air files, the headless replay
+(SUMO's ground side again, to the byte), the drawing, bad input, and sumo-gui under Xvfb."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from atnp_sumo import replay as replay_cli
+from atnp_sumo.output.airstates import (
+    EMPTY,
+    GROUNDED,
+    HELD,
+    OCCUPIED,
+    STATE_COLOURS,
+    AirPlayback,
+)
+
+PROJECT = Path(__file__).resolve().parents[2]
+SMALL_RUN = ("--agents", 10, "--vertiports", 6, "--passengers", 30, "--seed", 3, "--quiet")
+XVFB = shutil.which("xvfb-run")
+needs_xvfb = pytest.mark.skipif(XVFB is None, reason="xvfb-run is not installed (Debian: "
+                                "apt-get install xvfb; .ci/run installs it)")
+
+
+def command(module: str, *args, env_extra=None, prefix=(), timeout=600):
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(PROJECT), env.get("PYTHONPATH")) if p)
+    env.update(env_extra or {})
+    return subprocess.run([*prefix, sys.executable, "-m", f"atnp_sumo.{module}",
+                           *map(str, args)], capture_output=True, text=True, timeout=timeout,
+                          cwd=PROJECT, env=env)
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("replayrun")
+    done = command("run", "scenarios/nyc", "--output-dir", out, *SMALL_RUN)
+    assert done.returncode == 0, done.stderr
+    return out
+
+
+def a_copy(run_dir: Path, tmp_path: Path) -> Path:
+    copy = tmp_path / "run"
+    shutil.copytree(run_dir, copy)
+    return copy
+
+
+def fcd_steps(path: Path) -> list[tuple[float, dict[str, tuple[float, float]]]]:
+    """The flight record, read here with ElementTree on its own (the reference)."""
+    steps = []
+    for step in ET.parse(path).getroot():
+        steps.append((float(step.get("time")),
+                      {v.get("id"): (float(v.get("x")), float(v.get("y"))) for v in step}))
+    return steps
+
+
+def rides(path: Path) -> list[tuple[str, float, float]]:
+    return [(r.get("vehicle"), float(r.get("depart")), float(r.get("arrival")))
+            for r in ET.parse(path).getroot().iter("ride") if float(r.get("arrival", -1)) >= 0]
+
+
+# ---------------------------------------------------------------------------- the playback
+
+
+def test_playback_puts_every_flying_taxi_where_the_flight_record_does(run_dir):
+    playback = AirPlayback(run_dir, interpolate=False)
+    index = {aid: k for k, aid in enumerate(playback.ids)}
+    steps = fcd_steps(run_dir / "air-fcd.xml")
+    assert len(steps) > 20
+    for t, record in steps:
+        playback.at(t)
+        flying = {aid for aid, k in index.items() if playback.state[k] in (EMPTY, OCCUPIED)}
+        assert flying == set(record), t
+        for aid, (x, y) in record.items():
+            assert (playback.x[index[aid]], playback.y[index[aid]]) == (x, y)
+            assert playback.z[index[aid]] > 0
+        grounded = [k for aid, k in index.items() if aid not in record]
+        assert np.all(playback.z[grounded] == 0)
+
+
+def test_playback_is_occupied_exactly_during_the_rides(run_dir):
+    playback = AirPlayback(run_dir, interpolate=False)
+    index = {aid: k for k, aid in enumerate(playback.ids)}
+    trips = rides(run_dir / "air-tripinfo.xml")
+    assert trips
+    checked = 0
+    for t, record in fcd_steps(run_dir / "air-fcd.xml"):
+        playback.at(t)
+        for aid in record:
+            aboard = any(v == aid and depart < t <= arrival for v, depart, arrival in trips)
+            state = playback.state[index[aid]]
+            assert state == (OCCUPIED if aboard else EMPTY), (t, aid)
+            checked += 1
+    assert checked > 50
+
+
+def test_playback_moves_on_the_straight_line_between_two_samples(run_dir):
+    steps = fcd_steps(run_dir / "air-fcd.xml")
+    (t0, a), (t1, b) = next((s, n) for s, n in zip(steps, steps[1:], strict=False)
+                            if set(s[1]) & set(n[1]))
+    playback = AirPlayback(run_dir)
+    playback.at(0.25 * t0 + 0.75 * t1)
+    index = {aid: k for k, aid in enumerate(playback.ids)}
+    for aid in set(a) & set(b):
+        expected = 0.25 * np.array(a[aid]) + 0.75 * np.array(b[aid])
+        got = np.array([playback.x[index[aid]], playback.y[index[aid]]])
+        assert np.allclose(got, expected, atol=1e-6)
+
+
+def test_a_grounded_taxi_stays_where_it_landed(run_dir):
+    playback = AirPlayback(run_dir, interpolate=False)
+    steps = fcd_steps(run_dir / "air-fcd.xml")
+    index = {aid: k for k, aid in enumerate(playback.ids)}
+    # a taxi in one step and not in the next has landed: it stays put until it flies again
+    t_next, landed = next((t, sorted(set(now) - set(later)))
+                          for (_, now), (t, later) in zip(steps, steps[1:], strict=False)
+                          if set(now) - set(later))
+    playback.at(t_next)
+    k = index[landed[0]]
+    assert playback.state[k] in (GROUNDED, HELD)
+    where = (playback.x[k], playback.y[k])
+    playback.at(t_next + 0.5)
+    assert (playback.x[k], playback.y[k]) == where
+
+
+def test_the_run_writes_one_state_line_per_change(run_dir):
+    lines = (run_dir / "air-states.csv").read_text().splitlines()
+    assert lines[0] == "time_s,agent,state,x_m,y_m,z_m"
+    first = [line.split(",") for line in lines[1:11]]
+    assert [row[0] for row in first] == ["0.00"] * 10 and {row[2] for row in first} == {
+        "grounded"}
+    last: dict[str, str] = {}
+    for line in lines[11:]:
+        _, agent, state, *_ = line.split(",")
+        assert last.get(agent, "grounded") != state  # a line only when the state changes
+        last[agent] = state
+
+
+# ----------------------------------------------------------------------- headless replay
+
+
+def digests(folder: Path) -> dict[str, str]:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in folder.iterdir()
+            if p.is_file()}
+
+
+def body(path: Path) -> str:
+    """A tripinfo file without SUMO's header comment (it names the time and the options) and
+    the FCD device a vehicle carries when ``fcd-output`` is on (listed in ``devices``)."""
+    text = path.read_text()
+    return re.sub(r" fcd_\S+", "", text[text.index("<tripinfos"):])
+
+
+def test_headless_replay_reproduces_the_ground_side_and_leaves_the_run_alone(run_dir,
+                                                                              tmp_path):
+    copy = a_copy(run_dir, tmp_path)
+    before = digests(copy)
+    done = command("replay", copy, "--headless", "--sumo-option", "fcd-output=fcd.xml",
+                   "--sumo-option", "summary-output=sumo-summary.xml")
+    assert done.returncode == 0, done.stderr
+    after = digests(copy)
+    assert {k: after[k] for k in before} == before  # not one byte of the run changed
+    new = sorted(set(after) - set(before))
+    assert new == ["replay-fcd.xml", "replay-ground-statistics.xml",
+                   "replay-ground-tripinfo.xml", "replay-sumo-messages.log",
+                   "replay-sumo-summary.xml"]
+    # the same network, demand, seed and end: SUMO's ground taxis do exactly what they did
+    assert body(copy / "replay-ground-tripinfo.xml") == body(copy / "ground-tripinfo.xml")
+    fcd = ET.parse(copy / "replay-fcd.xml").getroot()
+    assert {v.get("id") for v in fcd.iter("vehicle")} >= {f"gtaxi{k}" for k in range(10)}
+    assert "replayed" in done.stdout and "10 air taxis" in done.stdout
+
+
+def test_replay_outputs_can_go_elsewhere(run_dir, tmp_path):
+    copy = a_copy(run_dir, tmp_path)
+    before = digests(copy)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    done = command("replay", copy, "--headless", "--end", 200, "--output-dir", elsewhere)
+    assert done.returncode == 0, done.stderr
+    assert digests(copy) == before
+    assert (elsewhere / "replay-ground-tripinfo.xml").is_file()
+
+
+def test_a_run_without_sumo_replays_over_the_regions_network(tmp_path):
+    out = tmp_path / "air"
+    done = command("run", "scenarios/nyc", "--output-dir", out, "--mode", "air",
+                   "--set", "sumo.enabled=false", "--agents", 4, "--passengers", 8, "--quiet")
+    assert done.returncode == 0, done.stderr
+    assert not list(out.glob("*.sumocfg"))
+    before = digests(out)
+    done = command("replay", out, "--headless")
+    assert done.returncode == 0, done.stderr
+    assert "4 air taxis" in done.stdout
+    assert digests(out) == before
+
+
+MIRROR_CHILD = """
+import sys
+import numpy as np
+from atnp_sumo.sumo.airview import AirMirror, LEGEND, LEGEND_PREFIX, LABEL
+from atnp_sumo.sumo.session import SumoSession
+s = SumoSession(sys.argv[1], step_length_s=1.0, end_s=100)
+conn = s.start()
+m = AirMirror(conn, ["air0", "air1"], np.array([1000.0, 2000.0]), np.array([500.0, 500.0]))
+s.step_to(1.0)
+m.update(np.array([1500.0, 2000.0]), np.array([800.0, 500.0]), np.array([2, 0]),
+         np.array([0]), angle=np.array([90.0, 0.0]), z=np.array([450.0, 0.0]))
+poi = conn.poi
+print("air0", poi.getPosition("air0"), poi.getColor("air0"), poi.getAngle("air0"),
+      poi.getParameter("air0", "altitude"), poi.getParameter("air0", "state"),
+      poi.getParameter("air0", LABEL), poi.getType("air0"))
+print("air1", poi.getColor("air1"), poi.getParameter("air1", "state"))
+legend = sorted(p for p in poi.getIDList() if p.startswith(LEGEND_PREFIX))
+print("legend", len(legend), len(LEGEND), poi.getParameter(legend[0], LABEL))
+m.flash(10.0, ["los", "nmac"], np.array([100.0, 200.0]), np.array([0.0, 0.0]), hold_s=30.0)
+print("flashes", sorted(p for p in poi.getIDList() if p.startswith(("los:", "nmac:"))))
+m.flash(39.0, [], np.empty(0), np.empty(0))
+print("still", len([p for p in poi.getIDList() if p.startswith(("los:", "nmac:"))]))
+m.flash(40.0, [], np.empty(0), np.empty(0))
+print("gone", len([p for p in poi.getIDList() if p.startswith(("los:", "nmac:"))]))
+s.close()
+"""
+
+
+def test_the_mirror_draws_state_heading_altitude_legend_and_flashes(run_dir):
+    done = subprocess.run([sys.executable, "-c", MIRROR_CHILD, str(run_dir / "nyc.sumocfg")],
+                          capture_output=True, text=True, cwd=PROJECT, timeout=120)
+    assert done.returncode == 0, done.stderr
+    out = dict(line.split(" ", 1) for line in done.stdout.splitlines())
+    assert out["air0"] == (f"(1500.0, 800.0) {STATE_COLOURS[OCCUPIED]} 90.0 450 occupied "
+                           "air0 450 m airtaxi")
+    assert out["air1"] == f"{STATE_COLOURS[GROUNDED]} grounded"
+    assert out["legend"] == "8 8 on the ground, idle"
+    assert out["flashes"] == "['los:0', 'nmac:1']"
+    assert out["still"] == "2" and out["gone"] == "0"
+
+
+# ---------------------------------------------------------------------------- bad input
+
+
+@pytest.mark.parametrize("damage, args, names", [
+    ("", ("--end", 1e7), "--end"),
+    ("", ("--begin", 500, "--end", 100), "--end"),
+    ("", ("--begin", -1), "--begin"),
+    ("", ("--sumo-option", "step-length=0.1"), "step-length"),
+    ("", ("--sumo-option", "no-such-option=1"), "no-such-option"),
+    ("", ("--sumo-option", "nokey"), "--sumo-option"),
+    ("", ("--delay", -5), "--delay"),
+    ("", ("--screenshot", "shot.png"), "--screenshot"),
+    ("", ("--screenshot", "shot.jpg", "--gui"), "--screenshot"),
+    ("no-states", (), "air-states.csv"),
+    ("bad-states", (), "air-states.csv"),
+    ("bad-fcd", (), "air-fcd.xml"),
+    ("bad-cfg", (), "nyc.sumocfg"),
+    ("empty", (), "not a run folder"),
+    ("missing", (), "no such run folder"),
+])
+def test_bad_input_is_one_line_and_exit_2(damage, args, names, run_dir, tmp_path, capsys):
+    copy = a_copy(run_dir, tmp_path)
+    if damage == "no-states":
+        (copy / "air-states.csv").unlink()
+    elif damage == "bad-states":
+        (copy / "air-states.csv").write_text("time_s,agent,state,x_m,y_m,z_m\n1,air0,flying\n")
+    elif damage == "bad-fcd":
+        (copy / "air-fcd.xml").write_text("<fcd-export><timestep time='1'>")
+    elif damage == "bad-cfg":
+        (copy / "nyc.sumocfg").write_text("<sumoConfiguration><input>")
+    elif damage == "empty":
+        shutil.rmtree(copy)
+        copy.mkdir()
+    elif damage == "missing":
+        copy = tmp_path / "nowhere"
+    before = digests(copy) if copy.is_dir() else {}
+    argv = [str(copy), *(() if "--gui" in args else ("--headless",)), *map(str, args)]
+    if "--gui" in args:
+        argv.remove("--gui")
+    assert replay_cli.main(argv) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), captured.err
+    assert names in lines[0]
+    assert (digests(copy) if copy.is_dir() else {}) == before
+
+
+def test_without_a_display_sumo_gui_is_refused_at_once(run_dir):
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env["PYTHONPATH"] = str(PROJECT)
+    done = subprocess.run([sys.executable, "-m", "atnp_sumo.replay", str(run_dir)],
+                          capture_output=True, text=True, timeout=60, cwd=PROJECT, env=env)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [done.stderr.strip()]
+    assert "DISPLAY is not set" in done.stderr and "Traceback" not in done.stderr
+
+
+# ---------------------------------------------------------------- sumo-gui, under Xvfb
+
+SHOT_CHILD = """
+import json, sys
+from atnp_sumo.sumo.replay import replay
+r = replay(sys.argv[1], gui=True, end_s=float(sys.argv[3]), screenshot=sys.argv[2],
+           window_size=(1200, 900))
+print(json.dumps(r.view))
+"""
+
+
+def under_xvfb(*argv, timeout=300):
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(PROJECT)
+    return subprocess.run([XVFB, "-a", "-s", "-screen 0 1400x1100x24", *argv],
+                          capture_output=True, text=True, timeout=timeout, cwd=PROJECT, env=env)
+
+
+def colour_near(image: np.ndarray, px: float, py: float, rgb, radius: int = 18,
+                tolerance: int = 12) -> int:
+    """How many pixels within ``radius`` of (px, py) have the colour ``rgb``."""
+    h, w = image.shape[:2]
+    x0, x1 = max(int(px) - radius, 0), min(int(px) + radius + 1, w)
+    y0, y1 = max(int(py) - radius, 0), min(int(py) + radius + 1, h)
+    patch = image[y0:y1, x0:x1, :3].astype(int)
+    return int(np.all(np.abs(patch - np.asarray(rgb[:3])) <= tolerance, axis=-1).sum())
+
+
+@needs_xvfb
+def test_sumo_gui_shows_the_air_taxis_where_they_are(run_dir, tmp_path):
+    import matplotlib.image as mpimg
+
+    shot = tmp_path / "replay.png"
+    done = under_xvfb(sys.executable, "-c", SHOT_CHILD, str(run_dir), str(shot), "400")
+    assert done.returncode == 0, done.stderr[-2000:]
+    view = json.loads(done.stdout.strip().splitlines()[-1])
+    image = (mpimg.imread(shot)[..., :3] * 255).round()
+    h, w = image.shape[:2]
+    xmin, ymin, xmax, ymax = view["boundary"]
+
+    def pixel(x, y):
+        return (x - xmin) / (xmax - xmin) * w, (ymax - y) / (ymax - ymin) * h
+
+    flying = [t for t in view["taxis"] if t["state"] in (EMPTY, OCCUPIED)]
+    assert len(flying) >= 3
+    for taxi in flying:
+        px, py = pixel(taxi["x"], taxi["y"])
+        assert colour_near(image, px, py, STATE_COLOURS[taxi["state"]]) >= 15, taxi
+    # and the colour of a flying taxi is not just everywhere: a corner far from all is free
+    corner = colour_near(image, w - 20, h - 60, STATE_COLOURS[OCCUPIED])
+    assert corner == 0
+
+
+@needs_xvfb
+def test_the_replay_command_saves_a_screenshot_atomically(run_dir, tmp_path):
+    shot = tmp_path / "view.png"
+    done = under_xvfb(sys.executable, "-m", "atnp_sumo.replay", str(run_dir), "--end", "60",
+                      "--screenshot", str(shot), "--output-dir", str(tmp_path))
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
+
+
+@needs_xvfb
+def test_the_live_gui_run_closes_itself_and_writes_its_summary(tmp_path):
+    out = tmp_path / "live"
+    done = under_xvfb(sys.executable, "-m", "atnp_sumo.run", "scenarios/nyc", "--gui",
+                      "--output-dir", str(out), "--agents", "4", "--passengers", "8",
+                      "--quiet")
+    assert done.returncode == 0, done.stderr[-2000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "complete" and not summary["interrupted"]
+
+
+def test_ctrl_c_stops_the_replay_and_leaves_the_run_alone(run_dir, tmp_path):
+    import signal
+    import time
+
+    copy = a_copy(run_dir, tmp_path)
+    before = digests(copy)
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(PROJECT)
+    proc = subprocess.Popen([sys.executable, "-m", "atnp_sumo.replay", str(copy), "--headless"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=PROJECT, env=env)
+    deadline = time.monotonic() + 60
+    while not (copy / "replay-sumo-messages.log").exists() and time.monotonic() < deadline:
+        time.sleep(0.02)  # SUMO has started: the replay is under way
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    after = digests(copy)
+    assert {k: after[k] for k in before} == before
+    # SUMO closed its outputs on the way out: what it wrote of the replay is well-formed
+    ET.parse(copy / "replay-ground-tripinfo.xml")
