@@ -2,6 +2,8 @@
 
     python -m atnp_sumo.plot RUN_DIR [--output-dir DIR] [--time SECONDS] [--scenario DIR]
         [--no-replay]
+    python -m atnp_sumo.plot RUN_DIR --animate [--output-dir DIR] [--fps N]
+        [--frame-step SECONDS] [--begin SECONDS] [--end SECONDS] [--format mp4|gif] [--dpi N]
 
 ``RUN_DIR`` is the folder ``python -m atnp_sumo.run SCENARIO --output-dir RUN_DIR`` wrote. The
 PNGs go to ``RUN_DIR/plots/`` (or ``--output-dir``), one line printed per file:
@@ -31,10 +33,27 @@ leaves the record (the code or the region's data changed since the run) is an er
 ``--no-replay`` skips it: then there is no ``density.png`` and ``tracks.png`` marks in green
 only the agents whose flight ended within the window (at the vertiport nearest its end).
 
+Animation: ``--animate`` writes ``animation.mp4`` and nothing else (no PNGs: it is the slow
+one, and the PNGs are a run of the command without it). The air taxis move over the population
+and road map in the colours sumo-gui gives their states (an arrow along its heading in the air,
+a dot at its vertiport on the ground, ``×n`` where several stand); every LOS and NMAC of
+``conflicts.csv`` flashes as a ring where it happened for 30 simulated seconds (and at least two
+frames); a box in the corner shows the clock (H:MM:SS of simulated time), the taxis airborne and
+the LOS and NMAC counts so far. One frame every ``--frame-step`` simulated seconds (default: the
+run, or ``--begin`` to ``--end``, in about 30 s of video, but never less than the air model's
+``dt``), ``--fps`` frames a second (default 12). The MP4 is H.264 from the ffmpeg binary the
+imageio-ffmpeg package ships (never a system ffmpeg); without one, or with ``--format gif``, a
+GIF is written through Pillow instead, and a note says so. It needs ``air-fcd.xml`` and
+``air-states.csv``: a ground-only run, or a folder from before ``air-states.csv`` existed, is an
+error; a run without ``conflicts.csv`` (``output.conflict_log = false``) is animated without
+flashes, with a note. ``--time`` is refused with ``--animate``, and the animation's options
+without it.
+
 A ground-only run has no flight record, so no tracks or density. Bad input (no such folder, no
-``summary.json``, a malformed file, a ``--time`` outside the run) prints one line ``error:
-<file>: <what>`` on stderr and exits with code 2 before any figure is drawn; every PNG is
-written under a temporary name and renamed, so none is ever half written.
+``summary.json``, a malformed file, a ``--time`` outside the run, an option out of range) prints
+one line ``error: <file or option>: <what>`` on stderr and exits with code 2 before any figure
+is drawn; every PNG and the animation are written under a temporary name and renamed, so none is
+ever half written, and Ctrl-C or SIGTERM (exit code 130) leaves no temporary file behind.
 """
 
 from __future__ import annotations
@@ -55,6 +74,7 @@ import numpy as np
 
 from atnp_sumo.config import SCHEMA, Scenario, load_scenario
 from atnp_sumo.errors import InputError
+from atnp_sumo.output.animation import FORMATS, FPS, VIDEO_S
 from atnp_sumo.runs.airrun import FCD, PASSENGERS, SUMMARY
 from atnp_sumo.runs.airrun import TRIPINFO as AIR_TRIPINFO
 from atnp_sumo.runs.door import DOOR_TRIPS
@@ -597,6 +617,147 @@ def prepare_figures(run: RunFolder, *, time_s: float | None, replay: bool
     return figures, notes
 
 
+# ----------------------------------------------------------------------------------------------
+# The animation
+
+
+ANIMATION_EDGE_M = 500.0  # [m] beyond a flight that leaves the region square
+
+
+def animation_view(vertiports: Vertiports, record: FlightRecord, side_m: float) -> tuple:
+    """(x0, x1, y0, y1) [m]: the vertiports and every recorded position, padded as the track
+    map is within the region square, and a flight that leaves the square kept in view."""
+    view = []
+    for values in (np.concatenate([vertiports.x, record.x]),
+                   np.concatenate([vertiports.y, record.y])):
+        lo, hi = float(values.min()), float(values.max())
+        view += [min(max(0.0, lo - VIEW_PAD_M), lo - ANIMATION_EDGE_M),
+                 max(min(side_m, hi + VIEW_PAD_M), hi + ANIMATION_EDGE_M)]
+    return tuple(view)
+
+
+def prepare_animation(run: RunFolder, *, fps: int, frame_step_s: float | None,
+                      begin_s: float | None, end_s: float | None, fmt: str | None,
+                      dpi: int | None) -> tuple[str, Callable[[Path], object], list[str]]:
+    """Read and check what the animation needs: ``(file name, draw(path), notes)``; ``draw``
+    returns the :class:`~atnp_sumo.output.animation.Animation` and can be called once (it plays
+    the run forward). Raises InputError before anything is drawn."""
+    from atnp_sumo.output import animation
+    from atnp_sumo.output.airstates import FILE_NAME as AIR_STATES
+    from atnp_sumo.output.airstates import AirPlayback, TrackError
+    from atnp_sumo.output.events import FILE_NAME as CONFLICTS
+    from atnp_sumo.output.events import read_conflict_log
+
+    s = run.scenario
+    notes = []
+    fcd_path, states_path = run.path(FCD), run.path(AIR_STATES)
+    if s["mode"] == "ground":
+        raise InputError("a ground-only run: there is no air fleet to animate", file=run.directory)
+    if not fcd_path.is_file():
+        why = "output.fcd was off" if not s["output.fcd"] else "not found"
+        raise InputError(f"{why}: there is no air fleet to animate", file=fcd_path)
+    if not states_path.is_file():
+        raise InputError("not found (runs made before air-states.csv existed lack it: run "
+                         "again to animate)", file=states_path)
+    record = read_flight_record(fcd_path, lowest_level_m=s["air.lowest_level_m"],
+                                level_spacing_m=s["air.level_spacing_m"],
+                                levels=s["air.flight_levels"])
+    try:
+        playback = AirPlayback(run.directory)
+    except TrackError as error:
+        raise InputError(str(error)) from None
+    if not playback.ids:
+        raise InputError("no air taxi in it: there is no air fleet to animate", file=states_path)
+
+    last = playback.end_s
+    for flag, value in (("--begin", begin_s), ("--end", end_s)):
+        if value is not None and value > last + 1e-9:
+            raise InputError(f"after the run's end ({last:g} s)", key=flag, value=value)
+    begin = 0.0 if begin_s is None else begin_s
+    end = last if end_s is None else end_s
+    if end <= begin:
+        raise InputError(f"must be after the first frame ({begin:g} s)", key="--end", value=end)
+    step = frame_step_s or animation.frame_step(begin, end, fps=fps, dt_s=s["air.dt_s"])
+    count = int(math.floor((end - begin) / step + 1e-9)) + 1
+    if count > animation.MAX_FRAMES:
+        raise InputError(f"{count} frames, more than {animation.MAX_FRAMES}: take a longer "
+                         "--frame-step or a shorter --begin/--end window", key="--frame-step",
+                         value=step)
+    times = animation.frame_times(begin, end, step)
+
+    encounters = caption = None
+    conflicts = run.path(CONFLICTS)
+    if conflicts.is_file():
+        try:
+            encounters = read_conflict_log(conflicts)
+        except OSError as exc:
+            raise InputError(f"cannot read ({exc.strerror or exc})", file=conflicts) from None
+        except UnicodeDecodeError:
+            raise InputError("not a UTF-8 text file", file=conflicts) from None
+        except ValueError as error:  # names the file and the line
+            raise InputError(str(error)) from None
+        unknown = sorted(set(encounters["kind"].tolist()) - {"los", "nmac"})
+        if unknown:
+            raise InputError(f"an event of kind {unknown[0]!r} (expected los or nmac)",
+                             file=conflicts)
+    else:
+        why = "output.conflict_log = false" if not s["output.conflict_log"] else "missing"
+        caption = f"no {CONFLICTS}: no LOS/NMAC"
+        notes.append(f"no {CONFLICTS} ({why}): the animation flashes no LOS or NMAC")
+
+    if fmt in (None, "mp4") and animation.ffmpeg_exe() is None:
+        notes.append("no ffmpeg from imageio-ffmpeg (pip install imageio-ffmpeg): writing a "
+                     "GIF with Pillow instead of an MP4")
+        fmt = "gif"
+    fmt = fmt or "mp4"
+    notes.append(f"animation: {len(times)} frames, {step:g} simulated s each, {clock(begin)} to "
+                 f"{clock(times[-1])}, at {fps} fps ({len(times) / fps:.1f} s of video)")
+
+    vertiports = read_vertiports(run.path(VERTIPORTS))
+    backdrop = region_backdrop(s)
+    levels = s["air.flight_levels"]
+    title = (f"{run.label}: the air fleet\n{len(playback.ids)} air taxis; "
+             f"{s['control.assignment']} / {s['control.flight_level']} / "
+             f"{s['control.trajectory']}, {levels} flight level{'s' if levels > 1 else ''}")
+    scene = animation.Scene(
+        backdrop=backdrop, title=title,
+        view_m=animation_view(vertiports, record, backdrop.region.side_m),
+        vertiport_x=vertiports.x, vertiport_y=vertiports.y, vertiport_ids=vertiports.ids,
+        encounters=encounters, caption=caption)
+    return f"animation.{fmt}", partial(animation.write_animation, scene=scene,
+                                       playback=playback, times_s=times, fps=fps, fmt=fmt,
+                                       dpi=dpi), notes
+
+
+def check_animation_options(args: argparse.Namespace) -> None:
+    """The animation's options alone (before the run folder is read)."""
+    given = {"--fps": args.fps, "--frame-step": args.frame_step, "--begin": args.begin,
+             "--end": args.end, "--format": args.format, "--dpi": args.dpi}
+    if not args.animate:
+        for flag, value in given.items():
+            if value is not None:
+                raise InputError("only with --animate", key=flag, value=value)
+        return
+    if args.time is not None:
+        raise InputError("not with --animate (--begin and --end choose its window)",
+                         key="--time", value=args.time)
+    if args.fps is not None and not 1 <= args.fps <= 120:
+        raise InputError("must be 1 to 120 frames per second", key="--fps", value=args.fps)
+    if args.frame_step is not None and not (math.isfinite(args.frame_step)
+                                            and args.frame_step > 0):
+        raise InputError("must be a positive number of simulated seconds", key="--frame-step",
+                         value=args.frame_step)
+    for flag, value in (("--begin", args.begin), ("--end", args.end)):
+        if value is not None and not (math.isfinite(value) and value >= 0):
+            raise InputError("must be a finite number of seconds, 0 or more", key=flag,
+                             value=value)
+    if args.begin is not None and args.end is not None and args.end <= args.begin:
+        raise InputError(f"must be after --begin ({args.begin:g} s)", key="--end",
+                         value=args.end)
+    if args.dpi is not None and not 20 <= args.dpi <= 400:
+        raise InputError("must be 20 to 400", key="--dpi", value=args.dpi)
+
+
 def operations_figures(run: RunFolder) -> tuple[list, list[str]]:
     """pad-occupancy.png (vertiport-events.csv), aircraft-charge.png (air-battery.xml) and
     demand-profile.png (passengers.csv), for runs with vertiport operations."""
@@ -742,7 +903,8 @@ def get_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m atnp_sumo.plot", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run_dir", metavar="RUN_DIR", help="output folder of python -m atnp_sumo.run")
-    p.add_argument("--output-dir", help="where the PNGs go (default RUN_DIR/plots)")
+    p.add_argument("--output-dir",
+                   help="where the PNGs or the animation go (default RUN_DIR/plots)")
     p.add_argument("--time", type=float, metavar="SECONDS",
                    help="simulated time shown by tracks.png and density.png (default: the "
                         "moment with the most agents airborne)")
@@ -750,6 +912,23 @@ def get_parser() -> argparse.ArgumentParser:
                    help="the run's scenario folder, if the one summary.json names is not found")
     p.add_argument("--no-replay", action="store_true",
                    help="do not re-run the air model: no density.png")
+    a = p.add_argument_group("animation", "with --animate: animation.mp4 (or .gif) and no PNGs")
+    a.add_argument("--animate", action="store_true",
+                   help="write the animation of the air fleet instead of the PNGs")
+    a.add_argument("--fps", type=int, metavar="N",
+                   help=f"frames per second of video (default {FPS})")
+    a.add_argument("--frame-step", type=float, metavar="SECONDS",
+                   help=f"simulated seconds per frame (default: the window in about "
+                        f"{VIDEO_S:g} s of video, at least the air model's dt)")
+    a.add_argument("--begin", type=float, metavar="SECONDS",
+                   help="simulated time of the first frame (default 0)")
+    a.add_argument("--end", type=float, metavar="SECONDS",
+                   help="simulated time of the last frame (default: the run's end)")
+    a.add_argument("--format", choices=FORMATS,
+                   help="mp4 (default; GIF when imageio-ffmpeg's ffmpeg is missing) or gif")
+    a.add_argument("--dpi", type=int, metavar="N",
+                   help="pixels per inch of the frames, 9.6 in wide (default 100: 960 pixels; "
+                        "GIF 72)")
     return p
 
 
@@ -760,8 +939,15 @@ def main(argv=None) -> int:
     try:
         if args.time is not None and not math.isfinite(args.time):
             raise InputError("must be a finite number of seconds", key="--time", value=args.time)
+        check_animation_options(args)
         run = load_run(Path(args.run_dir), Path(args.scenario) if args.scenario else None)
-        figures, notes = prepare_figures(run, time_s=args.time, replay=not args.no_replay)
+        if args.animate:
+            name, draw, notes = prepare_animation(
+                run, fps=args.fps or FPS, frame_step_s=args.frame_step, begin_s=args.begin,
+                end_s=args.end, fmt=args.format, dpi=args.dpi)
+            figures = [(name, draw)]
+        else:
+            figures, notes = prepare_figures(run, time_s=args.time, replay=not args.no_replay)
         out_dir = check_output_dir(Path(args.output_dir) if args.output_dir
                                    else run.directory / "plots")
     except InputError as err:
@@ -771,7 +957,11 @@ def main(argv=None) -> int:
         print(f"note: {note}", file=sys.stderr)
     for name, draw in figures:
         path = out_dir / name
-        draw(path)
+        try:
+            draw(path)
+        except InputError as err:  # the folder filled up or went away meanwhile
+            print(f"error: {err}", file=sys.stderr)
+            return 2
         print(f"wrote {path}")
     return 0
 

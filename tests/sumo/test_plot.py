@@ -205,3 +205,188 @@ def test_flight_record_arrays(tmp_path):
     np.testing.assert_array_equal(segments, [[[100.0, 0.0], [190.0, 0.0]]])
     with pytest.raises(plot.InputError, match="flight levels"):
         plot.read_flight_record(fcd, lowest_level_m=300.0, level_spacing_m=150.0, levels=1)
+
+
+# ----------------------------------------------------------------------------------------------
+# --animate: the air fleet's animation, on the same run
+
+
+def decoded_mp4(path: Path) -> tuple[dict, list[np.ndarray]]:
+    import imageio.v2 as iio
+
+    with iio.get_reader(path) as reader:
+        return reader.get_meta_data(), [np.asarray(frame) for frame in reader]
+
+
+def colour_pixels(frame, colour, tolerance=40.0) -> np.ndarray:
+    distance = np.linalg.norm(frame[..., :3].astype(float) - np.asarray(colour[:3], float),
+                              axis=-1)
+    return distance <= tolerance
+
+
+def test_animate_writes_an_mp4_of_the_fleet(run_dir, tmp_path, capsys):
+    from atnp_sumo.output import animation
+    from atnp_sumo.output.airstates import OCCUPIED, STATE_COLOURS, AirPlayback
+
+    if animation.ffmpeg_exe() is None:
+        pytest.skip("imageio-ffmpeg ships no ffmpeg for this platform")
+    out = tmp_path / "figures"
+    assert plot.main([str(run_dir), "--animate", "--output-dir", str(out), "--frame-step", "60",
+                      "--dpi", "50", "--fps", "8"]) == 0
+    captured = capsys.readouterr()
+    assert captured.out == f"wrote {out / 'animation.mp4'}\n"  # the animation only: no PNGs
+    assert sorted(p.name for p in out.iterdir()) == ["animation.mp4"]
+    end = AirPlayback(run_dir).end_s
+    expected = len(animation.frame_times(0.0, end, 60.0))
+    assert f"{expected} frames" in captured.err
+    meta, frames = decoded_mp4(out / "animation.mp4")
+    assert len(frames) == expected and meta["fps"] == 8
+    assert frames[0].shape == (meta["size"][1], meta["size"][0], 3) == (frames[0].shape[0], 480, 3)
+
+    # the occupied taxis of a frame are drawn in their colour where the playback puts them
+    run = plot.load_run(run_dir)
+    name, draw, _ = plot.prepare_animation(run, fps=8, frame_step_s=60.0, begin_s=None,
+                                           end_s=None, fmt="mp4", dpi=50)
+    written = draw(tmp_path / name)
+    _, frames = decoded_mp4(written.path)
+    assert len(frames) == written.frames == expected
+    playback = AirPlayback(run_dir)
+    checked = 0
+    for k, t in enumerate(animation.frame_times(0.0, end, 60.0).tolist()):
+        playback.at(t)
+        occupied = np.flatnonzero(playback.state == OCCUPIED)
+        if len(occupied) == 0:
+            continue
+        green = colour_pixels(frames[k], STATE_COLOURS[OCCUPIED])
+        rows, cols = written.pixel(playback.x[occupied], playback.y[occupied])
+        for row, col in zip(rows.tolist(), cols.tolist(), strict=True):
+            assert green[max(row - 6, 0):row + 7, max(col - 6, 0):col + 7].sum() >= 3, (t, row,
+                                                                                       col)
+        checked += 1
+        if checked == 3:
+            break
+    assert checked == 3
+
+
+def test_animate_falls_back_to_a_gif(run_dir, tmp_path, capsys, monkeypatch):
+    from PIL import Image
+
+    from atnp_sumo.output import animation
+    from atnp_sumo.output.airstates import STATE_COLOURS
+
+    monkeypatch.setattr(animation, "ffmpeg_exe", lambda: None)
+    copy = a_copy(run_dir, tmp_path, leave_out=("conflicts.csv",))
+    assert plot.main([str(copy), "--animate", "--frame-step", "300", "--dpi", "40"]) == 0
+    captured = capsys.readouterr()
+    gif = copy / "plots" / "animation.gif"
+    assert captured.out == f"wrote {gif}\n"
+    assert "writing a GIF with Pillow" in captured.err
+    assert "no conflicts.csv (missing): the animation flashes no LOS or NMAC" in captured.err
+    assert sorted(p.name for p in gif.parent.iterdir()) == ["animation.gif"]
+    with Image.open(gif) as image:
+        assert image.format == "GIF" and image.size[0] == 384
+        frames = image.n_frames
+        image.seek(frames // 2)
+        frame = np.asarray(image.convert("RGB"))
+    summary = json.loads((copy / "summary.json").read_text())
+    assert frames == int(summary["air"]["sim_time_s"] // 300) + 1
+    flying = colour_pixels(frame, STATE_COLOURS[1], 0.0) | colour_pixels(frame,
+                                                                         STATE_COLOURS[2], 0.0)
+    assert flying.sum() >= 10
+
+
+def test_vertiports_are_sumo_guis_blue():
+    from atnp_sumo.output.animation import VERTIPORT_BLUE
+    from atnp_sumo.sumo.additional import VERTIPORT_COLOR
+
+    assert ",".join(map(str, VERTIPORT_BLUE[:3])) == VERTIPORT_COLOR
+
+
+@pytest.mark.parametrize("damage", ["no folder", "no air-states", "bad air-states",
+                                    "bad conflicts", "ground only", "fps 0", "negative step",
+                                    "end before begin", "begin after the end", "fps alone",
+                                    "time with animate"])
+def test_animate_bad_input_is_one_line_and_exit_2(damage, run_dir, tmp_path, capsys):
+    copy = a_copy(run_dir, tmp_path)
+    args = [copy, "--animate"]
+    states = copy / "air-states.csv"
+    if damage == "no folder":
+        args, names = [tmp_path / "absent", "--animate"], str(tmp_path / "absent")
+    elif damage == "no air-states":  # a run folder from before air-states.csv existed
+        states.unlink()
+        names = f"{states}: not found"
+    elif damage == "bad air-states":
+        states.write_text("time,who\n1,2\n")
+        names = f"{states}: not an air-states file"
+    elif damage == "bad conflicts":
+        conflicts = copy / "conflicts.csv"
+        conflicts.write_text(conflicts.read_text().splitlines()[0] + "\nten,los\n")
+        names = f"{conflicts}: line 2"
+    elif damage == "ground only":
+        summary = copy / "summary.json"
+        data = json.loads(summary.read_text())
+        data["config"]["mode"] = "ground"
+        summary.write_text(json.dumps(data))
+        (copy / plot.FCD).unlink()
+        states.unlink()
+        names = "there is no air fleet to animate"
+    elif damage == "fps 0":
+        args += ["--fps", 0]
+        names = "--fps = 0"
+    elif damage == "negative step":
+        args += ["--frame-step", -5]
+        names = "--frame-step = -5.0"
+    elif damage == "end before begin":
+        args += ["--begin", 600, "--end", 300]
+        names = "--end = 300.0: must be after --begin"
+    elif damage == "begin after the end":
+        args += ["--begin", 1e6]
+        names = "--begin = 1000000.0: after the run's end"
+    elif damage == "fps alone":
+        args = [copy, "--fps", 10]
+        names = "--fps = 10: only with --animate"
+    elif damage == "time with animate":
+        args += ["--time", 60]
+        names = "--time = 60.0: not with --animate"
+    fails_with(capsys, args, names=names)
+    assert not (copy / "plots").exists()
+
+
+def test_animate_from_the_command_line(run_dir, tmp_path):
+    done = command("plot", tmp_path / "absent", "--animate")
+    assert done.returncode == 2
+    assert done.stderr.strip() == f"error: {tmp_path / 'absent'}: run folder not found"
+    done = command("plot", run_dir, "--animate", "--fps", "0")
+    assert (done.returncode, done.stderr) == (2, "error: --fps = 0: must be 1 to 120 frames per "
+                                                 "second\n")
+
+
+@pytest.mark.parametrize(("sig", "fmt"), [("SIGINT", "mp4"), ("SIGTERM", "gif")])
+def test_an_interrupted_animation_leaves_no_file(sig, fmt, run_dir, tmp_path):
+    import signal
+    import time
+
+    from atnp_sumo.output import animation
+
+    if fmt == "mp4" and animation.ffmpeg_exe() is None:
+        pytest.skip("imageio-ffmpeg ships no ffmpeg for this platform")
+    out = tmp_path / "figures"
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(PROJECT), env.get("PYTHONPATH")) if p)
+    child = subprocess.Popen(
+        [sys.executable, "-m", "atnp_sumo.plot", str(run_dir), "--animate", "--output-dir",
+         str(out), "--frame-step", "0.5", "--dpi", "30", "--format", fmt],
+        cwd=PROJECT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not (out.is_dir() and any(out.iterdir())):  # the temporary file is there
+            assert child.poll() is None and time.monotonic() < deadline, child.communicate()
+            time.sleep(0.05)
+        child.send_signal(getattr(signal, sig))
+        stdout, stderr = child.communicate(timeout=60)
+    finally:
+        if child.poll() is None:
+            child.kill()
+    assert child.returncode == 130, stderr
+    assert stdout == "" and stderr.rstrip().endswith("interrupted")
+    assert list(out.iterdir()) == []
