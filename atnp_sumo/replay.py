@@ -100,11 +100,16 @@ def _main(args, stop) -> int:
                                     what="the replay")
         if args.screenshot:
             shot = Path(args.screenshot)
+            if args.headless:
+                raise InputError("a screenshot needs sumo-gui (leave out --headless)",
+                                 key="--screenshot", value=str(shot))
             if shot.suffix.lower() != ".png":
                 raise InputError("must be a .png file", key="--screenshot", value=str(shot))
             if not shot.parent.is_dir():
                 raise InputError("its folder does not exist", key="--screenshot",
                                  value=str(shot))
+            if shot.is_dir():
+                raise InputError("is a folder", key="--screenshot", value=str(shot))
             # sumo-gui writes the picture itself: under a temporary name, renamed when whole
             tmp = shot.with_name(f".{shot.name}.{os.getpid()}.tmp.png")
         result = replay(args.run_dir, gui=not args.headless, begin_s=args.begin,
@@ -115,7 +120,11 @@ def _main(args, stop) -> int:
         if tmp is not None and not result.interrupted:
             if not tmp.is_file():
                 raise SumoError("sumo-gui did not write the screenshot")
-            os.replace(tmp, shot)
+            try:
+                os.replace(tmp, shot)
+            except OSError as exc:
+                raise InputError(f"cannot be written ({exc.strerror})", key="--screenshot",
+                                 value=str(shot)) from None
     except (InputError, SumoError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -126,8 +135,13 @@ def _main(args, stop) -> int:
     if result.interrupted:
         print("\ninterrupted: the replay stopped", file=sys.stderr)
         return 130
+    if result.closed:
+        print(f"sumo-gui was closed at t = {result.end_s:g} s: the replay ended there",
+              file=sys.stderr)
     if not args.quiet:
-        print(f"replayed {args.run_dir} to t = {result.end_s:g} s: {result.taxis} air taxis, "
+        fleet = (f"{result.taxis} air taxis" if result.taxis
+                 else "no air fleet (the run has no air-fcd.xml)")
+        print(f"replayed {args.run_dir} to t = {result.end_s:g} s: {fleet}, "
               f"{result.steps} SUMO steps drawn")
         for path in [*result.outputs, *([shot] if shot else [])]:
             print(f"  {path}")

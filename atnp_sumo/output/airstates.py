@@ -130,6 +130,8 @@ def read_state_changes(path: Path) -> tuple[list[str], _Changes]:
     cols: list[list] = [[], [], [], [], [], []]
     codes = {name: k for k, name in enumerate(STATE_NAMES)}
     for line, row in enumerate(rows[1:], start=2):
+        if not row:
+            continue  # a blank line (an editor's last newline)
         try:
             t, agent, name, x, y, z = row
             values = (float(t), ids.setdefault(agent, len(ids)), codes[name], float(x),
@@ -185,12 +187,18 @@ class AirPlayback:
     def __init__(self, run_dir: str | Path, *, interpolate: bool = True):
         run_dir = Path(run_dir)
         states, fcd = run_dir / FILE_NAME, run_dir / "air-fcd.xml"
-        for path in (states, fcd):
-            if not path.is_file():
-                raise TrackError(f"{path}: not found (a run with output.fcd = true writes it)")
+        if not fcd.is_file():
+            raise TrackError(f"{fcd}: not found (a run with output.fcd = true writes it)")
+        if not states.is_file():
+            raise TrackError(f"{states}: not found (the run is older than this file, or "
+                             "output.fcd was false: run it again to play its air fleet back)")
         id_list, self._changes = read_state_changes(states)
         index = {aid: k for k, aid in enumerate(id_list)}
         self._fcd = read_fcd(fcd, index)
+        if len(index) > len(id_list):
+            stray = list(index)[len(id_list)]
+            raise TrackError(f"{fcd}: vehicle {stray!r} is not in {states.name}: the two files "
+                             "are not of one run")
         self.ids = list(index)
         n = len(self.ids)
         self.interpolate = interpolate

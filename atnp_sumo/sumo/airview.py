@@ -91,6 +91,9 @@ class AirMirror:
         n = len(self.ids)
         self._state = np.full(n, GROUNDED, dtype=np.int64)
         self._z = np.zeros(n)
+        self._angle = np.zeros(n)
+        self.x = np.array(x, dtype=np.float64)  # where each taxi is drawn
+        self.y = np.array(y, dtype=np.float64)
         self._flashes: list[tuple[float, str]] = []  # (until [s], POI id), oldest first
         self._flash_count = 0
         poi = conn.poi
@@ -129,9 +132,14 @@ class AirMirror:
         poi = self.conn.poi
         for a in moved.tolist():
             poi.setPosition(self.ids[a], float(x[a]), float(y[a]))
-        if angle is not None:
-            for a in moved.tolist():
+        self.x[moved] = np.asarray(x, dtype=np.float64)[moved]
+        self.y[moved] = np.asarray(y, dtype=np.float64)[moved]
+        if angle is not None:  # the heading changes at the air model's steps only
+            angle = np.asarray(angle, dtype=np.float64)
+            turned = moved[angle[moved] != self._angle[moved]]
+            for a in turned.tolist():
                 poi.setAngle(self.ids[a], float(angle[a]))
+            self._angle[turned] = angle[turned]
         for a in np.flatnonzero(state != self._state).tolist():
             poi.setColor(self.ids[a], STATE_COLOURS[int(state[a])])
             poi.setParameter(self.ids[a], "state", STATE_NAMES[int(state[a])])
@@ -149,18 +157,21 @@ class AirMirror:
         """The state each taxi is drawn in."""
         return self._state
 
-    def flash(self, t: float, kinds, x, y, *, hold_s: float = 30.0) -> None:
-        """Mark the encounters ``kinds`` (``los``, ``nmac``) at ``x, y`` [m] until ``t + hold_s``
-        and remove the marks whose time is over."""
+    def flash(self, t: float, kinds, x, y, *, hold_s: float = 30.0, times=None) -> None:
+        """Mark the encounters ``kinds`` (``los``, ``nmac``) at ``x, y`` [m] until ``hold_s``
+        after their ``times`` [s] (default ``t``, in time order over the calls) and remove
+        the marks whose time is over."""
         poi = self.conn.poi
         while self._flashes and self._flashes[0][0] <= t:
             poi.remove(self._flashes.pop(0)[1])
-        for kind, xi, yi in zip(list(kinds), np.asarray(x).tolist(), np.asarray(y).tolist(),
-                                strict=True):
+        kinds = list(kinds)
+        times = [t] * len(kinds) if times is None else np.asarray(times, float).tolist()
+        for kind, xi, yi, te in zip(kinds, np.asarray(x).tolist(), np.asarray(y).tolist(),
+                                    times, strict=True):
             pid = f"{kind}:{self._flash_count}"
             self._flash_count += 1
             poi.add(pid, float(xi), float(yi), EVENT_COLOURS.get(kind, (255, 0, 0, 255)),
                     poiType=f"encounter-{kind}", layer=FLASH_LAYER, width=FLASH_SIZE_M,
                     height=FLASH_SIZE_M)
             poi.setParameter(pid, LABEL, str(kind).upper())
-            self._flashes.append((t + hold_s, pid))
+            self._flashes.append((te + hold_s, pid))

@@ -36,6 +36,32 @@ def option_sections() -> dict[str, str]:
     return sections
 
 
+#: file options sumo reads, not writes
+_INPUT_FILES = frozenset({
+    "net-file", "route-files", "additional-files", "weight-files", "load-state",
+    "fcd-output.filter-edges.input-file", "device.ssm.filter-edges.input-file",
+    "pedestrian.jupedsim.wkt", "pedestrian.jupedsim.py", "astar.all-distances",
+    "astar.landmark-distances", "phemlight-path", "device.fcd-replay.files",
+    "gui-settings-file", "edgedata-files", "alternative-net-file", "selection-file",
+    "configuration-file",
+})
+
+
+@functools.cache
+def output_file_options() -> frozenset[str]:
+    """Every option of ``sumo`` naming a file (or, ``save-state.prefix``, the start of the
+    names of files) that sumo writes: the schema's file options but the inputs, and the
+    devices' output files its schema types as plain strings (``device.ssm.file``, ...)."""
+    tree = ET.parse(xsd_dir() / "types" / "sumoConfigurationType.xsd")
+    names = set()
+    for option in tree.getroot().iter(f"{_XSD}element"):
+        name, kind = option.get("name") or "", option.get("type") or ""
+        if (kind == "fileOptionType" and name not in _INPUT_FILES) or (
+                name.startswith("device.") and name.endswith(".file")):
+            names.add(name)
+    return frozenset(names)
+
+
 def _relative(file: str | Path, folder: Path) -> str:
     """``file`` as SUMO reads it from a configuration in ``folder`` (relative, '/'-separated)."""
     file = Path(file)

@@ -25,7 +25,7 @@ import numpy as np
 from atnp_sumo.errors import InputError
 from atnp_sumo.files import atomic_write_text
 from atnp_sumo.output.airstates import FILE_NAME as STATES_FILE
-from atnp_sumo.output.airstates import GROUNDED, AirPlayback, TrackError
+from atnp_sumo.output.airstates import AirPlayback, TrackError
 from atnp_sumo.output.events import FILE_NAME as CONFLICTS_FILE
 from atnp_sumo.output.events import read_conflict_log
 from atnp_sumo.output.xmlutil import attr, header
@@ -44,13 +44,36 @@ REPLAY_OPTIONS = frozenset({
     "quit-on-end", "start", "output-prefix", "device.taxi.dispatch-algorithm",
     "device.taxi.dispatch-period", "device.taxi.idle-algorithm",
 })
-_LOG_OPTIONS = ("log", "message-log", "error-log")
 VIEW = "View #0"
+#: how many SUMO steps are simulated in one call before --begin (a stop request is read
+#: between two)
+UNSEEN_CHUNK = 300
 
 
 def is_output_file_option(key: str) -> bool:
-    """Whether the sumo option ``key`` names a file SUMO writes."""
-    return key.endswith("-output") or key in _LOG_OPTIONS
+    """Whether the sumo option ``key`` names files SUMO writes."""
+    from atnp_sumo.sumo.config import output_file_options
+
+    return key in output_file_options()
+
+
+def _replay_names(outputs: Mapping[str, str], out_dir: Path) -> dict[str, str]:
+    """Every output file option's value renamed ``out_dir/replay-<name>`` (each of a list's);
+    two outputs that would meet under one name are refused."""
+    renamed, taken = {}, {}
+    for key, value in outputs.items():
+        names = []
+        for part in (v.strip() for v in value.split(",")):
+            if not part:
+                continue
+            target = out_dir / f"{REPLAY_PREFIX}{Path(part).name}"
+            if target in taken:
+                raise InputError(f"would write {target.name} as {taken[target]} does",
+                                 key=key, value=value)
+            taken[target] = key
+            names.append(str(target))
+        renamed[key] = ",".join(names)
+    return renamed
 
 
 @dataclass
@@ -63,6 +86,7 @@ class ReplayResult:
     #: at the screenshot: the view's (xmin, ymin, xmax, ymax) [m] and the taxis drawn
     view: dict | None = None
     interrupted: bool = False
+    closed: bool = False  # sumo-gui's window was closed before the end
 
 
 def find_config(run_dir: Path) -> Path | None:
@@ -122,7 +146,7 @@ def _air_only_config(run_dir: Path, work: Path) -> Path:
 
 
 class _Flashes:
-    """The run's encounters, each shown for ``hold_s`` after it happened."""
+    """The run's encounters in time order, each shown for ``hold_s`` after it happened."""
 
     def __init__(self, path: Path, hold_s: float):
         self.hold_s = hold_s
@@ -134,14 +158,18 @@ class _Flashes:
             log = {"time_s": np.empty(0), "kind": np.empty(0, object), "x_m": np.empty(0),
                    "y_m": np.empty(0)}
         keep = np.isfinite(log["x_m"]) & np.isfinite(log["y_m"])
-        self.log = {k: v[keep] for k, v in log.items()}
+        order = np.argsort(log["time_s"][keep], kind="stable")  # the log is by pair, per step
+        self.log = {k: v[keep][order] for k, v in log.items()}
         self._next = 0
 
     def new(self, t: float) -> slice:
-        """The events that happened up to ``t`` not returned before."""
-        stop = int(np.searchsorted(self.log["time_s"], t, side="right"))
-        out, self._next = slice(self._next, stop), max(stop, self._next)
-        return out
+        """The events up to ``t`` not returned before and not already over (the first
+        picture after ``--begin`` shows only those of the last ``hold_s``)."""
+        times = self.log["time_s"]
+        start = max(self._next, int(np.searchsorted(times, t - self.hold_s, side="right")))
+        stop = max(int(np.searchsorted(times, t, side="right")), start)
+        self._next = stop
+        return slice(start, stop)
 
 
 def replay(run_dir: str | Path, *, gui: bool = True, begin_s: float = 0.0,
@@ -185,8 +213,10 @@ def replay(run_dir: str | Path, *, gui: bool = True, begin_s: float = 0.0,
                 run_end = float(values.get("end", "nan"))
             except ValueError:
                 run_end = math.nan
-            if not math.isfinite(run_end):
-                run_end = playback.end_s if playback is not None else math.nan
+            # a door-to-door run's configuration keeps a placeholder end: the summary says
+            run_end = max([v for v in (run_end, _summary_end(run_dir),
+                                       playback.end_s if playback is not None else None)
+                           if v is not None and math.isfinite(v)], default=math.nan)
             if not math.isfinite(run_end):
                 raise InputError("its configuration has no end time", file=cfg)
         end = run_end if end_s is None else float(end_s)
@@ -198,9 +228,9 @@ def replay(run_dir: str | Path, *, gui: bool = True, begin_s: float = 0.0,
             if is_output_file_option(key):
                 outputs[key] = value
         extra = {k: v for k, v in (sumo_options or {}).items() if k not in outputs}
-        written = {k: out_dir / f"{REPLAY_PREFIX}{Path(v).name}" for k, v in outputs.items()}
-        args = [a for k, v in {**extra, **{k: str(p) for k, p in written.items()}}.items()
-                for a in (f"--{k}", v)]
+        renamed = _replay_names(outputs, out_dir)
+        written = [Path(p) for v in renamed.values() for p in v.split(",") if p]
+        args = [a for k, v in {**extra, **renamed}.items() for a in (f"--{k}", v)]
         if gui:
             args += ["--window-size", f"{window_size[0]},{window_size[1]}",
                      "--delay", f"{delay_ms:g}"]
@@ -212,8 +242,15 @@ def replay(run_dir: str | Path, *, gui: bool = True, begin_s: float = 0.0,
                            should_stop)
         finally:
             session.close()
-    result.outputs = sorted(p for p in written.values() if p.is_file())
+    result.outputs = sorted(p for p in written if p.is_file())
     return result
+
+
+def _summary_end(run_dir: Path) -> float | None:
+    with contextlib.suppress(OSError, ValueError, KeyError, TypeError):
+        return float(json.loads((run_dir / SUMMARY_FILE).read_text(encoding="utf-8"))
+                     ["sim_time_s"])
+    return None
 
 
 def _check_window(begin_s: float, end_s: float, run_end: float) -> None:
@@ -234,6 +271,8 @@ def _step_length(cfg: Path) -> float:
 
 def _play(session: SumoSession, playback: AirPlayback | None, run_dir: Path, begin_s: float,
           end_s: float, step_s: float, screenshot, should_stop) -> ReplayResult:
+    from atnp_sumo.sumo.session import _sumo_exceptions
+
     conn = session.start()
     mirror = flashes = None
     if playback is not None:
@@ -241,35 +280,49 @@ def _play(session: SumoSession, playback: AirPlayback | None, run_dir: Path, beg
         mirror = AirMirror(conn, playback.ids, playback.x, playback.y, icon=session.air_icon)
         flashes = _Flashes(run_dir / CONFLICTS_FILE, hold_s=30.0)
     n_steps = int(math.floor(end_s / step_s + 1e-9))
-    first = int(math.ceil(begin_s / step_s - 1e-9))
+    first = max(int(math.ceil(begin_s / step_s - 1e-9)), 1)
     result = ReplayResult(end_s=end_s, steps=0, taxis=len(playback.ids) if playback else 0)
-    if first > 1:
-        session.step_to((first - 1) * step_s)  # SUMO alone, as fast as it goes
-    for k in range(max(first, 1), n_steps + 1):
-        if should_stop():
-            result.interrupted = True
-            break
-        t = k * step_s
-        if screenshot is not None and k == n_steps:
-            path = Path(screenshot).resolve()
-            conn.gui.screenshot(VIEW, str(path))  # taken when the step below is drawn
-            result.screenshot = path
-            result.view = _view(conn, playback, t - step_s)  # what the picture shows
-        session.step_to(t)
-        result.steps += 1
-        if mirror is not None:
-            _draw(mirror, playback, flashes, t)
+    k = 0
+    try:
+        while k < first - 1:  # SUMO alone, as fast as it goes, up to --begin
+            if should_stop():
+                result.interrupted = True
+                return result
+            k = min(k + UNSEEN_CHUNK, first - 1)
+            session.step_to(k * step_s)
+        for k in range(first, n_steps + 1):
+            if should_stop():
+                result.interrupted = True
+                break
+            t = k * step_s
+            if screenshot is not None and k == n_steps:
+                path = Path(screenshot).resolve()
+                conn.gui.screenshot(VIEW, str(path))  # taken when the step below is drawn
+                result.screenshot = path
+                result.view = _view(conn, playback, (k - 1) * step_s)  # what it shows
+            session.step_to(t)
+            result.steps += 1
+            if mirror is not None:
+                _draw(mirror, playback, flashes, t)
+    except (SumoError, *_sumo_exceptions()) as exc:
+        if not (session.gui and screenshot is None and "closed" in str(exc).lower()):
+            raise SumoError(f"the replay failed at t = {k * step_s:g} s: {exc}") from None
+        result.closed = True  # the window was closed: the replay ends there
+        result.end_s = session.reached_s
     return result
 
 
 def _draw(mirror: AirMirror, playback: AirPlayback, flashes: _Flashes, t: float) -> None:
     playback.at(t)
-    moved = np.flatnonzero((playback.state != GROUNDED) | (playback.state != mirror.state))
+    # every taxi not where it is drawn: the flying, the landed, and (the first picture after
+    # --begin) those that flew before it
+    moved = np.flatnonzero((playback.x != mirror.x) | (playback.y != mirror.y))
     mirror.update(playback.x, playback.y, playback.state, moved, angle=playback.angle,
                   z=playback.z)
     new = flashes.new(t)
     log = flashes.log
-    mirror.flash(t, log["kind"][new], log["x_m"][new], log["y_m"][new], hold_s=flashes.hold_s)
+    mirror.flash(t, log["kind"][new], log["x_m"][new], log["y_m"][new], hold_s=flashes.hold_s,
+                 times=log["time_s"][new])
 
 
 def _view(conn, playback: AirPlayback | None, t: float) -> dict:

@@ -74,6 +74,7 @@ class SumoSession:
         # TraCI's connections are per process and by label: one of its own per session
         self.label = label or f"atnp-{os.getpid()}-{id(self):x}"
         self.conn = None
+        self.reached_s = 0.0  # the time the last step_to reached
         # sumo-gui's view settings and the air taxis' arrow, in a folder of the session's own
         self._gui_dir: tempfile.TemporaryDirectory | None = None
         self.gui_settings = self.air_icon = None
@@ -163,7 +164,11 @@ class SumoSession:
         try:
             self.conn.simulationStep(t)
         except _sumo_exceptions() as exc:
-            raise SumoError(f"sumo failed at t = {self.time():g} s: {exc}") from None
+            # the last time reached, not the time now: a closed window has no time to ask
+            what = ("sumo-gui was closed" if self.gui and "closed" in str(exc).lower()
+                    else f"sumo failed: {exc}")
+            raise SumoError(f"{what} (after t = {self.reached_s:g} s)") from None
+        self.reached_s = t
 
     def close(self) -> None:
         conn, self.conn = self.conn, None

@@ -3,11 +3,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -187,10 +189,37 @@ def test_replay_outputs_can_go_elsewhere(run_dir, tmp_path):
     before = digests(copy)
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
-    done = command("replay", copy, "--headless", "--end", 200, "--output-dir", elsewhere)
+    # SUMO's raw dump and saved states are outputs too, though their names do not say so
+    done = command("replay", copy, "--headless", "--end", 200, "--output-dir", elsewhere,
+                   "--sumo-option", "netstate-dump=ground-fcd.xml",
+                   "--sumo-option", "save-state.files=air-fcd.xml",
+                   "--sumo-option", "save-state.times=100")
     assert done.returncode == 0, done.stderr
     assert digests(copy) == before
-    assert (elsewhere / "replay-ground-tripinfo.xml").is_file()
+    assert sorted(p.name for p in elsewhere.iterdir()) == [
+        "replay-air-fcd.xml", "replay-ground-fcd.xml", "replay-ground-statistics.xml",
+        "replay-ground-tripinfo.xml", "replay-sumo-messages.log"]
+
+
+def test_two_outputs_under_one_replay_name_are_refused(run_dir, tmp_path, capsys):
+    copy = a_copy(run_dir, tmp_path)
+    before = digests(copy)
+    argv = [str(copy), "--headless", "--sumo-option", "fcd-output=a/x.xml",
+            "--sumo-option", "summary-output=b/x.xml"]
+    assert replay_cli.main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "replay-x.xml" in err[0]
+    assert digests(copy) == before
+
+
+def test_a_configuration_end_short_of_the_run_does_not_cut_the_replay(run_dir, tmp_path):
+    """A door-to-door run's configuration keeps a placeholder end: the summary's counts."""
+    copy = a_copy(run_dir, tmp_path)
+    cfg = copy / "nyc.sumocfg"
+    cfg.write_text(re.sub(r'<end value="[^"]*"/>', '<end value="100.0"/>', cfg.read_text()))
+    end = json.loads((copy / "summary.json").read_text())["sim_time_s"]
+    done = command("replay", copy, "--headless", "--end", end - 10, "--quiet")
+    assert done.returncode == 0, done.stderr
 
 
 def test_a_run_without_sumo_replays_over_the_regions_network(tmp_path):
@@ -260,6 +289,7 @@ def test_the_mirror_draws_state_heading_altitude_legend_and_flashes(run_dir):
     ("", ("--delay", -5), "--delay"),
     ("", ("--screenshot", "shot.png"), "--screenshot"),
     ("", ("--screenshot", "shot.jpg", "--gui"), "--screenshot"),
+    ("shot-dir", ("--gui",), "is a folder"),
     ("no-states", (), "air-states.csv"),
     ("bad-states", (), "air-states.csv"),
     ("bad-fcd", (), "air-fcd.xml"),
@@ -282,6 +312,9 @@ def test_bad_input_is_one_line_and_exit_2(damage, args, names, run_dir, tmp_path
         copy.mkdir()
     elif damage == "missing":
         copy = tmp_path / "nowhere"
+    elif damage == "shot-dir":
+        (tmp_path / "d.png").mkdir()
+        args = (*args, "--screenshot", str(tmp_path / "d.png"))
     before = digests(copy) if copy.is_dir() else {}
     argv = [str(copy), *(() if "--gui" in args else ("--headless",)), *map(str, args)]
     if "--gui" in args:
@@ -310,7 +343,7 @@ SHOT_CHILD = """
 import json, sys
 from atnp_sumo.sumo.replay import replay
 r = replay(sys.argv[1], gui=True, end_s=float(sys.argv[3]), screenshot=sys.argv[2],
-           window_size=(1200, 900))
+           window_size=(1200, 900), output_dir=sys.argv[4])
 print(json.dumps(r.view))
 """
 
@@ -337,7 +370,8 @@ def test_sumo_gui_shows_the_air_taxis_where_they_are(run_dir, tmp_path):
     import matplotlib.image as mpimg
 
     shot = tmp_path / "replay.png"
-    done = under_xvfb(sys.executable, "-c", SHOT_CHILD, str(run_dir), str(shot), "400")
+    done = under_xvfb(sys.executable, "-c", SHOT_CHILD, str(run_dir), str(shot), "400",
+                      str(tmp_path))
     assert done.returncode == 0, done.stderr[-2000:]
     view = json.loads(done.stdout.strip().splitlines()[-1])
     image = (mpimg.imread(shot)[..., :3] * 255).round()
@@ -379,10 +413,11 @@ def test_the_live_gui_run_closes_itself_and_writes_its_summary(tmp_path):
 
 
 def test_ctrl_c_stops_the_replay_and_leaves_the_run_alone(run_dir, tmp_path):
-    import signal
     import time
 
     copy = a_copy(run_dir, tmp_path)
+    for old in copy.glob("replay-*"):
+        old.unlink()  # so that the one waited for below is this replay's
     before = digests(copy)
     env = dict(os.environ)
     env["PYTHONPATH"] = str(PROJECT)
@@ -400,3 +435,137 @@ def test_ctrl_c_stops_the_replay_and_leaves_the_run_alone(run_dir, tmp_path):
     assert {k: after[k] for k in before} == before
     # SUMO closed its outputs on the way out: what it wrote of the replay is well-formed
     ET.parse(copy / "replay-ground-tripinfo.xml")
+
+
+class FakePoi:
+    """The POI calls of libsumo/TraCI the mirror makes, kept in a dict (no SUMO)."""
+
+    def __init__(self):
+        self.pois: dict[str, dict] = {}
+
+    def add(self, pid, x, y, colour, poiType="", layer=0, imgFile="", width=1.0, height=1.0):
+        assert pid not in self.pois, f"POI {pid} added twice"
+        self.pois[pid] = {"x": x, "y": y, "colour": colour, "type": poiType, "params": {}}
+
+    def setPosition(self, pid, x, y):  # noqa: N802 (TraCI's names)
+        self.pois[pid].update(x=x, y=y)
+
+    def setAngle(self, pid, angle):  # noqa: N802 (TraCI's names)
+        self.pois[pid]["angle"] = angle
+
+    def setColor(self, pid, colour):  # noqa: N802 (TraCI's names)
+        self.pois[pid]["colour"] = colour
+
+    def setParameter(self, pid, key, value):  # noqa: N802 (TraCI's names)
+        self.pois[pid]["params"][key] = value
+
+    def remove(self, pid):
+        del self.pois[pid]
+
+    def getIDList(self):  # noqa: N802 (TraCI's names)
+        return list(self.pois)
+
+    def getType(self, pid):  # noqa: N802 (TraCI's names)
+        return self.pois[pid]["type"]
+
+    def setWidth(self, pid, w):  # noqa: N802 (TraCI's names)
+        pass
+
+    def setHeight(self, pid, h):  # noqa: N802 (TraCI's names)
+        pass
+
+
+class FakeConn:
+    def __init__(self):
+        self.poi = FakePoi()
+        self.simulation = type("Simulation", (), {
+            "getNetBoundary": staticmethod(lambda: ((0.0, 0.0), (40000.0, 40000.0)))})()
+
+
+def test_a_replay_from_its_begin_draws_every_taxi_where_it_is_then(run_dir):
+    """Taxis that flew and landed before --begin are drawn where they landed, and only the
+    encounters of the last 30 s before it are flashed."""
+    from atnp_sumo.sumo.airview import AirMirror
+    from atnp_sumo.sumo.replay import _draw, _Flashes
+
+    conflicts = run_dir / "conflicts.csv"
+    playback = AirPlayback(run_dir)
+    playback.at(0.0)
+    start = np.column_stack([playback.x, playback.y])
+    # the first moment a taxi stands on the ground away from where it started
+    scout = AirPlayback(run_dir)
+    for begin in np.arange(10.0, scout.end_s, 10.0):
+        scout.at(begin)
+        away = (scout.state == GROUNDED) & np.any(
+            np.column_stack([scout.x, scout.y]) != start, axis=1)
+        if away.any():
+            break
+    assert away.any()
+    conn = FakeConn()
+    mirror = AirMirror(conn, playback.ids, playback.x, playback.y)
+    flashes = _Flashes(conflicts, hold_s=30.0)
+    _draw(mirror, playback, flashes, begin)
+    for k, aid in enumerate(playback.ids):
+        poi = conn.poi.pois[aid]
+        assert (poi["x"], poi["y"]) == (playback.x[k], playback.y[k]), aid
+        assert poi["colour"] == STATE_COLOURS[playback.state[k]]
+    log = flashes.log
+    recent = int(np.sum((log["time_s"] > begin - 30.0) & (log["time_s"] <= begin)))
+    drawn = [p for p in conn.poi.pois if p.startswith(("los:", "nmac:"))]
+    assert len(drawn) == recent
+    # a log written pair by pair is played in time order all the same
+    assert np.all(np.diff(log["time_s"]) >= 0)
+
+
+def test_the_first_picture_flashes_only_the_encounters_still_on(run_dir):
+    from atnp_sumo.sumo.airview import AirMirror
+    from atnp_sumo.sumo.replay import _draw, _Flashes
+
+    flashes = _Flashes(run_dir / "conflicts.csv", hold_s=30.0)
+    times = flashes.log["time_s"]
+    if len(times) < 2:
+        pytest.skip("the small run had fewer than two encounters")
+    begin = float(times[1]) + 10.0  # the second encounter is on, the first maybe over
+    playback = AirPlayback(run_dir)
+    playback.at(0.0)
+    conn = FakeConn()
+    mirror = AirMirror(conn, playback.ids, playback.x, playback.y)
+    _draw(mirror, playback, flashes, begin)
+    on = int(np.sum((times > begin - 30.0) & (times <= begin)))
+    assert on >= 1
+    assert len([p for p in conn.poi.pois if p.startswith(("los:", "nmac:"))]) == on
+    # 30 s after the last of them, every mark is gone
+    _draw(mirror, playback, flashes, float(times[times <= begin].max()) + 30.0)
+    later = int(np.sum((times > begin) & (times <= float(times[times <= begin].max()) + 30.0)))
+    assert len([p for p in conn.poi.pois if p.startswith(("los:", "nmac:"))]) == later
+
+
+@needs_xvfb
+def test_closing_the_window_ends_the_replay_in_one_line(run_dir, tmp_path):
+    import time
+
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(PROJECT)
+    proc = subprocess.Popen([XVFB, "-a", "-s", "-screen 0 1400x1100x24", sys.executable, "-m",
+                             "atnp_sumo.replay", str(run_dir), "--delay", "5", "--output-dir",
+                             str(tmp_path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=PROJECT, env=env)
+    deadline = time.monotonic() + 60
+    gui = []
+    while not gui and time.monotonic() < deadline:
+        time.sleep(0.2)
+        if (tmp_path / "replay-sumo-messages.log").exists():
+            # this replay's sumo-gui: the one started on this run's configuration
+            found = subprocess.run(["pgrep", "-f", f"sumo-gui -c {run_dir / 'nyc.sumocfg'}"],
+                                   capture_output=True, text=True)
+            gui = [int(p) for p in found.stdout.split()]
+    assert gui, "sumo-gui did not start"
+    time.sleep(4.0)  # connected and well into the replay (5 ms a step: 40 s in all)
+    for pid in gui:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)  # the window goes, as when a user closes it
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err
+    assert "sumo-gui was closed at t = " in err
