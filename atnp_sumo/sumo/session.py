@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from atnp_sumo.sumo.airview import write_gui_files
-from atnp_sumo.sumo.binaries import SumoError, binary, sumo_home
+from atnp_sumo.sumo.binaries import SumoError, binary, sumo_home, tool_environment
 
 #: [s] how long sumo-gui may take to accept the TraCI connection
 GUI_START_S = 15.0
@@ -132,7 +132,7 @@ class SumoSession:
             # a session of its own: a Ctrl-C at the terminal is the run's, which closes SUMO
             proc = subprocess.Popen([*self.command(), "--remote-port", str(port)],
                                     stdout=subprocess.DEVNULL, stderr=errors,
-                                    start_new_session=True)
+                                    start_new_session=True, env=tool_environment())
             deadline = time.monotonic() + GUI_START_S
             while True:
                 if time.monotonic() > deadline:
