@@ -217,9 +217,10 @@ def test_a_configuration_end_short_of_the_run_does_not_cut_the_replay(run_dir, t
     copy = a_copy(run_dir, tmp_path)
     cfg = copy / "nyc.sumocfg"
     cfg.write_text(re.sub(r'<end value="[^"]*"/>', '<end value="100.0"/>', cfg.read_text()))
-    end = json.loads((copy / "summary.json").read_text())["sim_time_s"]
-    done = command("replay", copy, "--headless", "--end", end - 10, "--quiet")
+    assert json.loads((copy / "summary.json").read_text())["sim_time_s"] > 500
+    done = command("replay", copy, "--headless", "--end", 500)
     assert done.returncode == 0, done.stderr
+    assert "to t = 500 s" in done.stdout
 
 
 def test_a_run_without_sumo_replays_over_the_regions_network(tmp_path):
