@@ -1,11 +1,12 @@
-"""The air fleet drawn in SUMO: one POI of type ``airtaxi`` per taxi, coloured by its state, turned
-along its heading, with its altitude as a parameter, and a legend. The live run (``--gui``) and
-``atnp_sumo.replay`` draw through the same :class:`AirMirror`.
+"""The air fleet drawn in SUMO: per taxi a POI of type ``airtaxi`` (its id, its state, altitude
+and heading as parameters and ``angle``) under a filled arrow polygon along its heading, both
+coloured by its state, and a legend. The live run (``--gui``) and ``atnp_sumo.replay`` draw
+through the same :class:`AirMirror`.
 
-In sumo-gui a POI with an image is drawn as that image, tinted with the POI's colour and turned
-by its ``angle`` (SUMO's: degrees clockwise from north): :func:`write_gui_files` makes a white
-arrow pointing north and a view-settings file (``-g``) that writes each POI's ``label``
-parameter beside it. Plain ``sumo`` keeps the same POIs, only nobody looks at them.
+The arrow is a polygon rather than a POI image: sumo-gui draws an image's transparent corners
+as an opaque square that hides the roads beneath. :func:`write_view_settings` makes the view
+settings (``-g``) that write each POI's ``label`` parameter beside it. Plain ``sumo`` keeps the
+same objects, only nobody looks at them.
 """
 
 from __future__ import annotations
@@ -33,8 +34,12 @@ FLASH_SIZE_M = 1800.0  # an encounter's mark: about the LOS distance across
 FLASH_LAYER = 115  # under the taxis
 LEGEND_PREFIX = "legend:"
 LABEL = "label"  # the parameter the view settings write beside every POI
-ICON_NAME = "airtaxi-arrow.png"
 SETTINGS_NAME = "atnp-view.xml"
+TAXI_POI_SIZE_M = 250.0  # the POI under the arrow: where its label hangs
+ARROW_TYPE = "airtaxi-arrow"
+ARROW_SUFFIX = ":arrow"
+#: the arrow's outline in units of TAXI_SIZE_M: (right, forward) from the taxi, tip first
+ARROW = np.array([(0.0, 0.5), (0.4, -0.45), (0.0, -0.2), (-0.4, -0.45)])
 
 
 def _rgb(text: str) -> tuple[int, int, int, int]:
@@ -49,19 +54,8 @@ LEGEND = (*zip(STATE_LABELS, STATE_COLOURS, strict=True),
           ("near mid-air collision (NMAC)", EVENT_COLOURS["nmac"]))
 
 
-def write_gui_files(directory: Path) -> tuple[Path, Path]:
-    """The arrow image and the view settings sumo-gui needs to draw the fleet, in ``directory``;
-    returns (settings, icon)."""
-    import matplotlib.image as mpimg  # only for sumo-gui: a PNG without another dependency
-
-    n = 64
-    row, col = np.mgrid[0:n, 0:n] / (n - 1)  # row 0 is the top of the image: the arrow's tip
-    arrow = (np.abs(col - 0.5) <= 0.42 * row) & (row <= 0.95)
-    notch = (row > 0.7) & (np.abs(col - 0.5) <= 0.42 * (row - 0.7) * 2.2)
-    image = np.zeros((n, n, 4))
-    image[arrow & ~notch] = (1.0, 1.0, 1.0, 1.0)
-    icon = directory / ICON_NAME
-    mpimg.imsave(icon, image)
+def write_view_settings(directory: Path) -> Path:
+    """The view settings sumo-gui needs to label the fleet, in ``directory``."""
     settings = directory / SETTINGS_NAME
     settings.write_text(
         '<viewsettings>\n'
@@ -73,19 +67,28 @@ def write_gui_files(directory: Path) -> tuple[Path, Path]:
         '        <legend showSizeLegend="1"/>\n'
         '    </scheme>\n'
         '</viewsettings>\n', encoding="utf-8")
-    return settings, icon
+    return settings
+
+
+def arrow_shape(x: float, y: float, angle_deg: float, size_m: float = TAXI_SIZE_M
+                ) -> list[tuple[float, float]]:
+    """The arrow's corners at ``x, y`` [m] pointing along SUMO's ``angle_deg`` (clockwise
+    from north)."""
+    a = np.radians(angle_deg)
+    forward, right = np.array([np.sin(a), np.cos(a)]), np.array([np.cos(a), -np.sin(a)])
+    corners = np.array([x, y]) + size_m * (ARROW[:, :1] * right + ARROW[:, 1:] * forward)
+    return [(float(cx), float(cy)) for cx, cy in corners]
 
 
 class AirMirror:
     """The taxis ``agent_ids`` as POIs, placed at ``x, y`` [m] on the ground; :meth:`update`
-    moves, turns and recolours them. ``icon`` (sumo-gui) is the arrow image; ``legend`` puts
+    moves, turns and recolours them; ``legend`` puts
     one labelled POI per state and for the vertiports in the network's top-left corner."""
 
     GROUNDED = GROUNDED
     COLOURS = STATE_COLOURS
 
-    def __init__(self, conn, agent_ids: list[str], x, y, *, icon: Path | None = None,
-                 legend: bool = True):
+    def __init__(self, conn, agent_ids: list[str], x, y, *, legend: bool = True):
         self.conn = conn
         self.ids = list(agent_ids)
         n = len(self.ids)
@@ -96,11 +99,13 @@ class AirMirror:
         self.y = np.array(y, dtype=np.float64)
         self._flashes: list[tuple[float, str]] = []  # (until [s], POI id), oldest first
         self._flash_count = 0
-        poi = conn.poi
-        image = str(icon) if icon is not None else ""
+        poi, polygon = conn.poi, conn.polygon
         for aid, xi, yi in zip(self.ids, x, y, strict=True):
             poi.add(aid, float(xi), float(yi), STATE_COLOURS[GROUNDED], poiType=AIR_TAXI_TYPE,
-                    layer=TAXI_LAYER, imgFile=image, width=TAXI_SIZE_M, height=TAXI_SIZE_M)
+                    layer=TAXI_LAYER, width=TAXI_POI_SIZE_M, height=TAXI_POI_SIZE_M)
+            polygon.add(aid + ARROW_SUFFIX, arrow_shape(float(xi), float(yi), 0.0),
+                        STATE_COLOURS[GROUNDED], fill=True, polygonType=ARROW_TYPE,
+                        layer=TAXI_LAYER)
             poi.setParameter(aid, "state", STATE_NAMES[GROUNDED])
             poi.setParameter(aid, "altitude", "0")
             poi.setParameter(aid, LABEL, aid)
@@ -129,19 +134,24 @@ class AirMirror:
         """Move the agents in ``moved`` (indices) to ``x, y`` and turn them to ``angle`` (SUMO's
         degrees, arrays over all agents); recolour those whose ``state`` changed; ``z`` [m]
         (altitude) updates their ``altitude`` parameter and label when it changed."""
-        poi = self.conn.poi
+        poi, polygon = self.conn.poi, self.conn.polygon
         for a in moved.tolist():
             poi.setPosition(self.ids[a], float(x[a]), float(y[a]))
         self.x[moved] = np.asarray(x, dtype=np.float64)[moved]
         self.y[moved] = np.asarray(y, dtype=np.float64)[moved]
+        turned = moved[:0]
         if angle is not None:  # the heading changes at the air model's steps only
             angle = np.asarray(angle, dtype=np.float64)
-            turned = moved[angle[moved] != self._angle[moved]]
+            turned = np.flatnonzero(angle != self._angle)
             for a in turned.tolist():
                 poi.setAngle(self.ids[a], float(angle[a]))
             self._angle[turned] = angle[turned]
+        for a in np.union1d(moved, turned).tolist():
+            polygon.setShape(self.ids[a] + ARROW_SUFFIX,
+                             arrow_shape(self.x[a], self.y[a], self._angle[a]))
         for a in np.flatnonzero(state != self._state).tolist():
             poi.setColor(self.ids[a], STATE_COLOURS[int(state[a])])
+            polygon.setColor(self.ids[a] + ARROW_SUFFIX, STATE_COLOURS[int(state[a])])
             poi.setParameter(self.ids[a], "state", STATE_NAMES[int(state[a])])
         self._state = np.asarray(state).copy()
         if z is not None:

@@ -79,7 +79,7 @@ def co_simulate(session: SumoSession, air_run, *, mirror: bool = True, on_step=N
     listener = None
     if fly:
         f = air_run.world.fleet
-        poi_mirror = (AirMirror(conn, air_run.agent_ids, f.x, f.y, icon=session.air_icon)
+        poi_mirror = (AirMirror(conn, air_run.agent_ids, f.x, f.y)
                       if mirror else None)
         listener = AirStepListener(session, air_run, poi_mirror, should_stop, door)
         listener_id = conn.addStepListener(listener)

@@ -277,7 +277,7 @@ def _play(session: SumoSession, playback: AirPlayback | None, run_dir: Path, beg
     mirror = flashes = None
     if playback is not None:
         playback.at(0.0)
-        mirror = AirMirror(conn, playback.ids, playback.x, playback.y, icon=session.air_icon)
+        mirror = AirMirror(conn, playback.ids, playback.x, playback.y)
         flashes = _Flashes(run_dir / CONFLICTS_FILE, hold_s=30.0)
     n_steps = int(math.floor(end_s / step_s + 1e-9))
     first = max(int(math.ceil(begin_s / step_s - 1e-9)), 1)

@@ -15,7 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from atnp_sumo.sumo.airview import write_gui_files
+from atnp_sumo.sumo.airview import write_view_settings
 from atnp_sumo.sumo.binaries import SumoError, binary, sumo_home, tool_environment
 
 #: [s] how long sumo-gui may take to accept the TraCI connection
@@ -75,9 +75,9 @@ class SumoSession:
         self.label = label or f"atnp-{os.getpid()}-{id(self):x}"
         self.conn = None
         self.reached_s = 0.0  # the time the last step_to reached
-        # sumo-gui's view settings and the air taxis' arrow, in a folder of the session's own
+        # sumo-gui's view settings, in a folder of the session's own
         self._gui_dir: tempfile.TemporaryDirectory | None = None
-        self.gui_settings = self.air_icon = None
+        self.gui_settings: Path | None = None
 
     def command(self) -> list[str]:
         return [
@@ -126,7 +126,7 @@ class SumoSession:
         if self.gui:
             check_display()
             self._gui_dir = tempfile.TemporaryDirectory(prefix="atnp-gui-")
-            self.gui_settings, self.air_icon = write_gui_files(Path(self._gui_dir.name))
+            self.gui_settings = write_view_settings(Path(self._gui_dir.name))
         port = getFreeSocketPort()
         with tempfile.TemporaryFile(mode="w+") as errors:
             # a session of its own: a Ctrl-C at the terminal is the run's, which closes SUMO

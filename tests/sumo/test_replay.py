@@ -252,6 +252,9 @@ print("air0", poi.getPosition("air0"), poi.getColor("air0"), poi.getAngle("air0"
       poi.getParameter("air0", "altitude"), poi.getParameter("air0", "state"),
       poi.getParameter("air0", LABEL), poi.getType("air0"))
 print("air1", poi.getColor("air1"), poi.getParameter("air1", "state"))
+tip = conn.polygon.getShape("air0:arrow")[0]
+print("arrow", round(tip[0], 6), round(tip[1], 6), conn.polygon.getColor("air0:arrow"),
+      conn.polygon.getType("air0:arrow"), conn.polygon.getColor("air1:arrow"))
 legend = sorted(p for p in poi.getIDList() if p.startswith(LEGEND_PREFIX))
 print("legend", len(legend), len(LEGEND), poi.getParameter(legend[0], LABEL))
 m.flash(10.0, ["los", "nmac"], np.array([100.0, 200.0]), np.array([0.0, 0.0]), hold_s=30.0)
@@ -272,6 +275,9 @@ def test_the_mirror_draws_state_heading_altitude_legend_and_flashes(run_dir):
     assert out["air0"] == (f"(1500.0, 800.0) {STATE_COLOURS[OCCUPIED]} 90.0 450 occupied "
                            "air0 450 m airtaxi")
     assert out["air1"] == f"{STATE_COLOURS[GROUNDED]} grounded"
+    # the arrow turned east: its tip half its length (1200 m) east of the taxi
+    assert out["arrow"] == (f"2100.0 800.0 {STATE_COLOURS[OCCUPIED]} airtaxi-arrow "
+                            f"{STATE_COLOURS[GROUNDED]}")
     assert out["legend"] == "8 8 on the ground, idle"
     assert out["flashes"] == "['los:0', 'nmac:1']"
     assert out["still"] == "2" and out["gone"] == "0"
@@ -476,9 +482,25 @@ class FakePoi:
         pass
 
 
+class FakePolygon:
+    def __init__(self):
+        self.shapes: dict[str, list] = {}
+
+    def add(self, pid, shape, colour, fill=False, polygonType="", layer=0):
+        assert pid not in self.shapes, f"polygon {pid} added twice"
+        self.shapes[pid] = list(shape)
+
+    def setShape(self, pid, shape):  # noqa: N802 (TraCI's names)
+        self.shapes[pid] = list(shape)
+
+    def setColor(self, pid, colour):  # noqa: N802 (TraCI's names)
+        assert pid in self.shapes
+
+
 class FakeConn:
     def __init__(self):
         self.poi = FakePoi()
+        self.polygon = FakePolygon()
         self.simulation = type("Simulation", (), {
             "getNetBoundary": staticmethod(lambda: ((0.0, 0.0), (40000.0, 40000.0)))})()
 
