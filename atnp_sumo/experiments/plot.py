@@ -624,12 +624,13 @@ def prepare_figures(run: RunFolder, *, time_s: float | None, replay: bool
 ANIMATION_EDGE_M = 500.0  # [m] beyond a flight that leaves the region square
 
 
-def animation_view(vertiports: Vertiports, record: FlightRecord, side_m: float) -> tuple:
-    """(x0, x1, y0, y1) [m]: the vertiports and every recorded position, padded as the track
-    map is within the region square, and a flight that leaves the square kept in view."""
+def animation_view(vertiports: Vertiports, x: np.ndarray, y: np.ndarray,
+                   side_m: float) -> tuple:
+    """(x0, x1, y0, y1) [m]: the vertiports and every recorded position ``x, y``, padded as
+    the track map is within the region square, and a flight that leaves the square kept in
+    view."""
     view = []
-    for values in (np.concatenate([vertiports.x, record.x]),
-                   np.concatenate([vertiports.y, record.y])):
+    for values in (np.concatenate([vertiports.x, x]), np.concatenate([vertiports.y, y])):
         lo, hi = float(values.min()), float(values.max())
         view += [min(max(0.0, lo - VIEW_PAD_M), lo - ANIMATION_EDGE_M),
                  max(min(side_m, hi + VIEW_PAD_M), hi + ANIMATION_EDGE_M)]
@@ -659,9 +660,6 @@ def prepare_animation(run: RunFolder, *, fps: int, frame_step_s: float | None,
     if not states_path.is_file():
         raise InputError("not found (runs made before air-states.csv existed lack it: run "
                          "again to animate)", file=states_path)
-    record = read_flight_record(fcd_path, lowest_level_m=s["air.lowest_level_m"],
-                                level_spacing_m=s["air.level_spacing_m"],
-                                levels=s["air.flight_levels"])
     try:
         playback = AirPlayback(run.directory)
     except TrackError as error:
@@ -721,7 +719,7 @@ def prepare_animation(run: RunFolder, *, fps: int, frame_step_s: float | None,
              f"{s['control.trajectory']}, {levels} flight level{'s' if levels > 1 else ''}")
     scene = animation.Scene(
         backdrop=backdrop, title=title,
-        view_m=animation_view(vertiports, record, backdrop.region.side_m),
+        view_m=animation_view(vertiports, *playback.recorded_xy(), backdrop.region.side_m),
         vertiport_x=vertiports.x, vertiport_y=vertiports.y, vertiport_ids=vertiports.ids,
         encounters=encounters, caption=caption)
     return f"animation.{fmt}", partial(animation.write_animation, scene=scene,

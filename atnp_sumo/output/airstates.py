@@ -211,6 +211,11 @@ class AirPlayback:
         self.end_s = float(max(self._fcd.time[-1] if len(self._fcd.time) else 0.0,
                                self._changes.time[-1] if len(self._changes.time) else 0.0))
 
+    def recorded_xy(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every position [m] either file records (the area the fleet covers)."""
+        return (np.concatenate([self._fcd.x, self._changes.x]),
+                np.concatenate([self._fcd.y, self._changes.y]))
+
     def at(self, t: float) -> None:
         if t < self._t:
             raise ValueError(f"time {t} is before the playback's {self._t}")
