@@ -16,13 +16,13 @@ blue or their road-access POIs' orange.
 from __future__ import annotations
 
 import csv
-import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from atnp_sumo.output.events import LineLog
 from atnp_sumo.output.xmlstream import fixed
 
 FILE_NAME = "air-states.csv"
@@ -48,16 +48,13 @@ def taxi_states(flying: np.ndarray, passenger: np.ndarray, held: np.ndarray) -> 
     return state.astype(np.int64)
 
 
-class StateLog:
+class StateLog(LineLog):
     """``air-states.csv``: :meth:`write_changes` once per step, with the whole fleet."""
 
     def __init__(self, path: str | Path, agent_ids: list[str]):
-        self.path = Path(path)
+        super().__init__(path, HEADER)
         self.ids = list(agent_ids)
         self._state: np.ndarray | None = None
-        flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND | getattr(os, "O_CLOEXEC", 0)
-        self._fd: int | None = os.open(self.path, flags, 0o666)
-        self._write(",".join(HEADER) + "\n")
 
     def write_changes(self, time: float, state: np.ndarray, x, y, z) -> int:
         """Append a line for each agent whose state differs from the last call's (every agent
@@ -76,18 +73,6 @@ class StateLog:
             for a, s, xi, yi, zi in zip(changed.tolist(), state[changed].tolist(), xs.tolist(),
                                         ys.tolist(), zs.tolist(), strict=True)))
         return len(changed)
-
-    def close(self) -> None:
-        fd, self._fd = self._fd, None
-        if fd is not None:
-            os.close(fd)
-
-    def _write(self, text: str) -> None:
-        if self._fd is None:
-            raise ValueError(f"{self.path}: the log is closed")
-        blob = memoryview(text.encode())
-        while blob:
-            blob = blob[os.write(self._fd, blob):]
 
 
 class TrackError(ValueError):

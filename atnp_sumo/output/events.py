@@ -27,7 +27,50 @@ HEADER = ("time_s", "kind", "agent_a", "agent_b", "distance_m", "level", "x_m", 
           "lat")
 
 
-class ConflictLog:
+class LineLog:
+    """A CSV file written in whole lines: truncated and given ``header`` when opened, then
+    appended with one ``write`` system call per :meth:`_write`, so it is a valid CSV after
+    every call however the run ends. ``fsync=True`` forces every call's lines to the disk.
+    Use as a context manager or call :meth:`close` (safe to call twice)."""
+
+    def __init__(self, path: str | Path, header: Sequence[str], *, fsync: bool = False):
+        self.path = Path(path)
+        self.fsync = bool(fsync)
+        flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND
+        flags |= getattr(os, "O_BINARY", 0) | getattr(os, "O_CLOEXEC", 0)
+        self._fd: int | None = os.open(self.path, flags, 0o666)
+        try:
+            self._write(",".join(header) + "\n")
+        except BaseException:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        fd, self._fd = self._fd, None
+        if fd is not None:
+            os.close(fd)
+
+    @property
+    def closed(self) -> bool:
+        return self._fd is None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+    def _write(self, text: str) -> None:
+        if self._fd is None:
+            raise ValueError(f"{self.path}: the log is closed")
+        blob = memoryview(text.encode())
+        while blob:
+            blob = blob[os.write(self._fd, blob):]
+        if self.fsync:
+            os.fsync(self._fd)
+
+
+class ConflictLog(LineLog):
     """``conflicts.csv`` (or any ``path``), truncated and given its header when opened.
 
     ``fsync=True`` forces every call's lines to the disk. Use as a context manager or call
@@ -35,16 +78,7 @@ class ConflictLog:
     """
 
     def __init__(self, path: str | Path, *, fsync: bool = False):
-        self.path = Path(path)
-        self.fsync = bool(fsync)
-        flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND
-        flags |= getattr(os, "O_BINARY", 0) | getattr(os, "O_CLOEXEC", 0)
-        self._fd: int | None = os.open(self.path, flags, 0o666)
-        try:
-            self._write(",".join(HEADER) + "\n")
-        except BaseException:
-            self.close()
-            raise
+        super().__init__(path, HEADER, fsync=fsync)
 
     def write_events(
         self,
@@ -93,30 +127,6 @@ class ConflictLog:
             raise ValueError("time must be finite")
         self._write("".join(",".join(row) + "\n" for row in zip(*columns, strict=True)))
         return n
-
-    def close(self) -> None:
-        fd, self._fd = self._fd, None
-        if fd is not None:
-            os.close(fd)
-
-    @property
-    def closed(self) -> bool:
-        return self._fd is None
-
-    def __enter__(self) -> ConflictLog:
-        return self
-
-    def __exit__(self, *exc_info) -> None:
-        self.close()
-
-    def _write(self, text: str) -> None:
-        if self._fd is None:
-            raise ValueError(f"{self.path}: the log is closed")
-        blob = memoryview(text.encode())
-        while blob:
-            blob = blob[os.write(self._fd, blob):]
-        if self.fsync:
-            os.fsync(self._fd)
 
 
 def _per_event(value, n: int, name: str) -> list:
