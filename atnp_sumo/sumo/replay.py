@@ -204,21 +204,9 @@ def replay(run_dir: str | Path, *, gui: bool = True, begin_s: float = 0.0,
     with tempfile.TemporaryDirectory(prefix="atnp-replay-") as work:
         if cfg is None:
             cfg = _air_only_config(run_dir, Path(work))
-            outputs: dict[str, str] = {}
-            run_end = playback.end_s
-        else:
-            values = _config_values(cfg)
-            outputs = {k: v for k, v in values.items() if is_output_file_option(k) and v}
-            try:
-                run_end = float(values.get("end", "nan"))
-            except ValueError:
-                run_end = math.nan
-            # a door-to-door run's configuration keeps a placeholder end: the summary says
-            run_end = max([v for v in (run_end, _summary_end(run_dir),
-                                       playback.end_s if playback is not None else None)
-                           if v is not None and math.isfinite(v)], default=math.nan)
-            if not math.isfinite(run_end):
-                raise InputError("its configuration has no end time", file=cfg)
+        values = _config_values(cfg)
+        outputs = {k: v for k, v in values.items() if is_output_file_option(k) and v}
+        run_end = _run_end(values, run_dir, playback, cfg)
         end = run_end if end_s is None else float(end_s)
         _check_window(begin_s, end, run_end)
         for key, value in (sumo_options or {}).items():
@@ -234,7 +222,7 @@ def replay(run_dir: str | Path, *, gui: bool = True, begin_s: float = 0.0,
         if gui:
             args += ["--window-size", f"{window_size[0]},{window_size[1]}",
                      "--delay", f"{delay_ms:g}"]
-        step_s = _step_length(cfg)
+        step_s = _step_length(values, cfg)
         session = SumoSession(cfg, gui=gui, step_length_s=step_s, extra_args=tuple(args),
                               interface=interface, end_s=end, output_prefix="")
         try:
@@ -262,11 +250,27 @@ def _check_window(begin_s: float, end_s: float, run_end: float) -> None:
         raise InputError(f"is after the run's end ({run_end:g} s)", key="--end", value=end_s)
 
 
-def _step_length(cfg: Path) -> float:
+def _step_length(values: Mapping[str, str], cfg: Path) -> float:
     try:
-        return float(_config_values(cfg).get("step-length", "1"))
+        return float(values.get("step-length", "1"))
     except ValueError:
         raise InputError("step-length is not a number", file=cfg) from None
+
+
+def _run_end(values: Mapping[str, str], run_dir: Path, playback: AirPlayback | None,
+             cfg: Path) -> float:
+    """The run's end: its configuration's, or later where the summary or the flight record
+    says so (a door-to-door run's configuration keeps a placeholder end)."""
+    try:
+        configured = float(values.get("end", "nan"))
+    except ValueError:
+        configured = math.nan
+    ends = [v for v in (configured, _summary_end(run_dir),
+                        playback.end_s if playback is not None else None)
+            if v is not None and math.isfinite(v)]
+    if not ends:
+        raise InputError("its configuration has no end time", file=cfg)
+    return max(ends)
 
 
 def _play(session: SumoSession, playback: AirPlayback | None, run_dir: Path, begin_s: float,
@@ -334,5 +338,3 @@ def _view(conn, playback: AirPlayback | None, t: float) -> dict:
                                                  playback.state, strict=True)]
     return view
 
-
-__all__ = ["ReplayResult", "SumoError", "find_config", "replay"]
