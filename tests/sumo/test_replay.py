@@ -592,3 +592,13 @@ def test_closing_the_window_ends_the_replay_in_one_line(run_dir, tmp_path):
     assert proc.returncode == 0, err
     assert "Traceback" not in err
     assert "sumo-gui was closed at t = " in err
+
+
+def test_the_documented_playback_example_runs(run_dir, capsys):
+    text = (PROJECT / "docs" / "api.md").read_text()
+    block = next(b for b in re.findall(r"```python\n(.*?)```", text, flags=re.S)
+                 if "AirPlayback(" in b)
+    exec(block.replace('"output/nyc"', repr(str(run_dir))), {})
+    lines = capsys.readouterr().out.splitlines()
+    assert lines and all(line.endswith("taxis carry a passenger") for line in lines)
+    assert any(int(line.split()[1]) > 0 for line in lines)
