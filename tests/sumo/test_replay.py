@@ -223,6 +223,7 @@ def test_a_configuration_end_short_of_the_run_does_not_cut_the_replay(run_dir, t
     assert "to t = 500 s" in done.stdout
 
 
+@pytest.mark.slow
 def test_a_run_without_sumo_replays_over_the_regions_network(tmp_path):
     out = tmp_path / "air"
     done = command("run", "scenarios/nyc", "--output-dir", out, "--mode", "air",
@@ -398,6 +399,7 @@ def test_sumo_gui_shows_the_air_taxis_where_they_are(run_dir, tmp_path):
     assert corner == 0
 
 
+@pytest.mark.slow
 @needs_xvfb
 def test_the_replay_command_saves_a_screenshot_atomically(run_dir, tmp_path):
     shot = tmp_path / "view.png"
@@ -563,6 +565,7 @@ def test_the_first_picture_flashes_only_the_encounters_still_on(run_dir):
     assert len([p for p in conn.poi.pois if p.startswith(("los:", "nmac:"))]) == later
 
 
+@pytest.mark.slow
 @needs_xvfb
 def test_closing_the_window_ends_the_replay_in_one_line(run_dir, tmp_path):
     import time
