@@ -81,12 +81,9 @@ def arrow_shape(x: float, y: float, angle_deg: float, size_m: float = TAXI_SIZE_
 
 
 class AirMirror:
-    """The taxis ``agent_ids`` as POIs, placed at ``x, y`` [m] on the ground; :meth:`update`
-    moves, turns and recolours them; ``legend`` puts
-    one labelled POI per state and for the vertiports in the network's top-left corner."""
-
-    GROUNDED = GROUNDED
-    COLOURS = STATE_COLOURS
+    """The taxis ``agent_ids`` as POIs under arrows, placed at ``x, y`` [m] on the ground;
+    :meth:`update` moves, turns and recolours them; ``legend`` puts one labelled POI per state
+    and for the vertiports in the network's top-left corner."""
 
     def __init__(self, conn, agent_ids: list[str], x, y, *, legend: bool = True):
         self.conn = conn
