@@ -248,7 +248,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
                        "files, seed, remote port) and our outputs (docs/ground.md)"),
     },
     "output": {
-        "fcd": Key(bool, True, "write air-fcd.xml (and air-fcd-geo.xml with lon/lat)"),
+        "fcd": Key(bool, True, "write air-fcd.xml, air-fcd-geo.xml (lon/lat) and air-states.csv"),
         "conflict_log": Key(bool, True, "write every LOS/NMAC encounter to conflicts.csv "
                             "(counts are kept either way)"),
         "ground_fcd": Key(bool, False, "write ground-fcd.xml and ground-persons-fcd.xml: SUMO's "
