@@ -235,6 +235,7 @@ AUTO = ("--trips", "door-to-door", "--agents", 6, "--vertiports", 5, "--passenge
         "--set", "door.ride=\"car\"", "--set", "air.speed_m_s=30", "--ground-taxis", "auto")
 
 
+@pytest.mark.slow  # the longest CI test: several SUMO runs to size a fleet
 def test_ground_taxis_auto_finds_the_smallest_fleet_as_quick_to_board(cli, tmp_path,
                                                                        xsd_errors):
     done = cli("run", "scenarios/nyc", "--output-dir", tmp_path, *AUTO)

@@ -151,6 +151,7 @@ def test_unknown_dispatch_algorithm(tmp_path, cli):
         "routeExtension"]
 
 
+@pytest.mark.slow  # a full ground run with background cars (faults tests keep its errors)
 def test_background_traffic_is_population_weighted_and_routed(tmp_path, cli):
     folder = tmp_path / "scen"
     folder.mkdir()
