@@ -18,7 +18,7 @@ import argparse
 import sys
 import time
 
-from atnp_sumo.errors import InputError
+from atnp_sumo.errors import CommandLineParser, InputError
 from atnp_sumo.maps.regions import DEFAULT_NETWORKS_DIR, load_region
 
 STEPS = ("land", "population", "roads")
@@ -80,7 +80,7 @@ def build_roads(region, force=False) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m atnp_sumo.build", description=__doc__,
+    parser = CommandLineParser(prog="python -m atnp_sumo.build", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("regions", nargs="+", help="region names under networks/")
     parser.add_argument("--only", nargs="+", choices=STEPS, default=list(STEPS))

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from atnp_sumo.errors import InputError, read_toml
+from atnp_sumo.errors import CommandLineParser, InputError, read_toml
 
 SCENARIO_FILE = "scenario.toml"
 
@@ -471,12 +471,11 @@ def reference_markdown() -> str:
 
 
 def main(argv=None) -> int:
-    import argparse
 
     from atnp_sumo.files import atomic_write_text
 
-    parser = argparse.ArgumentParser(prog="python -m atnp_sumo.config",
-                                     description="Print or write the scenario.toml reference.")
+    parser = CommandLineParser(prog="python -m atnp_sumo.config",
+                               description="Print or write the scenario.toml reference.")
     parser.add_argument("--docs", metavar="PATH", help="write the markdown reference to PATH")
     args = parser.parse_args(argv)
     text = reference_markdown()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 
@@ -58,3 +59,16 @@ def read_toml(path: str | Path) -> dict:
         raise InputError("not a UTF-8 text file", file=path) from None
     except OSError as exc:
         raise InputError(f"cannot read ({exc.strerror})", file=path) from None
+
+
+class CommandLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one ``error:`` line and exit 2, like every other bad
+    input.
+
+    argparse's own ``error`` prints the whole usage block before the message; a user's script
+    that reads the last line of stderr, or a log that greps ``error:``, then sees many lines.
+    The usage stays one ``--help`` away.
+    """
+
+    def error(self, message: str):
+        self.exit(2, f"error: {message} (see {self.prog} --help)\n")

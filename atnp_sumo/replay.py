@@ -38,7 +38,7 @@ import os
 import sys
 from pathlib import Path
 
-from atnp_sumo.errors import InputError
+from atnp_sumo.errors import CommandLineParser, InputError
 
 
 def _window(text: str) -> tuple[int, int]:
@@ -54,7 +54,7 @@ def _window(text: str) -> tuple[int, int]:
 
 
 def get_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m atnp_sumo.replay", description=__doc__,
+    p = CommandLineParser(prog="python -m atnp_sumo.replay", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run_dir", metavar="RUN_DIR", help="output folder of python -m atnp_sumo.run")
     view = p.add_mutually_exclusive_group()

@@ -33,7 +33,7 @@ from pathlib import Path
 from atnp_sumo.api import check_controllers
 from atnp_sumo.config import Scenario, load_scenario
 from atnp_sumo.control.registry import PHASES
-from atnp_sumo.errors import InputError, RunStopped
+from atnp_sumo.errors import CommandLineParser, InputError, RunStopped
 from atnp_sumo.runs.summary import results_table
 
 # flag -> scenario key
@@ -47,7 +47,7 @@ OVERRIDES = {
 
 
 def get_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m atnp_sumo.run", description=__doc__,
+    p = CommandLineParser(prog="python -m atnp_sumo.run", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scenario", help="scenario folder (holding scenario.toml)")
     p.add_argument("--output-dir", help="where the run's files go (default output/<name>)")

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from atnp_sumo.config import Scenario, load_scenario
-from atnp_sumo.errors import InputError
+from atnp_sumo.errors import CommandLineParser, InputError
 from atnp_sumo.files import check_output_dir
 from atnp_sumo.maps.vertiport_map import build_map
 from atnp_sumo.sumo.mapfiles import attach_road_positions, network_file, write_map_files
@@ -60,7 +60,7 @@ def cmd_plot(args) -> int:
 
 
 def get_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m atnp_sumo.scenario", description=__doc__,
+    parser = CommandLineParser(prog="python -m atnp_sumo.scenario", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     for name, helptext in (("build", "write the vertiport map files"),

@@ -73,7 +73,7 @@ from pathlib import Path
 import numpy as np
 
 from atnp_sumo.config import SCHEMA, Scenario, load_scenario
-from atnp_sumo.errors import InputError
+from atnp_sumo.errors import CommandLineParser, InputError
 from atnp_sumo.output.animation import FORMATS, FPS, VIDEO_S
 from atnp_sumo.runs.airrun import FCD, PASSENGERS, SUMMARY
 from atnp_sumo.runs.airrun import TRIPINFO as AIR_TRIPINFO
@@ -898,7 +898,7 @@ def door_figures(run: RunFolder) -> list[tuple[str, Callable[[Path], None]]]:
 
 
 def get_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m atnp_sumo.plot", description=__doc__,
+    p = CommandLineParser(prog="python -m atnp_sumo.plot", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run_dir", metavar="RUN_DIR", help="output folder of python -m atnp_sumo.run")
     p.add_argument("--output-dir",

@@ -68,7 +68,7 @@ from pathlib import Path
 
 import numpy as np
 
-from atnp_sumo.errors import InputError, read_toml
+from atnp_sumo.errors import CommandLineParser, InputError, read_toml
 from atnp_sumo.experiments import paper
 from atnp_sumo.experiments.sweep import RESULTS, SWEEP_COPY  # the files the sweep writes
 from atnp_sumo.files import atomic_write_text
@@ -983,7 +983,7 @@ def make_report(directory: str | Path, output: str | Path | None = None) -> tupl
 
 
 def get_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = CommandLineParser(
         prog="python -m atnp_sumo.report",
         description="Tabulate a sweep's results.csv in the paper's layout (mean ± std over "
                     "seeds, the paper's values beside ours) and plot each metric.")

@@ -52,7 +52,7 @@ from pathlib import Path
 from typing import Any
 
 from atnp_sumo.config import SCHEMA, Scenario, load_scenario
-from atnp_sumo.errors import InputError, read_toml
+from atnp_sumo.errors import CommandLineParser, InputError, read_toml
 from atnp_sumo.lifetime import PARENT_ENV
 from atnp_sumo.runs.airrun import SUMMARY
 
@@ -646,7 +646,7 @@ def _run_on_dask(todo, arguments, record, stop, scheduler: str | None,
 
 
 def get_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m atnp_sumo.sweep", description=__doc__,
+    p = CommandLineParser(prog="python -m atnp_sumo.sweep", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("sweep", help="sweep file (experiments/NAME.toml)")
     p.add_argument("--output-dir", help="results folder (default results/<sweep file name>)")

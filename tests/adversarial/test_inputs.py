@@ -177,3 +177,18 @@ def test_unknown_controllers_name_their_flag(make_scenario, tmp_path, phase, fla
     code, _, err = run_in_process("run", [make_scenario(), "--output-dir", tmp_path / "out",
                                           flag, "../../etc/passwd"])
     assert_one_line_error(code, err, flag, "controller")
+
+
+COMMAND_LINES = [("run", ["--bogus"]), ("run", []), ("run", ["x", "--seed", "many"]),
+                 ("run", ["x", "--mode", "boat"]), ("replay", ["x", "--begin", "soon"]),
+                 ("replay", ["x", "--gui", "--headless"]), ("plot", ["--frobnicate"]),
+                 ("sweep", ["--bogus"]), ("report", ["--bogus"]), ("scenario", ["--bogus"]),
+                 ("build", ["--bogus"]), ("config", ["--bogus"])]
+
+
+@pytest.mark.parametrize("module,argv", COMMAND_LINES,
+                         ids=[f"{m}:{' '.join(a) or 'nothing'}" for m, a in COMMAND_LINES])
+def test_a_bad_command_line_is_one_line_and_exit_2_on_every_command(module, argv):
+    code, out, err = run_in_process(module, argv)
+    assert_one_line_error(code, err, f"python -m atnp_sumo.{module} --help")
+    assert out == ""
