@@ -6,7 +6,8 @@ the run ends); a second run into the same folder is refused while the first hold
 refuses a folder that holds a scenario (``scenario.toml``), and one that holds another run's
 files unless ``overwrite`` is given: then it removes that run's ``summary.json`` first (so the
 folder never looks complete on the way) and then that run's other files, by name: the files its
-summary lists and the names a run writes. Nothing else in the folder is touched.
+summary lists and the names a run writes, and the ``replay-<name>`` files a replay of it wrote
+beside them. Nothing else in the folder is touched.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from atnp_sumo.errors import InputError
 from atnp_sumo.files import check_output_dir
 from atnp_sumo.runs.airrun import SUMMARY
 from atnp_sumo.runs.door import DOOR_FILES
+from atnp_sumo.sumo.mapfiles import REPLAY_PREFIX
 
 LOCK_FILE = ".atnp_sumo.lock"
 #: every name a run may write into its folder (besides ``<scenario name>.sumocfg``)
@@ -52,11 +54,14 @@ def _listed_in_summary(directory: Path) -> set[str]:
 
 def run_entries(directory: Path, sumocfg: str | None = None) -> list[os.DirEntry]:
     """The entries of ``directory`` named as a run's files: known names, the files its summary
-    lists, and the temporary files of an interrupted write of any of them; of any type (a
+    lists, ``replay-`` and each of those, and the temporary files of an interrupted write of any of them; of any type (a
     symbolic link or a folder under such a name is refused or unlinked, never followed)."""
     names = set(RUN_FILES) | _listed_in_summary(directory)
     if sumocfg:
         names.add(sumocfg)
+    # what a replay of the run (or SUMO on the run's .sumocfg) wrote beside it: stale once
+    # the run is replaced, and named after the run's own files, never a user's
+    names |= {REPLAY_PREFIX + name for name in names}
     try:
         entries = list(os.scandir(directory))
     except OSError:

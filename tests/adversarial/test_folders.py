@@ -50,12 +50,16 @@ def test_overwrite_removes_only_the_earlier_runs_files(tmp_path):
     (out / "old-extra.xml").write_text("from the earlier run")
     (out / ".air-fcd.xml.abc123.tmp").write_text("a write cut short")
     (out / "my-notes.txt").write_text("mine")
+    # a replay's outputs go with the run they replayed; a user's replay- file stays
+    (out / "replay-ground-tripinfo.xml").write_text("from a replay of the earlier run")
+    (out / "replay-old-extra.xml").write_text("from a replay of the earlier run")
+    (out / "replay-my-notes.txt").write_text("mine")
     (out / "plots").mkdir()
     (out / "plots" / "mine.png").write_bytes(b"png")
     (tmp_path / "escape.txt").write_text("outside")
     with RunFolder(out, overwrite=True):
         left = sorted(p.name for p in out.iterdir())
-    assert left == [LOCK_FILE, "my-notes.txt", "plots"]  # the lock: held by this block
+    assert left == [LOCK_FILE, "my-notes.txt", "plots", "replay-my-notes.txt"]  # lock: held
     assert (out / "plots" / "mine.png").read_bytes() == b"png"
     assert (tmp_path / "escape.txt").read_text() == "outside"
 
