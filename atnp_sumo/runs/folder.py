@@ -54,8 +54,9 @@ def _listed_in_summary(directory: Path) -> set[str]:
 
 def run_entries(directory: Path, sumocfg: str | None = None) -> list[os.DirEntry]:
     """The entries of ``directory`` named as a run's files: known names, the files its summary
-    lists, ``replay-`` and each of those, and the temporary files of an interrupted write of any of them; of any type (a
-    symbolic link or a folder under such a name is refused or unlinked, never followed)."""
+    lists, ``replay-`` and each of those, and the temporary files of an interrupted write of any
+    of them; of any type (a symbolic link or a folder under such a name is refused or unlinked,
+    never followed)."""
     names = set(RUN_FILES) | _listed_in_summary(directory)
     if sumocfg:
         names.add(sumocfg)
