@@ -6,12 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from test_mcts import Recorder, busy_world, random_world, run
 
 from atnp_sumo.air.world import AirParams
 from atnp_sumo.control import mcts_kernel
 from atnp_sumo.control.mcts import NEIGHBOUR_SLACK_M, JointRollout, MctsTrajectory, _Kernel
 from atnp_sumo.control.trajectory import greedy_actions
-from tests.test_mcts import Recorder, busy_world, random_world, run
 
 
 def test_hypot_is_cpythons_to_the_last_bit():
