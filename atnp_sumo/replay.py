@@ -141,8 +141,10 @@ def _main(args, stop) -> int:
     if not args.quiet:
         fleet = (f"{result.taxis} air taxis" if result.taxis
                  else "no air fleet (the run has no air-fcd.xml)")
+        legs = (f", {result.door_legs} door-to-door legs fed as the run fed them"
+                if result.door_legs else "")
         print(f"replayed {args.run_dir} to t = {result.end_s:g} s: {fleet}, "
-              f"{result.steps} SUMO steps drawn")
+              f"{result.steps} SUMO steps drawn{legs}")
         for path in [*result.outputs, *([shot] if shot else [])]:
             print(f"  {path}")
     return 0

@@ -31,18 +31,20 @@ from atnp_sumo.errors import InputError
 from atnp_sumo.files import atomic_write_text
 from atnp_sumo.maps.vertiport_map import VertiportTable
 from atnp_sumo.runs.airrun import air_params, initial_vertiports, passenger_count
+from atnp_sumo.sumo.doorside import DOOR_LEGS_FILE
 
 DOOR_TRIPS = "door-trips.csv"
 DOOR_FLEETS = "door-taxis.rou.xml"
 DOOR_CAR = "door-car.rou.xml"
 DOOR_TAXI = "door-taxi.rou.xml"
 DOOR_PLANS = "door-plans.rou.xml"
+DOOR_LEGS = DOOR_LEGS_FILE  # the access and egress legs fed live, for the replay
 TAXI_TRIPINFO = "ground-taxi-tripinfo.xml"
 TAXI_SIZING = "ground-taxi-sizing.csv"
 SIZING_FLEET = "ground-taxi-sizing.rou.xml"
 SIZING_TRIAL = "ground-taxi-trial.xml"
 SIZING_LOG = "ground-taxi-messages.log"
-DOOR_FILES = (DOOR_TRIPS, DOOR_FLEETS, DOOR_CAR, DOOR_TAXI, DOOR_PLANS, TAXI_TRIPINFO,
+DOOR_FILES = (DOOR_TRIPS, DOOR_FLEETS, DOOR_CAR, DOOR_TAXI, DOOR_PLANS, DOOR_LEGS, TAXI_TRIPINFO,
               TAXI_SIZING, SIZING_FLEET, SIZING_TRIAL, SIZING_LOG, "door-time-saved.png",
               "door-legs.png", "door-map.png")
 

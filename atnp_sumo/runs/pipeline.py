@@ -232,10 +232,9 @@ def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
             if session is not None:
                 session.close()
                 _normalise_sumo_outputs(out_dir)
-                if timing and prepared.door is None:  # door to door: SUMO was fed live
-                    from atnp_sumo.sumo.mapfiles import set_replay_end
-
-                    set_replay_end(session.sumocfg, timing["end_time_s"])
+                if timing:
+                    _finish_replay_config(session.sumocfg, out_dir, timing["end_time_s"],
+                                          ground.door_side)
             progress.close()
         interrupted = stop.requested
         if interrupted and not stepped[0]:
@@ -294,6 +293,21 @@ def _normalise_sumo_outputs(out_dir: Path) -> None:
     for name in SUMO_XML_OUTPUTS:
         if (out_dir / name).is_file():
             normalise_sumo_header(out_dir / name)
+
+
+def _finish_replay_config(cfg: Path, out_dir: Path, end_s: float, door_side) -> None:
+    """The run's ``.sumocfg`` replays its ground side: to the run's end, and (door to door)
+    with the access and egress legs SUMO was fed live, from ``door-legs.rou.xml`` (written
+    first: the configuration never names a file that is not there)."""
+    from atnp_sumo.sumo.mapfiles import set_replay_end
+
+    routes: tuple[str, ...] = ()
+    if door_side is not None:
+        from atnp_sumo.runs.door import DOOR_LEGS
+
+        atomic_write_text(out_dir / DOOR_LEGS, door_side.legs_xml())
+        routes = (DOOR_LEGS,)
+    set_replay_end(cfg, end_s, routes)
 
 
 def _check_stop(stop: StopRequest) -> None:

@@ -41,6 +41,8 @@ from atnp_sumo.sumo.ground import taxi_fleet_xml, taxi_type_xml
 #: no taxi can reach before it gives up on it
 KEEP_UNREACHABLE_S = 3600.0
 DOOR_LINE = "taxi:door"
+#: the legs a run fed SUMO live, as a route file its .sumocfg (and its replay) loads
+DOOR_LEGS_FILE = "door-legs.rou.xml"
 ALT_LINE = "taxi:alt"
 DOOR_PREFIX, ALT_PREFIX = "dtaxi", "gtaxi"  # the fleets' vehicle ids
 ACCESS, EGRESS, BY_CAR, BY_TAXI = ".access", ".egress", ".car", ".taxi"
@@ -50,6 +52,12 @@ ACCESS, EGRESS, BY_CAR, BY_TAXI = ".access", ".egress", ".car", ".taxi"
 DOOR_SUMO_OPTIONS = {"pedestrian.model": "nonInteracting", "ignore-route-errors": "true",
                      "routing-algorithm": "astar"}
 _STAGE_DRIVING = 3
+
+
+def _exact(value: float) -> str:
+    """A time or position as the run passed it to SUMO: the shortest text that reads back as
+    the same double, so a replay inserts each person at the same step."""
+    return repr(float(value))
 
 
 def write_fleets(path: Path, fleets: list[tuple[str, str, np.ndarray]], road_edge, road_pos,
@@ -91,6 +99,55 @@ def write_alternatives(path: Path, plan: DoorPlan, mode: str, drivable: np.ndarr
     return left_out
 
 
+def add_leg(conn, person: str, edge: str, pos: float, to_edge: str, to_pos: float, mode: str,
+            depart: float) -> tuple[list[str], str | None]:
+    """Add ``person`` to SUMO on one leg, walking, riding the door fleet or driving its own
+    car; returns the leg as route-file XML lines, or why SUMO found no way (nothing added).
+    The run and its replay both add legs through here: the same calls in the same order give
+    the same SUMO (its random draws follow the order persons and cars are made)."""
+    import libsumo
+
+    if edge == to_edge and to_pos < pos and mode != WALK:
+        return [], "destination behind the start on one road edge"
+    before = []
+    if mode == WALK:
+        stages = conn.simulation.findIntermodalRoute(edge, to_edge, modes="", depart=depart,
+                                                     departPos=pos, arrivalPos=to_pos)
+        if not stages or not any(s.edges for s in stages):
+            return [], "no walking route"
+        conn.person.add(person, edge, pos, depart=depart)
+        for stage in stages:
+            conn.person.appendStage(person, stage)
+        walks = [s for s in stages if s.edges]
+        legs = [f'<walk edges={attr(" ".join(s.edges))}'
+                + (f' arrivalPos={attr(_exact(to_pos))}/>' if s is walks[-1] else '/>')
+                for s in walks]
+    elif mode == TAXI:
+        conn.person.add(person, edge, pos, depart=depart)
+        conn.person.appendStage(person, libsumo.TraCIStage(
+            _STAGE_DRIVING, "", DOOR_LINE, "", [edge, to_edge], arrivalPos=to_pos))
+        legs = [f'<ride from={attr(edge)} to={attr(to_edge)} arrivalPos={attr(_exact(to_pos))} '
+                f'lines="{DOOR_LINE}"/>']
+    else:  # the traveller's own car, leaving when its driver gets in
+        route = conn.simulation.findRoute(edge, to_edge)
+        if not route.edges:
+            return [], "no road route"
+        vehicle = f"car.{person}"
+        conn.route.add(f"route.{vehicle}", list(route.edges))
+        conn.vehicle.add(vehicle, f"route.{vehicle}", depart="triggered",
+                         departPos=f"{pos:.2f}", arrivalPos=f"{to_pos:.2f}")
+        conn.person.add(person, edge, pos, depart=depart)
+        conn.person.appendStage(person, libsumo.TraCIStage(
+            _STAGE_DRIVING, "", vehicle, "", [edge, to_edge], arrivalPos=to_pos))
+        before = [f'<vehicle id={attr(vehicle)} depart="triggered" departPos="{pos:.2f}" '
+                  f'arrivalPos="{to_pos:.2f}"><route edges={attr(" ".join(route.edges))}/>'
+                  '</vehicle>']
+        legs = [f'<ride from={attr(edge)} to={attr(to_edge)} arrivalPos={attr(_exact(to_pos))} '
+                f'lines={attr(vehicle)}/>']
+    return [*before, f'<person id={attr(person)} depart={attr(_exact(depart))} '
+                     f'departPos={attr(_exact(pos))}>{"".join(legs)}</person>'], None
+
+
 class DoorSide:
     """The access and egress legs during a co-simulated run (module docstring).
 
@@ -120,6 +177,9 @@ class DoorSide:
         self.delivered = 0  # travellers at their destination door (the progress line's count)
         self.last_depart_s = float(plan.depart_s.max()) if len(plan) else 0.0
         self.now = 0.0
+        # every leg SUMO took, in the order they were added, as route-file XML lines: written
+        # to door-legs.rou.xml so that the run's .sumocfg replays the legs fed live
+        self.legs: list[list[str]] = []
         self._cancel_unreachable()
 
     def _cancel_unreachable(self) -> None:
@@ -144,38 +204,24 @@ class DoorSide:
 
     def _try_leg(self, conn, person: str, edge: str, pos: float, to_edge: str, to_pos: float,
                  mode: str, depart: float) -> bool:
-        import libsumo
-
-        if edge == to_edge and to_pos < pos and mode != WALK:
-            self.unroutable[person] = "destination behind the start on one road edge"
+        lines, reason = add_leg(conn, person, edge, pos, to_edge, to_pos, mode, depart)
+        if reason is not None:
+            self.unroutable[person] = reason
             return False
-        if mode == WALK:
-            stages = conn.simulation.findIntermodalRoute(edge, to_edge, modes="", depart=depart,
-                                                         departPos=pos, arrivalPos=to_pos)
-            if not stages or not any(s.edges for s in stages):
-                self.unroutable[person] = "no walking route"
-                return False
-            conn.person.add(person, edge, pos, depart=depart)
-            for stage in stages:
-                conn.person.appendStage(person, stage)
-        elif mode == TAXI:
-            conn.person.add(person, edge, pos, depart=depart)
-            conn.person.appendStage(person, libsumo.TraCIStage(
-                _STAGE_DRIVING, "", DOOR_LINE, "", [edge, to_edge], arrivalPos=to_pos))
-        else:  # the traveller's own car, leaving when its driver gets in
-            route = conn.simulation.findRoute(edge, to_edge)
-            if not route.edges:
-                self.unroutable[person] = "no road route"
-                return False
-            vehicle = f"car.{person}"
-            conn.route.add(f"route.{vehicle}", list(route.edges))
-            conn.vehicle.add(vehicle, f"route.{vehicle}", depart="triggered",
-                             departPos=f"{pos:.2f}", arrivalPos=f"{to_pos:.2f}")
-            conn.person.add(person, edge, pos, depart=depart)
-            conn.person.appendStage(person, libsumo.TraCIStage(
-                _STAGE_DRIVING, "", vehicle, "", [edge, to_edge], arrivalPos=to_pos))
+        self.legs.append(lines)
         self.live.add(person)
         return True
+
+    def legs_xml(self) -> str:
+        """Every leg added so far as a SUMO route file, in the order they were added (a car
+        before its driver): what ``sumo -c`` needs to play the access and egress legs again.
+        Each leg was added in the SUMO step its ``depart`` falls in (departures are sorted to
+        the step, the order SUMO's loader needs)."""
+        out = [header("routes", "routes_file.xsd").rstrip("\n")]
+        for lines in self.legs:
+            out += ["    " + line for line in lines]
+        out.append("</routes>")
+        return "\n".join(out) + "\n"
 
     def before_air(self, conn, now: float) -> None:
         """Add the travellers leaving by the next SUMO step; hand over those SUMO reports at

@@ -68,14 +68,21 @@ def write_map_files(table: VertiportTable, scenario: Scenario, out_dir: Path,
     return [add_path, csv_path, cfg_path]
 
 
-def set_replay_end(cfg_path: Path, end_s: float) -> None:
+def set_replay_end(cfg_path: Path, end_s: float, route_files: tuple[str, ...] = ()) -> None:
     """After the run: the configuration's ``end`` becomes the run's end, so that ``sumo -c``
     replays the ground side to the same moment (the run itself stepped SUMO with ``--end
-    1e9`` and stopped when the air model was done)."""
+    1e9`` and stopped when the air model was done); ``route_files`` (beside the configuration)
+    join its route files: what the run fed SUMO live, written down (door to door)."""
     import re
 
     text = cfg_path.read_text(encoding="utf-8")
     new, count = re.subn(r'<end value="[^"]*"/>', f'<end value="{float(end_s)!r}"/>', text,
                          count=1)
-    if count:
+    if route_files:
+        listed = re.search(r'<route-files value="([^"]*)"/>', new)
+        if listed is None:
+            raise ValueError(f"{cfg_path}: no route-files to add {route_files} to")
+        names = [n for n in listed.group(1).split(",") if n] + list(route_files)
+        new = new[:listed.start(1)] + ",".join(names) + new[listed.end(1):]
+    if count or route_files:
         atomic_write_text(cfg_path, new)

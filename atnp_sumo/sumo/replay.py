@@ -87,6 +87,7 @@ class ReplayResult:
     view: dict | None = None
     interrupted: bool = False
     closed: bool = False  # sumo-gui's window was closed before the end
+    door_legs: int = 0  # door-to-door access and egress legs added as the run added them
 
 
 def find_config(run_dir: Path) -> Path | None:
@@ -172,6 +173,83 @@ class _Flashes:
         return slice(start, stop)
 
 
+@dataclass
+class _Leg:
+    added_s: float  # the SUMO time the run added it at (after that step)
+    person: str
+    edge: str
+    pos: float
+    to_edge: str
+    to_pos: float
+    mode: str
+    depart: float
+
+
+class _DoorLegs:
+    """A door-to-door run's access and egress legs (``door-legs.rou.xml``), added again at the
+    steps the run added them, by the run's own calls (:func:`~atnp_sumo.sumo.doorside.
+    add_leg`): SUMO then makes the same persons and cars in the same order, and its random
+    draws, hence the whole ground side, come out as in the run."""
+
+    def __init__(self, path: Path, step_s: float):
+        from atnp_sumo.sumo.doorside import CAR, DOOR_LINE, TAXI, WALK
+
+        try:
+            root = ET.parse(path).getroot()
+        except (ET.ParseError, OSError) as exc:
+            raise InputError(f"not a readable route file ({exc})", file=path) from None
+        self.legs: list[_Leg] = []
+        try:
+            for person in root.iter("person"):
+                stages = list(person)
+                depart = float(person.get("depart"))
+                if stages[0].tag == "walk":
+                    edges = " ".join(w.get("edges") for w in stages).split()
+                    mode, edge, to_edge = WALK, edges[0], edges[-1]
+                else:
+                    ride = stages[0]
+                    mode = TAXI if ride.get("lines") == DOOR_LINE else CAR
+                    edge, to_edge = ride.get("from"), ride.get("to")
+                self.legs.append(_Leg(
+                    math.floor(depart / step_s + 1e-6) * step_s, person.get("id"), edge,
+                    float(person.get("departPos")), to_edge, float(stages[-1].get("arrivalPos")),
+                    mode, depart))
+        except (TypeError, ValueError, IndexError, AttributeError):
+            raise InputError("a person without a readable leg (depart, departPos, one walk or "
+                             "ride with arrivalPos)", file=path) from None
+        self.path = path
+        self.next = 0
+        self.skipped = 0
+
+    def next_s(self) -> float:
+        return self.legs[self.next].added_s if self.next < len(self.legs) else math.inf
+
+    def add_due(self, conn, t: float) -> None:
+        from atnp_sumo.sumo.doorside import add_leg
+
+        while self.next < len(self.legs) and self.legs[self.next].added_s <= t + 1e-6:
+            leg = self.legs[self.next]
+            self.next += 1
+            _, reason = add_leg(conn, leg.person, leg.edge, leg.pos, leg.to_edge, leg.to_pos,
+                                leg.mode, leg.depart)
+            if reason is not None:
+                self.skipped += 1
+
+
+def _door_legs(values: Mapping[str, str], cfg: Path, step_s: float
+               ) -> tuple[_DoorLegs | None, list[str]]:
+    """The door legs a configuration loads, fed live instead, and the sumo arguments that load
+    its other route files (absolute: the command line reads paths from the working folder)."""
+    from atnp_sumo.sumo.doorside import DOOR_LEGS_FILE
+
+    routes = [r.strip() for r in values.get("route-files", "").split(",") if r.strip()]
+    rest = [r for r in routes if r != DOOR_LEGS_FILE]
+    if len(rest) == len(routes) or not rest or not (cfg.parent / DOOR_LEGS_FILE).is_file():
+        return None, []
+    return (_DoorLegs(cfg.parent / DOOR_LEGS_FILE, step_s),
+            ["--route-files", ",".join(str(cfg.parent / r) for r in rest)])
+
+
 def replay(run_dir: str | Path, *, gui: bool = True, begin_s: float = 0.0,
            end_s: float | None = None, output_dir: str | Path | None = None,
            sumo_options: Mapping[str, str] | None = None, interface: str = "auto",
@@ -223,11 +301,13 @@ def replay(run_dir: str | Path, *, gui: bool = True, begin_s: float = 0.0,
             args += ["--window-size", f"{window_size[0]},{window_size[1]}",
                      "--delay", f"{delay_ms:g}"]
         step_s = _step_length(values, cfg)
-        session = SumoSession(cfg, gui=gui, step_length_s=step_s, extra_args=tuple(args),
-                              interface=interface, end_s=end, output_prefix="")
+        door, route_args = _door_legs(values, cfg, step_s)
+        session = SumoSession(cfg, gui=gui, step_length_s=step_s,
+                              extra_args=(*route_args, *args), interface=interface, end_s=end,
+                              output_prefix="")
         try:
             result = _play(session, playback, run_dir, begin_s, end, step_s, screenshot,
-                           should_stop)
+                           should_stop, door)
         finally:
             session.close()
     result.outputs = sorted(p for p in written if p.is_file())
@@ -274,10 +354,13 @@ def _run_end(values: Mapping[str, str], run_dir: Path, playback: AirPlayback | N
 
 
 def _play(session: SumoSession, playback: AirPlayback | None, run_dir: Path, begin_s: float,
-          end_s: float, step_s: float, screenshot, should_stop) -> ReplayResult:
+          end_s: float, step_s: float, screenshot, should_stop,
+          door: _DoorLegs | None = None) -> ReplayResult:
     from atnp_sumo.sumo.session import _sumo_exceptions
 
     conn = session.start()
+    if door is not None:
+        door.add_due(conn, 0.0)
     mirror = flashes = None
     if playback is not None:
         playback.at(0.0)
@@ -292,8 +375,13 @@ def _play(session: SumoSession, playback: AirPlayback | None, run_dir: Path, beg
             if should_stop():
                 result.interrupted = True
                 return result
-            k = min(k + UNSEEN_CHUNK, first - 1)
+            target = min(k + UNSEEN_CHUNK, first - 1)
+            if door is not None and door.next_s() < math.inf:  # stop where a leg is added
+                target = min(target, int(round(door.next_s() / step_s)))
+            k = target
             session.step_to(k * step_s)
+            if door is not None:
+                door.add_due(conn, k * step_s)
         for k in range(first, n_steps + 1):
             if should_stop():
                 result.interrupted = True
@@ -306,6 +394,8 @@ def _play(session: SumoSession, playback: AirPlayback | None, run_dir: Path, beg
                 result.view = _view(conn, playback, (k - 1) * step_s)  # what it shows
             session.step_to(t)
             result.steps += 1
+            if door is not None:
+                door.add_due(conn, t)
             if mirror is not None:
                 _draw(mirror, playback, flashes, t)
     except (SumoError, *_sumo_exceptions()) as exc:
@@ -313,6 +403,8 @@ def _play(session: SumoSession, playback: AirPlayback | None, run_dir: Path, beg
             raise SumoError(f"the replay failed at t = {k * step_s:g} s: {exc}") from None
         result.closed = True  # the window was closed: the replay ends there
         result.end_s = session.reached_s
+    if door is not None:
+        result.door_legs = door.next - door.skipped
     return result
 
 

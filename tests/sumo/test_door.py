@@ -273,3 +273,61 @@ def test_ground_taxis_auto_finds_the_smallest_fleet_as_quick_to_board(cli, tmp_p
     assert done.returncode == 0, done.stderr
     for name in ("ground-taxi-sizing.csv", "ground-taxi-tripinfo.xml", "door-trips.csv"):
         assert (again / name).read_bytes() == (tmp_path / name).read_bytes(), name
+
+
+def _elements(path: Path, tag: str) -> dict[str, bytes]:
+    return {e.get("id"): ET.tostring(e) for e in ET.parse(path).getroot().iter(tag)}
+
+
+def test_a_door_run_replays_its_ground_side_element_for_element(door_run, cli, tmp_path,
+                                                                  xsd_errors):
+    """The legs the run fed SUMO live are in door-legs.rou.xml, which the .sumocfg loads; the
+    replay adds them again by the run's own calls at the run's steps, so SUMO's random draws
+    follow the same order and every finished person and vehicle comes out identical."""
+    legs = door_run / "door-legs.rou.xml"
+    assert xsd_errors(legs, "routes_file.xsd") == []
+    persons = ET.parse(legs).getroot().findall("person")
+    run_persons = personinfos(door_run / "ground-tripinfo.xml")
+    assert {p.get("id") for p in persons} == {k for k in run_persons
+                                              if k.endswith((".access", ".egress"))}
+    cfg = (door_run / "nyc.sumocfg").read_text()
+    assert "door-legs.rou.xml" in cfg
+    summary = json.loads((door_run / "summary.json").read_text())
+    assert f'<end value="{float(summary["sim_time_s"])!r}"/>' in cfg  # no placeholder end
+
+    end = 4000  # a prefix of the run is enough to compare, and a third of the time
+    done = cli("replay", door_run, "--headless", "--end", end, "--output-dir", tmp_path)
+    assert done.returncode == 0, done.stderr
+    fed = [p for p in persons if float(p.get("depart")) < end]
+    assert f"{len(fed)} door-to-door legs fed" in done.stdout
+    replayed = tmp_path / "replay-ground-tripinfo.xml"
+    for tag in ("personinfo", "tripinfo"):
+        theirs, ours = _elements(replayed, tag), _elements(door_run / "ground-tripinfo.xml", tag)
+        finished = [k for k, e in theirs.items() if b'arrival="-1' not in e
+                    and b'duration="-1' not in e]
+        assert len(finished) >= 10, tag
+        assert {k: theirs[k] for k in finished} == {k: ours[k] for k in finished}, tag
+    assert not (door_run / "replay-ground-tripinfo.xml").exists()
+
+
+@pytest.mark.slow
+def test_plain_sumo_on_a_door_runs_sumocfg_plays_every_leg(door_run, tmp_path):
+    """Without the replay command, SUMO loads door-legs.rou.xml itself: every access and
+    egress person is there, by the same vehicles (its random draws then follow the loading
+    order, so the times differ by seconds: docs/outputs.md)."""
+    import subprocess
+
+    from atnp_sumo.sumo.binaries import binary, tool_environment
+
+    copy = tmp_path / "run"
+    shutil.copytree(door_run, copy)
+    done = subprocess.run([str(binary("sumo")), "-c", str(copy / "nyc.sumocfg"),
+                           "--no-step-log"], capture_output=True, text=True,
+                          env=tool_environment(), timeout=600)
+    assert done.returncode == 0, done.stderr
+    ours = personinfos(copy / "ground-tripinfo.xml")
+    theirs = personinfos(copy / "replay-ground-tripinfo.xml")
+    legs = [k for k in ours if k.endswith((".access", ".egress"))]
+    assert legs and all(k in theirs for k in legs)
+    assert all(theirs[k][0].get("vehicle") == ours[k][0].get("vehicle") for k in legs
+               if ours[k][0].tag == "ride")
