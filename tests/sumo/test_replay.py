@@ -302,6 +302,8 @@ def test_the_mirror_draws_state_heading_altitude_legend_and_flashes(run_dir):
     ("bad-states", (), "air-states.csv"),
     ("bad-fcd", (), "air-fcd.xml"),
     ("bad-cfg", (), "nyc.sumocfg"),
+    ("bad-door-legs", (), "door-legs.rou.xml"),
+    ("door-leg-without-stage", (), "door-legs.rou.xml"),
     ("empty", (), "not a run folder"),
     ("missing", (), "no such run folder"),
 ])
@@ -315,6 +317,14 @@ def test_bad_input_is_one_line_and_exit_2(damage, args, names, run_dir, tmp_path
         (copy / "air-fcd.xml").write_text("<fcd-export><timestep time='1'>")
     elif damage == "bad-cfg":
         (copy / "nyc.sumocfg").write_text("<sumoConfiguration><input>")
+    elif damage.endswith("door-legs") or damage.startswith("door-leg"):
+        # a door-to-door run's live legs, cut short or missing their stage
+        cfg = copy / "nyc.sumocfg"
+        cfg.write_text(re.sub(r'(<route-files value="[^"]*)"', r'\1,door-legs.rou.xml"',
+                              cfg.read_text()))
+        (copy / "door-legs.rou.xml").write_text(
+            "<routes><person id='p0.access' depart='1'" if damage == "bad-door-legs" else
+            "<routes><person id='p0.access' depart='1' departPos='2'/></routes>")
     elif damage == "empty":
         shutil.rmtree(copy)
         copy.mkdir()
