@@ -331,3 +331,26 @@ def test_plain_sumo_on_a_door_runs_sumocfg_plays_every_leg(door_run, tmp_path):
     assert legs and all(k in theirs for k in legs)
     assert all(theirs[k][0].get("vehicle") == ours[k][0].get("vehicle") for k in legs
                if ours[k][0].tag == "ride")
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("xvfb-run") is None,
+                    reason="xvfb-run is not installed (Debian: apt-get install xvfb; .ci/run "
+                           "installs it)")
+def test_sumo_gui_replays_the_door_legs_through_traci(door_run, tmp_path):
+    """sumo-gui is driven through TraCI, not libsumo: the same legs, the same persons."""
+    import os
+    import subprocess
+    import sys
+
+    done = subprocess.run(["xvfb-run", "-a", sys.executable, "-m", "atnp_sumo.replay",
+                           str(door_run), "--end", "1500", "--output-dir", str(tmp_path)],
+                          capture_output=True, text=True, timeout=600, cwd=PROJECT,
+                          env={**os.environ, "PYTHONPATH": str(PROJECT)})
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "door-to-door legs fed" in done.stdout
+    theirs = _elements(tmp_path / "replay-ground-tripinfo.xml", "personinfo")
+    ours = _elements(door_run / "ground-tripinfo.xml", "personinfo")
+    finished = [k for k, e in theirs.items() if b'duration="-1' not in e]
+    assert any(k.endswith(".access") for k in finished)
+    assert {k: theirs[k] for k in finished} == {k: ours[k] for k in finished}
