@@ -105,7 +105,9 @@ class AirMirror:
                         layer=TAXI_LAYER)
             poi.setParameter(aid, "state", STATE_NAMES[GROUNDED])
             poi.setParameter(aid, "altitude", "0")
-            poi.setParameter(aid, LABEL, aid)
+            # on the ground a taxi stands on its vertiport: the vertiport's label says where,
+            # and a label per parked taxi would pile up over it
+            poi.setParameter(aid, LABEL, "")
         for pid in poi.getIDList():
             kind = poi.getType(pid)
             size = {VERTIPORT_TYPE: VERTIPORT_SIZE_M, ROAD_TYPE: ROAD_ACCESS_SIZE_M}.get(kind)
@@ -156,7 +158,7 @@ class AirMirror:
             for a in np.flatnonzero(np.abs(z - self._z) > 0.005).tolist():
                 aid = self.ids[a]
                 poi.setParameter(aid, "altitude", f"{z[a]:.0f}")
-                poi.setParameter(aid, LABEL, f"{aid} {z[a]:.0f} m" if z[a] > 0 else aid)
+                poi.setParameter(aid, LABEL, f"{aid} {z[a]:.0f} m" if z[a] > 0 else "")
             self._z = z.copy()
 
     @property

@@ -252,7 +252,8 @@ poi = conn.poi
 print("air0", poi.getPosition("air0"), poi.getColor("air0"), poi.getAngle("air0"),
       poi.getParameter("air0", "altitude"), poi.getParameter("air0", "state"),
       poi.getParameter("air0", LABEL), poi.getType("air0"))
-print("air1", poi.getColor("air1"), poi.getParameter("air1", "state"))
+print("air1", poi.getColor("air1"), poi.getParameter("air1", "state"),
+      repr(poi.getParameter("air1", LABEL)))
 tip = conn.polygon.getShape("air0:arrow")[0]
 print("arrow", round(tip[0], 6), round(tip[1], 6), conn.polygon.getColor("air0:arrow"),
       conn.polygon.getType("air0:arrow"), conn.polygon.getColor("air1:arrow"))
@@ -264,6 +265,9 @@ m.flash(39.0, [], np.empty(0), np.empty(0))
 print("still", len([p for p in poi.getIDList() if p.startswith(("los:", "nmac:"))]))
 m.flash(40.0, [], np.empty(0), np.empty(0))
 print("gone", len([p for p in poi.getIDList() if p.startswith(("los:", "nmac:"))]))
+m.update(np.array([1500.0, 2000.0]), np.array([800.0, 500.0]), np.array([0, 0]),
+         np.array([], dtype=int), z=np.array([0.0, 0.0]))
+print("landed", repr(poi.getParameter("air0", LABEL)), poi.getParameter("air0", "altitude"))
 s.close()
 """
 
@@ -275,7 +279,8 @@ def test_the_mirror_draws_state_heading_altitude_legend_and_flashes(run_dir):
     out = dict(line.split(" ", 1) for line in done.stdout.splitlines())
     assert out["air0"] == (f"(1500.0, 800.0) {STATE_COLOURS[OCCUPIED]} 90.0 450 occupied "
                            "air0 450 m airtaxi")
-    assert out["air1"] == f"{STATE_COLOURS[GROUNDED]} grounded"
+    assert out["air1"] == f"{STATE_COLOURS[GROUNDED]} grounded ''"  # its vertiport's label
+    assert out["landed"] == "'' 0"
     # the arrow turned east: its tip half its length (1200 m) east of the taxi
     assert out["arrow"] == (f"2100.0 800.0 {STATE_COLOURS[OCCUPIED]} airtaxi-arrow "
                             f"{STATE_COLOURS[GROUNDED]}")
