@@ -31,7 +31,7 @@ from atnp_sumo.errors import InputError
 from atnp_sumo.files import atomic_write_text
 from atnp_sumo.maps.vertiport_map import VertiportTable
 from atnp_sumo.runs.airrun import air_params, initial_vertiports, passenger_count
-from atnp_sumo.sumo.doorside import DOOR_LEGS_FILE
+from atnp_sumo.sumo.names import DOOR_LEGS_FILE
 
 DOOR_TRIPS = "door-trips.csv"
 DOOR_FLEETS = "door-taxis.rou.xml"

@@ -24,7 +24,7 @@ from atnp_sumo.errors import InputError
 from atnp_sumo.files import check_output_dir
 from atnp_sumo.runs.airrun import SUMMARY
 from atnp_sumo.runs.door import DOOR_FILES
-from atnp_sumo.sumo.mapfiles import REPLAY_PREFIX
+from atnp_sumo.sumo.names import REPLAY_PREFIX
 
 LOCK_FILE = ".atnp_sumo.lock"
 #: every name a run may write into its folder (besides ``<scenario name>.sumocfg``)

@@ -8,6 +8,7 @@ Importing this package is cheap and needs no SUMO: each module imports what it n
 * ``additional``: vertiports as POIs, and their nearest road positions
 * ``config``: ``.sumocfg`` files
 * ``mapfiles``: the SUMO mirror of a vertiport map (POIs, CSV, ``.sumocfg``, road positions)
+* ``names``: the file names the runs and the SUMO side share (imports nothing)
 * ``session``, ``cosim``: a SUMO run through libsumo or TraCI, stepping the air model
 * ``ground``, ``background``, ``roadgraph``: ground taxis, background traffic, the road graph
 

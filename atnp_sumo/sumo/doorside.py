@@ -41,8 +41,6 @@ from atnp_sumo.sumo.ground import taxi_fleet_xml, taxi_type_xml
 #: no taxi can reach before it gives up on it
 KEEP_UNREACHABLE_S = 3600.0
 DOOR_LINE = "taxi:door"
-#: the legs a run fed SUMO live, as a route file its .sumocfg (and its replay) loads
-DOOR_LEGS_FILE = "door-legs.rou.xml"
 ALT_LINE = "taxi:alt"
 DOOR_PREFIX, ALT_PREFIX = "dtaxi", "gtaxi"  # the fleets' vehicle ids
 ACCESS, EGRESS, BY_CAR, BY_TAXI = ".access", ".egress", ".car", ".taxi"

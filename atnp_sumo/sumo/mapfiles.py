@@ -15,10 +15,9 @@ from atnp_sumo.maps.roads import network_path
 from atnp_sumo.maps.vertiport_map import VertiportTable, vertiports_csv_text
 from atnp_sumo.sumo.additional import nearest_road_positions, write_vertiports_additional
 from atnp_sumo.sumo.config import write_sumocfg
+from atnp_sumo.sumo.names import REPLAY_PREFIX
 
 ADDITIONAL_FILE = "vertiports.add.xml"
-#: what ``sumo -c RUN/<name>.sumocfg`` puts before the name of each output file it writes
-REPLAY_PREFIX = "replay-"
 CSV_FILE = "vertiports.csv"
 #: [m] how far from a vertiport its ground-trip road position may lie
 ROAD_SEARCH_RADIUS_M = 5000.0

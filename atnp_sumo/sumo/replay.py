@@ -32,7 +32,7 @@ from atnp_sumo.output.xmlutil import attr, header
 from atnp_sumo.sumo.additional import VERTIPORT_COLOR, VERTIPORT_LAYER, VERTIPORT_TYPE
 from atnp_sumo.sumo.airview import AirMirror
 from atnp_sumo.sumo.binaries import SumoError
-from atnp_sumo.sumo.mapfiles import REPLAY_PREFIX
+from atnp_sumo.sumo.names import DOOR_LEGS_FILE, REPLAY_PREFIX
 from atnp_sumo.sumo.session import SumoSession
 
 FCD_FILE = "air-fcd.xml"
@@ -240,8 +240,6 @@ def _door_legs(values: Mapping[str, str], cfg: Path, step_s: float
                ) -> tuple[_DoorLegs | None, list[str]]:
     """The door legs a configuration loads, fed live instead, and the sumo arguments that load
     its other route files (absolute: the command line reads paths from the working folder)."""
-    from atnp_sumo.sumo.doorside import DOOR_LEGS_FILE
-
     routes = [r.strip() for r in values.get("route-files", "").split(",") if r.strip()]
     rest = [r for r in routes if r != DOOR_LEGS_FILE]
     if len(rest) == len(routes) or not rest or not (cfg.parent / DOOR_LEGS_FILE).is_file():
