@@ -100,9 +100,27 @@ def write_alternatives(path: Path, plan: DoorPlan, mode: str, drivable: np.ndarr
 def add_leg(conn, person: str, edge: str, pos: float, to_edge: str, to_pos: float, mode: str,
             depart: float) -> tuple[list[str], str | None]:
     """Add ``person`` to SUMO on one leg, walking, riding the door fleet or driving its own
-    car; returns the leg as route-file XML lines, or why SUMO found no way (nothing added).
-    The run and its replay both add legs through here: the same calls in the same order give
-    the same SUMO (its random draws follow the order persons and cars are made)."""
+    car; returns the leg as route-file XML lines, or why SUMO found no way or refused the leg
+    (then nothing of it stays in SUMO). The run and its replay both add legs through here: the
+    same calls in the same order give the same SUMO (its random draws follow the order persons
+    and cars are made)."""
+    try:
+        return _add_leg(conn, person, edge, pos, to_edge, to_pos, mode, depart)
+    except Exception as exc:  # TraCIException, libsumo's or TraCI's: a leg SUMO cannot take
+        if exc.__class__.__name__ != "TraCIException":
+            raise
+        # a car added for a driver SUMO then refused would wait for its driver for good
+        for domain, name in ((conn.person, person), (conn.vehicle, f"car.{person}")):
+            try:
+                domain.remove(name)
+            except Exception as gone:  # never added
+                if gone.__class__.__name__ != "TraCIException":
+                    raise
+        return [], f"refused by SUMO: {str(exc).strip()[:200]}"
+
+
+def _add_leg(conn, person: str, edge: str, pos: float, to_edge: str, to_pos: float, mode: str,
+             depart: float) -> tuple[list[str], str | None]:
     import libsumo
 
     if edge == to_edge and to_pos < pos and mode != WALK:
@@ -188,20 +206,7 @@ class DoorSide:
     def _add_leg(self, conn, person: str, edge: str, pos: float, to_edge: str, to_pos: float,
                  mode: str, depart: float) -> bool:
         """One person on one leg; False (and recorded) when SUMO finds no way or refuses the
-        leg (libsumo raises; the person, if added, is taken out again)."""
-        try:
-            return self._try_leg(conn, person, edge, pos, to_edge, to_pos, mode, depart)
-        except Exception as exc:  # libsumo's TraCIException: a leg SUMO cannot take
-            if exc.__class__.__name__ != "TraCIException":
-                raise
-            self.unroutable[person] = f"refused by SUMO: {str(exc).strip()[:200]}"
-            self.live.discard(person)
-            if person in conn.person.getIDList():
-                conn.person.remove(person)
-            return False
-
-    def _try_leg(self, conn, person: str, edge: str, pos: float, to_edge: str, to_pos: float,
-                 mode: str, depart: float) -> bool:
+        leg."""
         lines, reason = add_leg(conn, person, edge, pos, to_edge, to_pos, mode, depart)
         if reason is not None:
             self.unroutable[person] = reason

@@ -354,3 +354,47 @@ def test_sumo_gui_replays_the_door_legs_through_traci(door_run, tmp_path):
     finished = [k for k, e in theirs.items() if b'duration="-1' not in e]
     assert any(k.endswith(".access") for k in finished)
     assert {k: theirs[k] for k in finished} == {k: ours[k] for k in finished}
+
+
+# libsumo holds one simulation per process: the legs are added in a child process.
+REFUSED_LEGS = """
+import json, sys
+import libsumo
+from atnp_sumo.sumo.binaries import binary
+from atnp_sumo.sumo.doorside import add_leg
+libsumo.start([str(binary("sumo")), "-n", sys.argv[1], "--no-step-log", "true"])
+found = {}
+def known(domain, name):
+    try:
+        domain.getTypeID(name)
+        return True
+    except libsumo.TraCIException:
+        return False
+# the car is added, then SUMO refuses its driver (a start beyond the edge's end)
+lines, reason = add_leg(libsumo, "p0.access", "e0_0-1_0", 5000.0, "e1_0-2_0", 10.0, "car", 0.0)
+found["car"] = [lines, reason, known(libsumo.vehicle, "car.p0.access"),
+                known(libsumo.person, "p0.access")]
+lines, reason = add_leg(libsumo, "p1.access", "e0_0-1_0", 10.0, "nosuch", 10.0, "taxi", 0.0)
+found["taxi"] = [lines, reason, known(libsumo.person, "p1.access")]
+lines, reason = add_leg(libsumo, "p2.access", "e0_0-1_0", 10.0, "e1_0-2_0", 10.0, "car", 0.0)
+found["good"] = [len(lines), reason, known(libsumo.vehicle, "car.p2.access")]
+libsumo.close()
+print(json.dumps(found))
+"""
+
+
+def test_a_leg_sumo_refuses_leaves_nothing_of_itself_in_sumo(lattice, tmp_path):
+    """A refused leg is a reason, like a missing route, and takes back what it had added: a
+    car whose driver SUMO refused would otherwise stand in SUMO waiting for him for good."""
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", REFUSED_LEGS, lattice.net_path],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=120,
+                          env={**__import__("os").environ, "PYTHONPATH": str(PROJECT)})
+    assert done.returncode == 0, done.stderr
+    found = json.loads(done.stdout.strip().splitlines()[-1])
+    assert found["car"] == [[], "refused by SUMO: Invalid departure position.", False, False]
+    assert found["taxi"][0] == [] and found["taxi"][2] is False
+    assert found["taxi"][1].startswith("refused by SUMO: Invalid edge 'nosuch'")
+    assert found["good"] == [2, None, True]  # the car and its driver
