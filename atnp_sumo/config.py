@@ -237,9 +237,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                        "air only; the same air files byte for byte, without SUMO's start-up, "
                        "for air-only sweeps)"),
         "interface": Key(str, "auto", "how SUMO is driven: 'libsumo' (in process, fast) or "
-                         "'traci' (a sumo process over a socket); 'auto' = libsumo, as sumo-rl's "
-                         "LIBSUMO_AS_TRACI asks, which makes TraCI impossible while it is set "
-                         "(--gui is always TraCI; --sumo-interface)",
+                         "'traci' (a sumo process over a socket); 'auto' = libsumo, set or not "
+                         "sumo-rl's LIBSUMO_AS_TRACI, which makes TraCI impossible while it "
+                         "is set (--gui is always TraCI; --sumo-interface)",
                          choices=("auto", "libsumo", "traci")),
         "options": Key(list, [], "further SUMO options for the ground side, as \"KEY=VALUE\" "
                        "strings (e.g. \"summary-output=sumo-summary.xml\"; --sumo-option adds "

@@ -137,8 +137,11 @@ def write_sumocfg(path: str | Path, *, net_file: str | Path,
 
 
 #: options the co-simulation sets itself: a user's value would break it (its clock, its
-#: network and demand, its connection) or silently replace one of our outputs
+#: network and demand, its connection, the seconds our readers expect in SUMO's outputs) or
+#: silently replace one of our outputs (the run writes without a prefix, its .sumocfg with
+#: ``replay-``)
 COSIM_OPTIONS = frozenset({
+    "human-readable-time", "output-prefix",
     "configuration-file", "net-file", "route-files", "additional-files", "begin", "end",
     "step-length", "seed", "random", "remote-port", "num-clients", "save-configuration",
     "tripinfo-output", "tripinfo-output.write-unfinished", "fcd-output", "person-fcd-output",

@@ -14,10 +14,18 @@ SMALL = ("--agents", 4, "--vertiports", 4, "--passengers", 12, "--quiet", "--see
 
 
 @pytest.fixture(scope="module")
-def optioned_run(tmp_path_factory, cli):
-    out = tmp_path_factory.mktemp("options") / "run"
-    done = cli("run", "scenarios/nyc", "--output-dir", out, *SMALL,
-               "--set", 'sumo.options=["summary-output=sumo-summary.xml"]',
+def optioned_run(tmp_path_factory, cli, project_dir):
+    """A run with one SUMO option from its scenario file's ``[sumo] options`` and one from
+    ``--sumo-option``."""
+    folder = tmp_path_factory.mktemp("options")
+    scenario = folder / "nyc"  # the run's configuration is named after the folder: nyc.sumocfg
+    scenario.mkdir()
+    text = (project_dir / "scenarios" / "nyc" / "scenario.toml").read_text()
+    networks = json.dumps(str(project_dir / "networks"))
+    options = '[sumo]\noptions = ["summary-output=sumo-summary.xml"]\n'
+    (scenario / "scenario.toml").write_text(f"networks_dir = {networks}\n{text}\n{options}")
+    out = folder / "run"
+    done = cli("run", scenario, "--output-dir", out, *SMALL,
                "--sumo-option=--person-summary-output=sumo-persons.xml")
     assert done.returncode == 0, done.stderr
     return out
@@ -69,6 +77,9 @@ def test_options_from_the_scenario_and_the_command_line_reach_sumo(optioned_run)
     ("summary-output=../elsewhere/summary.json", "would overwrite the run's own summary.json"),
     ("no-such-option=1", "not an option of sumo"),
     ("summary-output", "expected KEY=VALUE"),
+    # our readers take SUMO's times as seconds, and the run and its .sumocfg set the prefix
+    ("human-readable-time=true", "set by the co-simulation"),
+    ("output-prefix=mine-", "set by the co-simulation"),
 ])
 def test_options_that_would_break_the_co_simulation_are_refused(cli, tmp_path, option, needle):
     out = tmp_path / "out"
