@@ -343,7 +343,7 @@ def test_tripinfo_is_valid_and_sumolib_reads_the_values(tmp_path, schemas):
         "240.50", "30.25", "3.00", "210.25")
     never = p1.ride[0]  # never picked up: SUMO's -1 for what did not happen
     assert (never.vehicle, never.depart, never.arrival, never.waitingTime, never.duration) == (
-        "", "-1", "-1", "-1", "-1")
+        "NULL", "-1", "-1", "-1", "-1")  # SUMO writes NULL
 
     v0, v1 = sumolib.output.parse(str(path), "tripinfo")
     assert (v0.id, v0.depart, v0.arrival, v0.duration, v0.routeLength) == (
@@ -356,6 +356,7 @@ def test_tripinfo_is_valid_and_sumolib_reads_the_values(tmp_path, schemas):
     assert (taxi.customers, taxi.occupiedDistance, taxi.occupiedTime) == (
         "2", "16000.25", "410.00")
     assert (v1.arrival, v1.vaporized, v1.devices, v1.taxi) == ("-1", "end", "tripinfo_air1", None)
+    assert (v1.arrivalPos, v1.arrivalSpeed, never.arrivalPos) == ("-1.00", "-1.00", "-1")
 
 
 def test_sumo_tripinfodiff_tool_reads_our_files(tmp_path):

@@ -302,6 +302,7 @@ class AirTaxiSim:
         w.occupied_m[carrying] += step_m[carrying]
         # Time with a customer aboard, flying or held on the ground (as SUMO's taxi device).
         w.occupied_s[f.passenger >= 0] += dt
+        w.grounded_s[~flying] += dt  # a take-off this step counts as flying, a landing not yet
         pax.flown_m[f.passenger[carrying]] += step_m[carrying]
 
         t_end = self.t0 + (self.steps + 1) * dt

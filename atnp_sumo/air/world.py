@@ -123,6 +123,7 @@ class AirWorld:
     flown_m: np.ndarray = field(default=None)  # [m] total distance flown
     occupied_m: np.ndarray = field(default=None)  # [m] flown with a passenger on board
     occupied_s: np.ndarray = field(default=None)  # [s] airborne with a passenger on board
+    grounded_s: np.ndarray = field(default=None)  # [s] on a vertiport, in whole air steps
     customers: np.ndarray = field(default=None)  # passengers delivered
     flight_start_s: np.ndarray = field(default=None)  # [s] takeoff of the current flight
     #: vertiport operations and energy (air.operations); None = the paper's model
@@ -130,7 +131,7 @@ class AirWorld:
 
     def __post_init__(self):
         n = self.fleet.n
-        for name in ("flown_m", "occupied_m", "occupied_s"):
+        for name in ("flown_m", "occupied_m", "occupied_s", "grounded_s"):
             if getattr(self, name) is None:
                 setattr(self, name, np.zeros(n))
         if self.customers is None:

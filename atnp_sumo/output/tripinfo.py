@@ -19,8 +19,9 @@ the tests): ``duration`` = arrival - ``depart``, the wait included; ``waitingTim
 ``ride@waitingTime``; ``traveltime`` = ``duration - waitingTime`` (= ``ride@duration``, time
 on board); ``timeLoss = ride@timeLoss``. A passenger not yet arrived has ``duration`` and
 ``traveltime`` -1, as SUMO writes an unfinished person.
-``arrivalPos`` is 0 (a vertiport pad has no position along a lane). A passenger never picked up
-gets ``vehicle=""`` and ``-1`` for the times that did not happen.
+``arrivalPos`` is 0 (a vertiport pad has no position along a lane), -1 when not arrived. A
+passenger never picked up gets ``vehicle="NULL"`` (SUMO's word) and ``-1`` for the times that
+did not happen.
 
 Origin and destination vertiports have no place in this format: SUMO's ``ride`` carries no
 ``from``/``to`` (the schema allows none, and SUMO writes none), and ``personinfo`` admits no
@@ -31,8 +32,9 @@ aircraft this module writes:
 
 - ``departLane`` / ``arrivalLane``: the vertiport of the first take-off / last landing (a
   vertiport id where SUMO has a lane id; ``""`` if not given);
-- ``departPos`` / ``arrivalPos``: 0.00 (on the pad);
+- ``departPos`` / ``arrivalPos``: 0.00 (on the pad); ``arrivalPos`` -1 when ``arrival`` is None;
 - ``departSpeed`` / ``arrivalSpeed``: 0.00 (vertical take-off from rest, landing to rest);
+  ``arrivalSpeed`` -1 when ``arrival`` is None (SUMO's unfinished vehicle);
 - ``departDelay``: 0.00 unless given (the fleet enters service when scheduled);
 - ``duration`` / ``routeLength``: time in service [s] and air distance flown [m], as given;
 - ``waitingTime`` / ``waitingCount``: time held on the ground for traffic (flight-level holds)
@@ -127,10 +129,11 @@ class TripinfoWriter(StreamingFile):
         time_loss = ride.get("timeLoss", 0.0 if arrived is not None else None)
         ride_attrs = {
             "waitingTime": _time(waiting, "waitingTime"),
-            "vehicle": vehicle,
+            "vehicle": vehicle or "NULL",  # SUMO's word for a ride nobody picked up
             "depart": _time(ride["depart"], "ride depart"),
             "arrival": _time(arrival, "arrival"),
-            "arrivalPos": _length(ride.get("arrivalPos", 0.0), "arrivalPos"),
+            "arrivalPos": _length(ride.get("arrivalPos", 0.0 if arrived is not None else None),
+                                  "arrivalPos"),
             "duration": _time(duration, "duration"),
             "routeLength": _length(ride["routeLength"], "routeLength"),
             "timeLoss": _time(time_loss, "timeLoss"),
@@ -188,8 +191,8 @@ class TripinfoWriter(StreamingFile):
             "departDelay": _time(departDelay, "departDelay"),
             "arrival": _time(arrival, "arrival"),
             "arrivalLane": str(arrivalLane),
-            "arrivalPos": "0.00",
-            "arrivalSpeed": "0.00",
+            "arrivalPos": "0.00" if arrival is not None else "-1.00",  # SUMO's, not arrived
+            "arrivalSpeed": "0.00" if arrival is not None else "-1.00",
             "duration": _time(duration, "duration", error_value=False),
             "routeLength": _length(routeLength, "routeLength"),
             "waitingTime": _time(waitingTime, "waitingTime", error_value=False),

@@ -118,22 +118,26 @@ class AirRecorder:
                 {"vehicle": run.agent_ids[int(pax.agent[j])] if picked else "",
                  "depart": float(pax.pickup_s[j]) if picked else None, "arrival": None,
                  "waitingTime": float((pax.pickup_s[j] if picked else t) - pax.time_s[j]),
-                 "duration": None, "routeLength": float(pax.flown_m[j]) if picked else None})
+                 # on board: SUMO's ride duration is the time since boarding
+                 "duration": float(t - pax.pickup_s[j]) if picked else None,
+                 "routeLength": float(pax.flown_m[j]) if picked else None})
 
     def _write_taxis(self) -> None:
         run = self.run
-        w, f = run.world, run.world.fleet
+        w = run.world
         vp = run.table.ids
+        # A taxi never arrives: like SUMO's taxi device, each is in service until the end
+        # (arrival -1, vaporized "end"). Held for traffic is SUMO's waiting; the rest of the
+        # time on a pad is its stop time.
         for a, aid in enumerate(run.agent_ids):
-            in_service = w.t
+            held_s = float(run.holds[a] * w.params.dt_s)
             self.tripinfo.write_vehicle(
-                aid, 0.0, in_service, in_service, float(w.flown_m[a]),
+                aid, 0.0, None, w.t, float(w.flown_m[a]),
                 taxi={"customers": int(w.customers[a]), "occupiedDistance": float(w.occupied_m[a]),
                       "occupiedTime": float(w.occupied_s[a])},
                 departLane=vp[int(run.start_vertiport[a])],
-                arrivalLane=vp[int(f.grounded_at[a])] if f.grounded_at[a] >= 0 else "",
-                waitingTime=float(run.holds[a] * w.params.dt_s), waitingCount=int(run.holds[a]),
-                vaporized="" if f.grounded_at[a] >= 0 else "end")
+                waitingTime=held_s, waitingCount=int(run.holds[a]),
+                stopTime=float(w.grounded_s[a]) - held_s, vaporized="end")
 
     def finish(self) -> None:
         """Write the taxis' tripinfos and ``passengers.csv``; close every file. Idempotent."""

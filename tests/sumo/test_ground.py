@@ -93,6 +93,80 @@ def test_air_personinfo_means_what_sumos_own_personinfo_means(both_run):
         assert max(abs(r[name]) for r in ours) < 0.011, name
 
 
+@pytest.fixture(scope="module")
+def capped_run(tmp_path_factory, cli):
+    """A run cut by its time cap with passengers delivered, on board and never picked up, by
+    air and on the ground (checked by the test)."""
+    out = tmp_path_factory.mktemp("capped")
+    done = cli("run", "scenarios/nyc", "--output-dir", out, "--mode", "both", "--agents", 4,
+               "--vertiports", 4, "--passengers", 40, "--seed", 2, "--quiet",
+               "--set", "demand.time_cap_s=2400", "--set", "demand.arrival_rate_scale=2")
+    assert done.returncode == 0, done.stderr
+    return out
+
+
+def _ride_kind(person) -> str:
+    ride = person.find("ride")
+    if float(ride.get("arrival")) >= 0:
+        return "delivered"
+    return "never picked up" if ride.get("depart") == "-1" else "on board at the end"
+
+
+def _shape(element) -> list[tuple[str, str]]:
+    """The attributes in order, each as SUMO's "did not happen" (-1), empty, or a value."""
+    return [(k, "-1" if v in ("-1", "-1.00") else "" if v == "" else "value")
+            for k, v in element.attrib.items()]
+
+
+def test_air_tripinfo_has_sumos_attributes_and_unknowns_for_every_kind_of_trip(capped_run):
+    """Against SUMO's own file of the same run, kind by kind (a delivered ride, one on board
+    when the run ended, one never picked up, a taxi): the same attributes in the same order,
+    -1 and "" in the same places, and the unfinished times by SUMO's rules."""
+    kinds = {}
+    for side in ("ground", "air"):
+        root = ET.parse(capped_run / f"{side}-tripinfo.xml").getroot()
+        taxis = root.findall("tripinfo")
+        seen = {"taxi": (_shape(taxis[0]), _shape(taxis[0].find("taxi")))}
+        for person in root.findall("personinfo"):
+            seen.setdefault(_ride_kind(person), (_shape(person), _shape(person.find("ride"))))
+            ride = person.find("ride")
+            if _ride_kind(person) == "on board at the end":  # the time since boarding
+                end = float(taxis[0].get("duration"))  # every taxi is in service from 0
+                assert float(ride.get("duration")) == pytest.approx(
+                    end - float(ride.get("depart")), abs=0.011), (side, person.get("id"))
+            if _ride_kind(person) == "never picked up":
+                assert ride.get("vehicle") == "NULL", side
+        assert {t.get("vaporized") for t in taxis} == {"end"}, side  # taxis never arrive
+        kinds[side] = seen
+    assert set(kinds["ground"]) == set(kinds["air"]) == {
+        "taxi", "delivered", "on board at the end", "never picked up"}
+    for kind, shape in kinds["ground"].items():
+        assert kinds["air"][kind] == shape, kind
+
+
+def test_air_taxis_stop_and_wait_time_is_their_time_on_the_ground(capped_run):
+    """stopTime + waitingTime of each air taxi is the air steps it spent on the ground from
+    start to end, counted again from air-states.csv (the state after every step)."""
+    dt = 10.0
+    changes = {}
+    with (capped_run / "air-states.csv").open() as f:
+        for row in csv.DictReader(f):
+            changes.setdefault(row["agent"], []).append((float(row["time_s"]), row["state"]))
+    root = ET.parse(capped_run / "air-tripinfo.xml").getroot()
+    for taxi in root.findall("tripinfo"):
+        timeline = changes[taxi.get("id")]
+        steps = round(float(taxi.get("duration")) / dt)
+
+        def state(t, timeline=timeline):
+            return [s for time, s in timeline if time <= t + 1e-6][-1]
+
+        on_ground = sum(1 for k in range(steps)
+                        if {state(k * dt), state((k + 1) * dt)} <= {"grounded", "held"})
+        assert float(taxi.get("stopTime")) >= 0
+        assert float(taxi.get("stopTime")) + float(taxi.get("waitingTime")) == pytest.approx(
+            on_ground * dt), taxi.get("id")
+
+
 def test_ground_outputs_come_from_sumo_and_agree_with_the_summary(both_run, xsd_errors):
     path = both_run / "ground-tripinfo.xml"
     assert xsd_errors(path, "tripinfo_file.xsd") == []
