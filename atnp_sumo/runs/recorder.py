@@ -137,7 +137,8 @@ class AirRecorder:
                       "occupiedTime": float(w.occupied_s[a])},
                 departLane=vp[int(run.start_vertiport[a])],
                 waitingTime=held_s, waitingCount=int(run.holds[a]),
-                stopTime=float(w.grounded_s[a]) - held_s, vaporized="end")
+                # (max: sums of a dt like 0.1 may round below the product)
+                stopTime=max(0.0, float(w.grounded_s[a]) - held_s), vaporized="end")
 
     def finish(self) -> None:
         """Write the taxis' tripinfos and ``passengers.csv``; close every file. Idempotent."""
