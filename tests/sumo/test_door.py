@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import shutil
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -391,7 +392,7 @@ def test_a_leg_sumo_refuses_leaves_nothing_of_itself_in_sumo(lattice, tmp_path):
 
     done = subprocess.run([sys.executable, "-c", REFUSED_LEGS, lattice.net_path],
                           cwd=tmp_path, capture_output=True, text=True, timeout=120,
-                          env={**__import__("os").environ, "PYTHONPATH": str(PROJECT)})
+                          env={**os.environ, "PYTHONPATH": str(PROJECT)})
     assert done.returncode == 0, done.stderr
     found = json.loads(done.stdout.strip().splitlines()[-1])
     assert found["car"] == [[], "refused by SUMO: Invalid departure position.", False, False]
