@@ -106,17 +106,23 @@ def add_leg(conn, person: str, edge: str, pos: float, to_edge: str, to_pos: floa
     and cars are made)."""
     try:
         return _add_leg(conn, person, edge, pos, to_edge, to_pos, mode, depart)
-    except Exception as exc:  # TraCIException, libsumo's or TraCI's: a leg SUMO cannot take
-        if exc.__class__.__name__ != "TraCIException":
+    except Exception as exc:
+        if not _refused(exc):
             raise
         # a car added for a driver SUMO then refused would wait for its driver for good
         for domain, name in ((conn.person, person), (conn.vehicle, f"car.{person}")):
             try:
                 domain.remove(name)
-            except Exception as gone:  # never added
-                if gone.__class__.__name__ != "TraCIException":
+            except Exception as gone:
+                if not _refused(gone):  # refused: it was never added
                     raise
         return [], f"refused by SUMO: {str(exc).strip()[:200]}"
+
+
+def _refused(exc: BaseException) -> bool:
+    """SUMO refused a call: libsumo and TraCI each raise a TraCIException class of their own
+    (TraCI's FatalTraCIError, a lost connection, is not a refusal)."""
+    return exc.__class__.__name__ == "TraCIException"
 
 
 def _add_leg(conn, person: str, edge: str, pos: float, to_edge: str, to_pos: float, mode: str,
