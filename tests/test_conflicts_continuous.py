@@ -198,40 +198,72 @@ def test_refining_dt_does_not_change_the_count():
 # The authors' cooldown rule, literally
 
 
-def dense_cooldown(samples, thresholds, cooldown_s=60.0, reset_s=20.0):
+def dense_cooldown(samples, thresholds, cooldown_s=60.0, reset_s=20.0, reset_columns=True):
+    """The authors' rule in their own order, on an n x n matrix: at every sample the cooldowns
+    fall by the time elapsed (never below 0), every grounded agent's row and column are set to
+    ``reset_s``, an event counts for each ordered pair on one level whose cooldown is 0 and whose
+    distance is below the threshold, and a LOS sets the pair's cooldown to ``cooldown_s``.
+    ``reset_columns=False`` is the row-only variant this project once counted."""
     n = len(samples[0][1])
+    grounded = ~samples[0][4]
     cd = np.zeros((n, n))
-    cd[~samples[0][4], :] = reset_s  # the fleet starts on the ground
+    cd[grounded, :] = reset_s  # the fleet starts on the ground
+    if reset_columns:
+        cd[:, grounded] = reset_s
     counts = {name: 0 for name in thresholds}
     t_prev = samples[0][0]
     for t, x, y, level, airborne in samples[1:]:
         cd = np.maximum(cd - (t - t_prev), 0.0)
         t_prev = t
+        cd[~airborne, :] = reset_s
+        if reset_columns:
+            cd[:, ~airborne] = reset_s
         los_hits = []
         for a in range(n):
             for b in range(n):
-                if a == b or not (airborne[a] and airborne[b]) or level[a] != level[b]:
+                if a == b or level[a] != level[b] or cd[a, b] != 0.0:
                     continue
                 d = np.hypot(x[b] - x[a], y[b] - y[a])
-                if cd[a, b] == 0.0:
-                    for name, r in thresholds.items():
-                        if d < r:
-                            counts[name] += 1
-                    if d < thresholds["los"]:
-                        los_hits.append((a, b))
+                for name, r in thresholds.items():
+                    if d < r:
+                        counts[name] += 1
+                if d < thresholds["los"]:
+                    los_hits.append((a, b))
         for a, b in los_hits:
             cd[a, b] = cooldown_s
-        cd[~airborne, :] = reset_s
     return {name: c / 2.0 for name, c in counts.items()}
 
 
-@pytest.mark.parametrize("seed", [1, 4])
+@pytest.mark.parametrize("seed", [1, 4, 7, 11, 23])
 def test_cooldown_counter_equals_the_literal_rule(seed):
+    # Random fleets with frequent landings and takeoffs, so the column reset matters.
     rng = np.random.default_rng(seed)
-    samples = random_traffic(rng, n=18, steps=40, side=5000.0)
-    samples[0] = (0.0, *samples[0][1:3], samples[0][3], np.zeros(18, bool))  # all on the ground
+    n = 18
+    samples = random_traffic(rng, n=n, steps=40, side=5000.0)
+    samples[0] = (0.0, *samples[0][1:3], samples[0][3], np.zeros(n, bool))  # all on the ground
     counter = CooldownCounter()
-    counter.start(0.0, 18)
+    counter.start(0.0, n)
+    for t, x, y, level, airborne in samples[1:]:
+        i, j, d = close_pairs(x, y, level, airborne, LOS_M)
+        counter.update(t, i, j, d, airborne)
+    want = dense_cooldown(samples, DEFAULT_THRESHOLDS)
+    assert counter.counts == want
+    assert want["los"] > 0
+    assert all(float(v).is_integer() for v in want.values())  # symmetric: both orders agree
+    # The traffic is busy enough that the row-only variant counts more: the test can tell them.
+    assert dense_cooldown(samples, DEFAULT_THRESHOLDS, reset_columns=False)["los"] > want["los"]
+
+
+def test_cooldown_counter_equals_the_literal_rule_with_uneven_steps():
+    # The run's clock need not tick evenly (door-to-door runs step at SUMO's pace).
+    rng = np.random.default_rng(3)
+    n = 14
+    samples = random_traffic(rng, n=n, steps=30, side=4000.0)
+    times = np.cumsum(rng.choice([5.0, 10.0, 15.0, 25.0], len(samples)))
+    samples = [(float(t), *rest) for t, (_, *rest) in zip(times, samples, strict=True)]
+    samples[0] = (samples[0][0], *samples[0][1:4], np.zeros(n, bool))
+    counter = CooldownCounter()
+    counter.start(samples[0][0], n)
     for t, x, y, level, airborne in samples[1:]:
         i, j, d = close_pairs(x, y, level, airborne, LOS_M)
         counter.update(t, i, j, d, airborne)
@@ -255,14 +287,16 @@ def test_cooldown_by_hand():
         counter.update(k * DT, np.array([0]), np.array([1]), np.array([100.0]),
                        np.ones(2, bool))
     assert counter.counts == {"los": 3.0, "nmac": 3.0}
-    # Agent 1 lands and takes off again: only its row (1, 0) is reset, so the next check counts
-    # the order (0, 1) if its cooldown has run out, but not (1, 0): half an event.
+    # Agent 1 lands and takes off again: its row (1, 0) and its column (0, 1) are reset, so the
+    # next check skips the pair in both orders (a row-only reset would count half an event).
     counter = CooldownCounter()
     counter.start(0.0, 2)
     counter.update(10.0, np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0),
                    np.array([True, False]))
     counter.update(20.0, np.array([0]), np.array([1]), np.array([500.0]), np.ones(2, bool))
-    assert counter.counts["los"] == 0.5
+    assert counter.counts["los"] == 0.0
+    counter.update(30.0, np.array([0]), np.array([1]), np.array([500.0]), np.ones(2, bool))
+    assert counter.counts["los"] == 1.0
 
 
 def test_a_long_jump_does_not_hide_or_flood_pairs():

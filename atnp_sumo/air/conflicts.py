@@ -320,14 +320,15 @@ class CooldownCounter:
     cooldown falls by the time since the last check (never below 0); an event is counted for
     each threshold the distance is strictly below while the cooldown is 0; a LOS event sets the
     pair's cooldown to ``cooldown_s`` (60 s); every agent on the ground at a step end has its row
-    (every pair ``(a, .)``) reset to ``ground_reset_s`` (20 s), so its first airborne check is
-    skipped (the initial fleet counts as on the ground). ``counts[name]`` is the number of
-    ordered events halved, as the authors report it (a float: the two orders of a pair can
-    differ, because only the grounded agent's row is reset).
+    *and its column* (every pair ``(a, .)`` and ``(., a)``) reset to ``ground_reset_s`` (20 s),
+    as the authors' ``event_cooldown[grounded] = 20; event_cooldown[:, grounded] = 20`` does, so
+    a pair's first check after either of its agents took off is skipped in both orders (the
+    initial fleet counts as on the ground). ``counts[name]`` is the number of ordered events
+    halved, as the authors report it.
 
-    The cooldown of ``(a, b)`` is whichever was set last, a LOS event or a ground reset of ``a``,
-    less the time elapsed since; it is kept sparsely (the pairs with a LOS cooldown, plus one
-    ground time per agent), so memory is linear in the fleet.
+    The cooldown of ``(a, b)`` is whichever was set last, a LOS event of the pair or a ground
+    reset of ``a`` or of ``b``, less the time elapsed since; it is kept sparsely (the pairs with a
+    LOS cooldown, plus one ground time per agent), so memory is linear in the fleet.
     """
 
     def __init__(self, thresholds: dict[str, float] | None = None, *, cooldown_s: float = 60.0,
@@ -364,9 +365,9 @@ class CooldownCounter:
         b = np.concatenate([j, i]).astype(np.int64)
         d = np.concatenate([d_end, d_end])
         keys = a * n + b
-        # Each ordered pair's cooldown now: from its LOS event or from a's last ground reset,
-        # whichever was set later (both fall at the same rate).
-        ground_t = self._ground_t[a]
+        # Each ordered pair's cooldown now: from its LOS event or from the last ground reset of
+        # either agent (a's row or b's column), whichever was set later (all fall at one rate).
+        ground_t = np.maximum(self._ground_t[a], self._ground_t[b])
         left = ground_t + self.ground_reset_s - t
         if self._keys.size:
             pos = np.minimum(np.searchsorted(self._keys, keys), self._keys.size - 1)
