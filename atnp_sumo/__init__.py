@@ -24,7 +24,7 @@ The command-line entry points stay at the top: ``run``, ``scenario``, ``sweep``,
 ``plot``, ``build``, ``config``. Importing this package needs neither SUMO nor ``SUMO_HOME``.
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = ["load_scenario", "run"]
 

@@ -12,8 +12,9 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "atnp_sumo"
 #: the core modules, and the package's own metadata (``__version__``, ``__file__``)
-CORE = {"errors", "files", "lifetime", "config", "__version__"}
-COMMANDS = {"run", "scenario", "sweep", "report", "plot", "replay", "build", "api", "__init__"}
+CORE = {"errors", "files", "lifetime", "config", "provenance", "__version__"}
+COMMANDS = {"run", "scenario", "sweep", "report", "plot", "replay", "build", "reproduce", "api",
+            "__init__"}
 #: package -> the packages it may import (besides itself)
 ALLOWED = {
     "core": {"core"},

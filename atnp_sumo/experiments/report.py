@@ -78,6 +78,7 @@ REPORT = "report.md"
 PLOTS = "plots"
 
 REQUIRED_COLUMNS = ("run_id", "status", "error", "wall_time_s")
+CODE_COLUMNS = ("commit", "dirty")
 # The first metric columns the sweep writes; the swept keys sit between these and wall_time_s.
 FIRST_METRIC_COLUMNS = ("sim_time_s", "real_time_factor")
 SEED = "seed"
@@ -251,6 +252,8 @@ class Run:
     settings: dict[str, object]
     metrics: dict[str, str]
     line: int
+    commit: str | None = None  # the code that made the run; None: unknown (no provenance)
+    dirty: bool | None = None
 
 
 @dataclass(frozen=True)
@@ -301,7 +304,10 @@ def read_results(path: str | Path) -> Results:
     if missing:
         raise InputError(f"missing column(s) {', '.join(missing)} (a sweep's results.csv starts "
                          f"with {', '.join(REQUIRED_COLUMNS)})", file=path)
-    first_key = header.index("wall_time_s") + 1
+    # the code columns (``commit``, ``dirty``) stand after ``wall_time_s`` where a sweep wrote
+    # them; a table from before provenance has none
+    code = {name: header.index(name) for name in CODE_COLUMNS if name in header}
+    first_key = max([header.index("wall_time_s"), *code.values()]) + 1
     metric_start = min((header.index(name) for name in FIRST_METRIC_COLUMNS if name in header),
                        default=len(header))
     key_positions = {name: i for i, name in enumerate(header[first_key:metric_start], first_key)}
@@ -318,7 +324,10 @@ def read_results(path: str | Path) -> Results:
             run_id=cells[fixed["run_id"]], status=cells[fixed["status"]],
             error=cells[fixed["error"]],
             settings={name: parse_setting(cells[i]) for name, i in key_positions.items()},
-            metrics={name: cells[i] for name, i in metric_positions.items()}, line=line))
+            metrics={name: cells[i] for name, i in metric_positions.items()}, line=line,
+            commit=cells[code["commit"]] or None if "commit" in code else None,
+            dirty={"true": True, "false": False}.get(cells[code["dirty"]])
+            if "dirty" in code else None))
     return Results(source=path, swept_keys=tuple(key_positions),
                    metric_columns=tuple(metric_positions), runs=tuple(runs))
 
@@ -636,7 +645,7 @@ def render_markdown(settings: ReportSettings, results: Results, groups: Sequence
             if metric_table.intro is not None:
                 lines += [metric_table.intro, ""]
             lines += _table_lines(layout, metric_table.metrics, metric_table.paper, full_n)
-            lines.append("")
+            lines += ["", *code_lines([run for group in groups for run in group.runs]), ""]
     lines += [f"- {note}" for note in notes]
     if notes:
         lines.append("")
@@ -665,6 +674,38 @@ def render_markdown(settings: ReportSettings, results: Results, groups: Sequence
                   for run in unfinished]
         lines.append("")
     return "\n".join(lines)
+
+
+def code_lines(runs: Sequence[Run]) -> list[str]:
+    """Which code made ``runs`` (a table's): one commit from a clean tree is named plainly;
+    several commits, a dirty tree or runs of unknown code are flagged loudly."""
+    commits: dict[str, int] = {}
+    for run in runs:
+        if run.commit:
+            commits[run.commit] = commits.get(run.commit, 0) + 1
+    unknown = sum(1 for run in runs if not run.commit)
+    dirty = sum(1 for run in runs if run.dirty)
+    if not runs:
+        return []
+    if len(commits) == 1 and not unknown and not dirty:
+        return [f"Made by commit `{next(iter(commits))[:12]}` (a clean tree), all "
+                f"{len(runs)} runs."]
+    lines = []
+    if len(commits) > 1:
+        named = ", ".join(f"`{commit[:12]}` ({n} runs)" for commit, n in
+                          sorted(commits.items(), key=lambda item: -item[1]))
+        lines.append(f"**Warning: this table mixes runs made by {len(commits)} commits: "
+                     f"{named}. Rerun it from one commit before comparing its cells.**")
+    elif commits:
+        lines.append(f"Made by commit `{next(iter(commits))[:12]}`.")
+    if dirty:
+        lines.append(f"**Warning: {dirty} of its {len(runs)} runs were made from a dirty tree "
+                     f"(code that differs from its commit): they may not reproduce.**")
+    if unknown:
+        lines.append(f"**Warning: {unknown} of its {len(runs)} runs name no commit (made "
+                     f"outside a git checkout, or before summaries had provenance): the code "
+                     f"behind them is unknown.**")
+    return lines
 
 
 def _short_cells(layout: Layout, metrics: Sequence[str], full_n: int,

@@ -59,7 +59,8 @@ from atnp_sumo.runs.airrun import SUMMARY
 RESULTS = "results.csv"
 SWEEP_COPY = "sweep.toml"
 LOGS = "logs"
-FIXED_COLUMNS = ("run_id", "status", "error", "wall_time_s")
+#: ``commit`` and ``dirty``: the code that made the run (its summary's provenance)
+FIXED_COLUMNS = ("run_id", "status", "error", "wall_time_s", "commit", "dirty")
 SWEEP_KEYS = ("scenario", "seeds", "set", "block", "report")
 
 
@@ -440,6 +441,7 @@ def results_csv_text(sweep: Sweep, rows: dict[str, dict]) -> str:
         row = rows.get(spec.run_id, {"status": "pending"})
         values = {"run_id": spec.run_id, "status": row["status"], "error": row.get("error"),
                   "wall_time_s": row.get("wall_time_s"), **row.get("metrics", {}),
+                  **row.get("code", {}),
                   **spec.settings}  # a swept column holds the setting, never a summary value
         writer.writerow([_cell(values.get(c)) for c in columns])
     return buffer.getvalue()
@@ -455,6 +457,32 @@ def write_results(directory: Path, sweep: Sweep, rows: dict[str, dict]) -> None:
 # Running a sweep
 
 
+_SCENARIO_LINE = re.compile(r"""^(scenario\s*=\s*)("[^"\\\n]*"|'[^'\n]*')""", re.MULTILINE)
+
+
+def sweep_copy_text(sweep: Sweep, directory: Path) -> str:
+    """The sweep file as the results folder keeps it: the same text, with the base scenario's
+    path made relative to ``directory`` so the copy alone names the runs (what
+    ``python -m atnp_sumo.reproduce DIR`` reruns). Falls back to the verbatim text when the
+    ``scenario`` line is not a plain string on a line of its own."""
+    text = sweep.source.read_text(encoding="utf-8")
+    target = sweep.scenario.directory.resolve()
+    relative = Path(os.path.relpath(target, directory.resolve())).as_posix()
+    head_end = re.search(r"^\s*\[", text, re.MULTILINE)  # the top-level keys come first
+    match = _SCENARIO_LINE.search(text, 0, head_end.start() if head_end else len(text))
+    if match is None:
+        return text
+    copy = (text[:match.start(2)] + json.dumps(relative) + text[match.end(2):])
+    import tomllib
+
+    try:
+        if (directory / tomllib.loads(copy)["scenario"]).resolve() != target:
+            return text
+    except (tomllib.TOMLDecodeError, KeyError, TypeError, OSError):
+        return text
+    return copy
+
+
 class Stop:
     """Ctrl-C / SIGTERM: no new runs; the ones in flight see ``requested`` within a second and
     stop after their current step."""
@@ -468,7 +496,17 @@ class Stop:
 
 def _row(result: dict) -> dict:
     return {"status": result["status"], "error": result["error"],
-            "wall_time_s": result["wall_time_s"], "metrics": summary_metrics(result["summary"])}
+            "wall_time_s": result["wall_time_s"], "metrics": summary_metrics(result["summary"]),
+            "code": summary_code(result["summary"])}
+
+
+def summary_code(summary: dict | None) -> dict[str, Any]:
+    """``{"commit", "dirty"}`` of the code that made a run (empty for a summary without
+    provenance: one from before provenance existed, or none at all)."""
+    block = (summary or {}).get("provenance")
+    if not isinstance(block, dict):
+        return {}
+    return {"commit": block.get("commit"), "dirty": block.get("dirty")}
 
 
 def _failure(exc: BaseException) -> dict:
@@ -502,7 +540,7 @@ def run_sweep(sweep: Sweep, directory: Path, *, workers: int = 1, scheduler: str
 def _run_sweep(sweep, directory, workers, scheduler, dask_local, timeout_s, quiet):
     from atnp_sumo.files import atomic_write_text
 
-    atomic_write_text(directory / SWEEP_COPY, sweep.source.read_text(encoding="utf-8"))
+    atomic_write_text(directory / SWEEP_COPY, sweep_copy_text(sweep, directory))
     rows: dict[str, dict] = {}
     todo: list[RunSpec] = []
     changed = 0
@@ -512,7 +550,8 @@ def _run_sweep(sweep, directory, workers, scheduler, dask_local, timeout_s, quie
         if status == "ok":
             rows[spec.run_id] = {"status": "ok", "error": "",
                                  "wall_time_s": summary.get("wall_time_s"),
-                                 "metrics": summary_metrics(summary)}
+                                 "metrics": summary_metrics(summary),
+                                 "code": summary_code(summary)}
         else:
             changed += status == "changed"
             todo.append(spec)

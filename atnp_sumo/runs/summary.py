@@ -8,6 +8,7 @@ from atnp_sumo import __version__
 from atnp_sumo.air.world import CANCELLED
 from atnp_sumo.config import Scenario
 from atnp_sumo.errors import InputError
+from atnp_sumo.provenance import provenance
 from atnp_sumo.runs.airrun import SUMMARY, AirRun
 from atnp_sumo.sumo.binaries import SumoError
 
@@ -21,6 +22,7 @@ def failed_summary(scenario: Scenario, written: list[str], error: BaseException,
         line = f"{type(error).__name__}: {line}"
     return {
         "atnp_sumo_version": __version__,
+        "provenance": provenance(),
         "scenario": str(scenario.directory),
         "seed": scenario["seed"],
         "config": scenario.flat(),
@@ -48,6 +50,7 @@ def run_summary(run: AirRun, written: list[str], *, interrupted: bool, wall_time
     sim_end = max(run.world.t, float((extra or {}).get("timing_s", {}).get("end_time_s", 0)))
     summary = {
         "atnp_sumo_version": __version__,
+        "provenance": provenance(),
         "scenario": str(run.scenario.directory),
         "seed": run.scenario["seed"],
         "config": run.scenario.flat(),

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from atnp_sumo.experiments.sweep import load_sweep
+
 PROJECT = Path(__file__).resolve().parents[2]
 TINY = """
 [set]
@@ -91,7 +93,10 @@ def test_a_two_by_two_sweep_on_a_dask_local_cluster(tmp_path):
     assert rows["proposed_seed2"]["control.assignment"] == "proposed"
     assert rows["proposed_seed2"]["seed"] == "2"
     assert rows["greedy_seed1"]["air.wait_mean_s"] != rows["greedy_seed2"]["air.wait_mean_s"]
-    assert (out / "sweep.toml").read_text() == path.read_text()
+    # the folder's copy names the same runs of the same scenario, from where it lies
+    copy = load_sweep(out / "sweep.toml")
+    assert copy.scenario.directory.resolve() == load_sweep(path).scenario.directory.resolve()
+    assert copy.runs == load_sweep(path).runs
     # the same runs on the local pool give the same results: a run is its seed, not its worker
     local = tmp_path / "local"
     assert sweep(path, "--workers", 2, "--output-dir", local).returncode == 0

@@ -1,0 +1,115 @@
+"""Provenance: what every summary says about the code that made it, the rule for a dirty tree,
+and how a report names the code behind its tables."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+
+import pytest
+
+from atnp_sumo import __version__
+from atnp_sumo.experiments.report import Run, code_lines
+from atnp_sumo.experiments.reproduce import choose_rows, compare, is_timing
+from atnp_sumo.provenance import git_state, provenance
+
+needs_git = pytest.mark.skipif(shutil.which("git") is None, reason="git is not installed")
+
+
+def test_the_block_has_every_key():
+    block = provenance()
+    assert set(block) >= {"version", "commit", "dirty", "python", "packages", "platform"}
+    assert block["version"] == __version__
+    assert set(block["packages"]) >= {"numpy", "scipy", "numba", "sumo"}
+    import numpy
+
+    assert block["packages"]["numpy"] == numpy.__version__
+    assert block["packages"]["sumo"]  # libsumo's version: the tests run with SUMO installed
+    assert block["commit"] is None or len(block["commit"]) == 40
+    assert block["dirty"] in (None, True, False)
+
+
+def git(repo, *args):
+    subprocess.run(["git", "-C", str(repo), *args], check=True, capture_output=True,
+                   env={"GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@example.org",
+                        "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@example.org",
+                        "HOME": str(repo), "PATH": "/usr/bin:/bin"})
+
+
+@needs_git
+def test_dirty_means_code_or_inputs_changed_not_results(tmp_path):
+    repo = tmp_path / "checkout"
+    for name in ("atnp_sumo/__init__.py", "scenarios/nyc/scenario.toml", "results/x/results.csv",
+                 "docs/a.md", "pyproject.toml"):
+        (repo / name).parent.mkdir(parents=True, exist_ok=True)
+        (repo / name).write_text("v1\n")
+    git(repo, "init", "-q")
+    git(repo, "add", ".")
+    git(repo, "commit", "-q", "-m", "one")
+    head = subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True,
+                          text=True, check=True).stdout.strip()
+    package = repo / "atnp_sumo"
+    assert git_state(package) == (head, False)
+    # a sweep rewriting its table in the checkout, or an edited doc: still clean
+    (repo / "results/x/results.csv").write_text("v2\n")
+    (repo / "docs/a.md").write_text("v2\n")
+    (repo / "results/x/run").mkdir()
+    assert git_state(package) == (head, False)
+    # code, an input, or a new untracked module: dirty
+    for name in ("atnp_sumo/__init__.py", "scenarios/nyc/scenario.toml", "pyproject.toml"):
+        original = (repo / name).read_text()
+        (repo / name).write_text("v2\n")
+        assert git_state(package) == (head, True), name
+        (repo / name).write_text(original)
+    (repo / "atnp_sumo/new.py").write_text("x = 1\n")
+    assert git_state(package) == (head, True)
+
+
+@needs_git
+def test_outside_a_checkout_there_is_no_commit(tmp_path):
+    package = tmp_path / "site-packages" / "atnp_sumo"
+    package.mkdir(parents=True)
+    (package / "__init__.py").write_text("")
+    assert git_state(package) == (None, None)
+    # a checkout that holds the folder but does not track the package (a venv inside a repo)
+    git(tmp_path, "init", "-q")
+    assert git_state(package) == (None, None)
+
+
+def run(commit, dirty=False, run_id="r"):
+    return Run(run_id=run_id, status="ok", error="", settings={}, metrics={}, line=2,
+               commit=commit, dirty=dirty)
+
+
+def test_a_report_names_the_code_behind_a_table():
+    clean = code_lines([run("a" * 40), run("a" * 40)])
+    assert clean == [f"Made by commit `{'a' * 12}` (a clean tree), all 2 runs."]
+    mixed = "\n".join(code_lines([run("a" * 40), run("b" * 40), run("b" * 40)]))
+    assert "Warning: this table mixes runs made by 2 commits" in mixed
+    assert f"`{'b' * 12}` (2 runs), `{'a' * 12}` (1 runs)" in mixed
+    dirty = "\n".join(code_lines([run("a" * 40), run("a" * 40, dirty=True)]))
+    assert "Warning: 1 of its 2 runs were made from a dirty tree" in dirty
+    unknown = "\n".join(code_lines([run(None), run("a" * 40)]))
+    assert "Warning: 1 of its 2 runs name no commit" in unknown
+
+
+def test_rows_are_drawn_by_the_seed():
+    rows = [run("a", run_id=f"r{i}") for i in range(10)]
+    rows[3] = Run("r3", "failed", "boom", {}, {}, 5)
+    first = [r.run_id for r in choose_rows(rows, 3, seed=7)]
+    assert first == [r.run_id for r in choose_rows(rows, 3, seed=7)]
+    assert len(set(first)) == 3 and "r3" not in first
+    assert first == sorted(first, key=lambda name: int(name[1:]))  # in the table's order
+    draws = {tuple(r.run_id for r in choose_rows(rows, 3, seed=s)) for s in range(20)}
+    assert len(draws) > 1
+    assert [r.run_id for r in choose_rows(rows, None, 0)] == [r.run_id for r in rows
+                                                              if r.status == "ok"]
+
+
+def test_compare_skips_wall_clock_figures_only():
+    assert is_timing("wall_time_s") and is_timing("real_time_factor")
+    assert is_timing("door_to_door.taxi_sizing_wall_s") and not is_timing("air.wait_mean_s")
+    recorded = {"air.wait_mean_s": "60.1", "real_time_factor": "300.0", "air.los_events": "3"}
+    fresh = {"air.wait_mean_s": "60.1", "real_time_factor": "280.0", "air.los_events": "4",
+             "air.nmac_events": "1"}
+    assert compare(recorded, fresh) == ["air.los_events: 3 -> 4", "air.nmac_events: (none) -> 1"]
