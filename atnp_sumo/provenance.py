@@ -10,11 +10,13 @@ differs from that commit: the package's own sources, the derived network and map
 scenarios, the sweep files and ``pyproject.toml`` (``RESULT_PATHS``; tracked changes and new
 untracked files alike). The results, docs, tests and benchmarks are left out: a sweep that
 rewrites its own ``results.csv`` in the checkout must not make its later runs "dirty".
+``code_digest`` tells two dirty trees apart: a sweep resumes only the runs whose code matches.
 """
 
 from __future__ import annotations
 
 import functools
+import hashlib
 import platform
 import subprocess
 from importlib import metadata
@@ -59,6 +61,29 @@ def git_state(package_dir: Path | None = None) -> tuple[str | None, bool | None]
     return commit.strip(), (None if status is None else bool(status.strip()))
 
 
+def code_digest(package_dir: Path | None = None) -> str | None:
+    """A digest of the code as it is, not as committed: the commit, the changes of the
+    ``RESULT_PATHS`` against it and the untracked files among them, so two runs from one dirty
+    tree match and runs from two different dirty trees do not. None outside a checkout."""
+    package_dir = Path(package_dir or Path(__file__).resolve().parent)
+    commit, dirty = git_state(package_dir)
+    if commit is None:
+        return None
+    digest = hashlib.sha256(commit.encode())
+    if dirty:
+        top = Path((_git(package_dir, "rev-parse", "--show-toplevel") or "").strip())
+        digest.update((_git(top, "diff", "HEAD", "--binary", "--", *RESULT_PATHS) or "").encode())
+        others = _git(top, "ls-files", "--others", "--exclude-standard", "-z", "--",
+                      *RESULT_PATHS) or ""
+        for name in sorted(filter(None, others.split("\0"))):
+            digest.update(name.encode() + b"\0")
+            try:
+                digest.update((top / name).read_bytes())
+            except OSError:
+                digest.update(b"(unreadable)")
+    return digest.hexdigest()[:16]
+
+
 def package_versions() -> dict[str, str | None]:
     versions: dict[str, str | None] = {}
     for name, distribution in PACKAGES.items():
@@ -77,6 +102,7 @@ def provenance() -> dict:
         "version": __version__,
         "commit": commit,
         "dirty": dirty,
+        "code_digest": code_digest(),
         "python": platform.python_version(),
         "packages": package_versions(),
         "platform": f"{platform.platform()} ({platform.machine()})",

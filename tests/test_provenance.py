@@ -11,14 +11,15 @@ import pytest
 from atnp_sumo import __version__
 from atnp_sumo.experiments.report import Run, code_lines
 from atnp_sumo.experiments.reproduce import choose_rows, compare, is_timing
-from atnp_sumo.provenance import git_state, provenance
+from atnp_sumo.provenance import code_digest, git_state, provenance
 
 needs_git = pytest.mark.skipif(shutil.which("git") is None, reason="git is not installed")
 
 
 def test_the_block_has_every_key():
     block = provenance()
-    assert set(block) >= {"version", "commit", "dirty", "python", "packages", "platform"}
+    assert set(block) >= {"version", "commit", "dirty", "code_digest", "python", "packages",
+                          "platform"}
     assert block["version"] == __version__
     assert set(block["packages"]) >= {"numpy", "scipy", "numba", "sumo"}
     import numpy
@@ -63,6 +64,16 @@ def test_dirty_means_code_or_inputs_changed_not_results(tmp_path):
         (repo / name).write_text(original)
     (repo / "atnp_sumo/new.py").write_text("x = 1\n")
     assert git_state(package) == (head, True)
+    # the digest tells one dirty tree from another, and a clean one from both
+    first = code_digest(package)
+    assert first == code_digest(package)
+    (repo / "atnp_sumo/new.py").write_text("x = 2\n")
+    second = code_digest(package)
+    assert second != first
+    (repo / "atnp_sumo/new.py").unlink()
+    assert code_digest(package) not in (first, second)
+    (repo / "results/x/results.csv").write_text("v3\n")  # results never change it
+    assert code_digest(package) == code_digest(package)
 
 
 @needs_git
@@ -113,3 +124,33 @@ def test_compare_skips_wall_clock_figures_only():
     fresh = {"air.wait_mean_s": "60.1", "real_time_factor": "280.0", "air.los_events": "4",
              "air.nmac_events": "1"}
     assert compare(recorded, fresh) == ["air.los_events: 3 -> 4", "air.nmac_events: (none) -> 1"]
+
+
+def test_the_trip_ratio_spread_is_pooled_over_trips_as_the_authors_compute_it():
+    import math
+
+    import numpy as np
+
+    from atnp_sumo.experiments import report
+
+    rng = np.random.default_rng(2)
+    trips = [rng.uniform(1.0, 3.0, k) for k in (5, 40, 1, 12)]  # per seed, the trips' ratios
+    trips.append(np.empty(0))  # a seed that delivered nobody across 2 d_land
+    columns = ("air.trip_ratio_paper", report.TRIP_SPREAD, report.TRIP_COUNT)
+    runs = [Run(f"s{i}", "ok", "", {}, {
+        columns[0]: repr(float(t.mean())) if len(t) else "",
+        columns[1]: repr(float(t.std())) if len(t) else "",
+        columns[2]: str(len(t))}, i + 2) for i, t in enumerate(trips)]
+    results = report.Results(source=__import__("pathlib").Path("results.csv"), swept_keys=(),
+                             metric_columns=columns, runs=tuple(runs))
+    stats = report.pooled_trip_stats(runs, results)
+    every = np.concatenate(trips)
+    assert math.isclose(stats.mean, float(every.mean()), rel_tol=1e-12)
+    assert math.isclose(stats.std, float(np.std(every)), rel_tol=1e-9)
+    assert stats.n == 4
+    # the spread over seeds of the per-seed means is another (smaller) number
+    assert stats.std > 2 * float(np.std([t.mean() for t in trips if len(t)]))
+    # a table from before the columns existed: no pooling
+    old = report.Results(source=results.source, swept_keys=(), metric_columns=columns[:1],
+                         runs=tuple(runs))
+    assert report.pooled_trip_stats(runs, old) is None

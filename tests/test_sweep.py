@@ -169,3 +169,24 @@ def test_a_swept_column_holds_the_setting_not_a_summary_value(tmp_path):
                                    "metrics": summary_metrics({"ground": {"taxis": 40}})}}
     table = list(csv.DictReader(io.StringIO(results_csv_text(sweep, rows))))
     assert [r["ground.taxis"] for r in table] == ["0", "5"]
+
+
+def test_a_summary_made_by_other_code_is_not_reused(tmp_path):
+    from atnp_sumo.experiments.sweep import same_code
+
+    code = {"version": "0.2.0", "commit": "a" * 40, "dirty": False, "code_digest": "d1"}
+    done = {"interrupted": False, "mode": "air", "air": {}, "status": "complete"}
+    for made, status in (
+            (dict(code), "ok"),
+            ({**code, "commit": "b" * 40}, "changed"),  # another commit
+            ({**code, "dirty": True, "code_digest": "d2"}, "changed"),  # another dirty tree
+            (None, "changed")):  # no provenance: code nobody can name
+        summary = {**done, **({"provenance": made} if made else {})}
+        (tmp_path / "summary.json").write_text(json.dumps(summary))
+        assert summary_status(tmp_path, None, code)[0] == status, made
+        assert summary_status(tmp_path)[0] == "ok"  # without code: settings only, as before
+    # outside a checkout the version is all there is to compare
+    loose = {"version": "0.2.0", "commit": None, "dirty": None, "code_digest": None}
+    assert same_code({"provenance": dict(loose)}, loose)
+    assert not same_code({"provenance": {**loose, "version": "0.1.0"}}, loose)
+    assert not same_code({"provenance": dict(code)}, loose)

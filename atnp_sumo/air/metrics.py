@@ -12,7 +12,9 @@
   ``los_per_agent_paper``, ``nmac_per_agent_paper``. ``trip_ratio_paper`` is the distance flown
   with the passenger over (straight distance between the vertiports - 2 d_land), averaged over
   the delivered passengers whose vertiports are more than 2 d_land apart (the others would
-  divide by zero or less; ``trip_ratio_paper_excluded`` counts them).
+  divide by zero or less; ``trip_ratio_paper_excluded`` counts them). ``trip_ratio_paper_std`` is
+  its spread over those trips (ddof 0) and ``trip_ratio_paper_trips`` their number, so a table
+  can pool the per-trip spread over seeds as the authors' ``np.std(trip_ratios)`` does.
 * **Passengers delivered per agent-hour**: deliveries / (agents x simulated hours).
 * **Wait**: from a passenger's arrival at its origin vertiport to its pickup. A passenger still
   waiting at the end counts with its wait so far (end time - arrival); one that has not yet
@@ -90,9 +92,13 @@ def air_metrics(world: AirWorld, los_events: int, nmac_events: int, *,
         out["nmac_per_agent_paper"] = float(cooldown["nmac"]) / n if n else None
     span = distance - 2.0 * world.params.landing_radius_m
     counted = span > 0
-    out["trip_ratio_paper"] = (_finite((pax.flown_m[delivered][counted] / span[counted]).mean())
-                               if counted.any() else None)
+    paper_ratio = pax.flown_m[delivered][counted] / span[counted]
+    out["trip_ratio_paper"] = _finite(paper_ratio.mean()) if counted.any() else None
     out["trip_ratio_paper_excluded"] = int((~counted).sum())
+    # the spread over trips (ddof 0) and their number: what pools the authors' per-trip
+    # np.std(trip_ratios) over several seeds (atnp_sumo.experiments.report)
+    out["trip_ratio_paper_std"] = _finite(paper_ratio.std()) if counted.any() else None
+    out["trip_ratio_paper_trips"] = int(counted.sum())
     return out
 
 

@@ -398,7 +398,43 @@ def group_runs(results: Results, metrics: Sequence[str]) -> list[Group]:
             if metric in results.metric_columns:
                 values = [_metric_value(run, metric, results.source) for run in group.runs]
                 group.stats[metric] = Stats.of([v for v in values if v is not None])
+        if paper.TRIP_RATIO_PAPER in metrics:
+            pooled = pooled_trip_stats(group.runs, results)
+            if pooled is not None:
+                group.stats[paper.TRIP_RATIO_PAPER] = pooled
     return list(groups.values())
+
+
+#: the columns that pool the paper-rule trip ratio over trips (see pooled_trip_stats)
+TRIP_SPREAD, TRIP_COUNT = f"{paper.TRIP_RATIO_PAPER}_std", f"{paper.TRIP_RATIO_PAPER}_trips"
+
+
+def pooled_trip_stats(runs: Sequence[Run], results: Results) -> Stats | None:
+    """The paper-rule trip ratio the authors' way: the mean and standard deviation (ddof 0) of
+    every trip of every seed pooled together, as their ``np.std(trip_ratios)`` over the trips of
+    all runs; ``n`` stays the number of seeds. Rebuilt from each run's mean, spread and trip
+    count; None when a run lacks them (a table from before they were written), and the cell
+    then shows the spread over seeds."""
+    if TRIP_SPREAD not in results.metric_columns or TRIP_COUNT not in results.metric_columns:
+        return None
+    total = first = second = 0.0
+    seeds = 0
+    for run in runs:
+        mean = _metric_value(run, paper.TRIP_RATIO_PAPER, results.source)
+        spread = _metric_value(run, TRIP_SPREAD, results.source)
+        count = _metric_value(run, TRIP_COUNT, results.source)
+        if count == 0:
+            continue  # no trip counted: nothing to pool
+        if mean is None or spread is None or count is None:
+            return None
+        total += count
+        first += count * mean
+        second += count * (spread ** 2 + mean ** 2)
+        seeds += 1
+    if total == 0:
+        return None
+    mean = first / total
+    return Stats(mean, math.sqrt(max(second / total - mean ** 2, 0.0)), seeds)
 
 
 def _ordered_values(groups: Sequence[Group], key: str) -> list[object]:
@@ -635,6 +671,10 @@ def render_markdown(settings: ReportSettings, results: Results, groups: Sequence
             explain += (f" \"(paper m ± s)\" is the published value for the same setting in "
                         f"the paper's table \"{table.caption}\" ({table.label}); cells the "
                         f"paper did not run have none.")
+        if paper.TRIP_RATIO_PAPER in shown_metrics and TRIP_SPREAD in results.metric_columns:
+            explain += (f" The {metric_label(paper.TRIP_RATIO_PAPER).lower()} under the "
+                        f"paper's rule is instead the mean ± std of every trip of every seed "
+                        f"pooled, as the authors' np.std(trip_ratios) computes it.")
         explain += (" Decimals as in the paper: 3 for rates and the trip ratio, 1 for "
                     "passengers per hour, 0 for seconds.")
         lines += [explain, ""]

@@ -54,6 +54,7 @@ from typing import Any
 from atnp_sumo.config import SCHEMA, Scenario, load_scenario
 from atnp_sumo.errors import CommandLineParser, InputError, read_toml
 from atnp_sumo.lifetime import PARENT_ENV
+from atnp_sumo.provenance import provenance
 from atnp_sumo.runs.airrun import SUMMARY
 
 RESULTS = "results.csv"
@@ -271,13 +272,28 @@ def run_command(scenario_dir: Path, out_dir: Path, settings: dict[str, Any]) -> 
     return command
 
 
-def summary_status(out_dir: Path, expected: dict[str, Any] | None = None
-                   ) -> tuple[str, dict | None]:
+def same_code(summary: dict, code: dict) -> bool:
+    """Whether ``summary`` was made by the code ``code`` describes (a :func:`provenance` block):
+    the same commit and code digest, or, outside a checkout, the same version. A summary
+    without provenance was made by code nobody can name."""
+    made = summary.get("provenance")
+    if not isinstance(made, dict):
+        return False
+    if code.get("commit") is None:
+        return made.get("commit") is None and made.get("version") == code.get("version")
+    return (made.get("commit"), made.get("code_digest")) == (code["commit"],
+                                                              code.get("code_digest"))
+
+
+def summary_status(out_dir: Path, expected: dict[str, Any] | None = None,
+                   code: dict | None = None) -> tuple[str, dict | None]:
     """("ok", summary) for a run whose summary is complete, else ("missing" | "failed" |
     "interrupted" | "changed", whatever summary there is). ``expected``: the run's resolved
     settings (:meth:`Scenario.flat`); a summary made with other settings (the sweep file or the base
     scenario changed since) is "changed". A key the summary lacks counts as its default: it did
-    not exist yet when the run was made."""
+    not exist yet when the run was made. ``code``: the provenance of the code the sweep runs; a
+    summary made by other code (another commit, another dirty tree, or no provenance) is
+    "changed" too, so a table never mixes rows of two versions of the code."""
     try:
         summary = json.loads((out_dir / SUMMARY).read_text(encoding="utf-8"))
     except (OSError, ValueError):
@@ -310,6 +326,8 @@ def summary_status(out_dir: Path, expected: dict[str, Any] | None = None
                 and name in SCHEMA[section] else None
             if stored.get(key, default) != value:
                 return "changed", summary
+    if code is not None and not same_code(summary, code):
+        return "changed", summary
     return "ok", summary
 
 
@@ -544,9 +562,10 @@ def _run_sweep(sweep, directory, workers, scheduler, dask_local, timeout_s, quie
     rows: dict[str, dict] = {}
     todo: list[RunSpec] = []
     changed = 0
+    code = provenance()  # the runs are this process's code (their PYTHONPATH is this project)
     for spec in sweep.runs:
         expected = sweep.scenario.with_overrides(spec.settings).flat()
-        status, summary = summary_status(directory / spec.run_id, expected)
+        status, summary = summary_status(directory / spec.run_id, expected, code)
         if status == "ok":
             rows[spec.run_id] = {"status": "ok", "error": "",
                                  "wall_time_s": summary.get("wall_time_s"),
@@ -559,7 +578,8 @@ def _run_sweep(sweep, directory, workers, scheduler, dask_local, timeout_s, quie
     say = (lambda text: None) if quiet else (lambda text: print(text, flush=True))
     say(f"{sweep.source.name}: {len(sweep.runs)} runs, {len(sweep.runs) - len(todo)} already "
         f"done, {len(todo)} to run -> {directory}"
-        + (f" ({changed} made with other settings: run again)" if changed else ""))
+        + (f" ({changed} made with other settings or other code: run again)"
+           if changed else ""))
     if not todo:
         return rows
     lock = threading.Lock()
