@@ -7,7 +7,7 @@ each row and ``python -m atnp_sumo.reproduce`` can tell a changed result from ch
 ``commit`` is the commit of the git checkout this package is imported from (null when it is
 installed outside one, or git is missing). ``dirty`` is true when anything that changes a result
 differs from that commit: the package's own sources, the derived network and map files, the
-scenarios, the sweep files and ``pyproject.toml`` (``RESULT_PATHS``; tracked changes and new
+scenarios and ``pyproject.toml`` (``RESULT_PATHS``; tracked changes and new
 untracked files alike). The results, docs, tests and benchmarks are left out: a sweep that
 rewrites its own ``results.csv`` in the checkout must not make its later runs "dirty".
 ``code_digest`` tells two dirty trees apart: a sweep resumes only the runs whose code matches.
@@ -25,7 +25,7 @@ from pathlib import Path
 from atnp_sumo import __version__
 
 #: the paths of a checkout whose changes change a result (see the module docstring)
-RESULT_PATHS = ("atnp_sumo", "networks", "scenarios", "experiments", "pyproject.toml")
+RESULT_PATHS = ("atnp_sumo", "networks", "scenarios", "pyproject.toml")
 
 #: the distributions a summary names (``sumo`` is libsumo's, the engine that runs the ground)
 PACKAGES = {"numpy": "numpy", "scipy": "scipy", "numba": "numba", "sumo": "libsumo",

@@ -170,8 +170,9 @@ def test_the_header_names_the_rule_of_each_row(sweep_dir):
         "- **Avg wait time (s)**, both rules: mean wait from a passenger's arrival at its "
         "vertiport to its pickup (one still waiting at the end counts with its wait so far)",
         "- **Max wait time (s)**, both rules: the longest of those waits",
-        "- **Trip ratio**, paper's rule: distance flown with the passenger over (straight "
-        "distance between the vertiports − 2 × landing radius)",
+        "- **Trip ratio**, paper's rule: cruise speed × time with the passenger on board "
+        "(holding included, as the authors count it) over (straight distance between the "
+        "vertiports − 2 × landing radius)",
         "- **NMACs / (hr agent)**, our rule: NMAC encounters in continuous time (closest "
         "approach inside each step; a pair counts once until it separates again), per agent "
         "per simulated hour",

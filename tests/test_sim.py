@@ -253,11 +253,21 @@ def test_the_three_conflict_counts_of_a_busy_run_against_their_references():
 def test_trip_ratio_by_the_papers_rule_on_straight_flights():
     from atnp_sumo.air.metrics import air_metrics
 
-    # 20 km flown straight, the landing hop included: 20,000 / (20,000 - 2 x 1,700).
+    # 20 km flown straight. The authors' trip distance is speed x time on board: the shortest
+    # flight, (floor((20,000 - 1,700) / 900) + 2) x 10 s = 220 s, at 90 m/s, over
+    # 20,000 - 2 x 1,700; the distance flown, the landing hop included, is 20 km.
     w = world([0, 20_000], [0, 0], [0], [5.0], [0], [1])
     run(AirTaxiSim(w, GreedyAssignment(), SingleLevel(), GreedyTrajectory()))
     m = air_metrics(w, 0, 0)
-    assert m["trip_ratio_paper"] == pytest.approx(20_000 / 16_600)
+    assert m["trip_ratio_paper"] == pytest.approx(90.0 * 220.0 / 16_600)
+    assert m["trip_ratio_paper_flown"] == pytest.approx(20_000 / 16_600)
+    assert m["trip_ratio_paper_std"] == 0.0 and m["trip_ratio_paper_trips"] == 1
+    # 100 s held on the ground with the passenger on board count in the authors' distance
+    # (their agent adds speed x dt every step it carries one), not in the distance flown
+    w.passengers.pickup_s[0] -= 100.0
+    held = air_metrics(w, 0, 0)
+    assert held["trip_ratio_paper"] == pytest.approx(90.0 * 320.0 / 16_600)
+    assert held["trip_ratio_paper_flown"] == m["trip_ratio_paper_flown"]
     assert m["trip_ratio_mean"] == 1.0 and m["trip_ratio_paper_excluded"] == 0
     # a 3 km route is shorter than 2 d_land: left out of the paper's ratio and counted
     w = world([0, 3_000], [0, 0], [0], [5.0], [0], [1])

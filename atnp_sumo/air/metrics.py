@@ -9,10 +9,14 @@
   ``los_events_cooldown`` / ``nmac_events_cooldown`` count with the authors' pair cooldown
   (:class:`~atnp_sumo.air.conflicts.CooldownCounter`, halved ordered-pair events), and the paper's
   tables' "per (hr agent)" columns are those counts **divided by the number of agents only**:
-  ``los_per_agent_paper``, ``nmac_per_agent_paper``. ``trip_ratio_paper`` is the distance flown
-  with the passenger over (straight distance between the vertiports - 2 d_land), averaged over
-  the delivered passengers whose vertiports are more than 2 d_land apart (the others would
-  divide by zero or less; ``trip_ratio_paper_excluded`` counts them). ``trip_ratio_paper_std`` is
+  ``los_per_agent_paper``, ``nmac_per_agent_paper``. ``trip_ratio_paper`` is the authors' trip
+  distance, the cruise speed times the time the passenger is on board (their agent adds
+  ``speed x dt`` every step it carries one, holding on the ground included), over (straight
+  distance between the vertiports - 2 d_land), averaged over the delivered passengers whose
+  vertiports are more than 2 d_land apart (the others would divide by zero or less;
+  ``trip_ratio_paper_excluded`` counts them). ``trip_ratio_paper_flown`` puts the distance
+  really flown with the passenger over the same denominator (what ``trip_ratio_paper`` was
+  before version 0.2.0: blind to holding). ``trip_ratio_paper_std`` is
   its spread over those trips (ddof 0) and ``trip_ratio_paper_trips`` their number, so a table
   can pool the per-trip spread over seeds as the authors' ``np.std(trip_ratios)`` does.
 * **Passengers delivered per agent-hour**: deliveries / (agents x simulated hours).
@@ -92,8 +96,13 @@ def air_metrics(world: AirWorld, los_events: int, nmac_events: int, *,
         out["nmac_per_agent_paper"] = float(cooldown["nmac"]) / n if n else None
     span = distance - 2.0 * world.params.landing_radius_m
     counted = span > 0
-    paper_ratio = pax.flown_m[delivered][counted] / span[counted]
+    # The authors' trip distance is the cruise speed times every step the passenger is on board,
+    # on the ground (holding) included: their agent adds speed x dt each step it carries one.
+    paper_ratio = world.params.speed_m_s * ride_s[counted] / span[counted]
     out["trip_ratio_paper"] = _finite(paper_ratio.mean()) if counted.any() else None
+    out["trip_ratio_paper_flown"] = (_finite((pax.flown_m[delivered][counted]
+                                              / span[counted]).mean())
+                                     if counted.any() else None)
     out["trip_ratio_paper_excluded"] = int((~counted).sum())
     # the spread over trips (ddof 0) and their number: what pools the authors' per-trip
     # np.std(trip_ratios) over several seeds (atnp_sumo.experiments.report)

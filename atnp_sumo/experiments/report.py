@@ -126,9 +126,10 @@ RULES: dict[str, tuple[str, str]] = {
                                   "pickup (one still waiting at the end counts with its wait "
                                   "so far)"),
     paper.WAIT_MAX: (BOTH_RULES, "the longest of those waits"),
-    paper.TRIP_RATIO_PAPER: (PAPER_RULE, "distance flown with the passenger over (straight "
-                                         "distance between the vertiports − 2 × landing "
-                                         "radius)"),
+    paper.TRIP_RATIO_PAPER: (PAPER_RULE, "cruise speed × time with the passenger on board "
+                                         "(holding included, as the authors count it) over "
+                                         "(straight distance between the vertiports − 2 × "
+                                         "landing radius)"),
     paper.NMAC: (OUR_RULE, "NMAC encounters in continuous time (closest approach inside each "
                            "step; a pair counts once until it separates again), per agent per "
                            "simulated hour"),
