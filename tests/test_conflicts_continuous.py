@@ -322,3 +322,109 @@ def test_a_long_jump_does_not_hide_or_flood_pairs():
     pairs = set(zip(got.i.tolist(), got.j.tolist(), strict=True))
     assert set(want) <= pairs
     assert any(i == 0 for i, _ in pairs)  # the jumper's pairs are found
+
+
+# ----------------------------------------------------------------------------------------------
+# The compiled sweep against the tree-based reference: every number bit-identical
+
+
+def _assert_same_pairs(got, want):
+    for name in ("i", "j", "d_min", "d_end", "s", "x", "y", "across"):
+        a, b = getattr(got, name), getattr(want, name)
+        assert a.dtype == b.dtype, name
+        np.testing.assert_array_equal(a, b, err_msg=name)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_the_compiled_sweep_is_the_reference_bit_for_bit(seed):
+    from atnp_sumo.air.conflicts import swept_pairs, swept_pairs_reference
+
+    rng = np.random.default_rng(seed)
+    n = [40, 150, 400, 1200][seed]
+    side = [4000.0, 9000.0, 12000.0, 20000.0][seed]
+    x0, y0 = rng.uniform(0, side, n), rng.uniform(-side, 0, n)  # negative cells too
+    h = rng.uniform(-np.pi, np.pi, n)
+    step = rng.uniform(890.0, 900.0, n)
+    x1, y1 = x0 + step * np.cos(h), y0 + step * np.sin(h)
+    jumpers = rng.choice(n, size=max(1, n // 80), replace=False)  # a few long segments
+    x1[jumpers] += rng.uniform(-30_000, 30_000, jumpers.size)
+    level = rng.integers(0, 3, n)
+    airborne = rng.random(n) < 0.9
+    across = rng.random(n) < 0.85  # some took off this step: seen at the end only
+    x0[~airborne] = np.nan  # positions of grounded agents are ignored
+    x1[~airborne] = np.nan
+    for radius in (LOS_M, NMAC_M, 3000.0):
+        want = swept_pairs_reference(x0, y0, x1, y1, level, airborne, across, radius)
+        got = swept_pairs(x0, y0, x1, y1, level, airborne, across, radius)
+        assert len(want.i) > 0
+        _assert_same_pairs(got, want)
+
+
+def test_the_compiled_sweep_in_a_formation():
+    # 100 aircraft leaving one vertiport together: every pair is a candidate
+    from atnp_sumo.air.conflicts import swept_pairs, swept_pairs_reference
+
+    rng = np.random.default_rng(8)
+    n = 300
+    x0, y0 = rng.normal(0, 300, n), rng.normal(0, 300, n)
+    heading = 0.3 + rng.normal(0, 0.02, n)
+    x1, y1 = x0 + 900 * np.cos(heading), y0 + 900 * np.sin(heading)
+    level, airborne = np.zeros(n, np.int64), np.ones(n, bool)
+    want = swept_pairs_reference(x0, y0, x1, y1, level, airborne, airborne, LOS_M)
+    got = swept_pairs(x0, y0, x1, y1, level, airborne, airborne, LOS_M)
+    assert len(want.i) > n * (n - 1) / 4
+    _assert_same_pairs(got, want)
+
+
+def test_the_compiled_sweep_falls_back_beyond_its_grid():
+    from atnp_sumo.air.conflicts import swept_pairs, swept_pairs_reference
+
+    x = np.array([0.0, 500.0, 5e12])
+    y = np.array([0.0, 0.0, 0.0])
+    level, airborne = np.zeros(3, np.int64), np.ones(3, bool)
+    want = swept_pairs_reference(x, y, x, y, level, airborne, airborne, LOS_M)
+    _assert_same_pairs(swept_pairs(x, y, x, y, level, airborne, airborne, LOS_M), want)
+    assert want.i.tolist() == [0] and want.j.tolist() == [1]
+
+
+def test_numbas_hypot_is_numpys():
+    # the compiled sweep's distances are numba's np.hypot: the same C library call as numpy's
+    from numba import njit
+
+    @njit
+    def hypots(a, b):
+        out = np.empty(a.size)
+        for k in range(a.size):
+            out[k] = np.hypot(a[k], b[k])
+        return out
+
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(0, 1000, 200_000), rng.normal(0, 1000, 200_000)
+    np.testing.assert_array_equal(hypots(a, b), np.hypot(a, b))
+
+
+def test_the_tracker_counts_with_the_reference_sweep(monkeypatch):
+    # A whole tracked sequence, compiled and reference: the same events, the same counts.
+    from atnp_sumo.air import conflicts
+
+    rng = np.random.default_rng(12)
+    samples = random_traffic(rng, n=120, steps=30, levels=2, side=7000.0)
+
+    def track():
+        tracker, counter = EncounterTracker(), CooldownCounter()
+        counter.start(0.0, 120)
+        events = []
+        for t, x, y, level, airborne in samples:
+            found = tracker.update(t, x, y, level, airborne)
+            pairs = tracker.last_pairs
+            close = pairs.d_end < LOS_M
+            counter.update(t, pairs.i[close], pairs.j[close], pairs.d_end[close], airborne)
+            events.append({name: (e.t.tolist(), e.i.tolist(), e.j.tolist(), e.distance.tolist())
+                           for name, e in found.items()})
+        return tracker.counts, tracker.sampled_counts, counter.counts, events
+
+    compiled = track()
+    monkeypatch.setattr(conflicts, "swept_pairs", conflicts.swept_pairs_reference)
+    reference = track()
+    assert compiled == reference
+    assert compiled[0]["los"] > 10

@@ -38,6 +38,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from atnp_sumo.air.conflicts_kernel import (
+    _SPAN,
+    cooldown_step,
+    sorted_member,
+    swept_candidates_and_geometry,
+)
+
 LOS_M = 926.0  # [m] loss of separation: 0.5 nautical mile
 NMAC_M = 150.0  # [m] near mid-air collision: the paper's 0.15 km (500 ft is 152.4 m)
 DEFAULT_THRESHOLDS = {"los": LOS_M, "nmac": NMAC_M}
@@ -127,20 +134,49 @@ class StepPairs:
     across: np.ndarray
 
 
-def swept_pairs(x0, y0, x1, y1, level, airborne, across, radius: float) -> StepPairs:
-    """The pairs whose separation over one step falls strictly below ``radius`` [m].
-
-    ``(x0, y0)`` are the positions at the step's start, ``(x1, y1)`` at its end; ``airborne`` and
-    ``level`` describe the end. Agents with ``across`` False (not airborne on this level at the
-    start) are taken at their end position for the whole step. Exact for straight constant-speed
-    motion between the two samples.
-    """
+def _segments(x0, y0, x1, y1, level, airborne, across):
     x1, y1, level, airborne = _check_fleet(x1, y1, level, airborne)
     across = np.asarray(across, dtype=bool) & airborne
     sx = np.where(across, np.asarray(x0, np.float64), x1)
     sy = np.where(across, np.asarray(y0, np.float64), y1)
     if not (np.isfinite(sx[airborne]).all() and np.isfinite(sy[airborne]).all()):
         raise ValueError("start positions of agents airborne across the step must be finite")
+    return sx, sy, x1, y1, level, airborne, across
+
+
+def swept_pairs(x0, y0, x1, y1, level, airborne, across, radius: float) -> StepPairs:
+    """The pairs whose separation over one step falls strictly below ``radius`` [m].
+
+    ``(x0, y0)`` are the positions at the step's start, ``(x1, y1)`` at its end; ``airborne`` and
+    ``level`` describe the end. Agents with ``across`` False (not airborne on this level at the
+    start) are taken at their end position for the whole step. Exact for straight constant-speed
+    motion between the two samples. Compiled (:mod:`atnp_sumo.air.conflicts_kernel`); every
+    number is bit-identical to :func:`swept_pairs_reference`.
+    """
+    sx, sy, x1, y1, level, airborne, across = _segments(x0, y0, x1, y1, level, airborne, across)
+    half = np.hypot(x1 - sx, y1 - sy) / 2.0
+    h = half[airborne]
+    if h.size < 2:
+        f, k = np.empty(0, np.float64), np.empty(0, np.int64)
+        return StepPairs(k, k, f, f, f, f, f, np.empty(0, bool))
+    # The grid covers the usual segments (one step long, give or take rounding); the longer
+    # ones, a jump between samples, are checked against their whole level.
+    usual = min(float(h.max()),
+                float(np.percentile(h, 99)) * (1 + 1e-6) if h.size >= 100 else np.inf)
+    cell = (radius + 2.0 * usual) * (1.0 + 1e-9) + 1e-6
+    reach = max(float(np.abs((sx + x1)[airborne]).max()),
+                float(np.abs((sy + y1)[airborne]).max())) / 2.0 / cell
+    if reach >= int(_SPAN) - 2 or int(level[airborne].max()) >= 1 << 20:
+        # beyond the grid's keys (a fleet millions of kilometres wide): the tree's way
+        return swept_pairs_reference(x0, y0, x1, y1, level, airborne, across, radius)
+    return StepPairs(*swept_candidates_and_geometry(sx, sy, x1, y1, level, airborne, across,
+                                                    half, usual, float(radius)))
+
+
+def swept_pairs_reference(x0, y0, x1, y1, level, airborne, across, radius: float) -> StepPairs:
+    """:func:`swept_pairs` with one ``cKDTree`` per level in numpy: the compiled version's
+    oracle in the tests and its fallback for coordinates beyond its grid."""
+    sx, sy, x1, y1, level, airborne, across = _segments(x0, y0, x1, y1, level, airborne, across)
     mx, my = (sx + x1) / 2.0, (sy + y1) / 2.0
     half = np.hypot(x1 - sx, y1 - sy) / 2.0
     n = x1.size
@@ -283,11 +319,7 @@ class EncounterTracker:
         events = {}
         for name, threshold in self.thresholds.items():
             inside_end = pairs.d_end < threshold
-            before = self._active[name]
-            pos = np.searchsorted(before, keys)
-            was = np.zeros(keys.size, dtype=bool)
-            hit = pos < before.size
-            was[hit] = before[pos[hit]] == keys[hit]
+            was = sorted_member(keys, self._active[name])
             self.sampled_counts[name] += int((inside_end & ~was).sum())
             if self.continuous:
                 # Inside at the start and still on the level: the same encounter goes on.
@@ -340,7 +372,7 @@ class CooldownCounter:
         self.cooldown_s = float(cooldown_s)
         self.ground_reset_s = float(ground_reset_s)
         self.ordered = {name: 0 for name in self.thresholds}
-        self._keys = np.empty(0, np.int64)  # ordered pair keys a * n + b with a LOS time
+        self._keys = np.empty(0, np.int64)  # unordered pair keys a * n + b (a < b), sorted
         self._los_t = np.empty(0, np.float64)
         self._ground_t: np.ndarray | None = None  # last step end each agent was on the ground
         self._n: int | None = None
@@ -361,34 +393,22 @@ class CooldownCounter:
         if self._n is None:
             raise ValueError("call start() with the run's first time before the first update")
         n = self._n
-        a = np.concatenate([i, j]).astype(np.int64)
-        b = np.concatenate([j, i]).astype(np.int64)
-        d = np.concatenate([d_end, d_end])
-        keys = a * n + b
-        # Each ordered pair's cooldown now: from its LOS event or from the last ground reset of
-        # either agent (a's row or b's column), whichever was set later (all fall at one rate).
-        ground_t = np.maximum(self._ground_t[a], self._ground_t[b])
-        left = ground_t + self.ground_reset_s - t
-        if self._keys.size:
-            pos = np.minimum(np.searchsorted(self._keys, keys), self._keys.size - 1)
-            has = self._keys[pos] == keys
-            los_t = np.where(has, self._los_t[pos], -np.inf)
-            later = los_t > ground_t
-            left = np.where(later, los_t + self.cooldown_s - t, left)
-        ready = left <= 1e-9 * max(1.0, abs(t))
-        for name, threshold in self.thresholds.items():
-            self.ordered[name] += int((ready & (d < threshold)).sum())
-        fresh = ready & (d < self.thresholds[self.los])
-        if fresh.any():
-            merged = np.concatenate([self._keys, keys[fresh]])
-            times = np.concatenate([self._los_t, np.full(int(fresh.sum()), float(t))])
-            order = np.lexsort((times, merged))
-            merged, times = merged[order], times[order]
-            last = np.append(merged[1:] != merged[:-1], True)  # the newest time per key
-            self._keys, self._los_t = merged[last], times[last]
-        # Forget the LOS times whose cooldown has run out (they can never matter again).
-        alive = self._los_t + self.cooldown_s - t > 0
-        self._keys, self._los_t = self._keys[alive], self._los_t[alive]
+        i = np.asarray(i, np.int64)
+        j = np.asarray(j, np.int64)
+        d = np.asarray(d_end, np.float64)
+        keys = i * n + j
+        if keys.size > 1 and not (keys[1:] > keys[:-1]).all():
+            order = np.argsort(keys, kind="stable")
+            i, j, d, keys = i[order], j[order], d[order], keys[order]
+        names = list(self.thresholds)
+        # Every reset is symmetric (a LOS sets both orders, a ground reset a row and a column),
+        # so both orders of a pair count alike: one unordered check, counted twice.
+        events, self._keys, self._los_t = cooldown_step(
+            float(t), keys, i, j, d, self._ground_t, self._keys, self._los_t,
+            np.array([self.thresholds[name] for name in names], np.float64),
+            names.index(self.los), self.ground_reset_s, self.cooldown_s)
+        for k, name in enumerate(names):
+            self.ordered[name] += 2 * int(events[k])
         self._ground_t[~airborne] = float(t)
 
 
