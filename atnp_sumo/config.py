@@ -293,7 +293,8 @@ class Scenario:
                 continue
             section, _, key = dotted.rpartition(".")
             if section not in SCHEMA or key not in SCHEMA[section]:
-                raise InputError("unknown setting", file=origin, key=dotted, value=value)
+                raise InputError("unknown setting" + _did_you_mean(dotted), file=origin,
+                                 key=dotted, value=value)
             values[section][key] = _check(SCHEMA[section][key], value, origin, dotted)
         return Scenario(self.directory, self.source, values)
 
@@ -301,6 +302,15 @@ class Scenario:
         """``{"air.agents": 40, ...}``: every resolved setting, for summaries and sweeps."""
         return {(f"{s}.{k}" if s else k): v for s, keys in self.values.items()
                 for k, v in keys.items()}
+
+
+def _did_you_mean(dotted: str) -> str:
+    """`` (did you mean air.agents?)`` for the closest known dotted key, or nothing."""
+    import difflib
+
+    known = [f"{s}.{k}" if s else k for s, keys in SCHEMA.items() for k in keys]
+    close = difflib.get_close_matches(dotted, known, n=1, cutoff=0.75)
+    return f" (did you mean {close[0]}?)" if close else ""
 
 
 def _check(spec: Key, value: Any, source: str | Path, dotted: str) -> Any:
@@ -355,9 +365,9 @@ def parse_scenario(data: dict, *, source: Path, directory: Path) -> Scenario:
                                  key=f"[{name}]", value=None)
             for key, value in entry.items():
                 if key not in SCHEMA[name]:
-                    raise InputError(f"unknown key in [{name}] (expected one of "
-                                     f"{', '.join(SCHEMA[name])})", file=source,
-                                     key=f"{name}.{key}", value=value)
+                    raise InputError(f"unknown key in [{name}]{_did_you_mean(f'{name}.{key}')}"
+                                     f" (expected one of {', '.join(SCHEMA[name])})",
+                                     file=source, key=f"{name}.{key}", value=value)
                 values[name][key] = _check(SCHEMA[name][key], value, source, f"{name}.{key}")
         elif name in SCHEMA[""]:
             values[""][name] = _check(SCHEMA[""][name], entry, source, name)

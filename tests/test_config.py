@@ -76,3 +76,25 @@ def test_every_key_is_documented():
         for key in keys:
             dotted = f"{section}.{key}" if section else key
             assert re.search(rf"`{re.escape(dotted)}`", doc), dotted
+
+
+@pytest.mark.parametrize(("where", "dotted", "suggested"), [
+    ("set", "air.agent", "air.agents"), ("set", "control.asignment", "control.assignment"),
+    ("file", "air.agnets", "air.agents"), ("set", "foo.bar", None),
+    ("set", "demand.pasengers", "demand.passengers")])
+def test_a_misspelled_key_gets_the_closest_one(tmp_path, where, dotted, suggested):
+    section, _, key = dotted.rpartition(".")
+    if where == "file":
+        write(tmp_path, f'region = "nyc"\n[{section}]\n{key} = 3\n')
+        with pytest.raises(InputError) as caught:
+            load_scenario(tmp_path)
+    else:
+        base = load_scenario(PROJECT / "scenarios" / "nyc")
+        with pytest.raises(InputError) as caught:
+            base.with_overrides({dotted: 3})
+    text = str(caught.value)
+    if suggested is None:
+        assert "did you mean" not in text
+    else:
+        assert f"(did you mean {suggested}?)" in text
+    assert "\n" not in text
