@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 from pathlib import Path
 
 
@@ -72,3 +73,16 @@ class CommandLineParser(argparse.ArgumentParser):
 
     def error(self, message: str):
         self.exit(2, f"error: {message} (see {self.prog} --help)\n")
+
+    def format_help(self) -> str:
+        # The descriptions are the modules' docstrings, written for Sphinx: show them as text.
+        return plain_text(super().format_help())
+
+
+_ROLE = re.compile(r":(?:mod|func|class|meth|attr|data|obj|exc|ref):`~?([^`<]*?)(?:\s*<[^>]*>)?`")
+
+
+def plain_text(text: str) -> str:
+    """reST markup as plain text: ``:mod:`a.b``` -> ``a.b``, double backticks -> nothing."""
+    text = _ROLE.sub(lambda m: m.group(1), text)
+    return text.replace("``", "")

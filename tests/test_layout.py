@@ -114,12 +114,25 @@ def test_every_package_says_what_it_owns_and_may_import():
 
 
 @pytest.mark.parametrize("command", ["run", "scenario", "sweep", "report", "plot", "build",
-                                     "config"])
+                                     "replay", "reproduce", "config"])
 def test_the_command_lines_answer_help(command):
     done = subprocess.run([sys.executable, "-m", f"atnp_sumo.{command}", "--help"],
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert f"python -m atnp_sumo.{command}" in done.stdout or command == "config"
+    # the descriptions come from docstrings written for Sphinx: no reST markup on the screen
+    for markup in ("``", ":mod:", ":func:", ":class:", ":meth:"):
+        assert markup not in done.stdout, (command, markup)
+
+
+def test_help_text_loses_only_the_markup():
+    from atnp_sumo.errors import plain_text
+
+    assert plain_text("see :mod:`atnp_sumo.control.density` and ``--set KEY=VALUE``") == \
+        "see atnp_sumo.control.density and --set KEY=VALUE"
+    assert plain_text(":func:`~atnp_sumo.air.conflicts.swept_pairs`") == \
+        "atnp_sumo.air.conflicts.swept_pairs"
+    assert plain_text("a `single` backtick stays") == "a `single` backtick stays"
 
 
 def test_run_is_the_api_whichever_import_comes_first():
