@@ -16,6 +16,7 @@ a SUMO failure :class:`~atnp_sumo.sumo.binaries.SumoError`. See ``docs/api.md``.
 
 from __future__ import annotations
 
+import contextlib
 import tempfile
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -50,6 +51,36 @@ class RunResult:
     vertiports: VertiportTable = field(repr=False)
     #: the warnings the command line prints (disconnected roads, SUMO's warnings)
     notes: list[str] = field(default_factory=list)
+    #: the run wrote into a temporary folder of its own (``output_dir=None``)
+    temporary: bool = False
+
+    def __enter__(self) -> RunResult:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.temporary:
+            self.cleanup()
+
+    def cleanup(self) -> bool:
+        """Remove the files the run wrote and its folder, if the run made the folder itself
+        (``output_dir=None``); True when the folder is gone. Anything else found there is left
+        where it is, with the folder. ``with run(scenario) as result:`` calls it on the way
+        out."""
+        if not self.temporary:
+            return False
+        for name in self.summary.get("files", []):
+            path = self.output_dir / name
+            if path.is_file() and not path.is_symlink():
+                path.unlink()
+        for folder in sorted((p for p in self.output_dir.rglob("*") if p.is_dir()),
+                             key=lambda p: len(p.parts), reverse=True):
+            with contextlib.suppress(OSError):
+                folder.rmdir()  # only when empty
+        try:
+            self.output_dir.rmdir()
+        except OSError:
+            return False
+        return True
 
     @property
     def interrupted(self) -> bool:
@@ -97,7 +128,9 @@ def run(scenario: Scenario | str | Path, overrides: Mapping[str, Any] | None = N
     ``overrides`` sets scenario keys by their dotted names (``{"air.agents": 5}``), checked
     like the file. ``sumo=True`` co-simulates with SUMO (ground taxis included, as the
     scenario's ``mode`` says); ``sumo=False`` steps the air model alone, without SUMO, in mode
-    ``air``. ``output_dir=None`` writes into a new temporary folder (``result.output_dir``).
+    ``air``. ``output_dir=None`` writes into a new temporary folder (``result.output_dir``, also
+    in ``result.notes``): use the result as a context manager (``with run(s) as result:``), or
+    call ``result.cleanup()``, to remove it when done.
     ``quiet=False`` draws the progress line on stderr; ``notify`` receives each warning as it
     happens (they are in ``result.notes`` too). Ctrl-C stops the run after the current step:
     the result then says ``interrupted`` (before the first step, :class:`RunStopped` is raised
@@ -131,12 +164,15 @@ def run(scenario: Scenario | str | Path, overrides: Mapping[str, Any] | None = N
 
     with StopRequest().installed() as stop:
         prepared = prepare(scenario, sumo=sumo, gui=gui)  # bad input stops here: no files
-        if output_dir is None:
+        temporary = output_dir is None
+        if temporary:
             output_dir = tempfile.mkdtemp(prefix=f"atnp_sumo-{scenario.name}-")
+            note(f"writing to the temporary folder {output_dir} (result.cleanup() or "
+                 f"'with run(...) as result:' removes it)")
         out = Path(output_dir)
         with RunFolder(out, overwrite=overwrite, sumocfg=f"{scenario.name}.sumocfg",
                        what=output_flag) as folder:
             done = execute(prepared, folder, quiet=quiet, notify=note, stop=stop)
     files = {name: out / name for name in done.summary["files"] if (out / name).is_file()}
     return RunResult(done.summary, out, files, passenger_columns(done.air_run), done.table,
-                     notes)
+                     notes, temporary)

@@ -55,13 +55,32 @@ def test_result_holds_the_summary_file_and_the_passenger_table(tmp_path):
     assert np.all(cols["dropoff_s"] >= cols["pickup_s"])
 
 
-def test_output_dir_none_makes_a_fresh_folder():
-    a = run(PROJECT / "scenarios" / "nyc", overrides=small(None), sumo=False)
-    b = run(PROJECT / "scenarios" / "nyc", overrides=small(None), sumo=False)
-    assert a.output_dir != b.output_dir
-    # same seed, same bytes
-    for name in ("air-tripinfo.xml", "air-fcd.xml", "passengers.csv", "conflicts.csv"):
-        assert a.files[name].read_bytes() == b.files[name].read_bytes(), name
+def test_output_dir_none_makes_a_fresh_folder_and_cleans_it_up():
+    with run(PROJECT / "scenarios" / "nyc", overrides=small(None), sumo=False) as a, \
+            run(PROJECT / "scenarios" / "nyc", overrides=small(None), sumo=False) as b:
+        assert a.output_dir != b.output_dir
+        assert a.temporary and any(str(a.output_dir) in note for note in a.notes)
+        # same seed, same bytes
+        for name in ("air-tripinfo.xml", "air-fcd.xml", "passengers.csv", "conflicts.csv"):
+            assert a.files[name].read_bytes() == b.files[name].read_bytes(), name
+    assert not a.output_dir.exists() and not b.output_dir.exists()
+    # without the context manager: cleanup() by hand, and a stranger's file is left alone
+    c = run(PROJECT / "scenarios" / "nyc", overrides=small(None), sumo=False)
+    (c.output_dir / "mine.txt").write_text("the user's")
+    assert c.cleanup() is False
+    assert (c.output_dir / "mine.txt").read_text() == "the user's"
+    assert sorted(p.name for p in c.output_dir.iterdir()) == ["mine.txt"]
+    (c.output_dir / "mine.txt").unlink()
+    c.output_dir.rmdir()
+
+
+def test_a_folder_the_user_gave_is_never_cleaned_up(tmp_path):
+    result = run(PROJECT / "scenarios" / "nyc", overrides=small(None), sumo=False,
+                 output_dir=tmp_path / "out")
+    with result:
+        pass
+    assert not result.temporary and result.cleanup() is False
+    assert (tmp_path / "out" / "summary.json").is_file()
 
 
 def test_bad_overrides_raise_the_command_lines_error():
