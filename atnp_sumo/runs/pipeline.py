@@ -10,6 +10,7 @@ step, so every file holds whole steps.
 from __future__ import annotations
 
 import contextlib
+import math
 import sys
 import time
 from collections.abc import Callable
@@ -72,13 +73,34 @@ class Progress:
         sys.stderr.write(
             f"\r[{'#' * filled}{'.' * (width - filled)}] delivered "
             + ", ".join(f"{mode} {n}/{self.total}" for mode, n in counts)
-            + f" | sim {int(t // 3600):d}:{int(t % 3600 // 60):02d}:{int(t % 60):02d}"
-            f" | {t / wall:,.0f}x real time ")
+            + f" | sim {_clock(t)} | {t / wall:,.0f}x real time"
+            + eta_text(wall, t, run.cap_s, least / max(self.total, 1)) + " ")
         sys.stderr.flush()
 
     def close(self) -> None:
         if not self.quiet:
             sys.stderr.write("\n")
+
+
+def _clock(seconds: float) -> str:
+    seconds = max(float(seconds), 0.0)
+    return f"{int(seconds // 3600):d}:{int(seconds % 3600 // 60):02d}:{int(seconds % 60):02d}"
+
+
+def eta_text(wall_s: float, sim_s: float, cap_s: float, done_share: float) -> str:
+    """`` | ETA 0:01:23`` (wall time left), from the share of the demand delivered once a
+    twentieth of it is, and never later than the time cap at the pace so far; before either
+    says anything useful, the cap's bound alone (``ETA <= 0:12:00``)."""
+    if wall_s <= 0 or sim_s <= 0:
+        return ""
+    pace = sim_s / wall_s  # simulated seconds per wall second
+    by_cap = max(cap_s - sim_s, 0.0) / pace if math.isfinite(cap_s) else math.inf
+    if done_share >= 1.0:
+        return ""
+    if done_share >= 0.05:
+        by_demand = wall_s * (1.0 - done_share) / done_share
+        return f" | ETA {_clock(min(by_demand, by_cap))}"
+    return f" | ETA <= {_clock(by_cap)}" if math.isfinite(by_cap) else ""
 
 
 @dataclass
