@@ -27,6 +27,7 @@ mirror never reach into the simulator.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,7 +35,7 @@ import numpy as np
 from atnp_sumo.air.conflicts import CooldownCounter, Encounters, EncounterTracker
 from atnp_sumo.air.kinematics import advance, bearing
 from atnp_sumo.air.operations import READY
-from atnp_sumo.air.policy import AssignmentPolicy, FlightLevelPolicy, TrajectoryPolicy
+from atnp_sumo.air.policy import Actions, AssignmentPolicy, FlightLevelPolicy, TrajectoryPolicy
 from atnp_sumo.air.world import DELIVERED, FUTURE, RIDING, WAITING, AirWorld
 
 # The phases of a step, timed for the benchmarks and summary.json's timing_s.phases_s.
@@ -89,6 +90,9 @@ class AirTaxiSim:
         self.steps = 0
         self.t0 = world.t
         self._clock = PhaseClock(PHASES)
+        # what the phases of the step under way hand on (see step())
+        self._boarded = np.empty(0, np.int64)
+        self._holding = self._hold_targets = np.empty(0, np.int64)
 
     @property
     def phase_s(self) -> dict[str, float]:
@@ -198,23 +202,48 @@ class AirTaxiSim:
         return np.asarray(taken, dtype=np.int64)
 
     def step(self) -> StepReport:
+        """One whole step: :meth:`begin`, :meth:`assign`, :meth:`plan`, then :meth:`finish`.
+
+        The four are public so that an outside decision (:mod:`atnp_sumo.env`) can take the
+        place of a policy's: the assignment through :meth:`assign`'s ``override``, the joint
+        trajectory action by calling :meth:`finish` with it instead of :meth:`plan`'s.
+        """
+        self.begin()
+        self.assign()
+        return self.finish(self.plan())
+
+    def begin(self) -> None:
+        """Phases 1-2: the step's arrivals and the boardings before the assignment."""
         w = self.world
-        f, p, pax = w.fleet, w.params, w.passengers
         ops = w.ops
-        dt = p.dt_s
         clock = self._clock
         clock.start()
         if ops is not None:
             ops.step_used[:] = 0.0
             ops.step_charged[:] = 0.0
         self._release_arrivals()
-        boarded = self._board()
+        self._boarded = self._board()
+        clock.lap("assignment")
+
+    def assign(self, override: Callable[[AirWorld], None] | None = None) -> None:
+        """Phase 3: the assignment policy sets the targets; ``override(world)``, when given, is
+        called right after it (before the operations' constraints and the second boarding), to
+        change what it decided. Then the targets are made ready for the trajectory plan."""
+        w = self.world
+        f, pax = w.fleet, w.passengers
+        ops = w.ops
+        clock = self._clock
+        clock.start()
+        boarded = self._boarded
         self.assignment.assign(w)
+        if override is not None:
+            override(w)
         if ops is not None:
             ops.constrain_idle(w)
         again = self._board()  # agents assigned where they stand leave now, not next step
         if len(again):
             boarded = np.sort(np.concatenate([boarded, again]))
+        self._boarded = boarded
         # Agents with a passenger always fly to its destination, whatever the policy did.
         riding = f.passenger >= 0
         f.target[riding] = pax.destination[f.passenger[riding]]
@@ -222,16 +251,32 @@ class AirTaxiSim:
             diverting = np.flatnonzero(ops.divert_to >= 0)
             f.target[diverting] = ops.divert_to[diverting]
         clock.lap("assignment")
-
         if ops is not None:
             # Holding aircraft are traffic to the planners, flying on with no target (they
-            # circle, see air.operations); their targets come back before the dynamics.
-            holding = ops.holding()
-            hold_targets = f.target[holding].copy()
-            f.target[holding] = -1
-        actions = self.trajectory.plan(w)
-        clock.lap("trajectory")
+            # circle, see air.operations); their targets come back in finish().
+            self._holding = ops.holding()
+            self._hold_targets = f.target[self._holding].copy()
+            f.target[self._holding] = -1
+
+    def plan(self) -> Actions:
+        """Phase 5's decision: the trajectory policy's joint action for the world as it is."""
+        self._clock.start()
+        actions = self.trajectory.plan(self.world)
+        self._clock.lap("trajectory")
+        return actions
+
+    def finish(self, actions: Actions) -> StepReport:
+        """Phases 4-7 with the joint trajectory ``actions`` (modified in place): flight
+        levels, dynamics and conflicts; the world moves to ``t + dt``."""
+        w = self.world
+        f, p, pax = w.fleet, w.params, w.passengers
+        ops = w.ops
+        dt = p.dt_s
+        clock = self._clock
+        clock.start()
+        boarded = self._boarded
         if ops is not None:
+            holding, hold_targets = self._holding, self._hold_targets
             actions.takeoff &= ops.phase == READY  # a timed ground phase is under way
         departing = np.flatnonzero(actions.takeoff & (f.grounded_at >= 0))
         ground_held = np.empty(0, np.int64)

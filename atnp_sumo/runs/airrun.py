@@ -235,7 +235,11 @@ class AirRun:
         self.world.passengers.cancel(self._slot[passenger_id])
 
     def advance(self) -> StepReport:
-        report = self.sim.step()
+        return self.record(self.sim.step())
+
+    def record(self, report: StepReport) -> StepReport:
+        """Count a step the simulator took and hand it to the observers (:meth:`advance` does
+        both; :mod:`atnp_sumo.env` steps the simulator's phases itself, then calls this)."""
         self.holds[report.held] += 1
         for kind, events in report.events.items():
             self.counts[kind] += len(events)
