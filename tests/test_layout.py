@@ -24,6 +24,8 @@ ALLOWED = {
     "sumo": {"core", "maps", "output"},
     "runs": {"core", "maps", "air", "control", "output", "sumo"},
     "experiments": {"core", "maps", "air", "control", "output", "sumo", "runs"},
+    "env": {"core", "maps", "air", "control", "output", "sumo", "runs", "experiments",
+            "commands"},
 }
 
 

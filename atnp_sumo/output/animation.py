@@ -292,18 +292,8 @@ class _Picture:
                                    "edgecolor": "#888888", "alpha": 0.9})
         self.shown_counts: list[int] = []
 
-        enc = scene.encounters
-        if enc is not None:
-            order = np.argsort(np.asarray(enc["time_s"], dtype=np.float64), kind="stable")
-            self.enc_t = np.asarray(enc["time_s"], dtype=np.float64)[order]
-            kind = np.asarray(enc["kind"]).astype(str)[order]
-            self.enc_nmac = kind == "nmac"
-            self.enc_x = np.asarray(enc["x_m"], dtype=np.float64)[order] / 1000.0
-            self.enc_y = np.asarray(enc["y_m"], dtype=np.float64)[order] / 1000.0
-            self.los_t, self.nmac_t = self.enc_t[~self.enc_nmac], self.enc_t[self.enc_nmac]
-            self.enc_rgba = np.where(self.enc_nmac[:, None], _rgba(EVENT_COLOURS["nmac"]),
-                                     _rgba(EVENT_COLOURS["los"]))
-            self.enc_size = np.where(self.enc_nmac, RING_PT2["nmac"], RING_PT2["los"])
+        if scene.encounters is not None:
+            self.set_encounters(scene.encounters)
 
         fig.legend(handles=_legend_handles(flash_s), loc="outside lower center", ncol=3,
                    fontsize=8, frameon=False)
@@ -316,6 +306,20 @@ class _Picture:
         self.width, self.height = w - w % 2, h - h % 2  # H.264 in yuv420p needs even sizes
         self.cropped = (w, h) != (self.width, self.height)
         self.affine = ax.transData.get_affine().get_matrix().copy()
+
+    def set_encounters(self, enc: dict) -> None:
+        """The encounters to flash (``read_conflict_log``'s arrays): the scene's at first; a
+        live run (:mod:`atnp_sumo.env`) sets those so far before each frame."""
+        order = np.argsort(np.asarray(enc["time_s"], dtype=np.float64), kind="stable")
+        self.enc_t = np.asarray(enc["time_s"], dtype=np.float64)[order]
+        kind = np.asarray(enc["kind"]).astype(str)[order]
+        self.enc_nmac = kind == "nmac"
+        self.enc_x = np.asarray(enc["x_m"], dtype=np.float64)[order] / 1000.0
+        self.enc_y = np.asarray(enc["y_m"], dtype=np.float64)[order] / 1000.0
+        self.los_t, self.nmac_t = self.enc_t[~self.enc_nmac], self.enc_t[self.enc_nmac]
+        self.enc_rgba = np.where(self.enc_nmac[:, None], _rgba(EVENT_COLOURS["nmac"]),
+                                 _rgba(EVENT_COLOURS["los"]))
+        self.enc_size = np.where(self.enc_nmac, RING_PT2["nmac"], RING_PT2["los"])
 
     def render(self, t: float, playback) -> np.ndarray:
         """The frame at ``t`` [s] of ``playback`` (already moved there): ``(h, w, 4)`` uint8

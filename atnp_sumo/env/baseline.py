@@ -1,0 +1,115 @@
+"""The paper's controllers as policies of the env: ``BaselinePolicy(env, name)(observations)``.
+
+A baseline reads the env's world (the observations are not enough for a planner such as MCTS,
+which rolls the whole neighbourhood forward), asks the controller for its decision and writes
+it as the env's action codes (:func:`atnp_sumo.env.observe.encode_actions`), so that the env
+carries it out exactly. Driven through the env, ``BaselinePolicy(env)`` (the scenario's own
+controllers) is the run: the same deliveries, LOS/NMAC and waits as ``run()`` for the same
+scenario and seed (``tests/env/test_env.py``).
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping
+
+import numpy as np
+
+from atnp_sumo.control.registry import ASSIGNMENT, TRAJECTORY
+from atnp_sumo.env.observe import PLAN, encode_actions
+
+
+class BaselinePolicy:
+    """Maps the env's observations to actions with the scenario's own controllers (``name``
+    None), or with named ones: a trajectory controller (``"greedy"``, ``"mcts"``) for
+    ``control="trajectory"``, an assignment controller (``"greedy"``, ``"first-dispatch"``,
+    ``"proposed"``) for ``control="assignment"``, or a dict ``{"assignment": ...,
+    "trajectory": ...}``.
+
+    Exact reproduction of ``run()`` holds for the scenario's own controllers in every control
+    mode, and for a named trajectory controller with ``control="trajectory"`` (against the
+    run with ``control.trajectory`` set to it). A named assignment controller other than the
+    scenario's only sends each aircraft where that controller would (an assignment action is a
+    vertiport), without its exclusive claims on passengers; with ``control="all"`` the
+    trajectory part must be the scenario's own controller (its decision follows the step's
+    assignment, which the observation precedes).
+    """
+
+    def __init__(self, env, name: str | Mapping[str, str] | None = None):
+        self.env = env.unwrapped
+        scenario = self.env.scenario
+        control = self.env.control
+        if isinstance(name, Mapping):
+            names = dict(name)
+            unknown = sorted(set(names) - {"assignment", "trajectory"})
+            if unknown:
+                raise ValueError(f"unknown phase {unknown[0]!r} (expected assignment or "
+                                 "trajectory)")
+        elif name is None:
+            names = {}
+        else:
+            names = {phase: name for phase, table in (("assignment", ASSIGNMENT),
+                                                      ("trajectory", TRAJECTORY))
+                     if name in table}
+            if not names:
+                raise ValueError(f"unknown controller {name!r} (expected one of "
+                                 f"{', '.join(sorted({*ASSIGNMENT, *TRAJECTORY}))})")
+        for phase, table in (("assignment", ASSIGNMENT), ("trajectory", TRAJECTORY)):
+            if phase in names and names[phase] not in table:
+                raise ValueError(f"unknown {phase} controller {names[phase]!r} (expected one "
+                                 f"of {', '.join(table)})")
+        own = {phase: scenario[f"control.{phase}"] for phase in ("assignment", "trajectory")}
+        self.names = {**own, **names}
+        self.own = {phase: self.names[phase] == own[phase] for phase in own}
+        if control == "all" and not self.own["trajectory"]:
+            raise ValueError("with control='all' the trajectory baseline is the scenario's own "
+                             f"({own['trajectory']}); use control='trajectory' for "
+                             f"{self.names['trajectory']!r}")
+        settings = dict(scenario.values["control"])
+        rng = np.random.default_rng(scenario["seed"])  # the named controllers draw nothing
+        self._trajectory = None
+        if control == "trajectory" and not self.own["trajectory"]:
+            self._trajectory = TRAJECTORY[self.names["trajectory"]](settings, rng)
+        self._assignment = None
+        if control != "trajectory" and not self.own["assignment"]:
+            self._assignment = ASSIGNMENT[self.names["assignment"]](settings, rng)
+        self.name = name
+
+    def __call__(self, observations: Mapping) -> dict:
+        """The actions of the env's live agents (``observations``' keys)."""
+        env = self.env
+        codes = self.codes()
+        agents = list(observations)
+        index = env._index
+        if env.control == "all":
+            return {agent: codes[index[agent]] for agent in agents}
+        return {agent: int(codes[index[agent]]) for agent in agents}
+
+    act = __call__
+
+    def codes(self) -> np.ndarray:
+        """The action codes of every agent, as an array over the fleet (``(n,)``; ``(n, 2)``
+        for ``control="all"``)."""
+        env = self.env
+        world = env.world
+        n = world.fleet.n
+        if env.control == "trajectory":
+            controller = self._trajectory or env.sim.trajectory
+            return encode_actions(world, controller.plan(world))
+        assignment = np.zeros(n, np.int64)
+        if self._assignment is not None:
+            assignment = self._assigned_vertiports(world)
+        if env.control == "assignment":
+            return assignment
+        return np.column_stack([assignment, np.full(n, PLAN, np.int64)])
+
+    def _assigned_vertiports(self, world) -> np.ndarray:
+        """Where the named assignment controller would send each aircraft without a passenger
+        (code vertiport + 1), decided on a copy of the fleet and the passengers."""
+        scratch = copy.copy(world)
+        scratch.fleet = world.fleet.copy()
+        scratch.passengers = copy.deepcopy(world.passengers)
+        self._assignment.assign(scratch)
+        f = scratch.fleet
+        codes = np.where((f.passenger < 0) & (f.target >= 0), f.target + 1, 0)
+        return codes.astype(np.int64)

@@ -1,0 +1,335 @@
+"""The PettingZoo ParallelEnv over one air-taxi run (see docs/rl.md).
+
+The env is the run: :func:`atnp_sumo.runs.pipeline.prepare` builds the map, the demand and the
+controllers from the scenario's one generator exactly as ``run()`` does, and each env step is one
+:class:`~atnp_sumo.air.sim.AirTaxiSim` step, split at the decision the agents take
+(:meth:`~atnp_sumo.air.sim.AirTaxiSim.assign`'s override for the assignment, the joint action
+handed to :meth:`~atnp_sumo.air.sim.AirTaxiSim.finish` for the trajectory).
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from atnp_sumo.air.world import AirWorld
+from atnp_sumo.config import Scenario
+from atnp_sumo.control.mcts import R_LAND, R_LOS, R_NMAC
+from atnp_sumo.env import observe as obs_mod
+from atnp_sumo.errors import InputError
+
+CONTROLS = ("trajectory", "assignment", "all")
+#: the reward's terms and their default weights (the MCTS planner's constants, see
+#: atnp_sumo.control.mcts): per passenger delivered, per LOS and per NMAC encounter the agent
+#: is in, and per step length (v dt) of progress towards its target
+REWARD_WEIGHTS = {"delivery": R_LAND, "los": R_LOS, "nmac": R_NMAC, "progress": 1.0}
+NEIGHBOURS = 4
+
+
+class AirTaxiParallelEnv(ParallelEnv):
+    """The air taxis of one scenario as agents ``air0``, ``air1``, ... (see docs/rl.md)."""
+
+    metadata = {"render_modes": ["rgb_array"], "name": "atnp_sumo_air_taxis_v0",
+                "is_parallelizable": True}
+
+    def __init__(self, scenario: Scenario | str, overrides: Mapping[str, Any] | None = None, *,
+                 sumo: bool = False, control: str = "trajectory", render_mode: str | None = None,
+                 max_steps: int | None = None, neighbours: int = NEIGHBOURS,
+                 reward_weights: Mapping[str, float] | None = None):
+        from atnp_sumo.api import check_controllers, load_scenario
+
+        if control not in CONTROLS:
+            raise InputError(f"unknown control (expected one of {', '.join(CONTROLS)})",
+                             key="control", value=control)
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise InputError("unknown render mode (expected rgb_array or None)",
+                             key="render_mode", value=render_mode)
+        if max_steps is not None and not (isinstance(max_steps, int) and max_steps > 0):
+            raise InputError("must be a whole number > 0 or None", key="max_steps",
+                             value=max_steps)
+        if not (isinstance(neighbours, int) and neighbours >= 0):
+            raise InputError("must be a whole number >= 0", key="neighbours", value=neighbours)
+        weights = dict(REWARD_WEIGHTS)
+        for key, value in (reward_weights or {}).items():
+            if key not in REWARD_WEIGHTS:
+                raise InputError(f"unknown reward term (expected {', '.join(REWARD_WEIGHTS)})",
+                                 key="reward_weights", value=key)
+            weights[key] = float(value)
+        if not isinstance(scenario, Scenario):
+            scenario = load_scenario(scenario)
+        if overrides:
+            scenario = scenario.with_overrides(dict(overrides), origin="overrides")
+        check_controllers(scenario)
+        if scenario["demand.trips"] == "door-to-door":
+            raise InputError("door-to-door trips are not available in the RL environment",
+                             file=scenario.source, key="demand.trips", value="door-to-door")
+        if not sumo:
+            scenario = scenario.with_overrides({"mode": "air"}, origin="sumo=False")
+        elif scenario["mode"] == "ground":
+            raise InputError("needs the air fleet (mode air or both)", file=scenario.source,
+                             key="mode", value="ground")
+        self.scenario = scenario
+        self.sumo = sumo
+        self.control = control
+        self.render_mode = render_mode
+        self.max_steps = max_steps
+        self.neighbours = neighbours
+        self.reward_weights = weights
+        self._seed = scenario["seed"]
+        self._reseed: np.random.Generator | None = None
+        self._ground = None
+        self._renderer = None
+        self._build(self._seed)  # the spaces need the fleet and the map
+        n, m = scenario["air.agents"], len(self.prepared.table)
+        self.possible_agents = list(self.air_run.agent_ids)
+        self.agents = []
+        self._observation_space = self._make_observation_space(m)
+        trajectory = spaces.Discrete(len(obs_mod.TRAJECTORY_ACTIONS))
+        assignment = spaces.Discrete(m + 1)
+        self._action_space = {"trajectory": trajectory, "assignment": assignment,
+                              "all": spaces.MultiDiscrete([m + 1, trajectory.n])}[control]
+        self._n = n
+
+    # -- spaces -----------------------------------------------------------------------------
+
+    def _make_observation_space(self, m: int) -> spaces.Dict:
+        inf = np.inf
+        own_low = np.array([0, 0, -1, -1, 0], np.float32)
+        own_high = np.array([1, 1, 1, 1, inf], np.float32)
+        target_low = np.array([0, -inf, -inf, 0, 0], np.float32)
+        target_high = np.array([1, inf, inf, inf, 1], np.float32)
+        near_low = np.tile(np.array([0, -inf, -inf, 0, -1, -1], np.float32),
+                           (self.neighbours, 1))
+        near_high = np.tile(np.array([1, inf, inf, inf, 1, 1], np.float32), (self.neighbours, 1))
+        port_low = np.tile(np.array([-inf, -inf, 0, 0, 0], np.float32), (m, 1))
+        port_high = np.full((m, 5), inf, np.float32)
+        return spaces.Dict({
+            "own": spaces.Box(own_low, own_high, dtype=np.float32),
+            "target": spaces.Box(target_low, target_high, dtype=np.float32),
+            "passenger": spaces.Box(np.zeros(3, np.float32),
+                                    np.array([1, 1, inf], np.float32), dtype=np.float32),
+            "neighbours": spaces.Box(near_low, near_high, dtype=np.float32),
+            "vertiports": spaces.Box(port_low, port_high, dtype=np.float32),
+        })
+
+    def observation_space(self, agent: str) -> spaces.Dict:
+        return self._observation_space
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self._action_space
+
+    # -- the run ----------------------------------------------------------------------------
+
+    def _build(self, seed: int) -> None:
+        from atnp_sumo.runs.pipeline import prepare
+
+        self.close_ground()
+        scenario = self.scenario.with_overrides({"seed": int(seed)}, origin="reset(seed)")
+        self.prepared = prepare(scenario, sumo=self.sumo)
+        self.air_run = self.prepared.air_run
+        self.world: AirWorld = self.air_run.world
+        self.sim = self.air_run.sim
+        self._steps = 0
+        self._fresh = True  # nothing simulated yet: reset() may use it as it is
+        self._wall_s = 0.0
+        self._encounters: list[tuple[float, str, float, float]] = []
+        self._held = np.empty(0, np.int64)  # held on the ground at the last step (render)
+        if self.sumo:
+            from atnp_sumo.env.ground import GroundSide
+
+            self._ground = GroundSide(self.prepared)
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._seed = int(seed)
+            self._reseed = np.random.default_rng(self._seed)
+        elif self._reseed is not None:  # a new episode from the last seed's sequence
+            self._seed = int(self._reseed.integers(2**31 - 1))
+        if not self._fresh or seed is not None:
+            self._build(self._seed)
+        self.agents = list(self.possible_agents)
+        self._start = time.perf_counter()
+        self._decide_next()
+        observations = self._observations()
+        return observations, self._infos()
+
+    def _decide_next(self) -> None:
+        """Advance the simulator to where the agents decide: after the assignment for
+        trajectory control, before it otherwise."""
+        self._fresh = False
+        self.sim.begin()
+        if self.control == "trajectory":
+            self.sim.assign()
+
+    def step(self, actions: Mapping[str, Any]):
+        if not self.agents:
+            raise RuntimeError("step() after the episode ended: call reset()")
+        start = time.perf_counter()
+        w, f = self.world, self.world.fleet
+        codes = self._codes(actions)
+        if self.control != "trajectory":
+            self.sim.assign(override=functools.partial(_override_targets,
+                                                       choice=codes[:, 0]))
+        trajectory = codes[:, -1] if self.control != "assignment" else None
+        has_target = f.target >= 0
+        target = np.maximum(f.target, 0)
+        before = np.hypot(w.vertiport_x[target] - f.x, w.vertiport_y[target] - f.y)
+        if trajectory is None:
+            joint = self.sim.plan()
+        else:
+            joint = obs_mod.joint_action(w, trajectory, self.sim.plan)
+        report = self.air_run.record(self.sim.finish(joint))
+        self._held = report.held
+        self._steps += 1
+        after = np.hypot(w.vertiport_x[target] - f.x, w.vertiport_y[target] - f.y)
+        rewards, terms = self._rewards(report, has_target, before - after)
+        if self._ground is not None:
+            self._ground.follow(self.air_run)
+        terminated = self.sim.finished
+        truncated = not terminated and (self.air_run.done or (
+            self.max_steps is not None and self._steps >= self.max_steps))
+        if not (terminated or truncated):
+            self._decide_next()
+        observations = self._observations()
+        infos = self._infos(terms)
+        agents = self.agents
+        terminations = dict.fromkeys(agents, terminated)
+        truncations = dict.fromkeys(agents, truncated)
+        if terminated or truncated:
+            self.agents = []
+            if self._ground is not None:
+                self._ground.finish(self.air_run)
+        self._wall_s += time.perf_counter() - start
+        return observations, rewards, terminations, truncations, infos
+
+    def _codes(self, actions: Mapping[str, Any]) -> np.ndarray:
+        width = 2 if self.control == "all" else 1
+        codes = np.zeros((self._n, width), np.int64)
+        index = self._index
+        for agent, action in actions.items():
+            codes[index[agent]] = action
+        if self.control == "assignment":
+            codes = codes[:, :1]
+        return codes
+
+    @functools.cached_property
+    def _index(self) -> dict[str, int]:
+        return {agent: a for a, agent in enumerate(self.possible_agents)}
+
+    def _rewards(self, report, had_target: np.ndarray, progress_m: np.ndarray):
+        n, pax = self._n, self.world.passengers
+        delivered = np.bincount(pax.agent[report.delivered], minlength=n)
+        counts = {}
+        for kind in ("los", "nmac"):
+            e = report.events[kind]
+            counts[kind] = np.bincount(e.i, minlength=n) + np.bincount(e.j, minlength=n)
+            for t, x, y in zip(e.t.tolist(), e.x.tolist(), e.y.tolist(), strict=True):
+                self._encounters.append((t, kind, x, y))
+        progress = np.where(had_target, progress_m / self.world.params.step_m, 0.0)
+        terms = {"delivery": delivered, "los": counts["los"], "nmac": counts["nmac"],
+                 "progress": progress}
+        wt = self.reward_weights
+        total = sum(wt[key] * terms[key] for key in REWARD_WEIGHTS)
+        return dict(zip(self.possible_agents, total.tolist(), strict=True)), terms
+
+    def _observations(self) -> dict[str, dict[str, np.ndarray]]:
+        blocks = obs_mod.observe(self.world, self.neighbours, self.air_run.cap_s)
+        own, target, passenger = blocks["own"], blocks["target"], blocks["passenger"]
+        near, ports = blocks["neighbours"], blocks["vertiports"]
+        return {agent: {"own": own[a], "target": target[a], "passenger": passenger[a],
+                        "neighbours": near[a], "vertiports": ports[a]}
+                for a, agent in enumerate(self.possible_agents)}
+
+    def _infos(self, terms: dict | None = None) -> dict[str, dict]:
+        masks = obs_mod.action_masks(self.world)
+        infos = {}
+        for a, agent in enumerate(self.possible_agents):
+            info = {"action_mask": masks[a]}
+            if terms is not None:
+                info["reward_terms"] = {key: float(v[a]) for key, v in terms.items()}
+            infos[agent] = info
+        return infos
+
+    # -- what the run left --------------------------------------------------------------------
+
+    def summary(self) -> dict:
+        """The summary ``run()`` returns for the same scenario and seed (summary.json's dict):
+        the same keys and values, but for the wall-clock figures (``wall_time_s``,
+        ``real_time_factor``, ``timing_s``) and ``files`` (the env writes only SUMO's files,
+        into a temporary folder, with ``sumo=True``)."""
+        from atnp_sumo.output.summary import to_json_value
+        from atnp_sumo.runs.summary import run_summary
+
+        run = self.air_run
+        wall = self._wall_s
+        timing = {"wall_s": wall, "air_s": wall, "sumo_s": 0.0, "air_steps": self.sim.steps,
+                  "end_time_s": run.t,
+                  "phases_s": {k: round(v, 6) for k, v in run.phase_s.items()}}
+        extra = {"mode": self.scenario["mode"], "timing_s": timing}
+        written: list[str] = []
+        if self._ground is not None:
+            extra.update(self._ground.summary_extra(run, timing))
+            written = self._ground.written()
+        else:
+            extra["sumo"] = False
+        # as summary.json holds it (and run() returns it): plain JSON values, floats rounded
+        return to_json_value(run_summary(run, written, interrupted=False, wall_time_s=wall,
+                                         extra=extra))
+
+    def render(self):
+        if self.render_mode is None:
+            return None
+        if self._renderer is None:
+            from atnp_sumo.env.render import FrameRenderer
+
+            self._renderer = FrameRenderer(self.scenario, self.prepared.table)
+        return self._renderer.frame(self.air_run, self._encounters, self._held)
+
+    def close_ground(self) -> None:
+        if self._ground is not None:
+            self._ground.close()
+            self._ground = None
+
+    def close(self) -> None:
+        """Safe to call twice: stops SUMO (sumo=True) and frees the renderer's figure."""
+        self.close_ground()
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def _override_targets(world: AirWorld, choice: np.ndarray) -> None:
+    """The agents' assignment actions over the controller's: code k > 0 sends an agent with no
+    passenger on board to vertiport k - 1, and drops the passenger it had claimed (if any)."""
+    f, pax = world.fleet, world.passengers
+    chosen = np.flatnonzero((choice > 0) & (f.passenger < 0))
+    if not len(chosen):
+        return
+    claimed = chosen[f.assigned[chosen] >= 0]
+    pax.agent[f.assigned[claimed]] = -1
+    f.assigned[claimed] = -1
+    f.target[chosen] = choice[chosen] - 1
+
+
+def parallel_env(scenario: Scenario | str, overrides: Mapping[str, Any] | None = None, *,
+                 sumo: bool = False, control: str = "trajectory",
+                 render_mode: str | None = None, max_steps: int | None = None,
+                 **options) -> AirTaxiParallelEnv:
+    """The PettingZoo ParallelEnv of ``scenario`` (a :class:`Scenario` or its folder), with
+    ``overrides`` as ``run()`` takes them; ``options``: ``neighbours`` (K, default 4) and
+    ``reward_weights`` (a dict over :data:`REWARD_WEIGHTS`' keys). See docs/rl.md."""
+    return AirTaxiParallelEnv(scenario, overrides, sumo=sumo, control=control,
+                              render_mode=render_mode, max_steps=max_steps, **options)
+
+
+def env(scenario: Scenario | str, overrides: Mapping[str, Any] | None = None, **kwargs):
+    """The AEC form, through PettingZoo's own conversion of :func:`parallel_env`."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(parallel_env(scenario, overrides, **kwargs))
