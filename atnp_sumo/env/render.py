@@ -9,7 +9,6 @@ import numpy as np
 from atnp_sumo.output.airstates import taxi_states
 from atnp_sumo.output.fcd import sumo_angle_deg
 
-
 _NONE_YET = {"time_s": [], "kind": [], "x_m": [], "y_m": []}
 
 
