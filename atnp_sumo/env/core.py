@@ -247,7 +247,7 @@ class AirTaxiParallelEnv(ParallelEnv):
                 for a, agent in enumerate(self.possible_agents)}
 
     def _infos(self, terms: dict | None = None) -> dict[str, dict]:
-        masks = obs_mod.action_masks(self.world)
+        masks = self._action_masks()
         infos = {}
         for a, agent in enumerate(self.possible_agents):
             info = {"action_mask": masks[a]}
@@ -255,6 +255,20 @@ class AirTaxiParallelEnv(ParallelEnv):
                 info["reward_terms"] = {key: float(v[a]) for key, v in terms.items()}
             infos[agent] = info
         return infos
+
+    def _action_masks(self) -> list:
+        """Per agent, the mask ``action_space.sample(mask)`` takes: 1 where an action applies
+        (an assignment to any vertiport for an aircraft with no passenger on board)."""
+        trajectory = obs_mod.action_masks(self.world)
+        if self.control == "trajectory":
+            return list(trajectory)
+        f = self.world.fleet
+        assignment = np.zeros((f.n, self.world.m + 1), np.int8)
+        assignment[:, 0] = 1
+        assignment[f.passenger < 0, 1:] = 1
+        if self.control == "assignment":
+            return list(assignment)
+        return list(zip(assignment, trajectory, strict=True))
 
     # -- what the run left --------------------------------------------------------------------
 
