@@ -203,8 +203,8 @@ class AirTaxiParallelEnv(ParallelEnv):
         truncations = dict.fromkeys(agents, truncated)
         if terminated or truncated:
             self.agents = []
-            if self._ground is not None:
-                self._ground.finish(self.air_run)
+        if (terminated or truncated) and self._ground is not None:
+            self._ground.finish(self.air_run)
         self._wall_s += time.perf_counter() - start
         return observations, rewards, terminations, truncations, infos
 
