@@ -95,7 +95,7 @@ class BaselinePolicy:
         n = world.fleet.n
         if env.control == "trajectory":
             controller = self._trajectory or env.sim.trajectory
-            return encode_actions(world, controller.plan(world))
+            return encode_actions(world, controller.plan(world), env.greedy())
         assignment = np.zeros(n, np.int64)
         if self._assignment is not None:
             assignment = self._assigned_vertiports(world)

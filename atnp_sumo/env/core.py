@@ -21,6 +21,7 @@ from pettingzoo import ParallelEnv
 from atnp_sumo.air.world import AirWorld
 from atnp_sumo.config import Scenario
 from atnp_sumo.control.mcts import R_LAND, R_LOS, R_NMAC
+from atnp_sumo.control.trajectory import greedy_actions
 from atnp_sumo.env import observe as obs_mod
 from atnp_sumo.errors import InputError
 
@@ -140,6 +141,7 @@ class AirTaxiParallelEnv(ParallelEnv):
         self._wall_s = 0.0
         self._encounters: list[tuple[float, str, float, float]] = []
         self._held = np.empty(0, np.int64)  # held on the ground at the last step (render)
+        self._decision: dict | None = None  # what is computed once per decision (greedy, masks)
         if self.sumo:
             from atnp_sumo.env.ground import GroundSide
 
@@ -163,6 +165,7 @@ class AirTaxiParallelEnv(ParallelEnv):
         """Advance the simulator to where the agents decide: after the assignment for
         trajectory control, before it otherwise."""
         self._fresh = False
+        self._decision = None
         self.sim.begin()
         if self.control == "trajectory":
             self.sim.assign()
@@ -183,7 +186,10 @@ class AirTaxiParallelEnv(ParallelEnv):
         if trajectory is None:
             joint = self.sim.plan()
         else:
-            joint = obs_mod.joint_action(w, trajectory, self.sim.plan)
+            if self.control == "all":  # the assignment just changed the targets
+                self._decision = None
+            joint = obs_mod.joint_action(w, trajectory, self.sim.plan, self.greedy(),
+                                         self._trajectory_masks())
         report = self.air_run.record(self.sim.finish(joint))
         self._held = report.held
         self._steps += 1
@@ -248,18 +254,33 @@ class AirTaxiParallelEnv(ParallelEnv):
 
     def _infos(self, terms: dict | None = None) -> dict[str, dict]:
         masks = self._action_masks()
-        infos = {}
-        for a, agent in enumerate(self.possible_agents):
-            info = {"action_mask": masks[a]}
-            if terms is not None:
-                info["reward_terms"] = {key: float(v[a]) for key, v in terms.items()}
-            infos[agent] = info
-        return infos
+        if terms is None:
+            return {agent: {"action_mask": mask}
+                    for agent, mask in zip(self.possible_agents, masks, strict=True)}
+        keys = list(terms)
+        rows = zip(*(np.asarray(terms[key], float).tolist() for key in keys), strict=True)
+        return {agent: {"action_mask": mask, "reward_terms": dict(zip(keys, row, strict=True))}
+                for agent, mask, row in zip(self.possible_agents, masks, rows, strict=True)}
+
+    def greedy(self):
+        """The greedy joint action at the decision in hand (computed once per decision)."""
+        if self._decision is None:
+            self._decision = {}
+        if "greedy" not in self._decision:
+            self._decision["greedy"] = greedy_actions(self.world)
+        return self._decision["greedy"]
+
+    def _trajectory_masks(self) -> np.ndarray:
+        if self._decision is None:
+            self._decision = {}
+        if "mask" not in self._decision:
+            self._decision["mask"] = obs_mod.action_masks(self.world)
+        return self._decision["mask"]
 
     def _action_masks(self) -> list:
         """Per agent, the mask ``action_space.sample(mask)`` takes: 1 where an action applies
         (an assignment to any vertiport for an aircraft with no passenger on board)."""
-        trajectory = obs_mod.action_masks(self.world)
+        trajectory = self._trajectory_masks()
         if self.control == "trajectory":
             return list(trajectory)
         f = self.world.fleet

@@ -90,43 +90,70 @@ def observe(world: AirWorld, neighbours: int, cap_s: float) -> dict[str, np.ndar
             "vertiports": ports}
 
 
+#: up to this many agents the neighbours come from the full distance matrix (faster than trees)
+BRUTE_FORCE_AGENTS = 256
+
+
 def _neighbours(world: AirWorld, out: np.ndarray) -> None:
     """Fill ``out`` (n, K, 6) with each agent's K nearest airborne aircraft (same level when
     flying, any level on the ground), nearest first; ties to the lower agent index."""
     f = world.fleet
     k = out.shape[1]
     flying = f.flying
-    airborne = np.flatnonzero(flying)
-    if not len(airborne):
+    if not flying.any():
         return
+    if f.n <= BRUTE_FORCE_AGENTS:
+        rows, slot, other, dist = _nearest_brute_force(f, flying, k)
+    else:
+        rows, slot, other, dist = _nearest_by_tree(f, flying, k)
+    a, b = rows, other
+    dx, dy = f.x[b] - f.x[a], f.y[b] - f.y[a]
+    c, s = np.cos(f.heading[a]), np.sin(f.heading[a])
+    rel = f.heading[b] - f.heading[a]
+    out[a, slot, 0] = 1.0
+    out[a, slot, 1] = (c * dx + s * dy) / SCALE_M
+    out[a, slot, 2] = (-s * dx + c * dy) / SCALE_M
+    out[a, slot, 3] = dist / SCALE_M
+    out[a, slot, 4] = np.cos(rel)
+    out[a, slot, 5] = np.sin(rel)
+
+
+def _nearest_brute_force(f, flying: np.ndarray, k: int):
+    """(agent, slot, neighbour, distance) of every neighbour shown, from all n x n distances."""
+    d = np.hypot(f.x[None, :] - f.x[:, None], f.y[None, :] - f.y[:, None])
+    allowed = flying[None, :] & ~np.eye(f.n, dtype=bool)
+    allowed &= ~flying[:, None] | (f.level[:, None] == f.level[None, :])
+    d = np.where(allowed, d, np.inf)
+    order = np.argsort(d, axis=1, kind="stable")[:, :k]  # stable: ties to the lower index
+    nearest = np.take_along_axis(d, order, axis=1)
+    rows, slot = np.nonzero(np.isfinite(nearest))
+    return rows, slot, order[rows, slot], nearest[rows, slot]
+
+
+def _nearest_by_tree(f, flying: np.ndarray, k: int):
+    """The same as :func:`_nearest_brute_force` with one cKDTree per level (large fleets)."""
+    airborne = np.flatnonzero(flying)
     groups = [(np.flatnonzero(~flying), airborne)]  # grounded: everyone in the air
     for level in np.unique(f.level[airborne]):
         on = airborne[f.level[airborne] == level]
         groups.append((on, on))
+    found = []
     for askers, candidates in groups:
         if not len(askers) or not len(candidates):
             continue
         tree = cKDTree(np.column_stack((f.x[candidates], f.y[candidates])))
-        # one more than K: a flying asker finds itself first
-        want = min(k + 1, len(candidates))
+        want = min(k + 1, len(candidates))  # one more than K: a flying asker finds itself
         d, j = tree.query(np.column_stack((f.x[askers], f.y[askers])), k=want)
         d, j = d.reshape(len(askers), want), j.reshape(len(askers), want)
         other = candidates[j]
         valid = other != askers[:, None]
-        # keep the first K valid ones per row (stable: the tree sorts by distance)
         rank = np.cumsum(valid, axis=1) - 1
-        keep = valid & (rank < k)
-        rows, cols = np.nonzero(keep)
-        a, b, slot = askers[rows], other[rows, cols], rank[rows, cols]
-        dx, dy = f.x[b] - f.x[a], f.y[b] - f.y[a]
-        c, s = np.cos(f.heading[a]), np.sin(f.heading[a])
-        rel = f.heading[b] - f.heading[a]
-        out[a, slot, 0] = 1.0
-        out[a, slot, 1] = (c * dx + s * dy) / SCALE_M
-        out[a, slot, 2] = (-s * dx + c * dy) / SCALE_M
-        out[a, slot, 3] = d[rows, cols] / SCALE_M
-        out[a, slot, 4] = np.cos(rel)
-        out[a, slot, 5] = np.sin(rel)
+        rows, cols = np.nonzero(valid & (rank < k))
+        found.append((askers[rows], rank[rows, cols], other[rows, cols], d[rows, cols]))
+    if not found:
+        empty = np.empty(0, np.int64)
+        return empty, empty, empty, np.empty(0)
+    return tuple(np.concatenate(parts) for parts in zip(*found, strict=True))
 
 
 def decision_masks(world: AirWorld) -> tuple[np.ndarray, np.ndarray]:
@@ -155,12 +182,15 @@ def action_masks(world: AirWorld) -> np.ndarray:
     return mask
 
 
-def joint_action(world: AirWorld, choice: np.ndarray, plan) -> Actions:
+def joint_action(world: AirWorld, choice: np.ndarray, plan, greedy: Actions | None = None,
+                 mask: np.ndarray | None = None) -> Actions:
     """The joint trajectory action from one action code per agent. ``plan()`` returns the
-    scenario controller's joint action; it is called only if some agent's choice needs it."""
+    scenario controller's joint action; it is called only if some agent's choice needs it.
+    ``greedy`` and ``mask``: :func:`greedy_actions` and :func:`action_masks` of the world as it
+    is, when the caller has them already."""
     f, p = world.fleet, world.params
-    greedy = greedy_actions(world)
-    mask = action_masks(world)
+    greedy = greedy_actions(world) if greedy is None else greedy
+    mask = action_masks(world) if mask is None else mask
     choice = np.where(mask[np.arange(f.n), choice] == 1, choice, PLAN)
     airborne, departing = decision_masks(world)
     active = airborne | departing
@@ -186,11 +216,12 @@ def joint_action(world: AirWorld, choice: np.ndarray, plan) -> Actions:
     return actions
 
 
-def encode_actions(world: AirWorld, actions: Actions) -> np.ndarray:
+def encode_actions(world: AirWorld, actions: Actions, greedy: Actions | None = None
+                   ) -> np.ndarray:
     """The action codes that reproduce ``actions`` exactly (a controller's joint action, for
     :class:`~atnp_sumo.env.baseline.BaselinePolicy`); PLAN where no other code does."""
     f, p = world.fleet, world.params
-    greedy = greedy_actions(world)
+    greedy = greedy_actions(world) if greedy is None else greedy
     airborne, departing = decision_masks(world)
     codes = np.full(f.n, PLAN, np.int64)
     landing = airborne & actions.land & (f.target >= 0)
