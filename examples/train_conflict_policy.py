@@ -43,6 +43,10 @@ ENGAGE_S = 90.0  # [s] ... when the closest approach is this soon (flying straig
 SPEED_M_S = 90.0  # scenarios/nyc's cruise speed
 FEATURES = 8
 GAMMA = 0.8  # per step (10 s): a manoeuvre pays within about a minute
+#: the env's reward terms, reweighed: progress ten times its default, so that a step flown off
+#: course costs a tenth of an LOS (with the defaults the policy buys fewer LOS with much longer
+#: waits: measured in docs/rl.md)
+WEIGHTS = {"progress": 10.0}
 EVAL_SEEDS = (10_001, 10_002)
 
 
@@ -184,8 +188,9 @@ def baselines(steps: int) -> dict:
     return out
 
 
-def train(minutes: float, steps: int, episodes: int | None, seed: int) -> tuple[list, object]:
-    env = parallel_env(SCENARIO, OVERRIDES, max_steps=steps)
+def train(minutes: float, steps: int, episodes: int | None, seed: int, weights: dict
+          ) -> tuple[list, object]:
+    env = parallel_env(SCENARIO, OVERRIDES, max_steps=steps, reward_weights=weights)
     policy = LinearSoftmax(np.random.default_rng(seed))
     curve = []
     start = time.perf_counter()
@@ -249,17 +254,20 @@ def main(argv=None) -> dict:
     parser.add_argument("--steps", type=int, default=180, help="air steps per episode")
     parser.add_argument("--seed", type=int, default=0, help="the policy's sampling generator")
     parser.add_argument("--out", type=Path, default=Path("output/rl-example"))
+    parser.add_argument("--progress-weight", type=float, default=WEIGHTS["progress"],
+                        help="the reward weight of progress (the env's default is 1)")
     args = parser.parse_args(argv)
+    weights = {**WEIGHTS, "progress": args.progress_weight}
     args.out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     reference = baselines(args.steps)
     print("held-out baselines:", json.dumps(reference))
-    curve, policy = train(args.minutes, args.steps, args.episodes, args.seed)
+    curve, policy = train(args.minutes, args.steps, args.episodes, args.seed, weights)
     env = parallel_env(SCENARIO, OVERRIDES, max_steps=args.steps)
     final = mean_of([measure(episode(env, s, lambda n, p: policy.greedy(p))[0])
                      for s in EVAL_SEEDS])
     print("trained policy on the held-out seeds:", json.dumps(final))
-    results = {"baselines": reference, "trained": final, "curve": curve,
+    results = {"baselines": reference, "trained": final, "curve": curve, "reward_weights": weights,
                "weights": policy.w.tolist(), "wall_s": time.perf_counter() - started}
     (args.out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
     plot(curve, reference, final, args.out / "learning_curve.png")

@@ -256,3 +256,12 @@ def test_baseline_names_are_checked():
         BaselinePolicy(e, "nope")
     with pytest.raises(ValueError, match="control='trajectory'"):
         BaselinePolicy(e, "mcts")
+
+
+def test_the_quick_start_of_docs_rl_runs_as_written(project_dir):
+    text = (project_dir / "docs" / "rl.md").read_text()
+    block = text.split("```python\n", 1)[1].split("```", 1)[0]
+    scope = {}
+    exec(compile(block, "docs/rl.md", "exec"), scope)
+    expected = run(NYC, overrides=scope["small"], sumo=False).summary["air"]
+    assert scope["env"].unwrapped.summary()["air"] == expected
