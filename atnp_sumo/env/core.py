@@ -142,10 +142,6 @@ class AirTaxiParallelEnv(ParallelEnv):
         self._encounters: list[tuple[float, str, float, float]] = []
         self._held = np.empty(0, np.int64)  # held on the ground at the last step (render)
         self._decision: dict | None = None  # what is computed once per decision (greedy, masks)
-        if self.sumo:
-            from atnp_sumo.env.ground import GroundSide
-
-            self._ground = GroundSide(self.prepared)
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None:
@@ -155,6 +151,10 @@ class AirTaxiParallelEnv(ParallelEnv):
             self._seed = int(self._reseed.integers(2**31 - 1))
         if not self._fresh or seed is not None:
             self._build(self._seed)
+        if self.sumo and self._ground is None:  # SUMO starts with the episode, not before
+            from atnp_sumo.env.ground import GroundSide
+
+            self._ground = GroundSide(self.prepared)
         self.agents = list(self.possible_agents)
         self._start = time.perf_counter()
         self._decide_next()
@@ -222,6 +222,13 @@ class AirTaxiParallelEnv(ParallelEnv):
             codes[index[agent]] = action
         if self.control == "assignment":
             codes = codes[:, :1]
+        space = self._action_space
+        high = space.nvec if isinstance(space, spaces.MultiDiscrete) else np.array([space.n])
+        bad = np.flatnonzero(((codes < 0) | (codes >= high)).any(axis=1))
+        if len(bad):
+            a = int(bad[0])
+            raise ValueError(f"action {codes[a].tolist()} of {self.possible_agents[a]} is not "
+                             f"in its action space {self._action_space}")
         return codes
 
     @functools.cached_property

@@ -265,3 +265,11 @@ def test_the_quick_start_of_docs_rl_runs_as_written(project_dir):
     exec(compile(block, "docs/rl.md", "exec"), scope)
     expected = run(NYC, overrides=scope["small"], sumo=False).summary["air"]
     assert scope["env"].unwrapped.summary()["air"] == expected
+
+
+def test_an_action_outside_the_space_is_refused():
+    e = parallel_env(NYC, SMALL, control="assignment")
+    e.reset(seed=1)
+    m = e.unwrapped.world.m
+    with pytest.raises(ValueError, match="air2"):
+        e.step({"air2": m + 1})
