@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("pettingzoo")
-from pettingzoo.test import parallel_api_test, parallel_seed_test  # noqa: E402
+from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test  # noqa: E402
 
 from atnp_sumo import run  # noqa: E402
 from atnp_sumo.env import BaselinePolicy, env, parallel_env  # noqa: E402
@@ -35,7 +35,9 @@ def test_pettingzoo_parallel_seed():
     parallel_seed_test(lambda: parallel_env(NYC, SMALL, max_steps=40), num_cycles=40)
 
 
+@pytest.mark.filterwarnings("ignore:We recommend agents to be named")  # air0: the contract
 def test_the_aec_form_is_pettingzoo_conversion():
+    api_test(env(NYC, SMALL, max_steps=30), num_cycles=30)
     aec = env(NYC, SMALL, max_steps=5)
     aec.reset(seed=1)
     assert aec.agents == [f"air{a}" for a in range(8)]
