@@ -5,8 +5,9 @@ the run's own stepping.
 
 * **Random play**, 40 agents, no SUMO (scenarios/nyc with 40 agents and 400 passengers):
   agent-steps per second (agents x env steps / wall time of ``reset`` + the ``step`` calls, the
-  actions drawn from one numpy generator), with the scenario's greedy controllers for the
-  phases the agents do not choose, and with its own (proposed assignment, density levels).
+  actions drawn from one numpy generator), with greedy controllers for the phases the agents
+  do not choose, and (60 steps) with the scenario's own (proposed assignment, density levels:
+  under random flight the proposed assignment's matchings grow large).
   The target: at least 10,000 agent-steps/s.
 * **Baseline through the env**: ``BaselinePolicy(env)`` played to the end against
   :func:`atnp_sumo.runs.pipeline.fly_alone` (the run's own loop, no files) on the same scenario
@@ -79,11 +80,14 @@ def main(argv=None) -> None:
     baseline_vs_run({"air.agents": 4, "demand.passengers": 8}, "trajectory")
     print("random play, 40 agents, no SUMO (agent-steps/s, best of "
           f"{args.repeat}, {args.steps} steps):")
-    for label, over in (("greedy controllers", {**FORTY, **GREEDY}),
-                        ("the scenario's (proposed, density, mcts)", FORTY)):
-        for control in ("trajectory", "assignment", "all"):
-            rate = max(random_play(over, control, args.steps) for _ in range(args.repeat))
-            print(f"  {label:<42} control={control:<10} {rate:>9,.0f}")
+    for control in ("trajectory", "assignment", "all"):
+        rate = max(random_play({**FORTY, **GREEDY}, control, args.steps)
+                   for _ in range(args.repeat))
+        print(f"  {'greedy controllers':<42} control={control:<10} {rate:>9,.0f}")
+    # random flight makes the proposed assignment's matchings large: a short episode
+    rate = max(random_play(FORTY, "trajectory", 60) for _ in range(args.repeat))
+    print(f"  {'the scenario's own (proposed, density)':<42} control=trajectory {rate:>9,.0f}"
+          " (60 steps)")
     print("baseline through the env vs the run's own loop (air steps/s, best of "
           f"{args.repeat}):")
     for label, over, control in (

@@ -219,7 +219,7 @@ def train(minutes: float, steps: int, episodes: int | None, seed: int, weights: 
     return curve, policy
 
 
-def plot(curve: list, reference: dict, final: dict, path: Path) -> None:
+def plot(curve: list, reference: dict, final: dict, sampled: dict, path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -238,7 +238,8 @@ def plot(curve: list, reference: dict, final: dict, path: Path) -> None:
         for name, colour in (("greedy", "C3"), ("mcts", "C2")):
             ax.axhline(reference[name][key], color=colour, ls="--",
                        label=f"{name} (held-out seeds)")
-        ax.axhline(final[key], color="C0", ls=":", label="trained, most likely action")
+        ax.axhline(final[key], color="C0", ls=":", label="trained, most likely action (held-out)")
+        ax.axhline(sampled[key], color="C1", ls=":", label="trained, sampled (held-out)")
         ax.set_xlabel("training episode")
         ax.set_ylabel(label)
         ax.legend(fontsize=7)
@@ -266,11 +267,15 @@ def main(argv=None) -> dict:
     env = parallel_env(SCENARIO, OVERRIDES, max_steps=args.steps)
     final = mean_of([measure(episode(env, s, lambda n, p: policy.greedy(p))[0])
                      for s in EVAL_SEEDS])
-    print("trained policy on the held-out seeds:", json.dumps(final))
-    results = {"baselines": reference, "trained": final, "curve": curve, "reward_weights": weights,
+    sampled = mean_of([measure(episode(env, s, lambda n, p: policy.sample(p))[0])
+                       for s in EVAL_SEEDS])
+    print("trained policy on the held-out seeds, most likely action:", json.dumps(final))
+    print("trained policy on the held-out seeds, sampled:", json.dumps(sampled))
+    results = {"baselines": reference, "trained": final, "trained_sampled": sampled,
+               "curve": curve, "reward_weights": weights,
                "weights": policy.w.tolist(), "wall_s": time.perf_counter() - started}
     (args.out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
-    plot(curve, reference, final, args.out / "learning_curve.png")
+    plot(curve, reference, final, sampled, args.out / "learning_curve.png")
     print(f"wrote {args.out / 'learning_curve.png'} and results.json "
           f"({results['wall_s']:.0f} s in all)")
     return results

@@ -16,6 +16,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from atnp_sumo.control.registry import ASSIGNMENT, TRAJECTORY
+from atnp_sumo.control.trajectory import GreedyTrajectory
 from atnp_sumo.env.observe import PLAN, encode_actions
 
 
@@ -95,7 +96,10 @@ class BaselinePolicy:
         n = world.fleet.n
         if env.control == "trajectory":
             controller = self._trajectory or env.sim.trajectory
-            return encode_actions(world, controller.plan(world), env.greedy())
+            greedy = env.greedy()
+            # the greedy controller's plan is the greedy action the env has already
+            plan = greedy if type(controller) is GreedyTrajectory else controller.plan(world)
+            return encode_actions(world, plan, greedy)
         assignment = np.zeros(n, np.int64)
         if self._assignment is not None:
             assignment = self._assigned_vertiports(world)

@@ -18,10 +18,11 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from atnp_sumo.air.policy import Actions
 from atnp_sumo.air.world import AirWorld
 from atnp_sumo.config import Scenario
 from atnp_sumo.control.mcts import R_LAND, R_LOS, R_NMAC
-from atnp_sumo.control.trajectory import greedy_actions
+from atnp_sumo.control.trajectory import GreedyTrajectory, greedy_actions
 from atnp_sumo.env import observe as obs_mod
 from atnp_sumo.errors import InputError
 
@@ -188,7 +189,7 @@ class AirTaxiParallelEnv(ParallelEnv):
         else:
             if self.control == "all":  # the assignment just changed the targets
                 self._decision = None
-            joint = obs_mod.joint_action(w, trajectory, self.sim.plan, self.greedy(),
+            joint = obs_mod.joint_action(w, trajectory, self._plan, self.greedy(),
                                          self._trajectory_masks())
         report = self.air_run.record(self.sim.finish(joint))
         self._held = report.held
@@ -216,12 +217,12 @@ class AirTaxiParallelEnv(ParallelEnv):
 
     def _codes(self, actions: Mapping[str, Any]) -> np.ndarray:
         width = 2 if self.control == "all" else 1
-        codes = np.zeros((self._n, width), np.int64)
-        index = self._index
-        for agent, action in actions.items():
-            codes[index[agent]] = action
-        if self.control == "assignment":
-            codes = codes[:, :1]
+        unknown = set(actions) - self._index.keys()
+        if unknown:
+            raise ValueError(f"no agent {sorted(unknown)[0]!r} in this env")
+        idle = (0,) * width if width > 1 else 0  # an agent left out: the plan
+        codes = np.asarray([actions.get(agent, idle) for agent in self.possible_agents],
+                           dtype=np.int64).reshape(self._n, width)
         space = self._action_space
         high = space.nvec if isinstance(space, spaces.MultiDiscrete) else np.array([space.n])
         bad = np.flatnonzero(((codes < 0) | (codes >= high)).any(axis=1))
@@ -268,6 +269,15 @@ class AirTaxiParallelEnv(ParallelEnv):
         rows = zip(*(np.asarray(terms[key], float).tolist() for key in keys), strict=True)
         return {agent: {"action_mask": mask, "reward_terms": dict(zip(keys, row, strict=True))}
                 for agent, mask, row in zip(self.possible_agents, masks, rows, strict=True)}
+
+    def _plan(self):
+        """The scenario controller's joint action; for the greedy one, the greedy action this
+        decision has computed already (the same arrays: greedy_actions is deterministic)."""
+        if type(self.sim.trajectory) is GreedyTrajectory:
+            g = self.greedy()
+            return Actions(g.omega.copy(), g.land.copy(), g.takeoff.copy(),
+                           g.takeoff_heading.copy())
+        return self.sim.plan()
 
     def greedy(self):
         """The greedy joint action at the decision in hand (computed once per decision)."""
