@@ -86,8 +86,8 @@ def main(argv=None) -> None:
         print(f"  {'greedy controllers':<42} control={control:<10} {rate:>9,.0f}")
     # random flight makes the proposed assignment's matchings large: a short episode
     rate = max(random_play(FORTY, "trajectory", 60) for _ in range(args.repeat))
-    print(f"  {'the scenario's own (proposed, density)':<42} control=trajectory {rate:>9,.0f}"
-          " (60 steps)")
+    label = "the scenario's own (proposed, density)"
+    print(f"  {label:<42} control=trajectory {rate:>9,.0f} (60 steps)")
     print("baseline through the env vs the run's own loop (air steps/s, best of "
           f"{args.repeat}):")
     for label, over, control in (
