@@ -13,7 +13,9 @@ the run's own stepping.
   :func:`atnp_sumo.runs.pipeline.fly_alone` (the run's own loop, no files) on the same scenario
   and seed; air steps per second of each, and the env's slowdown. The target: within 20 %.
 
-The best of ``--repeat`` runs is reported (the machine is shared). Figures, not asserts.
+The best of ``--repeat`` runs is reported. The machine is shared, so the rates are given per
+CPU second of this process too (``time.process_time``: what the code costs, whatever the load),
+and the baseline comparison uses CPU seconds only. Figures, not asserts.
 """
 
 from __future__ import annotations
@@ -33,39 +35,42 @@ GREEDY = {"control.assignment": "greedy", "control.flight_level": "single",
           "control.trajectory": "greedy"}
 
 
-def random_play(overrides: dict, control: str, steps: int, seed: int = 1) -> float:
-    """Agent-steps per second of uniformly random actions."""
+def random_play(overrides: dict, control: str, steps: int, seed: int = 1
+                ) -> tuple[float, float]:
+    """Agent-steps per wall second and per CPU second of uniformly random actions."""
     e = parallel_env(NYC, overrides, control=control, max_steps=steps)
     rng = np.random.default_rng(seed)
     space = e.action_space(e.possible_agents[0])
     high = space.nvec if hasattr(space, "nvec") else space.n
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     e.reset(seed=seed)
     done = 0
     while e.agents:
         codes = rng.integers(0, high, size=(len(e.agents), *np.shape(high)))
         e.step(dict(zip(e.agents, codes.tolist(), strict=True)))
         done += 1
-    wall = time.perf_counter() - start
-    return len(e.possible_agents) * done / wall
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
+    count = len(e.possible_agents) * done
+    return count / wall, count / cpu
 
 
 def baseline_vs_run(overrides: dict, control: str) -> tuple[float, float, int]:
-    """(env air steps/s, run air steps/s, steps) for the scenario's own controllers."""
+    """(env air steps per CPU second, run air steps per CPU second, steps) for the scenario's
+    own controllers."""
     scenario = load_scenario(NYC).with_overrides(overrides)
     prepared = prepare(scenario, sumo=False)
-    start = time.perf_counter()
+    start = time.process_time()
     timing = fly_alone(prepared.air_run)
-    run_rate = timing["air_steps"] / (time.perf_counter() - start)
+    run_rate = timing["air_steps"] / (time.process_time() - start)
     e = parallel_env(NYC, overrides, control=control)
-    start = time.perf_counter()
+    start = time.process_time()
     obs, _ = e.reset()
     policy = BaselinePolicy(e)
     steps = 0
     while e.agents:
         obs, *_ = e.step(policy(obs))
         steps += 1
-    env_rate = steps / (time.perf_counter() - start)
+    env_rate = steps / (time.process_time() - start)
     assert steps == timing["air_steps"], (steps, timing["air_steps"])
     return env_rate, run_rate, steps
 
@@ -78,17 +83,19 @@ def main(argv=None) -> None:
     # warm up: the map cache, numba's compiled kernels
     random_play({**FORTY}, "trajectory", 5)
     baseline_vs_run({"air.agents": 4, "demand.passengers": 8}, "trajectory")
-    print("random play, 40 agents, no SUMO (agent-steps/s, best of "
-          f"{args.repeat}, {args.steps} steps):")
+    print("random play, 40 agents, no SUMO (agent-steps per wall second / per CPU second of "
+          f"this process, best of {args.repeat}, {args.steps} steps):")
     for control in ("trajectory", "assignment", "all"):
-        rate = max(random_play({**FORTY, **GREEDY}, control, args.steps)
-                   for _ in range(args.repeat))
-        print(f"  {'greedy controllers':<42} control={control:<10} {rate:>9,.0f}")
+        rates = [random_play({**FORTY, **GREEDY}, control, args.steps)
+                 for _ in range(args.repeat)]
+        wall, cpu = max(r[0] for r in rates), max(r[1] for r in rates)
+        print(f"  {'greedy controllers':<40} control={control:<10} {wall:>8,.0f} / {cpu:>8,.0f}")
     # random flight makes the proposed assignment's matchings large: a short episode
-    rate = max(random_play(FORTY, "trajectory", 60) for _ in range(args.repeat))
+    rates = [random_play(FORTY, "trajectory", 60) for _ in range(args.repeat)]
+    wall, cpu = max(r[0] for r in rates), max(r[1] for r in rates)
     label = "the scenario's own (proposed, density)"
-    print(f"  {label:<42} control=trajectory {rate:>9,.0f} (60 steps)")
-    print("baseline through the env vs the run's own loop (air steps/s, best of "
+    print(f"  {label:<40} control=trajectory {wall:>8,.0f} / {cpu:>8,.0f} (60 steps)")
+    print("baseline through the env vs the run's own loop (air steps per CPU second, best of "
           f"{args.repeat}):")
     for label, over, control in (
             ("greedy controllers", {**FORTY, **GREEDY}, "trajectory"),
