@@ -40,7 +40,7 @@ def test_the_gradient_is_that_of_the_log_probability(example):
         step = np.zeros_like(w0)
         step[index] = 1e-6
         numeric[index] = (objective(w0 + step) - objective(w0 - step)) / 2e-6
-    policy.w = w0
+    policy.w = w0.copy()
     p = policy.probabilities(phi)
     onehot = np.eye(len(example.CHOICES))[chosen]
     analytic = ((onehot - p) * advantage[:, None]).T @ phi / 5
