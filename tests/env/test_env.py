@@ -275,3 +275,13 @@ def test_an_action_outside_the_space_is_refused():
     m = e.unwrapped.world.m
     with pytest.raises(ValueError, match="air2"):
         e.step({"air2": m + 1})
+
+
+def test_with_vertiport_operations_the_baseline_is_still_the_run():
+    # pads, stands, holding and batteries (scenarios/nyc-operations): the sim's timed phases
+    ops = "scenarios/nyc-operations"
+    expected = run(ops, overrides=SMALL, sumo=False).summary
+    e = parallel_env(ops, SMALL)
+    play(e, BaselinePolicy(e))
+    same_summary(e.summary(), expected)
+    assert expected["air"]["holdings"] > 0
