@@ -33,6 +33,8 @@ class Key:
     pattern: str | None = None
     #: words a number key also takes (``ground.taxis = "auto"``)
     words: tuple[str, ...] = ()
+    #: what a list key holds: strings, or numbers (each within minimum and maximum)
+    item: type = str
 
 
 #: a single file or folder name: letters, digits, ``. _ + -``, not starting with a dot or a dash
@@ -247,6 +249,55 @@ SCHEMA: dict[str, dict[str, Key]] = {
                        "co-simulation's own (step-length, begin, end, net, routes, additional "
                        "files, seed, remote port) and our outputs (docs/ground.md)"),
     },
+    "wind": {
+        "speed_m_s": Key(float, 0.0, "wind speed at every flight level; 0 = calm (the paper). "
+                         "Ground velocity = air velocity + wind; guidance crabs into it "
+                         "(docs/wind-noise.md)", minimum=0.0, maximum=1000.0),
+        "from_deg": Key(float, 270.0, "the direction the wind blows from, clockwise from north "
+                        "(meteorological: 270 = a westerly, blowing toward the east)",
+                        minimum=0.0, maximum=360.0),
+        "level_speeds_m_s": Key(list, [], "one wind speed per flight level (level 0 first), "
+                                "replacing wind.speed_m_s; empty = the same at every level",
+                                minimum=0.0, maximum=1000.0, item=float),
+        "hourly_csv": Key(str, "", "a CSV 'hour,speed_m_s,from_deg' with a row for each hour "
+                          "0..23 of the run's clock (demand.start_hour at t = 0), relative to "
+                          "the scenario; replaces speed_m_s and from_deg; '' = steady"),
+    },
+    "noise": {
+        "enabled": Key(bool, False, "compute the noise exposure of every population cell: "
+                       "noise-exposure.csv, the summary's noise block, noise-map.png "
+                       "(docs/wind-noise.md)"),
+        "cruise_db": Key(float, 45.2, "A-weighted source level in flight at the reference "
+                         "distance (Joby / NASA AAM National Campaign 2022: 45.2 dBA at 500 m)",
+                         minimum=0.0, maximum=200.0),
+        "cruise_reference_m": Key(float, 500.0, "the distance cruise_db is given at",
+                                  above=0.0, maximum=100_000.0),
+        "terminal_db": Key(float, 65.0, "A-weighted source level of a take-off or landing "
+                           "(hover and transition) at its reference distance (Joby / NASA "
+                           "2022: below 65 dBA at 100 m)", minimum=0.0, maximum=200.0),
+        "terminal_reference_m": Key(float, 100.0, "the distance terminal_db is given at",
+                                    above=0.0, maximum=100_000.0),
+        "terminal_s": Key(float, 48.0, "how long a take-off or a landing emits terminal_db "
+                          "(Fehrm 2022: about 48 s of hover power each)", minimum=0.0,
+                          maximum=3600.0),
+        "terminal_height_m": Key(float, 50.0, "height above its vertiport of the take-off or "
+                                 "landing source", minimum=0.0, maximum=10_000.0),
+        "absorption_db_per_km": Key(float, 5.0, "atmospheric absorption (ISO 9613-1 at 1 kHz, "
+                                    "20 C, 70 % humidity: 4.98 dB/km)", minimum=0.0,
+                                    maximum=1000.0),
+        "cutoff_m": Key(float, 3000.0, "an aircraft farther than this (horizontally) from a "
+                        "cell adds nothing to it (at 3 km a cruising aircraft is below 20 dBA, "
+                        "a take-off below 22 dBA)",
+                        above=0.0, maximum=1e6),
+        "overflight_db": Key(float, 50.0, "an overflight of a cell: a pass (or a take-off or "
+                             "landing) whose maximum level there reaches this", minimum=0.0,
+                             maximum=200.0),
+        "level_weight_per_db": Key(float, 0.0, "noise-aware flight levels (density "
+                                   "selection): a level costs its risk plus this many risk "
+                                   "units per dB its cruise is louder on the ground than the "
+                                   "top level's; 0 = the paper's choice", minimum=0.0,
+                                   maximum=1e6),
+    },
     "output": {
         "fcd": Key(bool, True, "write air-fcd.xml, air-fcd-geo.xml (lon/lat) and air-states.csv"),
         "conflict_log": Key(bool, True, "write every LOS/NMAC encounter to conflicts.csv "
@@ -316,6 +367,8 @@ def _check(spec: Key, value: Any, source: str | Path, dotted: str) -> Any:
         if not isinstance(value, bool):
             raise InputError("must be true or false", file=source, key=dotted, value=value)
         return value
+    if spec.kind is list and spec.item is float:
+        return _check_numbers(spec, value, source, dotted)
     if spec.kind is list:
         if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
             raise InputError("must be a list of strings", file=source, key=dotted, value=value)
@@ -343,6 +396,23 @@ def _check(spec: Key, value: Any, source: str | Path, dotted: str) -> Any:
         raise InputError(f"must be one of {', '.join(spec.choices)}", file=source, key=dotted,
                          value=value)
     return value
+
+
+def _check_numbers(spec: Key, value: Any, source: str | Path, dotted: str) -> list[float]:
+    numbers = (int, float)
+    if not isinstance(value, list) or not all(isinstance(v, numbers) and not isinstance(v, bool)
+                                              for v in value):
+        raise InputError("must be a list of numbers", file=source, key=dotted, value=value)
+    if len(value) > 1000:
+        raise InputError("must have at most 1,000 entries", file=source, key=dotted,
+                         value=len(value))
+    for v in value:
+        if not math.isfinite(v) or (spec.minimum is not None and v < spec.minimum) or (
+                spec.maximum is not None and v > spec.maximum):
+            raise InputError(f"every entry must be finite and within "
+                             f"{_number(spec.minimum)}..{_number(spec.maximum)}",
+                             file=source, key=dotted, value=value)
+    return [float(v) for v in value]
 
 
 def parse_scenario(data: dict, *, source: Path, directory: Path) -> Scenario:
@@ -439,6 +509,8 @@ def _allowed(spec: Key) -> str:
     """The limits of a key, as docs/scenario.md shows them."""
     if spec.kind is bool:
         return "true, false"
+    if spec.kind is list and spec.item is float:
+        return f"a list of numbers {_number(spec.minimum)}..{_number(spec.maximum)}"
     if spec.kind is list:
         return "a list of strings"
     if spec.choices:

@@ -47,7 +47,8 @@ def test_greedy_turn_is_the_reference_kernel(params):
         x, y, tx, ty = rng.uniform(-5000, 5000, 4)
         h = rng.uniform(-4, 4)
         ours = mcts_kernel.greedy_turn(x, y, h, tx, ty, kernel.dt, kernel.omega_max,
-                                       kernel.radius, kernel.half_turn, kernel.trap)
+                                       kernel.radius, kernel.half_turn, kernel.trap, 0.0, 0.0,
+                                       kernel.step_m)
         theirs = kernel.greedy(x, y, h, tx, ty)
         assert ours == theirs and math.copysign(1, ours) == math.copysign(1, theirs)
 

@@ -10,6 +10,21 @@ the heading first and then moves along the NEW heading (the paper's "Problem Sta
 Headings are radians from +x, counter-clockwise, wrapped to (-pi, pi]. Every function is
 vectorised over agents; the rollout loops in Python over time steps only.
 
+Wind
+----
+With a wind ``w = (wx, wy)`` [m/s] (``wind=``, per agent or one for all; :mod:`atnp_sumo.air.wind`)
+the heading and ``v`` are relative to the air and the ground position moves by the air velocity
+plus the wind::
+
+    x' = x + v * cos(theta') * dt + wx * dt
+    y' = y + v * sin(theta') * dt + wy * dt
+
+The greedy plan then steers the GROUND TRACK at the target: it points the heading at the
+target's bearing ``b`` plus the crab angle ``c = asin(-w_perp / v)``, ``w_perp`` the wind's
+component to the left of the track (``-wx sin b + wy cos b``), so the crosswind is cancelled and
+the ground velocity points at the target at ``v cos c + w_along``. The turn-rate limit applies to
+the heading, as in calm air. ``wind=None`` (calm) is the paper's model, to the last bit.
+
 Greedy orbits
 -------------
 The greedy plan (``greedy_turn_rate``) points the heading at the target's CURRENT bearing, turning
@@ -94,12 +109,13 @@ def min_turn_radius(*, speed: float, dt: float, omega_max: float) -> float:
     return speed * dt / (2.0 * math.sin(half_turn))
 
 
-def advance(x, y, heading, omega, *, speed, dt, omega_max, mask=None):
+def advance(x, y, heading, omega, *, speed, dt, omega_max, mask=None, wind=None):
     """One kinematic step; returns new arrays ``(x', y', heading')``.
 
     ``omega`` [rad/s] (an array like ``x`` or a scalar) is clipped to ``[-omega_max, omega_max]``;
     NaN is rejected. ``speed`` [m/s], ``dt`` [s]. Where ``mask`` is given and False the agent is
-    left where it is (e.g. grounded agents). The inputs are not modified.
+    left where it is (e.g. grounded agents). ``wind`` (``(wx, wy)`` [m/s], arrays like ``x``
+    or scalars; None = calm) drifts the ground position. The inputs are not modified.
     """
     _check_params(speed=speed, dt=dt, omega_max=omega_max)
     x, y, heading = _check_xyh(x, y, heading)
@@ -111,6 +127,8 @@ def advance(x, y, heading, omega, *, speed, dt, omega_max, mask=None):
     except ValueError:
         raise ValueError(f"omega of shape {omega.shape} does not fit {x.shape} agents") from None
     nx, ny, nh = _step(x, y, heading, omega, speed, dt, omega_max)
+    if wind is not None:
+        nx, ny = _drift(nx, ny, wind, dt)
     if mask is not None:
         mask = np.asarray(mask)
         if mask.dtype != bool or mask.shape != x.shape:
@@ -121,20 +139,41 @@ def advance(x, y, heading, omega, *, speed, dt, omega_max, mask=None):
     return nx, ny, nh
 
 
-def greedy_turn_rate(x, y, heading, tx, ty, *, omega_max, dt):
+def crab_angle(track, wind, speed):
+    """The angle [rad] to add to a ground ``track`` (radians from +x) to fly it at airspeed
+    ``speed`` in ``wind = (wx, wy)``: ``asin(-w_perp / speed)``, clipped to a quarter turn."""
+    wx, wy = wind
+    across = -np.asarray(wx) * np.sin(track) + np.asarray(wy) * np.cos(track)
+    return np.arcsin(np.clip(-across / speed, -1.0, 1.0))
+
+
+def ground_heading(x, y, tx, ty, *, wind=None, speed=None):
+    """The heading [rad] whose ground track points from (x, y) at (tx, ty): the bearing, plus
+    the crab angle into ``wind`` (None = calm: the bearing itself)."""
+    b = bearing(x, y, tx, ty)
+    if wind is None:
+        return b
+    return wrap_angle(b + crab_angle(b, wind, speed))
+
+
+def greedy_turn_rate(x, y, heading, tx, ty, *, omega_max, dt, wind=None, speed=None):
     """The paper's greedy plan: ``clip(wrap(bearing - heading) / dt, -omega_max, omega_max)``.
 
     This is the admissible turn rate that leaves the smallest heading error to the target's
     current bearing after one step. A target dead astern (error exactly pi) is turned towards
     counter-clockwise (positive omega); a target at the agent's own position counts as bearing 0.
+    With ``wind`` (and the airspeed ``speed``) the heading aimed at is the bearing plus the crab
+    angle, so the ground track points at the target.
     """
-    _check_params(speed=0.0, dt=dt, omega_max=omega_max)
+    _check_params(speed=0.0 if speed is None else speed, dt=dt, omega_max=omega_max)
+    if wind is not None and not speed:
+        raise ValueError("a wind needs the airspeed (speed > 0)")
     x, y, heading = _check_xyh(x, y, heading)
     tx, ty = _check_targets(tx, ty, x.shape)
-    return _greedy_omega(x, y, heading, tx, ty, omega_max, dt)
+    return _greedy_omega(x, y, heading, tx, ty, omega_max, dt, wind, speed)
 
 
-def greedy_rollout(x, y, heading, tx, ty, *, steps, speed, dt, omega_max, d_land):
+def greedy_rollout(x, y, heading, tx, ty, *, steps, speed, dt, omega_max, d_land, wind=None):
     """Fly every agent on the greedy plan for ``steps`` steps; returns ``(positions, landed)``.
 
     ``positions[k, a]`` is agent ``a``'s ``(x, y)`` [m] after step ``k + 1`` (shape
@@ -155,8 +194,10 @@ def greedy_rollout(x, y, heading, tx, ty, *, steps, speed, dt, omega_max, d_land
     landed_at = np.empty((int(steps), x.size), dtype=bool)
     landed = distance(x, y, tx, ty) < d_land
     for k in range(int(steps)):
-        omega = _greedy_omega(x, y, heading, tx, ty, omega_max, dt)
+        omega = _greedy_omega(x, y, heading, tx, ty, omega_max, dt, wind, speed)
         nx, ny, nh = _step(x, y, heading, omega, speed, dt, omega_max)
+        if wind is not None:
+            nx, ny = _drift(nx, ny, wind, dt)
         x = np.where(landed, x, nx)
         y = np.where(landed, y, ny)
         heading = np.where(landed, heading, nh)
@@ -179,8 +220,16 @@ def _step(x, y, heading, omega, speed, dt, omega_max):
     return nx, ny, wrap_angle(theta)
 
 
-def _greedy_omega(x, y, heading, tx, ty, omega_max, dt):
-    error = wrap_angle(bearing(x, y, tx, ty) - heading)
+def _drift(x, y, wind, dt):
+    wx, wy = wind
+    return x + np.multiply(wx, dt), y + np.multiply(wy, dt)
+
+
+def _greedy_omega(x, y, heading, tx, ty, omega_max, dt, wind=None, speed=None):
+    aim = bearing(x, y, tx, ty)
+    if wind is not None:
+        aim = aim + crab_angle(aim, wind, speed)
+    error = wrap_angle(aim - heading)
     return _clip(error / dt, omega_max)
 
 

@@ -291,8 +291,19 @@ class AirTaxiSim:
         vx = w.vertiport_x[f.target[land_idx]]
         vy = w.vertiport_y[f.target[land_idx]]
         step_m[land_idx] = np.hypot(vx - f.x[land_idx], vy - f.y[land_idx])
+        wind = w.wind_of(np.arange(f.n))
         nx, ny, nh = advance(f.x, f.y, f.heading, actions.omega, speed=p.speed_m_s, dt=dt,
-                             omega_max=p.omega_max_rad_s, mask=moving)
+                             omega_max=p.omega_max_rad_s, mask=moving, wind=wind)
+        air_m = step_m
+        if wind is not None:
+            # Over the ground a mover covers its ground speed's distance; the battery pays for
+            # the air distance (airspeed x time), the lander's for the time its gap takes.
+            air_m = step_m.copy()
+            step_m[moving] = np.hypot(nx[moving] - f.x[moving], ny[moving] - f.y[moving])
+            h = f.heading[land_idx]
+            ground_speed = np.hypot(p.speed_m_s * np.cos(h) + wind[0][land_idx],
+                                    p.speed_m_s * np.sin(h) + wind[1][land_idx])
+            air_m[land_idx] = step_m[land_idx] * p.speed_m_s / np.maximum(ground_speed, 1e-9)
         f.x, f.y, f.heading = nx, ny, nh
         f.x[land_idx], f.y[land_idx] = vx, vy
         f.grounded_at[land_idx] = f.target[land_idx]
@@ -310,7 +321,7 @@ class AirTaxiSim:
             arrived = land_idx[(f.passenger[land_idx] >= 0)]
             arrived = arrived[pax.destination[f.passenger[arrived]] == f.grounded_at[arrived]]
         else:
-            ops.use(np.flatnonzero(flying), step_m[flying] * ops.params.cruise_kwh_per_km / 1e3)
+            ops.use(np.flatnonzero(flying), air_m[flying] * ops.params.cruise_kwh_per_km / 1e3)
             ops.land(w, land_idx, t_end, self.steps + 1)
             arrived = ops.settle(w, t_end, self.steps + 1)
             ops.release_queues(w, t_end)

@@ -13,6 +13,7 @@ import numpy as np
 from atnp_sumo.air.demand import Demand
 from atnp_sumo.air.fleet import FleetState
 from atnp_sumo.air.operations import Operations
+from atnp_sumo.air.wind import Wind
 
 # Passenger states. CANCELLED: a door-to-door passenger who will never reach the origin
 # vertiport (no road to it, or stranded by SUMO on the way); the run does not wait for them.
@@ -128,6 +129,8 @@ class AirWorld:
     flight_start_s: np.ndarray = field(default=None)  # [s] takeoff of the current flight
     #: vertiport operations and energy (air.operations); None = the paper's model
     ops: Operations | None = None
+    #: the wind (air.wind); None = calm, the paper's model
+    wind: Wind | None = None
 
     def __post_init__(self):
         n = self.fleet.n
@@ -142,3 +145,13 @@ class AirWorld:
     @property
     def m(self) -> int:
         return len(self.vertiport_x)
+
+    def wind_of(self, agents, levels=None):
+        """``(wx, wy)`` [m/s] of the wind on ``agents`` now (their flight levels, or
+        ``levels``; a grounded agent's is level 0's), or None in calm air."""
+        if self.wind is None:
+            return None
+        f = self.fleet
+        if levels is None:
+            levels = np.where(f.grounded_at[agents] < 0, f.level[agents], 0)
+        return self.wind.velocity(self.t, levels)

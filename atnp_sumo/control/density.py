@@ -79,7 +79,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from atnp_sumo.air.kinematics import bearing, greedy_rollout
+from atnp_sumo.air.kinematics import greedy_rollout, ground_heading
 from atnp_sumo.air.policy import FlightLevelPolicy
 from atnp_sumo.air.world import AirWorld
 
@@ -137,12 +137,16 @@ def predict(world: AirWorld, agents, steps: int) -> Prediction:
     tx = np.where(has_target, world.vertiport_x[np.maximum(target, 0)], 0.0)
     ty = np.where(has_target, world.vertiport_y[np.maximum(target, 0)], 0.0)
     ground = ~flying & has_target
-    heading[ground] = bearing(x[ground], y[ground], tx[ground], ty[ground])
+    wind = world.wind_of(agents)
+    heading[ground] = ground_heading(x[ground], y[ground], tx[ground], ty[ground],
+                                     wind=None if wind is None else (wind[0][ground],
+                                                                     wind[1][ground]),
+                                     speed=p.speed_m_s)
     tx = np.where(has_target, tx, x + _STRAIGHT_ON_M * np.cos(heading))
     ty = np.where(has_target, ty, y + _STRAIGHT_ON_M * np.sin(heading))
     positions, landed = greedy_rollout(x, y, heading, tx, ty, steps=int(steps),
                                        speed=p.speed_m_s, dt=p.dt_s, omega_max=p.omega_max_rad_s,
-                                       d_land=p.landing_radius_m)
+                                       d_land=p.landing_radius_m, wind=wind)
     # Landed at sample k (first within d_land at or before it) -> on the ground from k + 1 on.
     airborne = np.empty_like(landed)
     if steps:

@@ -151,6 +151,16 @@ class JointRollout:
         self.heading0 = np.where(self.departing,
                                  np.angle(np.exp(1j * actions.takeoff_heading[a])), f.heading[a])
         self.omega0 = np.where(self.departing, 0.0, actions.omega[a])
+        # The wind over the rollout: each participant's level's at the decision (a departure's
+        # level is not chosen yet: level 0's), steady for the few steps the planners look ahead.
+        self.wind = world.wind_of(a, np.maximum(self.level, 0))
+        if self.wind is None:
+            self.wdx = self.wdy = np.zeros(a.size)
+            #: [m] the most anyone moves over the ground in a step (bounds the neighbourhoods)
+            self.reach_step = p.step_m
+        else:
+            self.wdx, self.wdy = self.wind[0] * p.dt_s, self.wind[1] * p.dt_s
+            self.reach_step = p.step_m + world.wind.max_speed_m_s * p.dt_s
         self.x = np.empty((self.steps + 1, a.size))
         self.y = np.empty((self.steps + 1, a.size))
         self.airborne = np.empty((self.steps + 1, a.size), dtype=bool)
@@ -172,10 +182,11 @@ class JointRollout:
                 dist = np.hypot(self.tx - x, self.ty - y)
                 live = live & ~(self.has_target & (dist < p.landing_radius_m))
                 omega = greedy_turn_rate(x, y, heading, self.tx, self.ty,
-                                         omega_max=p.omega_max_rad_s, dt=p.dt_s)
+                                         omega_max=p.omega_max_rad_s, dt=p.dt_s,
+                                         wind=self.wind, speed=p.speed_m_s)
                 trapped = orbit_trapped(x, y, heading, self.tx, self.ty, p)
                 omega = np.where(self.has_target & ~trapped, omega, 0.0)
-            x, y, heading = advance(x, y, heading, omega, **kw)
+            x, y, heading = advance(x, y, heading, omega, wind=self.wind, **kw)
             self.x[k + 1], self.y[k + 1], self.airborne[k + 1] = x, y, live
 
     def __len__(self) -> int:
@@ -200,14 +211,14 @@ class JointRollout:
         n = len(self)
         if n < 2 or steps < 1:
             return np.empty(0, np.int64)
-        # Nobody moves more than step_m per step: pairs farther apart now cannot meet in time.
-        reach = p.los_m + 2.0 * steps * p.step_m + NEIGHBOUR_SLACK_M
+        # Nobody moves more than reach_step per step: pairs farther apart now cannot meet.
+        reach = p.los_m + 2.0 * steps * self.reach_step + NEIGHBOUR_SLACK_M
         if compiled:
             from atnp_sumo.control import mcts_kernel
 
             hit = mcts_kernel.conflicted(self.x, self.y, self.airborne,
                                          self.level.astype(np.int64), steps, p.los_m, reach,
-                                         continuous, p.step_m)
+                                         continuous, self.reach_step)
             return np.flatnonzero(hit).astype(np.int64)
         tree = cKDTree(np.column_stack((self.x[0], self.y[0])), balanced_tree=False)
         pairs = tree.query_pairs(reach, output_type="ndarray")
@@ -232,7 +243,7 @@ class JointRollout:
         ``steps`` steps, whatever ``li`` does: on a compatible level, airborne after the first
         step, and closer than ``LOS + 2 * steps * step_m`` now."""
         p = self.params
-        reach = p.los_m + 2.0 * steps * p.step_m + NEIGHBOUR_SLACK_M
+        reach = p.los_m + 2.0 * steps * self.reach_step + NEIGHBOUR_SLACK_M
         d = np.hypot(self.x[0] - self.x[0, li], self.y[0] - self.y[0, li])
         near = (d < reach) & self.airborne[1] & _compatible(self.level, self.level[li])
         near[li] = False
@@ -246,15 +257,16 @@ class JointRollout:
         h = float(self.heading0[li]) if heading is None else float(np.angle(np.exp(1j * heading)))
         tx, ty = float(self.tx[li]), float(self.ty[li])
         has_target = bool(self.has_target[li])
+        wdx, wdy = float(self.wdx[li]), float(self.wdy[li])
         live = True
         for k in range(self.steps):
             if k > 0:
                 if has_target and math.hypot(tx - x, ty - y) < kernel.d_land:
                     live = False
-                omega = kernel.greedy(x, y, h, tx, ty) if has_target else 0.0
+                omega = kernel.greedy(x, y, h, tx, ty, wdx, wdy) if has_target else 0.0
             h += omega * kernel.dt
-            x += kernel.step_m * math.cos(h)
-            y += kernel.step_m * math.sin(h)
+            x += kernel.step_m * math.cos(h) + wdx
+            y += kernel.step_m * math.sin(h) + wdy
             self.x[k + 1, li], self.y[k + 1, li], self.airborne[k + 1, li] = x, y, live
 
 
@@ -292,9 +304,15 @@ class _Kernel:
         self.half_turn = p.omega_max_rad_s * p.dt_s / 2.0
         self.trap = self.radius - p.landing_radius_m
 
-    def greedy(self, x: float, y: float, h: float, tx: float, ty: float) -> float:
-        """:func:`~atnp_sumo.control.trajectory.greedy_omega` for one agent (floats)."""
-        error = math.remainder(math.atan2(ty - y, tx - x) - h, _TWO_PI)
+    def greedy(self, x: float, y: float, h: float, tx: float, ty: float, wdx: float = 0.0,
+               wdy: float = 0.0) -> float:
+        """:func:`~atnp_sumo.control.trajectory.greedy_omega` for one agent (floats); ``wdx,
+        wdy`` [m] is the wind's drift over a step (the crab angle aims the ground track)."""
+        aim = math.atan2(ty - y, tx - x)
+        if wdx != 0.0 or wdy != 0.0:
+            across = -wdx * math.sin(aim) + wdy * math.cos(aim)
+            aim = aim + math.asin(min(max(-across / self.step_m, -1.0), 1.0))
+        error = math.remainder(aim - h, _TWO_PI)
         omega = min(max(error / self.dt, -self.omega_max), self.omega_max)
         side = 1.0 if error >= 0.0 else -1.0  # the side orbit_trapped turns to
         if self.trap > 0.0 and math.isfinite(self.radius):
@@ -455,7 +473,7 @@ class MctsTrajectory(TrajectoryPolicy):
         # refly() wraps a takeoff heading the way the simulator does.
         wrapped = np.angle(np.exp(1j * np.nan_to_num(root)))
         current = np.where(departing, actions.takeoff_heading[agents], actions.omega[agents])
-        reach = p.los_m + 2.0 * self.depth * p.step_m + NEIGHBOUR_SLACK_M
+        reach = p.los_m + 2.0 * self.depth * roll.reach_step + NEIGHBOUR_SLACK_M
         start, index = mcts_kernel.neighbourhoods(
             np.vstack((roll.x[0], roll.y[0])), roll.level.astype(np.int64),
             np.ascontiguousarray(roll.airborne[1]), searched.astype(np.int64), reach)
@@ -466,7 +484,8 @@ class MctsTrajectory(TrajectoryPolicy):
             kernel.omega_max, kernel.d_land, kernel.radius, kernel.half_turn, kernel.trap,
             p.los_m, NEIGHBOUR_SLACK_M, p.los_m ** 2, p.nmac_m ** 2, self.r_los, self.r_nmac,
             self.r_land, self.discount, self.distance_reward == "inverse", self.continuous,
-            np.asarray(self._c_sqrt_log), np.asarray(self._inv_sqrt))
+            np.asarray(self._c_sqrt_log), np.asarray(self._inv_sqrt), roll.wdx, roll.wdy,
+            roll.reach_step)
         self.stats["searches"] += int(searches)
         actions.takeoff_heading[agents[departing]] = current[departing]
         actions.omega[agents[~departing]] = current[~departing]
@@ -483,7 +502,9 @@ class MctsTrajectory(TrajectoryPolicy):
         los2, nmac2 = p.los_m ** 2, p.nmac_m ** 2
         dt, step_m, w, d_land = kernel.dt, kernel.step_m, kernel.omega_max, kernel.d_land
         tx, ty = float(roll.tx[li]), float(roll.ty[li])
+        wdx, wdy = float(roll.wdx[li]), float(roll.wdy[li])
         greedy_turn = kernel.greedy
+        reach_step = roll.reach_step
         cos, sin, hypot = math.cos, math.sin, math.hypot
 
         x0, y0, h0 = float(roll.x[0, li]), float(roll.y[0, li]), float(roll.heading0[li])
@@ -495,7 +516,7 @@ class MctsTrajectory(TrajectoryPolicy):
         continuous = self.continuous
         for k in range(1, depth + 1):
             qx, qy = roll.x[k, near], roll.y[k, near]
-            reach = p.los_m + k * step_m + NEIGHBOUR_SLACK_M
+            reach = p.los_m + k * reach_step + NEIGHBOUR_SLACK_M
             if not continuous:
                 keep = roll.airborne[k, near] & (np.hypot(qx - x0, qy - y0) < reach)
                 others.append(tuple(zip(qx[keep].tolist(), qy[keep].tolist(), strict=True)))
@@ -506,7 +527,7 @@ class MctsTrajectory(TrajectoryPolicy):
             across = roll.airborne[k - 1, near]
             keep = roll.airborne[k, near] & (np.minimum(np.hypot(qx - x0, qy - y0),
                                                         np.hypot(px - x0, py - y0))
-                                             < reach + step_m)
+                                             < reach + reach_step)
             others.append(tuple(zip(px[keep].tolist(), py[keep].tolist(), qx[keep].tolist(),
                                     qy[keep].tolist(), across[keep].tolist(), strict=True)))
 
@@ -531,8 +552,8 @@ class MctsTrajectory(TrajectoryPolicy):
             # Step k (0-based) of agent i; returns the new state and the step's reward.
             sx, sy = x, y
             h = h + omega * dt
-            x = x + step_m * cos(h)
-            y = y + step_m * sin(h)
+            x = x + step_m * cos(h) + wdx
+            y = y + step_m * sin(h) + wdy
             d = hypot(tx - x, ty - y)
             r = step_m / max(d, 1.0) if inverse else -d / step_m
             near_k = others[k]
@@ -557,7 +578,7 @@ class MctsTrajectory(TrajectoryPolicy):
             while k < depth:
                 if hypot(tx - x, ty - y) < d_land:
                     return value + weight * r_land
-                x, y, h, r = fly(x, y, h, greedy_turn(x, y, h, tx, ty), k)
+                x, y, h, r = fly(x, y, h, greedy_turn(x, y, h, tx, ty, wdx, wdy), k)
                 value += weight * r
                 weight *= gamma
                 k += 1

@@ -119,9 +119,17 @@ def _farther(dx, dy, r):
 
 
 @njit(cache=True)
-def greedy_turn(x, y, h, tx, ty, dt, omega_max, radius, half_turn, trap):
-    """:meth:`atnp_sumo.control.mcts._Kernel.greedy`: the greedy turn rate with orbit escape."""
-    error = ieee_remainder(math.atan2(ty - y, tx - x) - h, _TWO_PI)
+def greedy_turn(x, y, h, tx, ty, dt, omega_max, radius, half_turn, trap, wdx, wdy, step_m):
+    """:meth:`atnp_sumo.control.mcts._Kernel.greedy`: the greedy turn rate with orbit escape
+    (and the crab angle into a wind drifting ``wdx, wdy`` per step)."""
+    aim = math.atan2(ty - y, tx - x)
+    if wdx != 0.0 or wdy != 0.0:
+        across = -wdx * math.sin(aim) + wdy * math.cos(aim)
+        ratio = -across / step_m
+        ratio = ratio if ratio > -1.0 else -1.0
+        ratio = ratio if ratio < 1.0 else 1.0
+        aim = aim + math.asin(ratio)
+    error = ieee_remainder(aim - h, _TWO_PI)
     omega = error / dt
     if -omega_max > omega:
         omega = -omega_max
@@ -182,12 +190,12 @@ def neighbourhoods(x0, level, airborne1, searched, reach):
 
 @njit(cache=True)
 def _fly(x, y, h, omega, k, seen_from_end, tx, ty, dt, step_m, inverse, continuous, los2,
-         nmac2, r_los, r_nmac, ox0, oy0, ox1, oy1, oacross, ocount):
+         nmac2, r_los, r_nmac, ox0, oy0, ox1, oy1, oacross, ocount, wdx, wdy):
     # Step k (0-based) of the searched agent: the new state and the step's reward.
     sx, sy = x, y
     h = h + omega * dt
-    x = x + step_m * math.cos(h)
-    y = y + step_m * math.sin(h)
+    x = x + step_m * math.cos(h) + wdx
+    y = y + step_m * math.sin(h) + wdy
     d = cpython_hypot(tx - x, ty - y)
     r = step_m / (1.0 if d < 1.0 else d) if inverse else -d / step_m
     m = ocount[k]
@@ -234,7 +242,7 @@ def _search_and_refly(s, rx, ry, airborne, heading0, departing, tx, ty, searched
                       root_actions, root_wrapped, root_count, near_start, near_index,
                       iterations, depth, dt, step_m, omega_max, d_land, radius, half_turn,
                       trap, los_m, slack, los2, nmac2, r_los, r_nmac, r_land, gamma, inverse,
-                      continuous, c_sqrt_log, inv_sqrt):
+                      continuous, c_sqrt_log, inv_sqrt, wind_dx, wind_dy, reach_step):
     # One UCT search for searched agent s; if its choice differs from current[s], it becomes
     # the agent's action and its row of the rollout is re-flown. Reads only the rows of s's
     # neighbourhood, writes only row s and current[s].
@@ -265,10 +273,11 @@ def _search_and_refly(s, rx, ry, airborne, heading0, departing, tx, ty, searched
     turns = np.array([0.0, -omega_max, omega_max])
     x0, y0, h0 = rx[0, li], ry[0, li], heading0[li]
     gx, gy = tx[li], ty[li]
+    wdx, wdy = wind_dx[li], wind_dy[li]
     is_departing = departing[li]
     # The neighbourhood's samples 1..depth that could be within LOS of the agent.
     for k in range(1, depth + 1):
-        reach = los_m + k * step_m + slack
+        reach = los_m + k * reach_step + slack
         m = 0
         for q in range(near_start[s], near_start[s + 1]):
             j = near_index[q]
@@ -277,7 +286,7 @@ def _search_and_refly(s, rx, ry, airborne, heading0, departing, tx, ty, searched
             dq = math.hypot(rx[k, j] - x0, ry[k, j] - y0)
             if continuous:
                 dp = math.hypot(rx[k - 1, j] - x0, ry[k - 1, j] - y0)
-                if not ((dq if not (dp < dq) else dp) < reach + step_m):
+                if not ((dq if not (dp < dq) else dp) < reach + reach_step):
                     continue
             elif not dq < reach:
                 continue
@@ -319,12 +328,12 @@ def _search_and_refly(s, rx, ry, airborne, heading0, departing, tx, ty, searched
                         x, y, h, r = _fly(x0, y0, action, 0.0, 0, True, gx, gy, dt,
                                           step_m, inverse, continuous, los2, nmac2,
                                           r_los, r_nmac, ox0, oy0, ox1, oy1, oacross,
-                                          ocount)
+                                          ocount, wdx, wdy)
                     else:
                         x, y, h, r = _fly(nx[node], ny[node], nh[node], action, k - 1,
                                           False, gx, gy, dt, step_m, inverse,
                                           continuous, los2, nmac2, r_los, r_nmac, ox0,
-                                          oy0, ox1, oy1, oacross, ocount)
+                                          oy0, ox1, oy1, oacross, ocount, wdx, wdy)
                     leaf = k >= depth
                 child = used
                 used += 1
@@ -347,11 +356,11 @@ def _search_and_refly(s, rx, ry, airborne, heading0, departing, tx, ty, searched
                             landed = True
                             break
                         omega = greedy_turn(x, y, h, gx, gy, dt, omega_max, radius,
-                                            half_turn, trap)
+                                            half_turn, trap, wdx, wdy, step_m)
                         x, y, h, rr = _fly(x, y, h, omega, kk, False, gx, gy, dt,
                                            step_m, inverse, continuous, los2, nmac2,
                                            r_los, r_nmac, ox0, oy0, ox1, oy1,
-                                           oacross, ocount)
+                                           oacross, ocount, wdx, wdy)
                         value += weight * rr
                         weight *= gamma
                         kk += 1
@@ -410,10 +419,10 @@ def _search_and_refly(s, rx, ry, airborne, heading0, departing, tx, ty, searched
                                                                      gy - py) < d_land:
                 live = False
             omega = greedy_turn(px, py, h, gx, gy, dt, omega_max, radius, half_turn,
-                                trap)
+                                trap, wdx, wdy, step_m)
         h += omega * dt
-        px += step_m * math.cos(h)
-        py += step_m * math.sin(h)
+        px += step_m * math.cos(h) + wdx
+        py += step_m * math.sin(h) + wdy
         rx[k + 1, li], ry[k + 1, li], airborne[k + 1, li] = px, py, live
 
 
@@ -422,7 +431,7 @@ def plan_searches(rx, ry, airborne, heading0, departing, tx, ty, searched, curre
                   root_actions, root_wrapped, root_count, near_start, near_index,
                   passes, iterations, depth, dt, step_m, omega_max, d_land, radius, half_turn,
                   trap, los_m, slack, los2, nmac2, r_los, r_nmac, r_land, gamma, inverse,
-                  continuous, c_sqrt_log, inv_sqrt):
+                  continuous, c_sqrt_log, inv_sqrt, wind_dx, wind_dy, reach_step):
     """Alternating maximisation over ``searched`` (participant indices, ascending): one UCT
     search each, in order, ``passes`` times, re-flying an agent whose action changes.
     ``current`` (the joint action of each searched agent: a turn rate, or a takeoff heading for
@@ -440,7 +449,8 @@ def plan_searches(rx, ry, airborne, heading0, departing, tx, ty, searched, curre
                               current, root_actions, root_wrapped, root_count, near_start,
                               near_index, iterations, depth, dt, step_m, omega_max, d_land,
                               radius, half_turn, trap, los_m, slack, los2, nmac2, r_los,
-                              r_nmac, r_land, gamma, inverse, continuous, c_sqrt_log, inv_sqrt)
+                              r_nmac, r_land, gamma, inverse, continuous, c_sqrt_log, inv_sqrt,
+                              wind_dx, wind_dy, reach_step)
     return passes * searched.size
 
 
@@ -538,5 +548,5 @@ def warm_up() -> None:
     plan_searches(x, x.copy(), up, one, flags, one, one, searched, np.zeros(1), root,
                   root.copy(), np.ones(1, np.int64), start, index, 1, 1, 1, 1.0, 1.0, 1.0,
                   1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, False, False,
-                  np.ones(3), np.ones(3))
+                  np.ones(3), np.ones(3), np.zeros(n), np.zeros(n), 1.0)
     _warm = True

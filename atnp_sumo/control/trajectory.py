@@ -10,13 +10,19 @@ re-assignment in flight or a collision-avoidance manoeuvre. When the target lies
 (its distance from the turning-circle centre is below ``R - d_land``), the plan flies straight
 (omega = 0) instead, which moves the circle off the target; the next steps turn in and land.
 Fresh takeoffs point at the target and are never trapped, so the rule changes nothing else.
+
+**Wind** (``world.wind``): the plan flies the ground track, heading for the bearing plus the
+crab angle (:mod:`atnp_sumo.air.kinematics`); a takeoff leaves on that heading, with the wind of
+level 0 (its level is chosen after the plan). The orbit test keeps the calm-air geometry: in a
+wind the turning polygon drifts, so a calm trap is not a trap for ever; the escape still
+straightens an agent whose target sits near the centre of its air-frame circle.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from atnp_sumo.air.kinematics import bearing, greedy_turn_rate, min_turn_radius
+from atnp_sumo.air.kinematics import bearing, greedy_turn_rate, ground_heading, min_turn_radius
 from atnp_sumo.air.policy import Actions, TrajectoryPolicy
 from atnp_sumo.air.world import AirParams, AirWorld
 
@@ -42,7 +48,8 @@ def greedy_omega(world: AirWorld, agents: np.ndarray) -> np.ndarray:
     tx = world.vertiport_x[f.target[agents]]
     ty = world.vertiport_y[f.target[agents]]
     x, y, h = f.x[agents], f.y[agents], f.heading[agents]
-    omega = greedy_turn_rate(x, y, h, tx, ty, omega_max=p.omega_max_rad_s, dt=p.dt_s)
+    omega = greedy_turn_rate(x, y, h, tx, ty, omega_max=p.omega_max_rad_s, dt=p.dt_s,
+                             wind=world.wind_of(agents), speed=p.speed_m_s)
     return np.where(orbit_trapped(x, y, h, tx, ty, p), 0.0, omega)
 
 
@@ -62,7 +69,9 @@ def greedy_actions(world: AirWorld) -> Actions:
         tx = world.vertiport_x[f.target[departing]]
         ty = world.vertiport_y[f.target[departing]]
         actions.takeoff[departing] = True
-        actions.takeoff_heading[departing] = bearing(f.x[departing], f.y[departing], tx, ty)
+        actions.takeoff_heading[departing] = ground_heading(
+            f.x[departing], f.y[departing], tx, ty, wind=world.wind_of(departing),
+            speed=p.speed_m_s)
     return actions
 
 

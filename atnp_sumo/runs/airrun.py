@@ -32,6 +32,7 @@ from atnp_sumo.air.fleet import FleetState
 from atnp_sumo.air.metrics import air_metrics, operations_metrics
 from atnp_sumo.air.operations import Operations, OpsParams
 from atnp_sumo.air.sim import AirTaxiSim, StepReport
+from atnp_sumo.air.wind import wind_from_scenario
 from atnp_sumo.air.world import CANCELLED, DELIVERED, AirParams, AirWorld, Passengers
 from atnp_sumo.config import Scenario
 from atnp_sumo.control.registry import build_controllers
@@ -178,7 +179,8 @@ class AirRun:
         fleet = FleetState.grounded(start, table.x, table.y)
         self.start_vertiport = start
         self.world = AirWorld(params, table.x, table.y, table.arrival_rate_per_h, fleet,
-                              Passengers.from_demand(self.demand))
+                              Passengers.from_demand(self.demand),
+                              wind=wind_from_scenario(scenario))
         if ops.enabled:
             try:
                 self.world.ops = Operations(ops, fleet.n, len(table), params.dt_s,
@@ -211,6 +213,11 @@ class AirRun:
         s, f = self.scenario, self.world.fleet
         level_m = s["air.lowest_level_m"] + s["air.level_spacing_m"] * np.maximum(f.level, 0)
         return np.where(f.flying, level_m, 0.0)
+
+    def level_altitude_m(self, levels) -> np.ndarray:
+        """The altitude [m] of flight levels ``levels``."""
+        s = self.scenario
+        return s["air.lowest_level_m"] + s["air.level_spacing_m"] * np.asarray(levels, float)
 
     @property
     def done(self) -> bool:
