@@ -200,6 +200,11 @@ def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
         _check_stop(stop)
         mode = scenario["mode"]
         recorder = AirRecorder(air_run, out_dir)
+        noise = None
+        if scenario["noise.enabled"] and air_run.fly:
+            from atnp_sumo.runs.noise import NoiseRecorder
+
+            noise = NoiseRecorder(air_run, out_dir)
         ground = None
         if sumo:
             ground = _prepare_sumo(scenario, table, air_run, out_dir, prepared.gui, notify,
@@ -257,6 +262,8 @@ def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
                 notify(f"warning: SUMO gave up on {len(stranded)} passenger(s) no ground taxi "
                        "could reach or deliver (summary: ground.unroutable_passengers)")
         recorder.finish()
+        if noise is not None:
+            extra["noise"] = noise.finish()
         if mode == "both" and prepared.door is None:  # door to door: plot draws its own
             write_comparison_plot(out_dir, scenario)
         summary = run_summary(air_run, folder.written(), interrupted=interrupted,
