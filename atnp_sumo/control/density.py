@@ -287,6 +287,9 @@ class DensityLevel(FlightLevelPolicy):
         self.cell_m = float(cell_m)
         self.last_order = np.empty(0, np.int64)
         self.last_risk = np.empty((0, 0))
+        #: a cost per flight level added to the risks when a level is chosen (not when holding
+        #: is decided): the noise-aware choice (noise.level_weight_per_db); None = the paper's
+        self.level_cost = None
 
     def sigmas(self, dt_s: float) -> np.ndarray:
         """Spread [m] of each lookahead sample for a step of ``dt_s``."""
@@ -327,8 +330,10 @@ class DensityLevel(FlightLevelPolicy):
                           sky_level.astype(np.int64), int(p.flight_levels), sigmas, p.los_m)
         mutual = level_risk(path_pos, path_air, path_pos, path_air,
                             np.arange(first.size, dtype=np.int64), first.size, sigmas, p.los_m)
+        cost = (np.zeros(int(p.flight_levels)) if self.level_cost is None
+                else np.asarray(self.level_cost, dtype=np.float64))
         return decide(risk, mutual, path_of.astype(np.int64), order.astype(np.int64),
-                      self.hold_threshold, self.tie_tolerance)
+                      self.hold_threshold, self.tie_tolerance, cost)
 
     def choose(self, world: AirWorld, departing: np.ndarray) -> np.ndarray:
         f, p = world.fleet, world.params
@@ -364,6 +369,9 @@ class DensityLevel(FlightLevelPolicy):
             best = r.min()
             if best > self.hold_threshold:
                 continue
+            if self.level_cost is not None:
+                r = r + self.level_cost
+                best = r.min()
             level = int(np.flatnonzero(r <= best + self.tie_tolerance)[0])
             chosen[i] = level
             risk[:, level] += mutual[:, i]

@@ -59,7 +59,7 @@ def level_risk(cand_pos, cand_air, other_pos, other_air, other_column, columns, 
 
 
 @njit(cache=True)
-def decide(path_risk, path_mutual, path_of, order, hold_threshold, tie_tolerance):
+def decide(path_risk, path_mutual, path_of, order, hold_threshold, tie_tolerance, level_cost):
     """The decision loop of :meth:`DensityLevel.choose
     <atnp_sumo.control.density.DensityLevel.choose>`, compiled: agents in ``order`` take their
     least-risk level (ties within ``tie_tolerance`` to the lowest) or are held (-1) above
@@ -67,7 +67,9 @@ def decide(path_risk, path_mutual, path_of, order, hold_threshold, tie_tolerance
     level. Risks are kept per distinct path (``path_of[agent]``): agents on one path have equal
     rows in the reference at every moment (the same start, the same additions in the same
     order), so one row each gives the same numbers with ``paths x paths`` memory instead of
-    ``agents x agents``. ``path_risk`` is updated in place; returns ``(chosen, seen)``."""
+    ``agents x agents``. ``level_cost`` (one per level, zeros for the paper's rule) is added
+    to the risks when a level is chosen, not when holding is decided. ``path_risk`` is updated
+    in place; returns ``(chosen, seen)``."""
     d = path_of.size
     paths, levels = path_risk.shape
     seen = np.empty((d, levels))
@@ -81,8 +83,12 @@ def decide(path_risk, path_mutual, path_of, order, hold_threshold, tie_tolerance
         seen[i] = path_risk[row]
         if best > hold_threshold:
             continue
+        best = path_risk[row, 0] + level_cost[0]
+        for f in range(1, levels):
+            if path_risk[row, f] + level_cost[f] < best:
+                best = path_risk[row, f] + level_cost[f]
         level = 0
-        while not path_risk[row, level] <= best + tie_tolerance:
+        while not path_risk[row, level] + level_cost[level] <= best + tie_tolerance:
             level += 1
         chosen[i] = level
         for a in range(paths):
@@ -102,5 +108,6 @@ def warm_up() -> None:
     air = np.ones((1, 1), np.bool_)
     risk = level_risk(pos, air, pos.copy(), air.copy(), np.zeros(1, np.int64), 1,
                       np.ones(1), 1.0)
-    decide(risk, np.zeros((1, 1)), np.zeros(1, np.int64), np.zeros(1, np.int64), 1.0, 1.0)
+    decide(risk, np.zeros((1, 1)), np.zeros(1, np.int64), np.zeros(1, np.int64), 1.0, 1.0,
+           np.zeros(risk.shape[1]))
     _warm = True

@@ -19,6 +19,8 @@ PNGs go to ``RUN_DIR/plots/`` (or ``--output-dir``), one line printed per file:
   itself draws it), when the run had both (``--mode both``).
 * ``timeline.png``: passengers waiting, riding and delivered over time (and SUMO's ground
   deliveries), and the agents airborne per flight level.
+* ``noise-map.png``: with ``noise.enabled``, the population and the run's Lden per cell from
+  ``noise-exposure.csv``, the cells at 55 dB or more outlined, the vertiports in red.
 
 The moment shown is ``--time`` (snapped to the nearest step of the flight record), by default
 the step with the most agents airborne.
@@ -75,6 +77,7 @@ import numpy as np
 from atnp_sumo.config import SCHEMA, Scenario, load_scenario
 from atnp_sumo.errors import CommandLineParser, InputError
 from atnp_sumo.output.animation import FORMATS, FPS, VIDEO_S
+from atnp_sumo.output.noise import FILE_NAME as NOISE_FILE
 from atnp_sumo.runs.airrun import FCD, PASSENGERS, SUMMARY
 from atnp_sumo.runs.airrun import TRIPINFO as AIR_TRIPINFO
 from atnp_sumo.runs.door import DOOR_TRIPS
@@ -534,6 +537,20 @@ def timeline_figure(run: RunFolder, record: FlightRecord | None, step: int | Non
                    fleet_size=s["air.agents"] if recorded else None, mark_s=mark)
 
 
+def noise_figure(run: RunFolder) -> Callable[[Path], None]:
+    """``noise-map.png``: the run's Lden per population cell, beside the population."""
+    from atnp_sumo.output.noise import plot_noise_map, read_noise_exposure
+
+    cells = read_noise_exposure(run.path(NOISE_FILE))
+    vertiports = read_vertiports(run.path(VERTIPORTS))
+    noise = run.summary.get("noise") or {}
+    people = noise.get("people_lden_above_55_db")
+    title = f"{run.label}: noise exposure" + (
+        f", {people:,.0f} people at 55 dB Lden or more" if people is not None else "")
+    return partial(plot_noise_map, cells=cells, title=title, vertiport_x=vertiports.x,
+                   vertiport_y=vertiports.y)
+
+
 def region_backdrop(scenario: Scenario):
     """The region, its population grid, land mask and roads (the scenario map's inputs)."""
     from atnp_sumo.maps.land import LandGrid
@@ -610,6 +627,10 @@ def prepare_figures(run: RunFolder, *, time_s: float | None, replay: bool
         more, why = operations_figures(run)
         figures += more
         notes += why
+    if run.path(NOISE_FILE).is_file():
+        figures.append(("noise-map.png", noise_figure(run)))
+    elif s["noise.enabled"]:
+        notes.append(f"no {NOISE_FILE}: no noise-map.png")
     if run.path(DOOR_TRIPS).is_file():
         figures += door_figures(run)
     elif door:

@@ -132,6 +132,22 @@ def draw_demand(scenario: Scenario, table: VertiportTable, rng: np.random.Genera
                            destination_weights=weights)
 
 
+def noise_level_cost(scenario: Scenario, weight: float) -> np.ndarray:
+    """The noise-aware flight levels' cost: ``weight`` risk units per dB a level's cruise is
+    louder right under it than the top level's (:mod:`atnp_sumo.air.noise`'s source model).
+    Only the density selection weighs levels; another is refused with the key."""
+    if scenario["control.flight_level"] != "density":
+        raise InputError("needs control.flight_level = \"density\" (the selection that "
+                         "weighs levels)", file=scenario.source, key="noise.level_weight_per_db",
+                         value=weight)
+    from atnp_sumo.runs.noise import noise_params
+
+    altitude = (scenario["air.lowest_level_m"]
+                + scenario["air.level_spacing_m"] * np.arange(scenario["air.flight_levels"]))
+    beneath = noise_params(scenario).level_at(altitude)
+    return weight * (beneath - beneath[-1])
+
+
 def passenger_count(scenario: Scenario) -> int:
     return scenario["demand.passengers"] or (scenario["demand.passengers_per_agent"]
                                              * scenario["air.agents"])
@@ -192,6 +208,9 @@ class AirRun:
             self.out_of_range = self.world.ops.out_of_range(self.world)
             self.world.passengers.state[self.out_of_range] = CANCELLED
         assignment, level, trajectory = build_controllers(dict(scenario.values["control"]), rng)
+        weight = scenario["noise.level_weight_per_db"]
+        if weight > 0:
+            level.level_cost = noise_level_cost(scenario, weight)
         self.sim = AirTaxiSim(self.world, assignment, level, trajectory)
         self.agent_ids = [f"air{a}" for a in range(fleet.n)]
         self.passenger_ids = list(passenger_ids) if passenger_ids else self.demand.ids()
