@@ -19,9 +19,11 @@ CELL = 100.0
 DT = 10.0
 
 
-def receiver_grid():
-    # One receiver of interest at the centre of cell (50, 50): (5,050 m, 5,050 m).
-    return dict(rows=101, cols=101, cell_m=CELL)
+def receiver_grid(exact=False):
+    # One receiver of interest at the centre of cell (50, 50): (5,050 m, 5,050 m). ``exact``:
+    # every cell gets the exact segment integral (no point sources far from a segment).
+    grid = dict(rows=101, cols=101, cell_m=CELL)
+    return {**grid, "exact_lengths": 1e9} if exact else grid
 
 
 def fly_line(exposure, *, y, altitude, speed, x_from, x_to, t0=0.0, agent=0):
@@ -44,14 +46,19 @@ def analytic_exposure(l_ref, r_ref, speed, b, s0, s1):
 @pytest.mark.parametrize("altitude", [150.0, 450.0])
 def test_a_flyover_without_absorption_is_the_analytic_formula(offset, altitude):
     p = NoiseParams(absorption_db_per_km=0.0, cutoff_m=1e6, start_hour=8)
-    exposure = NoiseExposure(p, **receiver_grid())
+    exposure = NoiseExposure(p, **receiver_grid(exact=True))
+    approximate = NoiseExposure(p, **receiver_grid())
     cx = cy = 50.5 * CELL
+    fly_line(approximate, y=cy + offset, altitude=altitude, speed=90.0, x_from=cx - 40_500.0,
+             x_to=cx + 40_500.0)
     fly_line(exposure, y=cy + offset, altitude=altitude, speed=90.0, x_from=cx - 40_500.0,
              x_to=cx + 40_500.0)
     b = math.hypot(altitude, offset)
     expected = analytic_exposure(p.cruise_db, p.cruise_reference_m, 90.0, b, -40_500.0,
                                  40_500.0)
     assert exposure.energy[50, 50] == pytest.approx(expected, rel=1e-12)
+    # the far segments as point sources (the default): within 0.2 dB of the exact pass
+    assert abs(10 * math.log10(approximate.energy[50, 50] / expected)) < 0.2
     # the whole line: the classic pi / (V b), a little more than the 81 km flown
     assert expected == pytest.approx(10 ** (p.cruise_db / 10) * p.cruise_reference_m**2
                                      * math.pi / (90.0 * b), rel=0.03)
@@ -65,11 +72,13 @@ def test_a_flyover_without_absorption_is_the_analytic_formula(offset, altitude):
 def test_a_flyover_with_absorption_is_the_quadrature(offset):
     p = NoiseParams(absorption_db_per_km=5.0, cutoff_m=1e6, start_hour=8)
     alpha = p.alpha_db_per_m
-    exposure = NoiseExposure(p, **receiver_grid())
+    exposure = NoiseExposure(p, **receiver_grid(exact=True))
+    approximate = NoiseExposure(p, **receiver_grid())
     cx = cy = 50.5 * CELL
     altitude, speed = 300.0, 90.0
-    fly_line(exposure, y=cy + offset, altitude=altitude, speed=speed, x_from=cx - 9_000.0,
-             x_to=cx + 9_000.0)
+    for e in (exposure, approximate):
+        fly_line(e, y=cy + offset, altitude=altitude, speed=speed, x_from=cx - 9_000.0,
+                 x_to=cx + 9_000.0)
 
     def intensity(t):
         r = math.sqrt(altitude**2 + offset**2 + (speed * t) ** 2)
@@ -77,7 +86,9 @@ def test_a_flyover_with_absorption_is_the_quadrature(offset):
 
     expected, _ = quad(intensity, -100.0, 100.0, epsabs=0, epsrel=1e-12, limit=200,
                        points=[0.0])
-    assert exposure.energy[50, 50] == pytest.approx(expected, rel=1e-6)
+    # 3-point Gauss-Legendre on the absorption: 0.001 dB
+    assert exposure.energy[50, 50] == pytest.approx(expected, rel=3e-4)
+    assert abs(10 * math.log10(approximate.energy[50, 50] / expected)) < 0.2
     r = math.hypot(altitude, offset)
     assert exposure.lmax[50, 50] == pytest.approx(float(p.level_at(r)), abs=1e-9)
 

@@ -23,9 +23,12 @@ sqrt(b^2 + s^2)`` at along-track position ``s``; with ``s = b tan(phi)`` the sou
         10^(-alpha (b sec(phi) - r_ref) / 10) dphi
 
 exact in closed form (``atan`` of the ends) without absorption; the absorption factor is smooth
-in ``phi`` and is integrated by 6-point Gauss-Legendre (checked against adaptive quadrature in the
-tests). The segment's Lmax at the receiver is ``L`` at its closest point. A whole flyover of an
-infinite line without absorption gives the classic ``E = 10^(L_ref/10) r_ref^2 pi / (V b)``.
+in ``phi`` and is integrated by 3-point Gauss-Legendre (checked against adaptive quadrature in the
+tests). A receiver farther than one segment length from the segment sees it as a point source
+at its midpoint for the step (the midpoint rule: a relative error below (1/2)^2 / 3 = 8 % of a
+contribution at least 12 dB below the flyover's; the tests bound the effect on a pass). The
+segment's Lmax at the receiver is ``L`` at its closest point. A whole flyover of an infinite
+line without absorption gives the classic ``E = 10^(L_ref/10) r_ref^2 pi / (V b)``.
 
 Per cell
 --------
@@ -54,7 +57,10 @@ DAY_S = 86_400.0
 #: EU Lden weights (Directive 2002/49/EC): +5 dB evening 19-23 h, +10 dB night 23-07 h
 EVENING_WEIGHT = 10.0 ** 0.5
 NIGHT_WEIGHT = 10.0
-_GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(6)
+_GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(3)
+#: a cell within this many segment lengths of a segment gets its exact integral (see
+#: :func:`segment_exposure`); beyond, the segment is a point source at its midpoint
+EXACT_LENGTHS = 1.0
 
 
 @dataclass(frozen=True)
@@ -92,16 +98,18 @@ def lden_weight(t_s, start_hour: int = 0):
 class NoiseExposure:
     """Accumulates the exposure of a regular grid of receivers (the population grid's cells).
 
-    ``energy`` (``rows x cols``) holds ``sum w(t) E`` [s, in units of 10^(L/10)], ``lmax`` the
-    highest level [dBA] (-inf: never reached), ``overflights`` the count of passes.
+    ``energy`` (``rows x cols``) holds ``sum w(t) E`` [s, in units of 10^(L/10)], ``peak`` the
+    highest intensity ``10^(Lmax/10)`` (``lmax`` in dBA, -inf: never reached), ``overflights``
+    the count of passes.
     """
 
     def __init__(self, params: NoiseParams, *, rows: int, cols: int, cell_m: float,
-                 x0: float = 0.0, y0: float = 0.0):
+                 x0: float = 0.0, y0: float = 0.0, exact_lengths: float = EXACT_LENGTHS):
         self.params = params
+        self.exact_lengths = float(exact_lengths)
         self.rows, self.cols, self.cell_m, self.x0, self.y0 = rows, cols, cell_m, x0, y0
         self.energy = np.zeros((rows, cols))
-        self.lmax = np.full((rows, cols), -np.inf)
+        self.peak = np.zeros((rows, cols))  # 10^(Lmax/10)
         self.overflights = np.zeros((rows, cols), dtype=np.int64)
         self._above = np.empty(0, np.int64)  # keys agent * cells + cell above at the last step
         self.end_s = 0.0
@@ -115,9 +123,10 @@ class NoiseExposure:
         weight = float(lden_weight(0.5 * (t0 + t1), p.start_hour))
         above = segment_exposure(
             np.ascontiguousarray(agents, dtype=np.int64), *arrays, float(t1 - t0), weight,
-            p.cruise_db, p.cruise_reference_m, p.alpha_db_per_m, p.cutoff_m, p.overflight_db,
-            self.x0, self.y0, self.cell_m, self.energy, self.lmax, self.overflights,
-            self._above, _GAUSS_NODES, _GAUSS_WEIGHTS)
+            p.cruise_db, p.cruise_reference_m, p.alpha_db_per_m, p.cutoff_m,
+            10.0 ** (p.overflight_db / 10.0), self.x0, self.y0, self.cell_m, self.energy,
+            self.peak, self.overflights,
+            self._above, _GAUSS_NODES, _GAUSS_WEIGHTS, self.exact_lengths)
         self._above = np.sort(above)
         self.end_s = max(self.end_s, t1)
 
@@ -130,12 +139,19 @@ class NoiseExposure:
         weight = float(lden_weight(t + 0.5 * p.terminal_s, p.start_hour))
         terminal_exposure(x, np.ascontiguousarray(y, dtype=np.float64), p.terminal_height_m,
                           p.terminal_s, weight, p.terminal_db, p.terminal_reference_m,
-                          p.alpha_db_per_m, p.cutoff_m, p.overflight_db, self.x0, self.y0,
-                          self.cell_m, self.energy, self.lmax, self.overflights)
+                          p.alpha_db_per_m, p.cutoff_m, 10.0 ** (p.overflight_db / 10.0),
+                          self.x0, self.y0, self.cell_m, self.energy, self.peak,
+                          self.overflights)
         self.end_s = max(self.end_s, t + p.terminal_s)
 
     def days(self) -> int:
         return max(1, math.ceil(self.end_s / DAY_S - 1e-9))
+
+    @property
+    def lmax(self) -> np.ndarray:
+        """Lmax [dB] of every cell (-inf where nothing was heard)."""
+        with np.errstate(divide="ignore"):
+            return 10.0 * np.log10(self.peak)
 
     def lden_db(self) -> np.ndarray:
         """Lden [dB] of every cell (-inf where nothing was heard)."""
@@ -144,41 +160,53 @@ class NoiseExposure:
 
 
 @njit(cache=True)
-def _segment_energy(b, s0, s1, speed, alpha, r_ref, nodes, weights):
-    # int 10^(-alpha (r - r_ref) / 10) (r_ref / r)^2 ds / speed over s0..s1 at distance b.
+def _segment_energy(b, s0, s1, speed, decay, r_ref, nodes, weights):
+    # int (r_ref / r)^2 exp(-decay (r - r_ref)) ds / speed over s0..s1 at distance b.
     phi0 = math.atan2(s0, b)
     phi1 = math.atan2(s1, b)
-    half = 0.5 * (phi1 - phi0)
-    if alpha == 0.0:
+    if decay == 0.0:
         integral = phi1 - phi0
     else:
+        half = 0.5 * (phi1 - phi0)
         mid = 0.5 * (phi1 + phi0)
         integral = 0.0
         for q in range(nodes.size):
-            phi = mid + half * nodes[q]
-            r = b / math.cos(phi)
-            integral += weights[q] * 10.0 ** (-alpha * (r - r_ref) / 10.0)
+            integral += weights[q] * math.exp(-decay * (b / math.cos(mid + half * nodes[q])
+                                                        - r_ref))
         integral *= half
     return r_ref * r_ref / (speed * b) * integral
 
 
 @njit(cache=True)
 def segment_exposure(agents, x0, y0, x1, y1, alt, duration, weight, l_ref, r_ref, alpha, cutoff,
-                     threshold, gx0, gy0, cell, energy, lmax, overflights, above_before, nodes,
-                     weights):
-    """Adds each segment's weighted exposure and Lmax to the grid cells within ``cutoff`` of it;
-    counts a new overflight where a segment reaches ``threshold`` at a cell it did not reach at
-    the last call (``above_before``: sorted keys). Returns this call's keys."""
+                     threshold, gx0, gy0, cell, energy, peak_intensity, overflights, above_before,
+                     nodes, weights, exact_lengths):
+    """Adds each segment's weighted exposure and peak intensity (``10^(Lmax/10)``) to the grid
+    cells within ``cutoff`` of it; counts a new overflight where a segment reaches the intensity
+    ``threshold`` at a cell it did not reach at the last call (``above_before``: sorted keys).
+    Returns this call's keys.
+
+    A cell closer to the segment than ``exact_lengths`` times its length gets the exact
+    segment integral; a farther one sees the segment as a point source at its midpoint for the
+    step (relative error (L / 2r)^2 / 3: below 5 % of an already faint contribution at 1.3
+    lengths)."""
     rows, cols = energy.shape
     cells = rows * cols
     source = 10.0 ** (l_ref / 10.0)
+    lmax = peak_intensity
+    decay = alpha * math.log(10.0) / 10.0  # [1/m]: 10^(-alpha r / 10) = exp(-decay r)
+    cutoff2 = cutoff * cutoff
     above = np.empty(64, np.int64)
     count = 0
     for a in range(x0.size):
         ax, ay, bx, by, h = x0[a], y0[a], x1[a], y1[a], alt[a]
+        h2 = h * h
         dx, dy = bx - ax, by - ay
         length = math.hypot(dx, dy)
         ux, uy = (dx / length, dy / length) if length > 0.0 else (1.0, 0.0)
+        mx, my = 0.5 * (ax + bx), 0.5 * (ay + by)
+        exact2 = (exact_lengths * length) ** 2
+        moving = length > 1e-6 * (h + 1.0)
         c_lo = max(0, int(math.floor((min(ax, bx) - cutoff - gx0) / cell)))
         c_hi = min(cols - 1, int(math.floor((max(ax, bx) + cutoff - gx0) / cell)))
         r_lo = max(0, int(math.floor((min(ay, by) - cutoff - gy0) / cell)))
@@ -187,30 +215,33 @@ def segment_exposure(agents, x0, y0, x1, y1, alt, duration, weight, l_ref, r_ref
             cy = gy0 + (i + 0.5) * cell
             for j in range(c_lo, c_hi + 1):
                 cx = gx0 + (j + 0.5) * cell
-                # along-track coordinates of the ends, measured from the receiver's foot point
+                # along-track coordinate of the receiver's foot point from the segment's start
                 px, py = cx - ax, cy - ay
                 along = px * ux + py * uy
-                perp2 = px * px + py * py - along * along
-                perp2 = perp2 if perp2 > 0.0 else 0.0
                 nearest = along if along > 0.0 else 0.0
                 nearest = nearest if nearest < length else length
-                gap = math.hypot(px - nearest * ux, py - nearest * uy)
-                if gap > cutoff:
+                ex, ey = px - nearest * ux, py - nearest * uy
+                gap2 = ex * ex + ey * ey
+                if gap2 > cutoff2:
                     continue
                 # (1 m at least: a source at ground level right on a cell centre)
-                b = max(math.sqrt(h * h + perp2), 1.0)
-                r_min = max(math.sqrt(h * h + gap * gap), 1.0)
-                if length > 1e-6 * (b + 1.0):
+                r_min = max(math.sqrt(h2 + gap2), 1.0)
+                ratio = r_ref / r_min
+                peak = source * ratio * ratio * math.exp(-decay * (r_min - r_ref))
+                if moving and gap2 < exact2:
+                    perp2 = px * px + py * py - along * along
+                    b = max(math.sqrt(h2 + (perp2 if perp2 > 0.0 else 0.0)), 1.0)
                     e = source * _segment_energy(b, -along, length - along, length / duration,
-                                                 alpha, r_ref, nodes, weights)
-                else:  # standing still (or nearly): a point source for the step
-                    e = source * duration * (r_ref / r_min) ** 2 * 10.0 ** (
-                        -alpha * (r_min - r_ref) / 10.0)
+                                                 decay, r_ref, nodes, weights)
+                else:  # far (or standing still): a point source at the midpoint for the step
+                    qx, qy = cx - mx, cy - my
+                    r_mid = max(math.sqrt(h2 + qx * qx + qy * qy), 1.0)
+                    ratio = r_ref / r_mid
+                    e = source * duration * ratio * ratio * math.exp(-decay * (r_mid - r_ref))
                 energy[i, j] += weight * e
-                level = l_ref - 20.0 * math.log10(r_min / r_ref) - alpha * (r_min - r_ref)
-                if level > lmax[i, j]:
-                    lmax[i, j] = level
-                if level >= threshold:
+                if peak > lmax[i, j]:
+                    lmax[i, j] = peak
+                if peak >= threshold:
                     key = agents[a] * cells + i * cols + j
                     k = np.searchsorted(above_before, key)
                     if k == above_before.size or above_before[k] != key:
@@ -226,10 +257,12 @@ def segment_exposure(agents, x0, y0, x1, y1, alt, duration, weight, l_ref, r_ref
 
 @njit(cache=True)
 def terminal_exposure(x, y, height, duration, weight, l_ref, r_ref, alpha, cutoff, threshold,
-                      gx0, gy0, cell, energy, lmax, overflights):
-    """Adds take-offs or landings (point sources ``height`` above ``(x, y)`` for ``duration``)."""
+                      gx0, gy0, cell, energy, peak_intensity, overflights):
+    """Adds take-offs or landings (point sources ``height`` above ``(x, y)`` for ``duration``);
+    ``threshold`` and ``peak_intensity`` as in :func:`segment_exposure`."""
     rows, cols = energy.shape
     source = 10.0 ** (l_ref / 10.0)
+    decay = alpha * math.log(10.0) / 10.0
     for a in range(x.size):
         c_lo = max(0, int(math.floor((x[a] - cutoff - gx0) / cell)))
         c_hi = min(cols - 1, int(math.floor((x[a] + cutoff - gx0) / cell)))
@@ -244,10 +277,10 @@ def terminal_exposure(x, y, height, duration, weight, l_ref, r_ref, alpha, cutof
                     continue
                 r = math.sqrt(height * height + gap * gap)
                 r = r if r > 1.0 else 1.0
-                level = l_ref - 20.0 * math.log10(r / r_ref) - alpha * (r - r_ref)
-                energy[i, j] += weight * duration * source * (r_ref / r) ** 2 * 10.0 ** (
-                    -alpha * (r - r_ref) / 10.0)
-                if level > lmax[i, j]:
-                    lmax[i, j] = level
-                if level >= threshold:
+                ratio = r_ref / r
+                peak = source * ratio * ratio * math.exp(-decay * (r - r_ref))
+                energy[i, j] += weight * duration * peak
+                if peak > peak_intensity[i, j]:
+                    peak_intensity[i, j] = peak
+                if peak >= threshold:
                     overflights[i, j] += 1
