@@ -7,6 +7,8 @@ agent is predicted to fly the greedy plan toward its current target
 (:func:`atnp_sumo.air.kinematics.greedy_rollout`; an airborne agent without a target flies straight
 on), and every departing agent from its vertiport on the bearing to its target (the greedy
 takeoff). Sample ``k = 1..K`` is the position at ``t + k dt``, when the simulator checks conflicts.
+In a wind (``world.wind``) the predictions fly it, crabbing as the greedy plan does, with the wind
+of the decision's moment on each agent's level (a departure: level 0's, whichever level it gets).
 An agent counts at a sample while it is still airborne there: from the sample after the one at
 which it is first strictly within d_land of its target it has landed and no longer counts (an
 airborne agent already within d_land lands this step and never counts). Holding patterns, MCTS

@@ -66,9 +66,12 @@ every participant (:class:`JointRollout`, the trigger's own rollout, ``max(looka
 steps long), and the row of an agent whose action the search changes is re-flown. A search reads
 the samples of its *neighbourhood* only: the participants on a compatible level closer than
 ``LOS + 2 * depth * step_m`` now (everyone moves exactly ``step_m`` per step, so nobody farther can
-come within LOS in ``depth`` steps). The tree then simulates one agent with scalar arithmetic;
-nothing copies the world or the fleet. (Scalar, not numpy: for one agent and a handful of
-neighbours, numpy's per-call cost exceeds the arithmetic.)
+come within LOS in ``depth`` steps; in a wind ``step_m + max |w| dt``, the most anyone moves over
+the ground). The tree then simulates one agent with scalar arithmetic; nothing copies the world
+or the fleet. **Wind** (``world.wind``): every rollout, search and re-flight adds each agent's
+wind drift to its step and crabs the greedy plan into it, with the wind of the decision's moment
+on the agent's level (a departure: level 0's), as the simulator does. (Scalar, not numpy: for
+one agent and a handful of neighbours, numpy's per-call cost exceeds the arithmetic.)
 
 Two engines run this search (``engine``, scenario key ``control.engine``): ``"compiled"``, the
 default, is :mod:`atnp_sumo.control.mcts_kernel` (numba), bit-identical to ``"reference"``,
