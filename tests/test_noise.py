@@ -128,7 +128,10 @@ def test_a_run_longer_than_a_day_averages_over_its_days():
     fly_line(one, y=50.5 * CELL, altitude=300.0, speed=90.0, x_from=0.0, x_to=10_000.0)
     two = NoiseExposure(p, **receiver_grid())
     fly_line(two, y=50.5 * CELL, altitude=300.0, speed=90.0, x_from=0.0, x_to=10_000.0)
-    two.add_segments(86_400.0, 86_410.0, np.empty(0, np.int64), *([np.empty(0)] * 5))
+    late = NoiseExposure(p, **receiver_grid())  # a day whose last landing is past midnight
+    late.add_segments(86_400.0, 87_000.0, np.empty(0, np.int64), *([np.empty(0)] * 5))
+    assert late.days() == 1
+    two.add_segments(172_000.0, 172_800.0, np.empty(0, np.int64), *([np.empty(0)] * 5))
     assert two.days() == 2
     assert one.lden_db()[50, 50] - two.lden_db()[50, 50] == pytest.approx(10 * math.log10(2))
 

@@ -34,8 +34,8 @@ Per cell
 --------
 * ``Lden = 10 lg( (1 / (86,400 s x days)) sum w(t) E )`` with the EU's weights (Directive
   2002/49/EC, Annex I): 1 by day (07-19 h), 10^(5/10) in the evening (19-23 h), 10 at night
-  (23-07 h), on the run's clock (``demand.start_hour`` at t = 0); ``days`` is the run's length in
-  whole days, at least 1 (a shorter run is that day's only traffic);
+  (23-07 h), on the run's clock (``demand.start_hour`` at t = 0); ``days`` is the run's length
+  in days to the nearest whole day, at least 1 (a shorter run is that day's only traffic);
 * ``Lmax``: the highest level of any segment or take-off / landing;
 * overflights: the passes whose maximum level there reaches ``noise.overflight_db`` (an "N-above"
   count): consecutive steps of one aircraft above it at a cell are one pass; each take-off or
@@ -145,7 +145,10 @@ class NoiseExposure:
         self.end_s = max(self.end_s, t + p.terminal_s)
 
     def days(self) -> int:
-        return max(1, math.ceil(self.end_s / DAY_S - 1e-9))
+        """The days Lden averages over: the run's length in days, to the nearest whole day and
+        at least 1 (a day of demand whose last landings run a few minutes past midnight is one
+        day, not two)."""
+        return max(1, math.floor(self.end_s / DAY_S + 0.5))
 
     @property
     def lmax(self) -> np.ndarray:
