@@ -224,3 +224,29 @@ def test_noise_is_off_by_default_and_changes_nothing_else(noisy):
     assert not (quiet.output_dir / NOISE_FILE).exists()
     for name in ("air-tripinfo.xml", "conflicts.csv", "passengers.csv", "vertiports.csv"):
         assert (quiet.output_dir / name).read_bytes() == (loud.output_dir / name).read_bytes()
+
+
+def test_the_plot_command_draws_the_noise_map(noisy, tmp_path):
+    import subprocess
+    import sys
+
+    _, loud = noisy
+    done = subprocess.run([sys.executable, "-m", "atnp_sumo.plot", str(loud.output_dir),
+                           "--output-dir", str(tmp_path), "--no-replay"], cwd=PROJECT,
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "noise-map.png").stat().st_size > 10_000
+    assert "noise-map.png" in done.stdout
+
+
+def test_a_damaged_noise_file_is_one_line_naming_it(tmp_path):
+    from atnp_sumo.errors import InputError
+    from atnp_sumo.output.noise import read_noise_exposure
+
+    bad = tmp_path / NOISE_FILE
+    bad.write_text("cell_x,cell_y,lon,lat,people,lden_db,lmax_db,overflights\n1,2,3,4,x,,,0\n")
+    with pytest.raises(InputError, match="line 2"):
+        read_noise_exposure(bad)
+    bad.write_text("cell_x,cell_y\n")
+    with pytest.raises(InputError, match="first line"):
+        read_noise_exposure(bad)
