@@ -283,3 +283,44 @@ def test_a_malformed_hourly_csv_is_refused(tmp_path):
     (tmp_path / "wind.csv").write_text("hour,speed_m_s,from_deg\n0,5,90\n")
     with pytest.raises(InputError, match="each hour"):
         wind_from_scenario(scenario(tmp_path, hourly_csv="wind.csv"))
+
+
+# ----------------------------------------------------------------------------------------------
+# Energy in a wind
+
+
+def test_energy_is_paid_per_air_kilometre():
+    # One passenger 45 km east; no take-off or landing energy: what is used is the cruise,
+    # v dt = 900 m of air (0.54 kWh) a step whatever the wind, so a headwind leg costs more.
+    from test_mcts import grounded_world
+
+    from atnp_sumo.air.operations import Operations, OpsParams
+
+    energy = {}
+    for name, wind in (("calm", None), ("head", steady(20.0, 90.0)),
+                       ("tail", steady(20.0, 270.0))):
+        world = grounded_world([0.0, 45_000.0], [0.0, 0.0], [0], [0.0], [0], [1])
+        world.ops = Operations(OpsParams(battery_kwh=144.0, takeoff_kwh=0.0, landing_kwh=0.0),
+                               1, 2, 10.0, grounded_at=np.array([0]))
+        world.wind = wind
+        sim, _ = run(world, GreedyTrajectory(), max_steps=200)
+        assert sim.finished
+        airborne_steps = round(world.passengers.dropoff_s[0] - world.passengers.pickup_s[0]) // 10
+        energy[name] = float(world.ops.used_kwh[0])
+        # every step but the landing one flies 900 m of air; the landing step covers its gap
+        # (under 1.7 km) at its ground speed: at most 1.7 km x v / (v - w) of air
+        landing = energy[name] - (airborne_steps - 1) * 0.54
+        assert 0.0 < landing < 1.7 * 0.6 * 90.0 / 70.0
+    assert energy["head"] > energy["calm"] > energy["tail"]
+
+
+def test_energy_checks_plan_into_the_strongest_wind():
+    from atnp_sumo.air.operations import Operations, OpsParams
+
+    ops = Operations(OpsParams(battery_kwh=144.0), 1, 2, 10.0, grounded_at=np.array([0]))
+    calm = float(ops.arrival_kwh(20_000.0))
+    ops.headwind_factor = 90.0 / (90.0 - 20.0)
+    windy = float(ops.arrival_kwh(20_000.0))
+    p = ops.params
+    cruise = p.cruise_kwh_per_km * p.energy_margin * 20.0
+    assert windy - calm == pytest.approx(cruise * (90.0 / 70.0 - 1.0))

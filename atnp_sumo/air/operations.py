@@ -173,6 +173,9 @@ class Operations:
         self.room_stuck = np.zeros(m, dtype=bool)  # holders wait for room nobody can make
         self.helping = np.full(n, -1, dtype=np.int64)  # stranded passenger an aircraft serves
         self.charging_s = np.zeros(n)
+        #: on the planned cruise energy of straight lines: v / (v - the strongest wind), every
+        #: leg planned as if flown into that wind (set by the run in a wind; 1 in calm air)
+        self.headwind_factor = 1.0
         self.landing_delays: list[float] = []
         self.pad_busy_s = np.zeros(m)  # occupied pad-seconds per vertiport
         self.boardings = np.zeros(m, dtype=np.int64)
@@ -227,8 +230,9 @@ class Operations:
         cruise, the holding allowance and the landing."""
         p = self.params
         hold_m = p.holding_allowance_s * p.speed_m_s
+        margin = p.energy_margin * self.headwind_factor
         return (p.landing_kwh + p.cruise_kwh_per_km
-                * (p.energy_margin * np.asarray(distance_m, float) + hold_m) / 1e3)
+                * (margin * np.asarray(distance_m, float) + hold_m) / 1e3)
 
     def trip_energy_kwh(self, world, agents: np.ndarray, origin: np.ndarray,
                         destination: np.ndarray) -> np.ndarray:
@@ -597,7 +601,8 @@ class Operations:
             if u == v or self.queues[u] or not self.pads.free_count(u) \
                     or self.landing_room(world, u) <= 0:
                 continue
-            need = p.landing_kwh + p.cruise_kwh_per_km * p.energy_margin * d[u] / 1e3
+            need = (p.landing_kwh + p.cruise_kwh_per_km * (p.energy_margin * self.headwind_factor)
+                    * d[u] / 1e3)
             if self.soc[a] - need >= p.reserve_fraction * p.battery_kwh:
                 return int(u)
         return -1
@@ -617,8 +622,10 @@ class Operations:
         # other vertiport, whichever is longer: it is short while a diversion is still possible
         # (and not the moment it arrives, since that is below the holding allowance a
         # departure is checked for)
-        away = p.energy_margin * float(others.min()) if len(others) else 0.0
-        need = p.landing_kwh + p.cruise_kwh_per_km * max(circle_m + d[v], away) / 1e3
+        margin = p.energy_margin * self.headwind_factor
+        away = margin * float(others.min()) if len(others) else 0.0
+        back = circle_m + d[v] * self.headwind_factor
+        need = p.landing_kwh + p.cruise_kwh_per_km * max(back, away) / 1e3
         return self.soc[a] - need < p.reserve_fraction * p.battery_kwh
 
     def _leave_hold(self, a: int, v: int, t: float) -> None:

@@ -204,6 +204,10 @@ class AirRun:
             except ValueError as error:
                 raise InputError(str(error), file=scenario.source, key="vertiports.stands",
                                  value=ops.stands) from None
+            if self.world.wind is not None:
+                # energy checks plan every leg into the strongest wind (docs/wind-noise.md)
+                self.world.ops.headwind_factor = params.speed_m_s / (
+                    params.speed_m_s - self.world.wind.max_speed_m_s)
             # beyond any aircraft's range: cancelled, the run does not wait for them
             self.out_of_range = self.world.ops.out_of_range(self.world)
             self.world.passengers.state[self.out_of_range] = CANCELLED
