@@ -7,6 +7,8 @@ agent is predicted to fly the greedy plan toward its current target
 (:func:`atnp_sumo.air.kinematics.greedy_rollout`; an airborne agent without a target flies straight
 on), and every departing agent from its vertiport on the bearing to its target (the greedy
 takeoff). Sample ``k = 1..K`` is the position at ``t + k dt``, when the simulator checks conflicts.
+In a wind (``world.wind``) the predictions fly it, crabbing as the greedy plan does, with the wind
+of the decision's moment on each agent's level (a departure: level 0's, whichever level it gets).
 An agent counts at a sample while it is still airborne there: from the sample after the one at
 which it is first strictly within d_land of its target it has landed and no longer counts (an
 airborne agent already within d_land lands this step and never counts). Holding patterns, MCTS
@@ -79,7 +81,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from atnp_sumo.air.kinematics import bearing, greedy_rollout
+from atnp_sumo.air.kinematics import greedy_rollout, ground_heading
 from atnp_sumo.air.policy import FlightLevelPolicy
 from atnp_sumo.air.world import AirWorld
 
@@ -137,12 +139,16 @@ def predict(world: AirWorld, agents, steps: int) -> Prediction:
     tx = np.where(has_target, world.vertiport_x[np.maximum(target, 0)], 0.0)
     ty = np.where(has_target, world.vertiport_y[np.maximum(target, 0)], 0.0)
     ground = ~flying & has_target
-    heading[ground] = bearing(x[ground], y[ground], tx[ground], ty[ground])
+    wind = world.wind_of(agents)
+    heading[ground] = ground_heading(x[ground], y[ground], tx[ground], ty[ground],
+                                     wind=None if wind is None else (wind[0][ground],
+                                                                     wind[1][ground]),
+                                     speed=p.speed_m_s)
     tx = np.where(has_target, tx, x + _STRAIGHT_ON_M * np.cos(heading))
     ty = np.where(has_target, ty, y + _STRAIGHT_ON_M * np.sin(heading))
     positions, landed = greedy_rollout(x, y, heading, tx, ty, steps=int(steps),
                                        speed=p.speed_m_s, dt=p.dt_s, omega_max=p.omega_max_rad_s,
-                                       d_land=p.landing_radius_m)
+                                       d_land=p.landing_radius_m, wind=wind)
     # Landed at sample k (first within d_land at or before it) -> on the ground from k + 1 on.
     airborne = np.empty_like(landed)
     if steps:
@@ -283,6 +289,9 @@ class DensityLevel(FlightLevelPolicy):
         self.cell_m = float(cell_m)
         self.last_order = np.empty(0, np.int64)
         self.last_risk = np.empty((0, 0))
+        #: a cost per flight level added to the risks when a level is chosen (not when holding
+        #: is decided): the noise-aware choice (noise.level_weight_per_db); None = the paper's
+        self.level_cost = None
 
     def sigmas(self, dt_s: float) -> np.ndarray:
         """Spread [m] of each lookahead sample for a step of ``dt_s``."""
@@ -323,8 +332,10 @@ class DensityLevel(FlightLevelPolicy):
                           sky_level.astype(np.int64), int(p.flight_levels), sigmas, p.los_m)
         mutual = level_risk(path_pos, path_air, path_pos, path_air,
                             np.arange(first.size, dtype=np.int64), first.size, sigmas, p.los_m)
+        cost = (np.zeros(int(p.flight_levels)) if self.level_cost is None
+                else np.asarray(self.level_cost, dtype=np.float64))
         return decide(risk, mutual, path_of.astype(np.int64), order.astype(np.int64),
-                      self.hold_threshold, self.tie_tolerance)
+                      self.hold_threshold, self.tie_tolerance, cost)
 
     def choose(self, world: AirWorld, departing: np.ndarray) -> np.ndarray:
         f, p = world.fleet, world.params
@@ -360,6 +371,9 @@ class DensityLevel(FlightLevelPolicy):
             best = r.min()
             if best > self.hold_threshold:
                 continue
+            if self.level_cost is not None:
+                r = r + self.level_cost
+                best = r.min()
             level = int(np.flatnonzero(r <= best + self.tie_tolerance)[0])
             chosen[i] = level
             risk[:, level] += mutual[:, i]

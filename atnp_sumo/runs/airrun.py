@@ -32,6 +32,7 @@ from atnp_sumo.air.fleet import FleetState
 from atnp_sumo.air.metrics import air_metrics, operations_metrics
 from atnp_sumo.air.operations import Operations, OpsParams
 from atnp_sumo.air.sim import AirTaxiSim, StepReport
+from atnp_sumo.air.wind import wind_from_scenario
 from atnp_sumo.air.world import CANCELLED, DELIVERED, AirParams, AirWorld, Passengers
 from atnp_sumo.config import Scenario
 from atnp_sumo.control.registry import build_controllers
@@ -131,6 +132,22 @@ def draw_demand(scenario: Scenario, table: VertiportTable, rng: np.random.Genera
                            destination_weights=weights)
 
 
+def noise_level_cost(scenario: Scenario, weight: float) -> np.ndarray:
+    """The noise-aware flight levels' cost: ``weight`` risk units per dB a level's cruise is
+    louder right under it than the top level's (:mod:`atnp_sumo.air.noise`'s source model).
+    Only the density selection weighs levels; another is refused with the key."""
+    if scenario["control.flight_level"] != "density":
+        raise InputError("needs control.flight_level = \"density\" (the selection that "
+                         "weighs levels)", file=scenario.source, key="noise.level_weight_per_db",
+                         value=weight)
+    from atnp_sumo.runs.noise import noise_params
+
+    altitude = (scenario["air.lowest_level_m"]
+                + scenario["air.level_spacing_m"] * np.arange(scenario["air.flight_levels"]))
+    beneath = noise_params(scenario).level_at(altitude)
+    return weight * (beneath - beneath[-1])
+
+
 def passenger_count(scenario: Scenario) -> int:
     return scenario["demand.passengers"] or (scenario["demand.passengers_per_agent"]
                                              * scenario["air.agents"])
@@ -178,7 +195,8 @@ class AirRun:
         fleet = FleetState.grounded(start, table.x, table.y)
         self.start_vertiport = start
         self.world = AirWorld(params, table.x, table.y, table.arrival_rate_per_h, fleet,
-                              Passengers.from_demand(self.demand))
+                              Passengers.from_demand(self.demand),
+                              wind=wind_from_scenario(scenario))
         if ops.enabled:
             try:
                 self.world.ops = Operations(ops, fleet.n, len(table), params.dt_s,
@@ -186,10 +204,17 @@ class AirRun:
             except ValueError as error:
                 raise InputError(str(error), file=scenario.source, key="vertiports.stands",
                                  value=ops.stands) from None
+            if self.world.wind is not None:
+                # energy checks plan every leg into the strongest wind (docs/wind-noise.md)
+                self.world.ops.headwind_factor = params.speed_m_s / (
+                    params.speed_m_s - self.world.wind.max_speed_m_s)
             # beyond any aircraft's range: cancelled, the run does not wait for them
             self.out_of_range = self.world.ops.out_of_range(self.world)
             self.world.passengers.state[self.out_of_range] = CANCELLED
         assignment, level, trajectory = build_controllers(dict(scenario.values["control"]), rng)
+        weight = scenario["noise.level_weight_per_db"]
+        if weight > 0:
+            level.level_cost = noise_level_cost(scenario, weight)
         self.sim = AirTaxiSim(self.world, assignment, level, trajectory)
         self.agent_ids = [f"air{a}" for a in range(fleet.n)]
         self.passenger_ids = list(passenger_ids) if passenger_ids else self.demand.ids()
@@ -211,6 +236,11 @@ class AirRun:
         s, f = self.scenario, self.world.fleet
         level_m = s["air.lowest_level_m"] + s["air.level_spacing_m"] * np.maximum(f.level, 0)
         return np.where(f.flying, level_m, 0.0)
+
+    def level_altitude_m(self, levels) -> np.ndarray:
+        """The altitude [m] of flight levels ``levels``."""
+        s = self.scenario
+        return s["air.lowest_level_m"] + s["air.level_spacing_m"] * np.asarray(levels, float)
 
     @property
     def done(self) -> bool:
