@@ -241,6 +241,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
                          "sumo-rl's LIBSUMO_AS_TRACI, which makes TraCI impossible while it "
                          "is set (--gui is always TraCI; --sumo-interface)",
                          choices=("auto", "libsumo", "traci")),
+        "sumocfg": Key(str, "", "a user's own SUMO configuration, relative to the scenario "
+                       "(python -m atnp_sumo.scenario new --sumocfg): runs load its network, "
+                       "routes, additional files and options beneath the run's own, their "
+                       "outputs moved into the run folder as user-<name> "
+                       "(docs/your-scenario.md); '' = none"),
         "options": Key(list, [], "further SUMO options for the ground side, as \"KEY=VALUE\" "
                        "strings (e.g. \"summary-output=sumo-summary.xml\"; --sumo-option adds "
                        "more); output paths are relative to the run folder. Refused: the "

@@ -196,8 +196,8 @@ def read_geonames_places(region: Region, margin_m: float = PLACE_MARGIN_M) -> Pl
     lon = np.array([r["longitude"] for r in keep])
     lat = np.array([r["latitude"] for r in keep])
     x, y = region.to_xy(lon, lat)
-    near = (x > -margin_m) & (x < region.side_m + margin_m) & \
-        (y > -margin_m) & (y < region.side_m + margin_m)
+    near = (x > -margin_m) & (x < region.width_m + margin_m) & \
+        (y > -margin_m) & (y < region.height_m + margin_m)
     idx = np.flatnonzero(near)
     return Places(
         name=np.array([keep[i]["name"] for i in idx]),
@@ -214,12 +214,13 @@ def landmasses(mask: np.ndarray, mask_cell_m: float, cell_m: float
     of its land carries. Returns (cell labels, point -> label function; 0 = water/outside)."""
     labels, count = ndimage.label(mask)
     k = int(round(cell_m / mask_cell_m))
-    n = mask.shape[0] // k
-    blocks = labels[: n * k, : n * k].reshape(n, k, n, k).transpose(0, 2, 1, 3).reshape(n * n, -1)
-    key = np.arange(n * n)[:, None] * (count + 1) + blocks
-    counts = np.bincount(key.ravel(), minlength=n * n * (count + 1)).reshape(n * n, count + 1)
+    nr, nc = mask.shape[0] // k, mask.shape[1] // k  # a square's, or a rectangle's, cells
+    blocks = labels[: nr * k, : nc * k].reshape(nr, k, nc, k).transpose(0, 2, 1, 3).reshape(
+        nr * nc, -1)
+    key = np.arange(nr * nc)[:, None] * (count + 1) + blocks
+    counts = np.bincount(key.ravel(), minlength=nr * nc * (count + 1)).reshape(nr * nc, count + 1)
     counts[:, 0] = 0
-    cell_labels = np.where(counts.max(axis=1) > 0, counts.argmax(axis=1), 0).reshape(n, n)
+    cell_labels = np.where(counts.max(axis=1) > 0, counts.argmax(axis=1), 0).reshape(nr, nc)
 
     def label_at(x, y):
         col = np.floor(np.asarray(x) / mask_cell_m).astype(np.int64)
@@ -238,9 +239,8 @@ def population_from_places(
     """The region's population grid from places and the region's :class:`LandGrid`.
     Returns (grid, parent, residual)."""
     parent, residual = nest_places(places)
-    n = region.cells_per_side
     cell_mass, label_at = landmasses(land.mask, land.mask_cell_m, region.cell_m)
-    people = spread_people((n, n), region.cell_m, places.x, places.y, residual,
+    people = spread_people(region.grid_shape, region.cell_m, places.x, places.y, residual,
                            footprint_radius_m(places.population), land.fraction,
                            cell_mass, label_at(places.x, places.y))
     grid = PopulationGrid(people, region.cell_m, 0.0, 0.0, region.crs, GEONAMES_CREDIT)

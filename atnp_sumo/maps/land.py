@@ -104,14 +104,17 @@ class LandModel:
         return land.reshape(shape)
 
     def fraction_grid(self, cell_m: float, samples_per_side: int) -> np.ndarray:
-        """Share of land in each cell of the region grid, from samples_per_side^2 points a cell."""
-        n = int(round(self.region.side_m / cell_m))
+        """Share of land in each cell of the region grid, from samples_per_side^2 points a cell
+        (rows south to north; a rectangle has as many rows as its height holds cells)."""
+        nc = int(round(self.region.width_m / cell_m))
+        nr = int(round(self.region.height_m / cell_m))
         s = samples_per_side
         offsets = (np.arange(s) + 0.5) / s * cell_m
-        axis = (np.arange(n)[:, None] * cell_m + offsets[None, :]).ravel()
-        gx, gy = np.meshgrid(axis, axis)
+        x_axis = (np.arange(nc)[:, None] * cell_m + offsets[None, :]).ravel()
+        y_axis = (np.arange(nr)[:, None] * cell_m + offsets[None, :]).ravel()
+        gx, gy = np.meshgrid(x_axis, y_axis)
         land = self.is_land(gx, gy)
-        return land.reshape(n, s, n, s).mean(axis=(1, 3))
+        return land.reshape(nr, s, nc, s).mean(axis=(1, 3))
 
 
 @dataclass(frozen=True)
@@ -124,11 +127,11 @@ class LandGrid:
     mask_cell_m: float  # [m]
 
     def is_land(self, x, y) -> np.ndarray:
-        """Land test from the fine mask (nearest sample); False outside the square."""
-        k = self.mask.shape[0]
+        """Land test from the fine mask (nearest sample); False outside the region."""
+        rows, cols = self.mask.shape
         col = np.floor(np.asarray(x, float) / self.mask_cell_m).astype(np.int64)
         row = np.floor(np.asarray(y, float) / self.mask_cell_m).astype(np.int64)
-        inside = (col >= 0) & (col < k) & (row >= 0) & (row < k)
+        inside = (col >= 0) & (col < cols) & (row >= 0) & (row < rows)
         out = np.zeros(np.broadcast(col, row).shape, dtype=bool)
         out[inside] = self.mask[row[inside], col[inside]]
         return out
@@ -141,6 +144,8 @@ class LandGrid:
             cell_m=self.cell_m,
             mask_bits=np.packbits(self.mask, axis=None),
             mask_side=self.mask.shape[0],
+            **({} if self.mask.shape[0] == self.mask.shape[1] else
+               {"mask_cols": self.mask.shape[1]}),
             mask_cell_m=self.mask_cell_m,
         )
         tmp.replace(path)
@@ -150,8 +155,9 @@ class LandGrid:
         if not path.is_file():
             raise InputError("land file not found (rebuild: python -m atnp_sumo.build)", file=path)
         with np.load(path, allow_pickle=False) as data:
-            k = int(data["mask_side"])
-            mask = np.unpackbits(data["mask_bits"], count=k * k).astype(bool).reshape(k, k)
+            k = int(data["mask_side"])  # rows; a rectangle's columns: mask_cols
+            cols = int(data["mask_cols"]) if "mask_cols" in data.files else k
+            mask = np.unpackbits(data["mask_bits"], count=k * cols).astype(bool).reshape(k, cols)
             return cls(data["fraction"].astype(np.float64), float(data["cell_m"]), mask,
                        float(data["mask_cell_m"]))
 

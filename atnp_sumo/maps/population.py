@@ -39,8 +39,7 @@ class PopulationGrid:
 
     @classmethod
     def empty(cls, region: Region, source: str = "") -> PopulationGrid:
-        n = region.cells_per_side
-        return cls(np.zeros((n, n)), region.cell_m, 0.0, 0.0, region.crs, source)
+        return cls(np.zeros(region.grid_shape), region.cell_m, 0.0, 0.0, region.crs, source)
 
     @property
     def shape(self) -> tuple[int, int]:

@@ -155,10 +155,11 @@ def _parse_crs(value, *, file: Path, key: str) -> pyproj.CRS:
 
 def _region_outline(region: Region, points_per_edge: int = 41) -> tuple[np.ndarray, np.ndarray]:
     """The square's boundary in the region's projected CRS (not the shifted frame) [m]."""
-    t = np.linspace(0.0, region.side_m, points_per_edge)
-    side = np.full_like(t, region.side_m)
-    x = np.concatenate([t, side, t[::-1], np.zeros_like(t)]) + region.origin[0]
-    y = np.concatenate([np.zeros_like(t), t, side, t[::-1]]) + region.origin[1]
+    t = np.linspace(0.0, region.width_m, points_per_edge)
+    u = np.linspace(0.0, region.height_m, points_per_edge)
+    x = np.concatenate([t, np.full_like(u, region.width_m), t[::-1], np.zeros_like(u)])
+    y = np.concatenate([np.zeros_like(t), u, np.full_like(t, region.height_m), u[::-1]])
+    x, y = x + region.origin[0], y + region.origin[1]
     return x, y
 
 
@@ -261,12 +262,12 @@ def _resample(people: np.ndarray, georef: _Georef, window: _Window, region: Regi
     box (second order in the grid's rotation against the region frame) instead of to a whole
     sub-point. Shares falling outside the square are dropped.
     """
-    n = region.cells_per_side
+    rows, cols = region.grid_shape
     cell_m = region.cell_m
-    grid_total = np.zeros(n * n)
+    grid_total = np.zeros(rows * cols)
     nr, nc = people.shape
     if nr == 0 or nc == 0 or not np.any(people > 0):
-        return grid_total.reshape(n, n)
+        return grid_total.reshape(rows, cols)
 
     # Corners of every window cell, projected into the region frame: shape (nr + 1, nc + 1).
     edge_x = georef.x0 + (window.c0 + np.arange(nc + 1)) * georef.dx
@@ -312,11 +313,11 @@ def _resample(people: np.ndarray, georef: _Georef, window: _Window, region: Regi
         for dr, part_r in ((0, in_row), (1, 1.0 - in_row)):
             for dc, part_c in ((0, in_col), (1, 1.0 - in_col)):
                 i, j = row + dr, col + dc
-                keep = (i >= 0) & (i < n) & (j >= 0) & (j < n) & (part_r * part_c > 0)
-                flat = i[keep].astype(np.int64) * n + j[keep].astype(np.int64)
+                keep = (i >= 0) & (i < rows) & (j >= 0) & (j < cols) & (part_r * part_c > 0)
+                flat = i[keep].astype(np.int64) * cols + j[keep].astype(np.int64)
                 grid_total += np.bincount(flat, weights=(share * part_r * part_c)[keep],
-                                          minlength=n * n)
-    return grid_total.reshape(n, n)
+                                          minlength=rows * cols)
+    return grid_total.reshape(rows, cols)
 
 
 # ---------------------------------------------------------------------------------------------

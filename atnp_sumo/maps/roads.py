@@ -267,6 +267,9 @@ def inputs_digest(region: Region) -> str:
 
 
 def network_path(region: Region) -> Path:
+    """The region's road network: the built-in lattice, or a user's own (``net_file``)."""
+    if region.net_file is not None:
+        return region.net_file
     return region.directory / NET_FILE
 
 

@@ -72,7 +72,7 @@ def build_map(scenario: Scenario, rng: np.random.Generator) -> VertiportTable:
                                    max_radius_m=cap, is_land=is_land)
     except ValueError as exc:
         raise InputError(str(exc), file=scenario.source, key="map.vertiports", value=m) from None
-    rate = nominal_network_rate_per_h(region.side_m, scenario["air.speed_m_s"],
+    rate = nominal_network_rate_per_h(region.effective_side_m, scenario["air.speed_m_s"],
                                       scenario["air.agents"], scenario["demand.arrival_rate_scale"])
     rates = arrival_rates(grid, vmap.x, vmap.y, rate, smoothing_m=scenario["map.rate_smoothing_m"])
     lon, lat = region.to_lonlat(vmap.x, vmap.y)

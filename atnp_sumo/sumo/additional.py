@@ -137,13 +137,16 @@ def _parse_usable_lanes(net_path: Path, vclasses: tuple[str, ...], strongly_conn
 def nearest_road_positions(net_path: str | Path, x, y, *,
                            vclass: str | Sequence[str] = ("passenger", "taxi"),
                            max_radius_m: float = 2000.0, margin_m: float = 1.0,
-                           strongly_connected: bool = True):
+                           strongly_connected: bool = True, keep_edge=None):
     """For each point, the nearest road a car may use, and where on it the point is.
 
     A road is a normal edge with a lane allowing every class in ``vclass`` (by default private
     cars and taxis); distance is to the centre line of its rightmost such lane. With
     ``strongly_connected`` (the default) only the edges of the network's largest strongly
     connected piece count, so that a taxi can drive between any two of the positions returned.
+    ``keep_edge`` (an array of edge ids -> bools), when given, leaves out the edges it says
+    False for (a user's network: motorways and ramps, :mod:`atnp_sumo.sumo.usernet`), after the
+    connected piece is found: the positions stay reachable through them.
 
     Returns ``(edge_ids, positions, distances)``, arrays parallel to ``x`` and ``y``: the edge
     id (str), the position along the edge [m] (SUMO's lane position: the projection of the point
@@ -168,6 +171,10 @@ def nearest_road_positions(net_path: str | Path, x, y, *,
         raise ValueError(f"not SUMO vehicle classes: {unknown or vclasses}")
 
     lanes = _usable_lanes(net_path, vclasses, strongly_connected)
+    if keep_edge is not None and len(lanes.edge_ids):
+        keep = np.asarray(keep_edge(lanes.edge_ids), dtype=bool)
+        lanes.edge_ids, lanes.lengths, lanes.lines = (lanes.edge_ids[keep], lanes.lengths[keep],
+                                                      lanes.lines[keep])
     n = len(x)
     edge_ids = np.full(n, "", dtype=lanes.edge_ids.dtype if len(lanes.edge_ids) else str)
     positions = np.full(n, np.nan)

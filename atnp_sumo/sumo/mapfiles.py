@@ -32,10 +32,17 @@ def network_file(table: VertiportTable) -> Path:
 
 
 def attach_road_positions(table: VertiportTable) -> VertiportTable:
-    """The nearest drivable road position of every vertiport, for ground trips."""
+    """The nearest drivable road position of every vertiport, for ground trips (on a user's
+    network, never a motorway or a ramp: :func:`~atnp_sumo.sumo.usernet.keep_off_motorways`)."""
     net = network_file(table)
+    keep = None
+    if table.region.net_file is not None:
+        from atnp_sumo.sumo.usernet import keep_off_motorways
+
+        keep = keep_off_motorways(net)
     edges, positions, _ = nearest_road_positions(net, table.x, table.y,
-                                                 max_radius_m=ROAD_SEARCH_RADIUS_M)
+                                                 max_radius_m=ROAD_SEARCH_RADIUS_M,
+                                                 keep_edge=keep)
     missing = [table.ids[k] for k, e in enumerate(edges) if not e]
     if missing:
         raise InputError(f"no drivable road within {ROAD_SEARCH_RADIUS_M / 1000:g} km of "
@@ -48,18 +55,31 @@ def write_map_files(table: VertiportTable, scenario: Scenario, out_dir: Path,
                     ) -> list[Path]:
     """Write the additional file, the CSV and the .sumocfg; each atomically, CSV last.
     ``sumo_options`` go into the .sumocfg (e.g. the ground taxis' route file and outputs);
-    ``absolute_net``: the network by its absolute path (a run's folder, not a scenario's)."""
+    ``absolute_net``: the network by its absolute path (a run's folder, not a scenario's).
+    A scenario on a user's own configuration (``sumo.sumocfg``) loads it beneath: their route
+    and additional files first, their options (:func:`~atnp_sumo.sumo.usernet.user_run_options`)."""
     net = network_file(table)
     add_path = out_dir / ADDITIONAL_FILE
     write_vertiports_additional(add_path, table.ids, table.x, table.y, table.lon, table.lat,
                                 table.arrival_rate_per_h, table.road_edge, table.road_pos)
     cfg_path = out_dir / f"{scenario.name}.sumocfg"
     extra = dict(sumo_options or {})
+    additional = [add_path]
+    if scenario["sumo.sumocfg"]:
+        from atnp_sumo.sumo.usernet import load_scenario_config, user_run_options
+
+        user = load_scenario_config(scenario)
+        if user.net_file.resolve() != Path(net).resolve():
+            raise InputError(f"loads the network {user.net_file}, not the region's {net}",
+                             file=user.path, key="net-file", value=str(user.net_file))
+        extra, theirs = user_run_options(user, extra,
+                                         relative_to=None if absolute_net else out_dir)
+        additional = [*theirs, add_path]
     if absolute_net:
         # a run folder's configuration replays the run's ground side: its outputs go to
         # replay-<name> beside the run's own (the run itself passes an empty prefix)
         extra["output-prefix"] = REPLAY_PREFIX
-    write_sumocfg(cfg_path, net_file=net, additional_files=[add_path], begin=0, end=3600,
+    write_sumocfg(cfg_path, net_file=net, additional_files=additional, begin=0, end=3600,
                   step_length=scenario["sumo.step_length_s"], extra=extra,
                   absolute_net=absolute_net)
     csv_path = out_dir / CSV_FILE

@@ -1,9 +1,10 @@
 """Arrays derived from a SUMO network, cached beside it as ``<net>.<kind>.npz``.
 
 Parsing a region-scale network takes seconds (sumolib: 2.3 s for NYC, 6.8 s for the Bay Area).
-A cache is keyed by the network file's SHA-256 and the query that made it, so it can never
-describe another network; an unreadable cache is rebuilt, and a folder that cannot be written
-just means no cache.
+A user's own network is never written beside: its caches go to its region's folder
+(:func:`atnp_sumo.maps.regions.cache_folder`). A cache is keyed by the network file's SHA-256
+and the query that made it, so it can never describe another network; an unreadable cache is
+rebuilt, and a folder that cannot be written just means no cache.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from atnp_sumo.errors import InputError
+from atnp_sumo.maps.regions import cache_folder
 
 
 def network_digest(net_path: Path) -> str:
@@ -28,7 +30,7 @@ def cached_arrays(net_path: Path, kind: str, query: str,
     """``build()``'s arrays for this network and ``query``, from the cache when it holds them."""
     net_path = Path(net_path)
     key = f"{network_digest(net_path)}|{query}"
-    cache = net_path.with_name(f"{net_path.name}.{kind}.npz")
+    cache = cache_folder(net_path) / f"{net_path.name}.{kind}.npz"
     if cache.is_file():
         try:
             with np.load(cache, allow_pickle=False) as data:
