@@ -11,6 +11,7 @@ centre lines with widths and carved out here.
 
 from __future__ import annotations
 
+import functools
 import tomllib
 from dataclasses import dataclass
 from functools import cached_property
@@ -56,6 +57,19 @@ def load_waterways(path: Path) -> list[Waterway]:
     return out
 
 
+@functools.cache
+def _gshhg_landmask():
+    """GSHHG's land mask, loaded once a process (it takes seconds)."""
+    try:
+        from roaring_landmask import RoaringLandmask
+    except ImportError:
+        raise InputError(
+            "building land data needs the roaring-landmask package "
+            "(pip install 'atnp_sumo[build]')"
+        ) from None
+    return RoaringLandmask.new()
+
+
 class LandModel:
     """Answers "is this region-frame point on land?" for building networks and population grids."""
 
@@ -68,14 +82,7 @@ class LandModel:
 
     @cached_property
     def _landmask(self):
-        try:
-            from roaring_landmask import RoaringLandmask
-        except ImportError:
-            raise InputError(
-                "building land data needs the roaring-landmask package "
-                "(pip install 'atnp_sumo[build]')"
-            ) from None
-        return RoaringLandmask.new()
+        return _gshhg_landmask()
 
     @cached_property
     def water_geometry(self):

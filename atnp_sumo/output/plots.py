@@ -68,8 +68,7 @@ def _draw_backdrop(fig, ax, *, region, population, road_shapes, road_types, land
     from matplotlib.collections import LineCollection
     from matplotlib.colors import LogNorm
 
-    side_km = region.side_m / 1000.0
-    extent = [0, side_km, 0, side_km]
+    extent = [0, region.width_m / 1000.0, 0, region.height_m / 1000.0]  # a square or not
     if land_mask is not None:
         from matplotlib.colors import ListedColormap
 
@@ -119,7 +118,7 @@ def plot_scenario_map(path: Path, *, title: str, region, population, road_shapes
     axes in kilometres of the region frame with longitude/latitude ticks on the opposite axes."""
     plt = _pyplot()
 
-    side_km = region.side_m / 1000.0
+    width_km, height_km = region.width_m / 1000.0, region.height_m / 1000.0
     fig, ax = plt.subplots(figsize=(9, 8.2), dpi=110)
     _draw_backdrop(fig, ax, region=region, population=population, road_shapes=road_shapes,
                    road_types=road_types, land_mask=land_mask, crossing=crossing)
@@ -131,13 +130,13 @@ def plot_scenario_map(path: Path, *, title: str, region, population, road_shapes
     for k, vid in enumerate(vertiport_ids):
         ax.annotate(f"{vid}\n{rates[k]:.0f}/h", (vertiport_x[k] / 1000.0, vertiport_y[k] / 1000.0),
                     xytext=(6, 6), textcoords="offset points", fontsize=7, zorder=5)
-    ax.set_xlim(0, side_km)
-    ax.set_ylim(0, side_km)
+    ax.set_xlim(0, width_km)
+    ax.set_ylim(0, height_km)
     ax.set_xlabel(f"x [km] ({region.crs}, offset)")
     ax.set_ylabel("y [km]")
     ax.set_title(title)
     ax.legend(loc="lower right", fontsize=8, framealpha=0.9)
-    _geographic_ticks(ax, region, (0.0, side_km), (0.0, side_km))
+    _geographic_ticks(ax, region, (0.0, width_km), (0.0, height_km))
     ax.set_aspect("equal")
     fig.tight_layout()
     _save_atomic(fig, path)
@@ -472,13 +471,13 @@ def plot_door_map(path: Path, backdrop: Backdrop, *, title: str, origin_x, origi
     for k, vid in enumerate(vertiport_ids):
         ax.annotate(vid, (vx[k], vy[k]), xytext=(6, 6), textcoords="offset points",
                     fontsize=7, color="#7f1010", zorder=8)
-    side = backdrop.region.side_m / 1000.0
-    ax.set_xlim(0, side)
-    ax.set_ylim(0, side)
+    width, height = backdrop.region.width_m / 1000.0, backdrop.region.height_m / 1000.0
+    ax.set_xlim(0, width)
+    ax.set_ylim(0, height)
     ax.set_aspect("equal")
     ax.set_xlabel(f"x [km] ({backdrop.region.crs}, offset)")
     ax.set_ylabel("y [km]")
-    _geographic_ticks(ax, backdrop.region, (0, side), (0, side))
+    _geographic_ticks(ax, backdrop.region, (0, width), (0, height))
     ax.set_title(title, fontsize=10)
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.07), ncol=2, fontsize=8,
               frameon=False)

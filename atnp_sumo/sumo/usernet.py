@@ -290,8 +290,16 @@ def import_osm_utm(osm: str | Path, net_path: str | Path, scratch: Path) -> None
     type_map = sumo_home() / "data" / "typemap" / "osmNetconvert.typ.xml"
     net_path = Path(net_path)
     out = scratch / f"import-{net_path.name}"
-    run_tool(["netconvert", "--osm-files", source, "--type-files", type_map, *OSM_UTM_OPTIONS,
-              "--output-file", out], what=f"importing {osm}")
+    from atnp_sumo.sumo.binaries import SumoError
+
+    try:
+        run_tool(["netconvert", "--osm-files", source, "--type-files", type_map,
+                  *OSM_UTM_OPTIONS, "--output-file", out], what=f"importing {osm}")
+    except SumoError as exc:
+        if "No edges loaded" in str(exc) or "No nodes loaded" in str(exc):
+            raise InputError("holds no roads a car may use (netconvert: no edges loaded)",
+                             file=osm) from None
+        raise
     if not out.is_file() or _count_normal_edges(out) == 0:
         raise InputError("holds no roads a car may use (netconvert kept no edge of "
                          "osmNetconvert.typ.xml's passenger roads)", file=osm)
