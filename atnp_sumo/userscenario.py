@@ -98,6 +98,13 @@ def new_scenario(directory: str | Path, *, sumocfg: str | Path | None = None,
         raise InputError("give exactly one of --sumocfg, --net-file and --osm-file",
                          key="arguments", value=" ".join(flag for flag, _ in given) or None)
     flag, source = given[0]
+    from atnp_sumo.config import SCHEMA, _check
+
+    for option, dotted, value in (("--vertiports", "map.vertiports", vertiports),
+                                  ("--agents", "air.agents", agents), ("--seed", "seed", seed)):
+        if value is not None:  # checked as the scenario file's key will be, named as given
+            section, _, key = dotted.rpartition(".")
+            _check(SCHEMA[section][key], value, "command line", option)
     source = Path(source).resolve()
     directory = Path(directory).absolute()
     _check_target(directory)

@@ -50,11 +50,13 @@ def _person_ride(element):
 
 def tripinfo_metrics(path: str | Path, *, sim_time_s: float,
                      od_distance_m: Mapping[str, float] | None = None,
-                     taxi_types: tuple[str, ...] | None = None) -> dict:
+                     taxi_types: tuple[str, ...] | None = None,
+                     person_ids: frozenset[str] | None = None) -> dict:
     """Metrics of the persons and taxis in a tripinfo file (see the module docstring).
 
     ``taxi_types`` limits the vehicles counted as taxis (default: every vehicle with a ``<taxi>``
-    child).
+    child); ``person_ids`` the persons counted (default: all; a user's own scenario has persons
+    of its own beside the passengers).
     """
     waits, in_vehicle, door, ratios = [], [], [], []
     delivered = persons = 0
@@ -62,6 +64,9 @@ def tripinfo_metrics(path: str | Path, *, sim_time_s: float,
     occupied_m = occupied_s = route_m = service_s = 0.0
     for _, element in ET.iterparse(str(path), events=("end",)):
         if element.tag == "personinfo":
+            if person_ids is not None and element.get("id") not in person_ids:
+                element.clear()
+                continue
             persons += 1
             person = _person_ride(element)
             if person is not None:

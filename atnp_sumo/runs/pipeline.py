@@ -450,7 +450,9 @@ def _prepare_sumo(scenario: Scenario, table: VertiportTable, air_run: AirRun, ou
             seed=scenario["seed"], message_log=out_dir / SUMO_LOG,
             fcd=out_dir / GROUND_FCD if scenario["output.ground_fcd"] else None,
             fcd_period_s=scenario["air.dt_s"])}
-        ground_watch = GroundWatch(ground_counts["depart_s"])
+        # a user's own scenario (sumo.sumocfg) may have persons of its own: count ours only
+        ground_watch = GroundWatch(ground_counts["depart_s"], ours=frozenset(
+            air_run.passenger_ids) if scenario["sumo.sumocfg"] else None)
     sumo_options = {**(sumo_options or {}), **_user_sumo_options(scenario, sumo_options or {})}
     map_files = write_map_files(table, scenario, out_dir, sumo_options, absolute_net=True)
     sumocfg = next(p for p in map_files if p.suffix == ".sumocfg")
@@ -485,7 +487,7 @@ def ground_summary(out_dir: Path, table, air_run, counts: dict, stranded: list[s
     """The ground block of summary.json, from SUMO's own tripinfo file (same metric names as
     the air block where they apply)."""
     from atnp_sumo.output.tripmetrics import tripinfo_metrics
-    from atnp_sumo.sumo.ground import count_warnings
+    from atnp_sumo.sumo.ground import TAXI_TYPE, count_warnings
 
     d = air_run.demand
     straight = np.hypot(table.x[d.destination] - table.x[d.origin],
@@ -493,7 +495,11 @@ def ground_summary(out_dir: Path, table, air_run, counts: dict, stranded: list[s
     od = dict(zip(air_run.passenger_ids, straight.tolist(), strict=True))
     end = float(timing.get("end_time_s", 0.0)) if timing else 0.0
     path = out_dir / GROUND_TRIPINFO
-    metrics = tripinfo_metrics(path, sim_time_s=end, od_distance_m=od) if path.is_file() else {}
+    theirs = bool(air_run.scenario["sumo.sumocfg"])  # a user's scenario: its own persons, taxis
+    metrics = tripinfo_metrics(
+        path, sim_time_s=end, od_distance_m=od,
+        taxi_types=(TAXI_TYPE,) if theirs else None,
+        person_ids=frozenset(air_run.passenger_ids) if theirs else None) if path.is_file() else {}
     delivered = metrics.get("passengers_delivered", 0)
     metrics["route_ratio_mean"] = metrics.get("trip_ratio_mean")  # the air block's name for it
     unroutable = counts["unroutable"] + stranded

@@ -133,7 +133,8 @@ class GroundWatch:
     SUMO, waiting, and are written unfinished to the tripinfo file; a person counts as stranded
     once it has had no reservation and no vehicle at two checks in a row."""
 
-    def __init__(self, depart_s: np.ndarray, check_period_s: float = 300.0):
+    def __init__(self, depart_s: np.ndarray, check_period_s: float = 300.0,
+                 ours: frozenset[str] | None = None):
         self.depart_s = np.sort(np.asarray(depart_s, dtype=float))  # of the persons SUMO has
         self.last_depart_s = float(self.depart_s[-1]) if len(self.depart_s) else 0.0
         self.check_period_s = check_period_s
@@ -142,10 +143,18 @@ class GroundWatch:
         self.next_check_s = check_period_s
         self.suspects: set[str] = set()
         self.stranded: set[str] = set()
+        # the passengers' ids when SUMO has persons of a user's own scenario too (None: every
+        # person is a passenger)
+        self.ours = ours
+
+    def _count(self, conn) -> int:
+        if self.ours is None:
+            return conn.person.getIDCount()
+        return sum(1 for p in conn.person.getIDList() if p in self.ours)
 
     def __call__(self, conn) -> bool:
         now = self.now = conn.simulation.getTime()
-        count = conn.person.getIDCount()
+        count = self._count(conn)
         if count and now >= self.next_check_s:
             self.next_check_s = now + self.check_period_s
             self._check(conn)
@@ -159,7 +168,8 @@ class GroundWatch:
         for reservation in conn.person.getTaxiReservations(0):
             reserved.update(reservation.persons)
         loose = {p for p in conn.person.getIDList()
-                 if p not in reserved and not conn.person.getVehicle(p)}
+                 if p not in reserved and (self.ours is None or p in self.ours)
+                 and not conn.person.getVehicle(p)}
         self.stranded |= loose & self.suspects
         self.suspects = loose - self.stranded
 

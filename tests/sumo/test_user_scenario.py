@@ -44,11 +44,12 @@ def checksums(folder: Path) -> dict[str, str]:
             for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
-def random_traffic(net: Path, routes: Path, *, end_s: float, period_s: float, seed: int) -> None:
+def random_traffic(net: Path, routes: Path, *, end_s: float, period_s: float, seed: int,
+                   extra: tuple[str, ...] = ()) -> None:
     from atnp_sumo.sumo.binaries import run_tool
 
     run_tool(["randomTrips.py", "-n", net, "-r", routes, "-o", routes.with_suffix(".trips.xml"),
-              "-e", repr(end_s), "-p", repr(period_s), "--seed", str(seed)],
+              "-e", repr(end_s), "-p", repr(period_s), "--seed", str(seed), *extra],
              what="random traffic")
     routes.with_suffix(".trips.xml").unlink()
     for extra in routes.parent.glob(routes.name.replace(".rou.xml", ".rou.alt.xml")):
@@ -57,8 +58,8 @@ def random_traffic(net: Path, routes: Path, *, end_s: float, period_s: float, se
 
 @pytest.fixture(scope="module")
 def munich(tmp_path_factory) -> Path:
-    """A user's folder: a 12 x 8 km grid of Munich (UTM 32N), 300 random cars over 15 min, and
-    the .sumocfg that plays them (with their own tripinfo output)."""
+    """A user's folder: a 12 x 8 km grid of Munich (UTM 32N), 300 random cars and 45 walkers
+    over 15 min, and the .sumocfg that plays them (with their own tripinfo output)."""
     from atnp_sumo.sumo.usernet import write_georeferenced_grid
 
     folder = tmp_path_factory.mktemp("user") / "munich"
@@ -67,9 +68,11 @@ def munich(tmp_path_factory) -> Path:
     write_georeferenced_grid(net, proj=MUNICH_UTM, origin=(686000.0, 5328000.0),
                              size_m=(12000.0, 8000.0), spacing_m=500.0)
     random_traffic(net, folder / "munich.rou.xml", end_s=900.0, period_s=3.0, seed=7)
+    random_traffic(net, folder / "walkers.rou.xml", end_s=900.0, period_s=20.0, seed=8,
+                   extra=("--pedestrians", "--prefix", "walker", "--max-distance", "1500"))
     (folder / "munich.sumocfg").write_text(
         "<configuration>\n  <input>\n    <net-file value=\"munich.net.xml\"/>\n"
-        "    <route-files value=\"munich.rou.xml\"/>\n  </input>\n"
+        "    <route-files value=\"munich.rou.xml,walkers.rou.xml\"/>\n  </input>\n"
         "  <time><begin value=\"0\"/><end value=\"3600\"/></time>\n"
         "  <output><tripinfo-output value=\"tripinfo.xml\"/></output>\n</configuration>\n",
         encoding="utf-8")
@@ -186,7 +189,8 @@ def test_both_modes_add_taxis_and_persons_on_top_of_the_user_traffic(
     cfg = ET.parse(out / "munich-air.sumocfg").getroot() if (
         out / "munich-air.sumocfg").is_file() else ET.parse(out / "munich.sumocfg").getroot()
     routes = cfg.find("input/route-files").get("value").split(",")
-    assert routes == [str(munich / "munich.rou.xml"), "ground.rou.xml"]
+    assert routes == [str(munich / "munich.rou.xml"), str(munich / "walkers.rou.xml"),
+                      "ground.rou.xml"]
     infos = _tripinfos(out / "ground-tripinfo.xml")
     taxis = {v for v in infos if v.startswith("gtaxi")}
     assert len(taxis) == 4
@@ -202,7 +206,12 @@ def test_both_modes_add_taxis_and_persons_on_top_of_the_user_traffic(
     assert all(float(users[v]["depart"]) >= float(plain_sumo[v]["depart"]) for v in finished)
     summary = read_json(out / "summary.json")
     assert summary["status"] == "complete"
-    assert summary["ground"]["passengers_total"] == 8  # the user's cars are not passengers
+    # the user's cars and walkers are simulated, but they are not the ground taxis' passengers
+    walkers = [e for e in ET.parse(out / "ground-tripinfo.xml").getroot().iter("personinfo")
+               if e.get("id").startswith("walker")]
+    assert len(walkers) > 10
+    assert summary["ground"]["passengers_total"] == 8
+    assert summary["ground"]["taxis"] == 4
 
 
 def read_json(path: Path) -> dict:
@@ -214,14 +223,20 @@ def read_json(path: Path) -> dict:
 def test_vertiport_roads_are_drivable_edges_of_the_user_network(munich_scenario, munich):
     import csv
 
+    from atnp_sumo.config import load_scenario
+    from atnp_sumo.maps.regions import load_region
     from atnp_sumo.sumo.usernet import keep_off_motorways
 
+    before = checksums(munich)
+    scenario = load_scenario(munich_scenario)
+    load_region(scenario.region, scenario.networks_dir)  # its caches: in the region folder
     text = (munich_scenario / "vertiports.csv").read_text(encoding="utf-8")
     rows = list(csv.DictReader(text.splitlines()))
     assert len(rows) == 5
     keep = keep_off_motorways(munich / "munich.net.xml")
     edges = np.array([r["road_edge"] for r in rows])
     assert keep(edges).all() and not any(e.startswith(":") for e in edges)
+    assert checksums(munich) == before
 
 
 @pytest.mark.slow
