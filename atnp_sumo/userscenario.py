@@ -122,6 +122,11 @@ def new_scenario(directory: str | Path, *, sumocfg: str | Path | None = None,
         raise InputError("OpenStreetMap file not found", file=source)
     if user is not None:
         _check_user_clock(user, notify)
+        from atnp_sumo.sumo.usernet import additional_outputs
+
+        for path, element, name in additional_outputs(user.additional_files)[:5]:
+            notify(f"note: {path}: <{element}> writes {name!r} beside that file, into your "
+                   "folder, in every run (SUMO resolves it there; the run cannot move it)")
 
     staging = Path(tempfile.mkdtemp(prefix=f".{directory.name}.new-", dir=directory.parent))
     umask = os.umask(0)

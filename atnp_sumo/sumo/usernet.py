@@ -195,6 +195,22 @@ def load_scenario_config(scenario) -> UserConfig:
     return read_user_config(path)
 
 
+def additional_outputs(paths) -> list[tuple[Path, str, str]]:
+    """(file, element, output name) of every output an additional file asks for itself (a
+    detector's or a meandata's ``file``): SUMO writes those beside the additional file."""
+    found = []
+    for path in paths:
+        opener = gzip.open if str(path).endswith(".gz") else open
+        try:
+            with opener(path, "rb") as stream:
+                for _, element in ET.iterparse(stream, events=("start",)):
+                    if element.get("file") and element.tag != "include":
+                        found.append((Path(path), element.tag, element.get("file")))
+        except (ET.ParseError, OSError, EOFError, zlib.error):
+            continue  # SUMO says what is wrong with it when it loads it
+    return found
+
+
 def user_run_options(user: UserConfig, ours: dict[str, str], *,
                      relative_to: Path | None = None) -> tuple[dict[str, str], list[Path]]:
     """A run's SUMO options with a user's configuration beneath: ``route-files`` the user's
@@ -330,17 +346,38 @@ def keep_off_motorways(net: Path):
     edges a vertiport's road access may use on a user's network: not a motorway or a ramp (by
     OSM type, or, without one, faster than 90 km/h). Internal edges and lanes cars may not use
     are left out already."""
-    from atnp_sumo.sumo.roadgraph import RoadGraph
-
-    graph = RoadGraph.from_net(net)
-    types = graph.edge_type.astype(str)
+    ids, types, speeds = _edge_types_and_speeds(Path(net))
     motorway = np.zeros(len(types), dtype=bool)
     for name in MOTORWAY_TYPES:
         motorway |= (types == name) | np.char.startswith(types, name + "|")
     untyped = ~np.char.startswith(types, "highway.")
-    motorway |= untyped & (graph.edge_speed > MOTORWAY_SPEED_M_S)
-    allowed = set(graph.edge_id[~motorway].astype(str).tolist())
+    motorway |= untyped & (speeds > MOTORWAY_SPEED_M_S)
+    allowed = set(ids[~motorway].tolist())
     return np.vectorize(lambda e: e in allowed, otypes=[bool])
+
+
+def _edge_types_and_speeds(net: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(id, type, speed of its first lane [m/s]) of every normal edge, in one pass (sumolib
+    builds the whole network, many times slower on a city of 25,000 edges)."""
+    opener = gzip.open if net.name.endswith(".gz") else open
+    ids, types, speeds = [], [], []
+    current = None
+    with opener(net, "rb") as stream:
+        context = ET.iterparse(stream, events=("start", "end"))
+        _, root = next(context)
+        for event, element in context:
+            if event == "start":
+                if element.tag == "edge":
+                    current = element if element.get("function") is None else None
+                elif element.tag == "lane" and current is not None:
+                    ids.append(current.get("id"))
+                    types.append(current.get("type", ""))
+                    speeds.append(float(element.get("speed", "0")))
+                    current = None
+            elif element.tag in ("edge", "connection", "junction"):
+                root.clear()
+    return (np.array(ids, dtype=str), np.array(types, dtype=str),
+            np.array(speeds, dtype=float))
 
 
 def write_georeferenced_grid(net_path: str | Path, *, proj: str, origin: tuple[float, float],

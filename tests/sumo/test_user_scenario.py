@@ -68,11 +68,15 @@ def munich(tmp_path_factory) -> Path:
     write_georeferenced_grid(net, proj=MUNICH_UTM, origin=(686000.0, 5328000.0),
                              size_m=(12000.0, 8000.0), spacing_m=500.0)
     random_traffic(net, folder / "munich.rou.xml", end_s=900.0, period_s=3.0, seed=7)
+    (folder / "landmarks.add.xml").write_text(
+        "<additional>\n    <poi id=\"frauenkirche\" type=\"landmark\" x=\"5200\" y=\"4700\"/>\n"
+        "</additional>\n", encoding="utf-8")
     random_traffic(net, folder / "walkers.rou.xml", end_s=900.0, period_s=20.0, seed=8,
                    extra=("--pedestrians", "--prefix", "walker", "--max-distance", "1500"))
     (folder / "munich.sumocfg").write_text(
         "<configuration>\n  <input>\n    <net-file value=\"munich.net.xml\"/>\n"
-        "    <route-files value=\"munich.rou.xml,walkers.rou.xml\"/>\n  </input>\n"
+        "    <route-files value=\"munich.rou.xml,walkers.rou.xml\"/>\n"
+        "    <additional-files value=\"landmarks.add.xml\"/>\n  </input>\n"
         "  <time><begin value=\"0\"/><end value=\"3600\"/></time>\n"
         "  <output><tripinfo-output value=\"tripinfo.xml\"/></output>\n</configuration>\n",
         encoding="utf-8")
@@ -191,6 +195,8 @@ def test_both_modes_add_taxis_and_persons_on_top_of_the_user_traffic(
     routes = cfg.find("input/route-files").get("value").split(",")
     assert routes == [str(munich / "munich.rou.xml"), str(munich / "walkers.rou.xml"),
                       "ground.rou.xml"]
+    additional = cfg.find("input/additional-files").get("value").split(",")
+    assert additional == [str(munich / "landmarks.add.xml"), "vertiports.add.xml"]
     infos = _tripinfos(out / "ground-tripinfo.xml")
     taxis = {v for v in infos if v.startswith("gtaxi")}
     assert len(taxis) == 4
@@ -247,8 +253,8 @@ def test_door_to_door_trips_on_the_user_network(munich_scenario, tmp_path):
     assert done.returncode == 0, done.stderr
     summary = read_json(out / "summary.json")
     assert summary["status"] == "complete"
-    assert summary["door_to_door"]["passengers"] == 10 or len(
-        (out / "door-trips.csv").read_text().splitlines()) == 11
+    assert summary["door_to_door"]["passengers_total"] == 10
+    assert len((out / "door-trips.csv").read_text().splitlines()) == 11
 
 
 def test_a_network_in_the_southern_hemisphere_by_net_file(tmp_path):
@@ -273,7 +279,7 @@ def test_a_network_in_the_southern_hemisphere_by_net_file(tmp_path):
     scenario = read_toml(tmp_path / "sp" / "scenario.toml")
     assert "sumo" not in scenario  # a network alone: no user traffic
     people = np.load(tmp_path / "sp" / "networks" / "sp" / "population.npz")["people"]
-    assert people.sum() > 1e6  # central Sao Paulo
+    assert 3e5 < people.sum() < 1e7  # part of Sao Paulo's 12 M, spread over 25 km
 
 
 @pytest.mark.parametrize("case", ["not-xml", "no-georeference", "missing-route-file",
@@ -319,17 +325,24 @@ def test_bad_input_gets_one_line_exit_2_and_nothing_written(case, tmp_path, muni
     assert checksums(user) == before
 
 
-def test_exactly_one_way_in_and_no_writing_over_a_folder(tmp_path, munich):
-    both = run_cli("scenario", "new", tmp_path / "x", "--net-file", munich / "munich.net.xml",
-                   "--sumocfg", munich / "munich.sumocfg")
-    assert both.returncode == 2 and both.stderr.count("\n") == 1
-    none = run_cli("scenario", "new", tmp_path / "x")
-    assert none.returncode == 2 and "one of the arguments" in none.stderr
+def test_exactly_one_way_in_and_no_writing_over_a_folder(tmp_path, munich, capsys):
+    from atnp_sumo import scenario as cli
+
+    def refused(*args) -> str:
+        with pytest.raises(SystemExit) as stop:
+            code = cli.main(["new", *map(str, args)])
+            raise SystemExit(code)
+        err = capsys.readouterr().err
+        assert stop.value.code == 2 and err.count("\n") == 1, err
+        return err
+
+    refused(tmp_path / "x", "--net-file", munich / "munich.net.xml", "--sumocfg",
+            munich / "munich.sumocfg")
+    assert "one of the arguments" in refused(tmp_path / "x")
     (tmp_path / "taken").mkdir()
     (tmp_path / "taken" / "mine.txt").write_text("keep")
-    taken = run_cli("scenario", "new", tmp_path / "taken", "--net-file",
-                    munich / "munich.net.xml")
-    assert taken.returncode == 2 and "not an empty folder" in taken.stderr
+    assert "not an empty folder" in refused(tmp_path / "taken", "--net-file",
+                                            munich / "munich.net.xml")
     assert os.listdir(tmp_path / "taken") == ["mine.txt"]
     assert not (tmp_path / "x").exists()
 
