@@ -66,7 +66,7 @@ def cmd_plot(args) -> int:
 
 
 def cmd_new(args) -> int:
-    from atnp_sumo.userscenario import new_scenario
+    from atnp_sumo.sumo.userscenario import new_scenario
 
     def note(line: str) -> None:
         print(line, file=sys.stderr)
