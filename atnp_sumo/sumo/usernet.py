@@ -244,9 +244,8 @@ def user_run_options(user: UserConfig, ours: dict[str, str], *,
     # the user's seed, or SUMO's own default: their vehicles see the randomness they see in
     # their own scenario (the run's seed still decides the map, the demand and the controllers)
     merged["seed"] = user.options.get("seed", str(SUMO_DEFAULT_SEED))
-    # every route file is read at the start, the user's first: their vehicles are parsed (and
-    # draw their speed factors) in the order they are in their own scenario
-    merged.setdefault("route-steps", "-1")
+    # their route files come first and are read as in their scenario (route-steps theirs), so
+    # without ground taxis their vehicles draw their speed factors in their own order
     return merged, list(user.additional_files)
 
 

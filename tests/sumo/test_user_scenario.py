@@ -156,8 +156,14 @@ def _tripinfos(path: Path) -> dict[str, dict]:
     return {e.get("id"): dict(e.attrib) for e in ET.parse(path).getroot().iter("tripinfo")}
 
 
+def _personinfos(path: Path) -> dict[str, list]:
+    """Each person's attributes and those of its stages, in order."""
+    return {e.get("id"): [dict(e.attrib), *(dict(s.attrib) for s in e)]
+            for e in ET.parse(path).getroot().iter("personinfo")}
+
+
 @pytest.fixture(scope="module")
-def plain_sumo(munich, tmp_path_factory) -> dict[str, dict]:
+def plain_output(munich, tmp_path_factory) -> Path:
     """The user's own run: ``sumo -c munich.sumocfg`` (its tripinfo sent elsewhere)."""
     from atnp_sumo.sumo.binaries import binary
 
@@ -167,11 +173,17 @@ def plain_sumo(munich, tmp_path_factory) -> dict[str, dict]:
     subprocess.run([str(binary("sumo")), "-c", str(munich / "munich.sumocfg"),
                     "--tripinfo-output", str(out), "--no-step-log"], check=True,
                    capture_output=True)
-    return _tripinfos(out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def plain_sumo(plain_output) -> dict[str, dict]:
+    return _tripinfos(plain_output)
 
 
 def test_air_mode_runs_the_user_traffic_exactly_as_plain_sumo(munich, munich_scenario,
-                                                              plain_sumo, tmp_path):
+                                                              plain_sumo, plain_output,
+                                                              tmp_path):
     before = checksums(munich)
     out = tmp_path / "run"
     done = run_cli("run", munich_scenario, "--mode", "air", "--output-dir", out, "--quiet")
@@ -182,6 +194,8 @@ def test_air_mode_runs_the_user_traffic_exactly_as_plain_sumo(munich, munich_sce
     assert len(ours) >= 50  # the vehicles that arrived before the air fleet was done
     assert set(ours) <= set(plain_sumo)
     assert all(ours[v] == plain_sumo[v] for v in ours)  # every attribute, to the byte
+    walkers, theirs = _personinfos(out / "user-tripinfo.xml"), _personinfos(plain_output)
+    assert len(walkers) >= 10 and all(walkers[p] == theirs[p] for p in walkers)
 
 
 def test_both_modes_add_taxis_and_persons_on_top_of_the_user_traffic(
