@@ -218,10 +218,12 @@ def test_both_modes_add_taxis_and_persons_on_top_of_the_user_traffic(
     assert set(users) == set(plain_sumo)  # every car of the user's, finished or not
     finished = [v for v in users if float(users[v]["arrival"]) >= 0]
     assert len(finished) >= 150
-    # close, not identical: the taxis share the roads and SUMO's per-lane random numbers
-    diff = np.array([float(users[v]["duration"]) - float(plain_sumo[v]["duration"])
-                     for v in finished])
-    assert np.mean(np.abs(diff)) < 15.0
+    # close as a whole, not car by car: the taxis share the roads, and SUMO draws speed
+    # factors and dawdling from random number streams the taxis and passengers draw from too
+    durations = np.array([float(plain_sumo[v]["duration"]) for v in finished])
+    diff = np.array([float(users[v]["duration"]) for v in finished]) - durations
+    assert abs(diff.mean()) < 0.05 * durations.mean()
+    assert np.all([users[v]["routeLength"] != "" for v in finished])
     # a car may wait to enter a road a taxi is on, never leave before its own time
     assert all(float(users[v]["depart"]) >= float(plain_sumo[v]["depart"]) for v in finished)
     summary = read_json(out / "summary.json")
