@@ -225,8 +225,11 @@ def test_both_modes_add_taxis_and_persons_on_top_of_the_user_traffic(
     diff = np.array([float(users[v]["duration"]) for v in finished]) - durations
     assert abs(diff.mean()) < 0.05 * durations.mean()
     assert np.all([users[v]["routeLength"] != "" for v in finished])
-    # a car may wait to enter a road a taxi is on, never leave before its own time
-    assert all(float(users[v]["depart"]) >= float(plain_sumo[v]["depart"]) for v in finished)
+    # each car asks to leave when it asks in plain SUMO (what it waits to enter the road may differ)
+    def wanted(info: dict) -> float:
+        return round(float(info["depart"]) - float(info["departDelay"]), 2)
+
+    assert all(wanted(users[v]) == wanted(plain_sumo[v]) for v in finished)
     summary = read_json(out / "summary.json")
     assert summary["status"] == "complete"
     # the user's cars and walkers are simulated, but they are not the ground taxis' passengers
