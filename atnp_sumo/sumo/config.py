@@ -94,8 +94,9 @@ def write_sumocfg(path: str | Path, *, net_file: str | Path,
     """Write a SUMO configuration to ``path`` atomically.
 
     File paths are written relative to the configuration's folder, the way SUMO resolves them;
-    ``absolute_net`` writes the network's absolute path instead (a run's folder: the same bytes
-    wherever the folder is, and it still loads when moved).
+    ``absolute_net`` writes the network's absolute path instead, and so the path of every
+    additional file outside the folder (a run's folder: the same bytes wherever the folder is,
+    and it still loads when moved).
     ``begin``, ``end`` and ``step_length`` are seconds (``end=None``: run until no traffic is
     left). ``extra`` maps further option names (as on SUMO's command line, without ``--``) to
     values: booleans, numbers, strings, or sequences (written comma-separated). Paths in
@@ -112,7 +113,13 @@ def write_sumocfg(path: str | Path, *, net_file: str | Path,
         "step-length": _value("step-length", float(step_length)),
     }
     if additional_files:
-        options["additional-files"] = ",".join(_relative(f, folder) for f in additional_files)
+        # with absolute_net, a file outside the folder (a user's own) by its absolute path too
+        def named(f) -> str:
+            relative = _relative(f, folder)
+            outside = relative.startswith("../")
+            return Path(f).resolve().as_posix() if absolute_net and outside else relative
+
+        options["additional-files"] = ",".join(named(f) for f in additional_files)
     if end is not None:
         if end < begin:
             raise InputError(f"must be >= begin ({begin})", key="end", value=end)

@@ -210,8 +210,7 @@ def test_both_modes_add_taxis_and_persons_on_top_of_the_user_traffic(
     assert routes == [str(munich / "munich.rou.xml"), str(munich / "walkers.rou.xml"),
                       "ground.rou.xml"]
     additional = cfg.find("input/additional-files").get("value").split(",")
-    assert [(out / a).resolve() for a in additional] == [munich / "landmarks.add.xml",
-                                                         out / "vertiports.add.xml"]
+    assert additional == [str(munich / "landmarks.add.xml"), "vertiports.add.xml"]
     infos = _tripinfos(out / "ground-tripinfo.xml")
     taxis = {v for v in infos if v.startswith("gtaxi")}
     assert len(taxis) == 4
