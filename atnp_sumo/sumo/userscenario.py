@@ -124,8 +124,8 @@ def new_scenario(directory: str | Path, *, sumocfg: str | Path | None = None,
         _check_user_clock(user, notify)
         from atnp_sumo.sumo.usernet import additional_outputs
 
-        for path, element, name in additional_outputs(user.additional_files)[:5]:
-            notify(f"note: {path}: <{element}> writes {name!r} beside that file, into your "
+        for path, element, output in additional_outputs(user.additional_files)[:5]:
+            notify(f"note: {path}: <{element}> writes {output!r} beside that file, into your "
                    "folder, in every run (SUMO resolves it there; the run cannot move it)")
 
     staging = Path(tempfile.mkdtemp(prefix=f".{directory.name}.new-", dir=directory.parent))
