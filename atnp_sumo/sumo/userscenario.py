@@ -176,9 +176,12 @@ def new_scenario(directory: str | Path, *, sumocfg: str | Path | None = None,
             raise InputError("the region lies over open sea: GSHHG has no land and "
                              f"{'GeoNames' if raster is None else 'the raster'} nobody in it",
                              file=net)
-        if not grid.total > 0:
+        if not grid.total > 0 and raster is None:
             raise InputError("nobody lives in the region by GeoNames (no populated place near "
                              "it): give a population raster (--population RASTER)", file=net)
+        if not grid.total > 0:
+            raise InputError("the raster holds nobody in the region", file=raster,
+                             key="--population", value=str(raster))
         values = _scenario_values(plan, vertiports=vertiports, agents=agents, seed=seed,
                                   raster=raster, directory=directory, user=user)
         (staging / "scenario.toml").write_text(_scenario_toml(values, flag, source),
@@ -187,7 +190,16 @@ def new_scenario(directory: str | Path, *, sumocfg: str | Path | None = None,
         from atnp_sumo.maps.vertiport_map import build_map
         from atnp_sumo.sumo.mapfiles import attach_road_positions, write_map_files
 
-        table = attach_road_positions(build_map(scenario, np.random.default_rng(scenario["seed"])))
+        try:
+            table = attach_road_positions(build_map(scenario,
+                                                    np.random.default_rng(scenario["seed"])))
+        except InputError as exc:
+            if exc.file is None or not exc.file.startswith(str(staging)):
+                raise
+            # the scenario file is the staging folder's, about to go: name the option instead
+            flags = {"map.vertiports": "--vertiports", "air.agents": "--agents"}
+            raise InputError(exc.message, key=flags.get(exc.key, exc.key),
+                             value=exc.value) from None
         write_map_files(table, scenario, staging)
         lap("vertiports_s")
         with contextlib.suppress(FileNotFoundError):
