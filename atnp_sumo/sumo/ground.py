@@ -147,20 +147,22 @@ class GroundWatch:
         # person is a passenger)
         self.ours = ours
 
-    def _count(self, conn) -> int:
-        if self.ours is None:
-            return conn.person.getIDCount()
-        return sum(1 for p in conn.person.getIDList() if p in self.ours)
+        self.seen: set[str] = set()  # our persons SUMO has held at some check
 
     def __call__(self, conn) -> bool:
         now = self.now = conn.simulation.getTime()
-        count = self._count(conn)
+        present = conn.person.getIDList()
+        if self.ours is not None:
+            present = [p for p in present if p in self.ours]
+        count = len(present)
         if count and now >= self.next_check_s:
             self.next_check_s = now + self.check_period_s
             self._check(conn)
-        # persons enter SUMO at their depart time and leave it when they arrive
-        appeared = int(np.searchsorted(self.depart_s, now, side="right"))
-        self.delivered = max(appeared - count, 0)
+        # A person is delivered once SUMO held it and no longer does: counted from the persons
+        # themselves, not from their scheduled departures (SUMO loads persons ahead of time and
+        # inserts some late, which made a count by the schedule jump back and forth).
+        self.seen.update(present)
+        self.delivered = len(self.seen) - count
         return now > self.last_depart_s and count <= len(self.stranded)
 
     def _check(self, conn) -> None:

@@ -393,3 +393,56 @@ def test_sumo_warnings_are_counted(tmp_path):
                    "Warning: 7 total messages of type: Teleporting vehicle '%'; waited too "
                    "long, lane='%', time=%.\n")
     assert count_warnings(log) == 7 + 1
+
+
+class _FakePersons:
+    def __init__(self, frames):
+        self.frames, self.k = frames, 0
+
+    def getIDList(self):
+        return self.frames[self.k]
+
+    def getIDCount(self):
+        return len(self.frames[self.k])
+
+    def getTaxiReservations(self, flag):
+        return []
+
+    def getVehicle(self, person):
+        return "taxi0"
+
+
+class _FakeConn:
+    def __init__(self, frames):
+        self.person = _FakePersons(frames)
+        self.simulation = self
+
+    def getTime(self):
+        return 10.0 * self.person.k
+
+
+def test_the_ground_count_only_rises_whatever_sumo_loads_early_or_late():
+    """What the progress line shows: persons SUMO held and no longer holds. Persons loaded
+    before their scheduled departure, and one inserted late, never make the count fall."""
+    from atnp_sumo.sumo.ground import GroundWatch
+
+    frames = [["p0", "p1", "p2"],  # loaded ahead of their departures (SUMO's route loading)
+              ["p1", "p2"], ["p1", "p2", "p3"],  # p3 inserted after its scheduled time
+              ["p2", "p3"], ["p3"], []]
+    conn = _FakeConn(frames)
+    watch = GroundWatch([0.0, 10.0, 20.0, 30.0], ours=None)
+    seen = []
+    for k in range(len(frames)):
+        conn.person.k = k
+        watch(conn)
+        seen.append(watch.delivered)
+    assert seen == [0, 1, 1, 2, 3, 4]
+    # with a user's own persons in SUMO, only ours count
+    conn = _FakeConn([["u0", "p0"], ["u0"], []])
+    watch = GroundWatch([0.0], ours=frozenset({"p0"}))
+    counts = []
+    for k in range(3):
+        conn.person.k = k
+        watch(conn)
+        counts.append(watch.delivered)
+    assert counts == [0, 1, 1]
