@@ -399,16 +399,16 @@ class _FakePersons:
     def __init__(self, frames):
         self.frames, self.k = frames, 0
 
-    def getIDList(self):
+    def getIDList(self):  # noqa: N802 (SUMO's names)
         return self.frames[self.k]
 
-    def getIDCount(self):
+    def getIDCount(self):  # noqa: N802 (SUMO's names)
         return len(self.frames[self.k])
 
-    def getTaxiReservations(self, flag):
+    def getTaxiReservations(self, flag):  # noqa: N802 (SUMO's names)
         return []
 
-    def getVehicle(self, person):
+    def getVehicle(self, person):  # noqa: N802 (SUMO's names)
         return "taxi0"
 
 
@@ -417,7 +417,7 @@ class _FakeConn:
         self.person = _FakePersons(frames)
         self.simulation = self
 
-    def getTime(self):
+    def getTime(self):  # noqa: N802 (SUMO's names)
         return 10.0 * self.person.k
 
 
