@@ -266,3 +266,15 @@ def test_the_operations_module_names_the_worlds_waiting_state():
     from atnp_sumo.air.world import WAITING
 
     assert WAITING_STATE == WAITING
+
+
+def test_a_world_with_batteries_and_no_passengers_steps():
+    # nobody to serve: the stranded-passenger rule has nothing to look up (it once indexed
+    # the empty passenger table)
+    ops = OpsParams(battery_kwh=100.0)
+    nobody = np.empty(0, np.int64)
+    w = world([0, 20_000], [0, 0], [0, 1], [], nobody, nobody, ops)
+    sim = AirTaxiSim(w, GreedyAssignment(), SingleLevel(), GreedyTrajectory())
+    for _ in range(3):
+        sim.step()
+    assert w.t == pytest.approx(30.0) and (w.fleet.grounded_at >= 0).all()

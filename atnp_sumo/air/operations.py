@@ -418,6 +418,9 @@ class Operations:
         the passenger waits and the aircraft has nothing else to do."""
         f, pax = world.fleet, world.passengers
         j = self.helping
+        if not len(pax):  # nobody to help (and nothing to look up)
+            j[:] = -1
+            return
         done = (j >= 0) & ((pax.state[np.maximum(j, 0)] != WAITING_STATE) | ~idle)
         self.helping[done] = -1
         waiting = pax.waiting()
