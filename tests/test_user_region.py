@@ -88,3 +88,31 @@ def test_rectangular_land_masks_round_trip(tmp_path):
     assert labels.shape == (4, 6)
     assert len(set(labels[:, 0])) == 1 and labels[0, 0] != labels[0, 5]
     assert label_at(np.array([50.0]), np.array([50.0]))[0] == labels[0, 0]
+
+
+def test_vertiport_roads_keep_off_motorways_trunks_ramps_and_fast_roads(tmp_path):
+    import numpy as np
+
+    from atnp_sumo.sumo.usernet import keep_off_motorways
+
+    edges = {  # id: (type, lane speed [m/s])
+        "street": ("highway.residential", 13.9),
+        "arterial": ("highway.primary", 16.7),
+        "trunk": ("highway.trunk", 22.2),
+        "ramp_second": ("highway.primary|highway.motorway_link", 16.7),
+        "ramp_first": ("highway.motorway_link|highway.primary", 16.7),
+        "fast_primary": ("highway.primary", 30.0),  # typed, but faster than 90 km/h
+        "fast_untyped": ("", 30.0),
+        "slow_untyped": ("", 13.9),
+    }
+    body = "".join(f'<edge id="{name}" type="{kind}"><lane id="{name}_0" speed="{speed}"/>'
+                   f'</edge>' for name, (kind, speed) in edges.items())
+    net = tmp_path / "n.net.xml"
+    net.write_text(f'<net><edge id=":j0" function="internal"><lane id=":j0_0" speed="5"/>'
+                   f'</edge>{body}</net>')
+    keep = keep_off_motorways(net)
+    names = list(edges)
+    assert dict(zip(names, keep(np.array(names)).tolist(), strict=True)) == {
+        "street": True, "arterial": True, "trunk": False, "ramp_second": False,
+        "ramp_first": False, "fast_primary": False, "fast_untyped": False,
+        "slow_untyped": True}

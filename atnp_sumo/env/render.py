@@ -34,11 +34,11 @@ class FrameRenderer:
         from atnp_sumo.output.plots import _pyplot
 
         backdrop = region_backdrop(scenario)
-        side = backdrop.region.side_m
+        region = backdrop.region
         view = []
-        for values in (table.x, table.y):
+        for values, extent in ((table.x, region.width_m), (table.y, region.height_m)):
             lo, hi = float(values.min()), float(values.max())
-            view += [max(0.0, lo - VIEW_PAD_M), min(side, hi + VIEW_PAD_M)]
+            view += [max(0.0, lo - VIEW_PAD_M), min(extent, hi + VIEW_PAD_M)]
         scene = animation.Scene(
             backdrop=backdrop, title=f"{scenario.name}: the air fleet (atnp_sumo.env)",
             view_m=tuple(view), vertiport_x=table.x, vertiport_y=table.y,

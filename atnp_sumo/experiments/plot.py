@@ -379,11 +379,15 @@ def flight_segments(record: FlightRecord) -> np.ndarray:
     return np.stack([xy[:-1][joined], xy[1:][joined]], axis=1)
 
 
-def track_view(vertiports: Vertiports, record: FlightRecord, side_m: float) -> tuple:
+def track_view(vertiports: Vertiports, record: FlightRecord, width_m: float,
+               height_m: float | None = None) -> tuple:
+    """(x0, x1, y0, y1) [m]: the vertiports and the flights, padded, within the region
+    (``width_m`` by ``height_m``; a square when ``height_m`` is None)."""
+    height_m = width_m if height_m is None else height_m
     x = np.concatenate([vertiports.x, record.x])
     y = np.concatenate([vertiports.y, record.y])
-    return (max(0.0, x.min() - VIEW_PAD_M), min(side_m, x.max() + VIEW_PAD_M),
-            max(0.0, y.min() - VIEW_PAD_M), min(side_m, y.max() + VIEW_PAD_M))
+    return (max(0.0, x.min() - VIEW_PAD_M), min(width_m, x.max() + VIEW_PAD_M),
+            max(0.0, y.min() - VIEW_PAD_M), min(height_m, y.max() + VIEW_PAD_M))
 
 
 def landed_from_record(record: FlightRecord, vertiports: Vertiports, step: int,
@@ -427,7 +431,8 @@ def tracks_figure(run: RunFolder, record: FlightRecord, vertiports: Vertiports, 
     return partial(
         plot_tracks, backdrop=backdrop, title=title, vertiport_x=vertiports.x,
         vertiport_y=vertiports.y, vertiport_ids=vertiports.ids,
-        view_m=track_view(vertiports, record, backdrop.region.side_m),
+        view_m=track_view(vertiports, record, backdrop.region.width_m,
+                          backdrop.region.height_m),
         window_s=min(WINDOW_S, t - record.times_s[first]),
         window_xy=np.vstack([record.x[window], record.y[window]]),
         now_xy=np.vstack([record.x[now], record.y[now]]), now_heading=record.heading[now],
@@ -646,15 +651,17 @@ ANIMATION_EDGE_M = 500.0  # [m] beyond a flight that leaves the region square
 
 
 def animation_view(vertiports: Vertiports, x: np.ndarray, y: np.ndarray,
-                   side_m: float) -> tuple:
+                   width_m: float, height_m: float | None = None) -> tuple:
     """(x0, x1, y0, y1) [m]: the vertiports and every recorded position ``x, y``, padded as
-    the track map is within the region square, and a flight that leaves the square kept in
-    view."""
+    the track map is within the region (``width_m`` by ``height_m``; a square when
+    ``height_m`` is None), and a flight that leaves the region kept in view."""
+    height_m = width_m if height_m is None else height_m
     view = []
-    for values in (np.concatenate([vertiports.x, x]), np.concatenate([vertiports.y, y])):
+    for values, extent in ((np.concatenate([vertiports.x, x]), width_m),
+                           (np.concatenate([vertiports.y, y]), height_m)):
         lo, hi = float(values.min()), float(values.max())
         view += [min(max(0.0, lo - VIEW_PAD_M), lo - ANIMATION_EDGE_M),
-                 max(min(side_m, hi + VIEW_PAD_M), hi + ANIMATION_EDGE_M)]
+                 max(min(extent, hi + VIEW_PAD_M), hi + ANIMATION_EDGE_M)]
     return tuple(view)
 
 
@@ -740,7 +747,8 @@ def prepare_animation(run: RunFolder, *, fps: int, frame_step_s: float | None,
              f"{s['control.trajectory']}, {levels} flight level{'s' if levels > 1 else ''}")
     scene = animation.Scene(
         backdrop=backdrop, title=title,
-        view_m=animation_view(vertiports, *playback.recorded_xy(), backdrop.region.side_m),
+        view_m=animation_view(vertiports, *playback.recorded_xy(), backdrop.region.width_m,
+                              backdrop.region.height_m),
         vertiport_x=vertiports.x, vertiport_y=vertiports.y, vertiport_ids=vertiports.ids,
         encounters=encounters, caption=caption)
     return f"animation.{fmt}", partial(animation.write_animation, scene=scene,

@@ -278,11 +278,13 @@ def plot_density_panels(path: Path, grids_per_km2, *, extent_m, panel_titles, ti
         image = ax.imshow(grids[i], origin="lower", extent=[x0, x1, y0, y1], cmap="viridis",
                           vmin=0.0, vmax=peak if peak > 0 else 1.0, interpolation="bilinear")
         if land_mask is not None and region_side_m:
-            side_km = region_side_m / 1000.0
-            k = land_mask.shape[0]
-            centres = (np.arange(k) + 0.5) * side_km / k
-            ax.contour(centres, centres, land_mask.astype(float), levels=[0.5], colors="white",
-                       linewidths=0.5, alpha=0.6)
+            # the mask's cells are square and span the region's width (side_m); a rectangle
+            # has as many rows as its height holds
+            rows, cols = land_mask.shape
+            cell_km = region_side_m / 1000.0 / cols
+            ax.contour((np.arange(cols) + 0.5) * cell_km, (np.arange(rows) + 0.5) * cell_km,
+                       land_mask.astype(float), levels=[0.5], colors="white", linewidths=0.5,
+                       alpha=0.6)
         ax.scatter(np.asarray(vertiport_x) / 1000.0, np.asarray(vertiport_y) / 1000.0, s=40,
                    c=VERTIPORT_RED, edgecolors="white", linewidths=0.8, zorder=4,
                    label="vertiports")

@@ -333,8 +333,9 @@ def _count_normal_edges(net: Path) -> int:
 
 #: OSM road types (SUMO's ``highway.*`` type ids) a vertiport's road access never uses:
 #: motorways, and the ramps (``*_link``) of every road class
-MOTORWAY_TYPES = ("highway.motorway", "highway.motorway_link", "highway.trunk_link",
-                  "highway.primary_link", "highway.secondary_link", "highway.tertiary_link")
+MOTORWAY_TYPES = ("highway.motorway", "highway.motorway_link", "highway.trunk",
+                  "highway.trunk_link", "highway.primary_link", "highway.secondary_link",
+                  "highway.tertiary_link")
 #: [m/s] on a network without OSM types, an edge this fast counts as a motorway (90 km/h:
 #: above any urban or rural arterial's limit in Europe or North America but a few US ones)
 MOTORWAY_SPEED_M_S = 90.0 / 3.6 + 0.01
@@ -342,15 +343,16 @@ MOTORWAY_SPEED_M_S = 90.0 / 3.6 + 0.01
 
 def keep_off_motorways(net: Path):
     """A filter for :func:`~atnp_sumo.sumo.additional.nearest_road_positions`: True for the
-    edges a vertiport's road access may use on a user's network: not a motorway or a ramp (by
-    OSM type, or, without one, faster than 90 km/h). Internal edges and lanes cars may not use
-    are left out already."""
+    edges a vertiport's road access may use on a user's network: not a motorway, a trunk road
+    or a ramp (by any part of its OSM type), and not faster than 90 km/h. Internal edges and
+    lanes cars may not use are left out already."""
     ids, types, speeds = _edge_types_and_speeds(Path(net))
-    motorway = np.zeros(len(types), dtype=bool)
-    for name in MOTORWAY_TYPES:
-        motorway |= (types == name) | np.char.startswith(types, name + "|")
-    untyped = ~np.char.startswith(types, "highway.")
-    motorway |= untyped & (speeds > MOTORWAY_SPEED_M_S)
+    # a composite type ("highway.primary|highway.motorway_link") is a motorway if any of its
+    # parts is, and any edge faster than 90 km/h is one whatever its type says
+    barred = set(MOTORWAY_TYPES)
+    motorway = np.array([any(part in barred for part in str(t).split("|")) for t in types],
+                        dtype=bool)
+    motorway |= speeds > MOTORWAY_SPEED_M_S
     allowed = set(ids[~motorway].tolist())
     return np.vectorize(lambda e: e in allowed, otypes=[bool])
 

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from atnp_sumo.config import SAFE_NAME, load_scenario
+from atnp_sumo.config import SAFE_NAME, SCHEMA, load_scenario
 from atnp_sumo.errors import InputError
 
 NETWORKS_DIR = "networks"
@@ -245,6 +245,13 @@ def _scenario_values(plan, *, vertiports, agents, seed, raster, directory: Path,
             except ValueError:
                 raise InputError("must be a number of seconds", file=user.path,
                                  key="step-length", value=step) from None
+            # the air model acts every air.dt_s of SUMO's clock: a whole number of SUMO steps
+            dt = SCHEMA["air"]["dt_s"].default
+            ratio = dt / float(step) if float(step) > 0 else math.inf
+            if not (float(step) > 0 and abs(ratio - round(ratio)) <= 1e-9):
+                raise InputError(f"must divide the air model's {dt:g} s step into whole SUMO "
+                                 f"steps (for example 1, 0.5 or 0.1)", file=user.path,
+                                 key="step-length", value=step)
     return values
 
 

@@ -302,7 +302,7 @@ def test_a_network_in_the_southern_hemisphere_by_net_file(tmp_path):
 
 
 @pytest.mark.parametrize("case", ["not-xml", "no-georeference", "missing-route-file",
-                                  "no-roads", "open-sea"])
+                                  "no-roads", "open-sea", "step-length"])
 def test_bad_input_gets_one_line_exit_2_and_nothing_written(case, tmp_path, munich, capsys):
     from atnp_sumo import scenario as cli
     from atnp_sumo.sumo.binaries import run_tool
@@ -328,6 +328,11 @@ def test_bad_input_gets_one_line_exit_2_and_nothing_written(case, tmp_path, muni
             "<node id=\"2\" lat=\"37.801\" lon=\"-122.30\"/><way id=\"3\"><nd ref=\"1\"/>"
             "<nd ref=\"2\"/><tag k=\"highway\" v=\"footway\"/></way></osm>\n")
         args, expect = ["--osm-file", user / "paths.osm"], "no roads a car may use"
+    elif case == "step-length":  # 3 s steps cannot make the air model's 10 s
+        (user / "city.sumocfg").write_text(
+            f"<configuration><input><net-file value=\"{munich / 'munich.net.xml'}\"/>"
+            "</input><time><step-length value=\"3\"/></time></configuration>")
+        args, expect = ["--sumocfg", user / "city.sumocfg"], "step-length = '3': must divide"
     else:  # the Atlantic between the Azores and Bermuda, UTM 25N
         write_georeferenced_grid(user / "city.net.xml", proj="+proj=utm +zone=25 +ellps=WGS84 "
                                  "+datum=WGS84 +units=m +no_defs", origin=(500000.0, 3900000.0),
