@@ -32,13 +32,13 @@ from __future__ import annotations
 import contextlib
 import math
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from atnp_sumo.errors import InputError
+from atnp_sumo.files import atomic_file
 from atnp_sumo.lifetime import StopRequest
 from atnp_sumo.output.airstates import (
     EMPTY,
@@ -187,13 +187,6 @@ class _Gif:
 
     def abort(self) -> None:
         self._frames = []
-
-
-def _file_mode() -> int:
-    """The permissions a new file gets here (mkstemp makes it readable by its owner only)."""
-    umask = os.umask(0)
-    os.umask(umask)
-    return 0o666 & ~umask
 
 
 # ----------------------------------------------------------------------------------------------
@@ -474,28 +467,19 @@ def _encode(path: Path, picture: _Picture, playback, times: np.ndarray, *, fmt: 
             request: StopRequest) -> None:
     """Every frame into a temporary file beside ``path``, renamed to ``path`` once complete;
     on an error or a stop request the temporary file is removed."""
-    tmp = writer = None
+    writer = None
     try:
-        fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        os.close(fd)
-        tmp = Path(name)
-        exact = np.array([*STATE_COLOURS, *EVENT_COLOURS.values(), VERTIPORT_BLUE,
-                          (255, 255, 255, 255), (0, 0, 0, 255)], dtype=np.uint8)[:, :3]
-        writer = _Mp4(tmp, fps) if fmt == "mp4" else _Gif(tmp, fps, exact)
-        for t in times.tolist():
-            if request.requested:
-                raise KeyboardInterrupt
-            playback.at(t)
-            writer.append(picture.render(t, playback))
-        done, writer = writer, None
-        done.close()
-        os.chmod(tmp, _file_mode())
-        tmp.replace(path)
-        tmp = None
-    except OSError as exc:
-        raise InputError(f"cannot write ({exc.strerror or exc})", file=path) from None
+        with atomic_file(path) as tmp:
+            exact = np.array([*STATE_COLOURS, *EVENT_COLOURS.values(), VERTIPORT_BLUE,
+                              (255, 255, 255, 255), (0, 0, 0, 255)], dtype=np.uint8)[:, :3]
+            writer = _Mp4(tmp, fps) if fmt == "mp4" else _Gif(tmp, fps, exact)
+            for t in times.tolist():
+                if request.requested:
+                    raise KeyboardInterrupt
+                playback.at(t)
+                writer.append(picture.render(t, playback))
+            done, writer = writer, None
+            done.close()
     finally:
         if writer is not None:
             writer.abort()
-        if tmp is not None:
-            tmp.unlink(missing_ok=True)

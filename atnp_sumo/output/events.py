@@ -13,6 +13,7 @@ so the file is a valid CSV after every call, however the run ends.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 from collections.abc import Sequence
@@ -20,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from atnp_sumo.files import open_new_stream, write_error
 from atnp_sumo.output.xmlstream import fixed
 
 FILE_NAME = "conflicts.csv"
@@ -36,9 +38,8 @@ class LineLog:
     def __init__(self, path: str | Path, header: Sequence[str], *, fsync: bool = False):
         self.path = Path(path)
         self.fsync = bool(fsync)
-        flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND
-        flags |= getattr(os, "O_BINARY", 0) | getattr(os, "O_CLOEXEC", 0)
-        self._fd: int | None = os.open(self.path, flags, 0o666)
+        self._fd: int | None = open_new_stream(self.path, append=True)
+        self._size = 0  # the bytes of whole lines written
         try:
             self._write(",".join(header) + "\n")
         except BaseException:
@@ -63,11 +64,18 @@ class LineLog:
     def _write(self, text: str) -> None:
         if self._fd is None:
             raise ValueError(f"{self.path}: the log is closed")
-        blob = memoryview(text.encode())
-        while blob:
-            blob = blob[os.write(self._fd, blob):]
-        if self.fsync:
-            os.fsync(self._fd)
+        data = text.encode()
+        blob = memoryview(data)
+        try:
+            while blob:
+                blob = blob[os.write(self._fd, blob):]
+            if self.fsync:
+                os.fsync(self._fd)
+        except OSError as exc:  # disk full, file too large: whole lines only
+            with contextlib.suppress(OSError):
+                os.ftruncate(self._fd, self._size)
+            raise write_error(self.path, exc) from None
+        self._size += len(data)
 
 
 class ConflictLog(LineLog):

@@ -17,11 +17,13 @@ coordinates; an aircraft is on no lane, so ``lane`` is left out and ``posOnLane`
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 
 import numpy as np
 
+from atnp_sumo.files import open_new_stream, write_error
 from atnp_sumo.output.xmlstream import XmlStreamWriter, escape_attr, fixed
 
 EVENTS_FILE = "vertiport-events.csv"
@@ -34,8 +36,8 @@ class VertiportEventLog:
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
-        flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND | getattr(os, "O_CLOEXEC", 0)
-        self._fd: int | None = os.open(self.path, flags, 0o666)
+        self._fd: int | None = open_new_stream(self.path, append=True)
+        self._size = 0  # the bytes of whole lines written
         self._write(",".join(HEADER) + "\n")
 
     def write_events(self, events, vertiport_ids, aircraft_ids) -> None:
@@ -49,9 +51,15 @@ class VertiportEventLog:
 
     def _write(self, text: str) -> None:
         data = text.encode()
-        while data:
-            written = os.write(self._fd, data)
-            data = data[written:]
+        blob = memoryview(data)
+        try:
+            while blob:
+                blob = blob[os.write(self._fd, blob):]
+        except OSError as exc:  # disk full, file too large: whole lines only
+            with contextlib.suppress(OSError):
+                os.ftruncate(self._fd, self._size)
+            raise write_error(self.path, exc) from None
+        self._size += len(data)
 
     def close(self) -> None:
         if self._fd is not None:

@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from atnp_sumo.errors import InputError
+from atnp_sumo.files import atomic_file
 
 
 def _pyplot():
@@ -26,30 +24,13 @@ WATER_COLOUR = "#c9dff0"
 
 
 def _save_atomic(fig, path: Path, **savefig) -> None:
-    """Save ``fig`` to a hidden temporary file beside ``path`` (a fresh one: never through a
-    link planted there), then rename it over ``path``: readers never see half a PNG, and a
-    failed save leaves no file behind."""
+    """Save ``fig`` through :func:`atnp_sumo.files.atomic_file`: readers never see half a
+    PNG, a failed save leaves no file behind, and only a file the program wrote is replaced."""
     plt = _pyplot()
-    path = Path(path)
-    tmp = None
     try:
-        if path.is_dir():
-            raise InputError("is a folder, not a file", file=path)
-        fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        tmp = Path(name)
-        with os.fdopen(fd, "wb") as out:
-            fmt = savefig.pop("format", None) or path.suffix.lstrip(".") or "png"
-            fig.savefig(out, format=fmt, **savefig)
-        os.chmod(tmp, 0o644)
-        tmp.replace(path)
-    except OSError as exc:
-        if tmp is not None:
-            tmp.unlink(missing_ok=True)
-        raise InputError(f"cannot write ({exc.strerror or exc})", file=path) from None
-    except BaseException:
-        if tmp is not None:
-            tmp.unlink(missing_ok=True)
-        raise
+        with atomic_file(path) as tmp:
+            fmt = savefig.pop("format", None) or Path(path).suffix.lstrip(".") or "png"
+            fig.savefig(tmp, format=fmt, **savefig)
     finally:
         plt.close(fig)
 

@@ -31,12 +31,14 @@ decimals (``%.2f`` unless the caller formats them), with ``-0.00`` written as ``
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 import re
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
+from atnp_sumo.files import open_new_stream, write_error
 from atnp_sumo.output.xmlutil import GENERATOR, SCHEMA_URL, XSI, fixed  # noqa: F401 - fixed is ours too
 
 # Characters that XML 1.0 cannot hold, not even as a character reference.
@@ -160,9 +162,7 @@ class XmlStreamWriter:
             f"<{root_tag}{attrs_text(root_attrs)} xmlns:xsi=\"{XSI}\" "
             f'xsi:noNamespaceSchemaLocation="{SCHEMA_URL}{escape_attr(schema)}">\n'
         ).encode()
-        flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC
-        flags |= getattr(os, "O_BINARY", 0) | getattr(os, "O_CLOEXEC", 0)
-        self._fd: int | None = os.open(self.path, flags, 0o666)
+        self._fd: int | None = open_new_stream(self.path)
         self._offset = 0  # where the closing root tag starts
         try:
             self._write_at_tail(head)
@@ -227,10 +227,16 @@ class XmlStreamWriter:
         """
         blob = memoryview(data + self._closing)
         fd = self._fd
-        os.lseek(fd, self._offset, os.SEEK_SET)
-        while blob:
-            written = os.write(fd, blob)
-            blob = blob[written:]
+        try:
+            os.lseek(fd, self._offset, os.SEEK_SET)
+            while blob:
+                written = os.write(fd, blob)
+                blob = blob[written:]
+        except OSError as exc:  # disk full, file too large: back to the last whole document
+            with contextlib.suppress(OSError):
+                os.ftruncate(fd, self._offset)
+                os.pwrite(fd, self._closing, self._offset)
+            raise write_error(self.path, exc) from None
         self._offset += len(data)
         if clear_pending:
             self._pending = []
@@ -238,7 +244,10 @@ class XmlStreamWriter:
 
     def _sync(self) -> None:
         if self.fsync and self._unsynced:
-            os.fsync(self._fd)
+            try:
+                os.fsync(self._fd)
+            except OSError as exc:
+                raise write_error(self.path, exc) from None
         self._unsynced = False
 
     def _check_open(self) -> None:

@@ -28,7 +28,7 @@ import numpy as np
 from atnp_sumo.air.demand import Demand
 from atnp_sumo.config import Scenario
 from atnp_sumo.errors import InputError
-from atnp_sumo.files import atomic_write_text
+from atnp_sumo.files import atomic_write_text, claim
 from atnp_sumo.maps.vertiport_map import VertiportTable
 from atnp_sumo.runs.airrun import air_params, initial_vertiports, passenger_count
 from atnp_sumo.sumo.names import DOOR_LEGS_FILE
@@ -425,6 +425,7 @@ def _taxi_trial(out_dir: Path, net: Path, route_files: list[str], taxis: int, sc
     import libsumo
 
     from atnp_sumo.sumo.binaries import SumoError, binary, sumo_home
+    from atnp_sumo.sumo.config import claim_sumo_outputs
     from atnp_sumo.sumo.doorside import ALT_LINE, ALT_PREFIX, DOOR_SUMO_OPTIONS, write_fleets
     from atnp_sumo.sumo.ground import GroundWatch, ground_sumo_options
 
@@ -437,6 +438,7 @@ def _taxi_trial(out_dir: Path, net: Path, route_files: list[str], taxis: int, sc
                                      dispatch=scenario["ground.dispatch"], seed=scenario["seed"],
                                      message_log=out_dir / SIZING_LOG),
                **DOOR_SUMO_OPTIONS}
+    claim_sumo_outputs(options, out_dir)  # the run's, recorded before SUMO writes them
     command = [str(binary("sumo")), "-n", str(net), "-r", ",".join(
         [SIZING_FLEET, *route_files]), "--no-step-log", "true", "--duration-log.disable",
         "true", "--end", "1e9", "--step-length", f"{scenario['sumo.step_length_s']:g}"]
@@ -501,6 +503,7 @@ def size_ground_taxis(out_dir: Path, scenario, table, plan, target_wait_s: float
             best = min((m for m, t in tried.items() if t[3]), default=None)
             if good and best == n or not good and not any(t[3] for t in tried.values()) and (
                     n == max(tried)):
+                claim(out_dir / TAXI_TRIPINFO)
                 os.replace(out_dir / SIZING_TRIAL, out_dir / TAXI_TRIPINFO)
             else:
                 (out_dir / SIZING_TRIAL).unlink(missing_ok=True)

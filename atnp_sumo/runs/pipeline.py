@@ -177,6 +177,18 @@ def prepare(scenario: Scenario, *, sumo: bool = True, gui: bool = False) -> Prep
     return Prepared(scenario, table, air_run, sumo, gui, door)
 
 
+@dataclass
+class _Attempt:
+    """What the failure path of :func:`execute` needs to know: what is open, whether a step
+    was simulated (before that, no summary is possible)."""
+
+    prepared: Prepared
+    folder: RunFolder
+    started: float
+    recorder: AirRecorder | None = None
+    stepped: bool = False
+
+
 def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
             notify: Callable[[str], None] = lambda line: None,
             stop: StopRequest | None = None) -> Execution:
@@ -190,99 +202,153 @@ def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
     the run removes what it wrote and raises (a stop: :class:`~atnp_sumo.errors.RunStopped`).
     """
     stop = stop or StopRequest()
-    scenario, table, air_run, sumo = (prepared.scenario, prepared.table, prepared.air_run,
-                                      prepared.sumo)
-    out_dir = folder.path
-    started = time.perf_counter()
-    recorder = None
-    stepped = [False]  # whether a step was simulated: before that, no summary is possible
+    attempt = _Attempt(prepared, folder, time.perf_counter())
     try:
         _check_stop(stop)
-        mode = scenario["mode"]
-        recorder = AirRecorder(air_run, out_dir)
-        ground = None
-        if sumo:
-            ground = _prepare_sumo(scenario, table, air_run, out_dir, prepared.gui, notify,
-                                   prepared.door)
-        else:
-            atomic_write_text(out_dir / VERTIPORTS_CSV, vertiports_csv_text(table))
+        attempt.recorder = AirRecorder(prepared.air_run, folder.path)
+        ground = _write_inputs(prepared, folder.path, notify)
         _check_stop(stop)
-        watch = ground.watch if ground is not None else None
-        progress = Progress(len(air_run.demand), quiet, air=mode != "ground", ground=watch)
-
-        def on_step(run) -> None:
-            stepped[0] = True
-            progress(run)
-
-        session = ground.session if ground is not None else None
-        timing = {}
-        try:
-            if session is None:
-                timing = fly_alone(air_run, on_step=on_step, should_stop=lambda: stop.requested)
-            else:
-                from atnp_sumo.sumo.cosim import co_simulate
-
-                session.start()
-                door_side = ground.door_side
-                timing = co_simulate(session, air_run, mirror=scenario["sumo.mirror_pois"],
-                                     on_step=on_step, should_stop=lambda: stop.requested,
-                                     ground_done=door_side.done if door_side else watch,
-                                     door=door_side)
-        finally:
-            if session is not None:
-                session.close()
-                _normalise_sumo_outputs(out_dir)
-                if timing:
-                    _finish_replay_config(session.sumocfg, out_dir, timing["end_time_s"],
-                                          ground.door_side)
-            progress.close()
-        interrupted = stop.requested
-        if interrupted and not stepped[0]:
+        timing = _simulate(attempt, ground, quiet, stop)
+        if stop.requested and not attempt.stepped:
             raise RunStopped(STOPPED_BEFORE_START)
-        extra = {"mode": mode}
-        if timing:
-            timing["phases_s"] = {k: round(v, 6) for k, v in air_run.phase_s.items()}
-            extra["timing_s"] = timing
-        if not sumo:
-            extra["sumo"] = False
-        if ground is not None and ground.door_side is not None:
-            extra["door_to_door"] = _finish_door(prepared, ground, out_dir, timing, stop,
-                                                 notify)
-        elif ground is not None and ground.counts is not None:
-            order = {pid: i for i, pid in enumerate(air_run.passenger_ids)}
-            stranded = sorted(watch.stranded, key=order.__getitem__)
-            extra["ground"] = ground_summary(out_dir, table, air_run, ground.counts, stranded,
-                                             timing, interrupted)
-            if stranded:
-                notify(f"warning: SUMO gave up on {len(stranded)} passenger(s) no ground taxi "
-                       "could reach or deliver (summary: ground.unroutable_passengers)")
-        recorder.finish()
-        if mode == "both" and prepared.door is None:  # door to door: plot draws its own
-            write_comparison_plot(out_dir, scenario)
-        summary = run_summary(air_run, folder.written(), interrupted=interrupted,
-                              wall_time_s=time.perf_counter() - started, extra=extra)
-        summary = write_summary_json(out_dir / SUMMARY, summary)  # last, as written
-        if "ground" in extra and extra["ground"]["sumo_warnings"]:
-            notify(f"note: SUMO wrote {extra['ground']['sumo_warnings']} warning(s) to "
-                   f"{out_dir / SUMO_LOG}")
-        return Execution(summary, air_run, table)
+        return _finish(attempt, ground, timing, stop, notify)
     except Exception as exc:
         stop.requested = True  # a signal from now on changes nothing
-        with contextlib.suppress(Exception):  # the first error is the one to report
-            if recorder is not None:
-                recorder.finish()  # whatever was opened ends valid
-            if not stepped[0]:
-                folder.discard()  # nothing was simulated: nothing to keep
-            elif not isinstance(exc, RunStopped):
-                write_summary_json(out_dir / SUMMARY, failed_summary(
-                    scenario, folder.written(), exc,
-                    wall_time_s=time.perf_counter() - started))
+        _fail(attempt, exc)
         raise
+
+
+def _write_inputs(prepared: Prepared, out_dir: Path, notify) -> _SumoSide | None:
+    """Before the first step: SUMO's inputs and the (not yet started) session, or, without
+    SUMO, the vertiport table alone."""
+    if prepared.sumo:
+        return _prepare_sumo(prepared.scenario, prepared.table, prepared.air_run, out_dir,
+                             prepared.gui, notify, prepared.door)
+    atomic_write_text(out_dir / VERTIPORTS_CSV, vertiports_csv_text(prepared.table))
+    return None
+
+
+def _simulate(attempt: _Attempt, ground: _SumoSide | None, quiet: bool,
+              stop: StopRequest) -> dict:
+    """Step the air model, with SUMO or alone, until done or stopped; the timing figures. SUMO
+    is closed however it ends, and its outputs made whole files of the run."""
+    prepared = attempt.prepared
+    air_run, scenario, out_dir = prepared.air_run, prepared.scenario, attempt.folder.path
+    watch = ground.watch if ground is not None else None
+    progress = Progress(len(air_run.demand), quiet, air=scenario["mode"] != "ground",
+                        ground=watch)
+
+    def on_step(run) -> None:
+        attempt.stepped = True
+        progress(run)
+
+    session = ground.session if ground is not None else None
+    if session is None:
+        try:
+            return fly_alone(air_run, on_step=on_step, should_stop=lambda: stop.requested)
+        finally:
+            progress.close()
+    from atnp_sumo.sumo.cosim import co_simulate
+
+    try:
+        session.start()
+        door_side = ground.door_side
+        timing = co_simulate(session, air_run, mirror=scenario["sumo.mirror_pois"],
+                             on_step=on_step, should_stop=lambda: stop.requested,
+                             ground_done=door_side.done if door_side else watch,
+                             door=door_side)
+    except BaseException:
+        session.close()
+        with contextlib.suppress(Exception):  # the first error is the one to report
+            _normalise_sumo_outputs(out_dir)
+        raise
+    finally:
+        progress.close()
+    session.close()
+    _check_sumo_outputs(out_dir, prepared.scenario.name)
+    _normalise_sumo_outputs(out_dir)
+    _finish_replay_config(session.sumocfg, out_dir, timing["end_time_s"], ground.door_side)
+    return timing
+
+
+def _finish(attempt: _Attempt, ground: _SumoSide | None, timing: dict, stop: StopRequest,
+            notify) -> Execution:
+    """After the last step: the summary's blocks, the air files completed, the comparison
+    figure, and ``summary.json`` last."""
+    prepared, folder = attempt.prepared, attempt.folder
+    scenario, table, air_run, out_dir = (prepared.scenario, prepared.table, prepared.air_run,
+                                         folder.path)
+    mode, interrupted = scenario["mode"], stop.requested
+    extra = {"mode": mode}
+    if timing:
+        timing["phases_s"] = {k: round(v, 6) for k, v in air_run.phase_s.items()}
+        extra["timing_s"] = timing
+    if not prepared.sumo:
+        extra["sumo"] = False
+    if ground is not None and ground.door_side is not None:
+        extra["door_to_door"] = _finish_door(prepared, ground, out_dir, timing, stop, notify)
+    elif ground is not None and ground.counts is not None:
+        watch = ground.watch
+        order = {pid: i for i, pid in enumerate(air_run.passenger_ids)}
+        stranded = sorted(watch.stranded, key=order.__getitem__)
+        extra["ground"] = ground_summary(out_dir, table, air_run, ground.counts, stranded,
+                                         timing, interrupted)
+        if stranded:
+            notify(f"warning: SUMO gave up on {len(stranded)} passenger(s) no ground taxi "
+                   "could reach or deliver (summary: ground.unroutable_passengers)")
+    attempt.recorder.finish()
+    if mode == "both" and prepared.door is None:  # door to door: plot draws its own
+        write_comparison_plot(out_dir, scenario)
+    summary = run_summary(air_run, folder.written(), interrupted=interrupted,
+                          wall_time_s=time.perf_counter() - attempt.started, extra=extra)
+    summary = write_summary_json(out_dir / SUMMARY, summary)  # last, as written
+    if "ground" in extra and extra["ground"]["sumo_warnings"]:
+        notify(f"note: SUMO wrote {extra['ground']['sumo_warnings']} warning(s) to "
+               f"{out_dir / SUMO_LOG}")
+    return Execution(summary, air_run, prepared.table)
+
+
+def _fail(attempt: _Attempt, exc: Exception) -> None:
+    """The failure path, each step in its own guard so that one failing (a full disk) never
+    skips the next; the first error is the one the caller raises."""
+    folder = attempt.folder
+    if attempt.recorder is not None:
+        with contextlib.suppress(Exception):
+            attempt.recorder.finish()  # whatever was opened ends valid
+    with contextlib.suppress(Exception):
+        folder.remove_unfinished_xml()  # what SUMO or a full disk cut short
+    if not attempt.stepped:
+        with contextlib.suppress(Exception):
+            folder.discard()  # nothing was simulated: nothing to keep
+    elif not isinstance(exc, RunStopped):
+        with contextlib.suppress(Exception):
+            write_summary_json(folder.path / SUMMARY, failed_summary(
+                attempt.prepared.scenario, folder.written(), exc,
+                wall_time_s=time.perf_counter() - attempt.started))
 
 
 #: the XML files SUMO and its tools write into a run's folder
 SUMO_XML_OUTPUTS = (GROUND_TRIPINFO, GROUND_FCD, "ground-persons-fcd.xml", "background.trips.xml",
                     "background.rou.xml", "background.rou.alt.xml", "ground-taxi-tripinfo.xml")
+
+
+def _check_sumo_outputs(out_dir: Path, scenario_name: str) -> None:
+    """SUMO does not report a write it could not make (a full disk, a file-size limit): its
+    XML outputs (ours, and those a user's SUMO option asked for) are checked whole once it is
+    closed, and one cut short fails the run."""
+    from atnp_sumo.files import WriteError, manifest_for
+    from atnp_sumo.output.xmlutil import is_well_formed
+    from atnp_sumo.runs.folder import RUN_FILES
+
+    manifest = manifest_for(out_dir / SUMMARY)
+    recorded = manifest.names if manifest is not None else set()
+    ours = set(RUN_FILES) | {f"{scenario_name}.sumocfg"}
+    sumo_written = set(SUMO_XML_OUTPUTS) | {"ground-statistics.xml"}
+    for name in sorted((recorded & sumo_written) | (recorded - ours)):
+        path = out_dir / name
+        if name.endswith(".xml") and path.is_file() and not is_well_formed(path):
+            raise WriteError("was cut short (is the disk full?): SUMO could not finish "
+                             "writing it", file=path)
 
 
 def _normalise_sumo_outputs(out_dir: Path) -> None:
@@ -343,6 +409,7 @@ def _prepare_door_sumo(scenario: Scenario, table: VertiportTable, air_run: AirRu
     """Door to door: the fleets, the alternatives, the background, the map files, the
     ``.sumocfg`` and the (not yet started) session; the DoorSide that drives the legs."""
     from atnp_sumo.runs.door import write_sumo_inputs
+    from atnp_sumo.sumo.config import claim_sumo_outputs
     from atnp_sumo.sumo.doorside import DOOR_SUMO_OPTIONS, DoorSide
     from atnp_sumo.sumo.ground import ground_sumo_options
     from atnp_sumo.sumo.mapfiles import write_map_files
@@ -370,6 +437,7 @@ def _prepare_door_sumo(scenario: Scenario, table: VertiportTable, air_run: AirRu
         fcd=out_dir / GROUND_FCD if scenario["output.ground_fcd"] else None,
         fcd_period_s=scenario["air.dt_s"]), **DOOR_SUMO_OPTIONS}
     sumo_options.update(_user_sumo_options(scenario, sumo_options))
+    claim_sumo_outputs(sumo_options, out_dir)  # recorded as the run's before SUMO writes them
     map_files = write_map_files(table, scenario, out_dir, sumo_options, absolute_net=True)
     sumocfg = next(p for p in map_files if p.suffix == ".sumocfg")
     session = SumoSession(sumocfg, gui=gui, step_length_s=scenario["sumo.step_length_s"],
@@ -417,6 +485,7 @@ def _prepare_sumo(scenario: Scenario, table: VertiportTable, air_run: AirRun, ou
                   gui: bool, notify, door=None) -> _SumoSide:
     """The ground routes, the map files and the ``.sumocfg`` of a co-simulated run, and its
     (not yet started) SUMO session."""
+    from atnp_sumo.sumo.config import claim_sumo_outputs
     from atnp_sumo.sumo.ground import GroundWatch, ground_sumo_options, write_ground_routes
     from atnp_sumo.sumo.mapfiles import write_map_files
     from atnp_sumo.sumo.session import SumoSession
@@ -452,6 +521,7 @@ def _prepare_sumo(scenario: Scenario, table: VertiportTable, air_run: AirRun, ou
             fcd_period_s=scenario["air.dt_s"])}
         ground_watch = GroundWatch(ground_counts["depart_s"])
     sumo_options = {**(sumo_options or {}), **_user_sumo_options(scenario, sumo_options or {})}
+    claim_sumo_outputs(sumo_options, out_dir)  # recorded as the run's before SUMO writes them
     map_files = write_map_files(table, scenario, out_dir, sumo_options, absolute_net=True)
     sumocfg = next(p for p in map_files if p.suffix == ".sumocfg")
     session = SumoSession(sumocfg, gui=gui, step_length_s=scenario["sumo.step_length_s"],

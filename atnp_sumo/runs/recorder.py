@@ -8,6 +8,7 @@ writes ``passengers.csv``.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 from pathlib import Path
@@ -33,6 +34,24 @@ class AirRecorder:
         self.run = run
         self.directory = Path(out_dir)
         scenario, fly = run.scenario, run.fly
+        self.tripinfo = self.conflicts = self.fcd = self.fcd_geo = self.states = None
+        self.vertiport_events = self.battery = None
+        self._altitude = (scenario["air.lowest_level_m"] + scenario["air.level_spacing_m"]
+                          * np.arange(run.world.params.flight_levels))
+        self.finished = False
+        try:
+            self._open(scenario, fly)
+            if self.states is not None:  # where every taxi starts
+                f = run.world.fleet
+                self.states.write_changes(run.world.t, taxi_states(f.flying, f.passenger, []),
+                                          f.x, f.y, run.altitude_m())
+        except BaseException:
+            self.close()  # those already open: none left behind
+            raise
+        run.observers.append(self.record)
+
+    def _open(self, scenario, fly: bool) -> None:
+        run = self.run
         self.tripinfo = TripinfoWriter(self.path(TRIPINFO)) if fly else None
         self.conflicts = (ConflictLog(self.path(CONFLICTS))
                           if scenario["output.conflict_log"] and fly else None)
@@ -47,14 +66,6 @@ class AirRecorder:
         self.battery = (BatteryWriter(self.path(BATTERY_FILE), run.agent_ids, run.table.ids,
                                       ops.params.battery_kwh)
                         if ops is not None and fly and scenario["output.battery"] else None)
-        self._altitude = (scenario["air.lowest_level_m"] + scenario["air.level_spacing_m"]
-                          * np.arange(run.world.params.flight_levels))
-        self.finished = False
-        if self.states is not None:  # where every taxi starts
-            f = run.world.fleet
-            self.states.write_changes(run.world.t, taxi_states(f.flying, f.passenger, []),
-                                      f.x, f.y, run.altitude_m())
-        run.observers.append(self.record)
 
     def path(self, name: str) -> Path:
         return self.directory / name
@@ -141,21 +152,30 @@ class AirRecorder:
                 stopTime=max(0.0, float(w.grounded_s[a]) - held_s), vaporized="end")
 
     def finish(self) -> None:
-        """Write the taxis' tripinfos and ``passengers.csv``; close every file. Idempotent."""
+        """Write the taxis' tripinfos and ``passengers.csv``; close every file, each even when
+        another fails (a full disk). Once only: a second call does nothing."""
         if self.finished:
             return
-        if self.tripinfo is not None:
-            self._write_unfinished_passengers()
-            self._write_taxis()
-        self.close()
-        atomic_write_text(self.path(PASSENGERS), passengers_csv(self.run))
         self.finished = True
+        with self._closing():
+            if self.tripinfo is not None:
+                self._write_unfinished_passengers()
+                self._write_taxis()
+        atomic_write_text(self.path(PASSENGERS), passengers_csv(self.run))
 
-    def close(self) -> None:
+    def _closing(self) -> contextlib.ExitStack:
+        """Every writer closed when the block ends, each in its own guard: the first error
+        is raised, and no file is left open behind it."""
+        stack = contextlib.ExitStack()
         for writer in (self.tripinfo, self.conflicts, self.fcd, self.fcd_geo, self.states,
                        self.vertiport_events, self.battery):
             if writer is not None:
-                writer.close()
+                stack.callback(writer.close)
+        return stack
+
+    def close(self) -> None:
+        with self._closing():
+            pass
 
 
 PASSENGER_STATES = {0: "future", 1: "waiting", 2: "riding", 3: "delivered", 4: "cancelled"}

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from atnp_sumo.files import atomic_write_text
+from atnp_sumo.files import atomic_write_text, claim
 from atnp_sumo.maps.population import PopulationGrid
 from atnp_sumo.output.xmlutil import attr
 from atnp_sumo.sumo.binaries import run_tool
@@ -48,6 +48,9 @@ def write_background_traffic(out_dir: Path, net_path: Path, population: Populati
     for kind in ("src", "dst"):
         atomic_write_text(Path(f"{prefix}.{kind}.xml"), text)
     routes = out_dir / "background.rou.xml"
+    # what randomTrips.py and its duarouter write: recorded as the run's before they start
+    for name in ("background.trips.xml", routes.name, "background.rou.alt.xml"):
+        claim(out_dir / name)
     run_tool(["randomTrips.py", "-n", net_path, "-o", out_dir / "background.trips.xml",
               "-r", routes, "-b", "0", "-e", f"{end_s:.0f}", "--insertion-rate",
               f"{vehicles_per_hour:g}", "--weights-prefix", prefix, "--seed", str(seed),

@@ -16,7 +16,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from atnp_sumo.errors import InputError
-from atnp_sumo.files import atomic_write_text
+from atnp_sumo.files import atomic_write_text, claim
 from atnp_sumo.output.xmlutil import attr, header
 from atnp_sumo.sumo.binaries import xsd_dir
 
@@ -177,7 +177,15 @@ def user_sumo_options(entries: Sequence[str], *, origin: str | Path, ours: Mappi
         if key in fixed or key in ours:
             raise InputError(f"set by {what} itself; it cannot be changed",
                              file=origin, key=f"sumo.options {key}", value=value)
-        named = {Path(v.strip()).name for v in value.split(",") if v.strip()}
+        parts = [v.strip() for v in value.split(",") if v.strip()]
+        if key in output_file_options() and fixed is COSIM_OPTIONS:
+            outside = [v for v in parts if v != Path(v).name or v in (".", "..")
+                       or v.startswith(".")]
+            if outside:  # SUMO writes it relative to the run folder: it must stay inside
+                raise InputError("an output of the run must be a plain file name in the run "
+                                 f"folder, not {outside[0]!r}", file=origin,
+                                 key=f"sumo.options {key}", value=value)
+        named = {Path(v).name for v in parts}
         if named & protected:
             raise InputError(f"would overwrite the run's own {sorted(named & protected)[0]}",
                              file=origin, key=f"sumo.options {key}", value=value)
@@ -186,3 +194,16 @@ def user_sumo_options(entries: Sequence[str], *, origin: str | Path, ours: Mappi
                              value=value)
         out[key] = value
     return out
+
+
+def claim_sumo_outputs(options: Mapping[str, object], folder: Path) -> None:
+    """Record in ``folder``'s manifest, before SUMO starts, every file the SUMO ``options``
+    make it write there (:func:`atnp_sumo.files.claim`): a file the program did not write
+    under such a name is refused, never replaced."""
+    outputs = output_file_options()
+    for key, value in options.items():
+        if key not in outputs or key == "save-state.prefix":
+            continue
+        for part in (p.strip() for p in str(value).split(",")):
+            if part:
+                claim(folder / part if not Path(part).is_absolute() else Path(part))

@@ -25,15 +25,13 @@ writes one "N total messages of type" line instead (:func:`count_warnings` count
 
 from __future__ import annotations
 
-import os
 import re
 import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from atnp_sumo.files import atomic_write_text
+from atnp_sumo.files import atomic_file, atomic_write_text
 from atnp_sumo.output.xmlutil import attr, fmt, header
 
 DISPATCH_ALGORITHMS = ("greedy", "greedyClosest", "greedyShared", "routeExtension")
@@ -227,15 +225,7 @@ def normalise_sumo_header(path: Path) -> bool:
         clean, count = _SUMO_HEADER.subn(_header_note, prolog)
         if count == 0:
             return False
-        fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        tmp = Path(name)
-        try:
-            os.chmod(tmp, 0o644)
-            with os.fdopen(fd, "wb") as dst:
-                dst.write(clean + head[len(prolog):])
-                shutil.copyfileobj(src, dst, 1 << 20)
-            os.replace(tmp, path)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
+        with atomic_file(path) as tmp, open(tmp, "wb") as dst:
+            dst.write(clean + head[len(prolog):])
+            shutil.copyfileobj(src, dst, 1 << 20)
     return True
