@@ -37,6 +37,16 @@ class InputError(Exception):
         return ": ".join(parts)
 
 
+def os_error_line(exc: OSError, path: str | Path | None = None) -> str:
+    """The one line for an error of the machine (disk full, file too large, I/O error,
+    permission) that reached a command: the file and the system's words, no traceback."""
+    if isinstance(exc, InputError):
+        return str(exc)
+    where = exc.filename or path
+    what = exc.strerror or str(exc) or type(exc).__name__
+    return f"{where}: {what}" if where else what
+
+
 STOPPED_BEFORE_START = "stopped by a signal before the first step: no summary written"
 
 

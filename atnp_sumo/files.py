@@ -26,7 +26,7 @@ import gzip
 import io
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import TextIO
 
@@ -36,7 +36,7 @@ from atnp_sumo.errors import InputError
 MANIFEST = ".atnp_sumo.manifest"
 
 
-class WriteError(InputError):
+class WriteError(InputError, OSError):
     """The machine refused a write (disk full, file too large, I/O error, permission): one line
     naming the file, like bad input."""
 
@@ -110,16 +110,25 @@ _ACTIVE: dict[str, Manifest] = {}
 
 
 @contextlib.contextmanager
-def recording(directory: str | Path, *, fresh: bool = False) -> Iterator[Manifest]:
+def recording(directory: str | Path, *, fresh: bool = False,
+              adopt: Sequence[str] = ()) -> Iterator[Manifest]:
     """While the block runs, every file this package creates in ``directory`` is recorded in
     its manifest first, and no file it did not record there is replaced. ``fresh`` starts a
-    new record (the folder's earlier files are gone: ``--overwrite``). Nested blocks on one
-    folder share the outer one's manifest."""
+    new record (the folder's earlier files are gone: ``--overwrite``). ``adopt``: in a folder
+    that has no manifest yet (written before manifests), the files under these names, the ones
+    the program writes there, count as its own. Nested blocks on one folder share the outer
+    one's manifest."""
     key = os.path.realpath(directory)
     if key in _ACTIVE:
         yield _ACTIVE[key]
         return
+    legacy = not fresh and read_manifest(directory) is None
     manifest = Manifest(directory, fresh=fresh)
+    if legacy:
+        for name in adopt:
+            if os.path.isfile(Path(directory) / name) and not os.path.islink(
+                    Path(directory) / name):
+                manifest.record(name)
     _ACTIVE[key] = manifest
     try:
         yield manifest

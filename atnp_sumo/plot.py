@@ -10,11 +10,12 @@ from atnp_sumo.experiments.plot import main
 
 
 def _stop(signum, frame):
-    raise KeyboardInterrupt  # SIGTERM as Ctrl-C: the file being written is removed
+    raise KeyboardInterrupt  # SIGTERM and SIGHUP as Ctrl-C: the file being written is removed
 
 
 if __name__ == "__main__":
     signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGHUP, _stop)  # a closed terminal, like SIGTERM
     try:
         sys.exit(main())
     except KeyboardInterrupt:  # every file is written atomically: nothing half-written stays

@@ -38,7 +38,7 @@ import os
 import sys
 from pathlib import Path
 
-from atnp_sumo.errors import CommandLineParser, InputError
+from atnp_sumo.errors import CommandLineParser, InputError, os_error_line
 
 
 def _window(text: str) -> tuple[int, int]:
@@ -127,6 +127,9 @@ def _main(args, stop) -> int:
                                  value=str(shot)) from None
     except (InputError, SumoError) as err:
         print(f"error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:  # the machine refused a read or a write
+        print(f"error: {os_error_line(err)}", file=sys.stderr)
         return 2
     finally:
         if tmp is not None:

@@ -33,7 +33,7 @@ from pathlib import Path
 from atnp_sumo.api import check_controllers
 from atnp_sumo.config import Scenario, load_scenario
 from atnp_sumo.control.registry import PHASES
-from atnp_sumo.errors import CommandLineParser, InputError, RunStopped
+from atnp_sumo.errors import CommandLineParser, InputError, RunStopped, os_error_line
 from atnp_sumo.runs.summary import results_table
 
 # flag -> scenario key
@@ -155,6 +155,9 @@ def _main(args) -> int:
         return run(scenario, args)
     except (InputError, SumoError) as err:
         print(f"error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:  # the machine refused a read or a write: the run failed cleanly
+        print(f"error: {os_error_line(err)}", file=sys.stderr)
         return 2
     except RunStopped as stopped:
         print(f"\n{stopped}", file=sys.stderr)

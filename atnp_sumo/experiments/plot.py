@@ -73,7 +73,8 @@ from pathlib import Path
 import numpy as np
 
 from atnp_sumo.config import SCHEMA, Scenario, load_scenario
-from atnp_sumo.errors import CommandLineParser, InputError
+from atnp_sumo.errors import CommandLineParser, InputError, os_error_line
+from atnp_sumo.files import recording
 from atnp_sumo.output.animation import FORMATS, FPS, VIDEO_S
 from atnp_sumo.runs.airrun import FCD, PASSENGERS, SUMMARY
 from atnp_sumo.runs.airrun import TRIPINFO as AIR_TRIPINFO
@@ -951,15 +952,23 @@ def main(argv=None) -> int:
     except InputError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except OSError as err:  # the machine refused a read
+        print(f"error: {os_error_line(err)}", file=sys.stderr)
+        return 2
     for note in notes:
         print(f"note: {note}", file=sys.stderr)
-    for name, draw in figures:
-        path = out_dir / name
-        try:
-            draw(path)
-        except InputError as err:  # the folder filled up or went away meanwhile
-            print(f"error: {err}", file=sys.stderr)
-            return 2
-        print(f"wrote {path}")
+    # the figures replace only figures this command wrote (the folder's manifest)
+    with recording(out_dir, adopt=[name for name, _ in figures]):
+        for name, draw in figures:
+            path = out_dir / name
+            try:
+                draw(path)
+            except OSError as err:  # the folder filled up or went away meanwhile
+                print(f"error: {os_error_line(err, path)}", file=sys.stderr)
+                return 2
+            except InputError as err:
+                print(f"error: {err}", file=sys.stderr)
+                return 2
+            print(f"wrote {path}")
     return 0
 

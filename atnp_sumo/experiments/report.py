@@ -57,6 +57,7 @@ Nothing is written until all input has been read and checked: bad input is one l
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import math
 import os
@@ -68,10 +69,10 @@ from pathlib import Path
 
 import numpy as np
 
-from atnp_sumo.errors import CommandLineParser, InputError, read_toml
+from atnp_sumo.errors import CommandLineParser, InputError, os_error_line, read_toml
 from atnp_sumo.experiments import paper
 from atnp_sumo.experiments.sweep import RESULTS, SWEEP_COPY  # the files the sweep writes
-from atnp_sumo.files import atomic_write_text
+from atnp_sumo.files import atomic_write_text, recording
 from atnp_sumo.output.plots import _pyplot, _save_atomic
 
 REPORT = "report.md"
@@ -976,9 +977,16 @@ def make_report(directory: str | Path, output: str | Path | None = None) -> tupl
     if plots:
         plot_dir.mkdir(exist_ok=True)
     papers = plot_papers(tables)
-    for metric, path in plots.items():
-        draw_metric_plot(path, groups, settings, metric, papers[metric])
-    atomic_write_text(report_path, text)
+    # the report and its plots replace only files this program wrote (each folder's
+    # manifest; in a folder from before manifests, the files under the names it writes)
+    with contextlib.ExitStack() as recorded:
+        if plots:
+            recorded.enter_context(recording(plot_dir, adopt=[p.name for p in plots.values()]))
+        recorded.enter_context(recording(report_path.parent,
+                                         adopt=[REPORT] if output is None else []))
+        for metric, path in plots.items():
+            draw_metric_plot(path, groups, settings, metric, papers[metric])
+        atomic_write_text(report_path, text)
     return report_path, list(plots.values())
 
 
@@ -1000,6 +1008,9 @@ def main(argv=None) -> int:
         report_path, plot_paths = make_report(args.directory, args.output)
     except InputError as err:
         print(f"error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:  # the machine refused a read or a write
+        print(f"error: {os_error_line(err)}", file=sys.stderr)
         return 2
     count = f"{len(plot_paths)} plot" + ("s" if len(plot_paths) > 1 else "")
     where = f" and {count} in {plot_paths[0].parent}" if plot_paths else ""

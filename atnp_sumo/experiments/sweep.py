@@ -52,8 +52,8 @@ from pathlib import Path
 from typing import Any
 
 from atnp_sumo.config import SCHEMA, Scenario, load_scenario
-from atnp_sumo.errors import CommandLineParser, InputError, read_toml
-from atnp_sumo.lifetime import PARENT_ENV
+from atnp_sumo.errors import CommandLineParser, InputError, os_error_line, read_toml
+from atnp_sumo.lifetime import PARENT_ENV, STOP_SIGNALS
 from atnp_sumo.runs.airrun import SUMMARY
 
 RESULTS = "results.csv"
@@ -543,7 +543,7 @@ def _run_sweep(sweep, directory, workers, scheduler, dask_local, timeout_s, quie
                 str(directory / LOGS / f"{spec.run_id}.log"), spec.settings, timeout_s)
 
     stop = Stop()
-    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = {sig: signal.signal(sig, stop) for sig in STOP_SIGNALS}
     try:
         if scheduler is not None or dask_local is not None:
             _run_on_dask(todo, arguments, record, stop, scheduler, dask_local, directory)
@@ -597,8 +597,10 @@ def _run_on_dask(todo, arguments, record, stop, scheduler: str | None,
         if scheduler is not None:
             client = Client(scheduler, timeout="20s")
         else:
+            # each worker dies with this process (experiments/dask_worker.py)
             cluster = LocalCluster(n_workers=dask_local, threads_per_worker=1, processes=True,
-                                   host="127.0.0.1", dashboard_address=None)
+                                   host="127.0.0.1", dashboard_address=None,
+                                   preload=["atnp_sumo.experiments.dask_worker"])
             client = Client(cluster)
     except (OSError, ValueError, TypeError) as exc:
         raise InputError(f"cannot reach the Dask scheduler ({exc})".splitlines()[0],
@@ -693,6 +695,9 @@ def main(argv=None) -> int:
                          quiet=args.quiet)
     except InputError as err:
         print(f"error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:  # the machine refused a read or a write
+        print(f"error: {os_error_line(err)}", file=sys.stderr)
         return 2
     counts = {}
     for row in rows.values():

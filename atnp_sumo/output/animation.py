@@ -30,8 +30,10 @@ animation ever stands under the final name.
 from __future__ import annotations
 
 import contextlib
+import errno
 import math
 import os
+import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -114,27 +116,80 @@ def ffmpeg_exe() -> str | None:
 
 
 class _Mp4:
-    """H.264 in MP4 through imageio's ffmpeg writer (frames piped to the ffmpeg process)."""
+    """H.264 in MP4: raw RGBA frames piped to the ffmpeg binary, started as a helper process
+    of the run (:func:`atnp_sumo.lifetime.start_helper`: its own process group, dying with the
+    run). The command is the one imageio's ffmpeg writer builds for these settings."""
 
     def __init__(self, path: Path, fps: int):
-        import imageio.v2 as iio
+        self.path = path
+        self.fps = fps
+        self._proc = None
 
-        # the temporary name ends in .tmp: the format is named, for imageio and for ffmpeg
-        self._writer = iio.get_writer(
-            path, format=".mp4", mode="I", fps=fps, codec="libx264", pixelformat="yuv420p",
-            quality=None, macro_block_size=2, ffmpeg_log_level="error",
-            output_params=["-crf", str(CRF), "-preset", PRESET, "-movflags", "+faststart",
-                           "-f", "mp4"])
+    def _start(self, width: int, height: int) -> None:
+        from fractions import Fraction
+
+        from atnp_sumo.lifetime import start_helper
+
+        exe = ffmpeg_exe()
+        if exe is None:
+            raise InputError("no ffmpeg from imageio-ffmpeg (pip install imageio-ffmpeg)",
+                             key="--format", value="mp4")
+        command = [exe, "-y", "-f", "rawvideo", "-vcodec", "rawvideo", "-s",
+                   f"{width}x{height}", "-pix_fmt", "rgba", "-r",
+                   str(Fraction(self.fps).limit_denominator()), "-i", "-", "-an",
+                   "-vcodec", "libx264", "-pix_fmt", "yuv420p"]
+        if width % 2 or height % 2:  # H.264 in yuv420p needs even sizes
+            command += ["-vf", f"scale={width + width % 2}:{height + height % 2}"]
+        # the temporary name ends in .tmp: the format is named for ffmpeg
+        command += ["-v", "error", "-crf", str(CRF), "-preset", PRESET, "-movflags",
+                    "+faststart", "-f", "mp4", str(self.path)]
+        self._proc = start_helper(command, stdin=subprocess.PIPE,
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
 
     def append(self, rgba: np.ndarray) -> None:
-        self._writer.append_data(rgba)
+        if self._proc is None:
+            self._start(rgba.shape[1], rgba.shape[0])
+        try:
+            self._proc.stdin.write(np.ascontiguousarray(rgba).data)
+        except BrokenPipeError:
+            self._failed()
+
+    def _failed(self):
+        from atnp_sumo.lifetime import stop_helper
+
+        proc, self._proc = self._proc, None
+        with contextlib.suppress(OSError):
+            proc.stdin.close()
+        stop_helper(proc, grace_s=5.0)
+        lines = proc.stderr.read().decode(errors="replace").strip().splitlines()
+        proc.stderr.close()
+        raise OSError(errno.EIO, "ffmpeg failed: " + (lines[-1] if lines else
+                                                     f"exit code {proc.returncode}"))
 
     def close(self) -> None:
-        self._writer.close()
+        from atnp_sumo.lifetime import stop_helper
+
+        if self._proc is None:
+            return
+        try:
+            self._proc.stdin.close()
+        except BrokenPipeError:
+            self._failed()
+        if self._proc.wait() != 0:
+            self._failed()
+        stop_helper(self._proc)
+        self._proc.stderr.close()
+        self._proc = None
 
     def abort(self) -> None:
-        with contextlib.suppress(Exception):  # ffmpeg may be gone already (Ctrl-C)
-            self._writer.close()
+        from atnp_sumo.lifetime import stop_helper
+
+        proc, self._proc = self._proc, None
+        if proc is not None:  # ffmpeg goes at once: nothing is written after the abort
+            stop_helper(proc)
+            for pipe in (proc.stdin, proc.stderr):
+                with contextlib.suppress(OSError):
+                    pipe.close()
 
 
 class _Gif:

@@ -88,15 +88,15 @@ def _first_error_line(stderr: str) -> str:
 
 
 def _run_stoppable(command: list[str], timeout: float | None) -> subprocess.CompletedProcess:
-    """Run ``command`` to its end, in a session of its own (a Ctrl-C at the terminal is the
-    run's to handle, not the tool's); when a signal asks the run to stop meanwhile, the tool
-    is ended and :class:`~atnp_sumo.errors.RunStopped` raised."""
+    """Run ``command`` to its end as a helper process (:func:`atnp_sumo.lifetime.start_helper`:
+    a process group of its own, which dies with the run); when a signal asks the run to stop
+    meanwhile, the tool's whole group is ended and :class:`~atnp_sumo.errors.RunStopped`
+    raised."""
     from atnp_sumo.errors import STOPPED_BEFORE_START, RunStopped
-    from atnp_sumo.lifetime import StopRequest
+    from atnp_sumo.lifetime import StopRequest, start_helper, stop_helper
 
     with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
-        proc = subprocess.Popen(command, stdout=out, stderr=err, text=True,
-                                env=tool_environment(), start_new_session=True)
+        proc = start_helper(command, stdout=out, stderr=err, text=True, env=tool_environment())
         deadline = None if timeout is None else time.monotonic() + timeout
         try:
             while True:
@@ -110,9 +110,9 @@ def _run_stoppable(command: list[str], timeout: float | None) -> subprocess.Comp
                     if stop is not None and stop.requested:
                         raise RunStopped(STOPPED_BEFORE_START) from None
         except BaseException:  # stopped, timed out, or Ctrl-C without our handler: no orphan
-            proc.kill()
-            proc.wait()
+            stop_helper(proc)
             raise
+        stop_helper(proc)  # what the tool started and left behind goes with it
         out.seek(0)
         err.seek(0)
         return subprocess.CompletedProcess(command, code, out.read(), err.read())

@@ -178,6 +178,10 @@ def user_sumo_options(entries: Sequence[str], *, origin: str | Path, ours: Mappi
             raise InputError(f"set by {what} itself; it cannot be changed",
                              file=origin, key=f"sumo.options {key}", value=value)
         parts = [v.strip() for v in value.split(",") if v.strip()]
+        named = {Path(v).name for v in parts}
+        if named & protected:
+            raise InputError(f"would overwrite the run's own {sorted(named & protected)[0]}",
+                             file=origin, key=f"sumo.options {key}", value=value)
         if key in output_file_options() and fixed is COSIM_OPTIONS:
             outside = [v for v in parts if v != Path(v).name or v in (".", "..")
                        or v.startswith(".")]
@@ -185,10 +189,6 @@ def user_sumo_options(entries: Sequence[str], *, origin: str | Path, ours: Mappi
                 raise InputError("an output of the run must be a plain file name in the run "
                                  f"folder, not {outside[0]!r}", file=origin,
                                  key=f"sumo.options {key}", value=value)
-        named = {Path(v).name for v in parts}
-        if named & protected:
-            raise InputError(f"would overwrite the run's own {sorted(named & protected)[0]}",
-                             file=origin, key=f"sumo.options {key}", value=value)
         if key in out:
             raise InputError("given twice", file=origin, key=f"sumo.options {key}",
                              value=value)

@@ -15,6 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from atnp_sumo.lifetime import start_helper, stop_helper
 from atnp_sumo.sumo.airview import write_view_settings
 from atnp_sumo.sumo.binaries import SumoError, binary, sumo_home, tool_environment
 
@@ -78,6 +79,7 @@ class SumoSession:
         # sumo-gui's view settings, in a folder of the session's own
         self._gui_dir: tempfile.TemporaryDirectory | None = None
         self.gui_settings: Path | None = None
+        self._proc = None  # sumo or sumo-gui through TraCI: a helper process of the run
 
     def command(self) -> list[str]:
         return [
@@ -130,16 +132,18 @@ class SumoSession:
         port = getFreeSocketPort()
         with tempfile.TemporaryFile(mode="w+") as errors:
             # a session of its own: a Ctrl-C at the terminal is the run's, which closes SUMO
-            proc = subprocess.Popen([*self.command(), "--remote-port", str(port)],
-                                    stdout=subprocess.DEVNULL, stderr=errors,
-                                    start_new_session=True, env=tool_environment())
+            proc = start_helper([*self.command(), "--remote-port", str(port)],
+                                stdout=subprocess.DEVNULL, stderr=errors,
+                                env=tool_environment())
+            self._proc = proc
             deadline = time.monotonic() + GUI_START_S
             while True:
                 if time.monotonic() > deadline:
-                    proc.kill()
-                    proc.wait()
+                    stop_helper(proc)
                     raise SumoError(f"{name} did not start within {GUI_START_S:g} s")
                 if proc.poll() is not None:
+                    stop_helper(proc)
+                    self._proc = None
                     errors.seek(0)
                     lines = [line.strip() for line in errors.read().splitlines() if line.strip()]
                     raise SumoError(f"{name} failed to start: "
@@ -151,8 +155,7 @@ class SumoSession:
                     time.sleep(0.05)
                 except traci.exceptions.TraCIException as exc:
                     if "already active" in str(exc):
-                        proc.kill()
-                        proc.wait()
+                        stop_helper(proc)
                         raise SumoError(f"{name} failed to start: {exc}") from None
                     time.sleep(0.05)  # the process ended meanwhile: poll() says why
         return traci.getConnection(self.label)
@@ -176,6 +179,9 @@ class SumoSession:
             # Already closed, or the GUI window was shut: nothing is left to do.
             with contextlib.suppress(Exception):
                 conn.close()
+        proc, self._proc = self._proc, None
+        if proc is not None:  # it quits once TraCI closes; what it left behind goes too
+            stop_helper(proc, grace_s=10.0)
         gui_dir, self._gui_dir = self._gui_dir, None
         if gui_dir is not None:
             gui_dir.cleanup()

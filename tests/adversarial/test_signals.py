@@ -15,6 +15,8 @@ from pathlib import Path
 import pytest
 from conftest import PROJECT, SMALL, run_subprocess
 
+from atnp_sumo.files import MANIFEST
+
 NYC = PROJECT / "scenarios" / "nyc"
 #: a run long enough to be caught in the middle: many passengers, air and ground
 LONG = ("--agents", "20", "--passengers", "5000", "--vertiports", "6", "--quiet",
@@ -55,7 +57,8 @@ def assert_valid_files(out: Path, xsd_errors, expected=("air-tripinfo.xml",
     for name, schema in SCHEMAS.items():
         if (out / name).exists():
             assert xsd_errors(out / name, schema) == [], name
-    assert not [p.name for p in out.iterdir() if p.name.startswith(".")]
+    # no temporary file left; the manifest is the record of what the run wrote
+    assert not [p.name for p in out.iterdir() if p.name.startswith(".") and p.name != MANIFEST]
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
@@ -211,7 +214,7 @@ def test_same_seed_same_bytes_for_every_file_but_the_documented_ones(tmp_path, x
     from atnp_sumo.runs.folder import RUN_FILES
 
     # every file a run with every output on writes is one --overwrite knows to replace
-    assert set(names) <= set(RUN_FILES) | {"nyc.sumocfg"}, set(names) - set(RUN_FILES)
+    assert set(names) <= set(RUN_FILES) | {"nyc.sumocfg", MANIFEST}, set(names) - set(RUN_FILES)
     differ = [n for n in names if (a / n).read_bytes() != (b / n).read_bytes()]
     # and SUMO's statistic output: its <performance> element holds wall-clock times
     assert set(differ) <= {"summary.json", "sumo-messages.log", "ground-statistics.xml"}, differ
