@@ -723,6 +723,18 @@ def prepare_animation(run: RunFolder, *, fps: int, frame_step_s: float | None,
         view_m=animation_view(vertiports, *playback.recorded_xy(), backdrop.region.side_m),
         vertiport_x=vertiports.x, vertiport_y=vertiports.y, vertiport_ids=vertiports.ids,
         encounters=encounters, caption=caption)
+    if fmt == "gif":  # a GIF is held in memory until written: frames x pixels, bounded
+        from atnp_sumo.runs.resources import HEADROOM, available_bytes
+
+        width_in, height_in = animation.figure_size(scene.view_m)
+        frame_dpi = dpi or animation.DPI["gif"]
+        need = len(times) * (width_in * frame_dpi) * (height_in * frame_dpi) * 1.2
+        have = available_bytes()
+        if need > HEADROOM * have:
+            raise InputError(f"{len(times)} GIF frames need about {need / 1e9:,.1f} GB of "
+                             f"memory, more than the {have / 1e9:,.1f} GB available: take a "
+                             "longer --frame-step, a lower --dpi or --format mp4",
+                             key="--frame-step", value=step)
     return f"animation.{fmt}", partial(animation.write_animation, scene=scene,
                                        playback=playback, times_s=times, fps=fps, fmt=fmt,
                                        dpi=dpi), notes

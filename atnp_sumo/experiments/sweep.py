@@ -39,6 +39,7 @@ import hashlib
 import io
 import itertools
 import json
+import math
 import os
 import re
 import signal
@@ -60,6 +61,8 @@ RESULTS = "results.csv"
 SWEEP_COPY = "sweep.toml"
 LOGS = "logs"
 FIXED_COLUMNS = ("run_id", "status", "error", "wall_time_s")
+#: the most runs one sweep may describe (its grid's product, over all blocks)
+MAX_RUNS = 100_000
 SWEEP_KEYS = ("scenario", "seeds", "set", "block", "report")
 
 
@@ -196,6 +199,9 @@ def load_sweep(path: str | Path, *, seeds: int | None = None) -> Sweep:
                          value=data["scenario"]) from None
     seed_list = data.get("seeds")
     if seeds is not None:
+        if not 1 <= seeds <= MAX_RUNS:  # before the list is made
+            raise InputError(f"must be 1 to {MAX_RUNS:,} (the most runs a sweep may have)",
+                             key="--seeds", value=seeds)
         seed_list = list(range(1, seeds + 1))
     if seed_list is not None and (not isinstance(seed_list, list) or not seed_list or not all(
             isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seed_list)):
@@ -214,11 +220,20 @@ def load_sweep(path: str | Path, *, seeds: int | None = None) -> Sweep:
         raise InputError("must be a table", file=source, key="report", value=report)
 
     settings_list: list[dict[str, Any]] = []
+    seen: set[str] = set()
     axis_keys: list[str] = []
+    block_axes = []
     for number, block in enumerate(blocks, start=1):
         axes = _block_axes(block, source, f"block {number}")
         if seed_list is not None:
             axes.append([{"seed": s} for s in seed_list])
+        block_axes.append(axes)
+    # the grid's size, before a single combination is made (--list included)
+    total = sum(math.prod(len(axis) for axis in axes) for axes in block_axes)
+    if total > MAX_RUNS:
+        raise InputError(f"its grid has {total:,} runs, more than {MAX_RUNS:,}: split it into "
+                         "several sweeps", file=source, key="block", value=len(blocks))
+    for block, axes in zip(blocks, block_axes, strict=True):
         for name, value in list(block.items()) + [("seed", seed_list)]:
             if isinstance(value, list):
                 keys = {k for entry in value if isinstance(entry, dict) for k in entry} or {name}
@@ -227,7 +242,9 @@ def load_sweep(path: str | Path, *, seeds: int | None = None) -> Sweep:
             settings = dict(fixed)
             for choice in combination:
                 settings.update(choice)
-            if settings not in settings_list:  # the same run named by two blocks runs once
+            key = json.dumps(settings, sort_keys=True, default=str)
+            if key not in seen:  # the same run named by two blocks runs once
+                seen.add(key)
                 settings_list.append(settings)
     for settings in settings_list:
         try:

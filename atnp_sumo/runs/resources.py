@@ -14,13 +14,22 @@ are the arrays that grow with the sizes:
   waiting passengers taken as many as the agents (at most all passengers);
 * density flight levels: departing x airborne risk matrices, a tenth of the fleet departing;
 * SUMO's ground side: a person for every passenger and a taxi per ground taxi
-  (``SUMO_OBJECT_BYTES`` each).
+  (``SUMO_OBJECT_BYTES`` each), and the background traffic's cars over the run
+  (``ground.background_vehicles_per_hour`` x the time the demand spans).
+
+The passengers are counted the way the demand will be drawn (:func:`demand_size`): with
+``demand.duration_h``, the network's arrival rate times the hourly profile over the duration,
+before a single arrival is drawn; the hours the schedule spans are bounded too (a profile of
+tiny multipliers would otherwise make the drawing allocate years of hourly knots).
 """
 
 from __future__ import annotations
 
+import math
 import os
 import resource
+
+import numpy as np
 
 from atnp_sumo.config import Scenario
 from atnp_sumo.errors import InputError
@@ -34,12 +43,71 @@ SUMO_OBJECT_BYTES = 20e3
 HEADROOM = 0.8
 
 
+#: the most passengers a run may have, however its demand is given (demand.passengers' limit)
+MAX_PASSENGERS = 10_000_000
+#: the longest a schedule may span [s]: the longest time cap (demand.time_cap_s' limit)
+MAX_SPAN_S = 1e7
+#: the largest hourly multiplier of a demand profile
+MAX_MULTIPLIER = 1e6
+
+
+def demand_size(scenario: Scenario) -> tuple[float, float]:
+    """(passengers, seconds the schedule spans), expected, from the keys alone; refuses with
+    one line a demand beyond :data:`MAX_PASSENGERS` or :data:`MAX_SPAN_S`, and a profile whose
+    multipliers exceed :data:`MAX_MULTIPLIER` or whose product with the rate overflows."""
+    from atnp_sumo.maps.regions import load_region
+    from atnp_sumo.maps.vertiports import nominal_network_rate_per_h
+    from atnp_sumo.runs.airrun import demand_profile, passenger_count
+
+    region = load_region(scenario.region, scenario.networks_dir)
+    rate = nominal_network_rate_per_h(region.side_m, scenario["air.speed_m_s"],
+                                      scenario["air.agents"], scenario["demand.arrival_rate_scale"])
+    profile = demand_profile(scenario)
+    hourly = np.ones(24) if profile is None else np.asarray(profile, dtype=float)
+    if hourly.max() > MAX_MULTIPLIER:
+        raise InputError(f"an hourly multiplier of {hourly.max():g}, more than "
+                         f"{MAX_MULTIPLIER:g}", file=scenario.source, key="demand.profile",
+                         value=scenario["demand.profile"])
+    with np.errstate(over="ignore", invalid="ignore"):
+        per_hour = np.roll(hourly, -scenario["demand.start_hour"]) * rate
+        day = float(per_hour.sum())
+    if not (np.all(np.isfinite(per_hour)) and math.isfinite(day)):
+        raise InputError("the hourly multipliers times the arrival rate overflow",
+                         file=scenario.source, key="demand.profile",
+                         value=scenario["demand.profile"])
+    duration_s = scenario["demand.duration_h"] * 3600.0
+    if duration_s > 0:
+        whole, part = divmod(scenario["demand.duration_h"], 1.0)
+        days, hours = divmod(int(whole), 24)
+        passengers = days * day + float(per_hour[:hours].sum()) + part * float(
+            per_hour[hours % 24])
+        span = duration_s
+        if passengers > MAX_PASSENGERS:
+            raise InputError(f"draws about {passengers:,.0f} passengers in its "
+                             f"{scenario['demand.duration_h']:g} h, more than "
+                             f"{MAX_PASSENGERS:,}: shorten it or lower the rate",
+                             file=scenario.source, key="demand.duration_h",
+                             value=scenario["demand.duration_h"])
+        return passengers, span
+    passengers = float(passenger_count(scenario))
+    span = passengers / day * 86400.0 if day > 0 else math.inf
+    if span > MAX_SPAN_S:
+        raise InputError(f"{passengers:,.0f} passengers at this rate and profile span about "
+                         f"{span:,.0f} s, more than {MAX_SPAN_S:,.0f} s (the longest time "
+                         "cap): raise the rate or the multipliers", file=scenario.source,
+                         key="demand.profile" if profile is not None
+                         else "demand.arrival_rate_scale",
+                         value=scenario["demand.profile"] if profile is not None
+                         else scenario["demand.arrival_rate_scale"])
+    return passengers, span
+
+
 def estimate_bytes(scenario: Scenario, *, sumo: bool = True) -> dict[str, float]:
     """The estimate's terms, in bytes (see the module docstring)."""
     n = scenario["air.agents"]
     m = scenario["map.vertiports"]
     levels = scenario["air.flight_levels"]
-    passengers = scenario["demand.passengers"] or scenario["demand.passengers_per_agent"] * n
+    passengers, span_s = demand_size(scenario)
     terms = {
         "base": BASE_BYTES,
         "passengers": PASSENGER_BYTES * passengers,
@@ -60,6 +128,11 @@ def estimate_bytes(scenario: Scenario, *, sumo: bool = True) -> dict[str, float]
             persons = 4 * passengers
             taxis += scenario["door.taxis"] or n
         terms["SUMO persons and taxis"] = SUMO_OBJECT_BYTES * (persons + taxis)
+        # the cars of the background traffic over the whole schedule (and its time cap)
+        cap = scenario["demand.time_cap_s"] or 2.0 * span_s + 7200.0
+        cars = scenario["ground.background_vehicles_per_hour"] * cap / 3600.0
+        if cars > 0:
+            terms["background traffic"] = SUMO_OBJECT_BYTES * cars
     return terms
 
 
