@@ -45,14 +45,22 @@ def write_error(path: str | Path, exc: OSError) -> WriteError:
     return WriteError(f"cannot write ({exc.strerror or exc})", file=exc.filename or path)
 
 
-class Manifest:
-    """The names the program wrote in ``directory``, appended as each is created (so a run
-    killed at any moment leaves the record of what it made)."""
+def manifest_name(kind: str = "run") -> str:
+    """The manifest file of one kind of writer: a run's, or a replay's, plot's or report's
+    (each command keeps its own record, so that one never changes another's)."""
+    return MANIFEST if kind == "run" else f".atnp_sumo.{kind}.manifest"
 
-    def __init__(self, directory: str | Path, *, fresh: bool = False):
+
+class Manifest:
+    """The names the program (one ``kind`` of command) wrote in ``directory``, appended as
+    each is created (so a command killed at any moment leaves the record of what it made)."""
+
+    def __init__(self, directory: str | Path, *, fresh: bool = False, kind: str = "run"):
         self.directory = Path(directory)
         self.fresh = fresh
-        self.names: set[str] = set() if fresh else (read_manifest(self.directory) or set())
+        self.file = manifest_name(kind)
+        self.names: set[str] = set() if fresh else (
+            _read_names(self.directory / self.file) or set())
         self._fd: int | None = None  # opened at the first name: a folder left empty stays so
         self._closed = False
 
@@ -60,7 +68,7 @@ class Manifest:
         return name in self.names
 
     def _open(self) -> int:
-        path = self.directory / MANIFEST
+        path = self.directory / self.file
         flags = os.O_WRONLY | os.O_CREAT | os.O_APPEND | os.O_NOFOLLOW | os.O_CLOEXEC
         try:
             return os.open(path, flags | (os.O_TRUNC if self.fresh else 0), 0o666)
@@ -80,7 +88,7 @@ class Manifest:
             while line:
                 line = line[os.write(self._fd, line):]
         except OSError as exc:
-            raise write_error(self.directory / MANIFEST, exc) from None
+            raise write_error(self.directory / self.file, exc) from None
         self.names.add(name)
 
     def close(self) -> None:
@@ -90,19 +98,41 @@ class Manifest:
             os.close(fd)
 
 
-def read_manifest(directory: str | Path) -> set[str] | None:
-    """The plain names a folder's manifest records, or None when it has none (a folder from
-    before manifests, or never written by this program). A manifest is data: only names of
-    files directly inside the folder count."""
+def _read_names(path: Path) -> set[str] | None:
     try:
-        with open(Path(directory) / MANIFEST, "rb") as handle:
+        with open(path, "rb") as handle:
             text = handle.read().decode("utf-8", errors="replace")
     except FileNotFoundError:
         return None
     except OSError:
         return set()
     return {n for n in text.split("\n")
-            if n and n == os.path.basename(n) and n not in (".", "..", MANIFEST)}
+            if n and n == os.path.basename(n) and n not in (".", "..")
+            and not is_manifest(n)}
+
+
+def is_manifest(name: str) -> bool:
+    return name.startswith(".atnp_sumo") and name.endswith(".manifest")
+
+
+def manifests(directory: str | Path) -> list[str]:
+    """The manifest files in ``directory`` (a run's, a replay's, ...)."""
+    try:
+        return sorted(e.name for e in os.scandir(directory) if is_manifest(e.name))
+    except OSError:
+        return []
+
+
+def read_manifest(directory: str | Path) -> set[str] | None:
+    """The plain names the folder's manifests record (every command's), or None when it has
+    none (a folder from before manifests, or never written by this program). A manifest is
+    data: only names of files directly inside the folder count."""
+    found = None
+    for name in manifests(directory):
+        names = _read_names(Path(directory) / name)
+        if names is not None:
+            found = (found or set()) | names
+    return found
 
 
 #: the folders being recorded into now, by their real path
@@ -110,20 +140,20 @@ _ACTIVE: dict[str, Manifest] = {}
 
 
 @contextlib.contextmanager
-def recording(directory: str | Path, *, fresh: bool = False,
-              adopt: Sequence[str] = ()) -> Iterator[Manifest]:
+def recording(directory: str | Path, *, fresh: bool = False, adopt: Sequence[str] = (),
+              kind: str = "run") -> Iterator[Manifest]:
     """While the block runs, every file this package creates in ``directory`` is recorded in
     its manifest first, and no file it did not record there is replaced. ``fresh`` starts a
     new record (the folder's earlier files are gone: ``--overwrite``). ``adopt``: in a folder
     that has no manifest yet (written before manifests), the files under these names, the ones
     the program writes there, count as its own. Nested blocks on one folder share the outer
-    one's manifest."""
+    one's manifest. ``kind`` names the command (:func:`manifest_name`)."""
     key = os.path.realpath(directory)
     if key in _ACTIVE:
         yield _ACTIVE[key]
         return
     legacy = not fresh and read_manifest(directory) is None
-    manifest = Manifest(directory, fresh=fresh)
+    manifest = Manifest(directory, fresh=fresh, kind=kind)
     if legacy:
         for name in adopt:
             if os.path.isfile(Path(directory) / name) and not os.path.islink(
@@ -166,7 +196,9 @@ def _file_mode() -> int:
     return 0o666 & ~umask
 
 
-def _publish(tmp: Path, path: Path, replace: bool) -> None:
+def publish(tmp: Path, path: Path, replace: bool) -> None:
+    """Rename the finished ``tmp`` to ``path``: over it if ``replace`` (:func:`claim`), else
+    only if nothing appeared there meanwhile."""
     os.chmod(tmp, _file_mode())  # mkstemp makes it readable by its owner only
     if replace:
         os.replace(tmp, path)
@@ -204,7 +236,7 @@ def atomic_file(path: str | Path) -> Iterator[Path]:
     tmp = Path(tmp_name)
     try:
         yield tmp
-        _publish(tmp, path, replace)
+        publish(tmp, path, replace)
     except OSError as exc:
         tmp.unlink(missing_ok=True)
         raise write_error(path, exc) from None

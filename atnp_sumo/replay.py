@@ -2,9 +2,12 @@
 
     python -m atnp_sumo.replay RUN_DIR [--gui | --headless] [--begin S] [--end S]
         [--output-dir DIR] [--sumo-option KEY=VALUE ...] [--sumo-interface NAME]
-        [--screenshot FILE] [--window-size WxH] [--delay MS] [--quiet]
+        [--screenshot FILE] [--window-size WxH] [--delay MS] [--incomplete] [--overwrite]
+        [--quiet]
 
-``RUN_DIR`` is the folder ``python -m atnp_sumo.run`` wrote. SUMO simulates the ground side
+``RUN_DIR`` is the folder ``python -m atnp_sumo.run`` wrote: a complete run (its summary says
+so, it simulated a step, and every file it lists is there), or with ``--incomplete`` any run
+folder. SUMO simulates the ground side
 again from the run's own ``<scenario>.sumocfg`` (the same network, demand, seed and end, so the
 same ground traffic); the air taxis come back from ``air-fcd.xml`` and ``air-states.csv`` as
 POIs of type ``airtaxi``: an arrow along the heading, coloured by state, labelled with the id
@@ -20,7 +23,9 @@ By default in sumo-gui (``--gui``); ``--headless`` runs plain ``sumo`` (tests, S
 The air fleet is drawn from ``--begin`` on (SUMO simulates the time before it unseen) to
 ``--end`` (default the run's end). Every output file SUMO writes, the configuration's and those
 ``--sumo-option`` asks for (``--sumo-option fcd-output=fcd.xml``), is named ``replay-<name>``,
-in ``RUN_DIR`` or ``--output-dir``: the run's own files are never touched. ``--screenshot``
+in ``RUN_DIR`` or ``--output-dir`` (made if needed): the run's own files are never touched,
+an earlier replay's outputs are replaced only with ``--overwrite``, and a file no replay wrote
+never. ``--screenshot``
 saves sumo-gui's view at ``--end`` as a PNG and ends the replay there. Bad input: one line on
 stderr, exit code 2. Ctrl-C: the replay stops and closes SUMO, exit code 130.
 """
@@ -39,6 +44,7 @@ import sys
 from pathlib import Path
 
 from atnp_sumo.errors import CommandLineParser, InputError, os_error_line
+from atnp_sumo.files import claim, publish, recording
 
 
 def _window(text: str) -> tuple[int, int]:
@@ -74,8 +80,27 @@ def get_parser() -> argparse.ArgumentParser:
                    help="sumo-gui's window size in pixels (default 1200x900)")
     p.add_argument("--delay", type=float, default=0.0, metavar="MS",
                    help="sumo-gui's delay between steps [ms] (default 0: as fast as it goes)")
+    p.add_argument("--incomplete", action="store_true",
+                   help="replay a run that did not complete (interrupted, failed, or with no "
+                        "summary): what its files hold")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the outputs of an earlier replay (only those)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     return p
+
+
+def _check_screenshot_target(shot: Path, overwrite: bool) -> None:
+    """A screenshot replaces only one a replay saved, and only with ``--overwrite``."""
+    if not os.path.lexists(shot):
+        return
+    with recording(shot.parent, kind="replay") as manifest:
+        ours = shot.name in manifest and shot.is_file() and not shot.is_symlink()
+    if not ours:
+        raise InputError("already exists and was not written by a replay; it is left as it "
+                         "is", key="--screenshot", value=str(shot))
+    if not overwrite:
+        raise InputError("holds an earlier replay's screenshot; --overwrite replaces it",
+                         key="--screenshot", value=str(shot))
 
 
 def main(argv=None) -> int:
@@ -110,18 +135,21 @@ def _main(args, stop) -> int:
                                  value=str(shot))
             if shot.is_dir():
                 raise InputError("is a folder", key="--screenshot", value=str(shot))
+            _check_screenshot_target(shot, args.overwrite)
             # sumo-gui writes the picture itself: under a temporary name, renamed when whole
             tmp = shot.with_name(f".{shot.name}.{os.getpid()}.tmp.png")
         result = replay(args.run_dir, gui=not args.headless, begin_s=args.begin,
                         end_s=args.end, output_dir=args.output_dir, sumo_options=options,
                         interface=args.sumo_interface, screenshot=tmp,
                         window_size=args.window_size, delay_ms=args.delay,
-                        should_stop=lambda: stop.requested)
+                        should_stop=lambda: stop.requested, incomplete=args.incomplete,
+                        overwrite=args.overwrite)
         if tmp is not None and not result.interrupted:
             if not tmp.is_file():
                 raise SumoError("sumo-gui did not write the screenshot")
             try:
-                os.replace(tmp, shot)
+                with recording(shot.parent, kind="replay"):
+                    publish(tmp, shot, claim(shot))
             except OSError as exc:
                 raise InputError(f"cannot be written ({exc.strerror})", key="--screenshot",
                                  value=str(shot)) from None

@@ -970,7 +970,7 @@ def main(argv=None) -> int:
     for note in notes:
         print(f"note: {note}", file=sys.stderr)
     # the figures replace only figures this command wrote (the folder's manifest)
-    with recording(out_dir, adopt=[name for name, _ in figures]):
+    with recording(out_dir, adopt=[name for name, _ in figures], kind="plot"):
         for name, draw in figures:
             path = out_dir / name
             try:

@@ -981,8 +981,9 @@ def make_report(directory: str | Path, output: str | Path | None = None) -> tupl
     # manifest; in a folder from before manifests, the files under the names it writes)
     with contextlib.ExitStack() as recorded:
         if plots:
-            recorded.enter_context(recording(plot_dir, adopt=[p.name for p in plots.values()]))
-        recorded.enter_context(recording(report_path.parent,
+            recorded.enter_context(recording(plot_dir, adopt=[p.name for p in plots.values()],
+                                                      kind="report"))
+        recorded.enter_context(recording(report_path.parent, kind="report",
                                          adopt=[REPORT] if output is None else []))
         for metric, path in plots.items():
             draw_metric_plot(path, groups, settings, metric, papers[metric])

@@ -26,7 +26,14 @@ from pathlib import Path
 
 from atnp_sumo.config import SCENARIO_FILE
 from atnp_sumo.errors import InputError
-from atnp_sumo.files import MANIFEST, check_output_dir, read_manifest, recording
+from atnp_sumo.files import (
+    MANIFEST,
+    check_output_dir,
+    is_manifest,
+    manifests,
+    read_manifest,
+    recording,
+)
 from atnp_sumo.runs.airrun import SUMMARY
 from atnp_sumo.runs.door import DOOR_FILES
 from atnp_sumo.sumo.names import REPLAY_PREFIX
@@ -155,7 +162,7 @@ class RunFolder:
 
     def _earlier(self) -> list[os.DirEntry]:
         return [e for e in run_entries(self.path, self.sumocfg)
-                if e.name not in (LOCK_FILE, MANIFEST)]
+                if e.name != LOCK_FILE and not is_manifest(e.name)]
 
     def _refuse_earlier_run(self) -> None:
         earlier = self._earlier()
@@ -184,7 +191,8 @@ class RunFolder:
         (self.path / SUMMARY).unlink(missing_ok=True)  # first: never looks complete meanwhile
         for entry in earlier:
             Path(entry.path).unlink(missing_ok=True)  # a link goes, not what it points to
-        (self.path / MANIFEST).unlink(missing_ok=True)  # the record of what just went
+        for name in manifests(self.path):  # the records of what just went
+            (self.path / name).unlink(missing_ok=True)
 
     def _mine(self) -> list[os.DirEntry]:
         names = self.manifest.names if self.manifest is not None else set()

@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import os
 import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Mapping
@@ -23,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from atnp_sumo.errors import InputError
-from atnp_sumo.files import atomic_write_text
+from atnp_sumo.files import atomic_write_text, check_output_dir, claim, recording
 from atnp_sumo.output.airstates import FILE_NAME as STATES_FILE
 from atnp_sumo.output.airstates import AirPlayback, TrackError
 from atnp_sumo.output.events import FILE_NAME as CONFLICTS_FILE
@@ -248,22 +249,92 @@ def _door_legs(values: Mapping[str, str], cfg: Path, step_s: float
             ["--route-files", ",".join(str(cfg.parent / r) for r in rest)])
 
 
+def check_run_folder(run_dir: Path, *, incomplete: bool = False) -> dict | None:
+    """The run's summary, once the folder is one a replay can trust: a summary that says the
+    run is complete (``incomplete``: or interrupted, failed, or none at all), a run that
+    simulated at least one step, and every file the summary lists still there. Refused with
+    one line otherwise."""
+    path = run_dir / SUMMARY_FILE
+    hint = " (--incomplete replays what it has)"
+    if not path.is_file():
+        if incomplete:
+            return None
+        raise InputError(f"no {SUMMARY_FILE}: not a finished run{hint}", file=run_dir)
+    try:
+        summary = json.loads(path.read_text(encoding="utf-8"))
+        if not isinstance(summary, dict):
+            raise ValueError("not a JSON object")
+    except (OSError, ValueError) as exc:
+        raise InputError(f"not a readable summary ({exc})".splitlines()[0], file=path) from None
+    status = summary.get("status")
+    if status != "complete" and not incomplete:
+        raise InputError(f"the run is {status or 'of unknown status'}, not complete{hint}",
+                         file=path, key="status", value=status)
+    steps = (summary.get("timing_s") or {}).get("air_steps") if isinstance(
+        summary.get("timing_s"), dict) else None
+    sim_time = summary.get("sim_time_s")
+    if steps == 0 or (isinstance(sim_time, int | float) and sim_time <= 0):
+        raise InputError("the run never simulated a step: there is nothing to replay",
+                         file=path, key="sim_time_s", value=sim_time)
+    listed = summary.get("files") if isinstance(summary.get("files"), list) else []
+    for name in listed:
+        if (isinstance(name, str) and name == Path(name).name and name not in ("", ".", "..")
+                and not (run_dir / name).is_file()):
+            raise InputError(f"is listed in {SUMMARY_FILE} but missing", file=run_dir / name)
+    return summary
+
+
+def _check_inputs(values: Mapping[str, str], cfg: Path) -> None:
+    """Every file the configuration loads is there (one line naming it, not SUMO's)."""
+    for key in ("net-file", "route-files", "additional-files"):
+        for part in (p.strip() for p in values.get(key, "").split(",")):
+            if part and not (cfg.parent / part).is_file():
+                raise InputError(f"{key} names {part}, which is missing", file=cfg)
+
+
+def _claim_outputs(out_dir: Path, written: list[Path], overwrite: bool) -> None:
+    """SUMO's outputs of the replay, recorded in the output folder's replay manifest before
+    SUMO starts. An earlier replay's outputs are replaced only with ``overwrite``; a file no
+    replay wrote is never replaced."""
+    from atnp_sumo.files import manifest_for
+
+    manifest = manifest_for(out_dir / "x")
+    earlier = [p for p in written if os.path.lexists(p)]
+    for path in earlier:
+        if path.name not in manifest or not path.is_file() or path.is_symlink():
+            raise InputError("already exists and was not written by a replay; it is left as "
+                             "it is: move it", file=path)
+    if earlier and not overwrite:
+        names = ", ".join(p.name for p in earlier[:3]) + (", ..." if len(earlier) > 3 else "")
+        raise InputError(f"holds the outputs of an earlier replay ({names}); --overwrite "
+                         "replaces them", key="--output-dir", value=str(out_dir))
+    for path in earlier:
+        path.unlink()
+    for path in written:
+        claim(path)
+
+
 def replay(run_dir: str | Path, *, gui: bool = True, begin_s: float = 0.0,
            end_s: float | None = None, output_dir: str | Path | None = None,
            sumo_options: Mapping[str, str] | None = None, interface: str = "auto",
            screenshot: str | Path | None = None, window_size: tuple[int, int] = (1200, 900),
-           delay_ms: float = 0.0, should_stop: Callable[[], bool] = lambda: False
-           ) -> ReplayResult:
+           delay_ms: float = 0.0, should_stop: Callable[[], bool] = lambda: False,
+           incomplete: bool = False, overwrite: bool = False) -> ReplayResult:
     """Play the run in ``run_dir`` again from 0 to ``end_s`` (default: the run's end), drawing
     the air fleet from ``begin_s`` on; in sumo-gui (``gui``) or plain sumo. ``screenshot``
-    (sumo-gui only): a picture of the view at ``end_s``, then the replay ends. Raises
-    InputError for a folder that cannot be replayed, SumoError when SUMO fails."""
+    (sumo-gui only): a picture of the view at ``end_s``, then the replay ends. Only a complete
+    run (``incomplete``: any run folder, :func:`check_run_folder`); the output folder is made
+    if needed, and an earlier replay's outputs there are replaced only with ``overwrite``.
+    Raises InputError for a folder that cannot be replayed, SumoError when SUMO fails."""
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise InputError("no such run folder", file=run_dir)
     if screenshot is not None and not gui:
         raise InputError("a screenshot needs sumo-gui (leave out --headless)", key="--screenshot",
                          value=str(screenshot))
+    if not any(run_dir.iterdir()):
+        raise InputError("an empty folder: not a run folder", file=run_dir)
+    check_run_folder(run_dir, incomplete=incomplete)
     cfg = find_config(run_dir)
     playback = None
     if (run_dir / FCD_FILE).is_file() or (run_dir / STATES_FILE).is_file():
@@ -275,12 +346,14 @@ def replay(run_dir: str | Path, *, gui: bool = True, begin_s: float = 0.0,
         raise InputError(f"neither a SUMO configuration nor an air flight record ({FCD_FILE}): "
                          "not a run folder", file=run_dir)
     out_dir = run_dir if output_dir is None else Path(output_dir)
-    if not out_dir.is_dir():
-        raise InputError("no such folder", key="--output-dir", value=str(out_dir))
-    with tempfile.TemporaryDirectory(prefix="atnp-replay-") as work:
+    if out_dir.exists() and not out_dir.is_dir() or out_dir.is_symlink() and not out_dir.exists():
+        raise InputError("not a folder", key="--output-dir", value=str(out_dir))
+    with tempfile.TemporaryDirectory(prefix="atnp-replay-") as work, \
+            contextlib.ExitStack() as recorded:
         if cfg is None:
             cfg = _air_only_config(run_dir, Path(work))
         values = _config_values(cfg)
+        _check_inputs(values, cfg)
         outputs = {k: v for k, v in values.items() if is_output_file_option(k) and v}
         run_end = _run_end(values, run_dir, playback, cfg)
         end = run_end if end_s is None else float(end_s)
@@ -300,6 +373,9 @@ def replay(run_dir: str | Path, *, gui: bool = True, begin_s: float = 0.0,
                      "--delay", f"{delay_ms:g}"]
         step_s = _step_length(values, cfg)
         door, route_args = _door_legs(values, cfg, step_s)
+        check_output_dir(out_dir, "--output-dir")  # the input is good: now it may be made
+        recorded.enter_context(recording(out_dir, kind="replay"))
+        _claim_outputs(out_dir, written, overwrite)
         session = SumoSession(cfg, gui=gui, step_length_s=step_s,
                               extra_args=(*route_args, *args), interface=interface, end_s=end,
                               output_prefix="")

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from atnp_sumo import replay as replay_cli
+from atnp_sumo.files import manifest_name
 from atnp_sumo.output.airstates import (
     EMPTY,
     GROUNDED,
@@ -153,8 +154,9 @@ def test_the_run_writes_one_state_line_per_change(run_dir):
 
 
 def digests(folder: Path) -> dict[str, str]:
+    """Every file's digest, but the replay's own record of what it wrote (its manifest)."""
     return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in folder.iterdir()
-            if p.is_file()}
+            if p.is_file() and p.name != manifest_name("replay")}
 
 
 def body(path: Path) -> str:
@@ -196,7 +198,7 @@ def test_replay_outputs_can_go_elsewhere(run_dir, tmp_path):
                    "--sumo-option", "save-state.times=100")
     assert done.returncode == 0, done.stderr
     assert digests(copy) == before
-    assert sorted(p.name for p in elsewhere.iterdir()) == [
+    assert sorted(p.name for p in elsewhere.iterdir() if p.name != manifest_name("replay")) == [
         "replay-air-fcd.xml", "replay-ground-fcd.xml", "replay-ground-statistics.xml",
         "replay-ground-tripinfo.xml", "replay-sumo-messages.log"]
 
