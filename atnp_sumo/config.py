@@ -9,6 +9,7 @@ the paper's Experiment Parameters. Units are SI and spelled in the key names.
 from __future__ import annotations
 
 import math
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -274,7 +275,9 @@ class Scenario:
 
     @property
     def name(self) -> str:
-        return self["name"] or self.directory.name
+        # the folder's own name, also when it was given as "." or "sub/.." (its resolved name)
+        return self["name"] or self.directory.name or Path(os.path.abspath(
+            self.directory)).resolve().name
 
     @property
     def region(self) -> str:
@@ -378,6 +381,9 @@ def load_scenario(directory: str | Path) -> Scenario:
     path = Path(directory)
     if path.is_dir():
         path = path / SCENARIO_FILE
+    if path.exists() and not path.is_file():  # a FIFO would block, a device never end
+        raise InputError("not a regular file (a FIFO, a device or a socket); a scenario is a "
+                         "TOML file", file=path)
     if not path.is_file():
         raise InputError("scenario file not found", file=path)
     return parse_scenario(read_toml(path), source=path, directory=path.parent)

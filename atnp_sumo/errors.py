@@ -55,6 +55,10 @@ class RunStopped(Exception):  # noqa: N818 - a stop, not an error
     written (the command line prints this and exits with 130)."""
 
 
+#: the largest TOML file read (scenarios and sweeps are a few kB)
+MAX_TOML_BYTES = 16 * 2**20
+
+
 def read_toml(path: str | Path) -> dict:
     """The TOML file at ``path`` as a dict; a file that is not valid UTF-8 TOML is an
     :class:`InputError` naming it (callers check that the file exists, with their own words)."""
@@ -62,6 +66,11 @@ def read_toml(path: str | Path) -> dict:
 
     path = Path(path)
     try:
+        if not path.is_file():  # never open a FIFO (it would block) or a device
+            raise InputError("not a regular file", file=path)
+        if path.stat().st_size > MAX_TOML_BYTES:  # before it is read into memory
+            raise InputError(f"larger than {MAX_TOML_BYTES // 2**20} MB: not a settings file",
+                             file=path)
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"not valid TOML ({exc})", file=path) from None

@@ -288,6 +288,22 @@ def open_new_stream(path: str | Path, *, append: bool = False) -> int:
         raise write_error(path, exc) from None
 
 
+def check_folder_argument(text: str | None, what: str = "--output-dir") -> None:
+    """A folder named on a command line: ``~`` the shell did not expand (it was quoted), or
+    a name starting with ``-`` (it reads as an option to the next program), is refused with
+    one line; ``./~`` and ``./-name`` say the literal name is meant."""
+    if text is None:
+        return
+    if text.startswith("~"):
+        raise InputError("starts with '~', which the shell did not expand (was it quoted?): "
+                         "give the home folder's path, or ./~ for a folder named '~'",
+                         key=what, value=text)
+    if text.startswith("-"):
+        raise InputError("starts with '-', which other programs would read as an option: "
+                         "write ./" + text + " for a folder of that name", key=what,
+                         value=text)
+
+
 def check_output_dir(path: str | Path, what: str = "--output-dir") -> Path:
     """Create the folder ``path`` if needed and check that it is writable (``what`` names the
     flag or key it came from, for the error line). A dangling symbolic link is refused by

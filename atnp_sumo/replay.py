@@ -44,7 +44,7 @@ import sys
 from pathlib import Path
 
 from atnp_sumo.errors import CommandLineParser, InputError, os_error_line
-from atnp_sumo.files import claim, publish, recording
+from atnp_sumo.files import check_folder_argument, claim, publish, recording
 
 
 def _window(text: str) -> tuple[int, int]:
@@ -118,6 +118,7 @@ def _main(args, stop) -> int:
 
     shot = tmp = None
     try:
+        check_folder_argument(args.output_dir)
         if args.delay < 0 or args.delay != args.delay:
             raise InputError("must be >= 0 [ms]", key="--delay", value=args.delay)
         options = user_sumo_options(args.sumo_option, origin="--sumo-option", ours={},

@@ -170,6 +170,9 @@ def run(scenario: Scenario, args) -> int:
     from atnp_sumo.api import run as api_run
 
     if args.output_dir:
+        from atnp_sumo.files import check_folder_argument
+
+        check_folder_argument(args.output_dir)
         out_dir = Path(args.output_dir)
     else:  # our own default: a run already there stays, this one goes beside it
         from atnp_sumo.runs.folder import fresh_folder

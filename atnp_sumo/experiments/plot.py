@@ -945,7 +945,7 @@ def get_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = get_parser().parse_args(argv)
-    from atnp_sumo.files import check_output_dir
+    from atnp_sumo.files import check_folder_argument, check_output_dir
 
     try:
         if args.time is not None and not math.isfinite(args.time):
@@ -959,6 +959,7 @@ def main(argv=None) -> int:
             figures = [(name, draw)]
         else:
             figures, notes = prepare_figures(run, time_s=args.time, replay=not args.no_replay)
+        check_folder_argument(args.output_dir)
         out_dir = check_output_dir(Path(args.output_dir) if args.output_dir
                                    else run.directory / "plots")
     except InputError as err:

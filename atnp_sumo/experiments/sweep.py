@@ -700,6 +700,9 @@ def main(argv=None) -> int:
             for spec in sweep.runs:
                 print(spec.run_id, json.dumps(spec.settings, sort_keys=False))
             return 0
+        from atnp_sumo.files import check_folder_argument
+
+        check_folder_argument(args.output_dir)
         directory = Path(args.output_dir or Path("results") / Path(args.sweep).stem)
         try:
             directory.mkdir(parents=True, exist_ok=True)
