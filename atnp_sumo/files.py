@@ -34,6 +34,8 @@ from atnp_sumo.errors import InputError
 
 #: the hidden file in a folder naming the files the program wrote there, one a line
 MANIFEST = ".atnp_sumo.manifest"
+#: the most of a manifest read (a run writes a few dozen names)
+MAX_MANIFEST_BYTES = 1 << 20
 
 
 class WriteError(InputError, OSError):
@@ -99,9 +101,10 @@ class Manifest:
 
 
 def _read_names(path: Path) -> set[str] | None:
-    try:
-        with open(path, "rb") as handle:
-            text = handle.read().decode("utf-8", errors="replace")
+    try:  # never through a link planted under the manifest's name
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+        with os.fdopen(fd, "rb") as handle:
+            text = handle.read(MAX_MANIFEST_BYTES).decode("utf-8", errors="replace")
     except FileNotFoundError:
         return None
     except OSError:
