@@ -314,6 +314,20 @@ def _claim_outputs(out_dir: Path, written: list[Path], overwrite: bool) -> None:
         claim(path)
 
 
+def _check_outputs(written: list[Path]) -> None:
+    """SUMO does not report a write it could not make (a full disk, a file-size limit): an
+    XML output cut short is removed, and the replay fails in one line."""
+    from atnp_sumo.files import WriteError
+    from atnp_sumo.output.xmlutil import is_well_formed
+
+    cut = [p for p in written if p.suffix == ".xml" and p.is_file() and not is_well_formed(p)]
+    for path in cut:
+        path.unlink(missing_ok=True)
+    if cut:
+        raise WriteError("was cut short (is the disk full?): SUMO could not finish writing it; "
+                         "removed", file=cut[0])
+
+
 def replay(run_dir: str | Path, *, gui: bool = True, begin_s: float = 0.0,
            end_s: float | None = None, output_dir: str | Path | None = None,
            sumo_options: Mapping[str, str] | None = None, interface: str = "auto",
@@ -382,8 +396,13 @@ def replay(run_dir: str | Path, *, gui: bool = True, begin_s: float = 0.0,
         try:
             result = _play(session, playback, run_dir, begin_s, end, step_s, screenshot,
                            should_stop, door)
-        finally:
+        except BaseException:
             session.close()
+            with contextlib.suppress(Exception):  # the first error is the one to report
+                _check_outputs(written)
+            raise
+        session.close()
+        _check_outputs(written)
     result.outputs = sorted(p for p in written if p.is_file())
     return result
 

@@ -198,8 +198,8 @@ def test_the_manifest_is_written_before_each_file_appears(tmp_path):
 
 
 def test_plot_replaces_only_figures_it_wrote(tmp_path):
-    """plot's figures: its own earlier ones are replaced, a stranger's never (the folder's
-    plot manifest); a folder from before manifests adopts the figure names only."""
+    """plot's figures: a stranger's file under a figure's name is never replaced (the folder's
+    plot manifest; its own are, as atomic_write_text's test shows)."""
     from atnp_sumo.files import manifest_name
 
     run = tmp_path / "run"
@@ -210,8 +210,6 @@ def test_plot_replaces_only_figures_it_wrote(tmp_path):
     assert code == 0, err
     figures = sorted(p.name for p in plots.iterdir() if not p.name.startswith("."))
     assert figures and (plots / manifest_name("plot")).is_file()
-    code, _, err = run_in_process("plot", [run, "--output-dir", plots])  # again: its own
-    assert code == 0, err
     (plots / manifest_name("plot")).write_text("")  # as if another hand had drawn them
     before = snapshot(plots)
     code, _, err = run_in_process("plot", [run, "--output-dir", plots])
