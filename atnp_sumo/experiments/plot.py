@@ -951,6 +951,7 @@ def main(argv=None) -> int:
         if args.time is not None and not math.isfinite(args.time):
             raise InputError("must be a finite number of seconds", key="--time", value=args.time)
         check_animation_options(args)
+        check_folder_argument(args.output_dir)
         run = load_run(Path(args.run_dir), Path(args.scenario) if args.scenario else None)
         if args.animate:
             name, draw, notes = prepare_animation(
@@ -959,7 +960,6 @@ def main(argv=None) -> int:
             figures = [(name, draw)]
         else:
             figures, notes = prepare_figures(run, time_s=args.time, replay=not args.no_replay)
-        check_folder_argument(args.output_dir)
         out_dir = check_output_dir(Path(args.output_dir) if args.output_dir
                                    else run.directory / "plots")
     except InputError as err:
