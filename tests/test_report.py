@@ -23,6 +23,7 @@ from pathlib import Path
 import pytest
 
 from atnp_sumo.experiments import paper, report
+from atnp_sumo.files import is_manifest
 
 PROJECT = Path(__file__).resolve().parents[1]
 FIXTURE = PROJECT / "tests" / "data" / "report-fixture"
@@ -35,6 +36,12 @@ OUR_RULES = "Under our rules"
 NEW_COLUMNS = ("air.los_events_cooldown", "air.los_events_sampled", "air.los_per_agent_paper",
                "air.nmac_events_cooldown", "air.nmac_events_sampled", "air.nmac_per_agent_paper",
                "air.trip_ratio_paper", "air.trip_ratio_paper_excluded")
+
+
+def written_names(folder) -> list[str]:
+    """The files in ``folder``, sorted, but the program's record of them (its manifest)."""
+    return sorted(p.name for p in folder.iterdir() if not is_manifest(p.name))
+
 
 
 @pytest.fixture
@@ -205,7 +212,7 @@ def test_old_results_without_paper_rule_columns_give_our_table_and_a_note(sweep_
         "- **NMACs / (hr agent)**, our rule", "- **LOSs / (hr agent)**, our rule",
         "- **Passengers / (hr agent)**, both rules", "- **Avg wait time (s)**, both rules",
         "- **Max wait time (s)**, both rules", "- **Trip ratio**, our rule"]
-    assert sorted(p.name for p in (sweep_dir / "plots").iterdir()) == sorted(
+    assert written_names(sweep_dir / "plots") == sorted(
         f"{metric}.png" for metric in paper.PAPER_METRICS)
 
 
@@ -338,7 +345,7 @@ def test_plots_are_written_and_linked(sweep_dir):
         assert png.parent == sweep_dir / "plots"
         data = png.read_bytes()
         assert data.startswith(PNG_SIGNATURE) and len(data) > 10_000
-    assert sorted(p.name for p in (sweep_dir / "plots").iterdir()) == sorted(
+    assert written_names(sweep_dir / "plots") == sorted(
         f"{metric}.png" for metric in {*paper.PAPER_RULE_METRICS, *paper.PAPER_METRICS})
     leftovers = [p.name for p in sweep_dir.rglob(".*.tmp")]
     assert leftovers == []
@@ -386,7 +393,7 @@ def test_explicit_metrics_with_the_paper_keep_one_table(sweep_dir):
         ["0.025 ± 0.020 (paper 0.005 ± 0.010)", "13.000 ± 0.816 (paper 12.730 ± 1.971)"]]
     assert ("\"(paper m ± s)\" is the published value for the same setting in the paper's "
             "table \"Simulation results for the New York City map\" (fig:results_nyc)") in text
-    assert sorted(p.name for p in (sweep_dir / "plots").iterdir()) == [
+    assert written_names(sweep_dir / "plots") == [
         "air.nmac_per_agent_hour.png", "air.nmac_per_agent_paper.png"]
     settings, tables, _ = _fixture_groups(sweep_dir)
     assert report.plot_papers(tables) == {paper.NMAC: "nyc", paper.NMAC_PAPER: "nyc"}
@@ -418,7 +425,7 @@ def test_metrics_and_paper_are_optional(sweep_dir):
     # Counts get 3 decimals; LOS events of greedy / mcts 40: 24, 32, 40 -> 32 ± 6.532.
     assert cells_of(metric_row(report_text, "air.los_events", "greedy"))[2] == "32.000 ± 6.532"
     assert "(paper" not in report_text
-    assert [p.name for p in (sweep_dir / "plots").iterdir()] == ["air.los_events.png"]
+    assert written_names(sweep_dir / "plots") == ["air.los_events.png"]
 
 
 # ---------------------------------------------------------------------------------------------

@@ -13,11 +13,18 @@ import numpy as np
 import pytest
 
 from atnp_sumo.experiments import plot
+from atnp_sumo.files import is_manifest
 
 PROJECT = Path(__file__).resolve().parents[2]
 SMALL_RUN = ("--agents", 10, "--vertiports", 5, "--passengers", 60, "--levels", 2,
              "--mode", "both", "--seed", 1, "--quiet")
 PNGS = ("tracks.png", "density.png", "comparison.png", "timeline.png")
+
+
+def written_names(folder) -> list[str]:
+    """The files in ``folder``, sorted, but the program's record of them (its manifest)."""
+    return sorted(p.name for p in folder.iterdir() if not is_manifest(p.name))
+
 
 
 def command(module: str, *args) -> subprocess.CompletedProcess:
@@ -72,7 +79,8 @@ def test_every_figure_is_written(plotted):
         image = mpimg.imread(path)
         assert image.shape[0] > 400 and image.shape[1] > 800, name
         assert image[..., :3].std() > 0.05, f"{name} is nearly one colour"
-    assert not [p for p in plots.iterdir() if p.name.startswith(".")]  # no temporary left
+    assert not [p for p in plots.iterdir()
+                if p.name.startswith(".") and not is_manifest(p.name)]  # no temporary left
 
 
 def test_comparison_is_the_runs_own(plotted, run_dir):
@@ -135,7 +143,7 @@ def test_ground_only_folder_skips_the_air_figures(run_dir, tmp_path, capsys):
     copy = a_copy(run_dir, tmp_path, leave_out=(plot.FCD,))
     assert plot.main([str(copy)]) == 0
     captured = capsys.readouterr()
-    assert sorted(p.name for p in (copy / "plots").iterdir()) == ["comparison.png",
+    assert written_names(copy / "plots") == ["comparison.png",
                                                                    "timeline.png"]
     assert "no tracks.png or density.png" in captured.err
 
@@ -235,7 +243,7 @@ def test_animate_writes_an_mp4_of_the_fleet(run_dir, tmp_path, capsys):
                       "--dpi", "50", "--fps", "8"]) == 0
     captured = capsys.readouterr()
     assert captured.out == f"wrote {out / 'animation.mp4'}\n"  # the animation only: no PNGs
-    assert sorted(p.name for p in out.iterdir()) == ["animation.mp4"]
+    assert written_names(out) == ["animation.mp4"]
     end = AirPlayback(run_dir).end_s
     expected = len(animation.frame_times(0.0, end, 60.0))
     assert f"{expected} frames" in captured.err
@@ -282,7 +290,7 @@ def test_animate_falls_back_to_a_gif(run_dir, tmp_path, capsys, monkeypatch):
     assert captured.out == f"wrote {gif}\n"
     assert "writing a GIF with Pillow" in captured.err
     assert "no conflicts.csv (missing): the animation flashes no LOS or NMAC" in captured.err
-    assert sorted(p.name for p in gif.parent.iterdir()) == ["animation.gif"]
+    assert written_names(gif.parent) == ["animation.gif"]
     with Image.open(gif) as image:
         assert image.format == "GIF" and image.size[0] == 384
         frames = image.n_frames
@@ -389,4 +397,4 @@ def test_an_interrupted_animation_leaves_no_file(sig, fmt, run_dir, tmp_path):
             child.kill()
     assert child.returncode == 130, stderr
     assert stdout == "" and stderr.rstrip().endswith("interrupted")
-    assert list(out.iterdir()) == []
+    assert [p for p in out.iterdir() if not is_manifest(p.name)] == []
