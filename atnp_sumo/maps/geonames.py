@@ -35,6 +35,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from atnp_sumo.files import atomic_open
 from atnp_sumo.maps.population import PopulationGrid
 from atnp_sumo.maps.regions import Region
 
@@ -249,8 +250,7 @@ def population_from_places(
 
 def write_places_csv(path: Path, places: Places, parent: np.ndarray, residual: np.ndarray) -> None:
     """The places behind the grid, with their parent and the people they kept (for review)."""
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", newline="", encoding="utf-8") as f:
+    with atomic_open(path) as f:  # the one way a file is written (atnp_sumo.files)
         out = csv.writer(f)
         out.writerow(["name", "x", "y", "population", "group", "parent", "own_people"])
         for i in np.argsort(-places.population, kind="stable"):
@@ -259,4 +259,3 @@ def write_places_csv(path: Path, places: Places, parent: np.ndarray, residual: n
                 f"{places.population[i]:.0f}", places.group[i],
                 places.name[parent[i]] if parent[i] >= 0 else "", f"{residual[i]:.0f}",
             ])
-    tmp.replace(path)
