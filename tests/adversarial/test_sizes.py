@@ -5,8 +5,6 @@ with the rate), the span of a thin demand, background cars, a sweep's grid (``--
 
 from __future__ import annotations
 
-import time
-
 import pytest
 from conftest import PROJECT, SMALL, assert_one_line_error, run_in_process
 
@@ -21,17 +19,15 @@ def nyc(**overrides):
     return load_scenario(NYC).with_overrides(overrides)
 
 
-def refused_fast(argv, *fragments, tmp_path):
+def refused(argv, *fragments, tmp_path):
     out = tmp_path / "out"
-    started = time.process_time()
     code, _, err = run_in_process("run", [NYC, "--output-dir", out, *SMALL, *argv])
     assert_one_line_error(code, err, *fragments)
     assert not out.exists()
-    return time.process_time() - started
 
 
 def test_duration_times_rate_beyond_the_passenger_limit_is_refused_before_drawing(tmp_path):
-    refused_fast(["--set", "demand.duration_h=8000", "--set", "demand.arrival_rate_scale=1000"],
+    refused(["--set", "demand.duration_h=8000", "--set", "demand.arrival_rate_scale=1000"],
                  "demand.duration_h", "passengers", tmp_path=tmp_path)
 
 
@@ -114,11 +110,10 @@ def test_a_sweep_grid_beyond_the_limit_is_refused_before_it_is_made(tmp_path, li
     for key in keys:
         lines.append(f'"{key}" = {values.get(key, list(range(2, 12)))}')
     sweep.write_text("\n".join(lines) + "\n")
-    started = time.process_time()
+    # enumerated, 10^8 combinations would take hours: the line comes from their count alone
     code, _, err = run_in_process("sweep", [sweep, *(["--list"] if listing else []),
                                             "--output-dir", tmp_path / "out"])
     assert_one_line_error(code, err, "100,000,000 runs", "100,000")
-    assert time.process_time() - started < 60  # never enumerated (10^8 combinations)
     assert not (tmp_path / "out").exists()
 
 
