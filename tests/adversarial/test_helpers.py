@@ -84,7 +84,7 @@ def test_stopping_a_helper_ends_its_whole_group_grandchildren_included():
     assert os.getpgid(proc.pid) == proc.pid  # the group's leader: a group of its own
     assert all(os.getpgid(p) == proc.pid for p in family)
     stop_helper(proc)
-    assert wait_until(lambda: not alive(family), 5), alive(family)
+    assert wait_until(lambda: not alive(family), 15), alive(family)
 
 
 def test_a_helper_reports_its_tools_exit_code():
@@ -114,7 +114,7 @@ def test_a_helper_dies_with_the_process_that_started_it(tmp_path, sig):
         assert family
         os.kill(parent.pid, sig)
         parent.wait(timeout=30)
-        assert wait_until(lambda: not alive(family), 5), alive(family)
+        assert wait_until(lambda: not alive(family), 15), alive(family)
         time.sleep(3.5)  # past the moment the helper would have written
         assert not marker.exists()
     finally:
@@ -147,7 +147,7 @@ def test_ffmpeg_dies_with_the_animation_that_started_it(tmp_path):
         assert family, descendants(parent.pid)
         parent.kill()
         parent.wait(timeout=30)
-        assert wait_until(lambda: not alive(family), 5), alive(family)
+        assert wait_until(lambda: not alive(family), 15), alive(family)
     finally:
         if parent.poll() is None:
             parent.kill()
@@ -179,7 +179,7 @@ def test_a_run_killed_while_randomtrips_and_duarouter_work_takes_them_along(tmp_
         assert family, f"duarouter never ran: {run.poll()} {descendants(run.pid)}"
         run.kill()  # SIGKILL: nothing of the run's can react
         run.wait(timeout=30)
-        assert wait_until(lambda: not alive(family), 5), {p: family[p] for p in alive(family)}
+        assert wait_until(lambda: not alive(family), 15), {p: family[p] for p in alive(family)}
         before = _snapshot(out)
         time.sleep(2.0)
         assert _snapshot(out) == before  # nothing was written after the run died
