@@ -208,3 +208,35 @@ def test_sighup_while_the_sumo_tools_work_stops_them_and_the_run(tmp_path):
         if run.poll() is None:
             run.kill()
             run.wait()
+
+
+def test_the_dask_workers_a_sweep_starts_die_with_it(tmp_path):
+    """--dask-local: the workers go when the sweep is killed with SIGKILL. The sweep's preload
+    asks Linux for it (PR_SET_PDEATHSIG); Dask 2026.11 ends orphaned workers by itself too, so
+    this holds the promise, whichever of the two keeps it."""
+    pytest.importorskip("dask.distributed")
+    script = tmp_path / "cluster.py"  # a file: Dask spawns its workers from the main module
+    script.write_text(textwrap.dedent(f"""
+        import os, sys, time
+        sys.path.insert(0, {str(PROJECT)!r})
+        from dask.distributed import Client, LocalCluster
+        if __name__ == "__main__":
+            cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                   host="127.0.0.1", dashboard_address=None,
+                                   preload=["atnp_sumo.experiments.dask_worker"])
+            client = Client(cluster)
+            print(" ".join(map(str, client.run(os.getpid).values())), flush=True)
+            time.sleep(300)
+    """))
+    parent = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE,
+                              stderr=subprocess.DEVNULL, text=True)
+    try:
+        workers = [int(p) for p in parent.stdout.readline().split()]
+        assert len(workers) == 2 and set(workers) <= set(descendants(parent.pid))
+        parent.kill()
+        parent.wait(timeout=30)
+        assert wait_until(lambda: not alive(workers), 15), alive(workers)
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+            parent.wait()
