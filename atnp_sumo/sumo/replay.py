@@ -314,16 +314,16 @@ def _claim_outputs(out_dir: Path, written: list[Path], overwrite: bool) -> None:
         claim(path)
 
 
-def _check_outputs(written: list[Path]) -> None:
+def _check_outputs(written: list[Path], *, fail: bool = True) -> None:
     """SUMO does not report a write it could not make (a full disk, a file-size limit): an
-    XML output cut short is removed, and the replay fails in one line."""
+    XML output cut short is removed, and (``fail``) the replay fails in one line."""
     from atnp_sumo.files import WriteError
     from atnp_sumo.output.xmlutil import is_well_formed
 
     cut = [p for p in written if p.suffix == ".xml" and p.is_file() and not is_well_formed(p)]
     for path in cut:
         path.unlink(missing_ok=True)
-    if cut:
+    if cut and fail:
         raise WriteError("was cut short (is the disk full?): SUMO could not finish writing it; "
                          "removed", file=cut[0])
 
@@ -402,7 +402,7 @@ def replay(run_dir: str | Path, *, gui: bool = True, begin_s: float = 0.0,
                 _check_outputs(written)
             raise
         session.close()
-        _check_outputs(written)
+        _check_outputs(written, fail=not result.closed)  # a closed window cuts them itself
     result.outputs = sorted(p for p in written if p.is_file())
     return result
 

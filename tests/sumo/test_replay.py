@@ -424,7 +424,9 @@ def test_the_replay_command_saves_a_screenshot_atomically(run_dir, tmp_path):
                       "--screenshot", str(shot), "--output-dir", str(tmp_path))
     assert done.returncode == 0, done.stderr[-2000:]
     assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
+    # no temporary file left (the replay's record of its outputs is not one)
+    assert sorted(p.name for p in tmp_path.iterdir()
+                  if p.name.startswith(".") and p.name != manifest_name("replay")) == []
 
 
 @needs_xvfb
