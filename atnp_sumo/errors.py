@@ -38,12 +38,26 @@ class InputError(Exception):
         return ": ".join(parts)
 
 
+def os_error_line(exc: OSError, path: str | Path | None = None) -> str:
+    """The one line for an error of the machine (disk full, file too large, I/O error,
+    permission) that reached a command: the file and the system's words, no traceback."""
+    if isinstance(exc, InputError):
+        return str(exc)
+    where = exc.filename or path
+    what = exc.strerror or str(exc) or type(exc).__name__
+    return f"{where}: {what}" if where else what
+
+
 STOPPED_BEFORE_START = "stopped by a signal before the first step: no summary written"
 
 
 class RunStopped(Exception):  # noqa: N818 - a stop, not an error
     """A signal stopped a run before its first step: no valid summary is possible, so none is
     written (the command line prints this and exits with 130)."""
+
+
+#: the largest TOML file read (scenarios and sweeps are a few kB)
+MAX_TOML_BYTES = 16 * 2**20
 
 
 def read_toml(path: str | Path) -> dict:
@@ -53,6 +67,11 @@ def read_toml(path: str | Path) -> dict:
 
     path = Path(path)
     try:
+        if not path.is_file():  # never open a FIFO (it would block) or a device
+            raise InputError("not a regular file", file=path)
+        if path.stat().st_size > MAX_TOML_BYTES:  # before it is read into memory
+            raise InputError(f"larger than {MAX_TOML_BYTES // 2**20} MB: not a settings file",
+                             file=path)
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"not valid TOML ({exc})", file=path) from None

@@ -75,7 +75,8 @@ from pathlib import Path
 import numpy as np
 
 from atnp_sumo.config import SCHEMA, Scenario, load_scenario
-from atnp_sumo.errors import CommandLineParser, InputError
+from atnp_sumo.errors import CommandLineParser, InputError, os_error_line
+from atnp_sumo.files import recording
 from atnp_sumo.output.animation import FORMATS, FPS, VIDEO_S
 from atnp_sumo.output.noise import FILE_NAME as NOISE_FILE
 from atnp_sumo.runs.airrun import FCD, PASSENGERS, SUMMARY
@@ -751,6 +752,18 @@ def prepare_animation(run: RunFolder, *, fps: int, frame_step_s: float | None,
                               backdrop.region.height_m),
         vertiport_x=vertiports.x, vertiport_y=vertiports.y, vertiport_ids=vertiports.ids,
         encounters=encounters, caption=caption)
+    if fmt == "gif":  # a GIF is held in memory until written: frames x pixels, bounded
+        from atnp_sumo.runs.resources import HEADROOM, available_bytes
+
+        width_in, height_in = animation.figure_size(scene.view_m)
+        frame_dpi = dpi or animation.DPI["gif"]
+        need = len(times) * (width_in * frame_dpi) * (height_in * frame_dpi) * 1.2
+        have = available_bytes()
+        if need > HEADROOM * have:
+            raise InputError(f"{len(times)} GIF frames need about {need / 1e9:,.1f} GB of "
+                             f"memory, more than the {have / 1e9:,.1f} GB available: take a "
+                             "longer --frame-step, a lower --dpi or --format mp4",
+                             key="--frame-step", value=step)
     return f"animation.{fmt}", partial(animation.write_animation, scene=scene,
                                        playback=playback, times_s=times, fps=fps, fmt=fmt,
                                        dpi=dpi), notes
@@ -961,12 +974,13 @@ def get_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = get_parser().parse_args(argv)
-    from atnp_sumo.files import check_output_dir
+    from atnp_sumo.files import check_folder_argument, check_output_dir
 
     try:
         if args.time is not None and not math.isfinite(args.time):
             raise InputError("must be a finite number of seconds", key="--time", value=args.time)
         check_animation_options(args)
+        check_folder_argument(args.output_dir)
         run = load_run(Path(args.run_dir), Path(args.scenario) if args.scenario else None)
         if args.animate:
             name, draw, notes = prepare_animation(
@@ -980,15 +994,23 @@ def main(argv=None) -> int:
     except InputError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except OSError as err:  # the machine refused a read
+        print(f"error: {os_error_line(err)}", file=sys.stderr)
+        return 2
     for note in notes:
         print(f"note: {note}", file=sys.stderr)
-    for name, draw in figures:
-        path = out_dir / name
-        try:
-            draw(path)
-        except InputError as err:  # the folder filled up or went away meanwhile
-            print(f"error: {err}", file=sys.stderr)
-            return 2
-        print(f"wrote {path}")
+    # the figures replace only figures this command wrote (the folder's manifest)
+    with recording(out_dir, adopt=[name for name, _ in figures], kind="plot"):
+        for name, draw in figures:
+            path = out_dir / name
+            try:
+                draw(path)
+            except OSError as err:  # the folder filled up or went away meanwhile
+                print(f"error: {os_error_line(err, path)}", file=sys.stderr)
+                return 2
+            except InputError as err:
+                print(f"error: {err}", file=sys.stderr)
+                return 2
+            print(f"wrote {path}")
     return 0
 

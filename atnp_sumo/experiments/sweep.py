@@ -39,6 +39,7 @@ import hashlib
 import io
 import itertools
 import json
+import math
 import os
 import re
 import signal
@@ -52,8 +53,8 @@ from pathlib import Path
 from typing import Any
 
 from atnp_sumo.config import SCHEMA, Scenario, load_scenario
-from atnp_sumo.errors import CommandLineParser, InputError, read_toml
-from atnp_sumo.lifetime import PARENT_ENV
+from atnp_sumo.errors import CommandLineParser, InputError, os_error_line, read_toml
+from atnp_sumo.lifetime import PARENT_ENV, STOP_SIGNALS
 from atnp_sumo.provenance import provenance
 from atnp_sumo.runs.airrun import SUMMARY
 
@@ -62,6 +63,8 @@ SWEEP_COPY = "sweep.toml"
 LOGS = "logs"
 #: ``commit`` and ``dirty``: the code that made the run (its summary's provenance)
 FIXED_COLUMNS = ("run_id", "status", "error", "wall_time_s", "commit", "dirty")
+#: the most runs one sweep may describe (its grid's product, over all blocks)
+MAX_RUNS = 100_000
 SWEEP_KEYS = ("scenario", "seeds", "set", "block", "report")
 
 
@@ -198,6 +201,9 @@ def load_sweep(path: str | Path, *, seeds: int | None = None) -> Sweep:
                          value=data["scenario"]) from None
     seed_list = data.get("seeds")
     if seeds is not None:
+        if not 1 <= seeds <= MAX_RUNS:  # before the list is made
+            raise InputError(f"must be 1 to {MAX_RUNS:,} (the most runs a sweep may have)",
+                             key="--seeds", value=seeds)
         seed_list = list(range(1, seeds + 1))
     if seed_list is not None and (not isinstance(seed_list, list) or not seed_list or not all(
             isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seed_list)):
@@ -216,11 +222,20 @@ def load_sweep(path: str | Path, *, seeds: int | None = None) -> Sweep:
         raise InputError("must be a table", file=source, key="report", value=report)
 
     settings_list: list[dict[str, Any]] = []
+    seen: set[str] = set()
     axis_keys: list[str] = []
+    block_axes = []
     for number, block in enumerate(blocks, start=1):
         axes = _block_axes(block, source, f"block {number}")
         if seed_list is not None:
             axes.append([{"seed": s} for s in seed_list])
+        block_axes.append(axes)
+    # the grid's size, before a single combination is made (--list included)
+    total = sum(math.prod(len(axis) for axis in axes) for axes in block_axes)
+    if total > MAX_RUNS:
+        raise InputError(f"its grid has {total:,} runs, more than {MAX_RUNS:,}: split it into "
+                         "several sweeps", file=source, key="block", value=len(blocks))
+    for block, axes in zip(blocks, block_axes, strict=True):
         for name, value in list(block.items()) + [("seed", seed_list)]:
             if isinstance(value, list):
                 keys = {k for entry in value if isinstance(entry, dict) for k in entry} or {name}
@@ -229,7 +244,9 @@ def load_sweep(path: str | Path, *, seeds: int | None = None) -> Sweep:
             settings = dict(fixed)
             for choice in combination:
                 settings.update(choice)
-            if settings not in settings_list:  # the same run named by two blocks runs once
+            key = json.dumps(settings, sort_keys=True, default=str)
+            if key not in seen:  # the same run named by two blocks runs once
+                seen.add(key)
                 settings_list.append(settings)
     for settings in settings_list:
         try:
@@ -602,7 +619,7 @@ def _run_sweep(sweep, directory, workers, scheduler, dask_local, timeout_s, quie
                 str(directory / LOGS / f"{spec.run_id}.log"), spec.settings, timeout_s)
 
     stop = Stop()
-    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = {sig: signal.signal(sig, stop) for sig in STOP_SIGNALS}
     try:
         if scheduler is not None or dask_local is not None:
             _run_on_dask(todo, arguments, record, stop, scheduler, dask_local, directory)
@@ -656,8 +673,10 @@ def _run_on_dask(todo, arguments, record, stop, scheduler: str | None,
         if scheduler is not None:
             client = Client(scheduler, timeout="20s")
         else:
+            # each worker dies with this process (experiments/dask_worker.py)
             cluster = LocalCluster(n_workers=dask_local, threads_per_worker=1, processes=True,
-                                   host="127.0.0.1", dashboard_address=None)
+                                   host="127.0.0.1", dashboard_address=None,
+                                   preload=["atnp_sumo.experiments.dask_worker"])
             client = Client(cluster)
     except (OSError, ValueError, TypeError) as exc:
         raise InputError(f"cannot reach the Dask scheduler ({exc})".splitlines()[0],
@@ -740,6 +759,9 @@ def main(argv=None) -> int:
             for spec in sweep.runs:
                 print(spec.run_id, json.dumps(spec.settings, sort_keys=False))
             return 0
+        from atnp_sumo.files import check_folder_argument
+
+        check_folder_argument(args.output_dir)
         directory = Path(args.output_dir or Path("results") / Path(args.sweep).stem)
         try:
             directory.mkdir(parents=True, exist_ok=True)
@@ -752,6 +774,9 @@ def main(argv=None) -> int:
                          quiet=args.quiet)
     except InputError as err:
         print(f"error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:  # the machine refused a read or a write
+        print(f"error: {os_error_line(err)}", file=sys.stderr)
         return 2
     counts = {}
     for row in rows.values():
