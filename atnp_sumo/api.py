@@ -68,7 +68,10 @@ class RunResult:
         out."""
         if not self.temporary:
             return False
-        for name in self.summary.get("files", []):
+        from atnp_sumo.files import manifests
+
+        # the run's files, then its record of them (the manifests: the program's own too)
+        for name in [*self.summary.get("files", []), *manifests(self.output_dir)]:
             path = self.output_dir / name
             if path.is_file() and not path.is_symlink():
                 path.unlink()
