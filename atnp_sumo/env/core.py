@@ -10,8 +10,10 @@ handed to :meth:`~atnp_sumo.air.sim.AirTaxiSim.finish` for the trajectory).
 from __future__ import annotations
 
 import functools
+import tempfile
 import time
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -84,18 +86,28 @@ class AirTaxiParallelEnv(ParallelEnv):
         self.neighbours = neighbours
         self.reward_weights = weights
         self._seed = scenario["seed"]
-        self._reseed: np.random.Generator | None = None
+        # unseeded resets after the first draw their seeds from the scenario's seed, so an
+        # unseeded training loop sees new episodes (the first is the scenario's own: run()'s)
+        self._reseed = np.random.default_rng(self._seed)
+        self._episodes = 0
         self._ground = None
         self._renderer = None
         self._build(self._seed)  # the spaces need the fleet and the map
         n, m = scenario["air.agents"], len(self.prepared.table)
         self.possible_agents = list(self.air_run.agent_ids)
         self.agents = []
-        self._observation_space = self._make_observation_space(m)
-        trajectory = spaces.Discrete(len(obs_mod.TRAJECTORY_ACTIONS))
-        assignment = spaces.Discrete(m + 1)
-        self._action_space = {"trajectory": trajectory, "assignment": assignment,
-                              "all": spaces.MultiDiscrete([m + 1, trajectory.n])}[control]
+        # one space object per agent, cached: seeding one agent's space (PettingZoo's seed
+        # test seeds agent i with 42 + i) must not reseed another's
+        self._observation_spaces = {a: self._make_observation_space(m)
+                                    for a in self.possible_agents}
+        actions = len(obs_mod.TRAJECTORY_ACTIONS)
+
+        def action_space():
+            return {"trajectory": lambda: spaces.Discrete(actions),
+                    "assignment": lambda: spaces.Discrete(m + 1),
+                    "all": lambda: spaces.MultiDiscrete([m + 1, actions])}[control]()
+
+        self._action_spaces = {a: action_space() for a in self.possible_agents}
         self._n = n
 
     # -- spaces -----------------------------------------------------------------------------
@@ -121,10 +133,10 @@ class AirTaxiParallelEnv(ParallelEnv):
         })
 
     def observation_space(self, agent: str) -> spaces.Dict:
-        return self._observation_space
+        return self._observation_spaces[agent]
 
     def action_space(self, agent: str) -> spaces.Space:
-        return self._action_space
+        return self._action_spaces[agent]
 
     # -- the run ----------------------------------------------------------------------------
 
@@ -143,13 +155,19 @@ class AirTaxiParallelEnv(ParallelEnv):
         self._encounters: list[tuple[float, str, float, float]] = []
         self._held = np.empty(0, np.int64)  # held on the ground at the last step (render)
         self._decision: dict | None = None  # what is computed once per decision (greedy, masks)
+        self._noise = None
+        if scenario["noise.enabled"]:  # the summary's noise block, as a run records it
+            from atnp_sumo.runs.noise import NoiseRecorder
+
+            self._noise = NoiseRecorder(self.air_run, Path(tempfile.gettempdir()))
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None:
             self._seed = int(seed)
             self._reseed = np.random.default_rng(self._seed)
-        elif self._reseed is not None:  # a new episode from the last seed's sequence
+        elif self._episodes:  # a new episode from the last seed's sequence
             self._seed = int(self._reseed.integers(2**31 - 1))
+        self._episodes += 1
         if not self._fresh or seed is not None:
             self._build(self._seed)
         if self.sumo and self._ground is None:  # SUMO starts with the episode, not before
@@ -223,13 +241,13 @@ class AirTaxiParallelEnv(ParallelEnv):
         idle = (0,) * width if width > 1 else 0  # an agent left out: the plan
         codes = np.asarray([actions.get(agent, idle) for agent in self.possible_agents],
                            dtype=np.int64).reshape(self._n, width)
-        space = self._action_space
+        space = self._action_spaces[self.possible_agents[0]]  # every agent's has one shape
         high = space.nvec if isinstance(space, spaces.MultiDiscrete) else np.array([space.n])
         bad = np.flatnonzero(((codes < 0) | (codes >= high)).any(axis=1))
         if len(bad):
             a = int(bad[0])
             raise ValueError(f"action {codes[a].tolist()} of {self.possible_agents[a]} is not "
-                             f"in its action space {self._action_space}")
+                             f"in its action space {space}")
         return codes
 
     @functools.cached_property
@@ -330,6 +348,10 @@ class AirTaxiParallelEnv(ParallelEnv):
             written = self._ground.written()
         else:
             extra["sumo"] = False
+        if self._noise is not None:  # the block alone: the env writes no noise-exposure.csv
+            from atnp_sumo.runs.noise import noise_summary
+
+            extra["noise"] = noise_summary(self._noise.cells(), self._noise.exposure)
         # as summary.json holds it (and run() returns it): plain JSON values, floats rounded
         return to_json_value(run_summary(run, written, interrupted=False, wall_time_s=wall,
                                          extra=extra))

@@ -30,10 +30,11 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 
-def _worker(connection, scenario, overrides, kwargs) -> None:
+def _worker(connection, scenario, overrides, kwargs, index: int = 0) -> None:
     from atnp_sumo.env.core import parallel_env
 
     environment = None
+    seeded = False
     try:
         environment = parallel_env(scenario, overrides, **kwargs)
         connection.send(("ok", (environment.possible_agents,
@@ -42,6 +43,11 @@ def _worker(connection, scenario, overrides, kwargs) -> None:
         while True:
             command, argument = connection.recv()
             if command == "reset":
+                if argument is None and not seeded:
+                    # never seeded: env k starts from the scenario's seed + k, so the pool's
+                    # envs play different episodes (and env 0 the scenario's own)
+                    argument = environment.unwrapped.scenario["seed"] + index
+                seeded = True
                 answer = environment.reset(seed=argument)
             elif command == "step":
                 ended = ({}, {}, {}, {}, {})
@@ -79,11 +85,11 @@ class EnvPool:
         self._connections = []
         self._processes = []
         try:
-            for _ in range(n):
+            for index in range(n):
                 parent, child = context.Pipe()
                 process = context.Process(target=_worker, daemon=True,
                                           args=(child, scenario, dict(overrides or {}),
-                                                kwargs))
+                                                kwargs, index))
                 process.start()
                 child.close()
                 self._connections.append(parent)
@@ -121,7 +127,8 @@ class EnvPool:
 
     def reset(self, seed: int | None = None, indices: Sequence[int] | None = None):
         """Reset the envs (all, or ``indices``): env ``k`` gets ``seed + k`` (None: each its
-        own next seed). Returns (observations, infos), lists over those envs."""
+        own next seed; the first time, the scenario's seed + k). Returns (observations,
+        infos), lists over those envs."""
         indices = list(range(self.n)) if indices is None else list(indices)
         seeds = [None if seed is None else seed + k for k in indices]
         answers = self._call("reset", seeds, indices)

@@ -67,10 +67,12 @@ def same_summary(a: dict, b: dict) -> None:
     ("assignment", {"control.trajectory": "mcts", "control.assignment": "first-dispatch"}),
     ("all", {"control.trajectory": "mcts", "control.assignment": "proposed",
              "control.flight_level": "density", "air.flight_levels": 2}),
+    ("trajectory", {"noise.enabled": True}),  # the summary's noise block too
 ])
 def test_the_baseline_through_the_env_is_the_run(control, overrides):
     over = {**SMALL, **overrides}
-    expected = run(NYC, overrides=over, sumo=False).summary
+    with run(NYC, overrides=over, sumo=False) as done:
+        expected = done.summary
     e = parallel_env(NYC, over, control=control)
     play(e, BaselinePolicy(e))
     got = e.unwrapped.summary()
@@ -80,6 +82,8 @@ def test_the_baseline_through_the_env_is_the_run(control, overrides):
     assert air["wait_mean_s"] > 0
     if not overrides:  # greedy flight has encounters to compare (the planners avoid most)
         assert air["los_events"] > 0 and air["nmac_events"] > 0
+    if "noise.enabled" in overrides:
+        assert got["noise"]["overflights_per_person_mean"] > 0
 
 
 def test_a_named_trajectory_baseline_is_the_run_with_that_controller():
@@ -117,6 +121,34 @@ def test_reset_without_a_seed_starts_a_new_episode_from_the_last_seeds_sequence(
     e.reset(seed=11)
     assert np.array_equal(e.unwrapped.world.passengers.time_s, first)
     assert not np.array_equal(first, second)
+
+
+def test_never_seeded_resets_still_play_new_episodes():
+    # the first unseeded episode is the scenario's own (run()'s); the next ones differ
+    e = parallel_env(NYC, SMALL, max_steps=3)
+    e.reset()
+    first = e.unwrapped.world.passengers.time_s.copy()
+    assert e.unwrapped.air_run.scenario["seed"] == e.unwrapped.scenario["seed"]
+    e.reset()
+    assert not np.array_equal(first, e.unwrapped.world.passengers.time_s)
+
+
+def test_every_agent_has_its_own_space_objects():
+    e = parallel_env(NYC, SMALL, max_steps=3)
+    a, b = e.possible_agents[:2]
+    assert e.action_space(a) is e.action_space(a)  # cached
+    assert e.action_space(a) is not e.action_space(b)
+    assert e.observation_space(a) is not e.observation_space(b)
+    e.action_space(a).seed(1)
+    e.action_space(b).seed(2)
+    draws_a = [e.action_space(a).sample() for _ in range(20)]
+    e.action_space(a).seed(1)
+    assert [e.action_space(a).sample() for _ in range(20)] == draws_a  # b did not reseed a
+    obs, _ = e.reset(seed=3)
+    for _ in range(3):
+        for agent, value in obs.items():
+            assert e.observation_space(agent).contains(value), agent
+        obs, *_ = e.step({agent: e.action_space(agent).sample() for agent in e.agents})
 
 
 def test_neighbours_are_the_k_nearest_on_the_level_by_brute_force():
@@ -285,3 +317,17 @@ def test_with_vertiport_operations_the_baseline_is_still_the_run():
     play(e, BaselinePolicy(e))
     same_summary(e.summary(), expected)
     assert expected["air"]["holdings"] > 0
+
+
+def test_a_pools_envs_play_different_episodes_unless_seeded_alike():
+    from atnp_sumo.env.vector import EnvPool
+
+    pool = EnvPool(NYC, SMALL, n=2, max_steps=2)
+    try:
+        obs, _ = pool.reset()  # never seeded: the scenario's seed + k
+        assert not np.array_equal(obs[0]["air0"]["vertiports"], obs[1]["air0"]["vertiports"])
+        one = parallel_env(NYC, SMALL, max_steps=2)
+        alone, _ = one.reset()
+        assert np.array_equal(obs[0]["air0"]["vertiports"], alone["air0"]["vertiports"])
+    finally:
+        pool.close()
