@@ -85,6 +85,23 @@ def test_a_crosswind_flight_keeps_its_ground_track_and_lands(from_deg):
     assert not samples[-1][3][0]  # landed
 
 
+@pytest.mark.parametrize("from_deg", [0.0, 180.0])
+def test_a_take_off_roll_crabs_too(from_deg):
+    # With vertiport operations a departure first holds its pad for the take-off roll; the
+    # heading it then leaves on is crabbed into the wind like any other take-off.
+    from test_mcts import grounded_world
+
+    from atnp_sumo.air.operations import Operations, OpsParams
+
+    world = grounded_world([0.0, 40_000.0], [0.0, 0.0], [0], [0.0], [0], [1])
+    world.ops = Operations(OpsParams(takeoff_s=60.0), 1, 2, 10.0, grounded_at=np.array([0]))
+    world.wind = steady(20.0, from_deg)
+    samples = fly_greedy(world, 120)
+    ys = np.array([s[1][0] for s in samples if s[3][0]])
+    assert len(ys) > 10
+    assert np.abs(ys).max() < 1e-6  # the ground track stays on the line to the target
+
+
 @pytest.mark.parametrize("from_deg, faster", [(270.0, True), (90.0, False)])
 def test_tail_and_head_winds_change_the_flight_time_by_the_ground_speed(from_deg, faster):
     def airborne_steps(wind):

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from atnp_sumo.air.conflicts import CooldownCounter, Encounters, EncounterTracker
-from atnp_sumo.air.kinematics import advance, bearing
+from atnp_sumo.air.kinematics import advance, ground_heading
 from atnp_sumo.air.operations import READY
 from atnp_sumo.air.policy import Actions, AssignmentPolicy, FlightLevelPolicy, TrajectoryPolicy
 from atnp_sumo.air.world import DELIVERED, FUTURE, RIDING, WAITING, AirWorld
@@ -310,9 +310,12 @@ class AirTaxiSim:
                 levels = np.concatenate([levels, ops.level[rolled]])
                 order = np.argsort(departing)
                 departing, levels = departing[order], levels[order]
-                actions.takeoff_heading[rolled] = bearing(
+                # the heading whose ground track points at the target: crabbed into the wind
+                # of the level it climbs to, as every other take-off (calm: the bearing)
+                actions.takeoff_heading[rolled] = ground_heading(
                     f.x[rolled], f.y[rolled], w.vertiport_x[f.target[rolled]],
-                    w.vertiport_y[f.target[rolled]])
+                    w.vertiport_y[f.target[rolled]],
+                    wind=w.wind_of(rolled, ops.level[rolled]), speed=p.speed_m_s)
             if len(departing):
                 ops.depart(w, departing, w.t)
         if len(departing):
