@@ -133,6 +133,9 @@ def test_a_run_longer_than_a_day_averages_over_its_days():
     assert late.days() == 1
     two.add_segments(172_000.0, 172_800.0, np.empty(0, np.int64), *([np.empty(0)] * 5))
     assert two.days() == 2
+    longer = NoiseExposure(p, **receiver_grid())  # a day and a half: two days, not one
+    longer.add_segments(129_000.0, 129_600.0, np.empty(0, np.int64), *([np.empty(0)] * 5))
+    assert longer.days() == 2
     assert one.lden_db()[50, 50] - two.lden_db()[50, 50] == pytest.approx(10 * math.log10(2))
 
 

@@ -145,10 +145,11 @@ class NoiseExposure:
         self.end_s = max(self.end_s, t + p.terminal_s)
 
     def days(self) -> int:
-        """The days Lden averages over: the run's length in days, to the nearest whole day and
-        at least 1 (a day of demand whose last landings run a few minutes past midnight is one
-        day, not two)."""
-        return max(1, math.floor(self.end_s / DAY_S + 0.5))
+        """The days Lden averages over: every day the run's traffic reaches into, at least 1,
+        with an hour's grace (a day of demand whose last landings run a few minutes past
+        midnight is one day, not two; a run of a day and a half is two, not one, which would
+        put 1.7 dB on every cell)."""
+        return max(1, math.ceil((self.end_s - 3600.0) / DAY_S))
 
     @property
     def lmax(self) -> np.ndarray:

@@ -47,7 +47,7 @@ def read_noise_exposure(path: Path) -> dict[str, np.ndarray]:
 def plot_noise_map(path: Path, cells: dict[str, np.ndarray], *, title: str, vertiport_x,
                    vertiport_y, limit_db: float = 55.0) -> None:
     """Two panels over the region: people per cell, and Lden per cell with the cells at or
-    above ``limit_db`` outlined in black and the vertiports as red dots."""
+    above ``limit_db`` outlined in cyan and the vertiports as red dots."""
     from atnp_sumo.output.plots import _pyplot, _save_atomic
 
     plt = _pyplot()
@@ -78,8 +78,9 @@ def plot_noise_map(path: Path, cells: dict[str, np.ndarray], *, title: str, vert
         fig.colorbar(im, ax=axes[1], shrink=0.8, label="Lden [dB(A)]")
         loud = np.where(heard & (lden >= limit_db), 1.0, 0.0)
         if loud.any():
-            xs = np.linspace(extent[0], extent[1], cols)
-            ys = np.linspace(extent[2], extent[3], rows)
+            # at the cells' centres (imshow's extent is their outer edges)
+            xs = extent[0] + (np.arange(cols) + 0.5) * (extent[1] - extent[0]) / cols
+            ys = extent[2] + (np.arange(rows) + 0.5) * (extent[3] - extent[2]) / rows
             axes[1].contour(xs, ys, loud, levels=[0.5], colors="cyan", linewidths=0.8)
     axes[1].set_title(f"Lden (cyan: {limit_db:g} dB and above)")
     for ax in axes:
