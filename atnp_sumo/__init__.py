@@ -6,7 +6,7 @@ The Python API is two names (``docs/api.md``)::
 
     result = run(load_scenario("scenarios/nyc"), overrides={"air.agents": 5}, sumo=False)
 
-``run`` is the module of ``python -m atnp_sumo.run``, callable as :func:`atnp_sumo.api.run`.
+``run`` is :func:`atnp_sumo.api.run`; the command ``python -m atnp_sumo.run`` runs through it.
 
 The packages, each importing only those before it (``tests/test_layout.py`` checks it):
 
@@ -36,7 +36,7 @@ def __getattr__(name: str):
 
         return load_scenario
     if name == "run":
-        import atnp_sumo.run  # a callable module: see atnp_sumo.run
+        from atnp_sumo.api import run
 
-        return atnp_sumo.run
+        return run
     raise AttributeError(f"module 'atnp_sumo' has no attribute {name!r}")

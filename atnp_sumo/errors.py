@@ -37,6 +37,38 @@ class InputError(Exception):
         return ": ".join(parts)
 
 
+class FieldError(ValueError):
+    """A field of a record read from a file (a CSV column, an XML attribute) is missing or is
+    not a number; ``str(error)`` names the field and value, and the reader adds the file."""
+
+
+def number_field(record, name: str, *, blank: float | None = None,
+                 missing: float | None = None) -> float:
+    """``record[name]`` as a float (``record``: a CSV row or an XML element's attributes, or
+    the element); an empty field is ``blank`` and an absent one ``missing``, when given.
+    Anything else is a :class:`FieldError`, so a reader can tell a bad file from a bug of its
+    own."""
+    value = record.get(name)
+    if value is None and missing is not None:
+        return missing
+    if value is None:
+        raise FieldError(f"missing the {name!r} field or attribute")
+    if value == "" and blank is not None:
+        return blank
+    try:
+        return float(value)
+    except ValueError:
+        raise FieldError(f"{name} = {value!r} is not a number") from None
+
+
+def text_field(record, name: str) -> str:
+    """``record[name]``, which must be there (see :func:`number_field`)."""
+    value = record.get(name)
+    if value is None:
+        raise FieldError(f"missing the {name!r} field or attribute")
+    return value
+
+
 STOPPED_BEFORE_START = "stopped by a signal before the first step: no summary written"
 
 

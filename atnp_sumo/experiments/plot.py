@@ -73,7 +73,7 @@ from pathlib import Path
 import numpy as np
 
 from atnp_sumo.config import SCHEMA, Scenario, load_scenario
-from atnp_sumo.errors import CommandLineParser, InputError
+from atnp_sumo.errors import CommandLineParser, FieldError, InputError, number_field, text_field
 from atnp_sumo.output.animation import FORMATS, FPS, VIDEO_S
 from atnp_sumo.runs.airrun import FCD, PASSENGERS, SUMMARY
 from atnp_sumo.runs.airrun import TRIPINFO as AIR_TRIPINFO
@@ -97,7 +97,10 @@ PROJECT_DIR = Path(__file__).resolve().parents[2]
 
 @contextmanager
 def reading(path: Path):
-    """Turn what a malformed or unreadable file raises into an InputError naming it."""
+    """Turn what a malformed or unreadable file raises into an InputError naming it: bad XML,
+    an unreadable or non-UTF-8 file, and a field that is missing or not a number (read with
+    :func:`~atnp_sumo.errors.number_field` / :func:`~atnp_sumo.errors.text_field`). Anything
+    else is a bug of ours and is not dressed up as the file's fault."""
     try:
         yield
     except ET.ParseError as exc:
@@ -106,10 +109,8 @@ def reading(path: Path):
         raise InputError(f"cannot read ({exc.strerror or exc})", file=path) from None
     except UnicodeDecodeError:
         raise InputError("not a UTF-8 text file", file=path) from None
-    except KeyError as exc:
-        raise InputError(f"missing the {exc.args[0]!r} field or attribute", file=path) from None
-    except (ValueError, TypeError) as exc:
-        raise InputError(f"a value does not parse ({exc})", file=path) from None
+    except FieldError as exc:
+        raise InputError(str(exc), file=path) from None
 
 
 @dataclass(frozen=True)
@@ -218,14 +219,14 @@ def read_flight_record(path: Path, *, lowest_level_m: float, level_spacing_m: fl
                 continue
             if element.tag == "vehicle":
                 a = element.attrib
-                agent.append(ids.setdefault(a["id"], len(ids)))
+                agent.append(ids.setdefault(text_field(a, "id"), len(ids)))
                 step.append(len(times))  # the enclosing time step ends after its vehicles
-                xs.append(float(a["x"]))
-                ys.append(float(a["y"]))
-                zs.append(float(a["z"]))
-                angles.append(float(a["angle"]))
+                xs.append(number_field(a, "x"))
+                ys.append(number_field(a, "y"))
+                zs.append(number_field(a, "z"))
+                angles.append(number_field(a, "angle"))
             elif element.tag == "timestep":
-                times.append(float(element.attrib["time"]))
+                times.append(number_field(element.attrib, "time"))
                 root.clear()  # drop the parsed steps: the file may be large
     times_s = np.asarray(times)
     if np.any(np.diff(times_s) <= 0):
@@ -254,9 +255,9 @@ def read_vertiports(path: Path) -> Vertiports:
         raise InputError("not found (the run writes it)", file=path)
     with reading(path), path.open(encoding="utf-8", newline="") as f:
         rows = list(csv.DictReader(f))
-        ids = [r["id"] for r in rows]
-        x = np.array([float(r["x"]) for r in rows])
-        y = np.array([float(r["y"]) for r in rows])
+        ids = [text_field(r, "id") for r in rows]
+        x = np.array([number_field(r, "x") for r in rows])
+        y = np.array([number_field(r, "y") for r in rows])
     if not ids:
         raise InputError("no vertiports in it", file=path)
     return Vertiports(ids, x, y)
@@ -270,12 +271,9 @@ class PassengerTimes:
 
 
 def read_passengers(path: Path) -> PassengerTimes:
-    def number(text: str) -> float:
-        return float(text) if text else math.nan
-
     with reading(path), path.open(encoding="utf-8", newline="") as f:
         rows = list(csv.DictReader(f))
-        columns = [np.array([number(r[c]) for r in rows], float)
+        columns = [np.array([number_field(r, c, blank=math.nan) for r in rows], float)
                    for c in ("arrival_s", "pickup_s", "dropoff_s")]
     return PassengerTimes(*columns)
 
@@ -478,7 +476,7 @@ def density_figure(run: RunFolder, world, vertiports: Vertiports, land_mask,
 
 
 def comparison_figure(run: RunFolder) -> Callable[[Path], None]:
-    """As :func:`atnp_sumo.run.write_comparison_plot` draws it, into another folder."""
+    """As :func:`atnp_sumo.runs.pipeline.write_comparison_plot` draws it, into another folder."""
     from atnp_sumo.output.plots import plot_comparison
     from atnp_sumo.output.tripmetrics import ride_times
 
@@ -817,8 +815,8 @@ def pad_timeline(path: Path, vertiport_ids: list[str], end_s: float):
     pad_delta = {"land": 1, "to_pad": 1, "takeoff": -1, "to_stand": -1}
     hold_delta = {"hold_start": 1, "hold_end": -1}
     with reading(path), path.open(encoding="utf-8", newline="") as f:
-        rows = [(float(r["time_s"]), index[r["vertiport"]], r["event"])
-                for r in csv.DictReader(f) if r["vertiport"] in index]
+        rows = [(number_field(r, "time_s"), index[r["vertiport"]], text_field(r, "event"))
+                for r in csv.DictReader(f) if text_field(r, "vertiport") in index]
     times = sorted({0.0, end_s, *(t for t, _, _ in rows)})
     slot = {t: k for k, t in enumerate(times)}
     on_pads = np.zeros((len(vertiport_ids), len(times)))
@@ -838,10 +836,10 @@ def charge_series(path: Path, battery_kwh: float, count: int = 5) -> dict[str, t
     with reading(path):
         for _, element in ET.iterparse(path, events=("end",)):
             if element.tag == "vehicle":
-                soc.setdefault(element.get("id"), []).append(
-                    float(element.get("actualBatteryCapacity")) / 1000.0 / battery_kwh)
+                soc.setdefault(text_field(element, "id"), []).append(
+                    number_field(element, "actualBatteryCapacity") / 1000.0 / battery_kwh)
             elif element.tag == "timestep":
-                times.append(float(element.get("time")))
+                times.append(number_field(element, "time"))
                 element.clear()
     if not soc:
         return {}
@@ -852,7 +850,7 @@ def charge_series(path: Path, battery_kwh: float, count: int = 5) -> dict[str, t
 
 def read_vertiport_rates(path: Path) -> np.ndarray:
     with reading(path), path.open(encoding="utf-8", newline="") as f:
-        return np.array([float(r["arrival_rate_per_h"]) for r in csv.DictReader(f)])
+        return np.array([number_field(r, "arrival_rate_per_h") for r in csv.DictReader(f)])
 
 
 def door_figures(run: RunFolder) -> list[tuple[str, Callable[[Path], None]]]:

@@ -1,4 +1,5 @@
-"""Figures drawn from arrays (matplotlib, Agg backend, PNG). No SUMO here."""
+"""Figures drawn from arrays (matplotlib figures on Agg canvases of their own, PNG; pyplot and
+the process's backend are left alone). No SUMO here."""
 
 from __future__ import annotations
 
@@ -12,13 +13,47 @@ import numpy as np
 from atnp_sumo.errors import InputError
 
 
-def _pyplot():
-    import matplotlib
+class _Figures:
+    """pyplot's ``figure``, ``subplots``, ``close``, ``get_cmap`` and ``rcParams`` without
+    pyplot: each figure is a plain :class:`~matplotlib.figure.Figure` on an Agg canvas of its
+    own, so drawing never selects a backend for the host program (a notebook or a GUI that
+    imports the API keeps its own) and no figure is kept in pyplot's registry."""
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    _SUBPLOT_KEYS = ("sharex", "sharey", "squeeze", "width_ratios", "height_ratios",
+                     "subplot_kw", "gridspec_kw")
 
-    return plt
+    def __init__(self):
+        import matplotlib
+
+        self.rcParams = matplotlib.rcParams
+        self._colormaps = matplotlib.colormaps
+
+    @staticmethod
+    def figure(**figure_kw):
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        fig = Figure(**figure_kw)
+        FigureCanvasAgg(fig)
+        return fig
+
+    def subplots(self, nrows: int = 1, ncols: int = 1, **kw):
+        grid = {k: kw.pop(k) for k in self._SUBPLOT_KEYS if k in kw}
+        fig = self.figure(**kw)
+        return fig, fig.subplots(nrows, ncols, **grid)
+
+    def get_cmap(self, name: str):
+        return self._colormaps[name]
+
+    @staticmethod
+    def close(fig) -> None:
+        """Nothing holds our figures but their drawer: dropping it frees them (clearing now
+        frees a large one at once)."""
+        fig.clear()
+
+
+def _pyplot() -> _Figures:
+    return _Figures()
 
 
 LAND_COLOUR = "#f2efe6"

@@ -28,13 +28,15 @@ from pathlib import Path
 
 import numpy as np
 
+from atnp_sumo.errors import number_field
+
 
 def _mean(values) -> float | None:
     return float(np.mean(values)) if len(values) else None
 
 
 def _arrived(ride) -> bool:
-    return float(ride.get("arrival", "-1")) >= 0 and ride.get("vehicle") != "NULL"
+    return number_field(ride, "arrival", missing=-1.0) >= 0 and ride.get("vehicle") != "NULL"
 
 
 def _person_ride(element):
@@ -43,7 +45,7 @@ def _person_ride(element):
     ride = element.find("ride")
     if ride is None:
         return None
-    wait = float(ride.get("waitingTime", "nan"))
+    wait = number_field(ride, "waitingTime", missing=math.nan)
     return (element.get("id"), wait if math.isfinite(wait) and wait >= 0 else None,
             _arrived(ride), ride)
 
@@ -113,7 +115,7 @@ def ride_times(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
                 _, wait, arrived, ride = person
                 waits.append(wait)
                 if arrived:
-                    door.append(wait + float(ride.get("duration")))
+                    door.append(wait + number_field(ride, "duration"))
             element.clear()
     return np.asarray(waits), np.asarray(door)
 
@@ -125,6 +127,6 @@ def delivery_times(path: str | Path) -> np.ndarray:
         if element.tag == "personinfo":
             person = _person_ride(element)
             if person is not None and person[2]:
-                times.append(float(person[3].get("arrival")))
+                times.append(number_field(person[3], "arrival"))
             element.clear()
     return np.sort(np.asarray(times, float))

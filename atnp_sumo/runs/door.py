@@ -422,43 +422,31 @@ def _taxi_trial(out_dir: Path, net: Path, route_files: list[str], taxis: int, sc
     traffic, as in the main run) with ``taxis`` taxis: (mean wait of the taxi travellers,
     those still waiting at the end counted with their wait so far; taxi travellers delivered;
     wall s). Writes SIZING_TRIAL."""
-    import libsumo
-
-    from atnp_sumo.sumo.binaries import SumoError, binary, sumo_home
+    from atnp_sumo.sumo.binaries import binary
     from atnp_sumo.sumo.doorside import ALT_LINE, ALT_PREFIX, DOOR_SUMO_OPTIONS, write_fleets
-    from atnp_sumo.sumo.ground import GroundWatch, ground_sumo_options
+    from atnp_sumo.sumo.ground import ground_sumo_options, run_to_ground_end
 
     start = time.perf_counter()
     write_fleets(out_dir / SIZING_FLEET, [(ALT_PREFIX, ALT_LINE, initial_vertiports(
         table.arrival_rate_per_h, taxis))], table.road_edge, table.road_pos,
         pickup_s=scenario["ground.pickup_duration_s"],
         dropoff_s=scenario["ground.dropoff_duration_s"])
+    # Every file by its path in the run folder: SUMO runs in this process, whose working
+    # folder is the host's, not ours to change.
+    folder = Path(out_dir).resolve()
     options = {**ground_sumo_options(tripinfo=out_dir / SIZING_TRIAL,
                                      dispatch=scenario["ground.dispatch"], seed=scenario["seed"],
                                      message_log=out_dir / SIZING_LOG),
                **DOOR_SUMO_OPTIONS}
+    for key in ("log", "tripinfo-output", "statistic-output"):
+        options[key] = str(folder / options[key])
     command = [str(binary("sumo")), "-n", str(net), "-r", ",".join(
-        [SIZING_FLEET, *route_files]), "--no-step-log", "true", "--duration-log.disable",
-        "true", "--end", "1e9", "--step-length", f"{scenario['sumo.step_length_s']:g}"]
+        str(folder / name) for name in [SIZING_FLEET, *route_files]), "--no-step-log", "true",
+        "--duration-log.disable", "true", "--end", "1e9",
+        "--step-length", f"{scenario['sumo.step_length_s']:g}"]
     for key, value in options.items():
         command += [f"--{key}", value]
-    os.environ.setdefault("SUMO_HOME", str(sumo_home()))
-    cwd = os.getcwd()
-    os.chdir(out_dir)  # the route files and outputs are named relative to the run folder
-    try:
-        try:
-            libsumo.start(command)
-        except Exception as exc:
-            raise SumoError(f"sumo failed to size the ground taxis: {exc}") from None
-        watch = GroundWatch(depart_s)
-        try:
-            while (not watch(libsumo) and libsumo.simulation.getTime() < cap_s
-                   and not should_stop()):
-                libsumo.simulationStep(libsumo.simulation.getTime() + 10.0)
-        finally:
-            libsumo.close()
-    finally:
-        os.chdir(cwd)
+    run_to_ground_end(command, depart_s, cap_s, should_stop, what="size the ground taxis")
     records = read_personinfos(out_dir / SIZING_TRIAL, (".taxi",))
     waits = [r.wait for r in records.values()]  # unfinished: SUMO writes the wait so far
     delivered = sum(1 for r in records.values() if not math.isnan(r.arrival))

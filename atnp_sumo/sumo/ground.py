@@ -35,6 +35,7 @@ import numpy as np
 
 from atnp_sumo.files import atomic_write_text
 from atnp_sumo.output.xmlutil import attr, fmt, header
+from atnp_sumo.sumo.binaries import SumoError
 
 DISPATCH_ALGORITHMS = ("greedy", "greedyClosest", "greedyShared", "routeExtension")
 TAXI_TYPE = "groundtaxi"
@@ -125,6 +126,28 @@ def ground_sumo_options(*, tripinfo: Path, dispatch: str, seed: int,
 def person_fcd_name(fcd: Path) -> str:
     """``ground-fcd.xml`` -> ``ground-persons-fcd.xml``."""
     return fcd.name.replace("-fcd.xml", "-persons-fcd.xml")
+
+
+def run_to_ground_end(command: list[str], depart_s, cap_s: float, should_stop, *,
+                      what: str) -> None:
+    """Run ``command`` (a ``sumo`` command line) in this process through libsumo until the
+    ground side is done (:class:`GroundWatch` over the persons departing at ``depart_s``), SUMO's
+    clock reaches ``cap_s`` or ``should_stop()``; a SUMO that refuses to start is a
+    :class:`SumoError` saying it failed to ``what``. Paths in ``command`` are read against this
+    process's working folder: pass them whole."""
+    import libsumo
+
+    try:
+        libsumo.start(command)
+    except Exception as exc:  # libsumo raises its own TraCIException or RuntimeError
+        raise SumoError(f"sumo failed to {what}: {exc}") from None
+    watch = GroundWatch(depart_s)
+    try:
+        while (not watch(libsumo) and libsumo.simulation.getTime() < cap_s
+               and not should_stop()):
+            libsumo.simulationStep(libsumo.simulation.getTime() + 10.0)
+    finally:
+        libsumo.close()
 
 
 class GroundWatch:

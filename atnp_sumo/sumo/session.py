@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from atnp_sumo.sumo.airview import write_view_settings
-from atnp_sumo.sumo.binaries import SumoError, binary, sumo_home, tool_environment
+from atnp_sumo.sumo.binaries import SumoError, binary, tool_environment
 
 #: [s] how long sumo-gui may take to accept the TraCI connection
 GUI_START_S = 15.0
@@ -99,8 +99,9 @@ class SumoSession:
     def start(self):
         if not self.sumocfg.is_file():
             raise SumoError(f"SUMO configuration not found: {self.sumocfg}")
-        # SUMO looks up its own data (schemas, type maps) through SUMO_HOME.
-        os.environ.setdefault("SUMO_HOME", str(sumo_home()))
+        # SUMO looks up its own data (schemas, type maps) through SUMO_HOME: a TraCI child is
+        # given it in its environment (tool_environment); libsumo, in this process, sets it
+        # itself on import when the host has none (its own rule, not ours).
         if self.interface == "traci":
             self.conn = self._start_traci()
         else:
