@@ -1,6 +1,6 @@
 """Rebuild the derived files committed under ``networks/<region>/``.
 
-    python -m atnp_sumo.build nyc [--only land population roads]
+    python -m atnp_sumo.build nyc [--only land population roads] [--force] [--networks-dir DIR]
 
 * ``land.npz``: land share per population cell and a fine land mask (GSHHG via roaring-landmask,
   minus ``waterways.toml``);
@@ -85,10 +85,12 @@ def main(argv=None) -> int:
     parser.add_argument("regions", nargs="+", help="region names under networks/")
     parser.add_argument("--only", nargs="+", choices=STEPS, default=list(STEPS))
     parser.add_argument("--force", action="store_true", help="rebuild roads even if up to date")
+    parser.add_argument("--networks-dir", default=str(DEFAULT_NETWORKS_DIR),
+                        help="the folder holding the regions (default: the project's networks/)")
     args = parser.parse_args(argv)
     try:
         for name in args.regions:
-            region = load_region(name, DEFAULT_NETWORKS_DIR)
+            region = load_region(name, args.networks_dir)
             for step in STEPS:
                 if step not in args.only:
                     continue

@@ -81,6 +81,9 @@ def get_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = get_parser().parse_args(argv)
     from atnp_sumo.lifetime import StopRequest
+    from atnp_sumo.run_command import warn_of_mixed_sumo
+
+    warn_of_mixed_sumo()
 
     with StopRequest().installed() as stop:
         return _main(args, stop)

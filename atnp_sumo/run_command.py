@@ -136,12 +136,22 @@ def main(argv=None) -> int:
 
     die_with_parent()  # started by a sweep: go when it goes
     args = get_parser().parse_args(argv)
+    warn_of_mixed_sumo()
     from atnp_sumo.lifetime import StopRequest
 
     # Signals are caught from here (as a command: from its first line to its exit): before
     # the run, which then stops before its first step, and during it.
     with StopRequest().installed():
         return _main(args)
+
+
+def warn_of_mixed_sumo() -> None:
+    """One line on stderr, once per process, when the SUMO packages are of different releases."""
+    from atnp_sumo.sumo.release import release_warning
+
+    line = release_warning()
+    if line:
+        print(line, file=sys.stderr)
 
 
 def _main(args) -> int:

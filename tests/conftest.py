@@ -3,7 +3,6 @@ from pathlib import Path
 import pytest
 
 PROJECT = Path(__file__).resolve().parents[1]
-SHARED = PROJECT.parent / "shared"
 
 
 def pytest_addoption(parser):
@@ -23,14 +22,6 @@ def pytest_collection_modifyitems(config, items):
 @pytest.fixture(scope="session")
 def project_dir() -> Path:
     return PROJECT
-
-
-@pytest.fixture(scope="session")
-def shared_data() -> Path:
-    data = SHARED / "data"
-    if not data.is_dir():
-        pytest.skip("../shared/data is absent (a fresh clone has no shared data)")
-    return data
 
 
 @pytest.fixture(scope="session")

@@ -13,7 +13,10 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "atnp_sumo"
 #: the core modules, and the package's own metadata (``__version__``, ``__file__``)
 CORE = {"errors", "files", "lifetime", "config", "__version__"}
-COMMANDS = {"run", "scenario", "sweep", "report", "plot", "replay", "build", "api", "__init__"}
+COMMANDS = {"run", "run_command", "scenario", "sweep", "report", "plot", "replay", "build", "api",
+            "__init__"}
+#: the top-level names of SUMO's Python packages, which only atnp_sumo.sumo may import
+SUMO_PACKAGES = {"libsumo", "traci", "sumolib", "sumo", "sumo_data"}
 #: package -> the packages it may import (besides itself)
 ALLOWED = {
     "core": {"core"},
@@ -96,14 +99,53 @@ def test_the_import_parser_resolves_submodules(tmp_path):
     assert package_of("atnp_sumo.__version__") == "core"
 
 
-@pytest.mark.parametrize("module,path", list(source_modules()), ids=lambda v: str(v))
+def layered_modules():
+    """The modules of the layered packages (the command lines and the API may use any)."""
+    return [(m, p) for m, p in source_modules() if package_of(m) != "commands"]
+
+
+def test_the_layers_and_the_commands_are_both_there():
+    layered = {m for m, _ in layered_modules()}
+    commands = {m for m, _ in source_modules()} - layered
+    assert "atnp_sumo.air.sim" in layered and "atnp_sumo.sumo.session" in layered
+    assert {"atnp_sumo", "atnp_sumo.run", "atnp_sumo.run_command", "atnp_sumo.api"} <= commands
+
+
+@pytest.mark.parametrize("module,path", layered_modules(), ids=lambda v: str(v))
 def test_imports_point_down_the_layers(module, path):
     mine = package_of(module)
-    if mine == "commands":
-        return  # the command lines and the API may use any package
     allowed = ALLOWED[mine] | {mine}
     wrong = sorted(m for m in imported_modules(path) if package_of(m) not in allowed)
     assert not wrong, f"{module} ({mine}) imports {wrong}; {mine} may import {sorted(allowed)}"
+
+
+def imported_top_names(path: Path) -> set[str]:
+    """The top-level package of every absolute import in a file, at the top or in a function."""
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.Import):
+            names |= {a.name.split(".")[0] for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module.split(".")[0])
+    return names
+
+
+def test_the_import_scanner_sees_imports_inside_functions(tmp_path):
+    probe = tmp_path / "probe.py"
+    probe.write_text("import numpy as np\ndef f():\n    import libsumo\n"
+                     "    from traci import exceptions\n")
+    assert imported_top_names(probe) == {"numpy", "libsumo", "traci"}
+
+
+@pytest.mark.parametrize("module,path", list(source_modules()), ids=lambda v: str(v))
+def test_only_the_sumo_package_touches_sumo(module, path):
+    """libsumo, TraCI and sumolib are imported in atnp_sumo.sumo and nowhere else, the command
+    lines included, so the rest is tested without SUMO."""
+    used = imported_top_names(path) & SUMO_PACKAGES
+    if module == "atnp_sumo.sumo" or module.startswith("atnp_sumo.sumo."):
+        assert used <= SUMO_PACKAGES
+    else:
+        assert not used, f"{module} imports {sorted(used)}: only atnp_sumo.sumo may"
 
 
 def test_every_package_says_what_it_owns_and_may_import():
@@ -123,11 +165,13 @@ def test_the_command_lines_answer_help(command):
 
 def test_run_is_the_api_whichever_import_comes_first():
     code = """
-import atnp_sumo.run as cli
+import atnp_sumo.run_command as cli
 from atnp_sumo import load_scenario, run
 import atnp_sumo.api
-assert run is cli and callable(run) and callable(cli.main)
+assert run is atnp_sumo.api.run and callable(cli.main)
 assert load_scenario is atnp_sumo.api.load_scenario
+import atnp_sumo.run as entry  # the entry point: the command's names are read through it
+assert entry.main is cli.main and entry.get_parser is cli.get_parser
 print("ok")
 """
     for first in ("", "from atnp_sumo import run\n"):

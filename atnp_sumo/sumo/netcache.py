@@ -9,7 +9,10 @@ just means no cache.
 from __future__ import annotations
 
 import hashlib
+import os
+import tempfile
 import xml.etree.ElementTree as ET
+import zipfile
 import zlib
 from collections.abc import Callable
 from pathlib import Path
@@ -34,7 +37,7 @@ def cached_arrays(net_path: Path, kind: str, query: str,
             with np.load(cache, allow_pickle=False) as data:
                 if str(data["key"]) == key:
                     return {name: data[name] for name in data.files if name != "key"}
-        except (OSError, KeyError, ValueError):
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
             pass  # rebuilt below
     try:
         arrays = build()
@@ -43,12 +46,18 @@ def cached_arrays(net_path: Path, kind: str, query: str,
         detail = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise InputError(f"not a readable SUMO network ({detail}); rebuild it: python -m "
                          "atnp_sumo.build REGION", file=net_path) from None
-    tmp = cache.with_name(f".{cache.name}.tmp.npz")
+    # a temporary file of this writer's own: processes building the same cache at once (two
+    # test workers, two runs of a sweep) each rename a whole file over it, never half of one
+    tmp = None
     try:
-        np.savez_compressed(tmp, key=key, **arrays)
+        fd, name = tempfile.mkstemp(dir=cache.parent, prefix=f".{cache.name}.", suffix=".tmp")
+        tmp = Path(name)
+        with os.fdopen(fd, "wb") as out:
+            np.savez_compressed(out, key=key, **arrays)
         tmp.replace(cache)
     except OSError:
-        tmp.unlink(missing_ok=True)
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
     return arrays
 
 

@@ -75,7 +75,10 @@ def run_in_process(module: str, argv: list) -> tuple[int, str, str]:
     returns (exit code, stdout, stderr). A traceback escaping main() fails the test."""
     import importlib
 
-    main = importlib.import_module(f"atnp_sumo.{module}").main
+    # the run command's code is in run_command (importing atnp_sumo.run would bind that module
+    # over the package's run, the API's function, in this process)
+    name = {"run": "run_command"}.get(module, module)
+    main = importlib.import_module(f"atnp_sumo.{name}").main
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:
