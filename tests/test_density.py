@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -444,17 +443,17 @@ def test_bad_inputs_are_rejected():
         density_grids(w, 0, 3, 500.0, (0.0, -1.0, 0.0, 1.0))
 
 
-def test_300_agents_4_levels_is_fast():
-    # The bench target is a median of 50 ms; this guards against a gross regression only.
+def test_300_agents_4_levels_choose_a_level_for_every_departing_agent():
+    # (its speed is bench/bench_density.py's: no timed test)
     w, departing = random_world(np.random.default_rng(2), n=300, levels=4,
                                 departing_share=0.3)
-    policy = DensityLevel()
-    times = []
-    for _ in range(5):
-        start = time.perf_counter()
-        policy.choose(w, departing)
-        times.append(time.perf_counter() - start)
-    assert np.median(times) < 0.25
+    assert len(departing) > 50
+    chosen = DensityLevel().choose(w, departing)
+    assert chosen.shape == departing.shape
+    assert np.all((chosen >= -1) & (chosen < 4))  # a level, or -1: held on the ground
+    assert len(np.unique(chosen[chosen >= 0])) > 1  # a crowd is spread over the levels
+    # at this size too, the compiled engine chooses what the dense numpy reference does
+    assert np.array_equal(chosen, DensityLevel(engine="reference").choose(w, departing))
 
 
 # ----------------------------------------------------------------------------------------------

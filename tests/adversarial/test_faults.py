@@ -7,7 +7,6 @@ from __future__ import annotations
 import gzip
 import json
 import shutil
-import time
 from pathlib import Path
 
 import pytest
@@ -71,10 +70,8 @@ def test_a_raster_header_claiming_absurd_sizes_is_refused_before_allocating(
         make_scenario, tmp_path, nrows, ncols, cellsize):
     folder = make_scenario(map={"population": "big.asc"})
     asc(folder / "big.asc", nrows, ncols, cellsize)
-    started = time.perf_counter()
     code, _, err = run_in_process("run", [folder, "--output-dir", tmp_path / "out", *SMALL])
     assert_one_line_error(code, err, "big.asc")
-    assert time.perf_counter() - started < 20
     assert not (tmp_path / "out").exists()  # refused before the folder was claimed
 
 

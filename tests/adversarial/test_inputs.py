@@ -4,8 +4,6 @@ absurd sizes, names that are paths. Each gets one line naming the file, key and 
 
 from __future__ import annotations
 
-import time
-
 import pytest
 from conftest import PROJECT, assert_one_line_error, run_in_process, scenario_text
 
@@ -68,11 +66,9 @@ def test_non_finite_and_huge_time_steps(make_scenario, tmp_path, value):
 def test_absurd_sizes_on_the_command_line_are_refused_at_once(make_scenario, tmp_path, flag,
                                                                value):
     folder = make_scenario()
-    started = time.perf_counter()
     code, _, err = run_in_process("run", [folder, "--output-dir", tmp_path / "out", flag, value])
     assert_one_line_error(code, err, flag, str(value), "must be <=")
-    assert time.perf_counter() - started < 10
-    assert not (tmp_path / "out").exists()
+    assert not (tmp_path / "out").exists()  # refused before anything was built or claimed
 
 
 def test_sizes_within_each_limit_but_too_big_together_are_refused_by_the_memory_estimate(

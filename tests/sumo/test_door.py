@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from processes import XVFB, xvfb_prefix
 
 PROJECT = Path(__file__).resolve().parents[2]
 SMALL = ("--trips", "door-to-door", "--agents", 6, "--vertiports", 5, "--passengers", 24,
@@ -335,16 +336,15 @@ def test_plain_sumo_on_a_door_runs_sumocfg_plays_every_leg(door_run, tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(shutil.which("xvfb-run") is None,
-                    reason="xvfb-run is not installed (Debian: apt-get install xvfb; .ci/run "
-                           "installs it)")
+@pytest.mark.skipif(XVFB is None, reason="xvfb-run is not installed (Debian: apt-get install "
+                                         "xvfb; .ci/run installs it)")
 def test_sumo_gui_replays_the_door_legs_through_traci(door_run, tmp_path):
     """sumo-gui is driven through TraCI, not libsumo: the same legs, the same persons."""
     import os
     import subprocess
     import sys
 
-    done = subprocess.run(["xvfb-run", "-a", sys.executable, "-m", "atnp_sumo.replay",
+    done = subprocess.run([*xvfb_prefix(), sys.executable, "-m", "atnp_sumo.replay",
                            str(door_run), "--end", "1500", "--output-dir", str(tmp_path)],
                           capture_output=True, text=True, timeout=600, cwd=PROJECT,
                           env={**os.environ, "PYTHONPATH": str(PROJECT)})

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from processes import XVFB, descendants_running, xvfb_prefix
 
 from atnp_sumo import replay as replay_cli
 from atnp_sumo.output.airstates import (
@@ -30,7 +31,6 @@ from atnp_sumo.output.airstates import (
 
 PROJECT = Path(__file__).resolve().parents[2]
 SMALL_RUN = ("--agents", 10, "--vertiports", 6, "--passengers", 30, "--seed", 3, "--quiet")
-XVFB = shutil.which("xvfb-run")
 needs_xvfb = pytest.mark.skipif(XVFB is None, reason="xvfb-run is not installed (Debian: "
                                 "apt-get install xvfb; .ci/run installs it)")
 
@@ -374,7 +374,7 @@ print(json.dumps(r.view))
 def under_xvfb(*argv, timeout=300):
     env = dict(os.environ)
     env["PYTHONPATH"] = str(PROJECT)
-    return subprocess.run([XVFB, "-a", "-s", "-screen 0 1400x1100x24", *argv],
+    return subprocess.run([*xvfb_prefix(), *argv],
                           capture_output=True, text=True, timeout=timeout, cwd=PROJECT, env=env)
 
 
@@ -522,13 +522,27 @@ class FakeConn:
             "getNetBoundary": staticmethod(lambda: ((0.0, 0.0), (40000.0, 40000.0)))})()
 
 
-def test_a_replay_from_its_begin_draws_every_taxi_where_it_is_then(run_dir):
+def conflict_log(path: Path, encounters: list[tuple[float, str]]) -> Path:
+    """A conflicts.csv of the run's format holding ``encounters`` (time, kind), in the order
+    given, each at its own place."""
+    lines = ["time_s,kind,agent_a,agent_b,distance_m,level,x_m,y_m,lon,lat"]
+    for k, (t, kind) in enumerate(encounters):
+        lines.append(f"{t:.2f},{kind},air0,air1,{120.0 if kind == 'nmac' else 800.0:.2f},0,"
+                     f"{1000.0 + 100 * k:.2f},{2000.0:.2f},-74.000000,40.700000")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def flash_marks(conn) -> list[str]:
+    return sorted(p for p in conn.poi.pois if p.startswith(("los:", "nmac:")))
+
+
+def test_a_replay_from_its_begin_draws_every_taxi_where_it_is_then(run_dir, tmp_path):
     """Taxis that flew and landed before --begin are drawn where they landed, and only the
     encounters of the last 30 s before it are flashed."""
     from atnp_sumo.sumo.airview import AirMirror
     from atnp_sumo.sumo.replay import _draw, _Flashes
 
-    conflicts = run_dir / "conflicts.csv"
     playback = AirPlayback(run_dir)
     playback.at(0.0)
     start = np.column_stack([playback.x, playback.y])
@@ -541,43 +555,41 @@ def test_a_replay_from_its_begin_draws_every_taxi_where_it_is_then(run_dir):
         if away.any():
             break
     assert away.any()
+    # encounters over before begin, on at begin, and after it, written out of time order
+    # (a log is written pair by pair within a step)
+    log_path = conflict_log(tmp_path / "conflicts.csv", [
+        (begin - 5.0, "nmac"), (begin - 40.0, "los"), (begin + 10.0, "los"),
+        (begin - 20.0, "los"), (begin - 30.0, "los")])
     conn = FakeConn()
     mirror = AirMirror(conn, playback.ids, playback.x, playback.y)
-    flashes = _Flashes(conflicts, hold_s=30.0)
+    flashes = _Flashes(log_path, hold_s=30.0)
     _draw(mirror, playback, flashes, begin)
     for k, aid in enumerate(playback.ids):
         poi = conn.poi.pois[aid]
         assert (poi["x"], poi["y"]) == (playback.x[k], playback.y[k]), aid
         assert poi["colour"] == STATE_COLOURS[playback.state[k]]
-    log = flashes.log
-    recent = int(np.sum((log["time_s"] > begin - 30.0) & (log["time_s"] <= begin)))
-    drawn = [p for p in conn.poi.pois if p.startswith(("los:", "nmac:"))]
-    assert len(drawn) == recent
-    # a log written pair by pair is played in time order all the same
-    assert np.all(np.diff(log["time_s"]) >= 0)
+    # the two of the last 30 s (the one 30 s before has just ended), of their own kinds
+    marks = flash_marks(conn)
+    assert len(marks) == 2 and {m.split(":")[0] for m in marks} == {"los", "nmac"}
+    assert np.all(np.diff(flashes.log["time_s"]) >= 0)  # played in time order all the same
 
 
-def test_the_first_picture_flashes_only_the_encounters_still_on(run_dir):
+def test_the_first_picture_flashes_only_the_encounters_still_on(run_dir, tmp_path):
     from atnp_sumo.sumo.airview import AirMirror
     from atnp_sumo.sumo.replay import _draw, _Flashes
 
-    flashes = _Flashes(run_dir / "conflicts.csv", hold_s=30.0)
-    times = flashes.log["time_s"]
-    if len(times) < 2:
-        pytest.skip("the small run had fewer than two encounters")
-    begin = float(times[1]) + 10.0  # the second encounter is on, the first maybe over
+    flashes = _Flashes(conflict_log(tmp_path / "conflicts.csv", [
+        (100.0, "los"), (110.0, "nmac"), (125.0, "los"), (300.0, "los")]), hold_s=30.0)
+    assert len(flashes.log["time_s"]) == 4
     playback = AirPlayback(run_dir)
     playback.at(0.0)
     conn = FakeConn()
     mirror = AirMirror(conn, playback.ids, playback.x, playback.y)
-    _draw(mirror, playback, flashes, begin)
-    on = int(np.sum((times > begin - 30.0) & (times <= begin)))
-    assert on >= 1
-    assert len([p for p in conn.poi.pois if p.startswith(("los:", "nmac:"))]) == on
-    # 30 s after the last of them, every mark is gone
-    _draw(mirror, playback, flashes, float(times[times <= begin].max()) + 30.0)
-    later = int(np.sum((times > begin) & (times <= float(times[times <= begin].max()) + 30.0)))
-    assert len([p for p in conn.poi.pois if p.startswith(("los:", "nmac:"))]) == later
+    _draw(mirror, playback, flashes, 120.0)  # the first two are on, the others to come
+    assert flash_marks(conn) == ["los:0", "nmac:1"]
+    # at 140 s the first two are over (30 s each) and the third is on
+    _draw(mirror, playback, flashes, 140.0)
+    assert flash_marks(conn) == ["los:2"]
 
 
 @pytest.mark.slow
@@ -587,9 +599,8 @@ def test_closing_the_window_ends_the_replay_in_one_line(run_dir, tmp_path):
 
     env = dict(os.environ)
     env["PYTHONPATH"] = str(PROJECT)
-    proc = subprocess.Popen([XVFB, "-a", "-s", "-screen 0 1400x1100x24", sys.executable, "-m",
-                             "atnp_sumo.replay", str(run_dir), "--delay", "5", "--output-dir",
-                             str(tmp_path)],
+    proc = subprocess.Popen([*xvfb_prefix(), sys.executable, "-m", "atnp_sumo.replay",
+                             str(run_dir), "--delay", "5", "--output-dir", str(tmp_path)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             cwd=PROJECT, env=env)
     deadline = time.monotonic() + 60
@@ -597,10 +608,8 @@ def test_closing_the_window_ends_the_replay_in_one_line(run_dir, tmp_path):
     while not gui and time.monotonic() < deadline:
         time.sleep(0.2)
         if (tmp_path / "replay-sumo-messages.log").exists():
-            # this replay's sumo-gui: the one started on this run's configuration
-            found = subprocess.run(["pgrep", "-f", f"sumo-gui -c {run_dir / 'nyc.sumocfg'}"],
-                                   capture_output=True, text=True)
-            gui = [int(p) for p in found.stdout.split()]
+            # this replay's sumo-gui: below the xvfb-run this test started, never another's
+            gui = [p.pid for p in descendants_running(proc.pid, "sumo-gui", "-c")]
     assert gui, "sumo-gui did not start"
     time.sleep(4.0)  # connected and well into the replay (5 ms a step: 40 s in all)
     for pid in gui:

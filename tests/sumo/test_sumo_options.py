@@ -55,9 +55,15 @@ def test_options_from_the_scenario_and_the_command_line_reach_sumo(optioned_run)
     # (SUMO 1.28's own summary_file.xsd does not load: it names an undefined type, so the
     # summary is read, not validated)
     steps = ET.parse(optioned_run / "sumo-summary.xml").getroot().findall("step")
-    assert steps and max(int(s.get("ended")) for s in steps) >= 0
-    persons = ET.parse(optioned_run / "sumo-persons.xml").getroot().findall("step")
     summary = json.loads((optioned_run / "summary.json").read_text())
+    # SUMO's summary of the run it did: one step per SUMO step from 0 to where the run
+    # stopped it, its 4 taxis loaded and in service (taxis stay on the road to the end)
+    times = [float(s.get("time")) for s in steps]
+    assert times[0] == 0.0 and times == sorted(times) and len(set(times)) == len(times)
+    assert times[-1] == pytest.approx(summary["sim_time_s"], abs=10.0)
+    assert {int(s.get("loaded")) for s in steps[-5:]} == {4}
+    assert int(steps[-1].get("running")) == 4
+    persons = ET.parse(optioned_run / "sumo-persons.xml").getroot().findall("step")
     arrived = max(int(s.get("arrived")) for s in persons)  # SUMO's count of persons done
     assert arrived == summary["ground"]["passengers_delivered"]
     assert {"sumo-summary.xml", "sumo-persons.xml"} <= set(summary["files"])

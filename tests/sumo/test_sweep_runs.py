@@ -10,7 +10,8 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
+import psutil
+from processes import descendants_running
 
 PROJECT = Path(__file__).resolve().parents[2]
 TINY = """
@@ -50,20 +51,11 @@ def results(directory: Path) -> dict[str, dict]:
         return {row["run_id"]: row for row in csv.DictReader(f)}
 
 
-def run_pids(marker: str) -> list[int]:
-    """Processes of ``python -m atnp_sumo.run`` whose command line holds ``marker``."""
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            command = (entry / "cmdline").read_bytes().split(b"\0")
-        except OSError:
-            continue
-        text = b" ".join(command).decode(errors="replace")
-        if "atnp_sumo.run" in text and marker in text:
-            pids.append(int(entry.name))
-    return pids
+def run_pids(sweep: subprocess.Popen, marker: str) -> list[int]:
+    """The ``python -m atnp_sumo.run`` processes this sweep started (its descendants: through
+    the local pool or Dask's nanny and worker) whose command line holds ``marker``; never a
+    process of another test or another job on the host."""
+    return [p.pid for p in descendants_running(sweep.pid, "atnp_sumo.run", marker)]
 
 
 def wait_for(condition, timeout: float = 120.0) -> None:
@@ -115,16 +107,16 @@ def test_a_run_that_fails_is_recorded_with_its_own_error(tmp_path):
     assert "failed nowhere.tif" in done.stdout
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_a_killed_run_is_recorded_the_others_go_on_and_a_rerun_resumes(tmp_path):
     # the second run has far more passengers than it can serve quickly: it is the one killed
     path = sweep_file(tmp_path, '[[block]]\n"demand.passengers" = [12, 100000, 15]\n')
     out = tmp_path / "out"
     proc = start_sweep(path, "--workers", 2, "--output-dir", out)
-    wait_for(lambda: run_pids("passengers100000"))
+    wait_for(lambda: run_pids(proc, "passengers100000"))
     time.sleep(1.0)
-    for pid in run_pids("passengers100000"):
-        os.kill(pid, signal.SIGKILL)
+    killed = run_pids(proc, "passengers100000")
+    assert len(killed) == 1
+    os.kill(killed[0], signal.SIGKILL)
     stdout, stderr = proc.communicate(timeout=600)
     assert proc.returncode == 1, stderr  # a run failed; the sweep itself finished
     rows = results(out)
@@ -149,7 +141,7 @@ def test_ctrl_c_stops_the_runs_in_flight_keeps_the_table_and_a_rerun_finishes(tm
     out = tmp_path / "out"
     proc = start_sweep(path, "--workers", 2, "--output-dir", out)
     trips = out / "passengers100000" / "air-tripinfo.xml"
-    wait_for(lambda: bool(run_pids("passengers100000"))
+    wait_for(lambda: bool(run_pids(proc, "passengers100000"))
              and (out / "passengers12" / "summary.json").exists()
              and trips.exists() and "<personinfo" in trips.read_text())  # it is stepping
     proc.send_signal(signal.SIGINT)
@@ -166,33 +158,32 @@ def test_ctrl_c_stops_the_runs_in_flight_keeps_the_table_and_a_rerun_finishes(tm
     assert "2 runs, 1 already done, 1 to run" in done.stdout
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_a_dask_worker_killed_mid_run_loses_nothing(tmp_path):
     """Dask gives the task of a dead worker to another one; the run's child process dies with
     its worker instead of writing on as an orphan."""
     path = sweep_file(tmp_path, '[[block]]\n"demand.passengers" = [12, 40]\n')
     out = tmp_path / "out"
     proc = start_sweep(path, "--dask-local", 2, "--output-dir", out)
-    wait_for(lambda: run_pids("passengers40"))
-    run_pid = run_pids("passengers40")[0]
-    worker = int(Path(f"/proc/{run_pid}/stat").read_text().split(")")[1].split()[1])
+    wait_for(lambda: run_pids(proc, "passengers40"))
+    run_pid = run_pids(proc, "passengers40")[0]
+    worker = psutil.Process(run_pid).ppid()  # the Dask worker running it
+    assert worker != proc.pid
     os.kill(worker, signal.SIGKILL)
     stdout, stderr = proc.communicate(timeout=600)
     assert proc.returncode == 0, stderr
     rows = results(out)
     assert rows["passengers40"]["status"] == "ok"
     assert rows["passengers40"]["air.passengers_delivered"] == "40"
-    wait_for(lambda: not Path(f"/proc/{run_pid}").exists(), timeout=30)
+    wait_for(lambda: not psutil.pid_exists(run_pid), timeout=30)
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_ctrl_c_on_dask_stops_the_running_runs_too(tmp_path):
     """Dask cannot cancel a running task; the sweep sets an event the task watches instead."""
     path = sweep_file(tmp_path, '[[block]]\n"demand.passengers" = [100000, 12]\n')
     out = tmp_path / "out"
     proc = start_sweep(path, "--dask-local", 2, "--output-dir", out)
-    wait_for(lambda: bool(run_pids("passengers100000")))
-    run_pid = run_pids("passengers100000")[0]
+    wait_for(lambda: bool(run_pids(proc, "passengers100000")))
+    run_pid = run_pids(proc, "passengers100000")[0]
     # Stop it once it is stepping (a passenger delivered), not while it is still starting up:
     # stopped before its first step, a run writes no summary.
     trips = out / "passengers100000" / "air-tripinfo.xml"
@@ -204,4 +195,4 @@ def test_ctrl_c_on_dask_stops_the_running_runs_too(tmp_path):
     assert rows["passengers100000"]["status"] == "interrupted"
     assert rows["passengers100000"]["error"] == "stopped with the sweep"
     assert '"interrupted": true' in (out / "passengers100000" / "summary.json").read_text()
-    wait_for(lambda: not Path(f"/proc/{run_pid}").exists(), timeout=30)
+    wait_for(lambda: not psutil.pid_exists(run_pid), timeout=30)
