@@ -27,6 +27,14 @@ def test_ci_runs_the_readme_test_command():
     assert match and match.group(1) == readme_commands()[1]
 
 
+def test_the_test_command_runs_every_test_on_every_core():
+    words = readme_commands()[1].split("pytest", 1)[1].split()
+    assert "--runslow" in words  # the slow tests too: nothing is left out of CI
+    assert words[words.index("-n") + 1] == "auto"  # pytest-xdist, one worker per core
+    # a file's tests on one worker: its module fixtures (a SUMO run each) are made once
+    assert words[words.index("--dist") + 1] == "loadfile"
+
+
 def test_the_air_core_imports_and_runs_without_sumo():
     # A child process where importing any SUMO module fails and SUMO_HOME is unset.
     code = """

@@ -131,9 +131,12 @@ def test_unusable_output_folders(tmp_path, kind):
     elif kind == "a file's child":
         (tmp_path / "f").write_text("x")
         target = tmp_path / "f" / "out"
+    elif os.geteuid() == 0:
+        # root writes into a folder whatever its mode (CI runs as root): sysfs takes no new
+        # file from anyone
+        target = Path("/sys/kernel")
+        assert target.is_dir()
     else:
-        if os.geteuid() == 0:
-            pytest.skip("root writes into read-only folders")
         target.mkdir()
         target.chmod(0o500)
     code, _, err = run_in_process("run", [NYC, "--output-dir", target, *SMALL])

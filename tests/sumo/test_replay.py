@@ -594,13 +594,23 @@ def test_the_first_picture_flashes_only_the_encounters_still_on(run_dir, tmp_pat
 
 @pytest.mark.slow
 @needs_xvfb
+def wait_until(condition, timeout: float) -> None:
+    import time
+
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, "timed out waiting"
+        time.sleep(0.1)
+
+
 def test_closing_the_window_ends_the_replay_in_one_line(run_dir, tmp_path):
     import time
 
     env = dict(os.environ)
     env["PYTHONPATH"] = str(PROJECT)
     proc = subprocess.Popen([*xvfb_prefix(), sys.executable, "-m", "atnp_sumo.replay",
-                             str(run_dir), "--delay", "5", "--output-dir", str(tmp_path)],
+                             str(run_dir), "--delay", "5", "--output-dir", str(tmp_path),
+                             "--sumo-option", "summary-output=sumo-summary.xml"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             cwd=PROJECT, env=env)
     deadline = time.monotonic() + 60
@@ -611,7 +621,10 @@ def test_closing_the_window_ends_the_replay_in_one_line(run_dir, tmp_path):
             # this replay's sumo-gui: below the xvfb-run this test started, never another's
             gui = [p.pid for p in descendants_running(proc.pid, "sumo-gui", "-c")]
     assert gui, "sumo-gui did not start"
-    time.sleep(4.0)  # connected and well into the replay (5 ms a step: 40 s in all)
+    # well into the replay (however long a loaded machine takes to open the window): SUMO's
+    # summary of the replay has many steps (5 ms a step: 40 s in all)
+    steps = tmp_path / "replay-sumo-summary.xml"
+    wait_until(lambda: steps.exists() and steps.read_text().count("<step ") > 50, timeout=300)
     for pid in gui:
         with contextlib.suppress(ProcessLookupError):
             os.kill(pid, signal.SIGKILL)  # the window goes, as when a user closes it
@@ -629,3 +642,68 @@ def test_the_documented_playback_example_runs(run_dir, capsys):
     lines = capsys.readouterr().out.splitlines()
     assert lines and all(line.endswith("taxis carry a passenger") for line in lines)
     assert any(int(line.split()[1]) > 0 for line in lines)
+
+
+# ------------------------------------------------------------------ replay's flags
+
+
+def test_sumo_interface_traci_replays_through_a_sumo_of_its_own_with_the_same_result(run_dir,
+                                                                                     tmp_path):
+    """``--sumo-interface traci`` drives a ``sumo`` child over TraCI (seen below this test's
+    process while the replay runs); ``libsumo`` runs SUMO in the replay's process. SUMO's
+    ground side comes out the same either way."""
+    import time
+
+    outs = {}
+    for interface in ("traci", "libsumo"):
+        out = outs[interface] = tmp_path / interface
+        out.mkdir()
+        env = {**os.environ, "PYTHONPATH": str(PROJECT)}
+        proc = subprocess.Popen([sys.executable, "-m", "atnp_sumo.replay", str(run_dir),
+                                 "--headless", "--end", "300", "--sumo-interface", interface,
+                                 "--output-dir", str(out)], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, cwd=PROJECT, env=env)
+        over_traci = False
+        while proc.poll() is None:
+            over_traci |= bool(descendants_running(proc.pid, "--remote-port"))
+            time.sleep(0.02)
+        _, err = proc.communicate(timeout=300)
+        assert proc.returncode == 0, err
+        assert over_traci == (interface == "traci")
+    assert body(outs["traci"] / "replay-ground-tripinfo.xml") == body(
+        outs["libsumo"] / "replay-ground-tripinfo.xml")
+
+
+def test_sumo_interface_traci_is_refused_when_traci_would_load_libsumo(run_dir):
+    done = command("replay", run_dir, "--headless", "--sumo-interface", "traci",
+                   env_extra={"LIBSUMO_AS_TRACI": "1"})
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "LIBSUMO_AS_TRACI" in lines[0], done.stderr
+
+
+@pytest.mark.parametrize("size", ["50x50", "800", "wide", "20000x600"])
+def test_a_window_size_out_of_range_is_one_line_and_exit_2(run_dir, size):
+    done = command("replay", run_dir, "--window-size", size)
+    assert done.returncode == 2
+    assert "--window-size" in done.stderr and "WIDTHxHEIGHT" in done.stderr
+    assert "Traceback" not in done.stderr
+
+
+@needs_xvfb
+def test_the_window_size_sets_the_size_of_sumo_gui_and_its_screenshot(run_dir, tmp_path):
+    import matplotlib.image as mpimg
+
+    sizes = {}
+    for window in ("1200x900", "700x500"):
+        shot = tmp_path / f"{window}.png"
+        done = under_xvfb(sys.executable, "-m", "atnp_sumo.replay", str(run_dir), "--end", "30",
+                          "--window-size", window, "--screenshot", str(shot),
+                          "--output-dir", str(tmp_path))
+        assert done.returncode == 0, done.stderr[-2000:]
+        sizes[window] = mpimg.imread(shot).shape[1::-1]  # (width, height) of the view
+    # the view is the window less its menus and panels: within it, and smaller with it
+    for window, (w, h) in sizes.items():
+        width, height = map(int, window.split("x"))
+        assert 0.5 * width < w <= width and 0.5 * height < h <= height, (window, w, h)
+    assert sizes["700x500"][0] < sizes["1200x900"][0]

@@ -202,3 +202,21 @@ def test_default_scenarios_run_to_completion_with_the_proposed_controller(tmp_pa
     assert s["air"]["passengers_delivered"] == 10 * s["config"]["air.agents"]
     assert s["air"]["nmac_events"] <= 2
     assert xsd_errors(tmp_path / "air-tripinfo.xml", "tripinfo_file.xsd") == []
+
+
+def test_without_output_dir_a_run_goes_to_output_name_and_the_next_beside_it(tmp_path):
+    """The default folder: ``output/nyc`` under the working folder, then ``output/nyc-2``, and
+    the first run's files are left as they were."""
+    scenario = PROJECT / "scenarios" / "nyc"
+    runs = []
+    for _ in range(2):
+        done = subprocess.run([sys.executable, "-m", "atnp_sumo.run", str(scenario),
+                               *map(str, SMALL)],
+                              cwd=tmp_path, capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr
+        runs.append({p.name: p.read_bytes() for p in (tmp_path / "output").rglob("*")
+                     if p.is_file() and p.parent.name == "nyc"})
+    assert sorted(p.name for p in (tmp_path / "output").iterdir()) == ["nyc", "nyc-2"]
+    assert runs[1] == runs[0]  # the second run did not touch the first one's folder
+    for name in ("nyc", "nyc-2"):
+        assert summary(tmp_path / "output" / name)["status"] == "complete"

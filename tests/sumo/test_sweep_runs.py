@@ -196,3 +196,31 @@ def test_ctrl_c_on_dask_stops_the_running_runs_too(tmp_path):
     assert rows["passengers100000"]["error"] == "stopped with the sweep"
     assert '"interrupted": true' in (out / "passengers100000" / "summary.json").read_text()
     wait_for(lambda: not psutil.pid_exists(run_pid), timeout=30)
+
+
+def test_a_sweep_on_a_running_scheduler_with_its_seeds_from_the_command_line(tmp_path):
+    """``--scheduler`` sends the runs to a cluster already running (here one in this test's
+    process), ``--seeds 2`` replaces the file's seeds, and ``--quiet`` prints nothing."""
+    from distributed import Client, LocalCluster, get_task_stream
+
+    path = sweep_file(tmp_path, '[[block]]\n"demand.passengers" = 12\n', top="seeds = [7]\n")
+    out = tmp_path / "out"
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, protocol="tcp",
+                      host="127.0.0.1", scheduler_port=0, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        with get_task_stream(client) as stream:  # its record is read when the block ends
+            done = sweep(path, "--scheduler", cluster.scheduler_address, "--seeds", 2,
+                         "--quiet", "--output-dir", out)
+        assert done.returncode == 0, done.stderr
+        ran = sorted(str(task["key"]) for task in stream.data
+                     if str(task["key"]).startswith("atnp-"))
+    assert done.stdout == "" and done.stderr == ""
+    assert [key.rsplit("-", 1)[1] for key in ran] == ["seed1", "seed2"]  # on that cluster
+    rows = results(out)
+    assert sorted(rows) == ["seed1", "seed2"]
+    assert {row["seed"] for row in rows.values()} == {"1", "2"}
+    assert all(row["status"] == "ok" and row["air.passengers_delivered"] == "12"
+               for row in rows.values())
+    # the same again without --quiet says what it found, and runs nothing
+    again = sweep(path, "--seeds", 2, "--output-dir", out)
+    assert again.returncode == 0 and "2 runs, 2 already done, 0 to run" in again.stdout
