@@ -10,6 +10,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
+from sumo_release import AGGREGATED_WARNINGS, TELEPORT_WARNING
 
 from atnp_sumo.output.tripmetrics import tripinfo_metrics
 
@@ -387,9 +388,7 @@ def test_sumo_warnings_are_counted(tmp_path):
     assert count_warnings(log) == 2
     assert count_warnings(tmp_path / "missing.log") == 0
     # past --aggregate-warnings, SUMO prints one total line for the rest of a kind
-    log.write_text("Warning: Teleporting vehicle 'a'; waited too long, lane='x', time=3.\n"
-                   "Warning: Teleporting vehicle 'b'; waited too long, lane='y', time=9.\n"
-                   "Warning: Another kind.\n"
-                   "Warning: 7 total messages of type: Teleporting vehicle '%'; waited too "
-                   "long, lane='%', time=%.\n")
+    log.write_text(TELEPORT_WARNING.format(vehicle="a", lane="x", time=3) + "\n"
+                   + TELEPORT_WARNING.format(vehicle="b", lane="y", time=9) + "\n"
+                   "Warning: Another kind.\n" + AGGREGATED_WARNINGS.format(count=7) + "\n")
     assert count_warnings(log) == 7 + 1

@@ -8,6 +8,7 @@ import json
 import xml.etree.ElementTree as ET
 
 import pytest
+from sumo_release import without_undeclared
 
 SMALL = ("--agents", 4, "--vertiports", 4, "--passengers", 12, "--quiet", "--seed", 3,
          "--mode", "both")
@@ -34,11 +35,11 @@ def optioned_run(tmp_path_factory, cli, project_dir):
 def test_the_statistic_output_is_written_by_default_and_agrees(optioned_run, xsd_errors,
                                                               tmp_path):
     path = optioned_run / "ground-statistics.xml"
-    # SUMO 1.28 writes rideStatistics@waitingTime, which its own statistic_file.xsd does not
-    # declare (SUMO's mismatch, not ours): without that attribute the file validates
+    # SUMO writes an attribute its own statistic_file.xsd does not declare (SUMO's mismatch,
+    # not ours; tests/sumo_release.py): without it the file validates
     tree = ET.parse(path)
     root = tree.getroot()
-    root.find("rideStatistics").attrib.pop("waitingTime", None)
+    without_undeclared(root, "statistic_file.xsd")
     copy = tmp_path / "statistics.xml"
     tree.write(copy, encoding="UTF-8", xml_declaration=True)
     assert xsd_errors(copy, "statistic_file.xsd") == []
@@ -52,8 +53,8 @@ def test_the_statistic_output_is_written_by_default_and_agrees(optioned_run, xsd
 
 
 def test_options_from_the_scenario_and_the_command_line_reach_sumo(optioned_run):
-    # (SUMO 1.28's own summary_file.xsd does not load: it names an undefined type, so the
-    # summary is read, not validated)
+    # (SUMO's own summary_file.xsd does not load, so the summary is read, not validated:
+    # tests/sumo_release.py)
     steps = ET.parse(optioned_run / "sumo-summary.xml").getroot().findall("step")
     summary = json.loads((optioned_run / "summary.json").read_text())
     # SUMO's summary of the run it did: one step per SUMO step from 0 to where the run
