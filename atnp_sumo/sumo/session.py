@@ -143,8 +143,11 @@ class SumoSession:
                 if proc.poll() is not None:
                     errors.seek(0)
                     lines = [line.strip() for line in errors.read().splitlines() if line.strip()]
+                    # SUMO's own error first; the X libraries' chatter (Fontconfig) is no reason
+                    said = ([line for line in lines if line.startswith("Error:")]
+                            or [line for line in lines if not line.startswith("Fontconfig")])
                     raise SumoError(f"{name} failed to start: "
-                                    + (lines[-1] if lines else f"exit code {proc.returncode}"))
+                                    + (said[-1] if said else f"exit code {proc.returncode}"))
                 try:
                     traci.init(port, numRetries=0, label=self.label, proc=proc)
                     break
