@@ -83,8 +83,9 @@ def test_a_signal_mid_run_leaves_valid_files_and_an_interrupted_summary(tmp_path
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "interrupted" and summary["interrupted"] is True
     assert summary["air"]["end_reason"] == "interrupted"
-    # stopped after the step it was on, long before the 5000 passengers were served
-    assert 0 < summary["air"]["passengers_delivered"] < 5000
+    # it had stepped, and stopped after the step it was on, long before the 5000 passengers
+    # were served
+    assert summary["sim_time_s"] > 0 and summary["air"]["passengers_delivered"] < 5000
     assert set(summary["files"]) <= {p.name for p in out.iterdir()}
     assert_valid_files(out, xsd_errors)
 

@@ -191,7 +191,10 @@ def test_sigterm_leaves_valid_files_and_an_interrupted_summary(tmp_path, xsd_err
 @pytest.mark.parametrize("scenario", ["nyc", "bayarea"])
 def test_default_scenarios_run_to_completion_with_the_proposed_controller(tmp_path, cli,
                                                                           scenario, xsd_errors):
-    done = cli("run", f"scenarios/{scenario}", "--output-dir", tmp_path, "--quiet")
+    # (the timeout guards against a hang only: on a loaded 2-core machine the Bay Area's
+    # paper-size run takes over 10 minutes)
+    done = cli("run", f"scenarios/{scenario}", "--output-dir", tmp_path, "--quiet",
+               timeout=3600)
     assert done.returncode == 0, done.stderr
     s = summary(tmp_path)
     assert s["mode"] == "both" and s["config"]["control.trajectory"] == "mcts"
