@@ -17,7 +17,7 @@ from pathlib import Path
 
 from atnp_sumo.lifetime import start_helper, stop_helper
 from atnp_sumo.sumo.airview import write_view_settings
-from atnp_sumo.sumo.binaries import SumoError, binary, sumo_home, tool_environment
+from atnp_sumo.sumo.binaries import SumoError, binary, tool_environment
 
 #: [s] how long sumo-gui may take to accept the TraCI connection
 GUI_START_S = 15.0
@@ -101,8 +101,9 @@ class SumoSession:
     def start(self):
         if not self.sumocfg.is_file():
             raise SumoError(f"SUMO configuration not found: {self.sumocfg}")
-        # SUMO looks up its own data (schemas, type maps) through SUMO_HOME.
-        os.environ.setdefault("SUMO_HOME", str(sumo_home()))
+        # SUMO looks up its own data (schemas, type maps) through SUMO_HOME: a TraCI child is
+        # given it in its environment (tool_environment); libsumo, in this process, sets it
+        # itself on import when the host has none (its own rule, not ours).
         if self.interface == "traci":
             self.conn = self._start_traci()
         else:
@@ -146,8 +147,11 @@ class SumoSession:
                     self._proc = None
                     errors.seek(0)
                     lines = [line.strip() for line in errors.read().splitlines() if line.strip()]
+                    # SUMO's own error first; the X libraries' chatter (Fontconfig) is no reason
+                    said = ([line for line in lines if line.startswith("Error:")]
+                            or [line for line in lines if not line.startswith("Fontconfig")])
                     raise SumoError(f"{name} failed to start: "
-                                    + (lines[-1] if lines else f"exit code {proc.returncode}"))
+                                    + (said[-1] if said else f"exit code {proc.returncode}"))
                 try:
                     traci.init(port, numRetries=0, label=self.label, proc=proc)
                     break
