@@ -116,3 +116,24 @@ def test_vertiport_roads_keep_off_motorways_trunks_ramps_and_fast_roads(tmp_path
         "street": True, "arterial": True, "trunk": False, "ramp_second": False,
         "ramp_first": False, "fast_primary": False, "fast_untyped": False,
         "slow_untyped": True}
+
+
+def test_a_sumocfg_may_use_sumos_synonyms_and_clock_times(tmp_path):
+    from atnp_sumo.sumo.usernet import read_user_config, sumo_seconds
+
+    for name in ("city.net.xml", "cars.rou.xml", "shapes.add.xml"):
+        (tmp_path / name).write_text("<x/>")
+    cfg = tmp_path / "city.sumocfg"
+    cfg.write_text('<configuration><input><net value="city.net.xml"/>'
+                   '<routes value="cars.rou.xml"/><additional value="shapes.add.xml"/>'
+                   '</input><time><begin value="08:00:00"/></time></configuration>')
+    user = read_user_config(cfg)
+    assert user.net_file == (tmp_path / "city.net.xml").resolve()
+    assert [p.name for p in user.route_files] == ["cars.rou.xml"]
+    assert [p.name for p in user.additional_files] == ["shapes.add.xml"]
+    assert sumo_seconds(user.options["begin"]) == 8 * 3600.0
+    assert sumo_seconds("1:00:00:30") == 86_430.0 and sumo_seconds("12.5") == 12.5
+    import pytest
+
+    with pytest.raises(ValueError):
+        sumo_seconds("8:00")

@@ -127,6 +127,27 @@ class UserConfig:
     options: dict[str, str] = field(default_factory=dict)
 
 
+#: the long synonyms sumo accepts for its options in a configuration file (sumo -c loads
+#: <net value=...> as net-file, and so on)
+OPTION_SYNONYMS = {"net": "net-file", "routes": "route-files", "additional": "additional-files",
+                   "weights": "weight-files", "tripinfo": "tripinfo-output",
+                   "summary": "summary-output", "vehroutes": "vehroute-output"}
+
+
+def sumo_seconds(text: str) -> float:
+    """A SUMO time value in seconds: ``3600``, ``3600.5`` or a clock time ``[D:]HH:MM:SS``
+    (SUMO accepts both). Raises ValueError for anything else."""
+    text = text.strip()
+    if ":" not in text:
+        return float(text)
+    parts = [float(p) for p in text.split(":")]
+    if len(parts) not in (3, 4) or any(p < 0 for p in parts):
+        raise ValueError(f"not a time: {text!r}")
+    days = parts[0] if len(parts) == 4 else 0.0
+    hours, minutes, seconds = parts[-3:]
+    return ((days * 24 + hours) * 60 + minutes) * 60 + seconds
+
+
 def _file_list(value: str) -> list[str]:
     return [v.strip() for v in value.replace(";", ",").split(",") if v.strip()]
 
@@ -147,10 +168,11 @@ def read_user_config(cfg: str | Path) -> UserConfig:
     for element in root.iter():
         if element is root or "value" not in element.attrib:
             continue
-        if element.tag not in known:
+        name = OPTION_SYNONYMS.get(element.tag, element.tag)  # <net> is <net-file>, ...
+        if name not in known:
             raise InputError("not an option of sumo", file=cfg, key=element.tag,
                              value=element.get("value"))
-        options[element.tag] = element.get("value", "")
+        options[name] = element.get("value", "")
     folder = cfg.parent
 
     def existing(option: str) -> list[Path]:

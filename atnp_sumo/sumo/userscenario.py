@@ -213,11 +213,13 @@ def new_scenario(directory: str | Path, *, sumocfg: str | Path | None = None,
 
 
 def _check_user_clock(user, notify) -> None:
+    from atnp_sumo.sumo.usernet import sumo_seconds
+
     begin = user.options.get("begin", "0")
     try:
-        begin_s = float(begin)
+        begin_s = sumo_seconds(begin)
     except ValueError:
-        raise InputError("must be a number of seconds (not a clock time)", file=user.path,
+        raise InputError("must be seconds or a clock time HH:MM:SS", file=user.path,
                          key="begin", value=begin) from None
     if begin_s != 0:
         notify(f"note: {user.path} begins at {begin_s:g} s; a run starts SUMO at 0 s (its "
