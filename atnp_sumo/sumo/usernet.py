@@ -134,6 +134,30 @@ OPTION_SYNONYMS = {"net": "net-file", "routes": "route-files", "additional": "ad
                    "summary": "summary-output", "vehroutes": "vehroute-output"}
 
 
+#: the ids a run gives SUMO's persons and vehicles: passengers p<k> (and a door traveller's
+#: p<k>.car / .taxi / .access / .egress, car.p<k>), ground and door taxis, background trips
+OUR_IDS = re.compile(r"(?:car\.)?p\d+(?:\.(?:car|taxi|access|egress))?|[gd]taxi\d+|bg\d+")
+#: the elements of a route file that name a person or a vehicle
+_ID_ELEMENTS = frozenset({"vehicle", "trip", "flow", "person", "personFlow", "container",
+                          "containerFlow"})
+
+
+def colliding_id(route_files) -> tuple[Path, str] | None:
+    """The first (file, id) of the user's route files that a run's own persons or vehicles
+    could take (SUMO refuses a second person or vehicle of one id), or None."""
+    for path in route_files:
+        opener = gzip.open if str(path).endswith(".gz") else open
+        try:
+            with opener(path, "rb") as stream:
+                for _, element in ET.iterparse(stream, events=("start",)):
+                    name = element.get("id")
+                    if element.tag in _ID_ELEMENTS and name and OUR_IDS.fullmatch(name):
+                        return Path(path), name
+        except (ET.ParseError, OSError, EOFError, zlib.error):
+            continue  # SUMO says what is wrong with it when it loads it
+    return None
+
+
 def sumo_seconds(text: str) -> float:
     """A SUMO time value in seconds: ``3600``, ``3600.5`` or a clock time ``[D:]HH:MM:SS``
     (SUMO accepts both). Raises ValueError for anything else."""

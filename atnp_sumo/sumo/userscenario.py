@@ -122,7 +122,13 @@ def new_scenario(directory: str | Path, *, sumocfg: str | Path | None = None,
         raise InputError("OpenStreetMap file not found", file=source)
     if user is not None:
         _check_user_clock(user, notify)
-        from atnp_sumo.sumo.usernet import additional_outputs
+        from atnp_sumo.sumo.usernet import additional_outputs, colliding_id
+
+        clash = colliding_id(user.route_files)
+        if clash is not None:
+            raise InputError("a person or vehicle id the air-taxi run uses for its own "
+                             "(p<k>, gtaxi<k>, dtaxi<k>, bg<k>): rename yours (randomTrips "
+                             "--prefix)", file=clash[0], key="id", value=clash[1])
 
         for path, element, output in additional_outputs(user.additional_files)[:5]:
             notify(f"note: {path}: <{element}> writes {output!r} beside that file, into your "

@@ -302,7 +302,7 @@ def test_a_network_in_the_southern_hemisphere_by_net_file(tmp_path):
 
 
 @pytest.mark.parametrize("case", ["not-xml", "no-georeference", "missing-route-file",
-                                  "no-roads", "open-sea", "step-length"])
+                                  "no-roads", "open-sea", "step-length", "our-ids"])
 def test_bad_input_gets_one_line_exit_2_and_nothing_written(case, tmp_path, munich, capsys):
     from atnp_sumo import scenario as cli
     from atnp_sumo.sumo.binaries import run_tool
@@ -333,6 +333,13 @@ def test_bad_input_gets_one_line_exit_2_and_nothing_written(case, tmp_path, muni
             f"<configuration><input><net-file value=\"{munich / 'munich.net.xml'}\"/>"
             "</input><time><step-length value=\"3\"/></time></configuration>")
         args, expect = ["--sumocfg", user / "city.sumocfg"], "step-length = '3': must divide"
+    elif case == "our-ids":  # a person named like the run's passengers: SUMO would refuse
+        (user / "walk.rou.xml").write_text(
+            '<routes><person id="p0" depart="0"><walk edges="x y"/></person></routes>\n')
+        (user / "city.sumocfg").write_text(
+            f"<configuration><input><net-file value=\"{munich / 'munich.net.xml'}\"/>"
+            "<route-files value=\"walk.rou.xml\"/></input></configuration>")
+        args, expect = ["--sumocfg", user / "city.sumocfg"], "walk.rou.xml: id = 'p0'"
     else:  # the Atlantic between the Azores and Bermuda, UTM 25N
         write_georeferenced_grid(user / "city.net.xml", proj="+proj=utm +zone=25 +ellps=WGS84 "
                                  "+datum=WGS84 +units=m +no_defs", origin=(500000.0, 3900000.0),
