@@ -154,10 +154,15 @@ def plan_door_trips(table: VertiportTable, roads: RoadGraph, net_path, *, count:
     depart = np.ceil(np.cumsum(gaps) / step_length_s - 1e-9) * step_length_s
     ox, oy = draw_points(table.population, count, rng)
     dx, dy = draw_points(table.population, count, rng)
+    keep = None
+    if table.region.net_file is not None:  # a user's network: doors on streets, as vertiports
+        from atnp_sumo.sumo.usernet import keep_off_motorways
+
+        keep = keep_off_motorways(net_path)
     o_edge, o_pos, _ = nearest_road_positions(net_path, ox, oy, max_radius_m=SNAP_RADIUS_M,
-                                              strongly_connected=False)
+                                              strongly_connected=False, keep_edge=keep)
     d_edge, d_pos, _ = nearest_road_positions(net_path, dx, dy, max_radius_m=SNAP_RADIUS_M,
-                                              strongly_connected=False)
+                                              strongly_connected=False, keep_edge=keep)
     o_edge, d_edge = [str(e) for e in o_edge], [str(e) for e in d_edge]
     o_pos, d_pos = np.nan_to_num(o_pos), np.nan_to_num(d_pos)
     a_m, a_s = leg_costs(roads, table.road_edge, table.road_pos, o_edge, o_pos,
