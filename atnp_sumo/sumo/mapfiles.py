@@ -74,6 +74,8 @@ def write_map_files(table: VertiportTable, scenario: Scenario, out_dir: Path,
                              file=user.path, key="net-file", value=str(user.net_file))
         extra, theirs = user_run_options(user, extra,
                                          relative_to=None if absolute_net else out_dir)
+        if absolute_net:  # a run folder: their detectors write here, never beside their file
+            theirs = [_redirected(path, out_dir) for path in theirs]
         additional = [*theirs, add_path]
     if absolute_net:
         # a run folder's configuration replays the run's ground side: its outputs go to
@@ -85,6 +87,21 @@ def write_map_files(table: VertiportTable, scenario: Scenario, out_dir: Path,
     csv_path = out_dir / CSV_FILE
     atomic_write_text(csv_path, vertiports_csv_text(table))
     return [add_path, csv_path, cfg_path]
+
+
+def _redirected(path, out_dir: Path):
+    """The user's additional file, or the run folder's copy of it that writes its outputs
+    there (:func:`~atnp_sumo.sumo.usernet.redirected_additional`), the outputs recorded as the
+    run's before SUMO writes them."""
+    from atnp_sumo.files import claim
+    from atnp_sumo.sumo.usernet import redirected_additional
+
+    copy = redirected_additional(Path(path), out_dir)
+    if copy is None:
+        return path
+    for name in copy[1]:
+        claim(out_dir / name)
+    return copy[0]
 
 
 def set_replay_end(cfg_path: Path, end_s: float, route_files: tuple[str, ...] = ()) -> None:

@@ -241,20 +241,71 @@ def load_scenario_config(scenario) -> UserConfig:
     return read_user_config(path)
 
 
+#: additional-file elements whose ``file`` (or, for calibrators, ``output``) is an output
+#: SUMO writes, relative to the additional file; every other file reference there is an input
+OUTPUT_ELEMENTS = {"inductionLoop": "file", "e1Detector": "file",
+                   "instantInductionLoop": "file", "laneAreaDetector": "file",
+                   "e2Detector": "file", "entryExitDetector": "file", "e3Detector": "file",
+                   "edgeData": "file", "laneData": "file", "routeProbe": "file",
+                   "vTypeProbe": "file", "calibrator": "output"}
+#: attributes of additional-file elements that name an input file
+_INPUT_ATTRIBUTES = ("href", "file", "imgFile")
+
+
 def additional_outputs(paths) -> list[tuple[Path, str, str]]:
     """(file, element, output name) of every output an additional file asks for itself (a
-    detector's or a meandata's ``file``): SUMO writes those beside the additional file."""
+    detector's, a meandata's or a calibrator's): SUMO would write those beside the additional
+    file. A run loads a copy that writes them into the run folder instead
+    (:func:`redirected_additional`)."""
     found = []
     for path in paths:
         opener = gzip.open if str(path).endswith(".gz") else open
         try:
             with opener(path, "rb") as stream:
                 for _, element in ET.iterparse(stream, events=("start",)):
-                    if element.get("file") and element.tag != "include":
-                        found.append((Path(path), element.tag, element.get("file")))
+                    attribute = OUTPUT_ELEMENTS.get(element.tag)
+                    if attribute and element.get(attribute):
+                        found.append((Path(path), element.tag, element.get(attribute)))
         except (ET.ParseError, OSError, EOFError, zlib.error):
             continue  # SUMO says what is wrong with it when it loads it
     return found
+
+
+def redirected_additional(path: Path, out_dir: Path) -> tuple[Path, list[str]] | None:
+    """A user's additional file that writes outputs, copied into the run folder as
+    ``user-<name>`` with every output it names written there as ``user-<its name>`` and every
+    file it reads named by its absolute path; returns (the copy, the outputs' names), or None
+    for a file that writes nothing (the run loads the user's own). The user's file is read,
+    never written."""
+    from atnp_sumo.files import atomic_write_text
+
+    path = Path(path)
+    if not additional_outputs([path]):
+        return None
+    opener = gzip.open if str(path).endswith(".gz") else open
+    with opener(path, "rb") as stream:
+        tree = ET.parse(stream)
+    outputs: list[str] = []
+    for element in tree.getroot().iter():
+        output = OUTPUT_ELEMENTS.get(element.tag)
+        for attribute in (*_INPUT_ATTRIBUTES, "output"):
+            value = element.get(attribute)
+            if not value:
+                continue
+            if attribute == output:
+                name = f"{USER_OUTPUT_PREFIX}{Path(value).name}"
+                element.set(attribute, name)
+                if name not in outputs:
+                    outputs.append(name)
+            elif attribute in _INPUT_ATTRIBUTES and not Path(value).is_absolute():
+                element.set(attribute, str((path.parent / value).resolve()))
+    name = path.name[:-3] if path.name.endswith(".gz") else path.name
+    copy = Path(out_dir) / f"{USER_OUTPUT_PREFIX}{name}"
+    text = ET.tostring(tree.getroot(), encoding="unicode")
+    atomic_write_text(copy, '<?xml version="1.0" encoding="UTF-8"?>\n'
+                      f"<!-- {path}, its outputs written into this run folder -->\n"
+                      f"{text}\n")
+    return copy, outputs
 
 
 def user_run_options(user: UserConfig, ours: dict[str, str], *,

@@ -130,9 +130,9 @@ def new_scenario(directory: str | Path, *, sumocfg: str | Path | None = None,
                              "(p<k>, gtaxi<k>, dtaxi<k>, bg<k>): rename yours (randomTrips "
                              "--prefix)", file=clash[0], key="id", value=clash[1])
 
-        for path, element, output in additional_outputs(user.additional_files)[:5]:
-            notify(f"note: {path}: <{element}> writes {output!r} beside that file, into your "
-                   "folder, in every run (SUMO resolves it there; the run cannot move it)")
+        for path, element, output in additional_outputs(user.additional_files):
+            notify(f"note: {path}: <{element}> writes {output!r}; a run loads a copy of that "
+                   f"file that writes it into the run folder as user-{Path(output).name}")
 
     staging = Path(tempfile.mkdtemp(prefix=f".{directory.name}.new-", dir=directory.parent))
     umask = os.umask(0)

@@ -460,3 +460,51 @@ def test_untyped_fast_edges_count_as_motorways(tmp_path):
 
 if sys.platform == "win32":  # chmod cannot make a folder read-only there
     pytestmark = pytest.mark.skip("POSIX permissions")
+
+
+def test_a_users_detectors_write_into_the_run_folder_never_beside_their_file(munich, tmp_path):
+    """An additional file whose detectors, meandata and calibrator name outputs: a run loads
+    a copy in its folder that writes them there (SUMO resolves them beside the file it
+    loads), with its inputs named by absolute path; the user's folder stays as it was, even
+    read-only."""
+    import subprocess
+
+    from atnp_sumo.sumo.binaries import binary
+    from atnp_sumo.sumo.usernet import additional_outputs, redirected_additional
+
+    net = munich / "munich.net.xml"
+    lane = next(e.get("id") for e in ET.parse(net).getroot().iter("lane")
+                if not e.get("id").startswith(":"))
+    user = tmp_path / "user"
+    (user / "sub").mkdir(parents=True)
+    (user / "sub" / "pois.add.xml").write_text('<additional><poi id="x" x="1" y="1"/>'
+                                               '</additional>\n')
+    det = user / "detectors.add.xml"
+    det.write_text(
+        '<additional>\n'
+        f'  <inductionLoop id="d0" lane="{lane}" pos="5" period="60" file="out/loop.xml"/>\n'
+        '  <edgeData id="e" period="60" file="edges.xml"/>\n'
+        '  <include href="sub/pois.add.xml"/>\n'
+        '</additional>\n')
+    assert [o for _, _, o in additional_outputs([det])] == ["out/loop.xml", "edges.xml"]
+    before = checksums(user)
+    out = tmp_path / "run"
+    out.mkdir()
+    mode = user.stat().st_mode
+    user.chmod(stat.S_IRUSR | stat.S_IXUSR)
+    try:
+        copy, outputs = redirected_additional(det, out)
+        assert copy == out / "user-detectors.add.xml"
+        assert outputs == ["user-loop.xml", "user-edges.xml"]
+        root = ET.parse(copy).getroot()
+        assert root.find("include").get("href") == str(user / "sub" / "pois.add.xml")
+        done = subprocess.run([str(binary("sumo")), "-n", str(net), "-a", str(copy),
+                               "--end", "120", "--no-step-log", "true"], capture_output=True,
+                              text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+    finally:
+        user.chmod(mode)
+    assert (out / "user-loop.xml").is_file() and (out / "user-edges.xml").is_file()
+    assert checksums(user) == before  # nothing written beside the user's file
+    # a file that writes nothing is loaded as it is
+    assert redirected_additional(munich / "landmarks.add.xml", out) is None
