@@ -31,6 +31,8 @@ from atnp_sumo.runs.recorder import AirRecorder
 from atnp_sumo.runs.summary import failed_summary, run_summary
 
 GROUND_ROUTES = "ground.rou.xml"
+#: the ground taxis' line beside a user's own scenario (``sumo.sumocfg``): a taxi group of SUMO's
+USER_SCENARIO_TAXI_LINE = "taxi:airtaxi-study"
 GROUND_TRIPINFO = "ground-tripinfo.xml"
 GROUND_FCD = "ground-fcd.xml"
 SUMO_LOG = "sumo-messages.log"
@@ -536,7 +538,10 @@ def _prepare_sumo(scenario: Scenario, table: VertiportTable, air_run: AirRun, ou
             passenger_ids=air_run.passenger_ids, time_s=d.time_s, origin=d.origin,
             destination=d.destination, reachable=reachable,
             pickup_duration_s=scenario["ground.pickup_duration_s"],
-            dropoff_duration_s=scenario["ground.dropoff_duration_s"])
+            dropoff_duration_s=scenario["ground.dropoff_duration_s"],
+            # beside a user's scenario, a group of their own: their taxis never take our
+            # passengers, ours never take their riders
+            line=USER_SCENARIO_TAXI_LINE if scenario["sumo.sumocfg"] else "taxi")
         if ground_counts["unroutable"]:
             notify(f"warning: {len(ground_counts['unroutable'])} passenger(s) cannot travel by "
                    "road between their vertiports (disconnected road network); the ground "

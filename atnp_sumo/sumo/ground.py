@@ -63,15 +63,17 @@ def write_ground_routes(path: Path, *, road_edge: list[str], road_pos: np.ndarra
                         taxi_vertiports: np.ndarray, passenger_ids: list[str],
                         time_s: np.ndarray, origin: np.ndarray, destination: np.ndarray,
                         reachable: np.ndarray | None = None, pickup_duration_s: float = 0.0,
-                        dropoff_duration_s: float = 0.0) -> dict:
+                        dropoff_duration_s: float = 0.0, line: str = "taxi") -> dict:
     """Write the ground taxis and persons; returns counts (``taxis``, ``persons``, their
     ``depart_s``, ``unroutable``: the passengers SUMO could not carry, left out and counted: their
     origin and
     destination share one road edge, or ``reachable[o, d]`` (vertiport road edge o can drive to
-    d, e.g. :meth:`RoadGraph.edge_reachability`) is False on a disconnected network)."""
+    d, e.g. :meth:`RoadGraph.edge_reachability`) is False on a disconnected network).
+    ``line``: the taxi line the fleet serves and the persons ride (a group of SUMO's own, e.g.
+    ``taxi:air``, keeps them apart from the taxis and taxi riders of a user's scenario)."""
     lines = [header("routes", "routes_file.xsd").rstrip("\n"),
              *taxi_type_xml(pickup_duration_s, dropoff_duration_s),
-             *taxi_fleet_xml("gtaxi", "taxi", taxi_vertiports, road_edge, road_pos)]
+             *taxi_fleet_xml("gtaxi", line, taxi_vertiports, road_edge, road_pos)]
     unroutable, depart_s = [], []
     for j, pid in enumerate(passenger_ids):
         o, d = int(origin[j]), int(destination[j])
@@ -82,7 +84,7 @@ def write_ground_routes(path: Path, *, road_edge: list[str], road_pos: np.ndarra
         lines.append(f'    <person id={attr(pid)} depart="{time_s[j]:.2f}" '
                      f'departPos={attr(fmt(road_pos[o]))}><ride from={attr(road_edge[o])} '
                      f'to={attr(road_edge[d])} arrivalPos={attr(fmt(road_pos[d]))} '
-                     'lines="taxi"/></person>')
+                     f'lines={attr(line)}/></person>')
     lines.append("</routes>")
     atomic_write_text(path, "\n".join(lines) + "\n")
     return {"taxis": len(taxi_vertiports), "persons": len(passenger_ids) - len(unroutable),

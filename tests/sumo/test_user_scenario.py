@@ -237,6 +237,11 @@ def test_both_modes_add_taxis_and_persons_on_top_of_the_user_traffic(
     assert len(walkers) > 10
     assert summary["ground"]["passengers_total"] == 8
     assert summary["ground"]["taxis"] == 4
+    # the run's taxis and riders are a taxi group of their own (a user's taxis never mix in)
+    rides = {e.get("lines") for e in ET.parse(out / "ground.rou.xml").getroot().iter("ride")}
+    fleet = {e.get("line") for e in ET.parse(out / "ground.rou.xml").getroot().iter("vehicle")}
+    assert rides == fleet == {"taxi:airtaxi-study"}
+    assert summary["ground"]["passengers_delivered"] > 0
 
 
 def read_json(path: Path) -> dict:
