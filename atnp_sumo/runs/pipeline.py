@@ -114,6 +114,32 @@ class Execution:
     table: VertiportTable
 
 
+def check_user_network(region) -> None:
+    """A user's network still has the ``<location>`` its region was derived from: a network
+    rebuilt since (another netOffset or projection) would shift every vertiport and person
+    silently, so it is refused in one line."""
+    from atnp_sumo.sumo.usernet import network_location
+
+    location = network_location(region.net_file)
+    offset = tuple(round(v, 2) for v in location.net_offset)
+    expected = tuple(round(v, 2) for v in region.net_offset)
+    if offset != expected or not _same_projection(location.proj_parameter, region.crs):
+        raise InputError(f"its <location> (netOffset {offset}, {location.proj_parameter}) is "
+                         f"not the one its scenario was made from (netOffset {expected}, "
+                         f"{region.crs}): the network changed; make the scenario again with "
+                         f"python -m atnp_sumo.scenario new", file=region.net_file,
+                         key="netOffset", value=",".join(map(str, offset)))
+
+
+def _same_projection(proj_parameter: str, crs: str) -> bool:
+    import pyproj
+
+    try:
+        return pyproj.CRS(proj_parameter).equals(pyproj.CRS(crs), ignore_axis_order=True)
+    except pyproj.exceptions.CRSError:
+        return False
+
+
 def check_step_length(scenario: Scenario) -> None:
     step = scenario["sumo.step_length_s"]
     ratio = scenario["air.dt_s"] / step
@@ -176,6 +202,8 @@ def prepare(scenario: Scenario, *, sumo: bool = True, gui: bool = False) -> Prep
     if sumo:
         from atnp_sumo.sumo.mapfiles import attach_road_positions
 
+        if table.region.net_file is not None:
+            check_user_network(table.region)
         table = attach_road_positions(table)
     door = None
     if is_door_to_door(scenario):

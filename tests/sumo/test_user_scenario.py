@@ -304,6 +304,16 @@ def test_a_network_in_the_southern_hemisphere_by_net_file(tmp_path):
     assert "sumo" not in scenario  # a network alone: no user traffic
     people = np.load(tmp_path / "sp" / "networks" / "sp" / "population.npz")["people"]
     assert 3e5 < people.sum() < 1e7  # part of Sao Paulo's 12 M, spread over 25 km
+    # the user rebuilds the network 2 km further east: a run refuses it, in one line
+    write_georeferenced_grid(raw, proj=SAO_PAULO_UTM, origin=(330000.0, 7390000.0),
+                             size_m=(10000.0, 10000.0), spacing_m=1000.0)
+    net.write_bytes(gzip.compress(raw.read_bytes(), mtime=0))
+    raw.unlink()
+    moved = run_cli("run", tmp_path / "sp", "--mode", "air", "--output-dir", tmp_path / "out")
+    assert moved.returncode == 2
+    lines = moved.stderr.strip().splitlines()
+    assert len(lines) == 1 and "the network changed" in lines[0] and "sp.net.xml.gz" in lines[0]
+    assert not (tmp_path / "out").exists()
 
 
 @pytest.mark.parametrize("case", ["not-xml", "no-georeference", "missing-route-file",
