@@ -158,6 +158,12 @@ def new_scenario(directory: str | Path, *, sumocfg: str | Path | None = None,
         plan = plan_region(name=name, title=name, net_file=net_ref,
                            net_offset=location.net_offset, conv_boundary=location.conv_boundary,
                            proj=location.proj_parameter, source=net)
+        xmin, ymin = location.conv_boundary[:2]
+        if max(xmin, ymin) > plan.cell_m:  # the region starts at the network's origin
+            notify(f"note: {net}: its roads start {xmin:.0f} m east and {ymin:.0f} m north of "
+                   "its origin (convBoundary); the region covers that strip too, with people "
+                   "but no roads. netconvert -s NET -o NEW.net.xml (without "
+                   "--offset.disable-normalization) moves the origin to the roads")
         (region_dir / "region.toml").write_text(plan.toml(str(source)), encoding="utf-8")
         from atnp_sumo.maps.regions import load_region
 
