@@ -44,11 +44,18 @@ _REGION_KEYS = {
 _CACHE_FOLDERS: dict[Path, Path] = {}
 
 
-def cache_folder(net_path: str | Path) -> Path:
-    """Where arrays derived from a network are cached: beside a built-in network, in the region
-    folder of a user's network (registered when its region is loaded)."""
+def cache_folder(net_path: str | Path) -> Path | None:
+    """Where arrays derived from a network are cached: beside a built-in network (a region
+    folder's own ``roads.net.xml.gz``), in the region folder of a user's network (registered
+    when its region is loaded); None for any other network, which is read and never written
+    beside (no cache)."""
     net_path = Path(net_path)
-    return _CACHE_FOLDERS.get(net_path.resolve(), net_path.parent)
+    registered = _CACHE_FOLDERS.get(net_path.resolve())
+    if registered is not None:
+        return registered
+    if net_path.name == "roads.net.xml.gz" and (net_path.parent / "region.toml").is_file():
+        return net_path.parent
+    return None
 
 
 #: keys of a region made from a user's network (each optional; see the module docstring)

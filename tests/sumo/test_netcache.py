@@ -1,4 +1,5 @@
-"""Arrays cached beside a network: equal to a fresh parse, never reused for another network."""
+"""Arrays cached beside a built-in network: equal to a fresh parse, never reused for another
+network; a network of no region is read and never written beside."""
 
 from __future__ import annotations
 
@@ -13,10 +14,12 @@ def test_the_cached_graph_is_the_parsed_one_and_follows_the_network(tmp_path, la
                                                                     lattice_arrays, edge_types):
     from atnp_sumo.sumo.netbuild import build_network
 
-    net = tmp_path / "grid.net.xml.gz"
+    # a region folder of the program's own, as networks/<region>/ is
+    (tmp_path / "region.toml").write_text("# a region folder\n")
+    net = tmp_path / "roads.net.xml.gz"
     shutil.copy(lattice.net_path, net)
     first = RoadGraph.from_net(net)
-    cache = tmp_path / "grid.net.xml.gz.graph.npz"
+    cache = tmp_path / "roads.net.xml.gz.graph.npz"
     assert cache.is_file()
     again = RoadGraph.from_net(net)  # from the cache
     fresh = _parse_graph(net)
@@ -31,3 +34,13 @@ def test_the_cached_graph_is_the_parsed_one_and_follows_the_network(tmp_path, la
     smaller = RoadGraph.from_net(net)
     assert len(smaller.edge_id) < len(first.edge_id)
     assert smaller.edge_id.tolist() == _parse_graph(net)["edge_id"].tolist()
+
+
+def test_a_network_of_no_region_is_not_cached_beside(tmp_path, lattice):
+    user = tmp_path / "user"
+    user.mkdir()
+    net = user / "city.net.xml.gz"
+    shutil.copy(lattice.net_path, net)
+    graph = RoadGraph.from_net(net)
+    assert graph.edge_id.tolist() == _parse_graph(net)["edge_id"].tolist()
+    assert sorted(p.name for p in user.iterdir()) == ["city.net.xml.gz"]  # nothing beside
