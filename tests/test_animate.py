@@ -71,7 +71,7 @@ class Population:
 
 
 def scene(encounters=True, caption=None) -> animation.Scene:
-    region = SimpleNamespace(side_m=SIDE_M, crs="EPSG:32618",
+    region = SimpleNamespace(side_m=SIDE_M, width_m=SIDE_M, height_m=SIDE_M, crs="EPSG:32618",
                              to_lonlat=lambda x, y: (-74.0 + x / 1e5, 40.6 + y / 1e5))
     roads = [np.array([[0.0, 5000.0], [10_000.0, 5000.0]]),
              np.array([[5000.0, 0.0], [5000.0, 10_000.0]])]

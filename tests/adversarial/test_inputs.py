@@ -49,10 +49,15 @@ RANGED = [(s, k, spec) for s, k, spec in KEYS if spec.maximum is not None]
                          ids=[f"{s}.{k}" if s else k for s, k, _ in RANGED])
 def test_every_limit_is_enforced(make_scenario, tmp_path, section, key, spec):
     dotted = f"{section}.{key}" if section else key
-    absurd = spec.kind(spec.maximum * 10 + 1)
-    err = expect_refused(make_scenario, tmp_path, ["scenario.toml", dotted, "must be <="],
+    if spec.kind is list:  # a list key's limit is its items' (wind speeds per level)
+        item = spec.item(spec.maximum * 10 + 1)
+        absurd = [item]
+    else:
+        item = absurd = spec.kind(spec.maximum * 10 + 1)
+    limit = "within" if spec.kind is list else "must be <="
+    err = expect_refused(make_scenario, tmp_path, ["scenario.toml", dotted, limit],
                          **sections_with(section, key, absurd))
-    assert repr(absurd) in err or f"{absurd}" in err
+    assert repr(item) in err or f"{item}" in err
 
 
 @pytest.mark.parametrize("value", [float("nan"), float("inf"), -1e308, 1e308])

@@ -701,9 +701,10 @@ def test_the_window_size_sets_the_size_of_sumo_gui_and_its_screenshot(run_dir, t
     sizes = {}
     for window in ("1200x900", "700x500"):
         shot = tmp_path / f"{window}.png"
+        # a folder for each replay: a second one into the first's would need --overwrite
         done = under_xvfb(sys.executable, "-m", "atnp_sumo.replay", str(run_dir), "--end", "30",
                           "--window-size", window, "--screenshot", str(shot),
-                          "--output-dir", str(tmp_path))
+                          "--output-dir", str(tmp_path / f"replay-{window}"))
         assert done.returncode == 0, done.stderr[-2000:]
         sizes[window] = mpimg.imread(shot).shape[1::-1]  # (width, height) of the view
     # the view is the window less its menus and panels: within it, and smaller with it
