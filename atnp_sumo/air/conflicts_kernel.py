@@ -30,6 +30,15 @@ def _cell_key(level, cx, cy):
 
 
 @njit(cache=True)
+def _push(buffer, found, b):
+    """``buffer[found] = b``, the buffer doubled when full; (buffer, found + 1)."""
+    if found == buffer.size:
+        buffer = np.concatenate((buffer, np.empty(buffer.size, np.int64)))
+    buffer[found] = b
+    return buffer, found + 1
+
+
+@njit(cache=True)
 def _lower_bound(values, key):
     lo, hi = 0, values.size
     while lo < hi:
@@ -112,10 +121,7 @@ def swept_candidates_and_geometry(sx, sy, x1, y1, level, airborne, across, half,
                     continue
                 reach = (radius + half[a] + half[b]) * (1.0 + 1e-9) + 1e-6
                 if math.hypot(mx[b] - mx[a], my[b] - my[a]) < reach:
-                    if found == buffer.size:
-                        buffer = np.concatenate((buffer, np.empty(buffer.size, np.int64)))
-                    buffer[found] = b
-                    found += 1
+                    buffer, found = _push(buffer, found, b)
         else:
             c = cell_of[a]
             for w in range(9):
@@ -123,19 +129,13 @@ def swept_candidates_and_geometry(sx, sy, x1, y1, level, airborne, across, half,
                     b = members[r]
                     if b <= a or is_long[b]:
                         continue
-                    if found == buffer.size:
-                        buffer = np.concatenate((buffer, np.empty(buffer.size, np.int64)))
-                    buffer[found] = b
-                    found += 1
+                    buffer, found = _push(buffer, found, b)
             for b in longs:  # a long segment after a: its pair is found from here
                 if b <= a or level[b] != level[a]:
                     continue
                 reach = (radius + half[a] + half[b]) * (1.0 + 1e-9) + 1e-6
                 if math.hypot(mx[b] - mx[a], my[b] - my[a]) < reach:
-                    if found == buffer.size:
-                        buffer = np.concatenate((buffer, np.empty(buffer.size, np.int64)))
-                    buffer[found] = b
-                    found += 1
+                    buffer, found = _push(buffer, found, b)
         buffer[:found] = np.sort(buffer[:found])
         if count + found > cap:
             while count + found > cap:
