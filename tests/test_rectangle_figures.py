@@ -1,4 +1,4 @@
-"""Figures of a region that is not square (a user's own network): nothing assumes a square."""
+"""Figures: a region that is not square (a user's own network) and the run's clock of day."""
 
 from __future__ import annotations
 
@@ -31,3 +31,18 @@ def test_the_density_figure_draws_a_rectangular_region(tmp_path):
     # the views reach the region's full height, not its width
     assert track_view(Ports, Record, 6000.0, 12_000.0)[3] == 12_000.0
     assert animation_view(Ports, Record.x, Record.y, 6000.0, 12_000.0)[3] >= 12_000.0
+
+
+def test_pad_occupancy_shows_the_runs_clock_of_day(tmp_path, monkeypatch):
+    import numpy as np
+
+    from atnp_sumo.output import plots
+
+    drawn = {}
+    monkeypatch.setattr(plots, "_save_atomic", lambda fig, path, **kw: drawn.setdefault("f", fig))
+    plots.plot_pad_occupancy(tmp_path / "p.png", title="t", times_s=np.array([0.0, 1800, 3600]),
+                             occupancy=np.array([[0, 1, 0]]), vertiport_ids=["vp0"], pads=2,
+                             start_hour=7.0)
+    ax = drawn["f"].axes[0]
+    assert abs(ax.dataLim.x0 - 7.0) < 1e-9 and abs(ax.dataLim.x1 - 8.0) < 1e-9
+    assert "time of day" in ax.get_xlabel()

@@ -819,7 +819,7 @@ def operations_figures(run: RunFolder) -> tuple[list, list[str]]:
         figures.append(("pad-occupancy.png", partial(
             plots.plot_pad_occupancy, title=f"{run.label}: aircraft on pads and holding, per "
             "vertiport", times_s=times, occupancy=occupancy, holding=holding,
-            vertiport_ids=ids, pads=s["vertiports.pads"])))
+            vertiport_ids=ids, pads=s["vertiports.pads"], start_hour=s["demand.start_hour"])))
     else:
         notes.append(f"no {EVENTS_FILE} (no vertiport operations): no pad-occupancy.png")
     battery_path = run.path(BATTERY_FILE)

@@ -166,7 +166,8 @@ def plot_comparison(path: Path, series: dict[str, tuple[np.ndarray, np.ndarray]]
     plt = _pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), dpi=110)
     colours = {"air": "#1f77b4", "ground": "#ff7f0e"}
-    for ax, k, label in ((axes[0], 0, "wait at the vertiport [min]"),
+    # the air passenger waits at the vertiport, the ground one at the kerb: a wait for the taxi
+    for ax, k, label in ((axes[0], 0, "wait for the taxi, air or ground [min]"),
                          (axes[1], 1, "door-to-door time [min]")):
         for mode, values in series.items():
             v = np.sort(np.asarray(values[k], float)) / 60.0
@@ -508,15 +509,16 @@ def plot_door_map(path: Path, backdrop: Backdrop, *, title: str, origin_x, origi
 
 
 def plot_pad_occupancy(path: Path, *, title: str, times_s, occupancy, vertiport_ids,
-                       pads: int, holding=None) -> None:
+                       pads: int, holding=None, start_hour: float = 0.0) -> None:
     """Aircraft on pads over the run, one panel row per vertiport (``occupancy`` ``(m, T)`` at
-    ``times_s``), the pad count as a line; ``holding`` ``(m, T)``: aircraft holding for it."""
+    ``times_s``), the pad count as a line; ``holding`` ``(m, T)``: aircraft holding for it.
+    The time axis is the run's clock of day: ``start_hour`` (the demand's) at t = 0."""
     plt = _pyplot()
     occupancy = np.asarray(occupancy, float)
     m = len(vertiport_ids)
     fig, axes = plt.subplots(m, 1, figsize=(11, 0.9 * m + 1.2), dpi=120, sharex=True,
                              squeeze=False, layout="constrained")
-    hours = np.asarray(times_s, float) / 3600.0
+    hours = float(start_hour) + np.asarray(times_s, float) / 3600.0
     top = max(float(occupancy.max(initial=0)), pads, 1.0)
     if holding is not None:
         top = max(top, float(np.asarray(holding).max(initial=0)))
@@ -532,7 +534,8 @@ def plot_pad_occupancy(path: Path, *, title: str, times_s, occupancy, vertiport_
         ax.set_ylabel(vertiport_ids[k], rotation=0, ha="right", va="center", fontsize=8)
         ax.tick_params(labelsize=7)
     axes[0, 0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
-    axes[-1, 0].set_xlabel("simulated time [h]")
+    axes[-1, 0].set_xlabel("time of day [h] (the run's clock: demand.start_hour at its start; "
+                           "24 and beyond is the next day)")
     fig.suptitle(title, fontsize=11)
     _save_atomic(fig, path)
 
