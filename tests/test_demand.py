@@ -50,3 +50,27 @@ def test_destinations_are_uniform_over_the_other_vertiports():
 def test_bad_rates(rates):
     with pytest.raises(ValueError):
         poisson_demand(np.array(rates), 10, np.random.default_rng(0))
+
+
+def test_hourly_tables_are_checked_before_their_rows(tmp_path):
+    # the demand profile's and the wind's CSV share one reader: missing, unreadable, wrong header
+    import pytest
+
+    from atnp_sumo.air.demand import read_hourly_table
+    from atnp_sumo.config import load_scenario
+    from atnp_sumo.errors import InputError
+
+    (tmp_path / "scenario.toml").write_text('region = "nyc"\n')
+    scenario = load_scenario(tmp_path).with_overrides({"demand.profile": "p.csv"})
+    with pytest.raises(InputError, match="profile file not found") as caught:
+        read_hourly_table(scenario, "demand.profile", ["hour", "multiplier"], "profile file")
+    assert "demand.profile = 'p.csv'" in str(caught.value)
+    (tmp_path / "p.csv").write_bytes(b"\xff\xfe not text")
+    with pytest.raises(InputError, match="cannot read"):
+        read_hourly_table(scenario, "demand.profile", ["hour", "multiplier"], "profile file")
+    (tmp_path / "p.csv").write_text("hour,mult\n0,1\n")
+    with pytest.raises(InputError, match="the first line must be 'hour,multiplier'"):
+        read_hourly_table(scenario, "demand.profile", ["hour", "multiplier"], "profile file")
+    (tmp_path / "p.csv").write_text(" hour , multiplier \n0,1\n")
+    path, rows = read_hourly_table(scenario, "demand.profile", ["hour", "multiplier"], "x")
+    assert path == tmp_path / "p.csv" and rows[1] == ["0", "1"]

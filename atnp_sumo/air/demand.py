@@ -13,9 +13,13 @@ taxis of issue #5, see the same passengers.
 
 from __future__ import annotations
 
+import csv
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
+
+from atnp_sumo.errors import InputError
 
 
 @dataclass(frozen=True)
@@ -121,3 +125,21 @@ def profiled_demand(rates_per_h: np.ndarray, rng: np.random.Generator, *, count:
         u = rng.random(n)
         destination = np.minimum((u[:, None] >= cdf[origin]).sum(axis=1), m - 1)
     return Demand(time_s, origin, destination.astype(np.int64))
+
+
+def read_hourly_table(scenario, key: str, header: list[str], what: str
+                      ) -> tuple[Path, list[list[str]]]:
+    """The CSV the scenario key ``key`` names (relative to the scenario folder), checked to
+    exist, to read and to start with ``header``; (its path, its rows, the header first). The
+    hourly files of the demand profile and of the wind share it; each checks its own rows."""
+    spec = scenario[key]
+    path = scenario.directory / spec
+    if not path.is_file():
+        raise InputError(f"{what} not found", file=scenario.source, key=key, value=spec)
+    try:
+        rows = list(csv.reader(path.read_text(encoding="utf-8").splitlines()))
+    except (OSError, UnicodeDecodeError) as error:
+        raise InputError(f"cannot read: {error}", file=path) from None
+    if not rows or [c.strip() for c in rows[0]] != header:
+        raise InputError(f"the first line must be '{','.join(header)}'", file=path)
+    return path, rows

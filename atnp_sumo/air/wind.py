@@ -15,12 +15,12 @@ the paper's code paths (:func:`wind_from_scenario` returns None).
 
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from atnp_sumo.air.demand import read_hourly_table
 from atnp_sumo.errors import InputError
 
 #: the most a wind may blow, as a share of the airspeed: beyond, a crosswind cannot be crabbed
@@ -117,17 +117,8 @@ def wind_from_scenario(scenario) -> Wind | None:
 def read_hourly_csv(scenario) -> tuple[np.ndarray, np.ndarray]:
     """``wind.hourly_csv``: a header ``hour,speed_m_s,from_deg`` and a row for each hour
     0..23 (relative to the scenario folder). Returns ``(speed[24], from_deg[24])``."""
-    spec = scenario["wind.hourly_csv"]
-    path = scenario.directory / spec
-    if not path.is_file():
-        raise InputError("wind file not found", file=scenario.source, key="wind.hourly_csv",
-                         value=spec)
-    try:
-        rows = list(csv.reader(path.read_text(encoding="utf-8").splitlines()))
-    except (OSError, UnicodeDecodeError) as error:
-        raise InputError(f"cannot read: {error}", file=path) from None
-    if not rows or [c.strip() for c in rows[0]] != ["hour", "speed_m_s", "from_deg"]:
-        raise InputError("the first line must be 'hour,speed_m_s,from_deg'", file=path)
+    path, rows = read_hourly_table(scenario, "wind.hourly_csv",
+                                   ["hour", "speed_m_s", "from_deg"], "wind file")
     speed, direction = {}, {}
     for number, row in enumerate(rows[1:], start=2):
         if not row:

@@ -20,14 +20,20 @@ The file names are here, with the run that produces their content.
 
 from __future__ import annotations
 
-import csv
 import math
 import time
 from collections.abc import Callable
 
 import numpy as np
 
-from atnp_sumo.air.demand import DIURNAL, Demand, gravity_weights, poisson_demand, profiled_demand
+from atnp_sumo.air.demand import (
+    DIURNAL,
+    Demand,
+    gravity_weights,
+    poisson_demand,
+    profiled_demand,
+    read_hourly_table,
+)
 from atnp_sumo.air.fleet import FleetState
 from atnp_sumo.air.metrics import air_metrics, operations_metrics
 from atnp_sumo.air.operations import Operations, OpsParams
@@ -87,16 +93,8 @@ def demand_profile(scenario: Scenario) -> np.ndarray | None:
         return None
     if spec == "diurnal":
         return DIURNAL.copy()
-    path = scenario.directory / spec
-    if not path.is_file():
-        raise InputError("profile file not found", file=scenario.source, key="demand.profile",
-                         value=spec)
-    try:
-        rows = list(csv.reader(path.read_text(encoding="utf-8").splitlines()))
-    except (OSError, UnicodeDecodeError) as error:
-        raise InputError(f"cannot read: {error}", file=path) from None
-    if not rows or [c.strip() for c in rows[0]] != ["hour", "multiplier"]:
-        raise InputError("the first line must be 'hour,multiplier'", file=path)
+    path, rows = read_hourly_table(scenario, "demand.profile", ["hour", "multiplier"],
+                                   "profile file")
     values = {}
     for number, row in enumerate(rows[1:], start=2):
         if not row:

@@ -54,6 +54,21 @@ RUN_FILES = (
 _TEMPORARY = re.compile(r"^\.(?P<name>[^/]+)\.[A-Za-z0-9_]+\.tmp$")
 
 
+def _entries_named(directory, names) -> list:
+    """The folder's entries under ``names``, and the temporary files of a write to one of
+    them (an unreadable folder: none)."""
+    try:
+        entries = list(os.scandir(directory))
+    except OSError:
+        return []
+    found = []
+    for entry in entries:
+        temporary = _TEMPORARY.match(entry.name)
+        if entry.name in names or (temporary and temporary.group("name") in names):
+            found.append(entry)
+    return found
+
+
 def _listed_in_summary(directory: Path) -> set[str]:
     try:
         files = json.loads((directory / SUMMARY).read_text(encoding="utf-8")).get("files", [])
@@ -83,16 +98,7 @@ def run_entries(directory: Path, sumocfg: str | None = None) -> list[os.DirEntry
     the temporary files of an interrupted write of any of them; of any type (a symbolic link
     or a folder under such a name is refused or unlinked, never followed)."""
     names = _recorded_or_legacy(Path(directory), sumocfg)
-    try:
-        entries = list(os.scandir(directory))
-    except OSError:
-        return []
-    found = []
-    for entry in entries:
-        temporary = _TEMPORARY.match(entry.name)
-        if entry.name in names or (temporary and temporary.group("name") in names):
-            found.append(entry)
-    return sorted(found, key=lambda e: e.name)
+    return sorted(_entries_named(directory, names), key=lambda e: e.name)
 
 
 def run_files(directory: Path, sumocfg: str | None = None) -> list[Path]:
@@ -196,16 +202,7 @@ class RunFolder:
 
     def _mine(self) -> list[os.DirEntry]:
         names = self.manifest.names if self.manifest is not None else set()
-        try:
-            entries = list(os.scandir(self.path))
-        except OSError:
-            return []
-        found = []
-        for entry in entries:
-            temporary = _TEMPORARY.match(entry.name)
-            if entry.name in names or (temporary and temporary.group("name") in names):
-                found.append(entry)
-        return found
+        return _entries_named(self.path, names)
 
     def written(self) -> list[str]:
         """The plain files this run recorded and wrote so far (names, sorted; hidden ones
