@@ -15,6 +15,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from atnp_sumo.air.policy import Actions
 from atnp_sumo.control.registry import ASSIGNMENT, TRAJECTORY
 from atnp_sumo.control.trajectory import GreedyTrajectory
 from atnp_sumo.env.observe import PLAN, encode_actions
@@ -79,12 +80,19 @@ class BaselinePolicy:
     def __call__(self, observations: Mapping) -> dict:
         """The actions of the env's live agents (``observations``' keys)."""
         env = self.env
-        codes = self.codes()
-        agents = list(observations)
         index = env._index
+        if env.control == "trajectory":
+            codes, joint = self._trajectory_decision()
+            values = codes.tolist()
+            actions = {agent: values[index[agent]] for agent in observations}
+            # the env carries out this decision as it is, if it gets these actions unchanged
+            env.offer(actions, joint)
+            return actions
+        codes = self.codes()
         if env.control == "all":
-            return {agent: codes[index[agent]] for agent in agents}
-        return {agent: int(codes[index[agent]]) for agent in agents}
+            return {agent: codes[index[agent]] for agent in observations}
+        values = codes.tolist()
+        return {agent: values[index[agent]] for agent in observations}
 
     act = __call__
 
@@ -95,17 +103,28 @@ class BaselinePolicy:
         world = env.world
         n = world.fleet.n
         if env.control == "trajectory":
-            controller = self._trajectory or env.sim.trajectory
-            greedy = env.greedy()
-            # the greedy controller's plan is the greedy action the env has already
-            plan = greedy if type(controller) is GreedyTrajectory else controller.plan(world)
-            return encode_actions(world, plan, greedy)
+            return self._trajectory_decision()[0]
         assignment = np.zeros(n, np.int64)
         if self._assignment is not None:
             assignment = self._assigned_vertiports(world)
         if env.control == "assignment":
             return assignment
         return np.column_stack([assignment, np.full(n, PLAN, np.int64)])
+
+    def _trajectory_decision(self) -> tuple[np.ndarray, Actions]:
+        """(the codes, the joint action they encode) of the trajectory controller."""
+        env = self.env
+        world = env.world
+        controller = self._trajectory or env.sim.trajectory
+        greedy = env.greedy()
+        if type(controller) is GreedyTrajectory:
+            # the greedy controller's plan is the greedy action the env has already (a copy:
+            # the step changes its joint action in place)
+            plan = Actions(greedy.omega.copy(), greedy.land.copy(), greedy.takeoff.copy(),
+                           greedy.takeoff_heading.copy())
+        else:
+            plan = controller.plan(world)
+        return encode_actions(world, plan, greedy), plan
 
     def _assigned_vertiports(self, world) -> np.ndarray:
         """Where the named assignment controller would send each aircraft without a passenger

@@ -155,6 +155,7 @@ class AirTaxiParallelEnv(ParallelEnv):
         self._encounters: list[tuple[float, str, float, float]] = []
         self._held = np.empty(0, np.int64)  # held on the ground at the last step (render)
         self._decision: dict | None = None  # what is computed once per decision (greedy, masks)
+        self._offered = None  # a BaselinePolicy's actions of this decision (see offer())
         self._noise = None
         if scenario["noise.enabled"]:  # the summary's noise block, as a run records it
             from atnp_sumo.runs.noise import NoiseRecorder
@@ -194,15 +195,26 @@ class AirTaxiParallelEnv(ParallelEnv):
             raise RuntimeError("step() after the episode ended: call reset()")
         start = time.perf_counter()
         w, f = self.world, self.world.fleet
-        codes = self._codes(actions)
-        if self.control != "trajectory":
+        offered, self._offered = self._offered, None
+        if (offered is not None and offered[0] is actions and offered[2] == self._steps
+                and actions == offered[1]):
+            # a BaselinePolicy's own actions, unchanged: the joint action they encode, as it
+            # decided it (decoding the codes gives the same arrays: tests/env/test_env_speed.py)
+            codes, trajectory, joint = None, None, offered[3]
+        else:
+            codes = self._codes(actions)
+            joint = None
+        if codes is not None and self.control != "trajectory":
             self.sim.assign(override=functools.partial(_override_targets,
                                                        choice=codes[:, 0]))
-        trajectory = codes[:, -1] if self.control != "assignment" else None
+        if codes is not None:
+            trajectory = codes[:, -1] if self.control != "assignment" else None
         has_target = f.target >= 0
         target = np.maximum(f.target, 0)
         before = np.hypot(w.vertiport_x[target] - f.x, w.vertiport_y[target] - f.y)
-        if trajectory is None:
+        if joint is not None:
+            pass
+        elif trajectory is None:
             joint = self.sim.plan()
         else:
             if self.control == "all":  # the assignment just changed the targets
@@ -221,6 +233,8 @@ class AirTaxiParallelEnv(ParallelEnv):
             self.max_steps is not None and self._steps >= self.max_steps))
         if not (terminated or truncated):
             self._decide_next()
+        else:
+            self._decision = None  # the end: no decision (the masks below are the last state's)
         observations = self._observations()
         infos = self._infos(terms)
         agents = self.agents
@@ -250,6 +264,14 @@ class AirTaxiParallelEnv(ParallelEnv):
                              f"in its action space {space}")
         return codes
 
+    def offer(self, actions: dict, joint: Actions) -> None:
+        """Called by a policy that has decided the joint trajectory action itself
+        (:class:`~atnp_sumo.env.baseline.BaselinePolicy`): if the next :meth:`step` gets this
+        very ``actions`` dict, unchanged, for every agent, it carries out ``joint`` (which the
+        codes encode exactly) without decoding them. Only with ``control="trajectory"``."""
+        if self.control == "trajectory" and len(actions) == self._n:
+            self._offered = (actions, dict(actions), self._steps, joint)
+
     @functools.cached_property
     def _index(self) -> dict[str, int]:
         return {agent: a for a, agent in enumerate(self.possible_agents)}
@@ -271,20 +293,24 @@ class AirTaxiParallelEnv(ParallelEnv):
         return dict(zip(self.possible_agents, total.tolist(), strict=True)), terms
 
     def _observations(self) -> dict[str, dict[str, np.ndarray]]:
-        blocks = obs_mod.observe(self.world, self.neighbours, self.air_run.cap_s)
-        own, target, passenger = blocks["own"], blocks["target"], blocks["passenger"]
-        near, ports = blocks["neighbours"], blocks["vertiports"]
-        return {agent: {"own": own[a], "target": target[a], "passenger": passenger[a],
-                        "neighbours": near[a], "vertiports": ports[a]}
-                for a, agent in enumerate(self.possible_agents)}
+        """Every agent's observation, fresh arrays each step (a caller may keep them); the
+        trajectory masks of the same pass serve this decision's infos and actions."""
+        blocks, mask = obs_mod.observe(self.world, self.neighbours, self.air_run.cap_s)
+        if self._decision is None:
+            self._decision = {}
+        self._decision["mask"] = mask
+        own, target, passenger, near, ports = (blocks[key] for key in obs_mod.BLOCKS)
+        return {agent: {"own": o, "target": t, "passenger": p, "neighbours": k, "vertiports": v}
+                for agent, o, t, p, k, v in zip(self.possible_agents, own, target, passenger,
+                                                near, ports, strict=True)}
 
     def _infos(self, terms: dict | None = None) -> dict[str, dict]:
         masks = self._action_masks()
         if terms is None:
             return {agent: {"action_mask": mask}
                     for agent, mask in zip(self.possible_agents, masks, strict=True)}
-        keys = list(terms)
-        rows = zip(*(np.asarray(terms[key], float).tolist() for key in keys), strict=True)
+        keys = tuple(terms)
+        rows = np.column_stack([terms[key] for key in keys]).astype(float).tolist()
         return {agent: {"action_mask": mask, "reward_terms": dict(zip(keys, row, strict=True))}
                 for agent, mask, row in zip(self.possible_agents, masks, rows, strict=True)}
 

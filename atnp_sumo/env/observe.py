@@ -28,9 +28,10 @@ from atnp_sumo.air.policy import Actions
 from atnp_sumo.air.world import AirWorld
 from atnp_sumo.control.mcts import TAKEOFF_HEADINGS
 from atnp_sumo.control.trajectory import greedy_actions
+from atnp_sumo.env.observe_kernel import QUEUE_SCALE, SCALE_M, observe_fleet
 
-SCALE_M = 10_000.0  # [m] the unit of relative positions and distances
-QUEUE_SCALE = 10.0  # passengers or aircraft: the unit of the vertiport queues
+# SCALE_M [m]: the unit of relative positions and distances; QUEUE_SCALE (passengers or
+# aircraft): the unit of the vertiport queues
 NEIGHBOUR_FIELDS = 6
 
 # The trajectory actions (gymnasium Discrete(10)). PLAN is the scenario's own trajectory
@@ -41,8 +42,41 @@ TRAJECTORY_ACTIONS = ("plan", "greedy", "straight", "right", "left", "land", "ta
                       "takeoff north", "takeoff west", "takeoff south")
 
 
-def observe(world: AirWorld, neighbours: int, cap_s: float) -> dict[str, np.ndarray]:
-    """The observation blocks of every agent, as arrays with the agents along axis 0."""
+#: the blocks of an observation, in the order of the observation space
+BLOCKS = ("own", "target", "passenger", "neighbours", "vertiports")
+
+
+def observe(world: AirWorld, neighbours: int, cap_s: float
+            ) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """The observation blocks of every agent (arrays with the agents along axis 0, fresh each
+    call) and the trajectory action masks (:func:`action_masks`), in one compiled pass
+    (:func:`atnp_sumo.env.observe_kernel.observe_fleet`; :func:`observe_reference` and
+    :func:`action_masks` are the numpy forms)."""
+    f, p, pax = world.fleet, world.params, world.passengers
+    n, m = f.n, world.m
+    blocks = {"own": np.empty((n, 5), np.float32), "target": np.empty((n, 5), np.float32),
+              "passenger": np.empty((n, 3), np.float32),
+              "neighbours": np.empty((n, neighbours, NEIGHBOUR_FIELDS), np.float32),
+              "vertiports": np.empty((n, m, 5), np.float32)}
+    mask = np.empty((n, len(TRAJECTORY_ACTIONS)), np.int8)
+    brute = n <= BRUTE_FORCE_AGENTS
+    if not brute:
+        blocks["neighbours"][:] = 0.0
+        if neighbours:
+            _neighbours(world, blocks["neighbours"])
+    waiting_at = np.bincount(pax.origin[pax.waiting()], minlength=m).astype(np.float64)
+    observe_fleet(f.x, f.y, f.heading, f.level, f.grounded_at, f.target, f.passenger,
+                  f.assigned, pax.pickup_s, world.vertiport_x, world.vertiport_y, waiting_at,
+                  float(world.t), world.t / cap_s if cap_s > 0 else 0.0,
+                  float(max(p.flight_levels - 1, 1)), float(p.landing_radius_m), brute,
+                  blocks["own"], blocks["target"], blocks["passenger"], blocks["neighbours"],
+                  blocks["vertiports"], mask)
+    return blocks, mask
+
+
+def observe_reference(world: AirWorld, neighbours: int, cap_s: float
+                      ) -> dict[str, np.ndarray]:
+    """The observation blocks of every agent in numpy (the reference of :func:`observe`)."""
     f, p, pax = world.fleet, world.params, world.passengers
     n, m = f.n, world.m
     flying = f.flying
