@@ -1,7 +1,7 @@
 """The RL environment's speed (issue #28): random play, and the baseline through the env against
 the run's own stepping.
 
-    python bench/bench_env.py [--repeat 3]
+    python bench/bench_env.py [--repeat 3] [--quick]
 
 * **Random play**, 40 agents, no SUMO (scenarios/nyc with 40 agents and 400 passengers):
   agent-steps per second (agents x env steps / wall time of ``reset`` + the ``step`` calls, the
@@ -9,9 +9,11 @@ the run's own stepping.
   do not choose, and (60 steps) with the scenario's own (proposed assignment, density levels:
   under random flight the proposed assignment's matchings grow large).
   The target: at least 10,000 agent-steps/s.
-* **Baseline through the env**: ``BaselinePolicy(env)`` played to the end against
-  :func:`atnp_sumo.runs.pipeline.fly_alone` (the run's own loop, no files) on the same scenario
-  and seed; air steps per second of each, and the env's slowdown. The target: within 20 %.
+* **Baseline through the env**: ``BaselinePolicy(env)`` played to the end against the run's
+  own loop (:func:`atnp_sumo.runs.pipeline.fly_alone`'s ``air_run.advance()``, no files) on the
+  same scenario and seed, the two stepped in turn; air steps per CPU second of each, and the
+  env's share of the run's speed (also with ``skip_observations=True``). The target: within
+  20 %.
 
 The best of ``--repeat`` runs is reported. The machine is shared, so the rates are given per
 CPU second of this process too (``time.process_time``: what the code costs, whatever the load),
@@ -21,13 +23,14 @@ and the baseline comparison uses CPU seconds only. Figures, not asserts.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
 
 from atnp_sumo.config import load_scenario
 from atnp_sumo.env import BaselinePolicy, parallel_env
-from atnp_sumo.runs.pipeline import fly_alone, prepare
+from atnp_sumo.runs.pipeline import prepare
 
 NYC = "scenarios/nyc"
 FORTY = {"air.agents": 40, "demand.passengers": 400}
@@ -54,60 +57,81 @@ def random_play(overrides: dict, control: str, steps: int, seed: int = 1
     return count / wall, count / cpu
 
 
-def baseline_vs_run(overrides: dict, control: str) -> tuple[float, float, int]:
+def baseline_vs_run(overrides: dict, control: str, skip: bool = False
+                    ) -> tuple[float, float, int]:
     """(env air steps per CPU second, run air steps per CPU second, steps) for the scenario's
-    own controllers."""
+    own controllers; ``skip``: the policy's ``skip_observations``. The env and the run's own
+    loop (:func:`fly_alone`'s ``air_run.advance()``) take their steps in turn, each timed on
+    its own, so that the load of the machine weighs on both alike."""
     scenario = load_scenario(NYC).with_overrides(overrides)
-    prepared = prepare(scenario, sumo=False)
-    start = time.process_time()
-    timing = fly_alone(prepared.air_run)
-    run_rate = timing["air_steps"] / (time.process_time() - start)
+    air_run = prepare(scenario, sumo=False).air_run
     e = parallel_env(NYC, overrides, control=control)
-    start = time.process_time()
+    policy = BaselinePolicy(e, skip_observations=True) if skip else BaselinePolicy(e)
+    clock = time.process_time
+    start = clock()
     obs, _ = e.reset()
-    policy = BaselinePolicy(e)
-    steps = 0
-    while e.agents:
-        obs, *_ = e.step(policy(obs))
-        steps += 1
-    env_rate = steps / (time.process_time() - start)
-    assert steps == timing["air_steps"], (steps, timing["air_steps"])
-    return env_rate, run_rate, steps
+    env_s, run_s = clock() - start, 0.0
+    steps = run_steps = 0
+    while e.agents or not air_run.done:
+        if not air_run.done:
+            start = clock()
+            air_run.advance()
+            run_s += clock() - start
+            run_steps += 1
+        if e.agents:
+            start = clock()
+            obs, *_ = e.step(policy(obs))
+            env_s += clock() - start
+            steps += 1
+    assert steps == run_steps, (steps, run_steps)
+    return steps / env_s, run_steps / run_s, steps
 
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--steps", type=int, default=500)
+    parser.add_argument("--quick", action="store_true",
+                        help="greedy controllers only (random play with control=trajectory and "
+                             "the greedy baseline): a minute instead of several")
     args = parser.parse_args(argv)
-    # warm up: the map cache, numba's compiled kernels
-    random_play({**FORTY}, "trajectory", 5)
-    baseline_vs_run({"air.agents": 4, "demand.passengers": 8}, "trajectory")
+    print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    # warm up: the map cache, numba's compiled kernels (loaded from disk at their first call)
+    for control in ("trajectory", "assignment", "all"):
+        random_play({**FORTY}, control, 5)
+    for skip in (False, True):
+        baseline_vs_run({"air.agents": 4, "demand.passengers": 8}, "trajectory", skip)
     print("random play, 40 agents, no SUMO (agent-steps per wall second / per CPU second of "
           f"this process, best of {args.repeat}, {args.steps} steps):")
-    for control in ("trajectory", "assignment", "all"):
+    for control in ("trajectory",) if args.quick else ("trajectory", "assignment", "all"):
         rates = [random_play({**FORTY, **GREEDY}, control, args.steps)
                  for _ in range(args.repeat)]
         wall, cpu = max(r[0] for r in rates), max(r[1] for r in rates)
         print(f"  {'greedy controllers':<40} control={control:<10} {wall:>8,.0f} / {cpu:>8,.0f}")
-    # random flight makes the proposed assignment's matchings large: a short episode
-    rates = [random_play(FORTY, "trajectory", 60) for _ in range(args.repeat)]
-    wall, cpu = max(r[0] for r in rates), max(r[1] for r in rates)
-    label = "the scenario's own (proposed, density)"
-    print(f"  {label:<40} control=trajectory {wall:>8,.0f} / {cpu:>8,.0f} (60 steps)")
-    print("baseline through the env vs the run's own loop (air steps per CPU second, best of "
-          f"{args.repeat}):")
-    for label, over, control in (
-            ("greedy controllers", {**FORTY, **GREEDY}, "trajectory"),
-            ("nyc as it is (proposed, density, mcts)", FORTY, "trajectory"),
-            ("nyc as it is", FORTY, "assignment"),
-            ("nyc as it is", FORTY, "all")):
-        best = [0.0, 0.0]
+    if not args.quick:
+        # random flight makes the proposed assignment's matchings large: a short episode
+        rates = [random_play(FORTY, "trajectory", 60) for _ in range(args.repeat)]
+        wall, cpu = max(r[0] for r in rates), max(r[1] for r in rates)
+        label = "the scenario's own (proposed, density)"
+        print(f"  {label:<40} control=trajectory {wall:>8,.0f} / {cpu:>8,.0f} (60 steps)")
+    print("baseline through the env vs the run's own loop, stepped in turn (air steps per CPU "
+          f"second, best of {args.repeat}; the ratio: the median of the {args.repeat} runs' "
+          "ratios; skip: BaselinePolicy(env, skip_observations=True)):")
+    cases = [("greedy controllers", {**FORTY, **GREEDY}, "trajectory", False),
+             ("greedy controllers, skip", {**FORTY, **GREEDY}, "trajectory", True)]
+    if not args.quick:
+        cases += [("nyc as it is (proposed, density, mcts)", FORTY, "trajectory", False),
+                  ("nyc as it is", FORTY, "assignment", False),
+                  ("nyc as it is", FORTY, "all", False)]
+    for label, over, control, skip in cases:
+        best, ratios = [0.0, 0.0], []
         for _ in range(args.repeat):
-            env_rate, run_rate, steps = baseline_vs_run(over, control)
+            env_rate, run_rate, steps = baseline_vs_run(over, control, skip)
             best = [max(best[0], env_rate), max(best[1], run_rate)]
+            ratios.append(env_rate / run_rate)
         print(f"  {label:<40} control={control:<10} env {best[0]:>7,.0f}  run "
-              f"{best[1]:>7,.0f}  env/run {best[0] / best[1]:.2f} ({steps} steps)")
+              f"{best[1]:>7,.0f}  env/run {np.median(ratios):.2f} ({steps} steps)")
+    print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 
 if __name__ == "__main__":

@@ -35,10 +35,19 @@ class BaselinePolicy:
     vertiport), without its exclusive claims on passengers; with ``control="all"`` the
     trajectory part must be the scenario's own controller (its decision follows the step's
     assignment, which the observation precedes).
+
+    The env carries out the policy's actions as it decided them, without decoding the codes
+    (:meth:`AirTaxiParallelEnv.offer <atnp_sumo.env.core.AirTaxiParallelEnv.offer>`), when it
+    gets the dict the policy returned, unchanged. ``skip_observations=True``: the steps this
+    policy drives return None as every agent's observation (a baseline reads the world, not
+    the observations; the rewards, infos and ends are as always): the baseline at the run's
+    speed.
     """
 
-    def __init__(self, env, name: str | Mapping[str, str] | None = None):
+    def __init__(self, env, name: str | Mapping[str, str] | None = None, *,
+                 skip_observations: bool = False):
         self.env = env.unwrapped
+        self.skip_observations = skip_observations
         scenario = self.env.scenario
         control = self.env.control
         if isinstance(name, Mapping):
@@ -80,21 +89,28 @@ class BaselinePolicy:
     def __call__(self, observations: Mapping) -> dict:
         """The actions of the env's live agents (``observations``' keys)."""
         env = self.env
-        index = env._index
         if env.control == "trajectory":
             codes, joint = self._trajectory_decision()
-            values = codes.tolist()
-            actions = {agent: values[index[agent]] for agent in observations}
+            actions = self._as_dict(codes.tolist(), observations)
             # the env carries out this decision as it is, if it gets these actions unchanged
-            env.offer(actions, joint)
+            env.offer(actions, joint, observe=not self.skip_observations)
             return actions
-        codes = self.codes()
+        values = self.codes().tolist()
         if env.control == "all":
-            return {agent: codes[index[agent]] for agent in observations}
-        values = codes.tolist()
-        return {agent: values[index[agent]] for agent in observations}
+            values = [tuple(row) for row in values]
+        actions = self._as_dict(values, observations)
+        env.offer(actions, observe=not self.skip_observations)
+        return actions
 
     act = __call__
+
+    def _as_dict(self, values: list, observations: Mapping) -> dict:
+        """``values`` (one per agent of the fleet) for the agents ``observations`` names."""
+        env = self.env
+        if observations.keys() == env._index.keys():  # every agent (the env's own dicts)
+            return dict(zip(env.possible_agents, values, strict=True))
+        index = env._index
+        return {agent: values[index[agent]] for agent in observations}
 
     def codes(self) -> np.ndarray:
         """The action codes of every agent, as an array over the fleet (``(n,)``; ``(n, 2)``

@@ -13,6 +13,7 @@ import functools
 import tempfile
 import time
 from collections.abc import Mapping
+from itertools import repeat
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +27,7 @@ from atnp_sumo.config import Scenario
 from atnp_sumo.control.mcts import R_LAND, R_LOS, R_NMAC
 from atnp_sumo.control.trajectory import GreedyTrajectory, greedy_actions
 from atnp_sumo.env import observe as obs_mod
+from atnp_sumo.env.observe_kernel import reward_terms
 from atnp_sumo.errors import InputError
 
 CONTROLS = ("trajectory", "assignment", "all")
@@ -33,6 +35,7 @@ CONTROLS = ("trajectory", "assignment", "all")
 #: atnp_sumo.control.mcts): per passenger delivered, per LOS and per NMAC encounter the agent
 #: is in, and per step length (v dt) of progress towards its target
 REWARD_WEIGHTS = {"delivery": R_LAND, "los": R_LOS, "nmac": R_NMAC, "progress": 1.0}
+assert tuple(REWARD_WEIGHTS) == ("delivery", "los", "nmac", "progress")  # as _infos spells them
 NEIGHBOURS = 4
 
 
@@ -199,19 +202,18 @@ class AirTaxiParallelEnv(ParallelEnv):
         if (offered is not None and offered[0] is actions and offered[2] == self._steps
                 and actions == offered[1]):
             # a BaselinePolicy's own actions, unchanged: the joint action they encode, as it
-            # decided it (decoding the codes gives the same arrays: tests/env/test_env_speed.py)
-            codes, trajectory, joint = None, None, offered[3]
+            # decided it (decoding the codes gives the same arrays: tests/env/test_env_kernels.py)
+            joint, observe = offered[3], offered[4]
         else:
-            codes = self._codes(actions)
-            joint = None
+            joint, observe = None, True
+        codes = self._codes(actions) if joint is None else None
         if codes is not None and self.control != "trajectory":
             self.sim.assign(override=functools.partial(_override_targets,
                                                        choice=codes[:, 0]))
         if codes is not None:
             trajectory = codes[:, -1] if self.control != "assignment" else None
-        has_target = f.target >= 0
-        target = np.maximum(f.target, 0)
-        before = np.hypot(w.vertiport_x[target] - f.x, w.vertiport_y[target] - f.y)
+        # where each aircraft was and where it was heading: its progress is the reward's
+        start_state = (f.target.copy(), f.x.copy(), f.y.copy())
         if joint is not None:
             pass
         elif trajectory is None:
@@ -224,8 +226,7 @@ class AirTaxiParallelEnv(ParallelEnv):
         report = self.air_run.record(self.sim.finish(joint))
         self._held = report.held
         self._steps += 1
-        after = np.hypot(w.vertiport_x[target] - f.x, w.vertiport_y[target] - f.y)
-        rewards, terms = self._rewards(report, has_target, before - after)
+        rewards, terms = self._rewards(report, *start_state)
         if self._ground is not None:
             self._ground.follow(self.air_run)
         terminated = self.sim.finished
@@ -235,7 +236,8 @@ class AirTaxiParallelEnv(ParallelEnv):
             self._decide_next()
         else:
             self._decision = None  # the end: no decision (the masks below are the last state's)
-        observations = self._observations()
+        observations = (self._observations() if observe
+                        else dict.fromkeys(self.possible_agents))
         infos = self._infos(terms)
         agents = self.agents
         terminations = dict.fromkeys(agents, terminated)
@@ -249,48 +251,73 @@ class AirTaxiParallelEnv(ParallelEnv):
 
     def _codes(self, actions: Mapping[str, Any]) -> np.ndarray:
         width = 2 if self.control == "all" else 1
-        unknown = set(actions) - self._index.keys()
-        if unknown:
+        if not self._index.keys() >= actions.keys():
+            unknown = set(actions) - self._index.keys()
             raise ValueError(f"no agent {sorted(unknown)[0]!r} in this env")
         idle = (0,) * width if width > 1 else 0  # an agent left out: the plan
-        codes = np.asarray([actions.get(agent, idle) for agent in self.possible_agents],
-                           dtype=np.int64).reshape(self._n, width)
-        space = self._action_spaces[self.possible_agents[0]]  # every agent's has one shape
-        high = space.nvec if isinstance(space, spaces.MultiDiscrete) else np.array([space.n])
-        bad = np.flatnonzero(((codes < 0) | (codes >= high)).any(axis=1))
-        if len(bad):
-            a = int(bad[0])
+        codes = None
+        if width == 1:
+            try:  # the usual case, one whole number per agent, without a list in between
+                codes = np.fromiter(map(actions.get, self.possible_agents, repeat(idle)),
+                                    np.int64, self._n).reshape(self._n, 1)
+            except (TypeError, ValueError):
+                codes = None
+        if codes is None:
+            codes = np.asarray([actions.get(agent, idle) for agent in self.possible_agents],
+                               dtype=np.int64).reshape(self._n, width)
+        high = self._action_high
+        if codes.min() < 0 or (codes.max(axis=0) >= high).any():
+            a = int(np.flatnonzero(((codes < 0) | (codes >= high)).any(axis=1))[0])
+            space = self._action_spaces[self.possible_agents[a]]
             raise ValueError(f"action {codes[a].tolist()} of {self.possible_agents[a]} is not "
                              f"in its action space {space}")
         return codes
 
-    def offer(self, actions: dict, joint: Actions) -> None:
-        """Called by a policy that has decided the joint trajectory action itself
-        (:class:`~atnp_sumo.env.baseline.BaselinePolicy`): if the next :meth:`step` gets this
-        very ``actions`` dict, unchanged, for every agent, it carries out ``joint`` (which the
-        codes encode exactly) without decoding them. Only with ``control="trajectory"``."""
-        if self.control == "trajectory" and len(actions) == self._n:
-            self._offered = (actions, dict(actions), self._steps, joint)
+    @functools.cached_property
+    def _action_high(self) -> np.ndarray:
+        """One past the largest code of each action component (every agent's space has one
+        shape)."""
+        space = self._action_spaces[self.possible_agents[0]]
+        return np.asarray(space.nvec if isinstance(space, spaces.MultiDiscrete) else [space.n])
+
+    def offer(self, actions: dict, joint: Actions | None = None, *, observe: bool = True
+              ) -> None:
+        """Called by a policy that decides from the world (:class:`~atnp_sumo.env.baseline.
+        BaselinePolicy`) with the actions it returns: if the next :meth:`step` gets this very
+        ``actions`` dict, unchanged, for every agent, it carries out ``joint`` (the joint
+        trajectory action the codes encode exactly, ``control="trajectory"``) without decoding
+        the codes, and with ``observe`` False it returns None as every agent's observation
+        (the policy does not read them; the infos, rewards and ends are as always)."""
+        if len(actions) == self._n:
+            if self.control != "trajectory":
+                joint = None
+            self._offered = (actions, dict(actions), self._steps, joint, observe)
 
     @functools.cached_property
     def _index(self) -> dict[str, int]:
         return {agent: a for a, agent in enumerate(self.possible_agents)}
 
-    def _rewards(self, report, had_target: np.ndarray, progress_m: np.ndarray):
-        n, pax = self._n, self.world.passengers
-        delivered = np.bincount(pax.agent[report.delivered], minlength=n)
-        counts = {}
-        for kind in ("los", "nmac"):
-            e = report.events[kind]
-            counts[kind] = np.bincount(e.i, minlength=n) + np.bincount(e.j, minlength=n)
-            for t, x, y in zip(e.t.tolist(), e.x.tolist(), e.y.tolist(), strict=True):
-                self._encounters.append((t, kind, x, y))
-        progress = np.where(had_target, progress_m / self.world.params.step_m, 0.0)
-        terms = {"delivery": delivered, "los": counts["los"], "nmac": counts["nmac"],
-                 "progress": progress}
-        wt = self.reward_weights
-        total = sum(wt[key] * terms[key] for key in REWARD_WEIGHTS)
+    def _rewards(self, report, target: np.ndarray, x0: np.ndarray, y0: np.ndarray):
+        """(rewards per agent, the terms (n, 4) in REWARD_WEIGHTS' order) of the step that
+        started with the aircraft at ``x0, y0`` heading for ``target``."""
+        w, f = self.world, self.world.fleet
+        los, nmac = report.events["los"], report.events["nmac"]
+        if self.render_mode is not None:  # the frames mark the encounters
+            for kind, e in (("los", los), ("nmac", nmac)):
+                for t, x, y in zip(e.t.tolist(), e.x.tolist(), e.y.tolist(), strict=True):
+                    self._encounters.append((t, kind, x, y))
+        terms = np.empty((self._n, len(REWARD_WEIGHTS)))
+        total = np.empty(self._n)
+        as_int = functools.partial(np.asarray, dtype=np.int64)
+        reward_terms(target, x0, y0, f.x, f.y, w.vertiport_x, w.vertiport_y,
+                     float(w.params.step_m), as_int(w.passengers.agent[report.delivered]),
+                     as_int(los.i), as_int(los.j), as_int(nmac.i), as_int(nmac.j),
+                     self._weights, terms, total)
         return dict(zip(self.possible_agents, total.tolist(), strict=True)), terms
+
+    @functools.cached_property
+    def _weights(self) -> np.ndarray:
+        return np.array([self.reward_weights[key] for key in REWARD_WEIGHTS], np.float64)
 
     def _observations(self) -> dict[str, dict[str, np.ndarray]]:
         """Every agent's observation, fresh arrays each step (a caller may keep them); the
@@ -304,15 +331,17 @@ class AirTaxiParallelEnv(ParallelEnv):
                 for agent, o, t, p, k, v in zip(self.possible_agents, own, target, passenger,
                                                 near, ports, strict=True)}
 
-    def _infos(self, terms: dict | None = None) -> dict[str, dict]:
+    def _infos(self, terms: np.ndarray | None = None) -> dict[str, dict]:
         masks = self._action_masks()
         if terms is None:
             return {agent: {"action_mask": mask}
                     for agent, mask in zip(self.possible_agents, masks, strict=True)}
-        keys = tuple(terms)
-        rows = np.column_stack([terms[key] for key in keys]).astype(float).tolist()
-        return {agent: {"action_mask": mask, "reward_terms": dict(zip(keys, row, strict=True))}
-                for agent, mask, row in zip(self.possible_agents, masks, rows, strict=True)}
+        # (REWARD_WEIGHTS' keys, spelled out: a literal dict per agent is the cheap one)
+        columns = terms.T.tolist()
+        return {agent: {"action_mask": mask, "reward_terms": {
+                    "delivery": delivery, "los": los, "nmac": nmac, "progress": progress}}
+                for agent, mask, delivery, los, nmac, progress
+                in zip(self.possible_agents, masks, *columns, strict=True)}
 
     def _plan(self):
         """The scenario controller's joint action; for the greedy one, the greedy action this

@@ -28,7 +28,15 @@ from atnp_sumo.air.policy import Actions
 from atnp_sumo.air.world import AirWorld
 from atnp_sumo.control.mcts import TAKEOFF_HEADINGS
 from atnp_sumo.control.trajectory import greedy_actions
-from atnp_sumo.env.observe_kernel import QUEUE_SCALE, SCALE_M, observe_fleet
+from atnp_sumo.env.observe_kernel import (
+    QUEUE_SCALE,
+    SCALE_M,
+    apply_choice,
+    encode_codes,
+    observe_fleet,
+    resolve_choice,
+    trajectory_masks,
+)
 
 # SCALE_M [m]: the unit of relative positions and distances; QUEUE_SCALE (passengers or
 # aircraft): the unit of the vertiport queues
@@ -201,7 +209,17 @@ def decision_masks(world: AirWorld) -> tuple[np.ndarray, np.ndarray]:
 
 
 def action_masks(world: AirWorld) -> np.ndarray:
-    """(n, 10) int8: 1 where a trajectory action applies (PLAN always does)."""
+    """(n, 10) int8: 1 where a trajectory action applies (PLAN always does). (Compiled;
+    :func:`action_masks_reference` is the numpy form.)"""
+    f = world.fleet
+    mask = np.empty((f.n, len(TRAJECTORY_ACTIONS)), np.int8)
+    trajectory_masks(f.grounded_at, f.target, f.x, f.y, world.vertiport_x, world.vertiport_y,
+                     float(world.params.landing_radius_m), mask)
+    return mask
+
+
+def action_masks_reference(world: AirWorld) -> np.ndarray:
+    """:func:`action_masks` in numpy (its reference)."""
     f, p = world.fleet, world.params
     airborne, departing = decision_masks(world)
     mask = np.zeros((f.n, len(TRAJECTORY_ACTIONS)), np.int8)
@@ -216,12 +234,35 @@ def action_masks(world: AirWorld) -> np.ndarray:
     return mask
 
 
+_HEADINGS = np.asarray(TAKEOFF_HEADINGS, np.float64)
+
+
 def joint_action(world: AirWorld, choice: np.ndarray, plan, greedy: Actions | None = None,
                  mask: np.ndarray | None = None) -> Actions:
     """The joint trajectory action from one action code per agent. ``plan()`` returns the
     scenario controller's joint action; it is called only if some agent's choice needs it.
     ``greedy`` and ``mask``: :func:`greedy_actions` and :func:`action_masks` of the world as it
-    is, when the caller has them already."""
+    is, when the caller has them already. (Compiled; :func:`joint_action_reference` is the
+    numpy form.)"""
+    f, p = world.fleet, world.params
+    greedy = greedy_actions(world) if greedy is None else greedy
+    mask = action_masks(world) if mask is None else mask
+    choice = np.array(choice, dtype=np.int64)
+    if resolve_choice(choice, mask, f.grounded_at, f.target):
+        actions = plan()
+    else:  # nobody follows the plan: greedy's take-offs (which the paper's planners share)
+        actions = Actions(greedy.omega.copy(), greedy.land.copy(), greedy.takeoff.copy(),
+                          greedy.takeoff_heading.copy())
+    apply_choice(choice, f.grounded_at, f.target, float(p.omega_max_rad_s), _HEADINGS,
+                 greedy.omega, greedy.land, greedy.takeoff_heading, actions.omega, actions.land,
+                 actions.takeoff_heading)
+    return actions
+
+
+def joint_action_reference(world: AirWorld, choice: np.ndarray, plan,
+                           greedy: Actions | None = None, mask: np.ndarray | None = None
+                           ) -> Actions:
+    """:func:`joint_action` in numpy (its reference)."""
     f, p = world.fleet, world.params
     greedy = greedy_actions(world) if greedy is None else greedy
     mask = action_masks(world) if mask is None else mask
@@ -253,7 +294,21 @@ def joint_action(world: AirWorld, choice: np.ndarray, plan, greedy: Actions | No
 def encode_actions(world: AirWorld, actions: Actions, greedy: Actions | None = None
                    ) -> np.ndarray:
     """The action codes that reproduce ``actions`` exactly (a controller's joint action, for
-    :class:`~atnp_sumo.env.baseline.BaselinePolicy`); PLAN where no other code does."""
+    :class:`~atnp_sumo.env.baseline.BaselinePolicy`); PLAN where no other code does.
+    (Compiled; :func:`encode_actions_reference` is the numpy form.)"""
+    f, p = world.fleet, world.params
+    greedy = greedy_actions(world) if greedy is None else greedy
+    codes = np.empty(f.n, np.int64)
+    encode_codes(f.grounded_at, f.target, f.x, f.y, world.vertiport_x, world.vertiport_y,
+                 float(p.landing_radius_m), float(p.omega_max_rad_s), actions.omega,
+                 actions.land, actions.takeoff, actions.takeoff_heading, greedy.omega,
+                 greedy.land, greedy.takeoff_heading, _HEADINGS, codes)
+    return codes
+
+
+def encode_actions_reference(world: AirWorld, actions: Actions, greedy: Actions | None = None
+                             ) -> np.ndarray:
+    """:func:`encode_actions` in numpy (its reference)."""
     f, p = world.fleet, world.params
     greedy = greedy_actions(world) if greedy is None else greedy
     airborne, departing = decision_masks(world)
