@@ -74,7 +74,10 @@ class AirTaxiParallelEnv(ParallelEnv):
             scenario = scenario.with_overrides(dict(overrides), origin="overrides")
         check_controllers(scenario)
         if scenario["demand.trips"] == "door-to-door":
-            raise InputError("door-to-door trips are not available in the RL environment",
+            raise InputError("door-to-door trips are not available in the RL environment: the "
+                             "travellers' ground legs are SUMO persons, whose arrivals the env's "
+                             "ground side does not follow (use run(), or demand.trips = "
+                             "vertiport)",
                              file=scenario.source, key="demand.trips", value="door-to-door")
         if not sumo:
             scenario = scenario.with_overrides({"mode": "air"}, origin="sumo=False")
