@@ -2,6 +2,12 @@
 the run's own stepping.
 
     python bench/bench_env.py [--repeat 3] [--quick]
+    python bench/bench_env.py --against /tmp/before [--repeat 3]
+
+``--against`` another checkout of the project (``git worktree add /tmp/before COMMIT``, or
+``git archive COMMIT | tar -x -C /tmp/before``): random play and the greedy baseline with that
+checkout's ``atnp_sumo`` and with this one, each in a child process of its own, in turn, so that
+both see the same load; prints both and this checkout's ratio to the other.
 
 * **Random play**, 40 agents, no SUMO (scenarios/nyc with 40 agents and 400 passengers):
   agent-steps per second (agents x env steps / wall time of ``reset`` + the ``step`` calls, the
@@ -23,8 +29,12 @@ and the baseline comparison uses CPU seconds only. Figures, not asserts.
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -87,14 +97,54 @@ def baseline_vs_run(overrides: dict, control: str, skip: bool = False
     return steps / env_s, run_steps / run_s, steps
 
 
+def child_figures(steps: int) -> dict:
+    """The figures ``--against`` compares, for the ``atnp_sumo`` this process imports."""
+    random_play({**FORTY, **GREEDY}, "trajectory", 5)  # warm up
+    baseline_vs_run({"air.agents": 4, "demand.passengers": 8}, "trajectory")
+    wall, cpu = random_play({**FORTY, **GREEDY}, "trajectory", steps)
+    env_rate, run_rate, _ = baseline_vs_run({**FORTY, **GREEDY}, "trajectory")
+    return {"random_wall": wall, "random_cpu": cpu, "baseline_env_run": env_rate / run_rate}
+
+
+def against(other: Path, repeat: int, steps: int) -> None:
+    here = Path(__file__).resolve().parents[1]
+    figures: dict[str, list[dict]] = {"before": [], "after": []}
+    for _ in range(repeat):
+        for label, root in (("before", other), ("after", here)):
+            env = {**os.environ, "PYTHONPATH": str(root)}
+            out = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--child",
+                                  "--steps", str(steps)], cwd=root, env=env, check=True,
+                                 capture_output=True, text=True).stdout
+            figures[label].append(json.loads(out.strip().splitlines()[-1]))
+    print(f"this checkout ({here}) against {other}, {repeat} runs each, in turn "
+          "(median of the runs):")
+    for key, name in (("random_wall", "random play, agent-steps per wall second"),
+                      ("random_cpu", "random play, agent-steps per CPU second"),
+                      ("baseline_env_run", "greedy baseline through the env / the run")):
+        before = float(np.median([f[key] for f in figures["before"]]))
+        after = float(np.median([f[key] for f in figures["after"]]))
+        print(f"  {name:<45} before {before:>9,.2f}  after {after:>9,.2f}  "
+              f"after/before {after / before:.2f}")
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--against", type=Path, help="another checkout to compare with")
+    parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--steps", type=int, default=500)
     parser.add_argument("--quick", action="store_true",
                         help="greedy controllers only (random play with control=trajectory and "
                              "the greedy baseline): a minute instead of several")
     args = parser.parse_args(argv)
+    if args.child:
+        print(json.dumps(child_figures(args.steps)))
+        return
+    if args.against is not None:
+        print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+        against(args.against.resolve(), args.repeat, args.steps)
+        print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+        return
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     # warm up: the map cache, numba's compiled kernels (loaded from disk at their first call)
     for control in ("trajectory", "assignment", "all"):
