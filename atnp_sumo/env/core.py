@@ -233,7 +233,8 @@ class AirTaxiParallelEnv(ParallelEnv):
         if self._ground is not None:
             self._ground.follow(self.air_run)
         terminated = self.sim.finished
-        truncated = not terminated and (self.air_run.done or (
+        # (air_run.done is finished or the time cap: finished is known already)
+        truncated = not terminated and (self.world.t >= self.air_run.cap_s or (
             self.max_steps is not None and self._steps >= self.max_steps))
         if not (terminated or truncated):
             self._decide_next()
