@@ -115,11 +115,13 @@ def main(argv=None) -> int:
 
 
 def _main(args, stop) -> int:
+    from atnp_sumo.runs.progress import ReplayProgress
     from atnp_sumo.sumo.binaries import SumoError
     from atnp_sumo.sumo.config import user_sumo_options
     from atnp_sumo.sumo.replay import REPLAY_OPTIONS, replay
 
     shot = tmp = None
+    progress = ReplayProgress(args.quiet)
     try:
         check_folder_argument(args.output_dir)
         if args.delay < 0 or args.delay != args.delay:
@@ -147,7 +149,9 @@ def _main(args, stop) -> int:
                         interface=args.sumo_interface, screenshot=tmp,
                         window_size=args.window_size, delay_ms=args.delay,
                         should_stop=lambda: stop.requested, incomplete=args.incomplete,
-                        overwrite=args.overwrite)
+                        overwrite=args.overwrite, on_step=progress,
+                        on_message=progress.message)
+        progress.close()
         if tmp is not None and not result.interrupted:
             if not tmp.is_file():
                 raise SumoError("sumo-gui did not write the screenshot")
@@ -164,6 +168,7 @@ def _main(args, stop) -> int:
         print(f"error: {os_error_line(err)}", file=sys.stderr)
         return 2
     finally:
+        progress.close()  # an error line starts a line of its own
         if tmp is not None:
             with contextlib.suppress(OSError):
                 tmp.unlink()

@@ -10,8 +10,6 @@ step, so every file holds whole steps.
 from __future__ import annotations
 
 import contextlib
-import math
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -27,6 +25,7 @@ from atnp_sumo.maps.vertiport_map import VertiportTable, build_map, vertiports_c
 from atnp_sumo.output.summary import write_summary_json
 from atnp_sumo.runs.airrun import SUMMARY, TRIPINFO, AirRun, initial_vertiports
 from atnp_sumo.runs.folder import RunFolder
+from atnp_sumo.runs.progress import Progress
 from atnp_sumo.runs.recorder import AirRecorder
 from atnp_sumo.runs.summary import failed_summary, run_summary
 
@@ -37,72 +36,6 @@ GROUND_TRIPINFO = "ground-tripinfo.xml"
 GROUND_FCD = "ground-fcd.xml"
 SUMO_LOG = "sumo-messages.log"
 VERTIPORTS_CSV = "vertiports.csv"
-
-
-class Progress:
-    """One status line on stderr, redrawn at most twice a second."""
-
-    def __init__(self, total: int, quiet: bool, *, air: bool = True, ground=None):
-        self.total = total
-        self.quiet = quiet
-        self.air = air
-        self.ground = ground  # a GroundWatch, which counts SUMO's deliveries
-        self.start = time.perf_counter()
-        self.last = 0.0
-        self.drew_done = False
-
-    def __call__(self, run) -> None:
-        if self.quiet:
-            return
-        now = time.perf_counter()
-        # a finished air run is drawn at once, then again only twice a second: door-to-door
-        # runs go on stepping SUMO one second at a time for the travellers still on the ground
-        final = run.done and not self.drew_done
-        if now - self.last < 0.5 and not final:
-            return
-        self.drew_done = self.drew_done or run.done
-        self.last = now
-        counts = []
-        if self.air:
-            counts.append(("air", int(np.count_nonzero(run.world.passengers.state == 3))))
-        if self.ground is not None:
-            counts.append(("ground", self.ground.delivered))
-        wall = max(now - self.start, 1e-9)
-        width = 20
-        least = min(n for _, n in counts)
-        filled = int(width * least / max(self.total, 1))
-        t = run.t if self.ground is None else max(run.t, self.ground.now)
-        sys.stderr.write(
-            f"\r[{'#' * filled}{'.' * (width - filled)}] delivered "
-            + ", ".join(f"{mode} {n}/{self.total}" for mode, n in counts)
-            + f" | sim {_clock(t)} | {t / wall:,.0f}x real time"
-            + eta_text(wall, t, run.cap_s, least / max(self.total, 1)) + " ")
-        sys.stderr.flush()
-
-    def close(self) -> None:
-        if not self.quiet:
-            sys.stderr.write("\n")
-
-
-def _clock(seconds: float) -> str:
-    seconds = max(float(seconds), 0.0)
-    return f"{int(seconds // 3600):d}:{int(seconds % 3600 // 60):02d}:{int(seconds % 60):02d}"
-
-
-def eta_text(wall_s: float, sim_s: float, cap_s: float, done_share: float) -> str:
-    """`` | ETA 0:01:23`` (wall time left), from the share of the demand delivered once a
-    twentieth of it is, and never later than the time cap at the pace so far; before either
-    says anything useful, the cap's bound alone (``ETA <= 0:12:00``)."""
-    if wall_s <= 0 or sim_s <= 0:
-        return ""
-    pace = sim_s / wall_s  # simulated seconds per wall second
-    by_cap = max(cap_s - sim_s, 0.0) / pace if math.isfinite(cap_s) else math.inf
-    if done_share >= 1.0:
-        return ""
-    if done_share >= 0.05:
-        by_demand = wall_s * (1.0 - done_share) / done_share
-        return f" | ETA {_clock(min(by_demand, by_cap))}"
-    return f" | ETA <= {_clock(by_cap)}" if math.isfinite(by_cap) else ""
 
 
 @dataclass
@@ -292,8 +225,9 @@ def _simulate(attempt: _Attempt, ground: _SumoSide | None, quiet: bool,
     prepared = attempt.prepared
     air_run, scenario, out_dir = prepared.air_run, prepared.scenario, attempt.folder.path
     watch = ground.watch if ground is not None else None
+    door_side = ground.door_side if ground is not None else None
     progress = Progress(len(air_run.demand), quiet, air=scenario["mode"] != "ground",
-                        ground=watch)
+                        ground=watch, door=door_side)
 
     def on_step(run) -> None:
         attempt.stepped = True
@@ -309,7 +243,7 @@ def _simulate(attempt: _Attempt, ground: _SumoSide | None, quiet: bool,
 
     try:
         session.start()
-        door_side = ground.door_side
+        session.capture_console(progress.message)  # SUMO's warnings beside the line, not in it
         timing = co_simulate(session, air_run, mirror=scenario["sumo.mirror_pois"],
                              on_step=on_step, should_stop=lambda: stop.requested,
                              ground_done=door_side.done if door_side else watch,

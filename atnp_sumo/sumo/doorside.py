@@ -190,6 +190,7 @@ class DoorSide:
         self.stranded: set[str] = set()
         self.suspects: set[str] = set()
         self.live: set[str] = set()  # access and egress persons in SUMO now
+        self.alternatives_total = alternatives  # car and taxi alternatives in SUMO's routes
         self.alternatives_left = alternatives  # alternative persons not arrived yet
         self.counted: set[str] = set()  # alternatives counted off (arrived or stranded)
         self.check_period_s = check_period_s

@@ -333,12 +333,16 @@ def replay(run_dir: str | Path, *, gui: bool = True, begin_s: float = 0.0,
            sumo_options: Mapping[str, str] | None = None, interface: str = "auto",
            screenshot: str | Path | None = None, window_size: tuple[int, int] = (1200, 900),
            delay_ms: float = 0.0, should_stop: Callable[[], bool] = lambda: False,
-           incomplete: bool = False, overwrite: bool = False) -> ReplayResult:
+           incomplete: bool = False, overwrite: bool = False,
+           on_step: Callable[[float, float], None] | None = None,
+           on_message: Callable[[str], None] | None = None) -> ReplayResult:
     """Play the run in ``run_dir`` again from 0 to ``end_s`` (default: the run's end), drawing
     the air fleet from ``begin_s`` on; in sumo-gui (``gui``) or plain sumo. ``screenshot``
     (sumo-gui only): a picture of the view at ``end_s``, then the replay ends. Only a complete
     run (``incomplete``: any run folder, :func:`check_run_folder`); the output folder is made
     if needed, and an earlier replay's outputs there are replaced only with ``overwrite``.
+    ``on_step(t, end_s)`` is called after every SUMO step (progress); ``on_message(text)``
+    receives what libsumo's SUMO prints meanwhile (its warnings), instead of stderr.
     Raises InputError for a folder that cannot be replayed, SumoError when SUMO fails."""
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
@@ -395,7 +399,7 @@ def replay(run_dir: str | Path, *, gui: bool = True, begin_s: float = 0.0,
                               output_prefix="")
         try:
             result = _play(session, playback, run_dir, begin_s, end, step_s, screenshot,
-                           should_stop, door)
+                           should_stop, door, on_step or (lambda t, end_s: None), on_message)
         except BaseException:
             session.close()
             with contextlib.suppress(Exception):  # the first error is the one to report
@@ -448,10 +452,13 @@ def _run_end(values: Mapping[str, str], run_dir: Path, playback: AirPlayback | N
 
 def _play(session: SumoSession, playback: AirPlayback | None, run_dir: Path, begin_s: float,
           end_s: float, step_s: float, screenshot, should_stop,
-          door: _DoorLegs | None = None) -> ReplayResult:
+          door: _DoorLegs | None = None, on_step=lambda t, end_s: None,
+          on_message=None) -> ReplayResult:
     from atnp_sumo.sumo.session import _sumo_exceptions
 
     conn = session.start()
+    if on_message is not None:
+        session.capture_console(on_message)
     if door is not None:
         door.add_due(conn, 0.0)
     mirror = flashes = None
@@ -475,6 +482,7 @@ def _play(session: SumoSession, playback: AirPlayback | None, run_dir: Path, beg
             session.step_to(k * step_s)
             if door is not None:
                 door.add_due(conn, k * step_s)
+            on_step(k * step_s, end_s)
         for k in range(first, n_steps + 1):
             if should_stop():
                 result.interrupted = True
@@ -491,6 +499,7 @@ def _play(session: SumoSession, playback: AirPlayback | None, run_dir: Path, beg
                 door.add_due(conn, t)
             if mirror is not None:
                 _draw(mirror, playback, flashes, t)
+            on_step(t, end_s)
     except (SumoError, *_sumo_exceptions()) as exc:
         if not (session.gui and screenshot is None and "closed" in str(exc).lower()):
             raise SumoError(f"the replay failed at t = {k * step_s:g} s: {exc}") from None

@@ -80,6 +80,7 @@ class SumoSession:
         self._gui_dir: tempfile.TemporaryDirectory | None = None
         self.gui_settings: Path | None = None
         self._proc = None  # sumo or sumo-gui through TraCI: a helper process of the run
+        self._console = None  # a ConsoleCapture: libsumo's messages to a sink while it steps
 
     def command(self) -> list[str]:
         return [
@@ -167,7 +168,19 @@ class SumoSession:
     def time(self) -> float:
         return float(self.conn.simulation.getTime())
 
+    def capture_console(self, sink) -> None:
+        """From now on, what SUMO prints while it steps goes to ``sink(text)`` (whole lines)
+        instead of stderr (:mod:`atnp_sumo.sumo.console`). Only libsumo prints into this
+        process; a TraCI SUMO's console is its own, so this does nothing there."""
+        from atnp_sumo.sumo.console import ConsoleCapture
+
+        if self.interface == "libsumo" and self._console is None:
+            self._console = ConsoleCapture(sink)
+
     def step_to(self, t: float) -> None:
+        console = self._console
+        if console is not None:
+            console.begin()
         try:
             self.conn.simulationStep(t)
         except _sumo_exceptions() as exc:
@@ -175,9 +188,15 @@ class SumoSession:
             what = ("sumo-gui was closed" if self.gui and "closed" in str(exc).lower()
                     else f"sumo failed: {exc}")
             raise SumoError(f"{what} (after t = {self.reached_s:g} s)") from None
+        finally:
+            if console is not None:
+                console.end()
         self.reached_s = t
 
     def close(self) -> None:
+        console, self._console = self._console, None
+        if console is not None:
+            console.release()
         conn, self.conn = self.conn, None
         if conn is not None:
             # Already closed, or the GUI window was shut: nothing is left to do.

@@ -189,14 +189,16 @@ def test_headless_replay_reproduces_the_ground_side_and_leaves_the_run_alone(run
 def test_replay_outputs_can_go_elsewhere(run_dir, tmp_path):
     copy = a_copy(run_dir, tmp_path)
     before = digests(copy)
-    elsewhere = tmp_path / "elsewhere"
-    elsewhere.mkdir()
+    elsewhere = tmp_path / "elsewhere" / "replay"  # made by the replay, parents too
     # SUMO's raw dump and saved states are outputs too, though their names do not say so
     done = command("replay", copy, "--headless", "--end", 200, "--output-dir", elsewhere,
                    "--sumo-option", "netstate-dump=ground-fcd.xml",
                    "--sumo-option", "save-state.files=air-fcd.xml",
                    "--sumo-option", "save-state.times=100")
     assert done.returncode == 0, done.stderr
+    # the progress line, drawn as SUMO goes, ends at the replay's end on a line of its own
+    screen = [line.split("\r")[-1].rstrip() for line in done.stderr.split("\n")]
+    assert screen[-2].startswith("[####################] replayed 0:03:20 of 0:03:20 |")
     assert digests(copy) == before
     assert sorted(p.name for p in elsewhere.iterdir() if p.name != manifest_name("replay")) == [
         "replay-air-fcd.xml", "replay-ground-fcd.xml", "replay-ground-statistics.xml",

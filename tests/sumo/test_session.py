@@ -66,3 +66,53 @@ def test_gui_command_uses_sumo_gui():
     assert Path(cmd[0]).name.startswith("sumo-gui")
     assert cmd[cmd.index("--step-length") + 1] == "0.5"
     assert cmd[cmd.index("-c") + 1] == "x.sumocfg"
+
+
+# SUMO warns while it steps (a car blocked behind a stop teleports); a status line is on screen
+WARNING_CHILD = """
+import subprocess, sys
+from pathlib import Path
+from atnp_sumo.runs.progress import StatusLine
+from atnp_sumo.sumo.binaries import binary
+from atnp_sumo.sumo.session import SumoSession
+work, capture = Path(sys.argv[1]), sys.argv[2] == "capture"
+subprocess.run([str(binary("netgenerate")), "--grid", "--grid.number", "3", "-o",
+                str(work / "grid.net.xml")], check=True, capture_output=True)
+(work / "r.rou.xml").write_text(
+    '<routes><vehicle id="v0" depart="0"><route edges="A0A1 A1A2"/>'
+    '<stop lane="A0A1_0" endPos="50" duration="100"/></vehicle>'
+    '<vehicle id="v1" depart="1"><route edges="A0A1 A1A2"/></vehicle></routes>')
+(work / "w.sumocfg").write_text(
+    '<configuration><input><net-file value="grid.net.xml"/><route-files value="r.rou.xml"/>'
+    '</input><processing><time-to-teleport value="5"/></processing></configuration>')
+line = StatusLine(quiet=False)
+s = SumoSession(work / "w.sumocfg", step_length_s=1.0, interface="libsumo")
+s.start()
+if capture:
+    s.capture_console(line.message)
+for t in range(1, 40):
+    s.step_to(float(t))
+    line.draw(f"[progress] sim {t} s")
+line.close()
+s.close()
+"""
+
+
+def _warning_run(tmp_path, capture: bool) -> list[str]:
+    done = subprocess.run([sys.executable, "-c", WARNING_CHILD, str(tmp_path),
+                           "capture" if capture else "plain"], capture_output=True, text=True,
+                          cwd=PROJECT, timeout=120)
+    assert done.returncode == 0, done.stderr
+    return done.stderr.split("\n")
+
+
+def test_sumo_warnings_start_lines_of_their_own_beside_a_status_line(tmp_path):
+    lines = _warning_run(tmp_path, capture=True)
+    warned = [line for line in lines if "Warning:" in line]
+    assert any("Teleporting vehicle 'v1'" in line for line in warned)
+    # what is on screen of each line is its text after the last carriage return
+    assert all(line.split("\r")[-1].startswith("Warning:") for line in warned), warned
+    assert lines[-2].split("\r")[-1].startswith("[progress] sim 39 s")  # drawn again after
+    # without the capture SUMO writes where the cursor is: inside the status line
+    plain = [line for line in _warning_run(tmp_path, capture=False) if "Warning:" in line]
+    assert any(line.split("\r")[-1].startswith("[progress]") for line in plain), plain
