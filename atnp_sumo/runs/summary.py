@@ -68,12 +68,15 @@ def run_summary(run: AirRun, written: list[str], *, interrupted: bool, wall_time
     return summary
 
 
+def _show(value, fmt: str, unit: str = "") -> str:
+    return "-" if value is None else format(value, fmt) + unit
+
+
 def results_table(summary: dict) -> str:
-    """Air and ground side by side (whichever ran), same metric names."""
-
-    def show(value, fmt):
-        return "-" if value is None else format(value, fmt)
-
+    """Air and ground side by side (whichever ran), same metric names; then the vertiport
+    operations (air.operations) and the door-to-door block, whichever the run has. Labels say
+    what each figure measures (docs/metrics.md, docs/door-to-door.md); the summary's keys stay
+    as they are."""
     air, ground = summary.get("air"), summary.get("ground")
     rows = [("", "air" if air else None, "ground" if ground else None)]
 
@@ -87,40 +90,92 @@ def results_table(summary: dict) -> str:
     row("simulated time", f"{a.get('sim_time_s', 0) / 3600:.2f} h",
         f"{g.get('sim_time_s', 0) / 3600:.2f} h")
     row("LOS events (per agent-hour)",
-        f"{a.get('los_events')} ({show(a.get('los_per_agent_hour'), '.3f')})", "-")
+        f"{a.get('los_events')} ({_show(a.get('los_per_agent_hour'), '.3f')})", "-")
     row("NMAC events (per agent-hour)",
-        f"{a.get('nmac_events')} ({show(a.get('nmac_per_agent_hour'), '.3f')})", "-")
-    row("passengers per vehicle-hour", show(a.get("passengers_per_agent_hour"), ".2f"),
-        show(g.get("passengers_per_vehicle_hour"), ".2f"))
-    row("wait mean / max", f"{show(a.get('wait_mean_s'), '.0f')} s / "
-        f"{show(a.get('wait_max_s'), '.0f')} s", f"{show(g.get('wait_mean_s'), '.0f')} s / "
-        f"{show(g.get('wait_max_s'), '.0f')} s")
-    row("door-to-door mean", f"{show(a.get('door_to_door_mean_s'), '.0f')} s",
-        f"{show(g.get('door_to_door_mean_s'), '.0f')} s")
-    row("trip ratio mean (time, paper)", show(a.get("trip_ratio_mean"), ".3f"), "-")
-    row("route / straight line mean", show(a.get("route_ratio_mean"), ".3f"),
-        show(g.get("route_ratio_mean"), ".3f"))
+        f"{a.get('nmac_events')} ({_show(a.get('nmac_per_agent_hour'), '.3f')})", "-")
+    row("passengers per vehicle-hour", _show(a.get("passengers_per_agent_hour"), ".2f"),
+        _show(g.get("passengers_per_vehicle_hour"), ".2f"))
+    row("wait mean / max", f"{_show(a.get('wait_mean_s'), '.0f')} s / "
+        f"{_show(a.get('wait_max_s'), '.0f')} s", f"{_show(g.get('wait_mean_s'), '.0f')} s / "
+        f"{_show(g.get('wait_max_s'), '.0f')} s")
+    # door_to_door_mean_s: from the arrival at the vertiport to the drop-off at the other
+    row("wait + ride mean (vertiport to vertiport)", _show(a.get("door_to_door_mean_s"), ".0f",
+                                                           " s"),
+        _show(g.get("door_to_door_mean_s"), ".0f", " s"))
+    row("trip ratio mean (time, paper)", _show(a.get("trip_ratio_mean"), ".3f"), "-")
+    row("route / straight line mean", _show(a.get("route_ratio_mean"), ".3f"),
+        _show(g.get("route_ratio_mean"), ".3f"))
+    if "landings" in a:  # vertiport operations (air.operations)
+        rows.extend(_operations_rows(a))
     door = summary.get("door_to_door")
     if door:
-        rows.append(("door to door", "air", "car / ground taxi"))
-        rows.append(("  travellers delivered", f"{door['passengers_delivered']} / "
-                     f"{door['passengers_total']}", f"{door.get('car_delivered')} / "
-                     f"{door.get('taxi_delivered')}"))
-        rows.append(("  total time mean", f"{show(door['air_total_mean_s'], '.0f')} s",
-                     f"{show(door['car_total_mean_s'], '.0f')} s / "
-                     f"{show(door['taxi_total_mean_s'], '.0f')} s"))
-        rows.append(("  access / wait / flight / egress",
-                     " / ".join(show(door[k], ".0f") for k in (
-                         "access_mean_s", "vertiport_wait_mean_s", "flight_mean_s",
-                         "egress_mean_s")) + " s", None))
-        rows.append(("  faster than by car", show(door["share_faster_than_car"], ".0%"),
-                     None))
-        rows.append(("  break-even straight distance",
-                     "-" if door["break_even_straight_m"] is None
-                     else f"{door['break_even_straight_m'] / 1000:.1f} km", None))
+        rows.extend(_door_rows(door))
     rows.append(("wall time", f"{summary['wall_time_s']:.1f} s "
-                 f"({show(summary['real_time_factor'], ',.0f')}x real time)", None))
+                 f"({_show(summary['real_time_factor'], ',.0f')}x real time)", None))
     width = max(len(r[0]) for r in rows)
-    col = max(len(r[1] or "") for r in rows)
+    col = max((len(r[1] or "") for r in rows if r[2]), default=0)
     return "\n".join(
         f"  {r[0]:<{width}}  {r[1] or '':<{col}}  {r[2] or ''}".rstrip() for r in rows)
+
+
+def _operations_rows(a: dict) -> list[tuple]:
+    """The vertiport-operations and energy figures of the air block (None: not modelled)."""
+    rows = [("vertiport operations", "air", None),
+            ("  landings, of which held", f"{a['landings']}, {a.get('holdings')}", None),
+            ("  landing delay mean / max", f"{_show(a.get('landing_delay_mean_s'), '.0f')} s / "
+             f"{_show(a.get('landing_delay_max_s'), '.0f')} s", None),
+            ("  pad utilisation max", _show(a.get("pad_utilization_max"), ".0%"), None),
+            ("  passengers per pad-hour max", _show(a.get("passengers_per_pad_hour_max"), ".2f"),
+             None)]
+    if a.get("energy_kwh") is not None:  # a battery is modelled
+        rows += [("  energy used / charged", f"{a['energy_kwh']:,.1f} kWh / "
+                  f"{_show(a.get('energy_charged_kwh'), ',.1f')} kWh", None),
+                 ("  charging time share", _show(a.get("charging_time_share"), ".1%"), None),
+                 ("  lowest charge", _show(a.get("soc_min"), ".1%"), None),
+                 ("  reserve breaches (aircraft)", _show(a.get("reserve_breaches"), "d"), None),
+                 ("  passengers out of range", _show(a.get("passengers_out_of_range"), "d"),
+                  None)]
+    return rows
+
+
+def _door_rows(door: dict) -> list[tuple]:
+    """Every figure of the door_to_door block (docs/door-to-door.md)."""
+    legs = door.get("legs_of_delivered_mean_s") or {}
+    fleet = str(door.get("taxi_fleet"))
+    if door.get("taxi_fleet_sized"):
+        fleet += (" (sized automatically" + ("" if door.get("taxi_fleet_met_target", True)
+                                             else ", short of the target") + ")")
+    break_even = ("-" if door.get("break_even_straight_m") is None
+                  else f"{door['break_even_straight_m'] / 1000:.1f} km")
+    faults = {"unreachable": door.get("unreachable_passengers"),
+              "unroutable legs": door.get("unroutable_legs"),
+              "stranded legs": door.get("stranded_legs"),
+              "stranded alternatives": door.get("stranded_alternatives"),
+              "no road door to door": door.get("no_road_between_doors")}
+    return [
+        ("door to door", "air", "car / ground taxi"),
+        ("  travellers delivered", f"{door['passengers_delivered']} / "
+         f"{door['passengers_total']}", f"{door.get('car_delivered')} / "
+         f"{door.get('taxi_delivered')}"),
+        ("  door-to-door time mean", _show(door["air_total_mean_s"], ".0f", " s"),
+         f"{_show(door['car_total_mean_s'], '.0f')} s / "
+         f"{_show(door['taxi_total_mean_s'], '.0f')} s"),
+        ("  door-to-door time p90", _show(door.get("air_total_p90_s"), ".0f", " s"), None),
+        ("  access / wait / flight / egress mean",
+         " / ".join(_show(door.get(k), ".0f") for k in (
+             "access_mean_s", "vertiport_wait_mean_s", "flight_mean_s", "egress_mean_s"))
+         + " s", None),
+        ("    of the delivered (sum: door to door)",
+         " / ".join(_show(legs.get(k), ".0f") for k in (
+             "access_s", "vertiport_wait_s", "flight_s", "egress_s")) + " s", None),
+        ("  walked to the vertiport", _show(door.get("walk_access_share"), ".0%"), None),
+        ("  time saved against the car mean", _show(door.get("time_saved_vs_car_mean_s"),
+                                                     ".0f", " s"), None),
+        ("  faster than by car", _show(door.get("share_faster_than_car"), ".0%"), None),
+        ("  break-even straight distance", f"{break_even} ({door.get('break_even_status')})",
+         None),
+        ("  ground taxi wait mean / fleet", None,
+         f"{_show(door.get('taxi_wait_mean_s'), '.0f')} s / {fleet}"),
+        ("  faults", ", ".join(f"{n} {what}" for what, n in faults.items() if n) or "none",
+         None),
+    ]
