@@ -77,6 +77,11 @@ MUTED_ROAD_STYLES = (("arterial", "#a8a8a8", 0.2, "arterial roads"),
                      ("freeway", "#6e6e6e", 0.8, "freeways"))
 
 
+#: a colorbar's gap from a map whose latitude ticks are on its right edge (the muted maps,
+#: :func:`_geographic_ticks`): wide enough to keep the bar clear of the labels
+GEOGRAPHIC_PAD = 0.11
+
+
 def _draw_backdrop(fig, ax, *, region, population, road_shapes, road_types, land_mask=None,
                    crossing=None, muted: bool = False) -> None:
     """Land and water, population density (with its colorbar) and roads, in km of the region
@@ -96,8 +101,8 @@ def _draw_backdrop(fig, ax, *, region, population, road_shapes, road_types, land
     image = ax.imshow(shown, origin="lower", extent=extent, cmap="Greys" if muted else "YlOrRd",
                       norm=LogNorm(vmin=100.0, vmax=max(1000.0, float(np.nanmax(density)))),
                       interpolation="nearest", alpha=0.22 if muted else 0.7)
-    # The muted map has latitude ticks on its right edge: keep the colorbar clear of them.
-    fig.colorbar(image, ax=ax, shrink=0.5 if muted else 0.7, pad=0.11 if muted else 0.05,
+    fig.colorbar(image, ax=ax, shrink=0.5 if muted else 0.7,
+                 pad=GEOGRAPHIC_PAD if muted else 0.05,
                  label="people / km² (GeoNames-derived grid)")
     crossing = np.zeros(len(road_shapes), bool) if crossing is None else np.asarray(crossing)
     for kind, colour, width, label in MUTED_ROAD_STYLES if muted else ROAD_STYLES:
@@ -105,12 +110,12 @@ def _draw_backdrop(fig, ax, *, region, population, road_shapes, road_types, land
                  if t == kind and not c]
         if lines:
             ax.add_collection(LineCollection(lines, colors=colour, linewidths=width,
-                                             label=None if muted else label, zorder=2))
+                                             label=label, zorder=2))
     bridges = [s / 1000.0 for s, c in zip(road_shapes, crossing, strict=True) if c]
     if bridges:
         ax.add_collection(LineCollection(bridges, colors="#9e8aa6" if muted else "#8e24aa",
                                          linewidths=1.0 if muted else 1.8,
-                                         label=None if muted else "bridges and tunnels",
+                                         label="bridges and tunnels",
                                          zorder=3))
 
 
@@ -265,10 +270,21 @@ def plot_tracks(path: Path, backdrop: Backdrop, *, title: str, vertiport_x, vert
     ax.set_ylabel("y [km]")
     _geographic_ticks(ax, backdrop.region, (x0, x1), (y0, y1))
     ax.set_title(title, fontsize=10)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.07), ncol=2, fontsize=8,
-              frameon=False)
+    _legend_below(ax)
     fig.tight_layout()
     _save_atomic(fig, path, bbox_inches="tight")
+
+
+def _legend_below(ax) -> None:
+    """The legend under a map's x label, in two columns; hairline roads get a line that can be
+    seen in the legend."""
+    legend = ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2, fontsize=8,
+                       frameon=False)
+    for handle in legend.legend_handles:
+        if hasattr(handle, "get_linewidth") and not hasattr(handle, "get_sizes"):
+            widths = np.atleast_1d(handle.get_linewidth())
+            if len(widths) and float(np.max(widths)) < 1.0:
+                handle.set_linewidth(1.0)
 
 
 def plot_density_panels(path: Path, grids_per_km2, *, extent_m, panel_titles, title: str,
@@ -483,7 +499,8 @@ def plot_door_map(path: Path, backdrop: Backdrop, *, title: str, origin_x, origi
         limit = max(float(np.nanmax(np.abs(saved[ok]))), 1.0)
         dots = ax.scatter(x[ok], y[ok], s=16, c=saved[ok], cmap="RdYlGn", vmin=-limit,
                           vmax=limit, linewidths=0.2, edgecolors="#333333", zorder=6)
-        fig.colorbar(dots, ax=ax, shrink=0.7, label="time saved by air vs car [min]")
+        fig.colorbar(dots, ax=ax, shrink=0.5, pad=GEOGRAPHIC_PAD,
+                     label="time saved by air vs car [min]")
     vx, vy = np.asarray(vertiport_x) / 1000.0, np.asarray(vertiport_y) / 1000.0
     ax.scatter(vx, vy, s=120, marker="P", c=VERTIPORT_RED, edgecolors="white", linewidths=1.0,
                zorder=7, label="vertiports")
@@ -498,8 +515,7 @@ def plot_door_map(path: Path, backdrop: Backdrop, *, title: str, origin_x, origi
     ax.set_ylabel("y [km]")
     _geographic_ticks(ax, backdrop.region, (0, width), (0, height))
     ax.set_title(title, fontsize=10)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.07), ncol=2, fontsize=8,
-              frameon=False)
+    _legend_below(ax)
     fig.tight_layout()
     _save_atomic(fig, path, bbox_inches="tight")
 
