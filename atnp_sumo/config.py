@@ -164,9 +164,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "walk_limit_m": Key(float, 1000.0, "door to door: a ground leg up to this road distance "
                             "is walked, a longer one ridden (door.ride)", minimum=0.0,
                             maximum=100_000.0),
-        "ride": Key(str, "taxi", "door to door: how a leg beyond the walking limit is ridden: "
-                    "a SUMO ground taxi of the door fleet, or the traveller's own car",
-                    choices=("taxi", "car")),
+        "ride": Key(str, "car", "door to door: how a leg beyond the walking limit is ridden: "
+                    "the traveller's own car (dropped off, picked up), or a SUMO ground taxi "
+                    "of the door fleet (door.taxis)", choices=("car", "taxi")),
         "taxis": Key(int, 0, "door to door: SUMO ground taxis serving the access and egress "
                      "legs (door.ride = taxi); 0 = the air fleet's size", minimum=0,
                      maximum=100_000),

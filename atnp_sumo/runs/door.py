@@ -577,3 +577,48 @@ def write_door_outputs(out_dir: Path, plan, table, air_run, door_side, extra: di
     atomic_write_text(out_dir / DOOR_TRIPS, door_trips_csv(columns))
     atomic_write_text(out_dir / DOOR_PLANS, door_plans_xml(plan, table, air_run))
     return door_summary(columns, extra)
+
+
+# --- a ground-taxi fleet too small for its travellers ---------------------------------------
+#: a fleet is a backlog when waiting for its taxis is more than this share of the trips
+BACKLOG_SHARE = 0.5
+
+
+def door_taxi_wait_share(tripinfo: Path, end_s: float) -> tuple[float | None, int]:
+    """Of the access and egress legs that rode a door taxi: the time spent waiting for it
+    (SUMO's ``ride@waitingTime``) over the legs' whole time (to their arrival, or to the end
+    for those still under way), and how many such legs. (None, 0) without any."""
+    from atnp_sumo.sumo.doorside import ACCESS, EGRESS
+
+    waited = spent = 0.0
+    legs = 0
+    for record in read_personinfos(tripinfo, (ACCESS, EGRESS)).values():
+        if not any(tag == "ride" and not attrs.get("vehicle", "").startswith("car.")
+                   for tag, attrs in record.stages):
+            continue  # walked or drove
+        legs += 1
+        waited += record.wait
+        spent += (end_s if math.isnan(record.arrival) else record.arrival) - record.depart
+    return (waited / spent if spent > 0 else None), legs
+
+
+def backlog_warnings(block: dict, scenario: Scenario, door_wait_share: float | None
+                     ) -> list[str]:
+    """One line for each ground-taxi fleet whose queue dominates its travellers' times: the
+    door fleet (access and egress legs, door.ride = taxi) and the taxi alternative's."""
+    out = []
+    stranded = block.get("stranded_legs") or 0
+    if door_wait_share is not None and (door_wait_share > BACKLOG_SHARE or stranded):
+        fleet = scenario["door.taxis"] or scenario["air.agents"]
+        out.append(f"warning: the {fleet} door taxis cannot keep up: waiting for one was "
+                   f"{door_wait_share:.0%} of the access and egress legs' time"
+                   + (f" and {stranded} leg(s) were stranded waiting" if stranded else "")
+                   + "; ride the legs by car (door.ride = \"car\") or raise door.taxis "
+                   "(docs/door-to-door.md)")
+    wait, total = block.get("taxi_wait_mean_s"), block.get("taxi_total_mean_s")
+    if wait is not None and total and wait > BACKLOG_SHARE * total:
+        out.append(f"warning: the taxi alternative's {block.get('taxi_fleet')} ground taxis "
+                   f"cannot keep up: its travellers waited {wait / 60:.0f} min of their "
+                   f"{total / 60:.0f} min door to door; --ground-taxis auto sizes the fleet "
+                   "(docs/door-to-door.md)")
+    return out

@@ -444,7 +444,12 @@ def _finish_door(prepared: Prepared, ground: _SumoSide, out_dir: Path, timing: d
                  stop: StopRequest, notify) -> dict:
     """After the co-simulation: size the ground taxis if asked, write door-trips.csv and
     the itineraries; the door_to_door block."""
-    from atnp_sumo.runs.door import size_ground_taxis, write_door_outputs
+    from atnp_sumo.runs.door import (
+        backlog_warnings,
+        door_taxi_wait_share,
+        size_ground_taxis,
+        write_door_outputs,
+    )
 
     scenario, table, air_run = prepared.scenario, prepared.table, prepared.air_run
     plan, side = prepared.door.plan, ground.door_side
@@ -471,6 +476,10 @@ def _finish_door(prepared: Prepared, ground: _SumoSide, out_dir: Path, timing: d
                                                                                  ".taxi")))
     block = write_door_outputs(out_dir, plan, table, air_run, side, extra)
     block["end_time_s"] = float(timing.get("end_time_s", 0.0)) if timing else 0.0
+    share = (door_taxi_wait_share(out_dir / GROUND_TRIPINFO, block["end_time_s"])[0]
+             if scenario["door.ride"] == "taxi" else None)
+    for line in backlog_warnings(block, scenario, share):
+        notify(line)
     return block
 
 
