@@ -162,13 +162,15 @@ def _main(args, stop) -> int:
                 raise InputError(f"cannot be written ({exc.strerror})", key="--screenshot",
                                  value=str(shot)) from None
     except (InputError, SumoError) as err:
+        progress.clear()  # the error line in its place
         print(f"error: {err}", file=sys.stderr)
         return 2
     except OSError as err:  # the machine refused a read or a write
+        progress.clear()
         print(f"error: {os_error_line(err)}", file=sys.stderr)
         return 2
     finally:
-        progress.close()  # an error line starts a line of its own
+        progress.close()
         if tmp is not None:
             with contextlib.suppress(OSError):
                 tmp.unlink()

@@ -90,3 +90,21 @@ def test_replay_progress_counts_against_the_replay_end():
     last = out.getvalue().split("\r")[-1]
     assert last.startswith("[####################] replayed 1:00:00 of 1:00:00 |")
     assert "[#####...............] replayed 0:15:00 of 1:00:00" in out.getvalue()
+
+
+def test_replay_progress_says_it_is_loading_and_an_error_takes_the_lines_place():
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    piped = io.StringIO()
+    ReplayProgress(quiet=False, stream=piped)(0.0, 3600.0)
+    assert piped.getvalue() == ""  # where an error could not wipe it, it is not drawn
+    out = Terminal()
+    progress = ReplayProgress(quiet=False, stream=out)
+    progress(0.0, 3600.0)  # before SUMO loads the run
+    assert out.getvalue() == "\r[....................] loading the run into SUMO ..."
+    progress.clear()
+    out.write("error: x\n")
+    progress.close()  # nothing drawn since: no empty line
+    assert out.getvalue().split("\r")[-1] == "error: x\n"  # what the terminal shows

@@ -94,6 +94,13 @@ class StatusLine:
             out.write(self.text)
         out.flush()
 
+    def clear(self) -> None:
+        """The line wiped, the cursor at its start (an error line takes its place)."""
+        if self.text:
+            self._out.write("\r" + " " * len(self.text) + "\r")
+            self._out.flush()
+            self.text = ""
+
     def close(self) -> None:
         """The cursor on a fresh line after the last drawing."""
         if self.text:
@@ -163,7 +170,7 @@ class Progress(StatusLine):
 class ReplayProgress(StatusLine):
     """A replay's status line: the simulated clock against the replay's end, the pace and
     the time left (SUMO's clock is all a replay has to go by). Called ``(t, end_s)`` after
-    every step."""
+    every step, and with ``t = 0`` before SUMO loads the run (which can take a while)."""
 
     def __init__(self, quiet: bool, stream=None):
         super().__init__(quiet, stream)
@@ -173,6 +180,12 @@ class ReplayProgress(StatusLine):
         if self.quiet:
             return
         now = time.perf_counter()
+        if t <= 0:
+            # on a terminal only, where an error line wipes it (clear); in a file or a pipe it
+            # would stay, and a refusal by SUMO would no longer be one line
+            if self._out.isatty():
+                self.draw(f"{bar(0.0)} loading the run into SUMO ...")
+            return
         if now - self.last < REDRAW_S and t < end_s:
             return
         self.last = now

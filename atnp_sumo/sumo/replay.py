@@ -341,7 +341,8 @@ def replay(run_dir: str | Path, *, gui: bool = True, begin_s: float = 0.0,
     (sumo-gui only): a picture of the view at ``end_s``, then the replay ends. Only a complete
     run (``incomplete``: any run folder, :func:`check_run_folder`); the output folder is made
     if needed, and an earlier replay's outputs there are replaced only with ``overwrite``.
-    ``on_step(t, end_s)`` is called after every SUMO step (progress); ``on_message(text)``
+    ``on_step(t, end_s)`` is called after every SUMO step (progress), and once with ``t = 0``
+    before SUMO loads the run; ``on_message(text)``
     receives what libsumo's SUMO prints meanwhile (its warnings), instead of stderr.
     Raises InputError for a folder that cannot be replayed, SumoError when SUMO fails."""
     run_dir = Path(run_dir)
@@ -456,6 +457,7 @@ def _play(session: SumoSession, playback: AirPlayback | None, run_dir: Path, beg
           on_message=None) -> ReplayResult:
     from atnp_sumo.sumo.session import _sumo_exceptions
 
+    on_step(0.0, end_s)  # SUMO loading the network and the routes takes a while
     conn = session.start()
     if on_message is not None:
         session.capture_console(on_message)
