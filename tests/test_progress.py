@@ -108,3 +108,18 @@ def test_replay_progress_says_it_is_loading_and_an_error_takes_the_lines_place()
     out.write("error: x\n")
     progress.close()  # nothing drawn since: no empty line
     assert out.getvalue().split("\r")[-1] == "error: x\n"  # what the terminal shows
+
+
+def test_the_line_shows_the_last_step_when_the_run_ends():
+    out = io.StringIO()
+    progress = Progress(4, quiet=False, stream=out)
+    run = _FakeRun([DELIVERED, 0, 0, 0])
+    progress(run)
+    run.world.passengers.state[:] = DELIVERED  # the last steps, between two drawings
+    run.t = 900.0
+    progress(run)  # within half a second of the last drawing: not drawn
+    assert "delivered air 1/4" in out.getvalue().split("\r")[-1]
+    progress.close()
+    assert out.getvalue().split("\r")[-1].startswith("[####################] delivered air "
+                                                     "4/4 | sim 0:15:00")
+    assert out.getvalue().endswith("\n")

@@ -126,10 +126,20 @@ class Progress(StatusLine):
         self.door = door
         self.last = -math.inf
         self.drew_done = False
+        self._run = None  # the run last seen: drawn once more as it ends
+
+    def close(self) -> None:
+        """The line as the run ended (the last step may have come between two drawings),
+        then a fresh line."""
+        if self._run is not None and self.text:
+            self.last = -math.inf
+            self(self._run)
+        super().close()
 
     def __call__(self, run) -> None:
         if self.quiet:
             return
+        self._run = run
         now = time.perf_counter()
         # a finished air run is drawn at once, then again only twice a second: door-to-door
         # runs go on stepping SUMO one second at a time for the travellers still on the ground
