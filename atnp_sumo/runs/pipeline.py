@@ -469,11 +469,15 @@ def _finish_door(prepared: Prepared, ground: _SumoSide, out_dir: Path, timing: d
                                        ground.door_inputs["drivable"],
                                        should_stop=lambda: stop.requested))
         _normalise_sumo_outputs(out_dir)
-    if side.stranded or side.unroutable:
-        notify(f"warning: SUMO stranded {len(side.stranded)} and could not route "
-               f"{len(side.unroutable)} door-to-door leg(s) (summary: door_to_door)")
     extra["stranded_alternatives"] = sum(1 for p in side.stranded if p.endswith((".car",
                                                                                  ".taxi")))
+    legs_stranded = len(side.stranded) - extra["stranded_alternatives"]
+    if legs_stranded or side.unroutable:
+        notify(f"warning: SUMO stranded {legs_stranded} and could not route "
+               f"{len(side.unroutable)} door-to-door leg(s) (summary: door_to_door)")
+    if extra["stranded_alternatives"]:
+        notify(f"warning: SUMO stranded {extra['stranded_alternatives']} car or taxi "
+               "alternative(s) (summary: door_to_door.stranded_alternatives)")
     block = write_door_outputs(out_dir, plan, table, air_run, side, extra)
     block["end_time_s"] = float(timing.get("end_time_s", 0.0)) if timing else 0.0
     share = (door_taxi_wait_share(out_dir / GROUND_TRIPINFO, block["end_time_s"])[0]

@@ -204,7 +204,7 @@ def test_travellers_no_road_serves_are_counted_and_stranded_ones_noticed(islands
         '[control]\nassignment = "greedy"\nflight_level = "single"\ntrajectory = "greedy"\n'
         '[ground]\ntaxis = 30\n')
     out = tmp_path / "out"
-    done = cli("run", scenario, "--output-dir", out, "--quiet")
+    done = cli("run", scenario, "--output-dir", out)  # not --quiet: its warnings are read
     assert done.returncode == 0, done.stderr
     table = rows(out)
     summary = json.loads((out / "summary.json").read_text())
@@ -223,6 +223,10 @@ def test_travellers_no_road_serves_are_counted_and_stranded_ones_noticed(islands
     assert east, "some travellers start on the eastern island"
     assert all(r["taxi_total_s"] == "" for r in east)
     assert door["stranded_alternatives"] >= len(east)
+    # said apart from the legs, which none of these are
+    assert (f"SUMO stranded {door['stranded_alternatives']} car or taxi alternative(s)"
+            in done.stderr)
+    assert door["stranded_legs"] or "door-to-door leg(s)" not in done.stderr
     assert any(r["status"] == "delivered" for r in east)  # by air, over the one-way bridge
     # SUMO gives up after device.taxi.dispatch-keep-unreachable (3600 s); the watch needs two
     # checks 300 s apart: far earlier than the time cap (2 x the last departure + 2 h + ...)
