@@ -192,10 +192,26 @@ SCHEMA: dict[str, dict[str, Key]] = {
                               "(LOS / 2)", above=0.0, maximum=1e5),
         "level_sigma_growth_m_s": Key(float, 7.5, "density: growth of that spread per second "
                                       "of lookahead", minimum=0.0, maximum=1000.0),
-        "level_hold_threshold": Key(float, 4.0, "density: hold an agent on the ground when its "
-                                    "best level's risk (expected LOS agent-steps over the "
-                                    "lookahead) exceeds this; inf = never hold", minimum=0.0,
-                                    allow_inf=True),
+        "hold": Key(str, "threshold", "ground-hold rule (docs/controllers.md): 'threshold' "
+                    "(density selection only: its best level's risk above "
+                    "control.hold_threshold), 'authors' (the authors' code's rule), 'metered' "
+                    "(bounded holds, first held first served, a capacity per cell and level), "
+                    "'off' (never hold)", choices=("threshold", "authors", "metered", "off")),
+        "hold_threshold": Key(float, 4.0, "hold = 'threshold': hold an agent on the ground "
+                              "when its best level's risk (expected LOS agent-steps over the "
+                              "lookahead) exceeds this; inf = never hold", minimum=0.0,
+                              allow_inf=True),
+        "level_hold_threshold": Key(float, 4.0, "the older name of control.hold_threshold, "
+                                    "kept: either may be given (both only with one value)",
+                                    minimum=0.0, allow_inf=True),
+        "hold_max_s": Key(float, 600.0, "hold = 'metered': the longest an aircraft is held on "
+                          "the ground for the meter; then it leaves whatever the traffic; inf "
+                          "= no bound", minimum=0.0, allow_inf=True),
+        "hold_cell_m": Key(float, 2000.0, "hold = 'metered': side of the square cells the "
+                           "capacity applies to", minimum=100.0, maximum=1e6),
+        "hold_capacity": Key(int, 2, "hold = 'metered': the most aircraft the meter lets be "
+                             "predicted in one cell on one flight level at one lookahead step",
+                             minimum=1, maximum=10_000),
         "mcts_lookahead_s": Key(float, 60.0, "greedy rollout that decides who runs MCTS",
                                 above=0.0, maximum=3600.0),
         "mcts_iterations": Key(int, 50, "UCT iterations per search", minimum=1,
@@ -347,6 +363,7 @@ class Scenario:
                        ) -> Scenario:
         """A copy with ``{"air.agents": 10, ...}`` applied and checked like the file."""
         values = {section: dict(keys) for section, keys in self.values.items()}
+        given = set()
         for dotted, value in overrides.items():
             if value is None:
                 continue
@@ -355,12 +372,37 @@ class Scenario:
                 raise InputError("unknown setting" + _did_you_mean(dotted), file=origin,
                                  key=dotted, value=value)
             values[section][key] = _check(SCHEMA[section][key], value, origin, dotted)
+            if section == "control":
+                given.add(key)
+        _resolve_aliases(values, given, origin)
         return Scenario(self.directory, self.source, values)
 
     def flat(self) -> dict[str, Any]:
         """``{"air.agents": 40, ...}``: every resolved setting, for summaries and sweeps."""
         return {(f"{s}.{k}" if s else k): v for s, keys in self.values.items()
                 for k, v in keys.items()}
+
+
+#: ``[control]`` keys kept under an older name: ``{older: newer}``. Either name may be given;
+#: given both, they must agree. The two then always hold the same value.
+ALIASES = {"level_hold_threshold": "hold_threshold"}
+
+
+def _resolve_aliases(values: dict, given: set, source) -> None:
+    """Copies each alias pair's given value to the other name (``given``: the ``[control]``
+    keys set by this file or these overrides); both given with two values is an error."""
+    control = values["control"]
+    for older, newer in ALIASES.items():
+        if older in given and newer in given:
+            if control[older] != control[newer]:
+                raise InputError(f"is the older name of control.{newer}, given here as "
+                                 f"{control[newer]!r}: give one of the two, or both with one "
+                                 "value", file=source, key=f"control.{older}",
+                                 value=control[older])
+        elif older in given:
+            control[newer] = control[older]
+        elif newer in given:
+            control[older] = control[newer]
 
 
 def _did_you_mean(dotted: str) -> str:
@@ -411,8 +453,12 @@ def _check(spec: Key, value: Any, source: str | Path, dotted: str) -> Any:
                          "a dot or a dash, at most 100 characters)", file=source, key=dotted,
                          value=value)
     if spec.choices is not None and value not in spec.choices:
-        raise InputError(f"must be one of {', '.join(spec.choices)}", file=source, key=dotted,
-                         value=value)
+        import difflib
+
+        close = difflib.get_close_matches(value, spec.choices, n=1, cutoff=0.6)
+        hint = f" (did you mean {close[0]}?)" if close else ""
+        raise InputError(f"must be one of {', '.join(spec.choices)}{hint}", file=source,
+                         key=dotted, value=value)
     return value
 
 
@@ -454,6 +500,7 @@ def parse_scenario(data: dict, *, source: Path, directory: Path) -> Scenario:
                              "section)", file=source, key=name, value=entry)
     if "region" not in values[""]:
         raise InputError("missing key", file=source, key="region", value=None)
+    _resolve_aliases(values, set(values["control"]), source)
     for section, keys in SCHEMA.items():
         for key, spec in keys.items():
             values[section].setdefault(key, spec.default)

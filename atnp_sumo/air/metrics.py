@@ -111,6 +111,31 @@ def air_metrics(world: AirWorld, los_events: int, nmac_events: int, *,
     return out
 
 
+def hold_metrics(world: AirWorld, passenger_hold_s, agent_hold_steps, takeoffs: int) -> dict:
+    """The ground-hold keys of the ``air`` block. A *hold* is a step an aircraft about to take
+    off stays on the ground for traffic: held by the hold rule (``control.hold``), or by ground
+    holding for a full vertiport (``air.operations``); its time is ``dt`` per such step.
+
+    * ``hold_mean_s`` / ``hold_max_s``: per delivered passenger, the time its aircraft was held
+      with it on board (part of its ride, so of ``trip_ratio_mean`` and ``trip_ratio_paper``);
+      mean and max over the delivered passengers (0 for a trip never held). None when nobody
+      was delivered.
+    * ``hold_per_takeoff_s``: every aircraft's held time, with or without a passenger, over the
+      number of take-offs (None without one).
+    * ``hold_time_s``: that total held time.
+    """
+    pax = world.passengers
+    delivered = pax.state == DELIVERED
+    per_trip = np.asarray(passenger_hold_s, float)[delivered]
+    total = float(np.asarray(agent_hold_steps).sum() * world.params.dt_s)
+    return {
+        "hold_mean_s": float(per_trip.mean()) if per_trip.size else None,
+        "hold_max_s": float(per_trip.max()) if per_trip.size else None,
+        "hold_per_takeoff_s": total / takeoffs if takeoffs else None,
+        "hold_time_s": total,
+    }
+
+
 def operations_metrics(world: AirWorld) -> dict:
     """The vertiport-operations and energy keys of the ``air`` block (air.operations is on).
 

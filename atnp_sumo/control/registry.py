@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -10,6 +11,7 @@ from atnp_sumo.air.policy import AssignmentPolicy, FlightLevelPolicy, Trajectory
 from atnp_sumo.control.assignment import FirstDispatch, GreedyAssignment
 from atnp_sumo.control.density import DensityLevel
 from atnp_sumo.control.flightlevels import RandomLevel, SingleLevel
+from atnp_sumo.control.holding import HoldingLevel, build_hold_rule
 from atnp_sumo.control.mcts import MctsTrajectory
 from atnp_sumo.control.proposed import ProposedAssignment
 from atnp_sumo.control.trajectory import GreedyTrajectory
@@ -32,13 +34,24 @@ FLIGHT_LEVEL: dict[str, Factory] = {
     "density": lambda settings, rng: DensityLevel(
         lookahead_s=settings["level_lookahead_s"], sigma0_m=settings["level_sigma0_m"],
         sigma_growth_m_per_s=settings["level_sigma_growth_m_s"],
-        hold_threshold=settings["level_hold_threshold"],
+        hold_threshold=_density_threshold(settings),
         engine=settings.get("engine", "compiled")),
 }
 TRAJECTORY: dict[str, Factory] = {
     "greedy": lambda settings, rng: GreedyTrajectory(),
     "mcts": MctsTrajectory.from_settings,
 }
+
+
+def _density_threshold(settings: dict) -> float:
+    """The density selection's own hold threshold: ``control.hold_threshold`` under the
+    ``threshold`` rule (``level_hold_threshold`` is its older name, resolved to the same value
+    by config.py), never under another rule (that one holds after the selection)."""
+    if settings.get("hold", "threshold") != "threshold":
+        return math.inf
+    return settings.get("hold_threshold", settings["level_hold_threshold"])
+
+
 PHASES = {"assignment": ASSIGNMENT, "flight_level": FLIGHT_LEVEL, "trajectory": TRAJECTORY}
 
 
@@ -55,4 +68,7 @@ def build_controllers(settings: dict, rng: np.random.Generator
         if name not in table:
             raise KeyError(phase)
         built.append(table[name](settings, rng))
+    rule = build_hold_rule(settings)
+    if rule is not None:
+        built[1] = HoldingLevel(built[1], rule)
     return tuple(built)

@@ -35,7 +35,7 @@ from atnp_sumo.air.demand import (
     read_hourly_table,
 )
 from atnp_sumo.air.fleet import FleetState
-from atnp_sumo.air.metrics import air_metrics, operations_metrics
+from atnp_sumo.air.metrics import air_metrics, hold_metrics, operations_metrics
 from atnp_sumo.air.operations import Operations, OpsParams
 from atnp_sumo.air.sim import AirTaxiSim, StepReport
 from atnp_sumo.air.wind import wind_from_scenario
@@ -221,6 +221,9 @@ class AirRun:
         # fly=False (``--mode ground``): the same demand, but no air fleet and no air files.
         self.fly = fly
         self.holds = np.zeros(fleet.n, dtype=np.int64)  # steps each agent was held on the ground
+        # [s] per passenger: time its aircraft was held on the ground with it on board
+        self.passenger_hold_s = np.zeros(len(self.world.passengers))
+        self.takeoffs = 0
         self.counts = {"los": 0, "nmac": 0}
         self.observers: list[Callable[[StepReport], None]] = []
         self.output_s = 0.0  # wall seconds in the observers
@@ -269,6 +272,9 @@ class AirRun:
         """Count a step the simulator took and hand it to the observers (:meth:`advance` does
         both; :mod:`atnp_sumo.env` steps the simulator's phases itself, then calls this)."""
         self.holds[report.held] += 1
+        aboard = self.world.fleet.passenger[report.held]
+        self.passenger_hold_s[aboard[aboard >= 0]] += self.world.params.dt_s
+        self.takeoffs += len(report.took_off)
         for kind, events in report.events.items():
             self.counts[kind] += len(events)
         start = time.perf_counter()
@@ -286,6 +292,7 @@ class AirRun:
         air = air_metrics(self.world, self.counts["los"], self.counts["nmac"],
                           sampled=self.sim.tracker.sampled_counts,
                           cooldown=self.sim.cooldown.counts)
+        air.update(hold_metrics(self.world, self.passenger_hold_s, self.holds, self.takeoffs))
         if self.world.ops is not None:
             air.update(operations_metrics(self.world))
         assignment = self.sim.assignment

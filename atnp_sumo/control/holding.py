@@ -1,0 +1,314 @@
+"""Ground-hold rules (``control.hold``): which departures wait on the ground for traffic.
+
+The flight-level controller (``control.flight_level``) says *where* a departure flies; the hold
+rule says *whether* it leaves this step. Four rules:
+
+``threshold`` (today's rule, the default)
+    Inside the density selection (:mod:`atnp_sumo.control.density`): a departure whose best
+    level's risk exceeds ``control.hold_threshold`` expected LOS agent-steps is held. It exists
+    only there: with ``single`` or ``random`` levels nothing is held, as before.
+
+``authors``
+    The rule of the authors' public code, ``matching/lookahead_matching.py`` (class
+    ``LookaheadMatching.match``) of github.com/alex-vesel/uam-planning, re-implemented:
+    :class:`AuthorsHold`.
+
+``metered``
+    Departure metering, after air traffic management's ground-delay programmes:
+    :class:`MeteredHold`. It bounds every hold, releases holders first held, first served, and
+    keeps the predicted number of aircraft per cell and level under a capacity.
+
+``off``
+    Nobody is held (the density selection's threshold is then infinite).
+
+``authors`` and ``metered`` act after the flight-level controller, whichever it is
+(:class:`HoldingLevel` wraps it), so ``single`` with ``metered`` meters. The controller chose
+every departure's level as if all of them left; the rule then holds some. A departure that
+blocks a pad others hold for is released by the simulator whatever the rule says
+(:mod:`atnp_sumo.air.sim`), and ground holding for a full vertiport (``air.operations``) comes
+before every rule and is not bounded by them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from atnp_sumo.air.policy import FlightLevelPolicy
+from atnp_sumo.air.world import AirWorld
+from atnp_sumo.control.density import lookahead_steps, predict
+
+RULES = ("threshold", "authors", "metered", "off")
+
+AUTHORS_CELL_M = 1000.0  # [m] their grid: one cell per km of map
+AUTHORS_STEPS = 20  # their ``sim_steps``: 20 steps of 10 s ahead
+
+METER_CELL_M = 2000.0  # [m] side of a metering cell (about two LOS distances)
+METER_CAPACITY = 2  # aircraft per cell, level and lookahead sample
+METER_MAX_HOLD_S = 600.0  # [s] the longest an aircraft is metered on the ground
+
+
+class HoldRule:
+    """Decides which departures to hold, after their levels were chosen. ``hold`` returns a
+    bool mask over ``departing``; ``levels`` may be read (the level each would fly)."""
+
+    name = "off"
+
+    def hold(self, world: AirWorld, departing: np.ndarray, levels: np.ndarray) -> np.ndarray:
+        return np.zeros(departing.size, bool)
+
+
+class HoldingLevel(FlightLevelPolicy):
+    """A flight-level controller followed by a hold rule: held departures get level -1.
+
+    Attributes of the controller (``last_risk``, ``last_order``, ``level_cost``, ``name``) read
+    and write through, so the simulator and the noise-aware costs see the controller itself.
+    """
+
+    def __init__(self, levels: FlightLevelPolicy, rule: HoldRule):
+        object.__setattr__(self, "inner", levels)
+        object.__setattr__(self, "rule", rule)
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def __setattr__(self, name, value):
+        setattr(self.inner, name, value)
+
+    def choose(self, world: AirWorld, departing: np.ndarray) -> np.ndarray:
+        departing = np.asarray(departing, np.int64).reshape(-1)
+        levels = np.asarray(self.inner.choose(world, departing), np.int64).copy()
+        if departing.size:
+            going = levels >= 0
+            held = np.zeros(departing.size, bool)
+            held[going] = self.rule.hold(world, departing[going], levels[going])
+            levels[held] = -1
+        return levels
+
+
+# ----------------------------------------------------------------------------------------------
+# The authors' rule
+
+
+def opencv_gaussian_kernel(sigma: float) -> np.ndarray:
+    """The 1-D kernel OpenCV's ``GaussianBlur(img, (0, 0), sigma)`` uses on a float image:
+    ``ksize = round(8 sigma + 1) | 1`` taps of ``exp(-d^2 / (2 sigma^2))``, summing to 1."""
+    size = int(np.rint(8.0 * sigma + 1.0)) | 1
+    d = np.arange(size) - (size - 1) / 2
+    g = np.exp(-d * d / (2.0 * sigma * sigma))
+    return g / g.sum()
+
+
+def authors_sigmas(steps: int) -> np.ndarray:
+    """Their blur per lookahead step ``t = 0..steps-1``: ``sigma_t = 3 t / steps + 1`` cells."""
+    return 3.0 * np.arange(steps) / steps + 1.0
+
+
+def _kernel_lookup(sigmas):
+    """Per step, the kernel and its half width: ``value(d) = g[d + half]`` for ``|d| <= half``."""
+    kernels = [opencv_gaussian_kernel(s) for s in sigmas]
+    return kernels, [(k.size - 1) // 2 for k in kernels]
+
+
+def authors_pair_scores(cand_cells, other_cells, other_counts, sigmas) -> np.ndarray:
+    """``out[c, o] = sum_t [other counts at t] g_t(dx) g_t(dy)``: what other aircraft ``o``
+    adds to candidate ``c``'s score, cells ``(steps, n, 2)`` integers, ``other_counts``
+    ``(steps, o)`` bool. Offsets beyond the kernel's half width add 0 (OpenCV's kernel ends
+    there)."""
+    kernels, halves = _kernel_lookup(sigmas)
+    steps = cand_cells.shape[0]
+    out = np.zeros((cand_cells.shape[1], other_cells.shape[1]))
+    for t in range(steps):
+        g, half = kernels[t], halves[t]
+        dx = cand_cells[t, :, 0][:, None] - other_cells[t, :, 0][None, :]
+        dy = cand_cells[t, :, 1][:, None] - other_cells[t, :, 1][None, :]
+        inside = (np.abs(dx) <= half) & (np.abs(dy) <= half) & other_counts[t][None, :]
+        gx = g[np.clip(dx + half, 0, 2 * half)]
+        gy = g[np.clip(dy + half, 0, 2 * half)]
+        out += np.where(inside, gx * gy, 0.0)
+    return out
+
+
+class AuthorsHold(HoldRule):
+    """The authors' hold rule (``matching/lookahead_matching.py`` of alex-vesel/uam-planning).
+
+    Over ``steps = 20`` lookahead steps every aircraft's predicted position is put in a 1 km
+    cell; airborne aircraft that still fly at step ``t`` add one unit on their level's heat map.
+    Each map is blurred with OpenCV's Gaussian of ``sigma_t = 3 t / 20 + 1`` cells. Departures
+    are taken in agent order; a departure's score on a level is the sum over the 20 steps of
+    that level's blurred map at its own predicted cell, and it is held when its least score
+    exceeds ``steps / 30`` (0.67). Otherwise its own blurred track (every step, landed or not,
+    as theirs) is added to its level before the next departure is scored.
+
+    Where ours differs, and why: their grid is the map (positions clamped into it, the blur
+    reflected at its edges); ours has no edge (a vertiport network lies well inside any
+    region), so an aircraft near the edge of their map would score a little higher there.
+    Their departure takes the level of least score; here the flight-level controller picks the
+    level and this rule only decides holding (with one level the two are the same). Their
+    predictions fly the greedy plan of every aircraft together; ours are the density selection's
+    (:func:`atnp_sumo.control.density.predict`: the greedy plan toward each aircraft's target).
+    """
+
+    name = "authors"
+
+    def __init__(self, *, steps: int = AUTHORS_STEPS, cell_m: float = AUTHORS_CELL_M):
+        if steps < 1:
+            raise ValueError(f"steps must be >= 1, got {steps!r}")
+        self.steps = int(steps)
+        self.cell_m = float(cell_m)
+        self.threshold = self.steps / 30.0
+        self.last_score = np.empty((0, 0))
+
+    def cells(self, positions) -> np.ndarray:
+        return np.floor(np.asarray(positions) / self.cell_m).astype(np.int64)
+
+    def hold(self, world: AirWorld, departing: np.ndarray, levels: np.ndarray) -> np.ndarray:
+        f = world.fleet
+        levels_n = int(world.params.flight_levels)
+        sigmas = authors_sigmas(self.steps)
+        airborne = np.flatnonzero(f.flying)
+        sky = predict(world, airborne, self.steps)
+        cand = predict(world, departing, self.steps)
+        sky_cells, cand_cells = self.cells(sky.positions), self.cells(cand.positions)
+        on_level = (f.level[airborne][:, None] == np.arange(levels_n)[None, :]).astype(float)
+        score = authors_pair_scores(cand_cells, sky_cells, sky.airborne, sigmas) @ on_level
+        every_step = np.ones((self.steps, departing.size), bool)
+        mutual = authors_pair_scores(cand_cells, cand_cells, every_step, sigmas)
+        held = np.zeros(departing.size, bool)
+        seen = np.empty_like(score)
+        for i in np.argsort(departing, kind="stable"):
+            seen[i] = score[i]
+            if score[i].min() > self.threshold:
+                held[i] = True
+                continue
+            score[:, levels[i]] += mutual[:, i]
+        self.last_score = seen
+        return held
+
+
+# ----------------------------------------------------------------------------------------------
+# Metering
+
+
+class MeteredHold(HoldRule):
+    """Departure metering: bounded holds, first held first served, capacity per cell and level.
+
+    **Prediction.** Every airborne aircraft and every departure flies the density selection's
+    prediction (:func:`atnp_sumo.control.density.predict`) over ``K = round(lookahead_s / dt)``
+    samples; at each sample where it is still airborne it occupies one square cell of side
+    ``cell_m`` on its level (cells fixed to the region frame). ``occupancy[k, level, cell]``
+    counts them: the predicted density, in aircraft per cell.
+
+    **Slots.** Departures are served in order of the moment they were first held (one not held
+    before: now), then of the arrival of the passenger they serve (on board, else assigned;
+    none: last), then agent index: first held, first scheduled, first served. A departure is
+    released when adding its track keeps every cell it crosses at or under ``capacity`` on its
+    level at every sample; its track then counts for the departures after it. One that does not
+    fit waits, and the next one in the order is tried (a departure on another route is not kept
+    behind one whose route is full; on a shared route the earlier holder always goes first).
+
+    **Bound.** A departure held for ``max_hold_s`` or more is released whatever the occupancy
+    (its track counts too): no aircraft waits longer than ``max_hold_s`` plus one step for the
+    meter. The capacity can be exceeded only by these releases, and by airborne traffic the
+    meter did not release (aircraft already flying when the run starts, or released by the
+    bound): the meter never adds to a cell that is full.
+
+    A hold continues while the aircraft stays grounded with the same target; it ends when the
+    aircraft takes off or is given another target.
+    """
+
+    name = "metered"
+
+    def __init__(self, *, lookahead_s: float = 200.0, cell_m: float = METER_CELL_M,
+                 capacity: int = METER_CAPACITY, max_hold_s: float = METER_MAX_HOLD_S):
+        for value, what in ((lookahead_s, "lookahead_s"), (cell_m, "cell_m")):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{what} must be finite and > 0, got {value!r}")
+        if int(capacity) != capacity or capacity < 1:
+            raise ValueError(f"capacity must be an integer >= 1, got {capacity!r}")
+        if math.isnan(max_hold_s) or max_hold_s < 0:
+            raise ValueError(f"max_hold_s must be >= 0 (inf = no bound), got {max_hold_s!r}")
+        self.lookahead_s = float(lookahead_s)
+        self.cell_m = float(cell_m)
+        self.capacity = int(capacity)
+        self.max_hold_s = float(max_hold_s)
+        self.held_since = np.empty(0)  # [s] per agent: start of its current hold; nan = none
+        self._held_target = np.empty(0, np.int64)
+        self.last_order = np.empty(0, np.int64)
+
+    def _refresh(self, world: AirWorld) -> None:
+        """Ends the holds of aircraft that took off or changed target since the last step."""
+        f = world.fleet
+        if self.held_since.size != f.n:
+            self.held_since = np.full(f.n, np.nan)
+            self._held_target = np.full(f.n, -1, np.int64)
+        over = (f.grounded_at < 0) | (f.target != self._held_target)
+        self.held_since[over] = np.nan
+
+    def order(self, world: AirWorld, departing: np.ndarray) -> np.ndarray:
+        """Positions in ``departing`` in serving order (class docstring)."""
+        f, pax = world.fleet, world.passengers
+        since = np.where(np.isnan(self.held_since[departing]), world.t,
+                         self.held_since[departing])
+        served = np.where(f.passenger[departing] >= 0, f.passenger[departing],
+                          f.assigned[departing])
+        scheduled = np.full(departing.size, np.inf)
+        has = served >= 0
+        scheduled[has] = pax.time_s[served[has]]
+        return np.lexsort((departing, scheduled, since))
+
+    def occupancy_keys(self, positions, airborne, levels) -> np.ndarray:
+        """One integer per (sample, level, cell) a track occupies, shape ``(K, n)``; -1 where
+        the aircraft no longer flies."""
+        cells = np.floor(np.asarray(positions) / self.cell_m).astype(np.int64) + (1 << 20)
+        steps = cells.shape[0]
+        k = np.arange(steps, dtype=np.int64)[:, None]
+        key = ((k * 64 + np.asarray(levels, np.int64)[None, :]) << 42) | (
+            cells[..., 0] << 21) | cells[..., 1]
+        return np.where(airborne, key, -1)
+
+    def hold(self, world: AirWorld, departing: np.ndarray, levels: np.ndarray) -> np.ndarray:
+        f, p = world.fleet, world.params
+        self._refresh(world)
+        steps = lookahead_steps(self.lookahead_s, p.dt_s)
+        airborne = np.flatnonzero(f.flying)
+        sky = predict(world, airborne, steps)
+        sky_keys = self.occupancy_keys(sky.positions, sky.airborne, f.level[airborne])
+        keys, counts = np.unique(sky_keys[sky_keys >= 0], return_counts=True)
+        occupancy = dict(zip(keys.tolist(), counts.tolist(), strict=True))
+        cand = predict(world, departing, steps)
+        cand_keys = self.occupancy_keys(cand.positions, cand.airborne, levels)
+        order = self.order(world, departing)
+        held = np.zeros(departing.size, bool)
+        for i in order.tolist():
+            track = [key for key in cand_keys[:, i].tolist() if key >= 0]
+            since = self.held_since[departing[i]]
+            due = not math.isnan(since) and world.t - since >= self.max_hold_s
+            if not due and any(occupancy.get(key, 0) >= self.capacity for key in track):
+                held[i] = True
+                continue
+            for key in track:
+                occupancy[key] = occupancy.get(key, 0) + 1
+        agents = departing[held]
+        new = np.isnan(self.held_since[agents])
+        self.held_since[agents[new]] = world.t
+        self._held_target[agents] = f.target[agents]
+        self.last_order = order
+        return held
+
+
+def build_hold_rule(settings: dict) -> HoldRule | None:
+    """The rule that wraps the flight-level controller (None: ``threshold``, which lives in the
+    density selection, or ``off``). ``settings``: the scenario's ``[control]`` values."""
+    rule = settings.get("hold", "threshold")
+    if rule == "authors":
+        return AuthorsHold()
+    if rule == "metered":
+        return MeteredHold(lookahead_s=settings.get("level_lookahead_s", 200.0),
+                           cell_m=settings.get("hold_cell_m", METER_CELL_M),
+                           capacity=settings.get("hold_capacity", METER_CAPACITY),
+                           max_hold_s=settings.get("hold_max_s", METER_MAX_HOLD_S))
+    if rule in ("threshold", "off"):
+        return None
+    raise ValueError(f"hold must be one of {', '.join(RULES)}, got {rule!r}")
