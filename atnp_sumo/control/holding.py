@@ -70,6 +70,10 @@ class HoldingLevel(FlightLevelPolicy):
         object.__setattr__(self, "inner", levels)
         object.__setattr__(self, "rule", rule)
 
+    @property
+    def name(self) -> str:
+        return self.inner.name
+
     def __getattr__(self, name):
         return getattr(self.inner, name)
 

@@ -1,0 +1,382 @@
+"""Ground-hold rules (control.hold): each cross-checked against a direct reference."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from atnp_sumo.air.demand import Demand
+from atnp_sumo.air.fleet import FleetState
+from atnp_sumo.air.kinematics import wrap_angle
+from atnp_sumo.air.metrics import hold_metrics
+from atnp_sumo.air.sim import AirTaxiSim
+from atnp_sumo.air.world import DELIVERED, AirParams, AirWorld, Passengers
+from atnp_sumo.config import load_scenario
+from atnp_sumo.control.assignment import GreedyAssignment
+from atnp_sumo.control.density import DensityLevel, lookahead_steps, predict
+from atnp_sumo.control.flightlevels import SingleLevel
+from atnp_sumo.control.holding import (
+    AuthorsHold,
+    HoldingLevel,
+    MeteredHold,
+    authors_sigmas,
+    opencv_gaussian_kernel,
+)
+from atnp_sumo.control.registry import build_controllers
+from atnp_sumo.control.trajectory import GreedyTrajectory
+from atnp_sumo.errors import InputError
+
+PROJECT = Path(__file__).resolve().parents[1]
+
+
+def make_world(vx, vy, *, levels=1, x=(), y=(), heading=(), level=(), grounded_at=(),
+               target=(), pax_times=None, pax_origin=None, pax_destination=None):
+    """Vertiports and agents (grounded agents stand at their vertiport)."""
+    vx, vy = np.asarray(vx, float), np.asarray(vy, float)
+    grounded_at = np.asarray(grounded_at, np.int64)
+    n = grounded_at.size
+    x = np.where(grounded_at >= 0, vx[np.maximum(grounded_at, 0)],
+                 np.asarray(x, float) if len(x) else 0.0)
+    y = np.where(grounded_at >= 0, vy[np.maximum(grounded_at, 0)],
+                 np.asarray(y, float) if len(y) else 0.0)
+    none = np.full(n, -1, np.int64)
+    fleet = FleetState(x=x, y=y, heading=wrap_angle(np.asarray(heading, float)),
+                       level=np.asarray(level, np.int64), grounded_at=grounded_at,
+                       passenger=none, target=np.asarray(target, np.int64), assigned=none)
+    times = np.zeros(0) if pax_times is None else np.asarray(pax_times, float)
+    origin = np.zeros(times.size, np.int64) if pax_origin is None else np.asarray(pax_origin)
+    dest = np.ones(times.size, np.int64) if pax_destination is None else np.asarray(
+        pax_destination)
+    demand = Demand(times, origin, dest)
+    return AirWorld(AirParams(flight_levels=levels), vx, vy, np.ones(vx.size), fleet,
+                    Passengers.from_demand(demand))
+
+
+# ----------------------------------------------------------------------------------------------
+# The authors' rule against a dense re-implementation of their heat maps
+
+
+def blur(grid, sigma):
+    """A 2-D convolution with OpenCV's kernel, written out (zero outside the grid)."""
+    g = opencv_gaussian_kernel(sigma)
+    half = (g.size - 1) // 2
+    out = np.zeros_like(grid)
+    rows, cols = grid.shape
+    for i, j in zip(*np.nonzero(grid), strict=True):
+        for a in range(-half, half + 1):
+            for b in range(-half, half + 1):
+                if 0 <= i + a < rows and 0 <= j + b < cols:
+                    out[i + a, j + b] += grid[i, j] * g[a + half] * g[b + half]
+    return out
+
+
+def dense_authors_scores(world, departing, steps=20, cell_m=1000.0, origin=-60):
+    """Their loop on an explicit grid: blurred level maps, scores read at the cells, departures
+    in index order, committed ones add their own blurred track. Returns (scores, held)."""
+    f = world.fleet
+    size = 160  # cells; the grid starts at cell `origin` and reaches far past every kernel
+    sigmas = 3.0 * np.arange(steps) / steps + 1.0
+    airborne = np.flatnonzero(f.flying)
+    sky, cand = predict(world, airborne, steps), predict(world, departing, steps)
+
+    def cell(p):
+        return (int(math.floor(p[0] / cell_m)) - origin, int(math.floor(p[1] / cell_m)) - origin)
+
+    levels_n = world.params.flight_levels
+    maps = np.zeros((steps, levels_n, size, size))
+    for t in range(steps):
+        for q, a in enumerate(airborne):
+            if sky.airborne[t, q]:
+                cx, cy = cell(sky.positions[t, q])
+                maps[t, f.level[a], cx, cy] += 1.0
+        for lv in range(levels_n):
+            maps[t, lv] = blur(maps[t, lv], sigmas[t])
+    scores = np.zeros((departing.size, levels_n))
+    held = np.zeros(departing.size, bool)
+    for i in np.argsort(departing):
+        for lv in range(levels_n):
+            scores[i, lv] = sum(maps[t, lv][cell(cand.positions[t, i])] for t in range(steps))
+        if scores[i].min() > steps / 30:
+            held[i] = True
+            continue
+        lv = 0  # the tests give every departure level 0
+        for t in range(steps):
+            own = np.zeros((size, size))
+            own[cell(cand.positions[t, i])] = 1.0
+            maps[t, lv] += blur(own, sigmas[t])
+    return scores, held
+
+
+def test_opencv_kernel_size_and_sum():
+    # OpenCV: ksize = round(sigma * 4 * 2 + 1) | 1 for a float image
+    assert opencv_gaussian_kernel(1.0).size == 9
+    assert opencv_gaussian_kernel(1.3).size == 11  # round(11.4) = 11
+    assert opencv_gaussian_kernel(3.85).size == 33  # round(31.8) = 32, | 1 = 33
+    for s in authors_sigmas(20):
+        g = opencv_gaussian_kernel(s)
+        assert g.sum() == pytest.approx(1.0) and np.argmax(g) == (g.size - 1) // 2
+    np.testing.assert_allclose(authors_sigmas(20)[[0, 10, 19]], [1.0, 2.5, 3.85])
+
+
+def stream_world(levels=1):
+    """Departures at vertiport 0 (east-bound), a stream crossing north on level 0."""
+    vx, vy = [0.0, 30_000.0, 9_000.0], [0.0, 0.0, 80_000.0]
+    ys = -9_000.0 + 900.0 * np.arange(-1, 2)
+    n_dep = 3
+    return make_world(
+        vx, vy, levels=levels,
+        x=np.r_[np.zeros(n_dep), np.full(ys.size, 9_000.0)],
+        y=np.r_[np.zeros(n_dep), ys],
+        heading=np.r_[np.zeros(n_dep), np.full(ys.size, np.pi / 2)],
+        level=np.zeros(n_dep + ys.size, np.int64),
+        grounded_at=np.r_[np.zeros(n_dep, np.int64), np.full(ys.size, -1)],
+        target=np.r_[np.ones(n_dep, np.int64), np.full(ys.size, 2)])
+
+
+@pytest.mark.parametrize("levels", [1, 2])
+def test_authors_rule_matches_their_heat_maps(levels):
+    w = stream_world(levels)
+    departing = np.array([0, 1, 2])
+    rule = AuthorsHold()
+    held = rule.hold(w, departing, np.zeros(3, np.int64))
+    ref_scores, ref_held = dense_authors_scores(w, departing)
+    np.testing.assert_allclose(rule.last_score, ref_scores, rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(held, ref_held)
+    # The case is not trivial: on one level the first departure goes and the two on its
+    # track are held (they share its cells at every step); a second, empty level scores 0
+    # (the test is on the least score), so nobody is held.
+    assert held.tolist() == ([False, True, True] if levels == 1 else [False, False, False])
+    if levels == 2:
+        assert (rule.last_score[:, 1] == 0.0).all() and (rule.last_score[:, 0] > 0).all()
+
+
+def test_authors_threshold_is_steps_over_30():
+    # One companion in the same cell at every step scores sum_t g_t(0)^2: above 20/30.
+    companion = sum(opencv_gaussian_kernel(s)[(opencv_gaussian_kernel(s).size - 1) // 2] ** 2
+                    for s in authors_sigmas(20))
+    assert companion > 20 / 30
+    w = make_world([0.0, 30_000.0], [0.0, 0.0], grounded_at=[0, 0], target=[1, 1],
+                   heading=[0, 0], level=[0, 0])
+    rule = AuthorsHold()
+    assert rule.hold(w, np.array([0, 1]), np.zeros(2, np.int64)).tolist() == [False, True]
+    assert rule.last_score[1, 0] == pytest.approx(companion)
+    alone = make_world([0.0, 30_000.0], [0.0, 0.0], grounded_at=[0], target=[1], heading=[0],
+                       level=[0])
+    assert rule.hold(alone, np.array([0]), np.zeros(1, np.int64)).tolist() == [False]
+
+
+# ----------------------------------------------------------------------------------------------
+# Metering
+
+
+def queue_world(n, capacity_target=1):
+    """``n`` agents at vertiport 0, all for vertiport 1 (one route), passengers waiting since
+    t = 0, 1, ..., n - 1 (agent a serves passenger a)."""
+    w = make_world([0.0, 40_000.0], [0.0, 0.0], grounded_at=np.zeros(n, np.int64),
+                   target=np.ones(n, np.int64), heading=np.zeros(n), level=np.zeros(n, np.int64),
+                   pax_times=np.arange(n, dtype=float))
+    w.fleet.assigned[:] = np.arange(n)
+    return w
+
+
+def brute_occupancy(world, agents, levels, steps, cell_m):
+    """{(k, level, cx, cy): count} over the predicted tracks, counted one by one."""
+    pred = predict(world, np.asarray(agents, np.int64), steps)
+    counts = {}
+    for q in range(len(agents)):
+        for k in range(steps):
+            if pred.airborne[k, q]:
+                cx, cy = (int(math.floor(v / cell_m)) for v in pred.positions[k, q])
+                key = (k, int(levels[q]), cx, cy)
+                counts[key] = counts.get(key, 0) + 1
+    return counts
+
+
+@pytest.mark.parametrize("capacity", [1, 2, 3])
+def test_metering_keeps_every_cell_under_capacity(capacity):
+    # two routes out of vertiport 0 (east, north) and a stream crossing the east one
+    vx, vy = [0.0, 40_000.0, 0.0, 12_000.0], [0.0, 0.0, 40_000.0, 90_000.0]
+    ys = -6_000.0 + 2_000.0 * np.arange(4)
+    n_dep = 8
+    w = make_world(
+        vx, vy,
+        x=np.r_[np.zeros(n_dep), np.full(ys.size, 12_000.0)], y=np.r_[np.zeros(n_dep), ys],
+        heading=np.r_[np.zeros(n_dep), np.full(ys.size, np.pi / 2)],
+        level=np.zeros(n_dep + ys.size, np.int64),
+        grounded_at=np.r_[np.zeros(n_dep, np.int64), np.full(ys.size, -1)],
+        target=np.r_[np.tile([1, 2], n_dep // 2), np.full(ys.size, 3)])
+    rule = MeteredHold(capacity=capacity, cell_m=2000.0, max_hold_s=math.inf)
+    departing = np.arange(n_dep)
+    steps = lookahead_steps(rule.lookahead_s, w.params.dt_s)
+    sky = np.arange(n_dep, w.fleet.n)
+    assert max(brute_occupancy(w, sky, np.zeros(sky.size), steps, 2000.0).values()) <= capacity
+    held = rule.hold(w, departing, np.zeros(n_dep, np.int64))
+    released = departing[~held]
+    everyone = np.r_[sky, released]
+    counts = brute_occupancy(w, everyone, np.zeros(everyone.size), steps, 2000.0)
+    assert max(counts.values()) <= capacity
+    # and the meter is not idle: it released as many as fit, one route at a time
+    assert 0 < released.size < n_dep
+    for extra in departing[held]:  # no held departure would have fitted
+        trial = brute_occupancy(w, np.r_[everyone, extra], np.zeros(everyone.size + 1), steps,
+                                2000.0)
+        assert max(trial.values()) > capacity
+
+
+def test_metering_serves_first_held_first():
+    w = queue_world(4)
+    rule = MeteredHold(capacity=1, max_hold_s=math.inf)
+    departing = np.arange(4)
+    # first call: nobody held before, so the longest-waiting passenger's agent (0) goes
+    assert rule.hold(w, departing, np.zeros(4, np.int64)).tolist() == [False, True, True, True]
+    assert rule.last_order.tolist() == [0, 1, 2, 3]
+    # agent 3 was held before the others: it is served first, whatever its passenger
+    w.t = 10.0
+    rule.held_since[:] = [np.nan, 10.0, 10.0, 0.0]
+    held = rule.hold(w, np.array([1, 2, 3]), np.zeros(3, np.int64))
+    assert held.tolist() == [True, True, False]
+    assert rule.last_order.tolist() == [2, 0, 1]
+
+
+def test_metered_queue_leaves_in_fifo_order_and_no_hold_exceeds_the_bound():
+    n, bound = 12, 60.0
+    w = queue_world(n)
+    w.passengers.released = n
+    rule = MeteredHold(capacity=1, max_hold_s=bound)
+    sim = AirTaxiSim(w, GreedyAssignment(), HoldingLevel(SingleLevel(), rule),
+                     GreedyTrajectory())
+    took_off_at = np.full(n, np.nan)
+    run_of_holds = np.zeros(n)
+    longest = np.zeros(n)
+    for _ in range(400):
+        report = sim.step()
+        took_off_at[report.took_off[np.isnan(took_off_at[report.took_off])]] = report.t_end
+        held = np.zeros(n, bool)
+        held[report.held] = True
+        run_of_holds = np.where(held, run_of_holds + w.params.dt_s, 0.0)
+        longest = np.maximum(longest, run_of_holds)
+        if sim.finished:
+            break
+    assert np.all(w.passengers.state == DELIVERED)
+    first = took_off_at
+    assert np.all(np.diff(first) >= 0)  # agents leave in the order of their passengers
+    assert longest.max() <= bound + w.params.dt_s
+    assert longest.max() > 0  # the meter held someone
+
+
+def test_metering_applies_with_the_density_selection_too():
+    w = queue_world(3)
+    level = HoldingLevel(DensityLevel(hold_threshold=math.inf),
+                         MeteredHold(capacity=1, max_hold_s=math.inf))
+    assert level.choose(w, np.arange(3)).tolist() == [0, -1, -1]
+    assert level.last_risk.shape == (3, 1)  # the selection's attributes read through
+    level.level_cost = np.zeros(1)
+    assert level.inner.level_cost is not None
+
+
+# ----------------------------------------------------------------------------------------------
+# Rules from the scenario's settings
+
+
+def control_settings(**extra):
+    s = load_scenario(PROJECT / "scenarios" / "nyc")
+    return {**s.values["control"], **extra}
+
+
+def test_off_never_holds():
+    w = queue_world(5)
+    settings = control_settings(hold="off")
+    _, level, _ = build_controllers(settings, np.random.default_rng(1))
+    assert level.hold_threshold == math.inf
+    assert (level.choose(w, np.arange(5)) >= 0).all()
+    # today's threshold does hold the same queue
+    _, level, _ = build_controllers(control_settings(), np.random.default_rng(1))
+    assert (level.choose(w, np.arange(5)) < 0).any()
+
+
+def test_authors_and_metered_wrap_any_level_controller():
+    for flight_level in ("single", "random", "density"):
+        for rule in ("authors", "metered"):
+            _, level, _ = build_controllers(control_settings(hold=rule, flight_level=flight_level),
+                                            np.random.default_rng(1))
+            assert isinstance(level, HoldingLevel) and level.rule.name == rule
+            assert level.name == flight_level
+
+
+def small(**extra):
+    return {"mode": "air", "air.agents": 10, "map.vertiports": 5, "demand.passengers": 60,
+            "output.fcd": False, "seed": 3, **extra}
+
+
+def test_threshold_is_todays_rule_bit_for_bit(tmp_path):
+    from atnp_sumo import run
+
+    old = run(PROJECT / "scenarios" / "nyc", sumo=False, output_dir=tmp_path / "old",
+              overrides=small(**{"control.level_hold_threshold": 0.5}))
+    new = run(PROJECT / "scenarios" / "nyc", sumo=False, output_dir=tmp_path / "new",
+              overrides=small(**{"control.hold": "threshold", "control.hold_threshold": 0.5}))
+    default = run(PROJECT / "scenarios" / "nyc", sumo=False, output_dir=tmp_path / "default",
+                  overrides=small())
+    assert old.summary["air"] == new.summary["air"]
+    assert (old.files["passengers.csv"].read_bytes()
+            == new.files["passengers.csv"].read_bytes())
+    assert old.summary["air"]["hold_time_s"] > default.summary["air"]["hold_time_s"]
+
+
+def test_hold_mean_counts_the_holds_with_a_passenger_on_board(tmp_path):
+    from atnp_sumo import run
+
+    result = run(PROJECT / "scenarios" / "nyc", sumo=False, output_dir=tmp_path / "r",
+                 overrides=small(**{"control.hold": "metered", "control.hold_capacity": 1,
+                                    "control.hold_max_s": 60.0}))
+    air = result.summary["air"]
+    assert air["hold_time_s"] > 0 and 0 < air["hold_mean_s"] <= air["hold_max_s"] <= 70.0
+    # a held trip's ride is longer by its hold: the rides' mean includes the holds' mean
+    assert air["ride_mean_s"] > air["hold_mean_s"]
+
+
+def test_hold_metrics_by_hand():
+    w = make_world([0.0, 1.0], [0.0, 0.0], grounded_at=[0, 0], target=[1, 1], heading=[0, 0],
+                   level=[0, 0], pax_times=[0.0, 0.0, 0.0])
+    w.passengers.state[:] = [DELIVERED, DELIVERED, 0]
+    out = hold_metrics(w, [30.0, 0.0, 50.0], [3, 2], takeoffs=4)
+    assert out == {"hold_mean_s": 15.0, "hold_max_s": 30.0, "hold_per_takeoff_s": 12.5,
+                   "hold_time_s": 50.0}
+    none = hold_metrics(w, [0.0, 0.0, 0.0], [0, 0], takeoffs=0)
+    assert none["hold_per_takeoff_s"] is None and none["hold_mean_s"] == 0.0
+
+
+# ----------------------------------------------------------------------------------------------
+# Scenario keys
+
+
+def test_the_old_threshold_key_is_an_alias(tmp_path):
+    base = load_scenario(PROJECT / "scenarios" / "nyc")
+    s = base.with_overrides({"control.level_hold_threshold": 2.0})
+    assert s["control.hold_threshold"] == 2.0
+    s = base.with_overrides({"control.hold_threshold": 3.0})
+    assert s["control.level_hold_threshold"] == 3.0
+    s = base.with_overrides({"control.hold_threshold": 3.0, "control.level_hold_threshold": 3.0})
+    assert s["control.hold_threshold"] == 3.0
+    with pytest.raises(InputError, match="older name of control.hold_threshold"):
+        base.with_overrides({"control.hold_threshold": 3.0, "control.level_hold_threshold": 2.0})
+    folder = tmp_path / "s"
+    folder.mkdir()
+    (folder / "scenario.toml").write_text(
+        'region = "nyc"\n[control]\nlevel_hold_threshold = 2.0\nhold_threshold = 1.0\n')
+    with pytest.raises(InputError, match="control.level_hold_threshold"):
+        load_scenario(folder)
+    (folder / "scenario.toml").write_text('region = "nyc"\n[control]\nlevel_hold_threshold = 2.0\n')
+    assert load_scenario(folder)["control.hold_threshold"] == 2.0
+
+
+def test_an_unknown_rule_is_refused_with_a_suggestion():
+    base = load_scenario(PROJECT / "scenarios" / "nyc")
+    with pytest.raises(InputError) as error:
+        base.with_overrides({"control.hold": "meterd"})
+    assert "did you mean metered?" in str(error.value) and "control.hold" in str(error.value)
+    with pytest.raises(InputError, match="must be one of threshold, authors, metered, off$"):
+        base.with_overrides({"control.hold": "zzz"})
