@@ -1,0 +1,134 @@
+"""Hold rules side by side, from a sweep's results.csv (issue 25: choose control.hold's default).
+
+    python experiments/hold_rules_tables.py results/hold-rules [--output FILE]
+
+Runs are grouped by every swept key but ``control.hold`` and ``seed``. For each group and
+metric: each rule's mean ± sd over its seeds and, against the first rule of the sweep (the
+reference, ``threshold``), the seed-paired difference with its paired t-test p-value and
+Welch's t-test p-value (bench/compare_versions.py's test). The verdict for the default:
+a rule is **no worse in waits** when its mean wait and mean max wait are at most the
+reference's or the paired difference is not significant (p >= 0.05); **within noise in
+LOS / NMAC** when each of the four rates is lower, or its difference is not significant.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import ttest_ind, ttest_rel
+
+WAITS = ("air.wait_mean_s", "air.wait_max_s")
+SAFETY = ("air.los_per_agent_hour", "air.nmac_per_agent_hour", "air.los_per_agent_paper",
+          "air.nmac_per_agent_paper")
+OTHERS = ("air.hold_mean_s", "air.hold_per_takeoff_s", "air.trip_ratio_mean",
+          "air.passengers_per_agent_hour", "delivered_share", "air.sim_time_s")
+ALPHA = 0.05
+
+
+def load(path: Path) -> tuple[list[dict], list[str]]:
+    with path.open(newline="", encoding="utf-8") as f:
+        rows = [r for r in csv.DictReader(f) if r["status"] == "ok"]
+    for r in rows:
+        total = float(r["air.passengers_total"] or "nan")
+        r["delivered_share"] = str(float(r["air.passengers_delivered"]) / total)
+    swept = [k for k in rows[0] if k not in ("seed", "control.hold") and not k.startswith(
+        ("air.", "ground.", "run_id", "status", "error", "wall_time_s", "commit", "dirty",
+         "delivered_share", "timing", "provenance"))]
+    swept = [k for k in swept if len({r[k] for r in rows}) > 1]
+    return rows, swept
+
+
+def values(rows, metric) -> dict[str, float]:
+    return {r["seed"]: float(r[metric]) if r.get(metric) not in ("", None) else math.nan
+            for r in rows}
+
+
+def pvalues(a: dict, b: dict) -> tuple[float, float, float]:
+    """(paired mean difference b - a, paired p, Welch p) over the seeds both have."""
+    seeds = sorted(set(a) & set(b))
+    x = np.array([a[s] for s in seeds])
+    y = np.array([b[s] for s in seeds])
+    keep = np.isfinite(x) & np.isfinite(y)
+    x, y = x[keep], y[keep]
+    if x.size < 2:
+        return math.nan, math.nan, math.nan
+    diff = y - x
+    paired = ttest_rel(y, x).pvalue if diff.std() > 0 else 1.0
+    welch = ttest_ind(y, x, equal_var=False).pvalue if x.std() + y.std() > 0 else 1.0
+    return float(diff.mean()), float(paired), float(welch)
+
+
+def table(rows: list[dict], swept: list[str]) -> str:
+    groups = defaultdict(lambda: defaultdict(list))
+    rules = []
+    for r in rows:
+        groups[tuple(r[k] for k in swept)][r["control.hold"]].append(r)
+        if r["control.hold"] not in rules:
+            rules.append(r["control.hold"])
+    reference = rules[0]
+    out = []
+    verdicts = []
+    for key, by_rule in groups.items():
+        out.append(f"### {', '.join(f'{k} = {v}' for k, v in zip(swept, key, strict=True))}\n")
+        header = "| metric | " + " | ".join(f"{rule} (mean ± sd, n)" for rule in rules)
+        others = [rule for rule in rules if rule != reference]
+        header += "".join(f" | {rule} - {reference} (paired) | paired p | Welch p" for rule in
+                          others)
+        out += [header + " |", "|" + " --- |" * (1 + len(rules) + 3 * len(others))]
+        for metric in (*WAITS, *SAFETY, *OTHERS):
+            cells = []
+            for rule in rules:
+                v = np.array(list(values(by_rule.get(rule, []), metric).values()))
+                v = v[np.isfinite(v)]
+                cells.append(f"{v.mean():.4g} ± {v.std(ddof=1) if v.size > 1 else 0:.2g}, "
+                             f"{v.size}" if v.size else "—")
+            for rule in others:
+                d, paired, welch = pvalues(values(by_rule.get(reference, []), metric),
+                                           values(by_rule.get(rule, []), metric))
+                cells += [f"{d:+.4g}", f"{paired:.2f}", f"{welch:.2f}"]
+            out.append(f"| {metric.removeprefix('air.')} | " + " | ".join(cells) + " |")
+        for rule in others:
+            ok_wait = all(_no_worse(by_rule, reference, rule, m) for m in WAITS)
+            ok_safe = all(_no_worse(by_rule, reference, rule, m) for m in SAFETY)
+            verdicts.append((key, rule, ok_wait, ok_safe))
+        out.append("")
+    out.append("### Verdict\n")
+    out.append(f"| case | rule | no worse in waits than {reference} | LOS / NMAC within noise |")
+    out.append("| --- | --- | --- | --- |")
+    for key, rule, ok_wait, ok_safe in verdicts:
+        out.append(f"| {', '.join(key)} | {rule} | {'yes' if ok_wait else 'NO'} | "
+                   f"{'yes' if ok_safe else 'NO'} |")
+    every = {rule: all(v[2] and v[3] for v in verdicts if v[1] == rule) for rule in rules[1:]}
+    out.append("")
+    for rule, ok in every.items():
+        out.append(f"**{rule}** {'passes' if ok else 'fails'} the test for the default in every "
+                   "case." if ok else f"**{rule}** fails the test for the default in at least "
+                   "one case.")
+    return "\n".join(out) + "\n"
+
+
+def _no_worse(by_rule, reference, rule, metric) -> bool:
+    d, paired, _ = pvalues(values(by_rule.get(reference, []), metric),
+                           values(by_rule.get(rule, []), metric))
+    return bool(d <= 0 or not paired < ALPHA)
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("results", type=Path, help="a sweep folder (its results.csv)")
+    parser.add_argument("--output", type=Path, help="write the markdown here too")
+    args = parser.parse_args(argv)
+    rows, swept = load(args.results / "results.csv")
+    text = table(rows, swept)
+    print(text, end="")
+    if args.output:
+        args.output.write_text(text, encoding="utf-8")
+
+
+if __name__ == "__main__":
+    main()
