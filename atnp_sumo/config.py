@@ -207,6 +207,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "hold_max_s": Key(float, 600.0, "hold = 'metered': the longest an aircraft is held on "
                           "the ground for the meter; then it leaves whatever the traffic; inf "
                           "= no bound", minimum=0.0, allow_inf=True),
+        "hold_lookahead_s": Key(float, 60.0, "hold = 'metered': how far ahead the meter "
+                                "counts each track (the departure's first minute by default; "
+                                "conflicts later are the trajectory planner's)", above=0.0,
+                                maximum=3600.0),
         "hold_cell_m": Key(float, 2000.0, "hold = 'metered': side of the square cells the "
                            "capacity applies to", minimum=100.0, maximum=1e6),
         "hold_capacity": Key(int, 2, "hold = 'metered': the most aircraft the meter lets be "

@@ -47,6 +47,7 @@ AUTHORS_STEPS = 20  # their ``sim_steps``: 20 steps of 10 s ahead
 METER_CELL_M = 2000.0  # [m] side of a metering cell (about two LOS distances)
 METER_CAPACITY = 2  # aircraft per cell, level and lookahead sample
 METER_MAX_HOLD_S = 600.0  # [s] the longest an aircraft is metered on the ground
+METER_LOOKAHEAD_S = 60.0  # [s] how far ahead the meter counts a track
 
 
 class HoldRule:
@@ -224,7 +225,7 @@ class MeteredHold(HoldRule):
 
     name = "metered"
 
-    def __init__(self, *, lookahead_s: float = 200.0, cell_m: float = METER_CELL_M,
+    def __init__(self, *, lookahead_s: float = METER_LOOKAHEAD_S, cell_m: float = METER_CELL_M,
                  capacity: int = METER_CAPACITY, max_hold_s: float = METER_MAX_HOLD_S):
         for value, what in ((lookahead_s, "lookahead_s"), (cell_m, "cell_m")):
             if not (math.isfinite(value) and value > 0):
@@ -309,7 +310,7 @@ def build_hold_rule(settings: dict) -> HoldRule | None:
     if rule == "authors":
         return AuthorsHold()
     if rule == "metered":
-        return MeteredHold(lookahead_s=settings.get("level_lookahead_s", 200.0),
+        return MeteredHold(lookahead_s=settings.get("hold_lookahead_s", METER_LOOKAHEAD_S),
                            cell_m=settings.get("hold_cell_m", METER_CELL_M),
                            capacity=settings.get("hold_capacity", METER_CAPACITY),
                            max_hold_s=settings.get("hold_max_s", METER_MAX_HOLD_S))
