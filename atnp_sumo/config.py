@@ -204,7 +204,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "level_hold_threshold": Key(float, 4.0, "the older name of control.hold_threshold, "
                                     "kept: either may be given (both only with one value)",
                                     minimum=0.0, allow_inf=True),
-        "hold_max_s": Key(float, 600.0, "hold = 'metered': the longest an aircraft is held on "
+        "hold_max_s": Key(float, 300.0, "hold = 'metered': the longest an aircraft is held on "
                           "the ground for the meter; then it leaves whatever the traffic; inf "
                           "= no bound", minimum=0.0, allow_inf=True),
         "hold_lookahead_s": Key(float, 60.0, "hold = 'metered': how far ahead the meter "

@@ -46,7 +46,7 @@ AUTHORS_STEPS = 20  # their ``sim_steps``: 20 steps of 10 s ahead
 
 METER_CELL_M = 2000.0  # [m] side of a metering cell (about two LOS distances)
 METER_CAPACITY = 2  # aircraft per cell, level and lookahead sample
-METER_MAX_HOLD_S = 600.0  # [s] the longest an aircraft is metered on the ground
+METER_MAX_HOLD_S = 300.0  # [s] the longest an aircraft is metered on the ground
 METER_LOOKAHEAD_S = 60.0  # [s] how far ahead the meter counts a track
 
 
