@@ -36,10 +36,10 @@ def load(path: Path) -> tuple[list[dict], list[str]]:
     for r in rows:
         total = float(r["air.passengers_total"] or "nan")
         r["delivered_share"] = str(float(r["air.passengers_delivered"]) / total)
-    swept = [k for k in rows[0] if k not in ("seed", "control.hold") and not k.startswith(
-        ("air.", "ground.", "run_id", "status", "error", "wall_time_s", "commit", "dirty",
-         "delivered_share", "timing", "provenance"))]
-    swept = [k for k in swept if len({r[k] for r in rows}) > 1]
+    # results.csv: run_id .. dirty, then the run's settings, then seed, then the metrics
+    header = list(rows[0])
+    settings = header[header.index("dirty") + 1:header.index("seed")]
+    swept = [k for k in settings if k != "control.hold" and len({r[k] for r in rows}) > 1]
     return rows, swept
 
 
