@@ -1,8 +1,9 @@
 """Hold rules side by side, from a sweep's results.csv (issue 25: choose control.hold's default).
 
-    python experiments/hold_rules_tables.py results/hold-rules [--output FILE]
+    python experiments/hold_rules_tables.py results/hold-rules [MORE_DIRS ...] [--output FILE]
 
-Runs are grouped by every swept key but ``control.hold`` and ``seed``. For each group and
+Runs are grouped by every swept key but the hold rule's and ``seed`` (several folders'
+rows are pooled; a metered rule is labelled by its parameters where they differ). For each group and
 metric: each rule's mean ± sd over its seeds and, against the first rule of the sweep (the
 reference, ``threshold``), the seed-paired difference with its paired t-test p-value and
 Welch's t-test p-value (bench/compare_versions.py's test). The verdict for the default:
@@ -30,16 +31,35 @@ OTHERS = ("air.hold_mean_s", "air.hold_per_takeoff_s", "air.trip_ratio_mean",
 ALPHA = 0.05
 
 
-def load(path: Path) -> tuple[list[dict], list[str]]:
-    with path.open(newline="", encoding="utf-8") as f:
-        rows = [r for r in csv.DictReader(f) if r["status"] == "ok"]
+METER_KEYS = ("control.hold_capacity", "control.hold_cell_m", "control.hold_lookahead_s",
+              "control.hold_max_s")
+
+
+def load(paths: list[Path]) -> tuple[list[dict], list[str]]:
+    """The ok rows of every folder's results.csv, and the settings that tell cases apart. A
+    rule is labelled by ``control.hold`` and, for ``metered``, its parameters when they differ
+    between the rows."""
+    rows, settings = [], []
+    for path in paths:
+        with (path / "results.csv").open(newline="", encoding="utf-8") as f:
+            table = [r for r in csv.DictReader(f) if r["status"] == "ok"]
+        # results.csv: run_id .. dirty, then the run's settings, then seed, then the metrics
+        header = list(table[0])
+        settings += [k for k in header[header.index("dirty") + 1:header.index("seed")]
+                     if k not in settings]
+        rows += table
     for r in rows:
         total = float(r["air.passengers_total"] or "nan")
         r["delivered_share"] = str(float(r["air.passengers_delivered"]) / total)
-    # results.csv: run_id .. dirty, then the run's settings, then seed, then the metrics
-    header = list(rows[0])
-    settings = header[header.index("dirty") + 1:header.index("seed")]
-    swept = [k for k in settings if k != "control.hold" and len({r[k] for r in rows}) > 1]
+    varying = [k for k in METER_KEYS if len({r.get(k, "") for r in rows
+                                               if r["control.hold"] == "metered"}) > 1]
+    for r in rows:
+        r["rule"] = r["control.hold"]
+        if r["rule"] == "metered" and varying:
+            r["rule"] += " (" + ", ".join(f"{k.removeprefix('control.hold_')} "
+                                          f"{float(r[k]):g}" for k in varying) + ")"
+    swept = [k for k in settings if not k.startswith("control.hold")
+             and len({r.get(k, "") for r in rows}) > 1]
     return rows, swept
 
 
@@ -67,9 +87,9 @@ def table(rows: list[dict], swept: list[str]) -> str:
     groups = defaultdict(lambda: defaultdict(list))
     rules = []
     for r in rows:
-        groups[tuple(r[k] for k in swept)][r["control.hold"]].append(r)
-        if r["control.hold"] not in rules:
-            rules.append(r["control.hold"])
+        groups[tuple(r[k] for k in swept)][r["rule"]].append(r)
+        if r["rule"] not in rules:
+            rules.append(r["rule"])
     reference = rules[0]
     out = []
     verdicts = []
@@ -120,10 +140,11 @@ def _no_worse(by_rule, reference, rule, metric) -> bool:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("results", type=Path, help="a sweep folder (its results.csv)")
+    parser.add_argument("results", type=Path, nargs="+",
+                        help="sweep folders (their results.csv), the reference rule's first")
     parser.add_argument("--output", type=Path, help="write the markdown here too")
     args = parser.parse_args(argv)
-    rows, swept = load(args.results / "results.csv")
+    rows, swept = load(args.results)
     text = table(rows, swept)
     print(text, end="")
     if args.output:
