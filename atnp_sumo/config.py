@@ -192,11 +192,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
                               "(LOS / 2)", above=0.0, maximum=1e5),
         "level_sigma_growth_m_s": Key(float, 7.5, "density: growth of that spread per second "
                                       "of lookahead", minimum=0.0, maximum=1000.0),
-        "hold": Key(str, "threshold", "ground-hold rule (docs/controllers.md): 'threshold' "
+        "hold": Key(str, "metered", "ground-hold rule (docs/controllers.md): 'threshold' "
                     "(density selection only: its best level's risk above "
                     "control.hold_threshold), 'authors' (the authors' code's rule), 'metered' "
-                    "(bounded holds, first held first served, a capacity per cell and level), "
-                    "'off' (never hold)", choices=("threshold", "authors", "metered", "off")),
+                    "(bounded holds, first held first served, a capacity per cell and level; the "
+                    "default, by measurement), 'off' (never hold)",
+                    choices=("threshold", "authors", "metered", "off")),
         "hold_threshold": Key(float, 4.0, "hold = 'threshold': hold an agent on the ground "
                               "when its best level's risk (expected LOS agent-steps over the "
                               "lookahead) exceeds this; inf = never hold", minimum=0.0,
@@ -204,7 +205,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "level_hold_threshold": Key(float, 4.0, "the older name of control.hold_threshold, "
                                     "kept: either may be given (both only with one value)",
                                     minimum=0.0, allow_inf=True),
-        "hold_max_s": Key(float, 300.0, "hold = 'metered': the longest an aircraft is held on "
+        "hold_max_s": Key(float, 120.0, "hold = 'metered': the longest an aircraft is held on "
                           "the ground for the meter; then it leaves whatever the traffic; inf "
                           "= no bound", minimum=0.0, allow_inf=True),
         "hold_lookahead_s": Key(float, 60.0, "hold = 'metered': how far ahead the meter "
@@ -213,7 +214,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                 maximum=3600.0),
         "hold_cell_m": Key(float, 2000.0, "hold = 'metered': side of the square cells the "
                            "capacity applies to", minimum=100.0, maximum=1e6),
-        "hold_capacity": Key(int, 2, "hold = 'metered': the most aircraft the meter lets be "
+        "hold_capacity": Key(int, 6, "hold = 'metered': the most aircraft the meter lets be "
                              "predicted in one cell on one flight level at one lookahead step",
                              minimum=1, maximum=10_000),
         "mcts_lookahead_s": Key(float, 60.0, "greedy rollout that decides who runs MCTS",

@@ -293,7 +293,7 @@ def test_off_never_holds():
     assert level.hold_threshold == math.inf
     assert (level.choose(w, np.arange(5)) >= 0).all()
     # today's threshold does hold the same queue
-    _, level, _ = build_controllers(control_settings(), np.random.default_rng(1))
+    _, level, _ = build_controllers(control_settings(hold="threshold"), np.random.default_rng(1))
     assert (level.choose(w, np.arange(5)) < 0).any()
 
 
@@ -318,12 +318,13 @@ def test_threshold_is_todays_rule_bit_for_bit(tmp_path):
               overrides=small(**{"control.level_hold_threshold": 0.5}))
     new = run(PROJECT / "scenarios" / "nyc", sumo=False, output_dir=tmp_path / "new",
               overrides=small(**{"control.hold": "threshold", "control.hold_threshold": 0.5}))
-    default = run(PROJECT / "scenarios" / "nyc", sumo=False, output_dir=tmp_path / "default",
-                  overrides=small())
+    looser = run(PROJECT / "scenarios" / "nyc", sumo=False, output_dir=tmp_path / "looser",
+                 overrides=small(**{"control.hold": "threshold"}))
     assert old.summary["air"] == new.summary["air"]
     assert (old.files["passengers.csv"].read_bytes()
             == new.files["passengers.csv"].read_bytes())
-    assert old.summary["air"]["hold_time_s"] > default.summary["air"]["hold_time_s"]
+    # the threshold matters: 0.5 holds more than today's 4.0
+    assert old.summary["air"]["hold_time_s"] > looser.summary["air"]["hold_time_s"]
 
 
 def test_hold_mean_counts_the_holds_with_a_passenger_on_board(tmp_path):

@@ -3,7 +3,7 @@
 The flight-level controller (``control.flight_level``) says *where* a departure flies; the hold
 rule says *whether* it leaves this step. Four rules:
 
-``threshold`` (today's rule, the default)
+``threshold`` (the rule before issue 25)
     Inside the density selection (:mod:`atnp_sumo.control.density`): a departure whose best
     level's risk exceeds ``control.hold_threshold`` expected LOS agent-steps is held. It exists
     only there: with ``single`` or ``random`` levels nothing is held, as before.
@@ -13,7 +13,7 @@ rule says *whether* it leaves this step. Four rules:
     ``LookaheadMatching.match``) of github.com/alex-vesel/uam-planning, re-implemented:
     :class:`AuthorsHold`.
 
-``metered``
+``metered`` (the default, chosen by measurement: docs/controllers.md)
     Departure metering, after air traffic management's ground-delay programmes:
     :class:`MeteredHold`. It bounds every hold, releases holders first held, first served, and
     keeps the predicted number of aircraft per cell and level under a capacity.
@@ -45,8 +45,8 @@ AUTHORS_CELL_M = 1000.0  # [m] their grid: one cell per km of map
 AUTHORS_STEPS = 20  # their ``sim_steps``: 20 steps of 10 s ahead
 
 METER_CELL_M = 2000.0  # [m] side of a metering cell (about two LOS distances)
-METER_CAPACITY = 2  # aircraft per cell, level and lookahead sample
-METER_MAX_HOLD_S = 300.0  # [s] the longest an aircraft is metered on the ground
+METER_CAPACITY = 6  # aircraft per cell, level and lookahead sample
+METER_MAX_HOLD_S = 120.0  # [s] the longest an aircraft is metered on the ground
 METER_LOOKAHEAD_S = 60.0  # [s] how far ahead the meter counts a track
 
 
@@ -306,7 +306,7 @@ class MeteredHold(HoldRule):
 def build_hold_rule(settings: dict) -> HoldRule | None:
     """The rule that wraps the flight-level controller (None: ``threshold``, which lives in the
     density selection, or ``off``). ``settings``: the scenario's ``[control]`` values."""
-    rule = settings.get("hold", "threshold")
+    rule = settings.get("hold", "metered")
     if rule == "authors":
         return AuthorsHold()
     if rule == "metered":

@@ -47,7 +47,7 @@ def _density_threshold(settings: dict) -> float:
     """The density selection's own hold threshold: ``control.hold_threshold`` under the
     ``threshold`` rule (``level_hold_threshold`` is its older name, resolved to the same value
     by config.py), never under another rule (that one holds after the selection)."""
-    if settings.get("hold", "threshold") != "threshold":
+    if settings.get("hold", "metered") != "threshold":
         return math.inf
     return settings.get("hold_threshold", settings["level_hold_threshold"])
 
