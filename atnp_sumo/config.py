@@ -200,7 +200,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                     choices=("threshold", "authors", "metered", "off")),
         "hold_threshold": Key(float, 4.0, "hold = 'threshold': hold an agent on the ground "
                               "when its best level's risk (expected LOS agent-steps over the "
-                              "lookahead) exceeds this; inf = never hold", minimum=0.0,
+                              "lookahead) exceeds this; inf = never hold. Given without "
+                              "control.hold beside it (file or overrides), it selects hold = "
+                              "'threshold'", minimum=0.0,
                               allow_inf=True),
         "level_hold_threshold": Key(float, 4.0, "the older name of control.hold_threshold, "
                                     "kept: either may be given (both only with one value)",
@@ -408,6 +410,10 @@ def _resolve_aliases(values: dict, given: set, source) -> None:
             control[newer] = control[older]
         elif newer in given:
             control[older] = control[newer]
+    # A threshold given without a rule beside it asks for the rule that reads it (a scenario
+    # written before control.hold existed keeps its meaning).
+    if ({"hold_threshold", "level_hold_threshold"} & given) and "hold" not in given:
+        control["hold"] = "threshold"
 
 
 def _did_you_mean(dotted: str) -> str:

@@ -362,6 +362,11 @@ def test_the_old_threshold_key_is_an_alias(tmp_path):
     assert s["control.level_hold_threshold"] == 3.0
     s = base.with_overrides({"control.hold_threshold": 3.0, "control.level_hold_threshold": 3.0})
     assert s["control.hold_threshold"] == 3.0
+    # a threshold alone selects the rule that reads it; beside an explicit rule it does not
+    assert base.with_overrides({"control.hold_threshold": 3.0})["control.hold"] == "threshold"
+    assert base["control.hold"] == "metered"
+    assert base.with_overrides({"control.hold_threshold": 3.0, "control.hold": "off"})[
+        "control.hold"] == "off"
     with pytest.raises(InputError, match="older name of control.hold_threshold"):
         base.with_overrides({"control.hold_threshold": 3.0, "control.level_hold_threshold": 2.0})
     folder = tmp_path / "s"
