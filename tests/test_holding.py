@@ -386,3 +386,15 @@ def test_an_unknown_rule_is_refused_with_a_suggestion():
     assert "did you mean metered?" in str(error.value) and "control.hold" in str(error.value)
     with pytest.raises(InputError, match="must be one of threshold, authors, metered, off$"):
         base.with_overrides({"control.hold": "zzz"})
+
+
+@pytest.mark.parametrize("rule", ["authors", "off"])
+def test_every_rule_runs_a_whole_scenario(tmp_path, rule):
+    from atnp_sumo import run
+
+    result = run(PROJECT / "scenarios" / "nyc", sumo=False, output_dir=tmp_path / rule,
+                 overrides=small(**{"control.hold": rule, "control.flight_level": "single"}))
+    air = result.summary["air"]
+    assert air["passengers_delivered"] == air["passengers_total"] == 60
+    if rule == "off":
+        assert air["hold_time_s"] == 0.0
