@@ -10,7 +10,7 @@ import shutil
 from pathlib import Path
 
 import pytest
-from conftest import (
+from hostile import (
     NETWORKS,
     PROJECT,
     SMALL,

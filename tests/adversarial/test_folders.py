@@ -8,7 +8,7 @@ import os
 from pathlib import Path
 
 import pytest
-from conftest import (
+from hostile import (
     PROJECT,
     SMALL,
     assert_one_line_error,

@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import PROJECT
+from hostile import PROJECT
 
 from atnp_sumo.lifetime import start_helper, stop_helper
 

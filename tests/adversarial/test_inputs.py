@@ -5,7 +5,7 @@ absurd sizes, names that are paths. Each gets one line naming the file, key and 
 from __future__ import annotations
 
 import pytest
-from conftest import PROJECT, assert_one_line_error, run_in_process, scenario_text
+from hostile import PROJECT, assert_one_line_error, run_in_process, scenario_text
 
 from atnp_sumo.config import SCHEMA
 

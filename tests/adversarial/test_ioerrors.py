@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import PROJECT, run_in_process
+from hostile import PROJECT, run_in_process
 
 from atnp_sumo.output.xmlutil import is_well_formed
 

@@ -10,7 +10,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import PROJECT, SMALL, assert_one_line_error, run_in_process, scenario_text
+from hostile import PROJECT, SMALL, assert_one_line_error, run_in_process, scenario_text
 
 NYC = PROJECT / "scenarios" / "nyc"
 ALONE = ("--agents", "3", "--vertiports", "4", "--passengers", "9", "--quiet", "--mode", "air",

@@ -10,7 +10,7 @@ import json
 import os
 
 import pytest
-from conftest import PROJECT, assert_one_line_error, run_in_process, snapshot
+from hostile import PROJECT, assert_one_line_error, run_in_process, snapshot
 
 from atnp_sumo.errors import InputError
 from atnp_sumo.files import MANIFEST, atomic_write_text, claim, read_manifest, recording

@@ -10,7 +10,7 @@ import json
 import shutil
 
 import pytest
-from conftest import PROJECT, assert_one_line_error, run_in_process, snapshot
+from hostile import PROJECT, assert_one_line_error, run_in_process, snapshot
 
 from atnp_sumo.files import manifest_name
 

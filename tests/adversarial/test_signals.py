@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import PROJECT, SMALL, run_subprocess
+from hostile import PROJECT, SMALL, run_subprocess
 from processes import absent_display
 
 from atnp_sumo.files import MANIFEST

@@ -6,7 +6,7 @@ with the rate), the span of a thin demand, background cars, a sweep's grid (``--
 from __future__ import annotations
 
 import pytest
-from conftest import PROJECT, SMALL, assert_one_line_error, run_in_process
+from hostile import PROJECT, SMALL, assert_one_line_error, run_in_process
 
 from atnp_sumo.config import load_scenario
 from atnp_sumo.errors import InputError

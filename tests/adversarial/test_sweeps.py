@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from conftest import PROJECT
+from hostile import PROJECT
 
 NYC = PROJECT / "scenarios" / "nyc"
 TINY = """
