@@ -97,13 +97,68 @@ def test_the_air_files_do_not_depend_on_sumo(tmp_path):
     """SUMO's clock drives the air model but never feeds back into it: the same scenario with
     and without SUMO gives byte-identical air files."""
     settings = small(tmp_path, mode="air")
-    with_sumo = run(PROJECT / "scenarios" / "nyc", overrides=settings, output_dir=tmp_path / "s")
+    # an output of SUMO's own, so that SUMO runs (an air-only run needs it for nothing else)
+    with_sumo = run(PROJECT / "scenarios" / "nyc", output_dir=tmp_path / "s", overrides={
+        **settings, "sumo.options": ["summary-output=sumo-summary.xml"]})
+    assert with_sumo.summary["sumo_started"] is True
     alone = run(PROJECT / "scenarios" / "nyc", overrides=settings, sumo=False,
                 output_dir=tmp_path / "a")
+    assert alone.summary["sumo_started"] is False
     for name in ("air-tripinfo.xml", "air-fcd.xml", "air-fcd-geo.xml", "conflicts.csv",
                  "passengers.csv"):
         assert with_sumo.files[name].read_bytes() == alone.files[name].read_bytes(), name
     assert "nyc.sumocfg" in with_sumo.files and "nyc.sumocfg" not in alone.files
+
+
+def test_an_air_only_run_starts_sumo_only_when_an_output_needs_it(tmp_path, monkeypatch):
+    """Co-simulated (sumo=True) in mode air with nothing that needs SUMO running: libsumo is
+    never started, and the folder holds what a run through SUMO leaves (its .sumocfg for
+    replays, ended at the run's end). An option of SUMO's (an output of its own) starts it, and
+    the air files are the same bytes either way."""
+    import xml.etree.ElementTree as ET
+
+    from atnp_sumo.sumo.session import SumoSession
+
+    started = []
+    real_start = SumoSession.start
+
+    def start(session):
+        started.append(session.sumocfg.name)
+        return real_start(session)
+
+    monkeypatch.setattr(SumoSession, "start", start)
+    nyc = PROJECT / "scenarios" / "nyc"
+    air = run(nyc, overrides=small(tmp_path, mode="air"), output_dir=tmp_path / "air")
+    assert started == [] and air.summary["sumo_started"] is False
+    assert "sumo" not in air.summary  # co-simulated all the same: not sumo=False's run
+    assert air.summary["timing_s"]["sumo_s"] == 0.0
+    assert {"nyc.sumocfg", "vertiports.add.xml", "vertiports.csv"} <= set(air.files)
+    end = ET.parse(air.files["nyc.sumocfg"]).getroot().find("time/end").get("value")
+    assert float(end) == air.summary["sim_time_s"] > 0
+    asked = run(nyc, overrides=small(tmp_path, mode="air", **{
+        "sumo.options": ["summary-output=sumo-summary.xml"]}), output_dir=tmp_path / "asked")
+    assert started == ["nyc.sumocfg"] and asked.summary["sumo_started"] is True
+    assert (tmp_path / "asked" / "sumo-summary.xml").is_file()
+    for name in ("air-tripinfo.xml", "air-fcd.xml", "conflicts.csv", "passengers.csv",
+                 "vertiports.csv", "vertiports.add.xml"):
+        assert air.files[name].read_bytes() == asked.files[name].read_bytes(), name
+
+
+@pytest.mark.parametrize("settings,gui,needs", [
+    ({"mode": "air"}, False, None),
+    ({"mode": "air", "sumo.mirror_pois": True}, False, None),  # seen only in sumo-gui
+    ({"mode": "air"}, True, "sumo-gui"),
+    ({"mode": "both"}, False, "ground taxis"),
+    ({"mode": "ground"}, False, "ground taxis"),
+    ({"mode": "air", "sumo.options": ["summary-output=s.xml"]}, False, "SUMO options"),
+])
+def test_which_runs_need_sumo_running(settings, gui, needs):
+    from atnp_sumo.runs.pipeline import sumo_needed
+
+    scenario = load_scenario(PROJECT / "scenarios" / "nyc").with_overrides(settings,
+                                                                          origin="test")
+    reason = sumo_needed(scenario, gui=gui)
+    assert (reason is None) if needs is None else (needs in reason), reason
 
 
 def test_sumo_enabled_false_runs_the_air_model_alone(tmp_path):

@@ -302,9 +302,12 @@ def _simulate(attempt: _Attempt, ground: _SumoSide | None, quiet: bool,
     session = ground.session if ground is not None else None
     if session is None:
         try:
-            return fly_alone(air_run, on_step=on_step, should_stop=lambda: stop.requested)
+            timing = fly_alone(air_run, on_step=on_step, should_stop=lambda: stop.requested)
         finally:
             progress.close()
+        if ground is not None:  # SUMO's inputs written, SUMO not needed: the replay's end
+            _finish_replay_config(ground.sumocfg, out_dir, timing["end_time_s"], None)
+        return timing
     from atnp_sumo.sumo.cosim import co_simulate
 
     try:
@@ -342,6 +345,7 @@ def _finish(attempt: _Attempt, ground: _SumoSide | None, timing: dict, stop: Sto
         extra["timing_s"] = timing
     if not prepared.sumo:
         extra["sumo"] = False
+    extra["sumo_started"] = ground is not None and ground.session is not None
     if ground is not None and ground.door_side is not None:
         extra["door_to_door"] = _finish_door(prepared, ground, out_dir, timing, stop, notify)
     elif ground is not None and ground.counts is not None:
@@ -440,14 +444,32 @@ def _check_stop(stop: StopRequest) -> None:
         raise RunStopped(STOPPED_BEFORE_START)
 
 
+def sumo_needed(scenario: Scenario, *, gui: bool = False) -> str | None:
+    """Why a co-simulated run starts SUMO, or None when nothing it writes or shows needs SUMO
+    running: an air-only run writes its air files itself (the same bytes either way) and the
+    run folder's ``.sumocfg`` for replays, so it is stepped alone, without waiting for
+    libsumo to load a network it would not use. The POI mirror is seen only in sumo-gui.
+    Door-to-door runs always need SUMO (their legs are SUMO's)."""
+    if gui:
+        return "sumo-gui (--gui)"
+    if scenario["mode"] != "air":
+        return f"SUMO's ground taxis (mode {scenario['mode']!r})"
+    if scenario["sumo.sumocfg"]:
+        return "the user's own SUMO configuration (sumo.sumocfg)"
+    if scenario["sumo.options"]:
+        return "SUMO options of the user's ([sumo] options, --sumo-option)"
+    return None
+
+
 @dataclass
 class _SumoSide:
-    session: object
+    session: object  # None: SUMO is not needed (sumo_needed), its inputs written all the same
     counts: dict | None  # the ground fleet's counts (None: no ground taxis)
     watch: object | None
     door_side: object = None  # door to door: the DoorSide
     door_inputs: dict | None = None  # and what write_sumo_inputs counted
     background: list | None = None  # route files of the background traffic
+    sumocfg: Path | None = None  # the run folder's configuration
 
 
 def _background(scenario: Scenario, table: VertiportTable, out_dir: Path, end_s: float,
@@ -588,9 +610,10 @@ def _prepare_sumo(scenario: Scenario, table: VertiportTable, air_run: AirRun, ou
     claim_sumo_outputs(sumo_options, out_dir)  # recorded as the run's before SUMO writes them
     map_files = write_map_files(table, scenario, out_dir, sumo_options, absolute_net=True)
     sumocfg = next(p for p in map_files if p.suffix == ".sumocfg")
-    session = SumoSession(sumocfg, gui=gui, step_length_s=scenario["sumo.step_length_s"],
-                          interface=scenario["sumo.interface"])
-    return _SumoSide(session, ground_counts, ground_watch)
+    session = (SumoSession(sumocfg, gui=gui, step_length_s=scenario["sumo.step_length_s"],
+                           interface=scenario["sumo.interface"])
+               if sumo_needed(scenario, gui=gui) else None)
+    return _SumoSide(session, ground_counts, ground_watch, sumocfg=sumocfg)
 
 
 def _user_sumo_options(scenario: Scenario, ours: dict) -> dict[str, str]:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 PROJECT = Path(__file__).resolve().parents[2]
 NETWORKS = PROJECT / "networks"
-#: a small air-only run: a few seconds with SUMO, most of it loading the network
+#: a small air-only run (it does not start SUMO: none of its outputs needs SUMO running)
 SMALL = ("--agents", "3", "--vertiports", "4", "--passengers", "9", "--quiet", "--mode", "air",
          "--set", "control.trajectory=greedy", "--set", "control.flight_level=single")
 

@@ -75,6 +75,10 @@ def test_a_raster_header_claiming_absurd_sizes_is_refused_before_allocating(
     assert not (tmp_path / "out").exists()  # refused before the folder was claimed
 
 
+#: a small run that starts SUMO: its ground taxis (an air-only run does not start SUMO)
+THROUGH_SUMO = (*SMALL, "--mode", "both")
+
+
 def test_a_sumo_that_fails_to_start_leaves_no_summary(monkeypatch, tmp_path):
     from atnp_sumo.sumo import session
 
@@ -83,7 +87,7 @@ def test_a_sumo_that_fails_to_start_leaves_no_summary(monkeypatch, tmp_path):
 
     monkeypatch.setattr(session.SumoSession, "start", refuse)
     out = tmp_path / "out"
-    code, _, err = run_in_process("run", [NYC, "--output-dir", out, *SMALL])
+    code, _, err = run_in_process("run", [NYC, "--output-dir", out, *THROUGH_SUMO])
     assert_one_line_error(code, err, "fault injected")
     assert not out.exists()  # nothing ran: what it had written is gone, and its folder
     assert summary_status(out)[0] == "missing"  # a sweep's resume runs it again
@@ -101,7 +105,7 @@ def test_a_sumo_that_fails_mid_run_writes_a_failed_summary(monkeypatch, tmp_path
 
     monkeypatch.setattr(session.SumoSession, "step_to", fail_later)
     out = tmp_path / "out"
-    code, _, err = run_in_process("run", [NYC, "--output-dir", out, *SMALL])
+    code, _, err = run_in_process("run", [NYC, "--output-dir", out, *THROUGH_SUMO])
     assert_one_line_error(code, err, "fault injected")
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "failed" and "fault injected" in summary["error"]
