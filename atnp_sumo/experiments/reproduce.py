@@ -39,11 +39,11 @@ from atnp_sumo.experiments.sweep import (
     RESULTS,
     SWEEP_COPY,
     RunSpec,
-    _cell,
     execute_run,
     load_sweep,
     summary_metrics,
 )
+from atnp_sumo.experiments.sweep_results import _cell
 from atnp_sumo.provenance import git_state
 from atnp_sumo.runs.airrun import SUMMARY
 
