@@ -38,20 +38,12 @@ def animation_view(vertiports: Vertiports, x: np.ndarray, y: np.ndarray,
     return tuple(view)
 
 
-def prepare_animation(run: RunFolder, *, fps: int, frame_step_s: float | None,
-                      begin_s: float | None, end_s: float | None, fmt: str | None,
-                      dpi: int | None) -> tuple[str, Callable[[Path], object], list[str]]:
-    """Read and check what the animation needs: ``(file name, draw(path), notes)``; ``draw``
-    returns the :class:`~atnp_sumo.output.animation.Animation` and can be called once (it plays
-    the run forward). Raises InputError before anything is drawn."""
-    from atnp_sumo.output import animation
+def _playback(run: RunFolder):
+    """The air fleet's playback of ``run``, from air-states.csv (beside its FCD)."""
     from atnp_sumo.output.airstates import FILE_NAME as AIR_STATES
     from atnp_sumo.output.airstates import AirPlayback, TrackError
-    from atnp_sumo.output.events import FILE_NAME as CONFLICTS
-    from atnp_sumo.output.events import read_conflict_log
 
     s = run.scenario
-    notes = []
     fcd_path, states_path = run.path(FCD), run.path(AIR_STATES)
     if s["mode"] == "ground":
         raise InputError("a ground-only run: there is no air fleet to animate", file=run.directory)
@@ -67,43 +59,88 @@ def prepare_animation(run: RunFolder, *, fps: int, frame_step_s: float | None,
         raise InputError(str(error)) from None
     if not playback.ids:
         raise InputError("no air taxi in it: there is no air fleet to animate", file=states_path)
+    return playback
 
-    last = playback.end_s
+
+def _frames(last_s: float, *, fps: int, frame_step_s: float | None, begin_s: float | None,
+            end_s: float | None, dt_s: float) -> tuple[float, float, float, np.ndarray]:
+    """``(begin, end, step, frame times)`` of the window asked for, checked against the run's
+    end (``last_s``) and the most frames an animation may have."""
+    from atnp_sumo.output import animation
+
     for flag, value in (("--begin", begin_s), ("--end", end_s)):
-        if value is not None and value > last + 1e-9:
-            raise InputError(f"after the run's end ({last:g} s)", key=flag, value=value)
+        if value is not None and value > last_s + 1e-9:
+            raise InputError(f"after the run's end ({last_s:g} s)", key=flag, value=value)
     begin = 0.0 if begin_s is None else begin_s
-    end = last if end_s is None else end_s
+    end = last_s if end_s is None else end_s
     if end <= begin:
         raise InputError(f"must be after the first frame ({begin:g} s)", key="--end", value=end)
-    step = frame_step_s or animation.frame_step(begin, end, fps=fps, dt_s=s["air.dt_s"])
+    step = frame_step_s or animation.frame_step(begin, end, fps=fps, dt_s=dt_s)
     count = int(math.floor((end - begin) / step + 1e-9)) + 1
     if count > animation.MAX_FRAMES:
         raise InputError(f"{count} frames, more than {animation.MAX_FRAMES}: take a longer "
                          "--frame-step or a shorter --begin/--end window", key="--frame-step",
                          value=step)
-    times = animation.frame_times(begin, end, step)
+    return begin, end, step, animation.frame_times(begin, end, step)
 
-    encounters = caption = None
+
+def _encounters(run: RunFolder, notes: list[str]):
+    """``(encounters, caption)``: the run's conflict log to flash, or None and a caption saying
+    why there is none (also added to ``notes``)."""
+    from atnp_sumo.output.events import FILE_NAME as CONFLICTS
+    from atnp_sumo.output.events import read_conflict_log
+
+    s = run.scenario
     conflicts = run.path(CONFLICTS)
-    if conflicts.is_file():
-        try:
-            encounters = read_conflict_log(conflicts)
-        except OSError as exc:
-            raise InputError(f"cannot read ({exc.strerror or exc})", file=conflicts) from None
-        except UnicodeDecodeError:
-            raise InputError("not a UTF-8 text file", file=conflicts) from None
-        except ValueError as error:  # names the file and the line
-            raise InputError(str(error)) from None
-        unknown = sorted(set(encounters["kind"].tolist()) - {"los", "nmac"})
-        if unknown:
-            raise InputError(f"an event of kind {unknown[0]!r} (expected los or nmac)",
-                             file=conflicts)
-    else:
+    if not conflicts.is_file():
         why = "output.conflict_log = false" if not s["output.conflict_log"] else "missing"
-        caption = f"no {CONFLICTS}: no LOS/NMAC"
         notes.append(f"no {CONFLICTS} ({why}): the animation flashes no LOS or NMAC")
+        return None, f"no {CONFLICTS}: no LOS/NMAC"
+    try:
+        encounters = read_conflict_log(conflicts)
+    except OSError as exc:
+        raise InputError(f"cannot read ({exc.strerror or exc})", file=conflicts) from None
+    except UnicodeDecodeError:
+        raise InputError("not a UTF-8 text file", file=conflicts) from None
+    except ValueError as error:  # names the file and the line
+        raise InputError(str(error)) from None
+    unknown = sorted(set(encounters["kind"].tolist()) - {"los", "nmac"})
+    if unknown:
+        raise InputError(f"an event of kind {unknown[0]!r} (expected los or nmac)",
+                         file=conflicts)
+    return encounters, None
 
+
+def _check_gif_memory(view_m, frames: int, dpi: int | None, step: float) -> None:
+    """A GIF is held in memory until written: frames x pixels, bounded by what is free."""
+    from atnp_sumo.output import animation
+    from atnp_sumo.runs.resources import HEADROOM, available_bytes
+
+    width_in, height_in = animation.figure_size(view_m)
+    frame_dpi = dpi or animation.DPI["gif"]
+    need = frames * (width_in * frame_dpi) * (height_in * frame_dpi) * 1.2
+    have = available_bytes()
+    if need > HEADROOM * have:
+        raise InputError(f"{frames} GIF frames need about {need / 1e9:,.1f} GB of "
+                         f"memory, more than the {have / 1e9:,.1f} GB available: take a "
+                         "longer --frame-step, a lower --dpi or --format mp4",
+                         key="--frame-step", value=step)
+
+
+def prepare_animation(run: RunFolder, *, fps: int, frame_step_s: float | None,
+                      begin_s: float | None, end_s: float | None, fmt: str | None,
+                      dpi: int | None) -> tuple[str, Callable[[Path], object], list[str]]:
+    """Read and check what the animation needs: ``(file name, draw(path), notes)``; ``draw``
+    returns the :class:`~atnp_sumo.output.animation.Animation` and can be called once (it plays
+    the run forward). Raises InputError before anything is drawn."""
+    from atnp_sumo.output import animation
+
+    s = run.scenario
+    notes = []
+    playback = _playback(run)
+    begin, _, step, times = _frames(playback.end_s, fps=fps, frame_step_s=frame_step_s,
+                                    begin_s=begin_s, end_s=end_s, dt_s=s["air.dt_s"])
+    encounters, caption = _encounters(run, notes)
     if fmt in (None, "mp4") and animation.ffmpeg_exe() is None:
         notes.append("no ffmpeg from imageio-ffmpeg (pip install imageio-ffmpeg): writing a "
                      "GIF with Pillow instead of an MP4")
@@ -124,18 +161,8 @@ def prepare_animation(run: RunFolder, *, fps: int, frame_step_s: float | None,
                               backdrop.region.height_m),
         vertiport_x=vertiports.x, vertiport_y=vertiports.y, vertiport_ids=vertiports.ids,
         encounters=encounters, caption=caption)
-    if fmt == "gif":  # a GIF is held in memory until written: frames x pixels, bounded
-        from atnp_sumo.runs.resources import HEADROOM, available_bytes
-
-        width_in, height_in = animation.figure_size(scene.view_m)
-        frame_dpi = dpi or animation.DPI["gif"]
-        need = len(times) * (width_in * frame_dpi) * (height_in * frame_dpi) * 1.2
-        have = available_bytes()
-        if need > HEADROOM * have:
-            raise InputError(f"{len(times)} GIF frames need about {need / 1e9:,.1f} GB of "
-                             f"memory, more than the {have / 1e9:,.1f} GB available: take a "
-                             "longer --frame-step, a lower --dpi or --format mp4",
-                             key="--frame-step", value=step)
+    if fmt == "gif":
+        _check_gif_memory(scene.view_m, len(times), dpi, step)
     return f"animation.{fmt}", partial(animation.write_animation, scene=scene,
                                        playback=playback, times_s=times, fps=fps, fmt=fmt,
                                        dpi=dpi), notes
