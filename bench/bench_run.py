@@ -5,7 +5,9 @@ together (issue #5) and the default scenarios as shipped.
 
 Prints, per case, the simulated time, the wall time of the co-simulation loop and of the whole
 run (SUMO start-up and map included), the real-time factors (simulated s per wall s), and the
-share of loop time spent in the air model vs SUMO (mirroring included on the SUMO side). Then a
+share of loop time spent in the air model vs SUMO (mirroring included on the SUMO side; an
+air-only case no longer starts SUMO, which none of its outputs needs, so its SUMO share is 0 and
+its whole run has no SUMO start-up: docs/outputs.md, "When a run starts SUMO"). Then a
 scaling table of the cost of one 10 s step for 100, 1,000 and 10,000 agents (a fixed window of
 simulated time). Figures, not asserts: these machines are shared and noisy.
 """
