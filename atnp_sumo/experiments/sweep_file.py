@@ -130,11 +130,9 @@ def _run_ids(settings_list: list[dict[str, Any]], fixed: dict[str, Any],
     return ids
 
 
-def load_sweep(path: str | Path, *, seeds: int | None = None) -> Sweep:
-    """Read and check a sweep file: every run it describes is a valid scenario."""
-    from atnp_sumo.control.registry import PHASES
-
-    source = Path(path)
+def _read_sweep_file(source: Path, seeds: int | None):
+    """The sweep file's top level, checked: ``(base scenario, seed list or None, [set],
+    [[block]]s, [report])``."""
     if not source.is_file():
         raise InputError("sweep file not found", file=source)
     data = read_toml(source)
@@ -172,7 +170,14 @@ def load_sweep(path: str | Path, *, seeds: int | None = None) -> Sweep:
     report = data.get("report", {})
     if not isinstance(report, dict):
         raise InputError("must be a table", file=source, key="report", value=report)
+    return base, seed_list, fixed, blocks, report
 
+
+def _grid(source: Path, seed_list: list | None, fixed: dict[str, Any], blocks: list[dict]
+          ) -> tuple[list[dict[str, Any]], list[str]]:
+    """Every run's settings, each block's axes crossed (a run two blocks name is one run), and
+    the keys of the axes in the order they first appear; the grid's size is bounded before a
+    single combination is made."""
     settings_list: list[dict[str, Any]] = []
     seen: set[str] = set()
     axis_keys: list[str] = []
@@ -200,6 +205,13 @@ def load_sweep(path: str | Path, *, seeds: int | None = None) -> Sweep:
             if key not in seen:  # the same run named by two blocks runs once
                 seen.add(key)
                 settings_list.append(settings)
+    return settings_list, axis_keys
+
+
+def _check_runs(source: Path, base: Scenario, settings_list: list[dict[str, Any]]) -> None:
+    """Every run is a valid scenario whose controllers are registered."""
+    from atnp_sumo.control.registry import PHASES
+
     for settings in settings_list:
         try:
             scenario = base.with_overrides(settings, origin=str(source))
@@ -211,6 +223,14 @@ def load_sweep(path: str | Path, *, seeds: int | None = None) -> Sweep:
                 raise InputError(f"unknown {phase.replace('_', ' ')} controller (expected one "
                                  f"of {', '.join(table)})", file=source,
                                  key=f"control.{phase}", value=name)
+
+
+def load_sweep(path: str | Path, *, seeds: int | None = None) -> Sweep:
+    """Read and check a sweep file: every run it describes is a valid scenario."""
+    source = Path(path)
+    base, seed_list, fixed, blocks, report = _read_sweep_file(source, seeds)
+    settings_list, axis_keys = _grid(source, seed_list, fixed, blocks)
+    _check_runs(source, base, settings_list)
     swept: list[str] = []
     for settings in settings_list:
         swept += [k for k in settings if k not in swept]
