@@ -137,16 +137,8 @@ def cell_text(group: Group | None, metric: str, paper_table: str | None, full_n:
     return " ".join(parts)
 
 
-def render_markdown(settings: ReportSettings, results: Results, groups: Sequence[Group],
-                    layout: Layout | None, tables: Sequence[MetricTable],
-                    plot_links: Mapping[str, str], notes: Sequence[str]) -> str:
-    """The whole report.md text."""
-    counts: dict[str, int] = {}
-    for run in results.runs:
-        counts[run.status] = counts.get(run.status, 0) + 1
-    shown_metrics = table_metrics(tables)
-    full_n = max((len(group.runs) for group in groups), default=0)
-    lines = [f"# {settings.title}", ""]
+def _sweep_line(settings: ReportSettings, results: Results, counts: Mapping[str, int]) -> str:
+    """The line under the title: the scenario, the seeds run, the runs per status."""
     where = [f"scenario `{settings.scenario}`"] if settings.scenario else []
     # The seeds that were run (``--seeds N`` may have run fewer than the file lists).
     run_seeds = sorted({run.settings[SEED] for run in results.runs
@@ -161,27 +153,64 @@ def render_markdown(settings: ReportSettings, results: Results, groups: Sequence
         where.append(f"seeds {listed}")
     ok_first = sorted(counts.items(), key=lambda item: (item[0] != "ok", item[0]))
     status_text = ", ".join(f"{n} {status}" for status, n in ok_first)
-    lines += [f"Sweep `{SWEEP_COPY}`" + (f": {', '.join(where)}" if where else "")
-              + f". {len(results.runs)} runs in `{RESULTS}`: {status_text or 'none'}.", ""]
+    return (f"Sweep `{SWEEP_COPY}`" + (f": {', '.join(where)}" if where else "")
+            + f". {len(results.runs)} runs in `{RESULTS}`: {status_text or 'none'}.")
+
+
+def _explanation(tables: Sequence[MetricTable], shown_metrics: Sequence[str], results: Results,
+                 full_n: int) -> str:
+    """What a cell holds: ours over seeds, the paper's beside, the pooled trip ratio."""
+    explain = (f"Each cell is our mean ± std over seeds (population standard deviation, "
+               f"ddof = 0, as the paper's tables appear to use) of the runs with status ok; "
+               f"{full_n} seeds per cell unless marked [n=k].")
+    lone_paper = tables[0].paper if len(tables) == 1 else None
+    if lone_paper is not None:
+        table = paper.TABLES[lone_paper]
+        explain += (f" \"(paper m ± s)\" is the published value for the same setting in "
+                    f"the paper's table \"{table.caption}\" ({table.label}); cells the "
+                    f"paper did not run have none.")
+    if paper.TRIP_RATIO_PAPER in shown_metrics and TRIP_SPREAD in results.metric_columns:
+        explain += (f" The {metric_label(paper.TRIP_RATIO_PAPER).lower()} under the "
+                    f"paper's rule is instead the mean ± std of every trip of every seed "
+                    f"pooled, as the authors' np.std(trip_ratios) computes it.")
+    explain += (" Decimals as in the paper: 3 for rates and the trip ratio, 1 for "
+                "passengers per hour, 0 for seconds.")
+    return explain
+
+
+def _unfinished_lines(results: Results, counts: Mapping[str, int]) -> list[str]:
+    """The section on the runs that did not finish; pending runs (a sweep still going, or
+    stopped) are only counted: they have no error."""
+    unfinished = [run for run in results.runs if run.status not in ("ok", "pending")]
+    pending = counts.get("pending", 0)
+    lines = ["## Runs that did not finish", ""]
+    if pending:
+        runs_are = "1 run is" if pending == 1 else f"{pending} runs are"
+        lines += [f"{runs_are} pending (not run yet) and left out.", ""]
+    if not unfinished and not pending:
+        lines += ["None.", ""]
+    elif unfinished:
+        lines += [_markdown_row(["run_id", "status", "error"]), "|:--|:--|:--|"]
+        lines += [_markdown_row([f"`{run.run_id}`", run.status, _escape(run.error) or "—"])
+                  for run in unfinished]
+        lines.append("")
+    return lines
+
+
+def render_markdown(settings: ReportSettings, results: Results, groups: Sequence[Group],
+                    layout: Layout | None, tables: Sequence[MetricTable],
+                    plot_links: Mapping[str, str], notes: Sequence[str]) -> str:
+    """The whole report.md text."""
+    counts: dict[str, int] = {}
+    for run in results.runs:
+        counts[run.status] = counts.get(run.status, 0) + 1
+    shown_metrics = table_metrics(tables)
+    full_n = max((len(group.runs) for group in groups), default=0)
+    lines = [f"# {settings.title}", "", _sweep_line(settings, results, counts), ""]
     if layout is None:
         lines += ["No run finished with status ok: there is nothing to tabulate.", ""]
     else:
-        explain = (f"Each cell is our mean ± std over seeds (population standard deviation, "
-                   f"ddof = 0, as the paper's tables appear to use) of the runs with status ok; "
-                   f"{full_n} seeds per cell unless marked [n=k].")
-        lone_paper = tables[0].paper if len(tables) == 1 else None
-        if lone_paper is not None:
-            table = paper.TABLES[lone_paper]
-            explain += (f" \"(paper m ± s)\" is the published value for the same setting in "
-                        f"the paper's table \"{table.caption}\" ({table.label}); cells the "
-                        f"paper did not run have none.")
-        if paper.TRIP_RATIO_PAPER in shown_metrics and TRIP_SPREAD in results.metric_columns:
-            explain += (f" The {metric_label(paper.TRIP_RATIO_PAPER).lower()} under the "
-                        f"paper's rule is instead the mean ± std of every trip of every seed "
-                        f"pooled, as the authors' np.std(trip_ratios) computes it.")
-        explain += (" Decimals as in the paper: 3 for rates and the trip ratio, 1 for "
-                    "passengers per hour, 0 for seconds.")
-        lines += [explain, ""]
+        lines += [_explanation(tables, shown_metrics, results, full_n), ""]
         lines += _rule_lines(tables, shown_metrics)
         for metric_table in tables:
             if metric_table.heading is not None:
@@ -203,20 +232,7 @@ def render_markdown(settings: ReportSettings, results: Results, groups: Sequence
                              [run for run in results.runs if run.status != "ok"])
         lines += short or [f"None: every cell has {full_n} seeds for every metric."]
         lines.append("")
-    # Pending runs (a sweep still going, or stopped) are only counted: they have no error.
-    unfinished = [run for run in results.runs if run.status not in ("ok", "pending")]
-    pending = counts.get("pending", 0)
-    lines += ["## Runs that did not finish", ""]
-    if pending:
-        runs_are = "1 run is" if pending == 1 else f"{pending} runs are"
-        lines += [f"{runs_are} pending (not run yet) and left out.", ""]
-    if not unfinished and not pending:
-        lines += ["None.", ""]
-    elif unfinished:
-        lines += [_markdown_row(["run_id", "status", "error"]), "|:--|:--|:--|"]
-        lines += [_markdown_row([f"`{run.run_id}`", run.status, _escape(run.error) or "—"])
-                  for run in unfinished]
-        lines.append("")
+    lines += _unfinished_lines(results, counts)
     return "\n".join(lines)
 
 

@@ -111,15 +111,9 @@ def _y_scale(lines: Sequence[Line]) -> tuple[str, dict]:
     return "log", {}
 
 
-def draw_metric_plot(path: Path, groups: Sequence[Group], settings: ReportSettings,
-                     metric: str, paper_table: str | None) -> None:
-    """One PNG: ``metric`` against ``plot_x``, a line with std error bars per series, one panel
-    per ``plot_panels`` value; the values of ``paper_table`` (None: none) as hollow markers on
-    dashed lines."""
-    plt = _pyplot()
-    panels = [None] if settings.plot_panels is None else _ordered_values(
-        groups, settings.plot_panels)
-    x_values = _ordered_values(groups, settings.plot_x)
+def _x_positions(groups: Sequence[Group], x_key: str) -> tuple[list, bool, bool, dict]:
+    """``(x values, numeric, log axis, value -> position on the axis)``."""
+    x_values = _ordered_values(groups, x_key)
     numeric_x = all(isinstance(v, int | float) and not isinstance(v, bool) for v in x_values)
     # Fleet sizes from 10 to 300 crowd a linear axis: a log axis once x spans a decade.
     log_x = numeric_x and min(x_values) > 0 and max(x_values) / min(x_values) >= 10
@@ -129,6 +123,59 @@ def draw_metric_plot(path: Path, groups: Sequence[Group], settings: ReportSettin
         position = {v: float(v) for v in x_values}
     else:
         position = {v: float(i) for i, v in enumerate(x_values)}
+    return x_values, numeric_x, log_x, position
+
+
+def _draw_series(ax, lines: Sequence[Line], position: dict, spread: float,
+                 series_colour: dict[str, str], colours: Sequence[str]) -> bool:
+    """Our lines with error bars, and the paper's as hollow squares on dashed lines, each in a
+    slot a little apart (error bars at one x do not cover each other); whether the paper had
+    any point."""
+    slots = 2 * len(lines)
+    any_published = False
+    for k, line in enumerate(lines):
+        colour = series_colour.setdefault(line.label,
+                                          colours[len(series_colour) % len(colours)])
+        xs = np.array([position[x] for x in line.x])
+        ours_nudge, paper_nudge = (0.015 * spread * (slot - (slots - 1) / 2)
+                                   for slot in (2 * k, 2 * k + 1))
+        ax.errorbar(xs + ours_nudge, [s.mean for s in line.ours],
+                    yerr=_error_bars([(s.mean, s.std) for s in line.ours]), color=colour,
+                    marker="o", markersize=5, capsize=3, linewidth=1.6, label=line.label)
+        paper_points = [(x, p) for x, p in zip(xs, line.published, strict=True)
+                        if p is not None]
+        if paper_points:
+            any_published = True
+            ax.errorbar([x + paper_nudge for x, _ in paper_points],
+                        [p[0] for _, p in paper_points],
+                        yerr=_error_bars([p for _, p in paper_points]), color=colour,
+                        marker="s", markersize=6, markerfacecolor="white", capsize=3,
+                        linewidth=1.0, linestyle="--", alpha=0.8, label="_nolegend_")
+    return any_published
+
+
+def _legend(ax, settings: ReportSettings, any_published: bool) -> None:
+    handles, labels = ax.get_legend_handles_labels()
+    if any_published:
+        from matplotlib.lines import Line2D
+
+        handles.append(Line2D([], [], color="0.4", marker="s", markerfacecolor="white",
+                              linestyle="--", linewidth=1.0))
+        labels.append("paper (same colour)")
+    ax.legend(handles, labels, fontsize=8, title_fontsize=8, framealpha=0.9,
+              title=None if settings.plot_series is None
+              else key_label(settings.plot_series))
+
+
+def draw_metric_plot(path: Path, groups: Sequence[Group], settings: ReportSettings,
+                     metric: str, paper_table: str | None) -> None:
+    """One PNG: ``metric`` against ``plot_x``, a line with std error bars per series, one panel
+    per ``plot_panels`` value; the values of ``paper_table`` (None: none) as hollow markers on
+    dashed lines."""
+    plt = _pyplot()
+    panels = [None] if settings.plot_panels is None else _ordered_values(
+        groups, settings.plot_panels)
+    x_values, numeric_x, log_x, position = _x_positions(groups, settings.plot_x)
     fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels) + 0.8, 4.4), dpi=120,
                              squeeze=False)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
@@ -141,28 +188,7 @@ def draw_metric_plot(path: Path, groups: Sequence[Group], settings: ReportSettin
         if xs_here:
             middle = (xs_here[0] + xs_here[-1]) / 2
             ax.set_xlim(middle - 0.58 * spread, middle + 0.58 * spread)
-        # Our series and the paper's each get a slot a little apart, so that error bars at the
-        # same x do not cover each other.
-        slots = 2 * len(lines)
-        any_published = False
-        for k, line in enumerate(lines):
-            colour = series_colour.setdefault(line.label,
-                                              colours[len(series_colour) % len(colours)])
-            xs = np.array([position[x] for x in line.x])
-            ours_nudge, paper_nudge = (0.015 * spread * (slot - (slots - 1) / 2)
-                                       for slot in (2 * k, 2 * k + 1))
-            ax.errorbar(xs + ours_nudge, [s.mean for s in line.ours],
-                        yerr=_error_bars([(s.mean, s.std) for s in line.ours]), color=colour,
-                        marker="o", markersize=5, capsize=3, linewidth=1.6, label=line.label)
-            paper_points = [(x, p) for x, p in zip(xs, line.published, strict=True)
-                            if p is not None]
-            if paper_points:
-                any_published = True
-                ax.errorbar([x + paper_nudge for x, _ in paper_points],
-                            [p[0] for _, p in paper_points],
-                            yerr=_error_bars([p for _, p in paper_points]), color=colour,
-                            marker="s", markersize=6, markerfacecolor="white", capsize=3,
-                            linewidth=1.0, linestyle="--", alpha=0.8, label="_nolegend_")
+        any_published = _draw_series(ax, lines, position, spread, series_colour, colours)
         scale, options = _y_scale(lines)
         ax.set_yscale(scale, **options)
         bottom = _y_bottom(lines, scale)
@@ -180,16 +206,7 @@ def draw_metric_plot(path: Path, groups: Sequence[Group], settings: ReportSettin
         if scale != "linear":
             ax.grid(True, which="minor", alpha=0.12)
         if lines:
-            handles, labels = ax.get_legend_handles_labels()
-            if any_published:
-                from matplotlib.lines import Line2D
-
-                handles.append(Line2D([], [], color="0.4", marker="s", markerfacecolor="white",
-                                      linestyle="--", linewidth=1.0))
-                labels.append("paper (same colour)")
-            ax.legend(handles, labels, fontsize=8, title_fontsize=8, framealpha=0.9,
-                      title=None if settings.plot_series is None
-                      else key_label(settings.plot_series))
+            _legend(ax, settings, any_published)
         else:
             ax.text(0.5, 0.5, "no data", transform=ax.transAxes, ha="center", va="center")
     fig.suptitle(f"{settings.title}: {metric_title(metric)} (mean ± std over seeds)")
