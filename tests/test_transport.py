@@ -164,3 +164,120 @@ def test_the_root_is_the_full_hungarian_optimum_at_scale(seed):
     assert best[0] == pytest.approx(cost[rows[rr], slots[cc]].sum(), rel=1e-12)
     assert best[1].sum() == capacity.sum()
     assert (best[1].sum(axis=1) <= supply).all() and (best[1].sum(axis=0) == capacity).all()
+
+
+def expansion_optimum(cost, supply, capacity) -> float:
+    """The reference optimum: the Hungarian algorithm on every agent unit x passenger slot,
+    with free slots (cost 0) for the agents left over when they outnumber the passengers."""
+    from scipy.optimize import linear_sum_assignment
+
+    rows = np.repeat(np.arange(cost.shape[0]), supply)
+    slots = np.repeat(np.arange(cost.shape[1]), capacity)
+    matrix = cost[rows][:, slots]
+    spare = rows.size - slots.size
+    if spare > 0:
+        matrix = np.hstack([matrix, np.zeros((rows.size, spare))])
+    rr, cc = linear_sum_assignment(matrix)
+    return float(matrix[rr, cc].sum())
+
+
+def assert_feasible(flow, supply, capacity):
+    served = min(int(supply.sum()), int(capacity.sum()))
+    assert flow.min() >= 0 and flow.sum() == served
+    assert (flow.sum(axis=1) <= supply).all() and (flow.sum(axis=0) <= capacity).all()
+    if supply.sum() <= capacity.sum():
+        assert (flow.sum(axis=1) == supply).all()
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_min_cost_flow_root_equals_the_expansion_optimum(seed):
+    # Backlogs (more passengers than agents) and surpluses, float costs and small integer costs
+    # (ties everywhere), against the Hungarian algorithm on the expansion.
+    rng = np.random.default_rng(1000 + seed)
+    R, C = int(rng.integers(1, 9)), int(rng.integers(1, 6))
+    supply = rng.integers(1, 4, R)
+    capacity = rng.integers(0, 7, C)
+    if capacity.sum() == 0:
+        capacity[0] = 1
+    if seed % 3 == 0:
+        cost = rng.integers(0, 3, (R, C)).astype(float)
+    elif seed % 3 == 1:
+        cost = rng.uniform(0, 1e5, (R, C))
+        cost[rng.random(R) < 0.5] += 777.25  # rows that differ by a constant: ties
+    else:
+        cost = rng.uniform(-50, 50, (R, C)).round(1)
+    want = expansion_optimum(cost, supply, capacity)
+    for root in ("flow", "expansion"):
+        cost_found, flow = k_best_flows(cost, supply, capacity, 1, root=root)[0]
+        assert cost_found == pytest.approx(want, rel=1e-12, abs=1e-9)
+        assert float((flow * cost).sum()) == pytest.approx(want, rel=1e-12, abs=1e-9)
+        assert_feasible(flow, supply, capacity)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_k_best_from_the_flow_root_equal_enumeration(seed):
+    # The partition works from whichever optimum the root returns: the distinct costs are the
+    # enumeration's, with either root.
+    rng = np.random.default_rng(2000 + seed)
+    R, C = int(rng.integers(1, 4)), int(rng.integers(1, 4))
+    supply = rng.integers(1, 3, R)
+    capacity = rng.integers(1, 4, C)
+    cost = rng.integers(0, 4, (R, C)).astype(float) if seed % 2 else rng.uniform(0, 100, (R, C))
+    flows = all_flows(cost, supply, capacity)
+    want = distinct_costs(flows)
+    for root in ("flow", "expansion"):
+        got = k_best_flows(cost, supply, capacity, 50, root=root)
+        assert [c for c, _ in got] == pytest.approx(want[:50], abs=1e-9)
+        for c, flow in got:
+            assert flows[tuple(flow.ravel())] == pytest.approx(c)
+
+
+def test_a_backlog_at_scale_is_the_expansion_optimum():
+    # 300 agents (60 cost classes), 20 vertiports with 900 waiting passengers: the backlog
+    # regime where the expansion is 300 x 900.
+    rng = np.random.default_rng(7)
+    R, C = 60, 20
+    supply = rng.integers(1, 10, R)
+    capacity = rng.integers(10, 80, C)
+    cost = rng.uniform(0, 8e4, (R, C))
+    got_cost, flow = k_best_flows(cost, supply, capacity, 1)[0]
+    assert got_cost == pytest.approx(expansion_optimum(cost, supply, capacity), rel=1e-12)
+    assert_feasible(flow, supply, capacity)
+
+
+def test_integer_costs_stay_clear_of_overflow_and_keep_the_order():
+    from atnp_sumo.control.transport import integer_costs
+
+    rng = np.random.default_rng(3)
+    cost = rng.uniform(0, 2e5, (10_000, 101))
+    scaled = integer_costs(cost, units=10_000)
+    assert scaled.dtype == np.int64 and scaled.min() == 0
+    assert float(scaled.max()) * (10_000 + 101 + 2) < 2.0 ** 62
+    assert float(scaled.max()) * 10_000 < 2.0 ** 62
+    # finer than a millimetre per unit at these sizes
+    row = 5
+    shifted = cost[row] - cost[row].min()
+    step = shifted.max() / scaled[row][np.argmax(shifted)]
+    assert step < 1e-3
+    assert (np.diff(scaled[row][np.argsort(shifted)]) >= 0).all()
+    assert (integer_costs(np.full((3, 2), 4.5), 6) == 0).all()
+
+
+def test_a_root_not_optimal_in_floats_falls_back_to_the_exact_solve(monkeypatch):
+    # Integer costs that rank the flows wrongly (what too coarse a rounding could do in the
+    # extreme): the float check sees the flow is not optimal and the exact solve decides.
+    from atnp_sumo.control import transport
+
+    def inverted(cost, units):
+        return np.rint(cost.max() - cost).astype(np.int64)
+
+    monkeypatch.setattr(transport, "integer_costs", inverted)
+    rng = np.random.default_rng(11)
+    cost = rng.uniform(0, 1000, (6, 4))
+    supply, capacity = np.ones(6, np.int64), np.array([2, 2, 3, 3])
+    want = expansion_optimum(cost, supply, capacity)
+    wrong = transport._min_cost_flow(cost, supply, capacity)
+    assert float((wrong * cost).sum()) > want + 1.0
+    got_cost, flow = k_best_flows(cost, supply, capacity, 1)[0]
+    assert got_cost == pytest.approx(want, rel=1e-12)
+    assert_feasible(flow, supply, capacity)

@@ -64,8 +64,11 @@ class _Node:
     upper: np.ndarray  # (R, C) int64 (cost is the node's optimum; children wait as _Children)
 
 
+ROOTS = ("flow", "expansion")
+
+
 def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
-                 max_pops: int | None = None) -> Flows:
+                 max_pops: int | None = None, root: str = "flow") -> Flows:
     """The ``k`` cheapest flows of pairwise distinct cost (see the module docstring).
 
     ``max_pops`` (default ``50 k``) bounds the nodes taken from the heap. Flows of exactly equal
@@ -75,9 +78,13 @@ def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
     are returned (always at least the optimum), and the result's ``truncated`` says so.
 
     ``cost`` is ``(R, C)`` finite, ``supply`` ``(R,)`` and ``capacity`` ``(C,)`` non-negative
-    integers. Returns ``[(cost, F)]`` in increasing cost, ``F`` of shape ``(R, C)``; rows ship
-    their supply in full when ``sum(supply) <= sum(capacity)``, otherwise every column is filled
-    and the rest of the supply is left unshipped. Fewer than ``k`` when fewer flows exist.
+    integers. ``root``: how the optimum is found, ``"flow"`` (a min-cost flow, the default) or
+    ``"expansion"`` (the Hungarian algorithm on the agent x slot expansion: the reference, and
+    the only way before issue #25; among optima of equal cost the two may pick different ones,
+    and then the later flows differ too). Returns ``[(cost, F)]`` in increasing cost, ``F`` of
+    shape ``(R, C)``; rows ship their supply in full when ``sum(supply) <= sum(capacity)``,
+    otherwise every column is filled and the rest of the supply is left unshipped. Fewer than
+    ``k`` when fewer flows exist.
     """
     cost = np.asarray(cost, dtype=np.float64)
     supply = np.asarray(supply, dtype=np.int64)
@@ -90,13 +97,15 @@ def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
         raise ValueError("supply and capacity must be >= 0")
     if k < 1:
         raise ValueError(f"k must be >= 1, got {k}")
+    if root not in ROOTS:
+        raise ValueError(f"root must be one of {ROOTS}, got {root!r}")
     R, C = cost.shape
     spare = int(supply.sum()) - int(capacity.sum())
     if spare > 0:  # more agents than passengers: a free dummy column takes the rest
         cost = np.hstack([cost, np.zeros((R, 1))])
         capacity = np.append(capacity, spare)
     solver = _Solver(cost, supply, capacity, dummy=spare > 0)
-    root = solver.root()
+    root = solver.root() if root == "flow" else solver.root_by_expansion()
     out = Flows()
     # Heap entries are (key, tick, item); ticks are unique, so items are never compared. An
     # item is an exact node, or a node's children in bound order (_Children): only their
@@ -145,37 +154,76 @@ class _Solver:
         self.R, self.C = cost.shape
 
     def root(self) -> _Node:
-        """The optimum by the Hungarian algorithm on the agent x slot expansion.
+        """The optimum, as a min-cost flow on the row-class -> column graph (OR-Tools).
 
-        With a dummy column (more agents than passengers: ``spare`` is its capacity) only the
-        rows among the ``served`` cheapest units of some real column need to take part, where
-        ``served`` is the real columns' total capacity: if an optimum sent one unit of any other
-        row ``r`` to a real column ``c``, one of those cheaper rows would have a unit on the
-        dummy (they hold at least ``served`` units, and fewer than ``served`` serve real
-        columns), and swapping the two costs nothing more. The rest go to the dummy. At a
-        thousand agents and a few dozen waiting passengers that turns a 1,000 x 1,000 matrix
-        into a few hundred rows.
+        Rows ship their whole supply (the dummy column, when there is one, takes what real
+        columns cannot); each column takes at most its capacity. With a dummy column only the
+        rows among the ``served`` cheapest units of some real column need to take part
+        (:meth:`_rows_that_may_serve`); the rest go to the dummy. OR-Tools needs integer costs:
+        :func:`integer_costs` scales them finely enough, and :meth:`_is_optimal` then checks the
+        flow against the float costs (no negative cycle in its residual graph); should rounding
+        ever have picked a flow that is not optimal in floats, the exact Hungarian solve on the
+        agent x slot expansion (:meth:`root_by_expansion`, the tests' reference) decides.
         """
-        rows_in = np.arange(self.R)
-        if self.dummy:
-            served = int(self.capacity[:-1].sum())
-            keep = np.zeros(self.R, dtype=bool)
-            for c in range(self.C - 1):
-                order = np.argsort(self.cost[:, c], kind="stable")
-                enough = np.searchsorted(np.cumsum(self.supply[order]), served)
-                keep[order[:enough + 1]] = True
-            rows_in = np.flatnonzero(keep)
+        rows_in = self._rows_that_may_serve()
         supply = self.supply[rows_in]
         capacity = self.capacity.copy()
         if self.dummy:  # the dummy takes what the rows taking part do not ship to real columns
-            capacity[-1] = max(0, int(supply.sum()) - served)
+            capacity[-1] = max(0, int(supply.sum()) - int(self.capacity[:-1].sum()))
+        part = _min_cost_flow(self.cost[rows_in], supply, capacity)
+        flow = np.zeros((self.R, self.C), np.int64)
+        flow[rows_in] = part
+        if self.dummy:  # the rows left out ship everything to the dummy, at no cost
+            left = np.setdiff1d(np.arange(self.R), rows_in)
+            flow[left, -1] = self.supply[left]
+        lower = np.zeros_like(flow)
+        upper = np.broadcast_to(self.supply[:, None], flow.shape).copy()
+        if not self._is_optimal(flow, lower, upper):
+            return self.root_by_expansion()
+        return _Node(float(np.sum(flow * self.cost)), flow, lower, upper)
+
+    def _rows_that_may_serve(self) -> np.ndarray:
+        """With a dummy column (more agents than passengers), the rows among the ``served``
+        cheapest units of some real column, ``served`` the real columns' total capacity: if an
+        optimum sent one unit of any other row ``r`` to a real column ``c``, one of those
+        cheaper rows would have a unit on the dummy (they hold at least ``served`` units, and
+        fewer than ``served`` serve real columns), and swapping the two costs nothing more.
+        Without a dummy, every row."""
+        if not self.dummy:
+            return np.arange(self.R)
+        served = int(self.capacity[:-1].sum())
+        keep = np.zeros(self.R, dtype=bool)
+        for c in range(self.C - 1):
+            order = np.argsort(self.cost[:, c], kind="stable")
+            enough = np.searchsorted(np.cumsum(self.supply[order]), served)
+            keep[order[:enough + 1]] = True
+        return np.flatnonzero(keep)
+
+    def _is_optimal(self, flow, lower, upper) -> bool:
+        """No cycle of the flow's residual graph lowers its float cost by more than rounding
+        (Floyd-Warshall over the columns; the same graph as the children's paths)."""
+        G, _, _ = self._moves(flow, lower, upper)
+        apsp = G.copy()
+        for m in range(self.C + 1):
+            apsp = np.minimum(apsp, apsp[:, m:m + 1] + apsp[m:m + 1, :])
+        scale = 1.0 + float(np.abs(self.cost).max(initial=0.0))
+        return bool(np.diag(apsp).min(initial=np.inf) >= -1e-9 * scale)
+
+    def root_by_expansion(self) -> _Node:
+        """The optimum by the Hungarian algorithm on the agent x slot expansion (the reference
+        of :meth:`root`: exact, but agents x waiting passengers large in a backlog)."""
+        rows_in = self._rows_that_may_serve()
+        supply = self.supply[rows_in]
+        capacity = self.capacity.copy()
+        if self.dummy:
+            capacity[-1] = max(0, int(supply.sum()) - int(self.capacity[:-1].sum()))
         rows = np.repeat(rows_in, supply)
         slots = np.repeat(np.arange(self.C), np.minimum(capacity, rows.size))
         rr, cc = linear_sum_assignment(self.cost[rows][:, slots])
         flow = np.zeros((self.R, self.C), np.int64)
         np.add.at(flow, (rows[rr], slots[cc]), 1)
         total = float(np.sum(self.cost[rows[rr], slots[cc]]))
-        if self.dummy:  # the rows left out ship everything to the dummy, at no cost
+        if self.dummy:
             left = np.setdiff1d(np.arange(self.R), rows_in)
             flow[left, -1] = self.supply[left]
         lower = np.zeros_like(flow)
@@ -333,3 +381,50 @@ class _Entries(list):
     def __init__(self, indices=(), rows=None, cols=None):
         super().__init__(indices)
         self.rows, self.cols = rows, cols
+
+
+def integer_costs(cost: np.ndarray, units: int) -> np.ndarray:
+    """``cost`` as int64 for OR-Tools: each row shifted to start at 0 (every row ships a fixed
+    supply, so a row's constant does not change which flow is optimal), then scaled by the
+    largest power of two that keeps OR-Tools clear of overflow. Its cost scaling multiplies
+    costs by the node count, and a flow's total is at most ``units`` times the largest cost:
+    both stay below 2^60. At 10,000 agents and 100 km costs that is a resolution of about a
+    micrometre per unit."""
+    shifted = cost - cost.min(axis=1, keepdims=True)
+    span = float(shifted.max(initial=0.0))
+    if span == 0.0:
+        return np.zeros(cost.shape, np.int64)
+    nodes = cost.shape[0] + cost.shape[1] + 2
+    limit = 2.0 ** 60 / max(nodes, units, 1)
+    exponent = int(np.floor(np.log2(limit / span)))
+    return np.rint(np.ldexp(shifted, exponent)).astype(np.int64)
+
+
+def _min_cost_flow(cost: np.ndarray, supply: np.ndarray, capacity: np.ndarray) -> np.ndarray:
+    """The ``(R, C)`` flow shipping every row's supply at least (integer) cost, each column at
+    most its capacity (``sum(capacity) >= sum(supply)``), by OR-Tools' min-cost flow on the
+    graph source rows -> columns -> one sink."""
+    from ortools.graph.python import min_cost_flow
+
+    R, C = cost.shape
+    units = int(supply.sum())
+    flow = np.zeros((R, C), np.int64)
+    if units == 0:
+        return flow
+    icost = integer_costs(cost, units)
+    solver = min_cost_flow.SimpleMinCostFlow()
+    sink = R + C
+    tails = np.concatenate([np.repeat(np.arange(R), C), R + np.arange(C)])
+    heads = np.concatenate([np.tile(R + np.arange(C), R), np.full(C, sink)])
+    caps = np.concatenate([np.repeat(supply, C), capacity]).astype(np.int64)
+    costs = np.concatenate([icost.ravel(), np.zeros(C, np.int64)])
+    solver.add_arcs_with_capacity_and_unit_cost(tails, heads, caps, costs)
+    supplies = np.zeros(sink + 1, np.int64)
+    supplies[:R] = supply
+    supplies[sink] = -units
+    solver.set_nodes_supplies(np.arange(sink + 1), supplies)
+    status = solver.solve()
+    if status != solver.OPTIMAL:
+        raise RuntimeError(f"k_best_flows: OR-Tools' min-cost flow returned status {status}")
+    flow[:] = solver.flows(np.arange(R * C)).reshape(R, C)
+    return flow
