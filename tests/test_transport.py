@@ -281,3 +281,38 @@ def test_a_root_not_optimal_in_floats_falls_back_to_the_exact_solve(monkeypatch)
     got_cost, flow = k_best_flows(cost, supply, capacity, 1)[0]
     assert got_cost == pytest.approx(want, rel=1e-12)
     assert_feasible(flow, supply, capacity)
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_compiled_moves_equal_the_numpy_reference(seed):
+    # The residual graph's moves and their rows, entry for entry, on flows of k-best nodes
+    # (bounds included), then the whole k-best list.
+    from atnp_sumo.control import transport
+
+    rng = np.random.default_rng(4000 + seed)
+    R, C = int(rng.integers(1, 12)), int(rng.integers(1, 7))
+    supply = rng.integers(1, 4, R)
+    capacity = rng.integers(0, 6, C)
+    if capacity.sum() == 0:
+        capacity[0] = 1
+    cost = (rng.integers(0, 3, (R, C)).astype(float) if seed % 2
+            else rng.uniform(0, 1e4, (R, C)))
+    spare = int(supply.sum()) - int(capacity.sum())
+    c, cap = cost, capacity
+    if spare > 0:
+        c, cap = np.hstack([cost, np.zeros((R, 1))]), np.append(capacity, spare)
+    solvers = [transport._Solver(c, supply, cap, dummy=spare > 0, engine=e)
+               for e in ("compiled", "reference")]
+    node = solvers[1].root()
+    lower = np.where(rng.random(node.flow.shape) < 0.3, node.flow, 0)
+    upper = np.where(rng.random(node.flow.shape) < 0.3, node.flow, node.upper)
+    for flow, lo, up in ((node.flow, node.lower, node.upper), (node.flow, lower, upper)):
+        got, want = (s._moves(flow, lo, up) for s in solvers)
+        np.testing.assert_array_equal(got[0], want[0])
+        np.testing.assert_array_equal(got[1], want[1])
+        np.testing.assert_array_equal(got[2], want[2])
+    compiled = k_best_flows(cost, supply, capacity, 20)
+    reference = k_best_flows(cost, supply, capacity, 20, engine="reference")
+    assert [x for x, _ in compiled] == [x for x, _ in reference]
+    for (_, a), (_, b) in zip(compiled, reference, strict=True):
+        np.testing.assert_array_equal(a, b)

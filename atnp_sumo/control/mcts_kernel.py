@@ -208,6 +208,8 @@ def _fly(x, y, h, omega, k, seen_from_end, tx, ty, dt, step_m, inverse, continuo
                 g = ex * ex + ey * ey
                 if g < closest:
                     closest = g
+                    if g < nmac2:  # the reward is settled: no need for the rest
+                        break
         else:
             ux, uy = x - sx, y - sy
             for q in range(m):
@@ -230,6 +232,8 @@ def _fly(x, y, h, omega, k, seen_from_end, tx, ty, dt, step_m, inverse, continuo
                     g = gx * gx + gy * gy
                 if g < closest:
                     closest = g
+                    if g < nmac2:
+                        break
         if closest < nmac2:
             r += r_nmac
         elif closest < los2:

@@ -200,7 +200,8 @@ class Candidates(list):
     truncated: bool = False
 
 
-def distinct_candidates(world: AirWorld, waiting: np.ndarray, k: int) -> Candidates:
+def distinct_candidates(world: AirWorld, waiting: np.ndarray, k: int, *,
+                        engine: str = "compiled") -> Candidates:
     """The ``k`` cheapest agent -> vertiport assignments of pairwise distinct cost
     (:func:`~atnp_sumo.control.transport.k_best_flows`), as agent x passenger assignments.
 
@@ -208,7 +209,8 @@ def distinct_candidates(world: AirWorld, waiting: np.ndarray, k: int) -> Candida
     column. Within a candidate, each vertiport's longest-waiting passengers are served (its
     queue's order), paired with the agents sent there in index order: the cost and the
     destinations' counts do not depend on the pairing, the passengers served do (first come,
-    first served).
+    first served). ``engine``: that of :func:`~atnp_sumo.control.transport.k_best_flows` (the
+    same flows either way).
     """
     pax = world.passengers
     origins = pax.origin[waiting]
@@ -223,7 +225,7 @@ def distinct_candidates(world: AirWorld, waiting: np.ndarray, k: int) -> Candida
     rank_in_class = np.arange(row_class.size) - np.repeat(np.cumsum(supply) - supply, supply)
     queue = np.argsort(column, kind="stable")
     queue_start = np.cumsum(capacity) - capacity
-    flows = transport.k_best_flows(classes, supply, capacity, k)
+    flows = transport.k_best_flows(classes, supply, capacity, k, engine=engine)
     out = Candidates()
     out.truncated = flows.truncated
     for _, flow in flows:
@@ -315,6 +317,10 @@ class ProposedAssignment(AssignmentPolicy):
             from atnp_sumo.control import assignment_kernel
 
             assignment_kernel.warm_up()
+        if engine == "compiled":
+            from atnp_sumo.control import transport_kernel
+
+            transport_kernel.warm_up()
         self.k = k
         self.candidates = candidates
         self.idle = idle
@@ -345,7 +351,7 @@ class ProposedAssignment(AssignmentPolicy):
         if battery_limited(world):
             candidates = affordable_candidates(world, waiting, self.k)
         elif self.candidates == "distinct":
-            candidates = distinct_candidates(world, waiting, self.k)
+            candidates = distinct_candidates(world, waiting, self.k, engine=self.engine)
             self.truncated += candidates.truncated
         else:
             cost = matching_costs(world, waiting)

@@ -68,7 +68,8 @@ ROOTS = ("flow", "expansion")
 
 
 def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
-                 max_pops: int | None = None, root: str = "flow") -> Flows:
+                 max_pops: int | None = None, root: str = "flow",
+                 engine: str = "compiled") -> Flows:
     """The ``k`` cheapest flows of pairwise distinct cost (see the module docstring).
 
     ``max_pops`` (default ``50 k``) bounds the nodes taken from the heap. Flows of exactly equal
@@ -81,7 +82,9 @@ def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
     integers. ``root``: how the optimum is found, ``"flow"`` (a min-cost flow, the default) or
     ``"expansion"`` (the Hungarian algorithm on the agent x slot expansion: the reference, and
     the only way before issue #25; among optima of equal cost the two may pick different ones,
-    and then the later flows differ too). Returns ``[(cost, F)]`` in increasing cost, ``F`` of
+    and then the later flows differ too). ``engine``: ``"compiled"`` finds the residual
+    graph's moves with :mod:`atnp_sumo.control.transport_kernel`, ``"reference"`` with numpy
+    (the same numbers). Returns ``[(cost, F)]`` in increasing cost, ``F`` of
     shape ``(R, C)``; rows ship their supply in full when ``sum(supply) <= sum(capacity)``,
     otherwise every column is filled and the rest of the supply is left unshipped. Fewer than
     ``k`` when fewer flows exist.
@@ -99,12 +102,14 @@ def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
         raise ValueError(f"k must be >= 1, got {k}")
     if root not in ROOTS:
         raise ValueError(f"root must be one of {ROOTS}, got {root!r}")
+    if engine not in ("compiled", "reference"):
+        raise ValueError(f"engine must be 'compiled' or 'reference', got {engine!r}")
     R, C = cost.shape
     spare = int(supply.sum()) - int(capacity.sum())
     if spare > 0:  # more agents than passengers: a free dummy column takes the rest
         cost = np.hstack([cost, np.zeros((R, 1))])
         capacity = np.append(capacity, spare)
-    solver = _Solver(cost, supply, capacity, dummy=spare > 0)
+    solver = _Solver(cost, supply, capacity, dummy=spare > 0, engine=engine)
     root = solver.root() if root == "flow" else solver.root_by_expansion()
     out = Flows()
     # Heap entries are (key, tick, item); ticks are unique, so items are never compared. An
@@ -146,7 +151,9 @@ def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
 
 
 class _Solver:
-    def __init__(self, cost, supply, capacity, *, dummy: bool = False):
+    def __init__(self, cost, supply, capacity, *, dummy: bool = False,
+                 engine: str = "compiled"):
+        self.engine = engine  # "compiled": _moves from control/transport_kernel.py
         self.dummy = dummy  # the last column is the free one that takes the agents left over
         self.cost = cost
         self.supply = supply
@@ -234,8 +241,18 @@ class _Solver:
 
     def _moves(self, flow, lower, upper):
         """``G[c1, c2]``: the cheapest move of one unit from column c1 to c2 (sink = node C:
-        into spare capacity, out of a loaded column), and ``via[c1, c2]``, the moving row."""
+        into spare capacity, out of a loaded column), and ``via[c1, c2]``, the moving row.
+        ``engine = "compiled"``: the same from :mod:`atnp_sumo.control.transport_kernel`."""
         C = self.C
+        if self.engine == "compiled":
+            from atnp_sumo.control.transport_kernel import column_moves
+
+            G, via = column_moves(flow, lower, upper, self.cost)
+            G[np.arange(C), np.arange(C)] = np.inf
+            load = flow.sum(axis=0)
+            G[:C, C] = np.where(load < self.capacity, 0.0, np.inf)
+            G[C, :C] = np.where(load > 0, 0.0, np.inf)
+            return G, via, load
         rows, cols = np.nonzero(flow > lower)  # units that may leave their entry, by column
         enter = np.where(flow[rows] < upper[rows], self.cost[rows], np.inf)
         gain = enter - self.cost[rows, cols][:, None]  # (M, C): move that unit to column c2
