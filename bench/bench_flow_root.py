@@ -6,8 +6,9 @@ Worlds as in ``bench_candidates.py`` (n agents, 60 % in flight, m vertiports in 
 p waiting passengers), in the backlog regime (more waiting passengers than agents, as when the
 hold rule keeps much of a fleet on the ground) and with agents to spare. For each case it prints
 the median milliseconds of the root alone and of the whole ``k_best_flows`` call (k = 10), with
-``root="flow"`` (OR-Tools' min-cost flow, the default) and ``root="expansion"`` (the Hungarian
-algorithm on agents x passenger slots, the way before issue #25), measured in one run, and
+``root="flow"`` (OR-Tools' min-cost flow, the default's choice in a backlog) and
+``root="expansion"`` (the Hungarian algorithm on agents x passenger slots, the way before issue
+#25), measured in one run, and
 whether the two found the same optimal cost and the same k costs.
 """
 
@@ -65,7 +66,8 @@ def main(options: argparse.Namespace) -> None:
             expansion_root, t = timed(solver.root_by_expansion)
             times["re"].append(t)
             same_root += abs(flow_root.cost - expansion_root.cost) <= 1e-9 * expansion_root.cost
-            by_flow, t = timed(transport.k_best_flows, cost, supply, capacity, options.k)
+            by_flow, t = timed(transport.k_best_flows, cost, supply, capacity, options.k,
+                               root="flow")
             times["kf"].append(t)
             by_expansion, t = timed(transport.k_best_flows, cost, supply, capacity, options.k,
                                     root="expansion")

@@ -207,7 +207,7 @@ def test_min_cost_flow_root_equals_the_expansion_optimum(seed):
     else:
         cost = rng.uniform(-50, 50, (R, C)).round(1)
     want = expansion_optimum(cost, supply, capacity)
-    for root in ("flow", "expansion"):
+    for root in ("auto", "flow", "expansion"):
         cost_found, flow = k_best_flows(cost, supply, capacity, 1, root=root)[0]
         assert cost_found == pytest.approx(want, rel=1e-12, abs=1e-9)
         assert float((flow * cost).sum()) == pytest.approx(want, rel=1e-12, abs=1e-9)
@@ -225,7 +225,7 @@ def test_k_best_from_the_flow_root_equal_enumeration(seed):
     cost = rng.integers(0, 4, (R, C)).astype(float) if seed % 2 else rng.uniform(0, 100, (R, C))
     flows = all_flows(cost, supply, capacity)
     want = distinct_costs(flows)
-    for root in ("flow", "expansion"):
+    for root in ("auto", "flow", "expansion"):
         got = k_best_flows(cost, supply, capacity, 50, root=root)
         assert [c for c, _ in got] == pytest.approx(want[:50], abs=1e-9)
         for c, flow in got:
@@ -316,3 +316,24 @@ def test_compiled_moves_equal_the_numpy_reference(seed):
     assert [x for x, _ in compiled] == [x for x, _ in reference]
     for (_, a), (_, b) in zip(compiled, reference, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_auto_root_is_the_expansion_with_agents_to_spare_and_the_flow_in_a_backlog(seed):
+    # Small problems with agents to spare keep exactly the flows they had before issue #25.
+    rng = np.random.default_rng(5000 + seed)
+    R, C = int(rng.integers(2, 10)), int(rng.integers(1, 5))
+    supply = rng.integers(1, 4, R)
+    capacity = rng.integers(0, 3, C)
+    capacity[0] += 1
+    cost = rng.integers(0, 3, (R, C)).astype(float)  # ties everywhere
+    backlog = capacity.sum() >= supply.sum()
+    auto = k_best_flows(cost, supply, capacity, 10)
+    same = k_best_flows(cost, supply, capacity, 10, root="flow" if backlog else "expansion")
+    assert [c for c, _ in auto] == [c for c, _ in same]
+    for (_, a), (_, b) in zip(auto, same, strict=True):
+        np.testing.assert_array_equal(a, b)
+    if not backlog:
+        from atnp_sumo.control import transport
+
+        assert int(supply.sum()) <= transport.EXPANSION_MAX_UNITS

@@ -64,11 +64,14 @@ class _Node:
     upper: np.ndarray  # (R, C) int64 (cost is the node's optimum; children wait as _Children)
 
 
-ROOTS = ("flow", "expansion")
+ROOTS = ("auto", "flow", "expansion")
+#: [agent units] with agents to spare, the largest expansion still solved by the Hungarian
+#: algorithm under ``root="auto"`` (below it that solve is as fast as the flow's)
+EXPANSION_MAX_UNITS = 1000
 
 
 def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
-                 max_pops: int | None = None, root: str = "flow",
+                 max_pops: int | None = None, root: str = "auto",
                  engine: str = "compiled") -> Flows:
     """The ``k`` cheapest flows of pairwise distinct cost (see the module docstring).
 
@@ -79,10 +82,14 @@ def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
     are returned (always at least the optimum), and the result's ``truncated`` says so.
 
     ``cost`` is ``(R, C)`` finite, ``supply`` ``(R,)`` and ``capacity`` ``(C,)`` non-negative
-    integers. ``root``: how the optimum is found, ``"flow"`` (a min-cost flow, the default) or
+    integers. ``root``: how the optimum is found, ``"flow"`` (a min-cost flow) or
     ``"expansion"`` (the Hungarian algorithm on the agent x slot expansion: the reference, and
-    the only way before issue #25; among optima of equal cost the two may pick different ones,
-    and then the later flows differ too). ``engine``: ``"compiled"`` finds the residual
+    the only way before issue #25); among optima of equal cost the two may pick different ones,
+    and then the later flows differ too. ``"auto"`` (the default): the flow in the backlog
+    regime (at least as many passengers as agents, where the expansion is agents x waiting
+    passengers) and whenever more than :data:`EXPANSION_MAX_UNITS` agent units would take part
+    in the expansion; otherwise the expansion, so small problems with agents to spare get
+    exactly the optimum they got before. ``engine``: ``"compiled"`` finds the residual
     graph's moves with :mod:`atnp_sumo.control.transport_kernel`, ``"reference"`` with numpy
     (the same numbers). Returns ``[(cost, F)]`` in increasing cost, ``F`` of
     shape ``(R, C)``; rows ship their supply in full when ``sum(supply) <= sum(capacity)``,
@@ -110,6 +117,9 @@ def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
         cost = np.hstack([cost, np.zeros((R, 1))])
         capacity = np.append(capacity, spare)
     solver = _Solver(cost, supply, capacity, dummy=spare > 0, engine=engine)
+    if root == "auto":
+        small = int(solver.supply[solver._rows_that_may_serve()].sum()) <= EXPANSION_MAX_UNITS
+        root = "expansion" if spare > 0 and small else "flow"
     root = solver.root() if root == "flow" else solver.root_by_expansion()
     out = Flows()
     # Heap entries are (key, tick, item); ticks are unique, so items are never compared. An
@@ -159,6 +169,7 @@ class _Solver:
         self.supply = supply
         self.capacity = capacity
         self.R, self.C = cost.shape
+        self._serving = None  # _rows_that_may_serve, once computed
 
     def root(self) -> _Node:
         """The optimum, as a min-cost flow on the row-class -> column graph (OR-Tools).
@@ -198,13 +209,16 @@ class _Solver:
         Without a dummy, every row."""
         if not self.dummy:
             return np.arange(self.R)
+        if self._serving is not None:
+            return self._serving
         served = int(self.capacity[:-1].sum())
         keep = np.zeros(self.R, dtype=bool)
         for c in range(self.C - 1):
             order = np.argsort(self.cost[:, c], kind="stable")
             enough = np.searchsorted(np.cumsum(self.supply[order]), served)
             keep[order[:enough + 1]] = True
-        return np.flatnonzero(keep)
+        self._serving = np.flatnonzero(keep)
+        return self._serving
 
     def _is_optimal(self, flow, lower, upper) -> bool:
         """No cycle of the flow's residual graph lowers its float cost by more than rounding
