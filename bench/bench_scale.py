@@ -1,7 +1,8 @@
 """Scaling of one co-simulated step with the fleet, per controller combination and per phase.
 
     python bench/bench_scale.py [--agents 100 300 1000 3000 10000] [--window 1000]
-        [--combos full baseline ...] [--region bayarea] [--threads N]
+        [--combos full baseline ...] [--region bayarea] [--threads N] [--no-sumo]
+        [--before CHECKOUT]
 
 Each case is one run in its own process: the region's scenario with ``--agents N`` and the
 vertiport count of :func:`vertiports_for` (20 up to 1,000 agents, 50 at 3,000, 100 at 10,000),
@@ -10,6 +11,11 @@ vertiport count of :func:`vertiports_for` (20 up to 1,000 agents, 50 at 3,000, 1
 10 s step in all and by phase (assignment, flight levels, trajectory, dynamics, conflicts, SUMO
 with the POI mirror, output writers), the loop's real-time factor and the process's peak
 resident memory. Figures, not asserts: these machines are shared and noisy.
+
+``--no-sumo``: the air model alone (``sumo=False``; the issue #25 targets). ``--before
+CHECKOUT``: each case is also run with another checkout of the project (``git worktree add
+/tmp/before COMMIT``), right before this one's, so that the ratio is measured in one run; its
+rows are marked "before".
 """
 
 from __future__ import annotations
@@ -37,14 +43,15 @@ PHASES = ("assignment", "levels", "trajectory", "dynamics", "conflicts")
 CHILD = """
 import json, resource, sys, tempfile
 from atnp_sumo import load_scenario, run
-region, agents, vertiports, window, combo = sys.argv[1:6]
+region, agents, vertiports, window, combo, with_sumo = sys.argv[1:7]
 assignment, level, trajectory = combo.split("/")
 with tempfile.TemporaryDirectory() as tmp:
     result = run(load_scenario(f"scenarios/{region}"), overrides={
         "mode": "air", "air.agents": int(agents), "map.vertiports": int(vertiports),
         "demand.time_cap_s": float(window), "output.fcd": False, "output.conflict_log": False,
         "control.assignment": assignment, "control.flight_level": level,
-        "control.trajectory": trajectory}, output_dir=f"{tmp}/run", quiet=True)
+        "control.trajectory": trajectory}, output_dir=f"{tmp}/run", quiet=True,
+        sumo=with_sumo == "1")
     summary = result.summary
 print(json.dumps({"timing": summary["timing_s"], "sim_time_s": summary["sim_time_s"],
                   "los": summary["air"]["los_events"],
@@ -64,15 +71,17 @@ def vertiports_for(agents: int) -> int:
     return 500
 
 
-def run_case(region: str, agents: int, combo: str, window: float, threads: int | None) -> dict:
-    env = None
-    if threads:
-        import os
+def run_case(region: str, agents: int, combo: str, window: float, threads: int | None,
+             sumo: bool = True, project: Path = PROJECT) -> dict:
+    import os
 
-        env = {**os.environ, "NUMBA_NUM_THREADS": str(threads)}
+    env = {**os.environ, "PYTHONPATH": str(project)}
+    if threads:
+        env["NUMBA_NUM_THREADS"] = str(threads)
     done = subprocess.run([sys.executable, "-c", CHILD, region, str(agents),
-                           str(vertiports_for(agents)), str(window), "/".join(COMBOS[combo])],
-                          cwd=PROJECT, capture_output=True, text=True, env=env)
+                           str(vertiports_for(agents)), str(window), "/".join(COMBOS[combo]),
+                           "1" if sumo else "0"],
+                          cwd=project, capture_output=True, text=True, env=env)
     if done.returncode != 0:
         raise SystemExit(f"{combo} at {agents} agents failed:\n{done.stderr[-2000:]}")
     return json.loads(done.stdout.strip().splitlines()[-1])
@@ -89,25 +98,37 @@ def main(argv=None) -> None:
     parser.add_argument("--region", default="bayarea", choices=["bayarea", "nyc"])
     parser.add_argument("--threads", type=int, default=None,
                         help="numba threads in each run (default: numba's, one per core)")
+    parser.add_argument("--no-sumo", action="store_true",
+                        help="the air model alone (no SUMO co-simulation)")
+    parser.add_argument("--before", type=Path, default=None,
+                        help="another checkout, each case run with it too (the ratio in one run)")
     args = parser.parse_args(argv)
-    print(f"{args.region}, first {args.window:.0f} s, --mode air with SUMO, logs off")
+    how = "the air model alone" if args.no_sumo else "--mode air with SUMO"
+    print(f"{args.region}, first {args.window:.0f} s, {how}, logs off")
     print("| agents / vertiports | controllers | ms / step | " + " | ".join(PHASES)
           + " | SUMO + mirror | output | × real time | peak memory |")
     print("|" + " --- |" * (len(PHASES) + 7))
     for agents in args.agents:
         for combo in args.combos:
-            figures = run_case(args.region, agents, combo, args.window, args.threads)
-            timing = figures["timing"]
-            steps = max(timing["air_steps"], 1)
-            phases = timing["phases_s"]
-            cells = [f"{1000 * phases[p] / steps:.2f}" for p in PHASES]
-            print(f"| {agents:,} / {vertiports_for(agents)} | {combo} "
-                  f"({'/'.join(COMBOS[combo])}) | {1000 * timing['wall_s'] / steps:.1f} | "
-                  + " | ".join(cells)
-                  + f" | {1000 * timing['sumo_s'] / steps:.2f} | "
-                  f"{1000 * phases['output'] / steps:.2f} | "
-                  f"{timing['end_time_s'] / timing['wall_s']:,.0f} | "
-                  f"{figures['peak_mb']:,.0f} MB |", flush=True)
+            versions = [("", PROJECT)] + ([(" before", args.before)] if args.before else [])
+            for mark, project in reversed(versions):
+                figures = run_case(args.region, agents, combo, args.window, args.threads,
+                                   not args.no_sumo, project)
+                print_row(agents, combo + mark, COMBOS[combo], figures)
+
+
+def print_row(agents: int, name: str, combo: tuple, figures: dict) -> None:
+    timing = figures["timing"]
+    steps = max(timing["air_steps"], 1)
+    phases = timing["phases_s"]
+    cells = [f"{1000 * phases[p] / steps:.2f}" for p in PHASES]
+    print(f"| {agents:,} / {vertiports_for(agents)} | {name} "
+          f"({'/'.join(combo)}) | {1000 * timing['wall_s'] / steps:.1f} | "
+          + " | ".join(cells)
+          + f" | {1000 * timing['sumo_s'] / steps:.2f} | "
+          f"{1000 * phases['output'] / steps:.2f} | "
+          f"{timing['end_time_s'] / timing['wall_s']:,.0f} | "
+          f"{figures['peak_mb']:,.0f} MB |", flush=True)
 
 
 if __name__ == "__main__":
