@@ -337,3 +337,31 @@ def test_auto_root_is_the_expansion_with_agents_to_spare_and_the_flow_in_a_backl
         from atnp_sumo.control import transport
 
         assert int(supply.sum()) <= transport.EXPANSION_MAX_UNITS
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_compiled_bellman_ford_equals_the_numpy_rounds(seed):
+    from atnp_sumo.control.transport_kernel import bellman_ford
+
+    rng = np.random.default_rng(6000 + seed)
+    n = int(rng.integers(2, 12))
+    G = rng.uniform(0, 50, (n, n)).round(0 if seed % 2 else 6)  # ties on even seeds
+    G[rng.random((n, n)) < 0.4] = np.inf
+    np.fill_diagonal(G, np.inf)
+    dist = np.where(rng.random(n) < 0.5, rng.uniform(0, 100, n).round(1), np.inf)
+    want_dist, want_pred = dist.copy(), np.full(n, -1)
+    for _ in range(n):  # the reference: transport._Solver._path's numpy rounds
+        cand = want_dist[:, None] + G
+        best = np.argmin(cand, axis=0)
+        value = cand[best, np.arange(n)]
+        finite = np.isfinite(want_dist)
+        limit = np.where(finite, want_dist - 1e-9 * (1.0 + np.abs(np.where(finite, want_dist,
+                                                                            0.0))), np.inf)
+        better = value < limit
+        if not better.any():
+            break
+        want_dist = np.where(better, value, want_dist)
+        want_pred = np.where(better, best, want_pred)
+    got_dist, got_pred = bellman_ford(dist, G)
+    np.testing.assert_array_equal(got_dist, want_dist)
+    np.testing.assert_array_equal(got_pred, want_pred)

@@ -301,7 +301,11 @@ class _Solver:
         dist[:C] = np.where(start_ok, self.cost[r], np.inf)
         dist[c] = np.inf if not start_ok[c] else dist[c]
         pred = np.full(C + 1, -1)  # -1: reached from the row directly
-        for _ in range(C + 1):
+        if self.engine == "compiled":
+            from atnp_sumo.control.transport_kernel import bellman_ford
+
+            dist, pred = bellman_ford(dist, G)
+        for _ in range(0 if self.engine == "compiled" else C + 1):
             cand = dist[:, None] + G
             best = np.argmin(cand, axis=0)
             value = cand[best, np.arange(C + 1)]
