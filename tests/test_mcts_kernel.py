@@ -131,3 +131,36 @@ def test_the_compiled_trigger_flags_the_reference_set(seed, continuous):
         got = roll.conflicted(steps, continuous=continuous, compiled=True)
         np.testing.assert_array_equal(got, expected)
         assert 0 < expected.size < len(roll)
+
+
+def crowded_world(rng, n=80, m=3):
+    """Most agents stand at three vertiports taking off for the two others (as when the hold
+    rule keeps them on the ground): many share a vertiport, a target and so a greedy path."""
+    world = random_world(rng, n=n, side=8_000.0, m=m, levels=2)
+    f = world.fleet
+    departing = rng.random(n) < 0.7
+    at = rng.integers(0, m, n)
+    f.grounded_at[departing] = at[departing]
+    f.x[departing], f.y[departing] = world.vertiport_x[at[departing]], world.vertiport_y[
+        at[departing]]
+    f.target[departing] = (at[departing] + 1 + rng.integers(0, m - 1, departing.sum())) % m
+    return world
+
+
+@pytest.mark.parametrize("check", ["samples", "continuous"])
+@pytest.mark.parametrize("seed", range(4))
+def test_a_crowded_plan_with_repeated_samples_is_the_reference_plan(check, seed):
+    # The compiled search keeps one copy of repeated neighbour samples (twins on one path)
+    # and stops at the first within NMAC: the same rewards, so the same plan.
+    world = crowded_world(np.random.default_rng(100 + seed))
+    roll = JointRollout(world, greedy_actions(world), 6)
+    rows = np.vstack((roll.x, roll.y)).T
+    assert len(np.unique(rows, axis=0)) < len(rows) - 10  # twins are there to be merged
+    plans = {}
+    for engine in ("compiled", "reference"):
+        policy = MctsTrajectory(np.random.default_rng(0), engine=engine, conflict_check=check)
+        plans[engine] = (policy.plan(copy.deepcopy(world)), policy.stats)
+    (ours, our_stats), (theirs, their_stats) = plans["compiled"], plans["reference"]
+    assert our_stats == their_stats and their_stats["changed"] > 0
+    for name in ("omega", "land", "takeoff", "takeoff_heading"):
+        np.testing.assert_array_equal(getattr(ours, name), getattr(theirs, name))
