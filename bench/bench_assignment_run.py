@@ -11,7 +11,7 @@ each root (``"auto"``, the default: the flow in a backlog or above 1,000 agent u
 agents x passenger slots, the way before issue #25) and each engine of the residual graph
 (compiled, numpy), and the k costs compared. The run itself is the default's. Prints the
 milliseconds per call by ways and by regime (backlog: more waiting passengers than agents),
-measured on the same states in the same process.
+measured on the same states in the same process, as CPU time (``time.process_time``).
 """
 
 from __future__ import annotations
@@ -40,9 +40,9 @@ def main(options: argparse.Namespace) -> None:
         regime = "backlog" if int(np.sum(capacity)) > int(np.sum(supply)) else "spare"
         results = {}
         for way, (root, engine) in WAYS.items():
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             results[way] = original(cost, supply, capacity, k, root=root, engine=engine)
-            times[way][regime].append(1e3 * (time.perf_counter() - t0))
+            times[way][regime].append(1e3 * (time.process_time() - t0))
         want = [c for c, _ in results["expansion + numpy (before #25)"]]
         for way, got in results.items():
             costs = [c for c, _ in got]

@@ -9,7 +9,8 @@ the median milliseconds of the root alone and of the whole ``k_best_flows`` call
 ``root="flow"`` (OR-Tools' min-cost flow, the default's choice in a backlog) and
 ``root="expansion"`` (the Hungarian algorithm on agents x passenger slots, the way before issue
 #25), measured in one run, and
-whether the two found the same optimal cost and the same k costs.
+whether the two found the same optimal cost and the same k costs. Times are the process's CPU
+time (``time.process_time``): on a shared machine the wall time mostly measures the others.
 """
 
 from __future__ import annotations
@@ -41,16 +42,16 @@ def problem(n: int, m: int, p: int, seed: int):
 
 
 def timed(fn, *args, **kwargs):
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     out = fn(*args, **kwargs)
-    return out, (time.perf_counter() - t0) * 1e3
+    return out, (time.process_time() - t0) * 1e3
 
 
 def main(options: argparse.Namespace) -> None:
     print("| agents / vertiports / waiting | root: flow | root: expansion | ratio "
           "| k-best: flow | k-best: expansion | ratio | same optimum / same k costs |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
-    for n, m, p in CASES:
+    for n, m, p in [case for case in CASES if case[0] <= options.max_agents]:
         times = {key: [] for key in ("rf", "re", "kf", "ke")}
         same_root = same_costs = 0
         reps = options.reps if n < 10_000 else max(1, options.reps // 3)
@@ -85,4 +86,6 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--reps", type=int, default=5)
     parser.add_argument("--k", type=int, default=10)
+    parser.add_argument("--max-agents", type=int, default=10_000,
+                        help="skip the cases with more agents")
     main(parser.parse_args())

@@ -150,8 +150,8 @@ def crowded_world(rng, n=80, m=3):
 @pytest.mark.parametrize("check", ["samples", "continuous"])
 @pytest.mark.parametrize("seed", range(4))
 def test_a_crowded_plan_with_repeated_samples_is_the_reference_plan(check, seed):
-    # The compiled search keeps one copy of repeated neighbour samples (twins on one path)
-    # and stops at the first within NMAC: the same rewards, so the same plan.
+    # The regime of the hold rule's ground stops: searches whose neighbourhoods hold many
+    # copies of one path (aircraft held at a vertiport for one destination).
     world = crowded_world(np.random.default_rng(100 + seed))
     roll = JointRollout(world, greedy_actions(world), 6)
     rows = np.vstack((roll.x, roll.y)).T

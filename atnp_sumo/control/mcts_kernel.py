@@ -208,8 +208,6 @@ def _fly(x, y, h, omega, k, seen_from_end, tx, ty, dt, step_m, inverse, continuo
                 g = ex * ex + ey * ey
                 if g < closest:
                     closest = g
-                    if g < nmac2:  # the reward is settled: no need for the rest
-                        break
         else:
             ux, uy = x - sx, y - sy
             for q in range(m):
@@ -232,43 +230,11 @@ def _fly(x, y, h, omega, k, seen_from_end, tx, ty, dt, step_m, inverse, continuo
                     g = gx * gx + gy * gy
                 if g < closest:
                     closest = g
-                    if g < nmac2:
-                        break
         if closest < nmac2:
             r += r_nmac
         elif closest < los2:
             r += r_los
     return x, y, h, r
-
-
-@njit(cache=True)
-def _distinct_samples(x0, y0, x1, y1, across, m):
-    """Drop repeated neighbour samples (the same segment ends and the same ``across``) from the
-    first ``m`` entries, in place; returns how many are left. Aircraft held at one vertiport
-    for one destination fly the same greedy path, so a search sees many copies of one sample;
-    the reward depends only on the closest one, so one copy gives the same reward."""
-    if m < 2:
-        return m
-    order = np.argsort(x1[:m])
-    sx0, sy0, sx1, sy1 = x0[:m].copy(), y0[:m].copy(), x1[:m].copy(), y1[:m].copy()
-    sacross = across[:m].copy()
-    kept = 0
-    run = 0  # where the kept entries with the current x1 begin (x1 ascending)
-    for q in range(m):
-        j = order[q]
-        if kept > run and x1[kept - 1] != sx1[j]:
-            run = kept
-        repeat = False
-        for t in range(run, kept):
-            if (x1[t] == sx1[j] and y1[t] == sy1[j] and x0[t] == sx0[j] and y0[t] == sy0[j]
-                    and across[t] == sacross[j]):
-                repeat = True
-                break
-        if not repeat:
-            x0[kept], y0[kept], x1[kept], y1[kept] = sx0[j], sy0[j], sx1[j], sy1[j]
-            across[kept] = sacross[j]
-            kept += 1
-    return kept
 
 
 @njit(cache=True)
@@ -330,8 +296,7 @@ def _search_and_refly(s, rx, ry, airborne, heading0, departing, tx, ty, searched
             oy1[k - 1, m] = ry[k, j]
             oacross[k - 1, m] = airborne[k - 1, j]
             m += 1
-        ocount[k - 1] = _distinct_samples(ox0[k - 1], oy0[k - 1], ox1[k - 1], oy1[k - 1],
-                                          oacross[k - 1], m)
+        ocount[k - 1] = m
     n_root = root_count[s]
     # Node 0 is the root (the agent now); a node is the state after the action that led
     # to it, and nr is that step's reward.
