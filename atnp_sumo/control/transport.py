@@ -18,6 +18,13 @@ dummy column of capacity ``agents - passengers`` takes the agents left free, so 
 exactly its supply and no column exceeds its capacity. Different flows are different candidates;
 flows of equal cost (to 1e-5, the authors' tolerance) are one candidate, the first found.
 
+The optimum
+-----------
+The root, the set of all flows, is solved as a min-cost flow on the row-class -> column graph
+(OR-Tools), R x C arcs, whatever the number of waiting passengers; the Hungarian algorithm on
+the agent x slot expansion stays as the reference and, under ``root="auto"``, for small problems
+with agents to spare (see :func:`k_best_flows`).
+
 The partition
 -------------
 A node is the set of flows with ``L <= F <= U`` entry-wise. For its optimum ``S``, let
