@@ -164,3 +164,204 @@ def test_the_root_is_the_full_hungarian_optimum_at_scale(seed):
     assert best[0] == pytest.approx(cost[rows[rr], slots[cc]].sum(), rel=1e-12)
     assert best[1].sum() == capacity.sum()
     assert (best[1].sum(axis=1) <= supply).all() and (best[1].sum(axis=0) == capacity).all()
+
+
+def expansion_optimum(cost, supply, capacity) -> float:
+    """The reference optimum: the Hungarian algorithm on every agent unit x passenger slot,
+    with free slots (cost 0) for the agents left over when they outnumber the passengers."""
+    from scipy.optimize import linear_sum_assignment
+
+    rows = np.repeat(np.arange(cost.shape[0]), supply)
+    slots = np.repeat(np.arange(cost.shape[1]), capacity)
+    matrix = cost[rows][:, slots]
+    spare = rows.size - slots.size
+    if spare > 0:
+        matrix = np.hstack([matrix, np.zeros((rows.size, spare))])
+    rr, cc = linear_sum_assignment(matrix)
+    return float(matrix[rr, cc].sum())
+
+
+def assert_feasible(flow, supply, capacity):
+    served = min(int(supply.sum()), int(capacity.sum()))
+    assert flow.min() >= 0 and flow.sum() == served
+    assert (flow.sum(axis=1) <= supply).all() and (flow.sum(axis=0) <= capacity).all()
+    if supply.sum() <= capacity.sum():
+        assert (flow.sum(axis=1) == supply).all()
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_min_cost_flow_root_equals_the_expansion_optimum(seed):
+    # Backlogs (more passengers than agents) and surpluses, float costs and small integer costs
+    # (ties everywhere), against the Hungarian algorithm on the expansion.
+    rng = np.random.default_rng(1000 + seed)
+    R, C = int(rng.integers(1, 9)), int(rng.integers(1, 6))
+    supply = rng.integers(1, 4, R)
+    capacity = rng.integers(0, 7, C)
+    if capacity.sum() == 0:
+        capacity[0] = 1
+    if seed % 3 == 0:
+        cost = rng.integers(0, 3, (R, C)).astype(float)
+    elif seed % 3 == 1:
+        cost = rng.uniform(0, 1e5, (R, C))
+        cost[rng.random(R) < 0.5] += 777.25  # rows that differ by a constant: ties
+    else:
+        cost = rng.uniform(-50, 50, (R, C)).round(1)
+    want = expansion_optimum(cost, supply, capacity)
+    for root in ("auto", "flow", "expansion"):
+        cost_found, flow = k_best_flows(cost, supply, capacity, 1, root=root)[0]
+        assert cost_found == pytest.approx(want, rel=1e-12, abs=1e-9)
+        assert float((flow * cost).sum()) == pytest.approx(want, rel=1e-12, abs=1e-9)
+        assert_feasible(flow, supply, capacity)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_k_best_from_the_flow_root_equal_enumeration(seed):
+    # The partition works from whichever optimum the root returns: the distinct costs are the
+    # enumeration's, with either root.
+    rng = np.random.default_rng(2000 + seed)
+    R, C = int(rng.integers(1, 4)), int(rng.integers(1, 4))
+    supply = rng.integers(1, 3, R)
+    capacity = rng.integers(1, 4, C)
+    cost = rng.integers(0, 4, (R, C)).astype(float) if seed % 2 else rng.uniform(0, 100, (R, C))
+    flows = all_flows(cost, supply, capacity)
+    want = distinct_costs(flows)
+    for root in ("auto", "flow", "expansion"):
+        got = k_best_flows(cost, supply, capacity, 50, root=root)
+        assert [c for c, _ in got] == pytest.approx(want[:50], abs=1e-9)
+        for c, flow in got:
+            assert flows[tuple(flow.ravel())] == pytest.approx(c)
+
+
+def test_a_backlog_at_scale_is_the_expansion_optimum():
+    # 300 agents (60 cost classes), 20 vertiports with 900 waiting passengers: the backlog
+    # regime where the expansion is 300 x 900.
+    rng = np.random.default_rng(7)
+    R, C = 60, 20
+    supply = rng.integers(1, 10, R)
+    capacity = rng.integers(10, 80, C)
+    cost = rng.uniform(0, 8e4, (R, C))
+    got_cost, flow = k_best_flows(cost, supply, capacity, 1)[0]
+    assert got_cost == pytest.approx(expansion_optimum(cost, supply, capacity), rel=1e-12)
+    assert_feasible(flow, supply, capacity)
+
+
+def test_integer_costs_stay_clear_of_overflow_and_keep_the_order():
+    from atnp_sumo.control.transport import integer_costs
+
+    rng = np.random.default_rng(3)
+    cost = rng.uniform(0, 2e5, (10_000, 101))
+    scaled = integer_costs(cost, units=10_000)
+    assert scaled.dtype == np.int64 and scaled.min() == 0
+    assert float(scaled.max()) * (10_000 + 101 + 2) < 2.0 ** 62
+    assert float(scaled.max()) * 10_000 < 2.0 ** 62
+    # finer than a millimetre per unit at these sizes
+    row = 5
+    shifted = cost[row] - cost[row].min()
+    step = shifted.max() / scaled[row][np.argmax(shifted)]
+    assert step < 1e-3
+    assert (np.diff(scaled[row][np.argsort(shifted)]) >= 0).all()
+    assert (integer_costs(np.full((3, 2), 4.5), 6) == 0).all()
+
+
+def test_a_root_not_optimal_in_floats_falls_back_to_the_exact_solve(monkeypatch):
+    # Integer costs that rank the flows wrongly (what too coarse a rounding could do in the
+    # extreme): the float check sees the flow is not optimal and the exact solve decides.
+    from atnp_sumo.control import transport
+
+    def inverted(cost, units):
+        return np.rint(cost.max() - cost).astype(np.int64)
+
+    monkeypatch.setattr(transport, "integer_costs", inverted)
+    rng = np.random.default_rng(11)
+    cost = rng.uniform(0, 1000, (6, 4))
+    supply, capacity = np.ones(6, np.int64), np.array([2, 2, 3, 3])
+    want = expansion_optimum(cost, supply, capacity)
+    wrong = transport._min_cost_flow(cost, supply, capacity)
+    assert float((wrong * cost).sum()) > want + 1.0
+    got_cost, flow = k_best_flows(cost, supply, capacity, 1)[0]
+    assert got_cost == pytest.approx(want, rel=1e-12)
+    assert_feasible(flow, supply, capacity)
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_compiled_moves_equal_the_numpy_reference(seed):
+    # The residual graph's moves and their rows, entry for entry, on flows of k-best nodes
+    # (bounds included), then the whole k-best list.
+    from atnp_sumo.control import transport
+
+    rng = np.random.default_rng(4000 + seed)
+    R, C = int(rng.integers(1, 12)), int(rng.integers(1, 7))
+    supply = rng.integers(1, 4, R)
+    capacity = rng.integers(0, 6, C)
+    if capacity.sum() == 0:
+        capacity[0] = 1
+    cost = (rng.integers(0, 3, (R, C)).astype(float) if seed % 2
+            else rng.uniform(0, 1e4, (R, C)))
+    spare = int(supply.sum()) - int(capacity.sum())
+    c, cap = cost, capacity
+    if spare > 0:
+        c, cap = np.hstack([cost, np.zeros((R, 1))]), np.append(capacity, spare)
+    solvers = [transport._Solver(c, supply, cap, dummy=spare > 0, engine=e)
+               for e in ("compiled", "reference")]
+    node = solvers[1].root()
+    lower = np.where(rng.random(node.flow.shape) < 0.3, node.flow, 0)
+    upper = np.where(rng.random(node.flow.shape) < 0.3, node.flow, node.upper)
+    for flow, lo, up in ((node.flow, node.lower, node.upper), (node.flow, lower, upper)):
+        got, want = (s._moves(flow, lo, up) for s in solvers)
+        np.testing.assert_array_equal(got[0], want[0])
+        np.testing.assert_array_equal(got[1], want[1])
+        np.testing.assert_array_equal(got[2], want[2])
+    compiled = k_best_flows(cost, supply, capacity, 20)
+    reference = k_best_flows(cost, supply, capacity, 20, engine="reference")
+    assert [x for x, _ in compiled] == [x for x, _ in reference]
+    for (_, a), (_, b) in zip(compiled, reference, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_auto_root_is_the_expansion_with_agents_to_spare_and_the_flow_in_a_backlog(seed):
+    # Small problems with agents to spare keep exactly the flows they had before issue #25.
+    rng = np.random.default_rng(5000 + seed)
+    R, C = int(rng.integers(2, 10)), int(rng.integers(1, 5))
+    supply = rng.integers(1, 4, R)
+    capacity = rng.integers(0, 3, C)
+    capacity[0] += 1
+    cost = rng.integers(0, 3, (R, C)).astype(float)  # ties everywhere
+    backlog = capacity.sum() >= supply.sum()
+    auto = k_best_flows(cost, supply, capacity, 10)
+    same = k_best_flows(cost, supply, capacity, 10, root="flow" if backlog else "expansion")
+    assert [c for c, _ in auto] == [c for c, _ in same]
+    for (_, a), (_, b) in zip(auto, same, strict=True):
+        np.testing.assert_array_equal(a, b)
+    if not backlog:
+        from atnp_sumo.control import transport
+
+        assert int(supply.sum()) <= transport.EXPANSION_MAX_UNITS
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_compiled_bellman_ford_equals_the_numpy_rounds(seed):
+    from atnp_sumo.control.transport_kernel import bellman_ford
+
+    rng = np.random.default_rng(6000 + seed)
+    n = int(rng.integers(2, 12))
+    G = rng.uniform(0, 50, (n, n)).round(0 if seed % 2 else 6)  # ties on even seeds
+    G[rng.random((n, n)) < 0.4] = np.inf
+    np.fill_diagonal(G, np.inf)
+    dist = np.where(rng.random(n) < 0.5, rng.uniform(0, 100, n).round(1), np.inf)
+    want_dist, want_pred = dist.copy(), np.full(n, -1)
+    for _ in range(n):  # the reference: transport._Solver._path's numpy rounds
+        cand = want_dist[:, None] + G
+        best = np.argmin(cand, axis=0)
+        value = cand[best, np.arange(n)]
+        finite = np.isfinite(want_dist)
+        limit = np.where(finite, want_dist - 1e-9 * (1.0 + np.abs(np.where(finite, want_dist,
+                                                                            0.0))), np.inf)
+        better = value < limit
+        if not better.any():
+            break
+        want_dist = np.where(better, value, want_dist)
+        want_pred = np.where(better, best, want_pred)
+    got_dist, got_pred = bellman_ford(dist, G)
+    np.testing.assert_array_equal(got_dist, want_dist)
+    np.testing.assert_array_equal(got_pred, want_pred)
