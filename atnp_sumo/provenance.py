@@ -30,7 +30,7 @@ RESULT_PATHS = ("atnp_sumo", "networks", "scenarios", "pyproject.toml")
 #: the distributions a summary names (``sumo`` is libsumo's, the engine that runs the ground)
 PACKAGES = {"numpy": "numpy", "scipy": "scipy", "numba": "numba", "sumo": "libsumo",
             "eclipse-sumo": "eclipse-sumo", "sumolib": "sumolib", "traci": "traci",
-            "pyproj": "pyproj", "shapely": "shapely"}
+            "pyproj": "pyproj", "shapely": "shapely", "ortools": "ortools"}
 
 
 def _git(checkout: Path, *args: str) -> str | None:
