@@ -43,6 +43,7 @@ from atnp_sumo.air.conflicts_kernel import (
     cooldown_step,
     sorted_member,
     swept_candidates_and_geometry,
+    track_step,
 )
 
 LOS_M = 926.0  # [m] loss of separation: 0.5 nautical mile
@@ -154,11 +155,24 @@ def swept_pairs(x0, y0, x1, y1, level, airborne, across, radius: float) -> StepP
     number is bit-identical to :func:`swept_pairs_reference`.
     """
     sx, sy, x1, y1, level, airborne, across = _segments(x0, y0, x1, y1, level, airborne, across)
+    half, usual, grid = _sweep_grid(sx, sy, x1, y1, level, airborne, radius)
+    if half[airborne].size < 2:
+        f, k = np.empty(0, np.float64), np.empty(0, np.int64)
+        return StepPairs(k, k, f, f, f, f, f, np.empty(0, bool))
+    if not grid:
+        # beyond the grid's keys (a fleet millions of kilometres wide): the tree's way
+        return swept_pairs_reference(x0, y0, x1, y1, level, airborne, across, radius)
+    return StepPairs(*swept_candidates_and_geometry(sx, sy, x1, y1, level, airborne, across,
+                                                    half, usual, float(radius)))
+
+
+def _sweep_grid(sx, sy, x1, y1, level, airborne, radius):
+    """The compiled sweep's plan: ``(half, usual, grid)``, the segments' half lengths, the
+    longest the grid covers, and whether the grid's keys can hold the fleet's cells."""
     half = np.hypot(x1 - sx, y1 - sy) / 2.0
     h = half[airborne]
     if h.size < 2:
-        f, k = np.empty(0, np.float64), np.empty(0, np.int64)
-        return StepPairs(k, k, f, f, f, f, f, np.empty(0, bool))
+        return half, 0.0, True
     # The grid covers the usual segments (one step long, give or take rounding); the longer
     # ones, a jump between samples, are checked against their whole level.
     usual = min(float(h.max()),
@@ -166,11 +180,8 @@ def swept_pairs(x0, y0, x1, y1, level, airborne, across, radius: float) -> StepP
     cell = (radius + 2.0 * usual) * (1.0 + 1e-9) + 1e-6
     reach = max(float(np.abs((sx + x1)[airborne]).max()),
                 float(np.abs((sy + y1)[airborne]).max())) / 2.0 / cell
-    if reach >= int(_SPAN) - 2 or int(level[airborne].max()) >= 1 << 20:
-        # beyond the grid's keys (a fleet millions of kilometres wide): the tree's way
-        return swept_pairs_reference(x0, y0, x1, y1, level, airborne, across, radius)
-    return StepPairs(*swept_candidates_and_geometry(sx, sy, x1, y1, level, airborne, across,
-                                                    half, usual, float(radius)))
+    grid = reach < int(_SPAN) - 2 and int(level[airborne].max()) < 1 << 20
+    return half, usual, grid
 
 
 def swept_pairs_reference(x0, y0, x1, y1, level, airborne, across, radius: float) -> StepPairs:
@@ -259,11 +270,18 @@ class EncounterTracker:
 
     ``counts[name]`` accumulates the encounters started under the tracker's rule and
     ``sampled_counts[name]`` those the samples alone show (equal to ``counts`` when
-    ``continuous=False``). The pairs in conflict at the last sample are kept per threshold as a
-    sorted int64 array of keys ``i * n + j``; :attr:`last_pairs` holds the last step's pairs.
+    ``continuous=False``). :attr:`last_pairs` holds the last step's pairs (computed when asked).
+
+    ``engine="compiled"`` (the default) does a whole step in one compiled pass
+    (:func:`~atnp_sumo.air.conflicts_kernel.track_step`: the swept pairs are decided one at a
+    time, never stored); ``engine="reference"`` does it in numpy over
+    :func:`swept_pairs_reference`, the tests' oracle. Every event and count is the same.
     """
 
-    def __init__(self, thresholds: dict[str, float] | None = None, *, continuous: bool = True):
+    ENGINES = ("compiled", "reference")
+
+    def __init__(self, thresholds: dict[str, float] | None = None, *, continuous: bool = True,
+                 engine: str = "compiled"):
         thresholds = dict(DEFAULT_THRESHOLDS if thresholds is None else thresholds)
         if not thresholds:
             raise ValueError("thresholds must name at least one distance")
@@ -272,33 +290,60 @@ class EncounterTracker:
                 raise ValueError(f"threshold names must be non-empty strings, got {name!r}")
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"threshold {name!r} must be finite and > 0, got {value!r}")
+        if engine not in self.ENGINES:
+            raise ValueError(f"engine must be one of {self.ENGINES}, got {engine!r}")
         self.thresholds = {name: float(value) for name, value in thresholds.items()}
         self.continuous = bool(continuous)
+        self.engine = engine
         self.counts = {name: 0 for name in self.thresholds}
         self.sampled_counts = {name: 0 for name in self.thresholds}
         self._radius = max(self.thresholds.values())
+        self._threshold_array = np.array(list(self.thresholds.values()), np.float64)
         self.reset()
 
     def reset(self) -> None:
         """Forget the pairs in conflict, the last sample and the fleet size (counts are kept)."""
+        # The pairs in conflict at the last sample, as keys i * n + j: the reference keeps one
+        # sorted array per threshold, the compiled engine one array grouped by row i (any
+        # order within a row), threshold k's keys in _ptr[k]:_ptr[k + 1].
         self._active = {name: np.empty(0, np.int64) for name in self.thresholds}
+        self._keys = np.empty(0, np.int64)
+        self._ptr = np.zeros(len(self.thresholds) + 1, np.int64)
         self._n: int | None = None
         self._t: float | None = None
         self._last = None  # (x, y, level, airborne) of the last sample
-        self.last_pairs: StepPairs | None = None
+        self._last_step = None  # swept_pairs' arguments for the last step
+        self._last_pairs: StepPairs | None = None
+
+    @property
+    def last_pairs(self) -> StepPairs | None:
+        """The last step's :class:`StepPairs` (within the largest threshold), or None."""
+        if self._last_pairs is None and self._last_step is not None:
+            sweep = swept_pairs if self.engine == "compiled" else swept_pairs_reference
+            self._last_pairs = sweep(*self._last_step, self._radius)
+        return self._last_pairs
 
     def active_pairs(self, name: str) -> tuple[np.ndarray, np.ndarray]:
-        """``(i, j)`` of the pairs in conflict for threshold ``name`` at the last sample."""
-        keys = self._active[name]
+        """``(i, j)`` of the pairs in conflict for threshold ``name`` at the last sample,
+        sorted."""
+        if self.engine == "compiled":
+            k = list(self.thresholds).index(name)
+            keys = np.sort(self._keys[self._ptr[k]:self._ptr[k + 1]])
+        else:
+            keys = self._active[name]
         if self._n is None:
             return keys.copy(), keys.copy()
         return keys // self._n, keys % self._n
 
-    def update(self, t: float, x, y, level, airborne) -> dict[str, Encounters]:
+    def update(self, t: float, x, y, level, airborne,
+               cooldown: CooldownCounter | None = None) -> dict[str, Encounters]:
         """Take the sample at time ``t`` [s]; return the encounters that start since the last
         sample, per threshold.
 
-        The fleet size must stay the same between samples and ``t`` must increase.
+        The fleet size must stay the same between samples and ``t`` must increase. With
+        ``cooldown``, that counter's check at ``t`` is made on the same pairs (its largest
+        threshold must not exceed the tracker's), as ``cooldown.update`` with the pairs within
+        its largest threshold at ``t`` would make it.
         """
         if not math.isfinite(t):
             raise ValueError(f"t must be finite, got {t!r}")
@@ -308,13 +353,75 @@ class EncounterTracker:
         n = x.size
         if self._n is not None and n != self._n:
             raise ValueError(f"the fleet had {self._n} agents and now has {n}")
+        if cooldown is not None:
+            if cooldown._n is None:
+                raise ValueError("call the cooldown's start() before the first update")
+            if cooldown._n != n:
+                raise ValueError(f"the cooldown counts {cooldown._n} agents, the fleet has {n}")
+            if max(cooldown.thresholds.values()) > self._radius:
+                raise ValueError("the cooldown's thresholds must not exceed the tracker's")
         if self.continuous and self._last is not None:
             x0, y0, level0, airborne0 = self._last
             across = airborne & airborne0 & (level == level0)
         else:
             x0, y0, across = x, y, np.zeros(n, dtype=bool)
-        pairs = swept_pairs(x0, y0, x, y, level, airborne, across, self._radius)
         t0 = self._t if self._t is not None else t
+        if self.engine == "compiled":
+            events = self._update_compiled(t0, t, x0, y0, x, y, level, airborne, across,
+                                           cooldown)
+        else:
+            events = self._update_reference(t0, t, x0, y0, x, y, level, airborne, across,
+                                            cooldown)
+        self._n = n
+        self._t = float(t)
+        self._last = (x.copy(), y.copy(), level.copy(), airborne.copy())
+        if x0 is x:  # no start positions: the segments are the end points
+            x0, y0 = self._last[0], self._last[1]
+        self._last_step = (x0, y0) + self._last + (across,)
+        return events
+
+    def _update_compiled(self, t0, t, x0, y0, x, y, level, airborne, across, cooldown):
+        sx, sy, x1, y1, level, airborne, across = _segments(x0, y0, x, y, level, airborne,
+                                                            across)
+        half, usual, grid = _sweep_grid(sx, sy, x1, y1, level, airborne, self._radius)
+        if cooldown is None:
+            names, cool_names = list(self.thresholds), []
+            cool_thresholds, los_index, cool_radius = np.empty(0), 0, 0.0
+            ground_t = np.zeros(x.size)
+            los_keys, los_t = np.empty(0, np.int64), np.empty(0)
+            reset_s, cooldown_s = 0.0, 0.0
+        else:
+            cool_names = list(cooldown.thresholds)
+            cool_thresholds = np.array([cooldown.thresholds[k] for k in cool_names], np.float64)
+            los_index, cool_radius = cool_names.index(cooldown.los), float(cool_thresholds.max())
+            ground_t = cooldown._ground_t
+            los_keys, los_t = cooldown._grouped_los()
+            reset_s, cooldown_s = cooldown.ground_reset_s, cooldown.cooldown_s
+        (sampled, ev_int, ev_float, self._keys, self._ptr, cool_events, new_los_keys,
+         new_los_t) = track_step(sx, sy, x1, y1, level, airborne, across, half, usual,
+                                 self._radius, grid, self._threshold_array, self.continuous,
+                                 float(t0), float(t), self._keys, self._ptr, cooldown is not None,
+                                 cool_thresholds, los_index, cool_radius, ground_t, los_keys,
+                                 los_t, reset_s, cooldown_s)
+        if cooldown is not None:
+            cooldown._absorb(float(t), cool_events, new_los_keys, new_los_t, airborne)
+        events = {}
+        for k, name in enumerate(self.thresholds):
+            mine = ev_int[:, 0] == k
+            i, j = ev_int[mine, 1], ev_int[mine, 2]
+            when, dist, mx, my = (ev_float[mine, c] for c in range(4))
+            order = np.lexsort((j, i, when))
+            i, j = i[order], j[order]
+            events[name] = Encounters(when[order], i, j, dist[order], level[i], mx[order],
+                                      my[order])
+            self.counts[name] += int(i.size)
+            self.sampled_counts[name] += int(sampled[k])
+        self._last_pairs = None
+        return events
+
+    def _update_reference(self, t0, t, x0, y0, x, y, level, airborne, across, cooldown):
+        n = x.size
+        pairs = swept_pairs_reference(x0, y0, x, y, level, airborne, across, self._radius)
         keys = pairs.i * n + pairs.j  # sorted
         events = {}
         for name, threshold in self.thresholds.items():
@@ -338,10 +445,10 @@ class EncounterTracker:
             events[name] = Encounters(when, i, j, dist, level[i], mx, my)
             self.counts[name] += int(start.size)
             self._active[name] = keys[inside_end]
-        self._n = n
-        self._t = float(t)
-        self._last = (x.copy(), y.copy(), level.copy(), airborne.copy())
-        self.last_pairs = pairs
+        if cooldown is not None:
+            close = pairs.d_end < max(cooldown.thresholds.values())
+            cooldown.update(t, pairs.i[close], pairs.j[close], pairs.d_end[close], airborne)
+        self._last_pairs = pairs
         return events
 
 
@@ -372,7 +479,8 @@ class CooldownCounter:
         self.cooldown_s = float(cooldown_s)
         self.ground_reset_s = float(ground_reset_s)
         self.ordered = {name: 0 for name in self.thresholds}
-        self._keys = np.empty(0, np.int64)  # unordered pair keys a * n + b (a < b), sorted
+        # unordered pair keys a * n + b (a < b) grouped by row a ascending, and their LOS times
+        self._keys = np.empty(0, np.int64)
         self._los_t = np.empty(0, np.float64)
         self._ground_t: np.ndarray | None = None  # last step end each agent was on the ground
         self._n: int | None = None
@@ -401,15 +509,30 @@ class CooldownCounter:
             order = np.argsort(keys, kind="stable")
             i, j, d, keys = i[order], j[order], d[order], keys[order]
         names = list(self.thresholds)
+        los_keys, los_t = self._keys, self._los_t
+        if los_keys.size > 1 and not (los_keys[1:] > los_keys[:-1]).all():
+            # the fused tracker keeps them grouped by row only (see EncounterTracker.update)
+            order = np.argsort(los_keys, kind="stable")
+            los_keys, los_t = los_keys[order], los_t[order]
         # Every reset is symmetric (a LOS sets both orders, a ground reset a row and a column),
         # so both orders of a pair count alike: one unordered check, counted twice.
-        events, self._keys, self._los_t = cooldown_step(
-            float(t), keys, i, j, d, self._ground_t, self._keys, self._los_t,
+        events, los_keys, los_t = cooldown_step(
+            float(t), keys, i, j, d, self._ground_t, los_keys, los_t,
             np.array([self.thresholds[name] for name in names], np.float64),
             names.index(self.los), self.ground_reset_s, self.cooldown_s)
-        for k, name in enumerate(names):
+        self._absorb(float(t), events, los_keys, los_t, airborne)
+
+    def _grouped_los(self) -> tuple[np.ndarray, np.ndarray]:
+        """The pairs' LOS times: keys ``a * n + b`` grouped by row ``a`` ascending, times."""
+        return self._keys, self._los_t
+
+    def _absorb(self, t, events, los_keys, los_t, airborne) -> None:
+        """Keep the outcome of one check at ``t``: its unordered events per threshold, the
+        pairs' LOS times after it, and the agents on the ground at ``t``."""
+        for k, name in enumerate(self.thresholds):
             self.ordered[name] += 2 * int(events[k])
-        self._ground_t[~airborne] = float(t)
+        self._keys, self._los_t = los_keys, los_t
+        self._ground_t[~np.asarray(airborne, dtype=bool)] = float(t)
 
 
 def _check_fleet(x, y, level, airborne):

@@ -262,3 +262,272 @@ def cooldown_step(t, keys, i, j, d, ground_t, los_keys, los_t, thresholds, los_i
             out_t[count] = t
             count += 1
     return events, out_keys[:count], out_t[:count]
+
+
+@njit(cache=True)
+def _grown(buffer, needed):
+    """``buffer`` with room for ``needed`` rows (doubled as often as it takes)."""
+    if needed <= buffer.shape[0]:
+        return buffer
+    size = max(buffer.shape[0], 16)
+    while size < needed:
+        size *= 2
+    out = np.empty((size,) + buffer.shape[1:], buffer.dtype)
+    out[:buffer.shape[0]] = buffer
+    return out
+
+
+@njit(cache=True)
+def _wider(buffer, needed):
+    """The 2-D ``buffer`` with room for ``needed`` columns (doubled as often as it takes)."""
+    if needed <= buffer.shape[1]:
+        return buffer
+    size = max(buffer.shape[1], 16)
+    while size < needed:
+        size *= 2
+    out = np.empty((buffer.shape[0], size), buffer.dtype)
+    out[:, :buffer.shape[1]] = buffer
+    return out
+
+
+@njit(cache=True)
+def _level_grid(mx, my, level, flying, cell):
+    """The occupied cells of the flying agents' midpoints and, per cell, the member ranges of
+    its 9 neighbours: ``(members, cell_of, near_lo, near_hi)``."""
+    n = mx.size
+    m = flying.size
+    keys = np.empty(m, np.int64)
+    cxs = np.empty(n, np.int64)
+    cys = np.empty(n, np.int64)
+    for q in range(m):
+        a = flying[q]
+        cxs[a] = np.int64(math.floor(mx[a] / cell))
+        cys[a] = np.int64(math.floor(my[a] / cell))
+        keys[q] = _cell_key(level[a], cxs[a], cys[a])
+    order = np.argsort(keys, kind="mergesort")
+    sorted_keys = keys[order]
+    members = flying[order]
+    starts = np.flatnonzero(np.concatenate((np.ones(min(m, 1), np.bool_),
+                                            sorted_keys[1:] != sorted_keys[:-1])))
+    cells = starts.size
+    cell_keys = sorted_keys[starts]
+    cell_of = np.empty(n, np.int64)
+    for c in range(cells):
+        stop = starts[c + 1] if c + 1 < cells else m
+        for r in range(starts[c], stop):
+            cell_of[members[r]] = c
+    near_lo = np.zeros((cells, 9), np.int64)
+    near_hi = np.zeros((cells, 9), np.int64)
+    for c in range(cells):
+        a = members[starts[c]]
+        w = 0
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                key = _cell_key(level[a], cxs[a] + dx, cys[a] + dy)
+                u = _lower_bound(cell_keys, key)
+                if u < cells and cell_keys[u] == key:
+                    near_lo[c, w] = starts[u]
+                    near_hi[c, w] = starts[u + 1] if u + 1 < cells else m
+                w += 1
+    return members, cell_of, near_lo, near_hi
+
+
+@njit(cache=True)
+def track_step(sx, sy, x1, y1, level, airborne, across, half, usual, radius, grid,
+               thresholds, continuous, t0, t, active_keys, active_ptr,
+               cool, cool_thresholds, cool_los, cool_radius, ground_t, los_keys, los_t,
+               ground_reset_s, cooldown_s):
+    """One step of :class:`~atnp_sumo.air.conflicts.EncounterTracker` and, when ``cool``, of
+    :class:`~atnp_sumo.air.conflicts.CooldownCounter`, fused: the swept pairs of
+    :func:`swept_candidates_and_geometry` (the same candidates, the same arithmetic) are
+    decided one at a time and never stored.
+
+    Per-pair state is kept as keys ``i * n + j`` (``i < j``) grouped by row ``i`` ascending, in
+    any order within a row: the old active pairs per threshold (``active_keys``, threshold
+    ``k``'s in ``active_ptr[k]:active_ptr[k + 1]``) and the pairs' LOS times of the cooldown
+    rule (``los_keys``, ``los_t``). A row's old entries are marked in per-agent arrays, so each
+    candidate's lookup is one comparison. ``grid`` False checks every pair of a level (for
+    coordinates beyond the grid's keys).
+
+    Returns ``(sampled, ev_int, ev_float, new_active, new_ptr, cool_events, new_los_keys,
+    new_los_t)``: the encounters the samples show per threshold; the encounters that start, as
+    rows ``(threshold, i, j)`` and ``(t, distance, x, y)``, unsorted; the new active pairs in
+    the same layout; the cooldown rule's (unordered) events per threshold and its LOS times.
+    """
+    n = sx.size
+    nt = thresholds.size
+    mx = (sx + x1) / 2.0
+    my = (sy + y1) / 2.0
+    flying = np.flatnonzero(airborne)
+    is_long = np.zeros(n, np.bool_)
+    if grid:
+        for a in flying:
+            is_long[a] = half[a] > usual
+        cell = (radius + 2.0 * usual) * (1.0 + 1e-9) + 1e-6
+        members, cell_of, near_lo, near_hi = _level_grid(mx, my, level, flying, cell)
+    else:
+        is_long[flying] = True
+        members = flying
+        cell_of = np.zeros(n, np.int64)
+        near_lo = np.zeros((0, 9), np.int64)
+        near_hi = np.zeros((0, 9), np.int64)
+    longs = flying[is_long[flying]]
+    neighbours = np.empty(max(flying.size, 1), np.int64)
+
+    mark = np.full((nt, n), -1, np.int64)  # mark[k, b] == a: (a, b) was active for k
+    los_mark = np.full(n, -1, np.int64)  # los_mark[b] == a: (a, b) has a LOS time, at los_pos
+    los_pos = np.zeros(n, np.int64)
+    renewed = np.zeros(los_keys.size, np.bool_)
+    read = active_ptr[:nt].copy()
+    sampled = np.zeros(nt, np.int64)
+    cool_events = np.zeros(cool_thresholds.size, np.int64)
+    new_active = np.empty((nt, max(16, (active_ptr[nt] - active_ptr[0]) // max(nt, 1) + 16)),
+                          np.int64)
+    new_count = np.zeros(nt, np.int64)
+    ev_int = np.empty((64, 3), np.int64)
+    ev_float = np.empty((64, 4))
+    events = 0
+    out_los_keys = np.empty(los_keys.size + 64, np.int64)
+    out_los_t = np.empty(los_keys.size + 64)
+    kept = 0
+    tol = 1e-9 * max(1.0, abs(t))
+    p_los = 0
+    span = t - t0
+    for a in range(n):
+        row_lo = np.int64(a) * n
+        row_hi = row_lo + n
+        for k in range(nt):
+            p = read[k]
+            stop = active_ptr[k + 1]
+            while p < stop and active_keys[p] < row_hi:
+                mark[k, active_keys[p] - row_lo] = a
+                p += 1
+            read[k] = p
+        los_start = p_los
+        while p_los < los_keys.size and los_keys[p_los] < row_hi:
+            b = los_keys[p_los] - row_lo
+            los_mark[b] = a
+            los_pos[b] = p_los
+            p_los += 1
+        los_stop = p_los
+        if airborne[a]:
+            # the candidates b > a: as swept_candidates_and_geometry finds them
+            found = 0
+            if is_long[a]:
+                for b in flying:
+                    if b <= a or level[b] != level[a]:
+                        continue
+                    reach = (radius + half[a] + half[b]) * (1.0 + 1e-9) + 1e-6
+                    if math.hypot(mx[b] - mx[a], my[b] - my[a]) < reach:
+                        neighbours[found] = b
+                        found += 1
+            else:
+                c = cell_of[a]
+                for w in range(9):
+                    for r in range(near_lo[c, w], near_hi[c, w]):
+                        b = members[r]
+                        if b <= a or is_long[b]:
+                            continue
+                        neighbours[found] = b
+                        found += 1
+                for b in longs:
+                    if b <= a or level[b] != level[a]:
+                        continue
+                    reach = (radius + half[a] + half[b]) * (1.0 + 1e-9) + 1e-6
+                    if math.hypot(mx[b] - mx[a], my[b] - my[a]) < reach:
+                        neighbours[found] = b
+                        found += 1
+            if found:
+                new_active = _wider(new_active, new_count.max() + found)
+                ev_int = _grown(ev_int, events + nt * found)
+                ev_float = _grown(ev_float, events + nt * found)
+            if cool and kept + found > out_los_keys.size:
+                out_los_keys = _grown(out_los_keys, kept + found + (los_stop - los_start))
+                out_los_t = _grown(out_los_t, kept + found + (los_stop - los_start))
+            for q in range(found):
+                b = neighbours[q]
+                # the exact test, in the reference's arithmetic
+                rx = sx[b] - sx[a]
+                ry = sy[b] - sy[a]
+                dvx = (x1[b] - sx[b]) - (x1[a] - sx[a])
+                dvy = (y1[b] - sy[b]) - (y1[a] - sy[a])
+                a2 = dvx * dvx + dvy * dvy
+                if a2 > 0.0:
+                    s = -(rx * dvx + ry * dvy) / a2
+                    s = min(max(s, 0.0), 1.0)
+                else:
+                    s = 1.0
+                end = np.hypot(x1[b] - x1[a], y1[b] - y1[a])
+                closest = np.hypot(rx + s * dvx, ry + s * dvy)
+                both = across[a] and across[b]
+                if not both or end <= closest:
+                    closest = end
+                    s = 1.0
+                if not closest < radius:
+                    continue
+                key = row_lo + b
+                for k in range(nt):
+                    threshold = thresholds[k]
+                    was = mark[k, b] == a
+                    inside_end = end < threshold
+                    if inside_end and not was:
+                        sampled[k] += 1
+                    if continuous:
+                        start = closest < threshold and not (was and both)
+                    else:
+                        start = inside_end and not was
+                    if start:
+                        ev_int[events, 0] = k
+                        ev_int[events, 1] = a
+                        ev_int[events, 2] = b
+                        if continuous:
+                            ev_float[events, 0] = t0 + s * span
+                            ev_float[events, 1] = closest
+                            px_a = sx[a] + s * (x1[a] - sx[a])
+                            py_a = sy[a] + s * (y1[a] - sy[a])
+                            px_b = sx[b] + s * (x1[b] - sx[b])
+                            py_b = sy[b] + s * (y1[b] - sy[b])
+                            ev_float[events, 2] = (px_a + px_b) / 2.0
+                            ev_float[events, 3] = (py_a + py_b) / 2.0
+                        else:
+                            ev_float[events, 0] = t
+                            ev_float[events, 1] = end
+                            ev_float[events, 2] = (x1[a] + x1[b]) / 2.0
+                            ev_float[events, 3] = (y1[a] + y1[b]) / 2.0
+                        events += 1
+                    if inside_end:
+                        new_active[k, new_count[k]] = key
+                        new_count[k] += 1
+                if cool and end < cool_radius:
+                    g = max(ground_t[a], ground_t[b])
+                    left = g + ground_reset_s - t
+                    has = los_mark[b] == a
+                    if has and los_t[los_pos[b]] > g:
+                        left = los_t[los_pos[b]] + cooldown_s - t
+                    if left <= tol:
+                        for k in range(cool_thresholds.size):
+                            if end < cool_thresholds[k]:
+                                cool_events[k] += 1
+                        if end < cool_thresholds[cool_los]:
+                            out_los_keys[kept] = key
+                            out_los_t[kept] = t
+                            kept += 1
+                            if has:
+                                renewed[los_pos[b]] = True
+        # the row's LOS times that were not renewed and have not run out
+        if kept + (los_stop - los_start) > out_los_keys.size:
+            out_los_keys = _grown(out_los_keys, kept + los_stop - los_start)
+            out_los_t = _grown(out_los_t, kept + los_stop - los_start)
+        for p in range(los_start, los_stop):
+            if not renewed[p] and los_t[p] + cooldown_s - t > 0:
+                out_los_keys[kept] = los_keys[p]
+                out_los_t[kept] = los_t[p]
+                kept += 1
+    new_ptr = np.zeros(nt + 1, np.int64)
+    for k in range(nt):
+        new_ptr[k + 1] = new_ptr[k] + new_count[k]
+    flat = np.empty(new_ptr[nt], np.int64)
+    for k in range(nt):
+        flat[new_ptr[k]:new_ptr[k + 1]] = new_active[k, :new_count[k]]
+    return (sampled, ev_int[:events], ev_float[:events], flat, new_ptr, cool_events,
+            out_los_keys[:kept], out_los_t[:kept])
