@@ -3,10 +3,13 @@
 The case the city-scale runs are dominated by: ``--agents`` aircraft over ``--vertiports``
 vertiports of a 120 km square, every vertiport's aircraft leaving together and flying in
 formation (the greedy baseline at 10,000 / 100 tracks about 600,000 pairs a step). Each step
-does what the simulator does: ``EncounterTracker.update`` (continuous time, LOS and NMAC) and
-the authors' ``CooldownCounter.update`` on the pairs within LOS at the step's end. The same
-samples are tracked with the compiled sweep and with ``swept_pairs_reference`` (numpy and one
-cKDTree per level); the counts are checked equal and the ms per step and their ratio printed.
+does what the simulator does: ``EncounterTracker.update`` (continuous time, LOS and NMAC) with
+the authors' ``CooldownCounter`` checked on the same pairs. The same samples are tracked with
+the compiled engine (one fused pass, :func:`atnp_sumo.air.conflicts_kernel.track_step`) and the
+reference engine (numpy over ``swept_pairs_reference``, one cKDTree per level); the counts are
+checked equal and the ms per step and their ratio printed. The times are the process's CPU
+time (``time.process_time``): on a shared machine the wall clock also counts the time the
+process waits for a core.
 
     python -m bench.bench_tracker [--agents 1000 10000] [--vertiports 20 100] [--steps 20]
 """
@@ -18,8 +21,7 @@ import time
 
 import numpy as np
 
-from atnp_sumo.air import conflicts
-from atnp_sumo.air.conflicts import LOS_M, CooldownCounter, EncounterTracker
+from atnp_sumo.air.conflicts import CooldownCounter, EncounterTracker
 
 
 def formation_samples(n, ports, steps, rng, side=120_000.0, spread=600.0):
@@ -35,25 +37,15 @@ def formation_samples(n, ports, steps, rng, side=120_000.0, spread=600.0):
     return samples
 
 
-def track(samples, n):
-    tracker, counter = EncounterTracker(), CooldownCounter()
+def track(samples, n, engine):
+    tracker, counter = EncounterTracker(engine=engine), CooldownCounter()
     counter.start(0.0, n)
-    sweep = cool = 0.0
-    pairs = 0
+    start = time.process_time()
     for t, x, y, level, airborne in samples:
-        t0 = time.perf_counter()
-        tracker.update(t, x, y, level, airborne)
-        t1 = time.perf_counter()
-        found = tracker.last_pairs
-        close = found.d_end < LOS_M
-        counter.update(t, found.i[close], found.j[close], found.d_end[close], airborne)
-        t2 = time.perf_counter()
-        sweep += t1 - t0
-        cool += t2 - t1
-        pairs += len(found.i)
-    steps = len(samples)
-    return (tracker.counts, counter.counts), sweep / steps * 1e3, cool / steps * 1e3, \
-        pairs // steps
+        tracker.update(t, x, y, level, airborne, cooldown=counter)
+    per_step = (time.process_time() - start) / len(samples) * 1e3
+    pairs = len(tracker.last_pairs.i)  # the last step's, outside the timing
+    return (tracker.counts, tracker.sampled_counts, counter.counts), per_step, pairs
 
 
 def main(argv=None) -> int:
@@ -64,22 +56,17 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args(argv)
     warm = formation_samples(200, 4, 3, np.random.default_rng(0))
-    track(warm, 200)  # compile once, outside the timings
-    print("| agents / vertiports | pairs a step | tracker, compiled | tracker, reference | "
-          "ratio | cooldown rule |")
-    print("| --- | --- | --- | --- | --- | --- |")
-    reference = conflicts.swept_pairs_reference
-    compiled = conflicts.swept_pairs
+    for engine in EncounterTracker.ENGINES:  # compile once, outside the timings
+        track(warm, 200, engine)
+    print("| agents / vertiports | pairs a step | compiled (fused) | reference | ratio |")
+    print("| --- | --- | --- | --- | --- |")
     for n, ports in zip(args.agents, args.vertiports, strict=True):
         samples = formation_samples(n, ports, args.steps, np.random.default_rng(args.seed))
-        conflicts.swept_pairs = compiled
-        got, fast, cool, pairs = track(samples, n)
-        conflicts.swept_pairs = reference
-        want, slow, _, _ = track(samples, n)
-        conflicts.swept_pairs = compiled
+        got, fast, pairs = track(samples, n, "compiled")
+        want, slow, _ = track(samples, n, "reference")
         assert got == want, (got, want)
         print(f"| {n:,} / {ports} | {pairs:,} | {fast:.1f} ms | {slow:.1f} ms | "
-              f"{slow / fast:.1f}x | {cool:.1f} ms |")
+              f"{slow / fast:.1f}x |", flush=True)
     return 0
 
 

@@ -385,7 +385,6 @@ class EncounterTracker:
                                                             across)
         half, usual, grid = _sweep_grid(sx, sy, x1, y1, level, airborne, self._radius)
         if cooldown is None:
-            names, cool_names = list(self.thresholds), []
             cool_thresholds, los_index, cool_radius = np.empty(0), 0, 0.0
             ground_t = np.zeros(x.size)
             los_keys, los_t = np.empty(0, np.int64), np.empty(0)

@@ -264,6 +264,68 @@ def cooldown_step(t, keys, i, j, d, ground_t, los_keys, los_t, thresholds, los_i
     return events, out_keys[:count], out_t[:count]
 
 
+# Squares of distances within this relative margin of each other are decided by np.hypot: the
+# square's rounding (a few units in the last place) is far inside it.
+_MARGIN = 1e-12
+
+
+@njit(cache=True, inline="always")
+def _below(square, u, v, limit):
+    """``np.hypot(u, v) < limit``, given ``square = u * u + v * v``: the square decides unless it
+    is within the margin of the limit's (rare, so the branch is predictable)."""
+    bound = limit * limit
+    if abs(square - bound) <= bound * _MARGIN:
+        return np.hypot(u, v) < limit
+    return square < bound
+
+
+@njit(cache=True, inline="always")
+def _geometry(sx, sy, x1, y1, a, b):
+    """The pair's closest approach over the step as the reference computes it: the separation
+    at the start ``(rx, ry)``, at the end ``(ex, ey)``, at the closest approach ``(cx, cy)``,
+    and its step fraction ``s``."""
+    rx = sx[b] - sx[a]
+    ry = sy[b] - sy[a]
+    dvx = (x1[b] - sx[b]) - (x1[a] - sx[a])
+    dvy = (y1[b] - sy[b]) - (y1[a] - sy[a])
+    a2 = dvx * dvx + dvy * dvy
+    if a2 > 0.0:
+        s = -(rx * dvx + ry * dvy) / a2
+        s = min(max(s, 0.0), 1.0)
+    else:
+        s = 1.0
+    return rx, ry, x1[b] - x1[a], y1[b] - y1[a], rx + s * dvx, ry + s * dvy, s
+
+
+@njit(cache=True)
+def _event(ev_int, ev_float, e, k, a, b, sx, sy, x1, y1, both, continuous, t0, t):
+    """Row ``e`` of the events: threshold ``k``'s encounter of ``(a, b)``, dated, placed and
+    measured as the reference does (the closest approach, or the end when no closer)."""
+    _, _, ex, ey, cx, cy, s = _geometry(sx, sy, x1, y1, a, b)
+    ev_int[e, 0] = k
+    ev_int[e, 1] = a
+    ev_int[e, 2] = b
+    end = np.hypot(ex, ey)
+    if continuous:
+        closest = np.hypot(cx, cy)
+        if not both or end <= closest:
+            closest = end
+            s = 1.0
+        ev_float[e, 0] = t0 + s * (t - t0)
+        ev_float[e, 1] = closest
+        px_a = sx[a] + s * (x1[a] - sx[a])
+        py_a = sy[a] + s * (y1[a] - sy[a])
+        px_b = sx[b] + s * (x1[b] - sx[b])
+        py_b = sy[b] + s * (y1[b] - sy[b])
+        ev_float[e, 2] = (px_a + px_b) / 2.0
+        ev_float[e, 3] = (py_a + py_b) / 2.0
+    else:
+        ev_float[e, 0] = t
+        ev_float[e, 1] = end
+        ev_float[e, 2] = (x1[a] + x1[b]) / 2.0
+        ev_float[e, 3] = (y1[a] + y1[b]) / 2.0
+
+
 @njit(cache=True)
 def _grown(buffer, needed):
     """``buffer`` with room for ``needed`` rows (doubled as often as it takes)."""
@@ -377,7 +439,12 @@ def track_step(sx, sy, x1, y1, level, airborne, across, half, usual, radius, gri
     mark = np.full((nt, n), -1, np.int64)  # mark[k, b] == a: (a, b) was active for k
     los_mark = np.full(n, -1, np.int64)  # los_mark[b] == a: (a, b) has a LOS time, at los_pos
     los_pos = np.zeros(n, np.int64)
-    renewed = np.zeros(los_keys.size, np.bool_)
+    renewed = np.zeros(los_keys.size + 1, np.bool_)  # the last: for pairs without a LOS time
+    los_padded = np.concatenate((los_t, np.full(1, -np.inf)))
+    passing = np.empty(max(flying.size, 1), np.int64)
+    passing_flags = np.empty(max(flying.size, 1), np.int64)
+    both_bit = 2 * nt
+    cool_bit = 2 * nt + 1
     read = active_ptr[:nt].copy()
     sampled = np.zeros(nt, np.int64)
     cool_events = np.zeros(cool_thresholds.size, np.int64)
@@ -392,7 +459,6 @@ def track_step(sx, sy, x1, y1, level, airborne, across, half, usual, radius, gri
     kept = 0
     tol = 1e-9 * max(1.0, abs(t))
     p_los = 0
-    span = t - t0
     for a in range(n):
         row_lo = np.int64(a) * n
         row_hi = row_lo + n
@@ -424,12 +490,13 @@ def track_step(sx, sy, x1, y1, level, airborne, across, half, usual, radius, gri
             else:
                 c = cell_of[a]
                 for w in range(9):
-                    for r in range(near_lo[c, w], near_hi[c, w]):
+                    lo, hi = near_lo[c, w], near_hi[c, w]
+                    # a cell's members ascend: start past a
+                    first = lo + _lower_bound(members[lo:hi], a + 1)
+                    for r in range(first, hi):
                         b = members[r]
-                        if b <= a or is_long[b]:
-                            continue
                         neighbours[found] = b
-                        found += 1
+                        found += not is_long[b]
                 for b in longs:
                     if b <= a or level[b] != level[a]:
                         continue
@@ -444,76 +511,67 @@ def track_step(sx, sy, x1, y1, level, airborne, across, half, usual, radius, gri
             if cool and kept + found > out_los_keys.size:
                 out_los_keys = _grown(out_los_keys, kept + found + (los_stop - los_start))
                 out_los_t = _grown(out_los_t, kept + found + (los_stop - los_start))
+            # Pass 1, without branches on the data (a mispredicted branch per candidate costs
+            # more than its arithmetic): the exact test of every candidate as bits, the pairs
+            # within the radius compacted into passing / flags.
+            passed = 0
             for q in range(found):
                 b = neighbours[q]
-                # the exact test, in the reference's arithmetic
-                rx = sx[b] - sx[a]
-                ry = sy[b] - sy[a]
-                dvx = (x1[b] - sx[b]) - (x1[a] - sx[a])
-                dvy = (y1[b] - sy[b]) - (y1[a] - sy[a])
-                a2 = dvx * dvx + dvy * dvy
-                if a2 > 0.0:
-                    s = -(rx * dvx + ry * dvy) / a2
-                    s = min(max(s, 0.0), 1.0)
-                else:
-                    s = 1.0
-                end = np.hypot(x1[b] - x1[a], y1[b] - y1[a])
-                closest = np.hypot(rx + s * dvx, ry + s * dvy)
-                both = across[a] and across[b]
-                if not both or end <= closest:
-                    closest = end
-                    s = 1.0
-                if not closest < radius:
-                    continue
-                key = row_lo + b
+                rx, ry, ex, ey, cx, cy, s = _geometry(sx, sy, x1, y1, a, b)
+                e2 = ex * ex + ey * ey
+                c2 = cx * cx + cy * cy
+                both = across[a] & across[b]
+                # The reference's d_min is the smaller of two distances (the closest
+                # approach's, or the end's when it is no larger or the pair is not across), so
+                # "d_min < limit" is "either is"; which one it is matters only for an event.
+                flags = np.int64(both) << both_bit
                 for k in range(nt):
-                    threshold = thresholds[k]
-                    was = mark[k, b] == a
-                    inside_end = end < threshold
-                    if inside_end and not was:
-                        sampled[k] += 1
+                    inside_end = _below(e2, ex, ey, thresholds[k])
+                    inside_min = inside_end | (both & _below(c2, cx, cy, thresholds[k]))
+                    flags |= (np.int64(inside_end) << k) | (np.int64(inside_min) << (nt + k))
+                for k in range(cool_thresholds.size):
+                    flags |= np.int64(_below(e2, ex, ey, cool_thresholds[k])) << (cool_bit + k)
+                inside = _below(e2, ex, ey, radius) | (both & _below(c2, cx, cy, radius))
+                passing[passed] = b
+                passing_flags[passed] = flags
+                passed += inside
+            # Pass 2: the bookkeeping of the pairs within the radius.
+            for q in range(passed):
+                b = passing[q]
+                flags = passing_flags[q]
+                key = row_lo + b
+                both = (flags >> both_bit) & 1
+                for k in range(nt):
+                    was = np.int64(mark[k, b] == a)
+                    inside_end = (flags >> k) & 1
+                    sampled[k] += inside_end & (1 - was)
                     if continuous:
-                        start = closest < threshold and not (was and both)
+                        # inside at the start and still on the level: the same encounter goes on
+                        start = ((flags >> (nt + k)) & 1) & (1 - (was & both))
                     else:
-                        start = inside_end and not was
+                        start = inside_end & (1 - was)
                     if start:
-                        ev_int[events, 0] = k
-                        ev_int[events, 1] = a
-                        ev_int[events, 2] = b
-                        if continuous:
-                            ev_float[events, 0] = t0 + s * span
-                            ev_float[events, 1] = closest
-                            px_a = sx[a] + s * (x1[a] - sx[a])
-                            py_a = sy[a] + s * (y1[a] - sy[a])
-                            px_b = sx[b] + s * (x1[b] - sx[b])
-                            py_b = sy[b] + s * (y1[b] - sy[b])
-                            ev_float[events, 2] = (px_a + px_b) / 2.0
-                            ev_float[events, 3] = (py_a + py_b) / 2.0
-                        else:
-                            ev_float[events, 0] = t
-                            ev_float[events, 1] = end
-                            ev_float[events, 2] = (x1[a] + x1[b]) / 2.0
-                            ev_float[events, 3] = (y1[a] + y1[b]) / 2.0
+                        _event(ev_int, ev_float, events, k, a, b, sx, sy, x1, y1, both,
+                               continuous, t0, t)
                         events += 1
-                    if inside_end:
-                        new_active[k, new_count[k]] = key
-                        new_count[k] += 1
-                if cool and end < cool_radius:
+                    # written always, kept when inside
+                    new_active[k, new_count[k]] = key
+                    new_count[k] += inside_end
+                if cool and (flags >> cool_bit) != 0:
+                    # the authors' rule as cooldown_step checks it (see there)
                     g = max(ground_t[a], ground_t[b])
-                    left = g + ground_reset_s - t
                     has = los_mark[b] == a
-                    if has and los_t[los_pos[b]] > g:
-                        left = los_t[los_pos[b]] + cooldown_s - t
-                    if left <= tol:
-                        for k in range(cool_thresholds.size):
-                            if end < cool_thresholds[k]:
-                                cool_events[k] += 1
-                        if end < cool_thresholds[cool_los]:
-                            out_los_keys[kept] = key
-                            out_los_t[kept] = t
-                            kept += 1
-                            if has:
-                                renewed[los_pos[b]] = True
+                    at = los_pos[b] if has else los_t.size
+                    last = los_padded[at]
+                    left = last + cooldown_s - t if last > g else g + ground_reset_s - t
+                    due = np.int64(left <= tol)
+                    for k in range(cool_thresholds.size):
+                        cool_events[k] += due & ((flags >> (cool_bit + k)) & 1)
+                    fresh = due & ((flags >> (cool_bit + cool_los)) & 1)
+                    out_los_keys[kept] = key
+                    out_los_t[kept] = t
+                    kept += fresh
+                    renewed[at] |= fresh != 0
         # the row's LOS times that were not renewed and have not run out
         if kept + (los_stop - los_start) > out_los_keys.size:
             out_los_keys = _grown(out_los_keys, kept + los_stop - los_start)
