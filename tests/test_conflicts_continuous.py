@@ -403,28 +403,120 @@ def test_numbas_hypot_is_numpys():
     np.testing.assert_array_equal(hypots(a, b), np.hypot(a, b))
 
 
-def test_the_tracker_counts_with_the_reference_sweep(monkeypatch):
-    # A whole tracked sequence, compiled and reference: the same events, the same counts.
-    from atnp_sumo.air import conflicts
+def uneven_traffic(rng, n, steps, levels, side, jumps=True):
+    """:func:`random_traffic` on an uneven clock (5 to 25 s steps), the fleet on the ground at
+    the start, and (``jumps``) a few agents jumping kilometres between two samples (long
+    segments, which the compiled engine checks against their whole level)."""
+    samples = random_traffic(rng, n=n, steps=steps, levels=levels, side=side)
+    times = np.cumsum(rng.choice([5.0, 10.0, 15.0, 25.0], len(samples)))
+    out = []
+    for k, (t, (_, x, y, level, airborne)) in enumerate(zip(times, samples, strict=True)):
+        x, y = x.copy(), y.copy()
+        if jumps and k % 7 == 3:
+            jumper = rng.choice(n, size=max(1, n // 60), replace=False)
+            x[jumper] += rng.uniform(-3 * side, 3 * side, jumper.size)
+        out.append((float(t), x, y, level, np.zeros(n, bool) if k == 0 else airborne))
+    return out
 
-    rng = np.random.default_rng(12)
-    samples = random_traffic(rng, n=120, steps=30, levels=2, side=7000.0)
 
-    def track():
-        tracker, counter = EncounterTracker(), CooldownCounter()
-        counter.start(0.0, 120)
-        events = []
-        for t, x, y, level, airborne in samples:
-            found = tracker.update(t, x, y, level, airborne)
-            pairs = tracker.last_pairs
-            close = pairs.d_end < LOS_M
-            counter.update(t, pairs.i[close], pairs.j[close], pairs.d_end[close], airborne)
-            events.append({name: (e.t.tolist(), e.i.tolist(), e.j.tolist(), e.distance.tolist())
-                           for name, e in found.items()})
-        return tracker.counts, tracker.sampled_counts, counter.counts, events
+def track_with(engine, samples, continuous=True):
+    n = len(samples[0][1])
+    tracker = EncounterTracker(continuous=continuous, engine=engine)
+    counter = CooldownCounter()
+    counter.start(samples[0][0], n)
+    events, active = [], []
+    for t, x, y, level, airborne in samples:
+        found = tracker.update(t, x, y, level, airborne, cooldown=counter)
+        events.append({name: tuple(getattr(e, f).tolist() for f in
+                                   ("t", "i", "j", "distance", "level", "x", "y"))
+                       for name, e in found.items()})
+        active.append({name: tuple(a.tolist() for a in tracker.active_pairs(name))
+                       for name in tracker.thresholds})
+    return tracker, counter, events, active
 
-    compiled = track()
-    monkeypatch.setattr(conflicts, "swept_pairs", conflicts.swept_pairs_reference)
-    reference = track()
-    assert compiled == reference
-    assert compiled[0]["los"] > 10
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4, 5])
+@pytest.mark.parametrize("continuous", [True, False])
+def test_the_fused_tracker_is_the_reference_event_for_event(seed, continuous):
+    # Random fleets that land and take off, on an uneven clock, over one to six levels, with
+    # jumps: every event (time, pair, distance, level, place), every set of active pairs and
+    # every count (sampled and cooldown too) is the numpy reference's, bit for bit.
+    rng = np.random.default_rng(seed)
+    n = [12, 40, 90, 150, 260, 400][seed]
+    levels = [1, 2, 3, 4, 6, 2][seed]
+    side = [2500.0, 4000.0, 6000.0, 7000.0, 9000.0, 9000.0][seed]
+    samples = uneven_traffic(rng, n, 35, levels, side)
+    fused, fused_cool, fused_events, fused_active = track_with("compiled", samples, continuous)
+    ref, ref_cool, ref_events, ref_active = track_with("reference", samples, continuous)
+    assert fused_events == ref_events
+    assert fused_active == ref_active
+    assert fused.counts == ref.counts and fused.sampled_counts == ref.sampled_counts
+    assert fused_cool.counts == ref_cool.counts
+    assert ref.counts["los"] > 0 and ref_cool.counts["los"] > 0
+    _assert_same_pairs(fused.last_pairs, ref.last_pairs)
+    # the cooldown count is the authors' rule written out
+    assert fused_cool.counts == dense_cooldown(samples, DEFAULT_THRESHOLDS)
+
+
+def test_the_fused_tracker_in_a_formation():
+    # 200 aircraft leaving two vertiports together: nearly every candidate is a pair
+    rng = np.random.default_rng(3)
+    n = 200
+    x, y = rng.normal(0, 300, n), rng.normal(0, 300, n)
+    x[n // 2:] += 1500.0
+    heading = rng.choice([0.3, 2.0], n) + rng.normal(0, 0.02, n)
+    samples = []
+    for k in range(12):
+        samples.append((10.0 * k, x.copy(), y.copy(), np.zeros(n, np.int64),
+                        np.ones(n, bool) if k else np.zeros(n, bool)))
+        x, y = x + 900 * np.cos(heading), y + 900 * np.sin(heading)
+    fused = track_with("compiled", samples)
+    ref = track_with("reference", samples)
+    assert fused[2:] == ref[2:]
+    assert fused[0].counts == ref[0].counts and fused[1].counts == ref[1].counts
+    assert len(ref[0].last_pairs.i) > 1000
+
+
+def test_the_fused_tracker_falls_back_beyond_its_grid():
+    x = np.array([0.0, 500.0, 5e12, 5e12 + 100.0])
+    y = np.zeros(4)
+    level, airborne = np.zeros(4, np.int64), np.ones(4, bool)
+    samples = [(0.0, x, y, level, airborne), (10.0, x + 1.0, y, level, airborne)]
+    fused, ref = track_with("compiled", samples), track_with("reference", samples)
+    assert fused[2:] == ref[2:]
+    assert fused[0].counts == {"los": 2, "nmac": 1}  # 500 m and 100 m apart
+
+
+def test_the_fused_tracker_with_the_standalone_cooldown():
+    # The counter checked by the tracker on some steps and on its own on others: one state.
+    rng = np.random.default_rng(6)
+    samples = uneven_traffic(rng, 60, 30, 2, 3000.0, jumps=False)
+    n = 60
+    tracker, counter = EncounterTracker(), CooldownCounter()
+    counter.start(samples[0][0], n)
+    for k, (t, x, y, level, airborne) in enumerate(samples):
+        if k % 3:
+            tracker.update(t, x, y, level, airborne, cooldown=counter)
+        else:
+            tracker.update(t, x, y, level, airborne)
+            i, j, d = close_pairs(x, y, level, airborne, LOS_M)
+            counter.update(t, i, j, d, airborne)
+    assert counter.counts == dense_cooldown(samples, DEFAULT_THRESHOLDS)
+    assert counter.counts["los"] > 0
+
+
+def test_the_tracker_rejects_a_bad_engine_or_cooldown():
+    with pytest.raises(ValueError, match="engine"):
+        EncounterTracker(engine="fast")
+    tracker = EncounterTracker({"los": 500.0})
+    counter = CooldownCounter()
+    x, level, airborne = np.zeros(2), np.zeros(2, np.int64), np.ones(2, bool)
+    with pytest.raises(ValueError, match="start"):
+        tracker.update(0.0, x, x, level, airborne, cooldown=counter)
+    counter.start(0.0, 2)
+    with pytest.raises(ValueError, match="exceed"):
+        tracker.update(0.0, x, x, level, airborne, cooldown=counter)
+    counter = CooldownCounter({"los": 400.0})
+    counter.start(0.0, 3)
+    with pytest.raises(ValueError, match="3 agents"):
+        tracker.update(0.0, x, x, level, airborne, cooldown=counter)

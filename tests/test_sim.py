@@ -274,3 +274,41 @@ def test_trip_ratio_by_the_papers_rule_on_straight_flights():
     run(AirTaxiSim(w, GreedyAssignment(), SingleLevel(), GreedyTrajectory()))
     m = air_metrics(w, 0, 0)
     assert m["trip_ratio_paper"] is None and m["trip_ratio_paper_excluded"] == 1
+
+
+def test_a_whole_run_counts_the_same_with_the_reference_tracker(monkeypatch):
+    """A busy greedy run with take-offs and landings over two levels, tracked by the compiled
+    engine and by the numpy reference: the same encounters in every step report and the same
+    counts (continuous, sampled, the authors' cooldown)."""
+    import dataclasses
+    import functools
+
+    from atnp_sumo.air import sim as sim_module
+    from atnp_sumo.air.conflicts import EncounterTracker
+
+    def busy_run():
+        rng = np.random.default_rng(11)
+        m, n = 5, 40
+        vx, vy = rng.uniform(0, 15_000, m), rng.uniform(0, 15_000, m)
+        demand = poisson_demand(np.full(m, 90.0), 120, rng)
+        w = AirWorld(dataclasses.replace(PARAMS, flight_levels=2), vx, vy, np.ones(m),
+                     FleetState.grounded(rng.integers(0, m, n), vx, vy),
+                     Passengers.from_demand(demand))
+        sim = AirTaxiSim(w, GreedyAssignment(), RandomLevel(np.random.default_rng(5)),
+                         GreedyTrajectory())
+        events = []
+        for _ in range(200):
+            report = sim.step()
+            events.append({name: (e.t.tolist(), e.i.tolist(), e.j.tolist(),
+                                  e.distance.tolist(), e.level.tolist(), e.x.tolist())
+                           for name, e in report.events.items()})
+        return (sim.tracker.counts, sim.tracker.sampled_counts, sim.cooldown.counts,
+                events, int((w.passengers.state == DELIVERED).sum()))
+
+    compiled = busy_run()
+    monkeypatch.setattr(sim_module, "EncounterTracker",
+                        functools.partial(EncounterTracker, engine="reference"))
+    reference = busy_run()
+    assert compiled == reference
+    assert compiled[0]["los"] > 5 and compiled[2]["los"] > 0 and compiled[4] > 20
+    assert any(e["los"][4] and max(e["los"][4]) == 1 for e in compiled[3])  # both levels

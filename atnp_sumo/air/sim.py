@@ -269,14 +269,27 @@ class AirTaxiSim:
         """Phases 4-7 with the joint trajectory ``actions`` (modified in place): flight
         levels, dynamics and conflicts; the world moves to ``t + dt``."""
         w = self.world
-        f, p, pax = w.fleet, w.params, w.passengers
-        ops = w.ops
-        dt = p.dt_s
         clock = self._clock
         clock.start()
-        boarded = self._boarded
+        departing, held = self._take_off(actions)
+        land_idx, air_m = self._fly(actions)
+        t_end = self.t0 + (self.steps + 1) * w.params.dt_s
+        delivered = self._settle(land_idx, air_m, t_end)
+        clock.lap("dynamics")
+        events = self._conflicts(t_end)
+        clock.lap("conflicts")
+        w.t = t_end
+        self.steps += 1
+        return StepReport(t_end, self._boarded, np.sort(delivered), departing, land_idx, held,
+                          events, w.ops.drain_events() if w.ops is not None else [])
+
+    def _take_off(self, actions: Actions) -> tuple[np.ndarray, np.ndarray]:
+        """Phase 4 and the take-offs: the departing agents get a level or are held; returns
+        ``(departing, held)``. Times the levels phase (the rest counts as dynamics)."""
+        w = self.world
+        f, p = w.fleet, w.params
+        ops = w.ops
         if ops is not None:
-            holding, hold_targets = self._holding, self._hold_targets
             actions.takeoff &= ops.phase == READY  # a timed ground phase is under way
         departing = np.flatnonzero(actions.takeoff & (f.grounded_at >= 0))
         ground_held = np.empty(0, np.int64)
@@ -287,7 +300,7 @@ class AirTaxiSim:
         levels = np.empty(0, np.int64)
         if len(departing):
             levels = np.asarray(self.flight_level.choose(w, departing), dtype=np.int64)
-            clock.lap("levels")
+            self._clock.lap("levels")
             if ops is not None:
                 # A departure on a pad that others hold for is never held on the ground (it
                 # would block them while they add to the risk that holds it): least risk.
@@ -300,7 +313,8 @@ class AirTaxiSim:
             departing, levels = departing[levels >= 0], levels[levels >= 0]
         if ops is not None:
             held = np.union1d(held, ground_held)
-            f.target[holding] = hold_targets
+            holding = self._holding
+            f.target[holding] = self._hold_targets
             actions.omega[holding] = p.omega_max_rad_s
             actions.land[holding] = False
             departing, levels = ops.start_takeoffs(w, departing, levels, w.t, self.steps)
@@ -323,7 +337,16 @@ class AirTaxiSim:
             f.heading[departing] = np.angle(np.exp(1j * actions.takeoff_heading[departing]))
             f.grounded_at[departing] = -1
             w.flight_start_s[departing] = w.t
+        return departing, held
 
+    def _fly(self, actions: Actions) -> tuple[np.ndarray, np.ndarray]:
+        """Phase 6's motion: landers are put on their vertiport, the others move by the
+        unicycle equations; the distances flown are booked. Returns ``(landed, air_m)``, the
+        landing agents and each agent's distance through the air this step [m]."""
+        w = self.world
+        f, p, pax = w.fleet, w.params, w.passengers
+        ops = w.ops
+        dt = p.dt_s
         flying = f.flying
         landing = flying & actions.land & (f.target >= 0)
         if ops is not None:
@@ -363,13 +386,20 @@ class AirTaxiSim:
         w.occupied_s[f.passenger >= 0] += dt
         w.grounded_s[~flying] += dt  # a take-off this step counts as flying, a landing not yet
         pax.flown_m[f.passenger[carrying]] += step_m[carrying]
+        if ops is not None:
+            ops.use(np.flatnonzero(flying), air_m[flying] * ops.params.cruise_kwh_per_km / 1e3)
+        return land_idx, air_m
 
-        t_end = self.t0 + (self.steps + 1) * dt
+    def _settle(self, land_idx: np.ndarray, air_m: np.ndarray, t_end: float) -> np.ndarray:
+        """Phase 6's end at ``t_end``: landings, the vertiports' queues and chargers, and the
+        passengers delivered (returned, unsorted)."""
+        w = self.world
+        f, pax = w.fleet, w.passengers
+        ops = w.ops
         if ops is None:
             arrived = land_idx[(f.passenger[land_idx] >= 0)]
             arrived = arrived[pax.destination[f.passenger[arrived]] == f.grounded_at[arrived]]
         else:
-            ops.use(np.flatnonzero(flying), air_m[flying] * ops.params.cruise_kwh_per_km / 1e3)
             ops.land(w, land_idx, t_end, self.steps + 1)
             arrived = ops.settle(w, t_end, self.steps + 1)
             ops.release_queues(w, t_end)
@@ -380,15 +410,10 @@ class AirTaxiSim:
         pax.dropoff_s[delivered] = t_end
         w.customers[arrived] += 1
         f.passenger[arrived] = -1
+        return delivered
 
-        airborne = f.flying
-        clock.lap("dynamics")
-        events = self.tracker.update(t_end, f.x, f.y, f.level, airborne)
-        pairs = self.tracker.last_pairs
-        close = pairs.d_end < max(p.los_m, p.nmac_m)
-        self.cooldown.update(t_end, pairs.i[close], pairs.j[close], pairs.d_end[close], airborne)
-        clock.lap("conflicts")
-        w.t = t_end
-        self.steps += 1
-        return StepReport(t_end, boarded, np.sort(delivered), departing, land_idx, held, events,
-                          ops.drain_events() if ops is not None else [])
+    def _conflicts(self, t_end: float) -> dict[str, Encounters]:
+        """Phase 7: the encounters of the step ending at ``t_end`` and the authors' cooldown
+        check there, on the same pairs."""
+        f = self.world.fleet
+        return self.tracker.update(t_end, f.x, f.y, f.level, f.flying, cooldown=self.cooldown)
