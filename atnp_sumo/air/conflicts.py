@@ -18,10 +18,10 @@ Three counting rules, all fed by the same samples (one per step end):
   start; it is dated and placed at the CPA. An agent that takes off during the step is checked at
   the step's end only (it climbs from the pad to its level during the step); one that lands leaves
   its level during the step and is not checked (its last airborne sample was the step's start).
-  Candidate pairs come from one ``cKDTree`` per level over the segments' midpoints, queried at the
-  threshold plus the longest segment (two segments whose midpoints are farther apart than the
-  threshold plus their half lengths can never come within the threshold), so the cost stays
-  near-linear.
+  Candidate pairs are the segments whose midpoints are closer than the threshold plus their
+  half lengths (no other pair can come within the threshold): a uniform grid per level in the
+  compiled engine (:mod:`atnp_sumo.air.conflicts_kernel`), one ``cKDTree`` per level in the
+  numpy reference, so the cost stays near-linear in the pairs.
 * **Encounters at samples** (``sampled_counts``, the rule this project used before): the same
   encounters seen only at the step ends. Kept to measure what sampling misses.
 * **The authors' cooldown rule** (:class:`CooldownCounter`), which the paper's tables use.

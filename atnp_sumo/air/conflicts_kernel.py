@@ -7,6 +7,11 @@
   half-segments; the few longer segments (a jump between samples) are checked against every
   agent of their level. Both are supersets of the pairs that can meet, and the exact test
   decides, so the grid changes the work, never the result.
+* :func:`track_step` is one whole step of the encounter tracker and the cooldown rule, fused:
+  the same candidates and arithmetic, each pair decided as it is found and never stored, the
+  pairs' state kept as keys grouped by row and looked up through per-agent marks. It is what
+  :class:`~atnp_sumo.air.conflicts.EncounterTracker` runs; the numpy bookkeeping over the
+  tree-based sweep stays as its reference (``engine="reference"``).
 * :func:`sorted_member` tells which sorted keys are in another sorted array (a merge).
 * :func:`cooldown_step` is one check of the authors' cooldown rule over sorted unordered pairs.
 
