@@ -11,6 +11,7 @@ same objects, only nobody looks at them.
 
 from __future__ import annotations
 
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -94,7 +95,8 @@ class AirMirror:
         self._angle = np.zeros(n)
         self.x = np.array(x, dtype=np.float64)  # where each taxi is drawn
         self.y = np.array(y, dtype=np.float64)
-        self._flashes: list[tuple[float, str]] = []  # (until [s], POI id), oldest first
+        # (until [s], POI id), oldest first; a deque: a busy sky retires thousands a step
+        self._flashes: deque[tuple[float, str]] = deque()
         self._flash_count = 0
         poi, polygon = conn.poi, conn.polygon
         for aid, xi, yi in zip(self.ids, x, y, strict=True):
@@ -172,7 +174,7 @@ class AirMirror:
         the marks whose time is over."""
         poi = self.conn.poi
         while self._flashes and self._flashes[0][0] <= t:
-            poi.remove(self._flashes.pop(0)[1])
+            poi.remove(self._flashes.popleft()[1])
         kinds = list(kinds)
         times = [t] * len(kinds) if times is None else np.asarray(times, float).tolist()
         for kind, xi, yi, te in zip(kinds, np.asarray(x).tolist(), np.asarray(y).tolist(),
