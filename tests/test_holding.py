@@ -267,6 +267,67 @@ def test_metered_queue_leaves_in_fifo_order_and_no_hold_exceeds_the_bound():
     assert longest.max() > 0  # the meter held someone
 
 
+def test_a_hold_is_counted_from_its_first_step_whatever_the_targets():
+    # Two routes east (vertiports 1, 2 side by side) out of vertiport 0. Agent 0 goes first and
+    # fills the route; agents 1 and 2 are held. Agent 1's target flips every step, as the greedy
+    # assignment re-targets an empty aircraft: it keeps its hold's start, so it stays ahead
+    # of agent 2 (held later) and is released at the bound.
+    w = make_world([0.0, 40_000.0, 40_000.0], [0.0, 0.0, 500.0], grounded_at=[0, 0, 0, -1],
+                   x=[0, 0, 0, 200.0], y=[0, 0, 0, 0.0], target=[1, 1, 1, 1],
+                   heading=np.zeros(4), level=np.zeros(4, np.int64))
+    dt, bound = w.params.dt_s, 30.0
+    rule = MeteredHold(capacity=1, max_hold_s=bound)
+    # the aircraft already flying east keeps the route full for the whole test
+    assert rule.hold(w, np.array([0, 1]), np.zeros(2, np.int64)).tolist() == [True, True]
+    w.t += dt
+    released_at = None
+    for step in range(1, 8):
+        w.fleet.target[1] = 1 + step % 2
+        held = rule.hold(w, np.array([0, 1, 2]), np.zeros(3, np.int64))
+        assert rule.held_since[1] == 0.0
+        assert rule.last_order[:2].tolist() == [0, 1]  # first held, first served
+        if not held[1]:
+            released_at = w.t
+            break
+        assert held.tolist() == [True, True, True]
+        w.t += dt
+    assert released_at == bound
+    # a step not held ends the hold: the next one starts a new hold
+    w.t += 2 * dt
+    rule.hold(w, np.array([1]), np.zeros(1, np.int64))
+    assert rule.held_since[1] == w.t
+
+
+def longest_holds(run):
+    """Steps the run ``run`` (an AirRun) through to the end; per agent, its longest run of
+    consecutive held steps [s]."""
+    n, dt = run.world.fleet.n, run.world.params.dt_s
+    current, longest = np.zeros(n), np.zeros(n)
+    while not run.done:
+        held = np.zeros(n, bool)
+        held[run.advance().held] = True
+        current = np.where(held, current + dt, 0.0)
+        longest = np.maximum(longest, current)
+    return longest
+
+
+def test_no_metered_hold_exceeds_the_bound_under_greedy_assignment():
+    # The greedy assignment gives empty aircraft a new target at almost every step.
+    from atnp_sumo.maps.vertiport_map import build_map
+    from atnp_sumo.runs.airrun import AirRun
+
+    bound = 40.0
+    scenario = load_scenario(PROJECT / "scenarios" / "nyc").with_overrides(small(**{
+        "air.agents": 20, "demand.passengers": 80, "control.assignment": "greedy",
+        "control.hold_capacity": 1, "control.hold_max_s": bound}))
+    rng = np.random.default_rng(scenario["seed"])
+    run = AirRun(scenario, build_map(scenario, rng), rng)
+    longest = longest_holds(run)
+    assert run.delivered_all
+    assert longest.max() > 0  # the meter held someone
+    assert longest.max() <= bound + run.world.params.dt_s
+
+
 def test_metering_applies_with_the_density_selection_too():
     w = queue_world(3)
     level = HoldingLevel(DensityLevel(hold_threshold=math.inf),

@@ -219,8 +219,12 @@ class MeteredHold(HoldRule):
     meter did not release (aircraft already flying when the run starts, or released by the
     bound): the meter never adds to a cell that is full.
 
-    A hold continues while the aircraft stays grounded with the same target; it ends when the
-    aircraft takes off or is given another target.
+    A hold lasts from the aircraft's first held step for as long as it is held at every step
+    (it stays on the ground asking to leave), whatever targets it is given meanwhile: the
+    greedy assignments re-target empty aircraft at every step, and a hold counted per target
+    would never reach its bound nor keep its place in the queue. It ends when the aircraft
+    leaves, or at the first step it is not held (it no longer asks to leave, or another rule
+    than the meter keeps it).
     """
 
     name = "metered"
@@ -239,17 +243,18 @@ class MeteredHold(HoldRule):
         self.capacity = int(capacity)
         self.max_hold_s = float(max_hold_s)
         self.held_since = np.empty(0)  # [s] per agent: start of its current hold; nan = none
-        self._held_target = np.empty(0, np.int64)
+        self._last_held = np.empty(0)  # [s] per agent: the last step it was held; nan = never
         self.last_order = np.empty(0, np.int64)
 
     def _refresh(self, world: AirWorld) -> None:
-        """Ends the holds of aircraft that took off or changed target since the last step."""
+        """Ends the holds of aircraft that were not held at the step before this one."""
         f = world.fleet
         if self.held_since.size != f.n:
             self.held_since = np.full(f.n, np.nan)
-            self._held_target = np.full(f.n, -1, np.int64)
-        over = (f.grounded_at < 0) | (f.target != self._held_target)
-        self.held_since[over] = np.nan
+            self._last_held = np.full(f.n, np.nan)
+        # the step before is t - dt; half a step of slack absorbs the clock's rounding
+        recent = world.t - self._last_held <= 1.5 * world.params.dt_s
+        self.held_since[~recent | (f.grounded_at < 0)] = np.nan
 
     def order(self, world: AirWorld, departing: np.ndarray) -> np.ndarray:
         """Positions in ``departing`` in serving order (class docstring)."""
@@ -298,7 +303,7 @@ class MeteredHold(HoldRule):
         agents = departing[held]
         new = np.isnan(self.held_since[agents])
         self.held_since[agents[new]] = world.t
-        self._held_target[agents] = f.target[agents]
+        self._last_held[agents] = world.t
         self.last_order = order
         return held
 
