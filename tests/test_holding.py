@@ -12,12 +12,13 @@ from atnp_sumo.air.demand import Demand
 from atnp_sumo.air.fleet import FleetState
 from atnp_sumo.air.kinematics import wrap_angle
 from atnp_sumo.air.metrics import hold_metrics
+from atnp_sumo.air.operations import Operations, OpsParams
 from atnp_sumo.air.sim import AirTaxiSim
 from atnp_sumo.air.world import DELIVERED, AirParams, AirWorld, Passengers
 from atnp_sumo.config import load_scenario
 from atnp_sumo.control.assignment import GreedyAssignment
 from atnp_sumo.control.density import DensityLevel, lookahead_steps, predict
-from atnp_sumo.control.flightlevels import SingleLevel
+from atnp_sumo.control.flightlevels import RandomLevel, SingleLevel
 from atnp_sumo.control.holding import (
     AuthorsHold,
     HoldingLevel,
@@ -336,6 +337,55 @@ def test_metering_applies_with_the_density_selection_too():
     assert level.last_risk.shape == (3, 1)  # the selection's attributes read through
     level.level_cost = np.zeros(1)
     assert level.inner.level_cost is not None
+
+
+class RecordedRandomLevel(RandomLevel):
+    """Random levels, remembering what it chose."""
+
+    def choose(self, world, departing):
+        self.chosen = super().choose(world, departing)
+        return self.chosen
+
+
+def test_a_released_pad_blocker_flies_the_level_its_controller_chose():
+    n = 6
+    w = queue_world(n)
+    w.params = AirParams(flight_levels=3)
+    w.passengers.released = n
+    w.ops = Operations(OpsParams(), n, 2, w.params.dt_s, grounded_at=w.fleet.grounded_at)
+    w.ops.blocking = lambda world, agents: np.ones(len(agents), bool)  # every one blocks
+    inner = RecordedRandomLevel(np.random.default_rng(5))
+    level = HoldingLevel(inner, MeteredHold(capacity=1, max_hold_s=math.inf))
+    sim = AirTaxiSim(w, GreedyAssignment(), level, GreedyTrajectory())
+    report = sim.step()
+    # the meter held all but the first; the simulator released them as pad-blockers
+    assert np.isnan(level.rule.held_since[0]) and np.isfinite(level.rule.held_since[1:]).all()
+    assert report.took_off.tolist() == list(range(n)) and report.held.size == 0
+    np.testing.assert_array_equal(w.fleet.level, inner.chosen)
+    np.testing.assert_array_equal(level.last_chosen, inner.chosen)
+    assert len(set(inner.chosen.tolist())) > 1  # not all level 0, the old fallback
+
+
+def test_a_holding_controller_survives_copy_and_pickle():
+    import copy
+    import pickle
+
+    w = queue_world(3)
+    level = HoldingLevel(DensityLevel(hold_threshold=math.inf), MeteredHold(capacity=1))
+    blank = HoldingLevel.__new__(HoldingLevel)  # as copy and pickle build it
+    with pytest.raises(AttributeError):
+        blank.inner  # noqa: B018
+    for twin in (copy.deepcopy(level), pickle.loads(pickle.dumps(level))):
+        assert twin.name == "density" and twin.rule.capacity == 1
+        assert twin.choose(copy.deepcopy(w), np.arange(3)).tolist() == [0, -1, -1]
+    sim = AirTaxiSim(w, GreedyAssignment(), level, GreedyTrajectory())
+    sim.step()
+    twins = [copy.deepcopy(sim), pickle.loads(pickle.dumps(sim))]
+    b = sim.step()
+    for twin in twins:
+        a = twin.step()
+        assert a.t_end == b.t_end and a.took_off.tolist() == b.took_off.tolist()
+        np.testing.assert_array_equal(twin.world.fleet.x, sim.world.fleet.x)
 
 
 # ----------------------------------------------------------------------------------------------

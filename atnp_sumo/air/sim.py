@@ -290,12 +290,18 @@ class AirTaxiSim:
             clock.lap("levels")
             if ops is not None:
                 # A departure on a pad that others hold for is never held on the ground (it
-                # would block them while they add to the risk that holds it): least risk.
+                # would block them while they add to the risk that holds it). It flies the
+                # level its controller chose when a hold rule after the controller held it
+                # (control.holding), else the level of least risk.
                 blocking = (levels < 0) & ops.blocking(w, departing)
                 risk = getattr(self.flight_level, "last_risk", None)
                 if blocking.any():
                     levels[blocking] = (np.argmin(risk[blocking], axis=1) if risk is not None
                                         else 0)
+                    chosen = getattr(self.flight_level, "last_chosen", None)
+                    if chosen is not None and len(chosen) == len(departing):
+                        chose = blocking & (chosen >= 0)
+                        levels[chose] = chosen[chose]
             held = departing[levels < 0]
             departing, levels = departing[levels >= 0], levels[levels >= 0]
         if ops is not None:

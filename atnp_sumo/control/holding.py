@@ -65,17 +65,25 @@ class HoldingLevel(FlightLevelPolicy):
 
     Attributes of the controller (``last_risk``, ``last_order``, ``level_cost``, ``name``) read
     and write through, so the simulator and the noise-aware costs see the controller itself.
+    ``last_chosen`` is the controller's own choice at the last call, held departures included:
+    the level a departure the simulator releases anyway (a pad-blocker) flies.
     """
 
     def __init__(self, levels: FlightLevelPolicy, rule: HoldRule):
         object.__setattr__(self, "inner", levels)
         object.__setattr__(self, "rule", rule)
+        object.__setattr__(self, "last_chosen", np.empty(0, np.int64))
 
     @property
     def name(self) -> str:
         return self.inner.name
 
     def __getattr__(self, name):
+        # Only reached for names not on the wrapper. Before __init__ ran (copy, pickle), there
+        # is no inner to ask: reading it here again would recurse without end.
+        if name in ("inner", "rule", "last_chosen") or (
+                name.startswith("__") and name.endswith("__")):
+            raise AttributeError(name)
         return getattr(self.inner, name)
 
     def __setattr__(self, name, value):
@@ -83,7 +91,9 @@ class HoldingLevel(FlightLevelPolicy):
 
     def choose(self, world: AirWorld, departing: np.ndarray) -> np.ndarray:
         departing = np.asarray(departing, np.int64).reshape(-1)
-        levels = np.asarray(self.inner.choose(world, departing), np.int64).copy()
+        levels = np.asarray(self.inner.choose(world, departing), np.int64)
+        object.__setattr__(self, "last_chosen", levels)
+        levels = levels.copy()
         if departing.size:
             going = levels >= 0
             held = np.zeros(departing.size, bool)
