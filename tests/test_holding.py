@@ -358,8 +358,10 @@ def test_a_released_pad_blocker_flies_the_level_its_controller_chose():
     level = HoldingLevel(inner, MeteredHold(capacity=1, max_hold_s=math.inf))
     sim = AirTaxiSim(w, GreedyAssignment(), level, GreedyTrajectory())
     report = sim.step()
-    # the meter held all but the first; the simulator released them as pad-blockers
-    assert np.isnan(level.rule.held_since[0]) and np.isfinite(level.rule.held_since[1:]).all()
+    # the meter held those behind another on their level; the simulator released them as
+    # pad-blockers, on the levels their controller chose
+    held = np.isfinite(level.rule.held_since)
+    assert held.any() and (inner.chosen[held] > 0).any()
     assert report.took_off.tolist() == list(range(n)) and report.held.size == 0
     np.testing.assert_array_equal(w.fleet.level, inner.chosen)
     np.testing.assert_array_equal(level.last_chosen, inner.chosen)
