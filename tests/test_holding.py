@@ -329,6 +329,33 @@ def test_no_metered_hold_exceeds_the_bound_under_greedy_assignment():
     assert longest.max() <= bound + run.world.params.dt_s
 
 
+def test_metering_keeps_high_levels_apart():
+    # 100 levels (the most a scenario allows): an aircraft on level 64 just ahead of the
+    # departure is traffic on level 64 only
+    w = make_world([0.0, 40_000.0], [0.0, 0.0], levels=100, grounded_at=[0, -1], x=[0, 200.0],
+                   y=[0, 0.0], target=[1, 1], heading=[0, 0], level=[0, 64])
+    rule = MeteredHold(capacity=1, max_hold_s=math.inf)
+    assert rule.hold(w, np.array([0]), np.array([64])).tolist() == [True]
+    for lv in (0, 1, 63, 65, 99):
+        assert rule.hold(w, np.array([0]), np.array([lv])).tolist() == [False], lv
+
+
+@pytest.mark.parametrize("steps", [3, 40_000])
+def test_occupancy_keys_are_distinct_per_sample_level_and_cell(steps):
+    # against the tuples themselves: up to 100 levels, more samples than 2**15
+    rng = np.random.default_rng(7)
+    n, levels_n = 5, 100
+    cells = rng.integers(-3, 4, size=(steps, n, 2))
+    airborne = rng.random((steps, n)) < 0.9
+    levels = np.array([0, 1, 63, 64, 99])
+    origin, shape = MeteredHold.occupancy_frame(levels_n, (cells, airborne))
+    keys = MeteredHold.occupancy_keys(cells, airborne, levels, origin, shape)
+    assert (keys[airborne] >= 0).all() and (keys[~airborne] == -1).all()
+    k, q = np.nonzero(airborne)
+    rows = np.c_[k, levels[q], cells[k, q]]
+    assert np.unique(rows, axis=0).shape[0] == np.unique(keys[airborne]).size
+
+
 def test_metering_applies_with_the_density_selection_too():
     w = queue_world(3)
     level = HoldingLevel(DensityLevel(hold_threshold=math.inf),

@@ -278,15 +278,36 @@ class MeteredHold(HoldRule):
         scheduled[has] = pax.time_s[served[has]]
         return np.lexsort((departing, scheduled, since))
 
-    def occupancy_keys(self, positions, airborne, levels) -> np.ndarray:
+    def cells(self, positions) -> np.ndarray:
+        return np.floor(np.asarray(positions) / self.cell_m).astype(np.int64)
+
+    @staticmethod
+    def occupancy_frame(levels_n: int, *tracks) -> tuple[np.ndarray, tuple[int, ...]]:
+        """The cell origin and the (sample, level, x, y) shape that index every airborne
+        sample of ``tracks`` (pairs of cells ``(K, n, 2)`` and airborne ``(K, n)``)."""
+        flown = [cells[airborne] for cells, airborne in tracks]
+        flown = np.concatenate(flown) if flown else np.zeros((0, 2), np.int64)
+        if not flown.size:
+            flown = np.zeros((1, 2), np.int64)
+        low, high = flown.min(axis=0), flown.max(axis=0)
+        steps = tracks[0][0].shape[0] if tracks else 1
+        return low, (steps, int(levels_n), *(int(v) for v in high - low + 1))
+
+    @staticmethod
+    def occupancy_keys(cells, airborne, levels, origin, shape) -> np.ndarray:
         """One integer per (sample, level, cell) a track occupies, shape ``(K, n)``; -1 where
-        the aircraft no longer flies."""
-        cells = np.floor(np.asarray(positions) / self.cell_m).astype(np.int64) + (1 << 20)
-        steps = cells.shape[0]
-        k = np.arange(steps, dtype=np.int64)[:, None]
-        key = ((k * 64 + np.asarray(levels, np.int64)[None, :]) << 42) | (
-            cells[..., 0] << 21) | cells[..., 1]
-        return np.where(airborne, key, -1)
+        the aircraft no longer flies. ``origin`` and ``shape``: :meth:`occupancy_frame`'s, so
+        distinct (sample, level, cell) never share a key (numpy refuses a shape too large
+        for its integers)."""
+        cells = np.asarray(cells, np.int64) - origin
+        steps, n = cells.shape[:2]
+        k = np.broadcast_to(np.arange(steps, dtype=np.int64)[:, None], (steps, n))
+        lv = np.broadcast_to(np.asarray(levels, np.int64)[None, :], (steps, n))
+        out = np.full((steps, n), -1, np.int64)
+        at = np.asarray(airborne, bool)
+        out[at] = np.ravel_multi_index((k[at], lv[at], cells[..., 0][at], cells[..., 1][at]),
+                                       shape)
+        return out
 
     def hold(self, world: AirWorld, departing: np.ndarray, levels: np.ndarray) -> np.ndarray:
         f, p = world.fleet, world.params
@@ -294,11 +315,15 @@ class MeteredHold(HoldRule):
         steps = lookahead_steps(self.lookahead_s, p.dt_s)
         airborne = np.flatnonzero(f.flying)
         sky = predict(world, airborne, steps)
-        sky_keys = self.occupancy_keys(sky.positions, sky.airborne, f.level[airborne])
+        cand = predict(world, departing, steps)
+        sky_cells, cand_cells = self.cells(sky.positions), self.cells(cand.positions)
+        origin, shape = self.occupancy_frame(p.flight_levels, (sky_cells, sky.airborne),
+                                             (cand_cells, cand.airborne))
+        sky_keys = self.occupancy_keys(sky_cells, sky.airborne, f.level[airborne], origin,
+                                       shape)
         keys, counts = np.unique(sky_keys[sky_keys >= 0], return_counts=True)
         occupancy = dict(zip(keys.tolist(), counts.tolist(), strict=True))
-        cand = predict(world, departing, steps)
-        cand_keys = self.occupancy_keys(cand.positions, cand.airborne, levels)
+        cand_keys = self.occupancy_keys(cand_cells, cand.airborne, levels, origin, shape)
         order = self.order(world, departing)
         held = np.zeros(departing.size, bool)
         for i in order.tolist():
