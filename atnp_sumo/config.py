@@ -347,6 +347,8 @@ class Scenario:
     directory: Path
     source: Path
     values: dict[str, dict[str, Any]] = field(repr=False)
+    #: the ``[control]`` keys the file or any overrides gave (the others are defaults)
+    given_control: frozenset = field(default=frozenset(), repr=False, compare=False)
 
     def __getitem__(self, dotted: str) -> Any:
         section, _, key = dotted.rpartition(".")
@@ -381,8 +383,8 @@ class Scenario:
             values[section][key] = _check(SCHEMA[section][key], value, origin, dotted)
             if section == "control":
                 given.add(key)
-        _resolve_aliases(values, given, origin)
-        return Scenario(self.directory, self.source, values)
+        _resolve_aliases(values, given, origin, before=self.given_control)
+        return Scenario(self.directory, self.source, values, self.given_control | given)
 
     def flat(self) -> dict[str, Any]:
         """``{"air.agents": 40, ...}``: every resolved setting, for summaries and sweeps."""
@@ -395,9 +397,18 @@ class Scenario:
 ALIASES = {"level_hold_threshold": "hold_threshold"}
 
 
-def _resolve_aliases(values: dict, given: set, source) -> None:
+THRESHOLDS = ("hold_threshold", "level_hold_threshold")
+
+
+def _resolve_aliases(values: dict, given: set, source, before: frozenset = frozenset()
+                     ) -> None:
     """Copies each alias pair's given value to the other name (``given``: the ``[control]``
-    keys set by this file or these overrides); both given with two values is an error."""
+    keys set by this file or these overrides, ``before``: those the file and earlier
+    overrides set); both given with two values is an error. A hold threshold given without
+    control.hold ever given selects hold = 'threshold'; beside an explicit rule given with it
+    the rule wins (a run's whole resolved settings, re-applied, give both); onto a rule given
+    before that is not 'threshold' it is an error naming both keys (no other rule reads it,
+    and switching the rule silently would change what the file asked for)."""
     control = values["control"]
     for older, newer in ALIASES.items():
         if older in given and newer in given:
@@ -410,10 +421,19 @@ def _resolve_aliases(values: dict, given: set, source) -> None:
             control[newer] = control[older]
         elif newer in given:
             control[older] = control[newer]
-    # A threshold given without a rule beside it asks for the rule that reads it (a scenario
-    # written before control.hold existed keeps its meaning).
-    if ({"hold_threshold", "level_hold_threshold"} & given) and "hold" not in given:
+    # A threshold given without a rule asks for the rule that reads it (a scenario written
+    # before control.hold existed keeps its meaning); an explicit rule is never switched.
+    threshold = next((key for key in THRESHOLDS if key in given), None)
+    if threshold is None:
+        return
+    if "hold" in given:
+        return
+    if "hold" not in before:
         control["hold"] = "threshold"
+    elif control["hold"] != "threshold":
+        raise InputError(f"is read only by control.hold = 'threshold', but control.hold is "
+                         f"given as {control['hold']!r}: give the one that applies",
+                         file=source, key=f"control.{threshold}", value=control[threshold])
 
 
 def _did_you_mean(dotted: str) -> str:
@@ -511,11 +531,12 @@ def parse_scenario(data: dict, *, source: Path, directory: Path) -> Scenario:
                              "section)", file=source, key=name, value=entry)
     if "region" not in values[""]:
         raise InputError("missing key", file=source, key="region", value=None)
-    _resolve_aliases(values, set(values["control"]), source)
+    given = frozenset(values["control"])
+    _resolve_aliases(values, set(given), source)
     for section, keys in SCHEMA.items():
         for key, spec in keys.items():
             values[section].setdefault(key, spec.default)
-    scenario = Scenario(directory, source, values)
+    scenario = Scenario(directory, source, values, given)
     return scenario
 
 

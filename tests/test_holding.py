@@ -507,6 +507,26 @@ def test_the_old_threshold_key_is_an_alias(tmp_path):
     assert base["control.hold"] == "metered"
     assert base.with_overrides({"control.hold_threshold": 3.0, "control.hold": "off"})[
         "control.hold"] == "off"
+    # a threshold onto a file's explicit rule does not switch it: it is refused, naming both
+    folder = tmp_path / "metered"
+    folder.mkdir()
+    (folder / "scenario.toml").write_text('region = "nyc"\n[control]\nhold = "metered"\n')
+    explicit = load_scenario(folder)
+    for key in ("control.hold_threshold", "control.level_hold_threshold"):
+        with pytest.raises(InputError, match="control.hold is given as 'metered'") as error:
+            explicit.with_overrides({key: 3.0})
+        assert error.value.key == key
+        # nor after another override in between
+        with pytest.raises(InputError, match="read only by control.hold = 'threshold'"):
+            explicit.with_overrides({"air.agents": 5}).with_overrides({key: 3.0})
+    assert explicit.with_overrides({"control.hold": "threshold"}).with_overrides(
+        {"control.hold_threshold": 3.0})["control.hold"] == "threshold"
+    # an explicit rule given later wins over a threshold that selected the old rule
+    (folder / "scenario.toml").write_text('region = "nyc"\n[control]\nhold_threshold = 2.0\n')
+    legacy = load_scenario(folder)
+    assert legacy["control.hold"] == "threshold"
+    assert legacy.with_overrides({"control.hold": "metered"})["control.hold"] == "metered"
+    assert legacy.with_overrides({"control.hold_threshold": 1.0})["control.hold"] == "threshold"
     with pytest.raises(InputError, match="older name of control.hold_threshold"):
         base.with_overrides({"control.hold_threshold": 3.0, "control.level_hold_threshold": 2.0})
     folder = tmp_path / "s"
