@@ -163,6 +163,22 @@ def test_a_summary_made_with_other_settings_is_not_reused(tmp_path):
     assert summary_status(tmp_path, expected)[0] == "changed"
 
 
+def test_a_summary_from_before_control_hold_counts_as_the_threshold_rule(tmp_path):
+    # runs made before control.hold existed held by the threshold rule, not today's default
+    for rule, status in (("metered", "changed"), ("threshold", "ok")):
+        sweep = load_sweep(write(tmp_path, f'[[block]]\n"control.hold" = ["{rule}"]\n'))
+        expected = sweep.scenario.with_overrides(sweep.runs[0].settings).flat()
+        config = dict(expected)
+        del config["control.hold"]
+        summary = {"status": "complete", "interrupted": False, "mode": "air", "air": {},
+                   "config": config}
+        (tmp_path / "summary.json").write_text(json.dumps(summary))
+        assert summary_status(tmp_path, expected)[0] == status, rule
+        config["control.hold"] = rule  # a summary that names its rule is taken at its word
+        (tmp_path / "summary.json").write_text(json.dumps(summary))
+        assert summary_status(tmp_path, expected)[0] == "ok", rule
+
+
 def test_a_swept_column_holds_the_setting_not_a_summary_value(tmp_path):
     sweep = load_sweep(write(tmp_path, '[[block]]\n"ground.taxis" = [0, 5]\n'))
     rows = {sweep.runs[0].run_id: {"status": "ok", "error": "", "wall_time_s": 1.0,

@@ -50,13 +50,19 @@ def same_code(summary: dict, code: dict) -> bool:
                                                               code.get("code_digest"))
 
 
+#: what a run made before a key existed did, where that is not the key's default:
+#: control.hold (0.3) defaults to 'metered', but earlier runs held by the threshold rule
+BEFORE_THE_KEY = {"control.hold": "threshold"}
+
+
 def summary_status(out_dir: Path, expected: dict[str, Any] | None = None,
                    code: dict | None = None) -> tuple[str, dict | None]:
     """("ok", summary) for a run whose summary is complete, else ("missing" | "failed" |
     "interrupted" | "changed", whatever summary there is). ``expected``: the run's resolved
     settings (:meth:`Scenario.flat`); a summary made with other settings (the sweep file or the base
-    scenario changed since) is "changed". A key the summary lacks counts as its default: it did
-    not exist yet when the run was made. ``code``: the provenance of the code the sweep runs; a
+    scenario changed since) is "changed". A key the summary lacks did not exist yet when the run
+    was made: it counts as what the code then did (:data:`BEFORE_THE_KEY`), else its default.
+    ``code``: the provenance of the code the sweep runs; a
     summary made by other code (another commit, another dirty tree, or no provenance) is
     "changed" too, so a table never mixes rows of two versions of the code."""
     try:
@@ -89,6 +95,7 @@ def summary_status(out_dir: Path, expected: dict[str, Any] | None = None,
             section, _, name = key.rpartition(".")
             default = to_json_value(SCHEMA[section][name].default) if section in SCHEMA \
                 and name in SCHEMA[section] else None
+            default = BEFORE_THE_KEY.get(key, default)
             if stored.get(key, default) != value:
                 return "changed", summary
     if code is not None and not same_code(summary, code):
