@@ -12,12 +12,13 @@ from atnp_sumo.air.demand import Demand
 from atnp_sumo.air.fleet import FleetState
 from atnp_sumo.air.kinematics import wrap_angle
 from atnp_sumo.air.metrics import hold_metrics
+from atnp_sumo.air.operations import Operations, OpsParams
 from atnp_sumo.air.sim import AirTaxiSim
 from atnp_sumo.air.world import DELIVERED, AirParams, AirWorld, Passengers
 from atnp_sumo.config import load_scenario
 from atnp_sumo.control.assignment import GreedyAssignment
 from atnp_sumo.control.density import DensityLevel, lookahead_steps, predict
-from atnp_sumo.control.flightlevels import SingleLevel
+from atnp_sumo.control.flightlevels import RandomLevel, SingleLevel
 from atnp_sumo.control.holding import (
     AuthorsHold,
     HoldingLevel,
@@ -267,6 +268,94 @@ def test_metered_queue_leaves_in_fifo_order_and_no_hold_exceeds_the_bound():
     assert longest.max() > 0  # the meter held someone
 
 
+def test_a_hold_is_counted_from_its_first_step_whatever_the_targets():
+    # Two routes east (vertiports 1, 2 side by side) out of vertiport 0. Agent 0 goes first and
+    # fills the route; agents 1 and 2 are held. Agent 1's target flips every step, as the greedy
+    # assignment re-targets an empty aircraft: it keeps its hold's start, so it stays ahead
+    # of agent 2 (held later) and is released at the bound.
+    w = make_world([0.0, 40_000.0, 40_000.0], [0.0, 0.0, 500.0], grounded_at=[0, 0, 0, -1],
+                   x=[0, 0, 0, 200.0], y=[0, 0, 0, 0.0], target=[1, 1, 1, 1],
+                   heading=np.zeros(4), level=np.zeros(4, np.int64))
+    dt, bound = w.params.dt_s, 30.0
+    rule = MeteredHold(capacity=1, max_hold_s=bound)
+    # the aircraft already flying east keeps the route full for the whole test
+    assert rule.hold(w, np.array([0, 1]), np.zeros(2, np.int64)).tolist() == [True, True]
+    w.t += dt
+    released_at = None
+    for step in range(1, 8):
+        w.fleet.target[1] = 1 + step % 2
+        held = rule.hold(w, np.array([0, 1, 2]), np.zeros(3, np.int64))
+        assert rule.held_since[1] == 0.0
+        assert rule.last_order[:2].tolist() == [0, 1]  # first held, first served
+        if not held[1]:
+            released_at = w.t
+            break
+        assert held.tolist() == [True, True, True]
+        w.t += dt
+    assert released_at == bound
+    # a step not held ends the hold: the next one starts a new hold
+    w.t += 2 * dt
+    rule.hold(w, np.array([1]), np.zeros(1, np.int64))
+    assert rule.held_since[1] == w.t
+
+
+def longest_holds(run):
+    """Steps the run ``run`` (an AirRun) through to the end; per agent, its longest run of
+    consecutive held steps [s]."""
+    n, dt = run.world.fleet.n, run.world.params.dt_s
+    current, longest = np.zeros(n), np.zeros(n)
+    while not run.done:
+        held = np.zeros(n, bool)
+        held[run.advance().held] = True
+        current = np.where(held, current + dt, 0.0)
+        longest = np.maximum(longest, current)
+    return longest
+
+
+def test_no_metered_hold_exceeds_the_bound_under_greedy_assignment():
+    # The greedy assignment gives empty aircraft a new target at almost every step.
+    from atnp_sumo.maps.vertiport_map import build_map
+    from atnp_sumo.runs.airrun import AirRun
+
+    bound = 40.0
+    scenario = load_scenario(PROJECT / "scenarios" / "nyc").with_overrides(small(**{
+        "air.agents": 20, "demand.passengers": 80, "control.assignment": "greedy",
+        "control.hold_capacity": 1, "control.hold_max_s": bound}))
+    rng = np.random.default_rng(scenario["seed"])
+    run = AirRun(scenario, build_map(scenario, rng), rng)
+    longest = longest_holds(run)
+    assert run.delivered_all
+    assert longest.max() > 0  # the meter held someone
+    assert longest.max() <= bound + run.world.params.dt_s
+
+
+def test_metering_keeps_high_levels_apart():
+    # 100 levels (the most a scenario allows): an aircraft on level 64 just ahead of the
+    # departure is traffic on level 64 only
+    w = make_world([0.0, 40_000.0], [0.0, 0.0], levels=100, grounded_at=[0, -1], x=[0, 200.0],
+                   y=[0, 0.0], target=[1, 1], heading=[0, 0], level=[0, 64])
+    rule = MeteredHold(capacity=1, max_hold_s=math.inf)
+    assert rule.hold(w, np.array([0]), np.array([64])).tolist() == [True]
+    for lv in (0, 1, 63, 65, 99):
+        assert rule.hold(w, np.array([0]), np.array([lv])).tolist() == [False], lv
+
+
+@pytest.mark.parametrize("steps", [3, 40_000])
+def test_occupancy_keys_are_distinct_per_sample_level_and_cell(steps):
+    # against the tuples themselves: up to 100 levels, more samples than 2**15
+    rng = np.random.default_rng(7)
+    n, levels_n = 5, 100
+    cells = rng.integers(-3, 4, size=(steps, n, 2))
+    airborne = rng.random((steps, n)) < 0.9
+    levels = np.array([0, 1, 63, 64, 99])
+    origin, shape = MeteredHold.occupancy_frame(levels_n, (cells, airborne))
+    keys = MeteredHold.occupancy_keys(cells, airborne, levels, origin, shape)
+    assert (keys[airborne] >= 0).all() and (keys[~airborne] == -1).all()
+    k, q = np.nonzero(airborne)
+    rows = np.c_[k, levels[q], cells[k, q]]
+    assert np.unique(rows, axis=0).shape[0] == np.unique(keys[airborne]).size
+
+
 def test_metering_applies_with_the_density_selection_too():
     w = queue_world(3)
     level = HoldingLevel(DensityLevel(hold_threshold=math.inf),
@@ -275,6 +364,57 @@ def test_metering_applies_with_the_density_selection_too():
     assert level.last_risk.shape == (3, 1)  # the selection's attributes read through
     level.level_cost = np.zeros(1)
     assert level.inner.level_cost is not None
+
+
+class RecordedRandomLevel(RandomLevel):
+    """Random levels, remembering what it chose."""
+
+    def choose(self, world, departing):
+        self.chosen = super().choose(world, departing)
+        return self.chosen
+
+
+def test_a_released_pad_blocker_flies_the_level_its_controller_chose():
+    n = 6
+    w = queue_world(n)
+    w.params = AirParams(flight_levels=3)
+    w.passengers.released = n
+    w.ops = Operations(OpsParams(), n, 2, w.params.dt_s, grounded_at=w.fleet.grounded_at)
+    w.ops.blocking = lambda world, agents: np.ones(len(agents), bool)  # every one blocks
+    inner = RecordedRandomLevel(np.random.default_rng(5))
+    level = HoldingLevel(inner, MeteredHold(capacity=1, max_hold_s=math.inf))
+    sim = AirTaxiSim(w, GreedyAssignment(), level, GreedyTrajectory())
+    report = sim.step()
+    # the meter held those behind another on their level; the simulator released them as
+    # pad-blockers, on the levels their controller chose
+    held = np.isfinite(level.rule.held_since)
+    assert held.any() and (inner.chosen[held] > 0).any()
+    assert report.took_off.tolist() == list(range(n)) and report.held.size == 0
+    np.testing.assert_array_equal(w.fleet.level, inner.chosen)
+    np.testing.assert_array_equal(level.last_chosen, inner.chosen)
+    assert len(set(inner.chosen.tolist())) > 1  # not all level 0, the old fallback
+
+
+def test_a_holding_controller_survives_copy_and_pickle():
+    import copy
+    import pickle
+
+    w = queue_world(3)
+    level = HoldingLevel(DensityLevel(hold_threshold=math.inf), MeteredHold(capacity=1))
+    blank = HoldingLevel.__new__(HoldingLevel)  # as copy and pickle build it
+    with pytest.raises(AttributeError):
+        blank.inner  # noqa: B018
+    for twin in (copy.deepcopy(level), pickle.loads(pickle.dumps(level))):
+        assert twin.name == "density" and twin.rule.capacity == 1
+        assert twin.choose(copy.deepcopy(w), np.arange(3)).tolist() == [0, -1, -1]
+    sim = AirTaxiSim(w, GreedyAssignment(), level, GreedyTrajectory())
+    sim.step()
+    twins = [copy.deepcopy(sim), pickle.loads(pickle.dumps(sim))]
+    b = sim.step()
+    for twin in twins:
+        a = twin.step()
+        assert a.t_end == b.t_end and a.took_off.tolist() == b.took_off.tolist()
+        np.testing.assert_array_equal(twin.world.fleet.x, sim.world.fleet.x)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -367,6 +507,26 @@ def test_the_old_threshold_key_is_an_alias(tmp_path):
     assert base["control.hold"] == "metered"
     assert base.with_overrides({"control.hold_threshold": 3.0, "control.hold": "off"})[
         "control.hold"] == "off"
+    # a threshold onto a file's explicit rule does not switch it: it is refused, naming both
+    folder = tmp_path / "metered"
+    folder.mkdir()
+    (folder / "scenario.toml").write_text('region = "nyc"\n[control]\nhold = "metered"\n')
+    explicit = load_scenario(folder)
+    for key in ("control.hold_threshold", "control.level_hold_threshold"):
+        with pytest.raises(InputError, match="control.hold is given as 'metered'") as error:
+            explicit.with_overrides({key: 3.0})
+        assert error.value.key == key
+        # nor after another override in between
+        with pytest.raises(InputError, match="read only by control.hold = 'threshold'"):
+            explicit.with_overrides({"air.agents": 5}).with_overrides({key: 3.0})
+    assert explicit.with_overrides({"control.hold": "threshold"}).with_overrides(
+        {"control.hold_threshold": 3.0})["control.hold"] == "threshold"
+    # an explicit rule given later wins over a threshold that selected the old rule
+    (folder / "scenario.toml").write_text('region = "nyc"\n[control]\nhold_threshold = 2.0\n')
+    legacy = load_scenario(folder)
+    assert legacy["control.hold"] == "threshold"
+    assert legacy.with_overrides({"control.hold": "metered"})["control.hold"] == "metered"
+    assert legacy.with_overrides({"control.hold_threshold": 1.0})["control.hold"] == "threshold"
     with pytest.raises(InputError, match="older name of control.hold_threshold"):
         base.with_overrides({"control.hold_threshold": 3.0, "control.level_hold_threshold": 2.0})
     folder = tmp_path / "s"

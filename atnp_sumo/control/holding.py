@@ -65,17 +65,25 @@ class HoldingLevel(FlightLevelPolicy):
 
     Attributes of the controller (``last_risk``, ``last_order``, ``level_cost``, ``name``) read
     and write through, so the simulator and the noise-aware costs see the controller itself.
+    ``last_chosen`` is the controller's own choice at the last call, held departures included:
+    the level a departure the simulator releases anyway (a pad-blocker) flies.
     """
 
     def __init__(self, levels: FlightLevelPolicy, rule: HoldRule):
         object.__setattr__(self, "inner", levels)
         object.__setattr__(self, "rule", rule)
+        object.__setattr__(self, "last_chosen", np.empty(0, np.int64))
 
     @property
     def name(self) -> str:
         return self.inner.name
 
     def __getattr__(self, name):
+        # Only reached for names not on the wrapper. Before __init__ ran (copy, pickle), there
+        # is no inner to ask: reading it here again would recurse without end.
+        if name in ("inner", "rule", "last_chosen") or (
+                name.startswith("__") and name.endswith("__")):
+            raise AttributeError(name)
         return getattr(self.inner, name)
 
     def __setattr__(self, name, value):
@@ -83,7 +91,9 @@ class HoldingLevel(FlightLevelPolicy):
 
     def choose(self, world: AirWorld, departing: np.ndarray) -> np.ndarray:
         departing = np.asarray(departing, np.int64).reshape(-1)
-        levels = np.asarray(self.inner.choose(world, departing), np.int64).copy()
+        levels = np.asarray(self.inner.choose(world, departing), np.int64)
+        object.__setattr__(self, "last_chosen", levels)
+        levels = levels.copy()
         if departing.size:
             going = levels >= 0
             held = np.zeros(departing.size, bool)
@@ -219,8 +229,12 @@ class MeteredHold(HoldRule):
     meter did not release (aircraft already flying when the run starts, or released by the
     bound): the meter never adds to a cell that is full.
 
-    A hold continues while the aircraft stays grounded with the same target; it ends when the
-    aircraft takes off or is given another target.
+    A hold lasts from the aircraft's first held step for as long as it is held at every step
+    (it stays on the ground asking to leave), whatever targets it is given meanwhile: the
+    greedy assignments re-target empty aircraft at every step, and a hold counted per target
+    would never reach its bound nor keep its place in the queue. It ends when the aircraft
+    leaves, or at the first step it is not held (it no longer asks to leave, or another rule
+    than the meter keeps it).
     """
 
     name = "metered"
@@ -239,17 +253,18 @@ class MeteredHold(HoldRule):
         self.capacity = int(capacity)
         self.max_hold_s = float(max_hold_s)
         self.held_since = np.empty(0)  # [s] per agent: start of its current hold; nan = none
-        self._held_target = np.empty(0, np.int64)
+        self._last_held = np.empty(0)  # [s] per agent: the last step it was held; nan = never
         self.last_order = np.empty(0, np.int64)
 
     def _refresh(self, world: AirWorld) -> None:
-        """Ends the holds of aircraft that took off or changed target since the last step."""
+        """Ends the holds of aircraft that were not held at the step before this one."""
         f = world.fleet
         if self.held_since.size != f.n:
             self.held_since = np.full(f.n, np.nan)
-            self._held_target = np.full(f.n, -1, np.int64)
-        over = (f.grounded_at < 0) | (f.target != self._held_target)
-        self.held_since[over] = np.nan
+            self._last_held = np.full(f.n, np.nan)
+        # the step before is t - dt; half a step of slack absorbs the clock's rounding
+        recent = world.t - self._last_held <= 1.5 * world.params.dt_s
+        self.held_since[~recent | (f.grounded_at < 0)] = np.nan
 
     def order(self, world: AirWorld, departing: np.ndarray) -> np.ndarray:
         """Positions in ``departing`` in serving order (class docstring)."""
@@ -263,15 +278,36 @@ class MeteredHold(HoldRule):
         scheduled[has] = pax.time_s[served[has]]
         return np.lexsort((departing, scheduled, since))
 
-    def occupancy_keys(self, positions, airborne, levels) -> np.ndarray:
+    def cells(self, positions) -> np.ndarray:
+        return np.floor(np.asarray(positions) / self.cell_m).astype(np.int64)
+
+    @staticmethod
+    def occupancy_frame(levels_n: int, *tracks) -> tuple[np.ndarray, tuple[int, ...]]:
+        """The cell origin and the (sample, level, x, y) shape that index every airborne
+        sample of ``tracks`` (pairs of cells ``(K, n, 2)`` and airborne ``(K, n)``)."""
+        flown = [cells[airborne] for cells, airborne in tracks]
+        flown = np.concatenate(flown) if flown else np.zeros((0, 2), np.int64)
+        if not flown.size:
+            flown = np.zeros((1, 2), np.int64)
+        low, high = flown.min(axis=0), flown.max(axis=0)
+        steps = tracks[0][0].shape[0] if tracks else 1
+        return low, (steps, int(levels_n), *(int(v) for v in high - low + 1))
+
+    @staticmethod
+    def occupancy_keys(cells, airborne, levels, origin, shape) -> np.ndarray:
         """One integer per (sample, level, cell) a track occupies, shape ``(K, n)``; -1 where
-        the aircraft no longer flies."""
-        cells = np.floor(np.asarray(positions) / self.cell_m).astype(np.int64) + (1 << 20)
-        steps = cells.shape[0]
-        k = np.arange(steps, dtype=np.int64)[:, None]
-        key = ((k * 64 + np.asarray(levels, np.int64)[None, :]) << 42) | (
-            cells[..., 0] << 21) | cells[..., 1]
-        return np.where(airborne, key, -1)
+        the aircraft no longer flies. ``origin`` and ``shape``: :meth:`occupancy_frame`'s, so
+        distinct (sample, level, cell) never share a key (numpy refuses a shape too large
+        for its integers)."""
+        cells = np.asarray(cells, np.int64) - origin
+        steps, n = cells.shape[:2]
+        k = np.broadcast_to(np.arange(steps, dtype=np.int64)[:, None], (steps, n))
+        lv = np.broadcast_to(np.asarray(levels, np.int64)[None, :], (steps, n))
+        out = np.full((steps, n), -1, np.int64)
+        at = np.asarray(airborne, bool)
+        out[at] = np.ravel_multi_index((k[at], lv[at], cells[..., 0][at], cells[..., 1][at]),
+                                       shape)
+        return out
 
     def hold(self, world: AirWorld, departing: np.ndarray, levels: np.ndarray) -> np.ndarray:
         f, p = world.fleet, world.params
@@ -279,11 +315,15 @@ class MeteredHold(HoldRule):
         steps = lookahead_steps(self.lookahead_s, p.dt_s)
         airborne = np.flatnonzero(f.flying)
         sky = predict(world, airborne, steps)
-        sky_keys = self.occupancy_keys(sky.positions, sky.airborne, f.level[airborne])
+        cand = predict(world, departing, steps)
+        sky_cells, cand_cells = self.cells(sky.positions), self.cells(cand.positions)
+        origin, shape = self.occupancy_frame(p.flight_levels, (sky_cells, sky.airborne),
+                                             (cand_cells, cand.airborne))
+        sky_keys = self.occupancy_keys(sky_cells, sky.airborne, f.level[airborne], origin,
+                                       shape)
         keys, counts = np.unique(sky_keys[sky_keys >= 0], return_counts=True)
         occupancy = dict(zip(keys.tolist(), counts.tolist(), strict=True))
-        cand = predict(world, departing, steps)
-        cand_keys = self.occupancy_keys(cand.positions, cand.airborne, levels)
+        cand_keys = self.occupancy_keys(cand_cells, cand.airborne, levels, origin, shape)
         order = self.order(world, departing)
         held = np.zeros(departing.size, bool)
         for i in order.tolist():
@@ -298,7 +338,7 @@ class MeteredHold(HoldRule):
         agents = departing[held]
         new = np.isnan(self.held_since[agents])
         self.held_since[agents[new]] = world.t
-        self._held_target[agents] = f.target[agents]
+        self._last_held[agents] = world.t
         self.last_order = order
         return held
 
