@@ -36,6 +36,7 @@ from atnp_sumo.files import (
 )
 from atnp_sumo.runs.airrun import SUMMARY
 from atnp_sumo.runs.door import DOOR_FILES
+from atnp_sumo.sumo.console import CAPTURE_FILE
 from atnp_sumo.sumo.names import REPLAY_PREFIX
 
 LOCK_FILE = ".atnp_sumo.lock"
@@ -47,7 +48,7 @@ RUN_FILES = (
     "ground-fcd.xml", "ground-persons-fcd.xml", "sumo-messages.log", "comparison.png",
     "background-weights.src.xml", "background-weights.dst.xml", "background.trips.xml",
     "background.rou.xml", "background.rou.alt.xml", "vertiport-events.csv", "air-battery.xml",
-    "ground-statistics.xml",
+    "ground-statistics.xml", CAPTURE_FILE,
     SUMMARY, *DOOR_FILES,
 )
 # what atomic_open leaves behind when a run is killed mid-write: ".<name>.<random>.tmp"

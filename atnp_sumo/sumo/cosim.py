@@ -87,7 +87,8 @@ def co_simulate(session: SumoSession, air_run, *, mirror: bool = True, on_step=N
     stride = dt
     if door is not None:
         stride = session.step_length_s
-        door.before_air(conn, session.time())  # those leaving in the first step
+        with session.captured():  # outside a step: SUMO's warnings still beside the line
+            door.before_air(conn, session.time())  # those leaving in the first step
 
     def finished() -> bool:
         if session.time() >= air_run.cap_s - 1e-9:

@@ -457,12 +457,13 @@ def _play(session: SumoSession, playback: AirPlayback | None, run_dir: Path, beg
           on_message=None) -> ReplayResult:
     from atnp_sumo.sumo.session import _sumo_exceptions
 
+    if on_message is not None:  # from the start: SUMO's load warnings are beside the line too
+        session.capture_console(on_message)
     on_step(0.0, end_s)  # SUMO loading the network and the routes takes a while
     conn = session.start()
-    if on_message is not None:
-        session.capture_console(on_message)
     if door is not None:
-        door.add_due(conn, 0.0)
+        with session.captured():  # adding a leg may make SUMO warn
+            door.add_due(conn, 0.0)
     mirror = flashes = None
     if playback is not None:
         playback.at(0.0)
@@ -483,7 +484,8 @@ def _play(session: SumoSession, playback: AirPlayback | None, run_dir: Path, beg
             k = target
             session.step_to(k * step_s)
             if door is not None:
-                door.add_due(conn, k * step_s)
+                with session.captured():
+                    door.add_due(conn, k * step_s)
             on_step(k * step_s, end_s)
         for k in range(first, n_steps + 1):
             if should_stop():
@@ -498,7 +500,8 @@ def _play(session: SumoSession, playback: AirPlayback | None, run_dir: Path, beg
             session.step_to(t)
             result.steps += 1
             if door is not None:
-                door.add_due(conn, t)
+                with session.captured():
+                    door.add_due(conn, t)
             if mirror is not None:
                 _draw(mirror, playback, flashes, t)
             on_step(t, end_s)

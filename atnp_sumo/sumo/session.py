@@ -111,7 +111,8 @@ class SumoSession:
             import libsumo as backend
 
             try:
-                backend.start(self.command())
+                with self.captured():  # SUMO's load warnings too, when capturing already
+                    backend.start(self.command())
             except Exception as exc:  # libsumo raises its own TraCIException or RuntimeError
                 raise SumoError(f"sumo failed to load {self.sumocfg.name}: "
                                 f"{str(exc).strip().splitlines()[-1] if str(exc) else exc}"
@@ -168,46 +169,66 @@ class SumoSession:
     def time(self) -> float:
         return float(self.conn.simulation.getTime())
 
-    def capture_console(self, sink) -> None:
-        """From now on, what SUMO prints while it steps goes to ``sink(text)`` (whole lines)
-        instead of stderr (:mod:`atnp_sumo.sumo.console`). Only libsumo prints into this
-        process; a TraCI SUMO's console is its own, so this does nothing there."""
+    def capture_console(self, sink, path: Path | None = None) -> None:
+        """From now on, what SUMO prints while it runs (:meth:`start`, :meth:`step_to`,
+        whatever runs inside :meth:`captured`) goes to ``sink(text)`` (whole lines) instead of
+        stderr (:mod:`atnp_sumo.sumo.console`); ``path`` names the capture file (in the run
+        folder: SUMO's last words survive a crash there). Only libsumo prints into this
+        process; a TraCI SUMO's console is its own, so this does nothing there. May be called
+        before :meth:`start`."""
         from atnp_sumo.sumo.console import ConsoleCapture
 
         if self.interface == "libsumo" and self._console is None:
-            self._console = ConsoleCapture(sink)
+            self._console = ConsoleCapture(sink, path)
+
+    @contextlib.contextmanager
+    def captured(self):
+        """SUMO's console captured for the calls inside (nothing without a capture). When the
+        calls raise, a failure to hand the captured text over does not replace their error."""
+        console = self._console
+        if console is None:
+            yield
+            return
+        console.begin()
+        try:
+            yield
+        except BaseException:
+            with contextlib.suppress(Exception):
+                console.end()
+            raise
+        console.end()
 
     def step_to(self, t: float) -> None:
-        console = self._console
-        if console is not None:
-            console.begin()
         try:
-            self.conn.simulationStep(t)
+            with self.captured():
+                self.conn.simulationStep(t)
         except _sumo_exceptions() as exc:
             # the last time reached, not the time now: a closed window has no time to ask
             what = ("sumo-gui was closed" if self.gui and "closed" in str(exc).lower()
                     else f"sumo failed: {exc}")
             raise SumoError(f"{what} (after t = {self.reached_s:g} s)") from None
-        finally:
-            if console is not None:
-                console.end()
         self.reached_s = t
 
     def close(self) -> None:
-        console, self._console = self._console, None
-        if console is not None:
-            console.release()
-        conn, self.conn = self.conn, None
-        if conn is not None:
-            # Already closed, or the GUI window was shut: nothing is left to do.
-            with contextlib.suppress(Exception):
-                conn.close()
-        proc, self._proc = self._proc, None
-        if proc is not None:  # it quits once TraCI closes; what it left behind goes too
-            stop_helper(proc, grace_s=10.0)
-        gui_dir, self._gui_dir = self._gui_dir, None
-        if gui_dir is not None:
-            gui_dir.cleanup()
+        """SUMO closed first, then its console handed back: a failure to print what SUMO said
+        (stderr a closed pipe, a Ctrl-C) never leaves SUMO open."""
+        console = self._console
+        try:
+            conn, self.conn = self.conn, None
+            if conn is not None:
+                # Already closed, or the GUI window was shut: nothing is left to do.
+                with contextlib.suppress(Exception), self.captured():
+                    conn.close()
+            proc, self._proc = self._proc, None
+            if proc is not None:  # it quits once TraCI closes; what it left behind goes too
+                stop_helper(proc, grace_s=10.0)
+            gui_dir, self._gui_dir = self._gui_dir, None
+            if gui_dir is not None:
+                gui_dir.cleanup()
+        finally:
+            self._console = None
+            if console is not None:
+                console.release()
 
     def __enter__(self):
         self.start()
