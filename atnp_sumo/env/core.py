@@ -9,6 +9,7 @@ handed to :meth:`~atnp_sumo.air.sim.AirTaxiSim.finish` for the trajectory).
 
 from __future__ import annotations
 
+import copy
 import functools
 import tempfile
 import time
@@ -202,13 +203,17 @@ class AirTaxiParallelEnv(ParallelEnv):
         start = time.perf_counter()
         w, f = self.world, self.world.fleet
         offered, self._offered = self._offered, None
-        if (offered is not None and offered[0] is actions and offered[2] == self._steps
-                and actions == offered[1]):
-            # a BaselinePolicy's own actions, unchanged: the joint action they encode, as it
-            # decided it (decoding the codes gives the same arrays: tests/env/test_env_kernels.py)
-            joint, observe = offered[3], offered[4]
-        else:
-            joint, observe = None, True
+        joint, observe, plan = None, True, self._plan
+        if offered is not None and offered[2] == self._steps:
+            if offered[3] is not None:
+                # a policy offered its decision for this step: PLAN codes mean its plan, so that
+                # a copy of its dict (decoded) and the dict itself (below) are the same step
+                plan = functools.partial(_copy_actions, offered[3])
+            if offered[0] is actions and _same_actions(actions, offered[1]):
+                # a BaselinePolicy's own actions, unchanged: the joint action they encode, as
+                # it decided it (decoding the codes with its plan gives the same arrays:
+                # tests/env/test_env_kernels.py)
+                joint, observe = _copy_actions(offered[3]), offered[4]
         codes = self._codes(actions) if joint is None else None
         if codes is not None and self.control != "trajectory":
             self.sim.assign(override=functools.partial(_override_targets,
@@ -224,7 +229,7 @@ class AirTaxiParallelEnv(ParallelEnv):
         else:
             if self.control == "all":  # the assignment just changed the targets
                 self._decision = None
-            joint = obs_mod.joint_action(w, trajectory, self._plan, self.greedy(),
+            joint = obs_mod.joint_action(w, trajectory, plan, self.greedy(),
                                          self._trajectory_masks())
         report = self.air_run.record(self.sim.finish(joint))
         self._held = report.held
@@ -291,11 +296,16 @@ class AirTaxiParallelEnv(ParallelEnv):
         ``actions`` dict, unchanged, for every agent, it carries out ``joint`` (the joint
         trajectory action the codes encode exactly, ``control="trajectory"``) without decoding
         the codes, and with ``observe`` False it returns None as every agent's observation
-        (the policy does not read them; the infos, rewards and ends are as always)."""
+        (the policy does not read them; the infos, rewards and ends are as always). Any other
+        dict given to that step (a copy, a changed one) is decoded with ``joint`` as the plan
+        the PLAN codes follow, so a copy of the policy's dict is the same step as the dict."""
         if len(actions) == self._n:
             if self.control != "trajectory":
                 joint = None
-            self._offered = (actions, dict(actions), self._steps, joint, observe)
+            # the values as they are now (a numpy value changed in place later is a change)
+            snapshot = {agent: value if isinstance(value, int | tuple) else copy.deepcopy(value)
+                        for agent, value in actions.items()}
+            self._offered = (actions, snapshot, self._steps, joint, observe)
 
     @functools.cached_property
     def _index(self) -> dict[str, int]:
@@ -466,3 +476,24 @@ def env(scenario: Scenario | str, overrides: Mapping[str, Any] | None = None, **
     from pettingzoo.utils.conversions import parallel_to_aec
 
     return parallel_to_aec(parallel_env(scenario, overrides, **kwargs))
+
+
+def _copy_actions(actions: Actions) -> Actions:
+    """A joint action of its own (a step changes the one it carries out in place)."""
+    return Actions(actions.omega.copy(), actions.land.copy(), actions.takeoff.copy(),
+                   actions.takeoff_heading.copy())
+
+
+def _same_actions(actions: Mapping[str, Any], snapshot: Mapping[str, Any]) -> bool:
+    """Whether ``actions`` hold the values of ``snapshot``, compared by content (an array
+    against an int or a tuple too)."""
+    if actions.keys() != snapshot.keys():
+        return False
+    for agent, value in snapshot.items():
+        given = actions[agent]
+        if type(given) is type(value) and isinstance(value, int | tuple):
+            if given != value:
+                return False
+        elif not np.array_equal(given, value):
+            return False
+    return True

@@ -242,3 +242,55 @@ def test_door_to_door_scenarios_are_refused_in_one_line():
         parallel_env(NYC, {**SMALL, "demand.trips": "door-to-door"})
     assert "\n" not in str(refused.value)
     assert "SUMO" in str(refused.value)  # it says why
+
+
+class _HalfTurns:
+    """A trajectory controller whose turns no action code names (half the greedy turn rate):
+    its actions encode as PLAN, which only its own plan says."""
+
+    def plan(self, world):
+        actions = greedy_actions(world)
+        actions.omega *= 0.5
+        return actions
+
+
+def test_a_named_baseline_is_the_same_episode_offered_or_copied():
+    # the policy plans with a controller other than the scenario's (greedy): PLAN codes must
+    # mean the policy's plan whether the env gets the policy's dict or a deep copy of it
+    import copy
+
+    def episode(copied: bool) -> dict:
+        e = parallel_env(NYC, SMALL, max_steps=300)
+        policy = BaselinePolicy(e, "mcts")
+        policy._trajectory = _HalfTurns()
+        obs, _ = e.reset(seed=5)
+        planned = 0
+        while e.agents:
+            actions = policy(obs)
+            planned += sum(code == ob.PLAN for code in actions.values())
+            obs, *_ = e.step(copy.deepcopy(actions) if copied else actions)
+        assert planned > 100  # the plan is what is carried out
+        return e.unwrapped.summary()
+
+    offered, copied = episode(False), episode(True)
+    for key in set(offered) - WALL:
+        assert offered[key] == copied[key], key
+
+
+def test_a_numpy_value_changed_in_place_after_the_offer_is_carried_out_as_changed():
+    e = parallel_env(NYC, SMALL)
+    policy = BaselinePolicy(e)
+    obs, _ = e.reset(seed=3)
+    u = e.unwrapped
+    while u.world.fleet.flying.sum() < 2:
+        obs, *_ = e.step(policy(obs))
+    f, p = u.world.fleet, u.world.params
+    a = int(np.flatnonzero(f.flying)[0])
+    joint = policy._trajectory_decision()[1]
+    actions = {agent: np.array(code) for agent, code in policy(obs).items()}
+    u.offer(actions, joint)  # numpy values, offered as they are
+    actions[f"air{a}"][...] = ob.LEFT  # changed in place: the same dict, the same array
+    heading = f.heading[a]
+    e.step(actions)
+    turned = np.angle(np.exp(1j * (f.heading[a] - heading)))
+    assert turned == pytest.approx(p.omega_max_rad_s * p.dt_s)
