@@ -54,9 +54,14 @@ def test_a_door_fleet_backlog_is_one_line_naming_the_way_out(scenario):
     [line] = backlog_warnings(block, scenario, 0.8)
     assert line.startswith("warning: the 40 door taxis cannot keep up: waiting for one was 80%")
     assert "door.ride" in line and "\n" not in line
-    # stranded legs (waited past SUMO's hour) are a backlog whatever the share
+    [line] = backlog_warnings({**block, "stranded_legs": 7}, scenario, 0.8)
+    assert line.startswith("warning: the 40 door taxis cannot keep up: waiting for one was 80%")
+    assert "and 7 leg(s) were stranded waiting" in line
+    # stranded legs while waits do not dominate: said as measured, not as a fleet shortage
     [line] = backlog_warnings({**block, "stranded_legs": 7}, scenario, 0.3)
-    assert "7 leg(s) were stranded waiting" in line
+    assert line.startswith("warning: 7 door-taxi leg(s) were stranded waiting")
+    assert "cannot keep up" not in line and "was 30% of the access and egress legs' time" in line
+    assert "no taxi could reach" in line and "\n" not in line
     assert backlog_warnings(block, scenario, None) == []  # no door taxis (by car)
 
 

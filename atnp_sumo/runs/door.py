@@ -608,13 +608,20 @@ def backlog_warnings(block: dict, scenario: Scenario, door_wait_share: float | N
     door fleet (access and egress legs, door.ride = taxi) and the taxi alternative's."""
     out = []
     stranded = block.get("stranded_legs") or 0
-    if door_wait_share is not None and (door_wait_share > BACKLOG_SHARE or stranded):
-        fleet = scenario["door.taxis"] or scenario["air.agents"]
+    fleet = scenario["door.taxis"] or scenario["air.agents"]
+    if door_wait_share is not None and door_wait_share > BACKLOG_SHARE:
         out.append(f"warning: the {fleet} door taxis cannot keep up: waiting for one was "
                    f"{door_wait_share:.0%} of the access and egress legs' time"
                    + (f" and {stranded} leg(s) were stranded waiting" if stranded else "")
                    + "; ride the legs by car (door.ride = \"car\") or raise door.taxis "
                    "(docs/door-to-door.md)")
+    elif door_wait_share is not None and stranded:
+        # stranded but waits do not dominate: a pickup no taxi reaches, as likely as a backlog
+        out.append(f"warning: {stranded} door-taxi leg(s) were stranded waiting (SUMO gave up "
+                   f"on them), while waiting for a taxi was {door_wait_share:.0%} of the "
+                   "access and egress legs' time: a pickup or drop-off no taxi could reach is "
+                   f"as likely as too few of the {fleet} door taxis; passengers.csv marks them "
+                   "(status access/egress stranded; docs/door-to-door.md)")
     wait, total = block.get("taxi_wait_mean_s"), block.get("taxi_total_mean_s")
     if wait is not None and total and wait > BACKLOG_SHARE * total:
         out.append(f"warning: the taxi alternative's {block.get('taxi_fleet')} ground taxis "
