@@ -213,7 +213,7 @@ class AirTaxiParallelEnv(ParallelEnv):
                 # a BaselinePolicy's own actions, unchanged: the joint action they encode, as
                 # it decided it (decoding the codes with its plan gives the same arrays:
                 # tests/env/test_env_kernels.py)
-                joint, observe = _copy_actions(offered[3]), offered[4]
+                joint, observe = offered[3], offered[4]
         codes = self._codes(actions) if joint is None else None
         if codes is not None and self.control != "trajectory":
             self.sim.assign(override=functools.partial(_override_targets,
@@ -417,6 +417,7 @@ class AirTaxiParallelEnv(ParallelEnv):
             written = self._ground.written()
         else:
             extra["sumo"] = False
+        extra["sumo_started"] = self._ground is not None  # as run() says whether SUMO ran
         if self._noise is not None:  # the block alone: the env writes no noise-exposure.csv
             from atnp_sumo.runs.noise import noise_summary
 
