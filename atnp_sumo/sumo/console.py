@@ -28,6 +28,8 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
+from atnp_sumo.files import claim
+
 STDERR_FD = 2
 #: the capture file's name in a run folder: there only while SUMO runs, or after a crash
 CAPTURE_FILE = "sumo-console.log"
@@ -41,7 +43,11 @@ class ConsoleCapture:
         self.sink = sink
         self.path = Path(path) if path is not None else None
         if self.path is not None:  # open until release
-            self._file = open(self.path, "wb+")  # noqa: SIM115
+            # recorded in the folder's manifest first: never over a file of someone else's
+            replaceable = claim(self.path)
+            flags = (os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC
+                     | (os.O_TRUNC if replaceable else os.O_EXCL))
+            self._file = os.fdopen(os.open(self.path, flags, 0o666), "r+b")
         else:
             self._file = tempfile.TemporaryFile()  # noqa: SIM115
         self._saved = os.dup(STDERR_FD)  # the terminal (or whatever stderr was)

@@ -198,3 +198,20 @@ def test_sumos_load_warnings_reach_the_sink_when_the_capture_starts_before_start
     lines = done.stdout.splitlines()
     assert lines[0].startswith("SINK Warning: Value of tau=0.10"), lines  # before the start ended
     assert lines[1] == "STARTED"
+
+
+def test_the_capture_file_is_recorded_and_never_replaces_a_file_of_someone_elses(tmp_path):
+    from atnp_sumo.errors import InputError
+    from atnp_sumo.files import read_manifest, recording
+
+    path = tmp_path / "sumo-console.log"
+    with recording(tmp_path):
+        ConsoleCapture(lambda text: None, path).release()
+    assert "sumo-console.log" in read_manifest(tmp_path)  # a crash's leftover is the run's
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "keep").write_text("x")
+    (other / "sumo-console.log").write_text("theirs")
+    with recording(other), pytest.raises(InputError, match="not written by this program"):
+        ConsoleCapture(lambda text: None, other / "sumo-console.log")
+    assert (other / "sumo-console.log").read_text() == "theirs"
