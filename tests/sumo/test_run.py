@@ -187,15 +187,32 @@ def test_sigterm_leaves_valid_files_and_an_interrupted_summary(tmp_path, xsd_err
                                            + s["air"]["passengers_riding"])
 
 
+def readme_sample_output() -> str:
+    """The README's block of what ``python -m atnp_sumo.run scenarios/nyc`` prints."""
+    text = (PROJECT / "README.md").read_text()
+    after = text.split("This is what it prints", 1)[1]
+    return after.split("```\n", 2)[1]
+
+
+def comparable(printed: str) -> list[str]:
+    """The lines of the end-of-run output that do not depend on the machine or the folder:
+    not the wall time, not where the files went."""
+    return [line.rstrip() for line in printed.strip().splitlines()
+            if not line.strip().startswith(("wall time", "files in"))]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("scenario", ["nyc", "bayarea"])
 def test_default_scenarios_run_to_completion_with_the_proposed_controller(tmp_path, cli,
                                                                           scenario, xsd_errors):
     # (the timeout guards against a hang only: on a loaded 2-core machine the Bay Area's
     # paper-size run takes over 10 minutes)
-    done = cli("run", f"scenarios/{scenario}", "--output-dir", tmp_path, "--quiet",
-               timeout=3600)
+    # New York without --quiet: what it prints is the README's sample output
+    quiet = ["--quiet"] if scenario != "nyc" else []
+    done = cli("run", f"scenarios/{scenario}", "--output-dir", tmp_path, *quiet, timeout=3600)
     assert done.returncode == 0, done.stderr
+    if scenario == "nyc":
+        assert comparable(done.stdout) == comparable(readme_sample_output())
     s = summary(tmp_path)
     assert s["mode"] == "both" and s["config"]["control.trajectory"] == "mcts"
     assert s["ground"]["passengers_total"] == s["air"]["passengers_total"]
