@@ -13,7 +13,7 @@ import copy
 import functools
 import tempfile
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from itertools import repeat
 from pathlib import Path
 from typing import Any
@@ -302,9 +302,13 @@ class AirTaxiParallelEnv(ParallelEnv):
         if len(actions) == self._n:
             if self.control != "trajectory":
                 joint = None
-            # the values as they are now (a numpy value changed in place later is a change)
-            snapshot = {agent: value if isinstance(value, int | tuple) else copy.deepcopy(value)
-                        for agent, value in actions.items()}
+            if set(map(type, actions.values())) <= {int}:
+                # plain ints (a BaselinePolicy's trajectory codes): a shallow copy is the
+                # snapshot, and the step compares by == (in C) whether they are unchanged
+                snapshot = dict(actions)
+            else:  # the values as they are now (a numpy value changed in place is a change)
+                snapshot = {agent: value if isinstance(value, int | tuple)
+                            else copy.deepcopy(value) for agent, value in actions.items()}
             self._offered = (actions, snapshot, self._steps, joint, observe)
 
     @functools.cached_property
@@ -351,11 +355,10 @@ class AirTaxiParallelEnv(ParallelEnv):
             return {agent: {"action_mask": mask}
                     for agent, mask in zip(self.possible_agents, masks, strict=True)}
         # (REWARD_WEIGHTS' keys, spelled out: a literal dict per agent is the cheap one)
-        columns = terms.T.tolist()
         return {agent: {"action_mask": mask, "reward_terms": {
                     "delivery": delivery, "los": los, "nmac": nmac, "progress": progress}}
-                for agent, mask, delivery, los, nmac, progress
-                in zip(self.possible_agents, masks, *columns, strict=True)}
+                for agent, mask, (delivery, los, nmac, progress)
+                in zip(self.possible_agents, masks, terms.tolist(), strict=True)}
 
     def _plan(self):
         """The scenario controller's joint action; for the greedy one, the greedy action this
@@ -381,12 +384,12 @@ class AirTaxiParallelEnv(ParallelEnv):
             self._decision["mask"] = obs_mod.action_masks(self.world)
         return self._decision["mask"]
 
-    def _action_masks(self) -> list:
+    def _action_masks(self) -> Sequence:
         """Per agent, the mask ``action_space.sample(mask)`` takes: 1 where an action applies
         (an assignment to any vertiport for an aircraft with no passenger on board)."""
         trajectory = self._trajectory_masks()
         if self.control == "trajectory":
-            return list(trajectory)
+            return trajectory  # its rows, one per agent (a fresh array each decision)
         f = self.world.fleet
         assignment = np.zeros((f.n, self.world.m + 1), np.int8)
         assignment[:, 0] = 1
@@ -490,6 +493,8 @@ def _same_actions(actions: Mapping[str, Any], snapshot: Mapping[str, Any]) -> bo
     against an int or a tuple too)."""
     if actions.keys() != snapshot.keys():
         return False
+    if set(map(type, actions.values())) <= {int} and set(map(type, snapshot.values())) <= {int}:
+        return actions == snapshot  # ints both sides: == is their content
     for agent, value in snapshot.items():
         given = actions[agent]
         if type(given) is type(value) and isinstance(value, int | tuple):
