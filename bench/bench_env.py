@@ -19,7 +19,8 @@ both see the same load; prints both and this checkout's ratio to the other.
   own loop (:func:`atnp_sumo.runs.pipeline.fly_alone`'s ``air_run.advance()``, no files) on the
   same scenario and seed, the two stepped in turn; air steps per CPU second of each, and the
   env's share of the run's speed (also with ``skip_observations=True``). The target: within
-  20 %.
+  20 %. Also printed: what the env adds to a step, in CPU microseconds (the inverse rates'
+  difference), which does not move with the simulator's own speed as the ratio does.
 
 The best of ``--repeat`` runs is reported. The machine is shared, so the rates are given per
 CPU second of this process too (``time.process_time``: what the code costs, whatever the load),
@@ -103,7 +104,8 @@ def child_figures(steps: int) -> dict:
     baseline_vs_run({"air.agents": 4, "demand.passengers": 8}, "trajectory")
     wall, cpu = random_play({**FORTY, **GREEDY}, "trajectory", steps)
     env_rate, run_rate, _ = baseline_vs_run({**FORTY, **GREEDY}, "trajectory")
-    return {"random_wall": wall, "random_cpu": cpu, "baseline_env_run": env_rate / run_rate}
+    return {"random_wall": wall, "random_cpu": cpu, "baseline_env_run": env_rate / run_rate,
+            "baseline_extra_us": 1e6 / env_rate - 1e6 / run_rate}
 
 
 def against(other: Path, repeat: int, steps: int) -> None:
@@ -120,7 +122,8 @@ def against(other: Path, repeat: int, steps: int) -> None:
           "(median of the runs):")
     for key, name in (("random_wall", "random play, agent-steps per wall second"),
                       ("random_cpu", "random play, agent-steps per CPU second"),
-                      ("baseline_env_run", "greedy baseline through the env / the run")):
+                      ("baseline_env_run", "greedy baseline through the env / the run"),
+                      ("baseline_extra_us", "the env's CPU us a step beyond the run's")):
         before = float(np.median([f[key] for f in figures["before"]]))
         after = float(np.median([f[key] for f in figures["after"]]))
         print(f"  {name:<45} before {before:>9,.2f}  after {after:>9,.2f}  "
@@ -179,8 +182,10 @@ def main(argv=None) -> None:
             env_rate, run_rate, steps = baseline_vs_run(over, control, skip)
             best = [max(best[0], env_rate), max(best[1], run_rate)]
             ratios.append(env_rate / run_rate)
+        extra = 1e6 / best[0] - 1e6 / best[1]  # what the env adds to a step, CPU us
         print(f"  {label:<40} control={control:<10} env {best[0]:>7,.0f}  run "
-              f"{best[1]:>7,.0f}  env/run {np.median(ratios):.2f} ({steps} steps)")
+              f"{best[1]:>7,.0f}  env/run {np.median(ratios):.2f}  env - run {extra:,.0f} us "
+              f"a step ({steps} steps)")
     print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 

@@ -230,11 +230,23 @@ def test_observations_are_fresh_arrays_each_step():
     obs, _ = e.reset(seed=2)
     for _ in range(30):
         obs, *_ = e.step({a: ob.GREEDY for a in e.agents})
+    obs, *_, infos = e.step({a: ob.GREEDY for a in e.agents})
     kept = {key: value.copy() for key, value in obs["air0"].items()}
     held = obs["air0"]
-    e.step({a: ob.GREEDY for a in e.agents})
+    kept_masks = {a: info["action_mask"].copy() for a, info in infos.items()}
+    held_masks = {a: info["action_mask"] for a, info in infos.items()}
+    changed = 0
+    for _ in range(20):  # twenty more decisions: some agents' masks change meanwhile
+        obs, *_, infos = e.step({a: ob.GREEDY for a in e.agents})
+        changed += sum(not np.array_equal(info["action_mask"], kept_masks[a])
+                       for a, info in infos.items())
+    # the observations and the masks moved on; the kept ones must not have
+    assert changed
+    assert not np.array_equal(obs["air0"]["own"], kept["own"])  # (its time, at least)
     for key, value in kept.items():
         np.testing.assert_array_equal(held[key], value)
+    for agent, mask in kept_masks.items():
+        np.testing.assert_array_equal(held_masks[agent], mask)
 
 
 def test_door_to_door_scenarios_are_refused_in_one_line():
