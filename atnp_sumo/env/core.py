@@ -13,7 +13,7 @@ import copy
 import functools
 import tempfile
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from itertools import repeat
 from pathlib import Path
 from typing import Any
@@ -384,12 +384,14 @@ class AirTaxiParallelEnv(ParallelEnv):
             self._decision["mask"] = obs_mod.action_masks(self.world)
         return self._decision["mask"]
 
-    def _action_masks(self) -> Sequence:
+    def _action_masks(self) -> np.ndarray | list:
         """Per agent, the mask ``action_space.sample(mask)`` takes: 1 where an action applies
         (an assignment to any vertiport for an aircraft with no passenger on board)."""
-        trajectory = self._trajectory_masks()
+        # a copy: the env decodes this decision's actions with the masks, which a caller
+        # changing an info's mask in place must not change
+        trajectory = self._trajectory_masks().copy()
         if self.control == "trajectory":
-            return trajectory  # its rows, one per agent (a fresh array each decision)
+            return trajectory  # its rows, one per agent
         f = self.world.fleet
         assignment = np.zeros((f.n, self.world.m + 1), np.int8)
         assignment[:, 0] = 1

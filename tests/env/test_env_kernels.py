@@ -306,3 +306,22 @@ def test_a_numpy_value_changed_in_place_after_the_offer_is_carried_out_as_change
     e.step(actions)
     turned = np.angle(np.exp(1j * (f.heading[a] - heading)))
     assert turned == pytest.approx(p.omega_max_rad_s * p.dt_s)
+
+
+def test_an_info_mask_changed_in_place_does_not_change_how_the_env_decodes():
+    def heading_after(zero_masks: bool) -> tuple[float, int]:
+        e = parallel_env(NYC, SMALL)
+        obs, infos = e.reset(seed=3)
+        u = e.unwrapped
+        while u.world.fleet.flying.sum() < 2:
+            obs, *_, infos = e.step({a: ob.GREEDY for a in e.agents})
+        a = int(np.flatnonzero(u.world.fleet.flying)[0])
+        if zero_masks:  # a caller's own masking, in place: only PLAN left for everyone
+            for info in infos.values():
+                info["action_mask"][1:] = 0
+        e.step({agent: ob.LEFT if agent == f"air{a}" else ob.GREEDY for agent in e.agents})
+        return float(u.world.fleet.heading[a]), a
+
+    (kept, a), (zeroed, b) = heading_after(False), heading_after(True)
+    assert a == b
+    assert zeroed == kept  # LEFT applied both times (the env's own masks)
