@@ -58,3 +58,10 @@ class TrajectoryPolicy:
 
     def plan(self, world: AirWorld) -> Actions:
         return Actions.idle(world.fleet.n)
+
+    def plan_for(self, world: AirWorld, leaving: np.ndarray) -> Actions:
+        """The joint action when, of the grounded agents, only those in the bool mask
+        ``leaving`` take off this step (the flight levels and holds are decided before the
+        plan). The take-off flags it returns are still every take-off the policy asks for (the
+        simulator keeps the cleared ones). The base class ignores ``leaving``."""
+        return self.plan(world)

@@ -13,7 +13,9 @@ A step advances the world from ``t`` to ``t + dt`` in this order (all array oper
    to its destination; the others follow the assignment policy. Agents just assigned to a
    passenger at the vertiport where they stand board at once (a second boarding pass).
 4. **Flight levels**: every grounded agent about to take off gets a level, or is held (-1).
-5. **Trajectory**: the joint action (turn rates, landing, takeoff headings).
+5. **Trajectory**: the joint action (turn rates, landing, takeoff headings), planned knowing
+   which departures leave (4 comes first, so no search is spent on an aircraft held on the
+   ground).
 6. **Dynamics**: taking-off agents leave on their heading and fly one step; flying agents that
    land are put on their target vertiport at ``t + dt`` (a passenger whose destination it is is
    delivered then); the others move by the paper's unicycle equations.
@@ -34,7 +36,7 @@ import numpy as np
 
 from atnp_sumo.air.conflicts import CooldownCounter, Encounters, EncounterTracker
 from atnp_sumo.air.kinematics import advance, ground_heading
-from atnp_sumo.air.operations import READY
+from atnp_sumo.air.operations import READY, TAKING_OFF, steps_of
 from atnp_sumo.air.policy import Actions, AssignmentPolicy, FlightLevelPolicy, TrajectoryPolicy
 from atnp_sumo.air.world import DELIVERED, FUTURE, RIDING, WAITING, AirWorld
 
@@ -71,6 +73,16 @@ class StepReport:
     operations: list = field(default_factory=list)
 
 
+@dataclass
+class _Departures:
+    """Phase 4's decision for one step, made before the plan (:meth:`AirTaxiSim.clear`)."""
+
+    wanting: np.ndarray  # agents that asked to take off (grounded, ready)
+    departing: np.ndarray  # those cleared to leave, in agent order
+    levels: np.ndarray  # the level of each cleared one
+    held: np.ndarray  # those kept on the ground (flight-level selection or ground holding)
+
+
 class AirTaxiSim:
     """Owns the world and applies the three phases' decisions, one ``dt`` at a time."""
 
@@ -93,6 +105,7 @@ class AirTaxiSim:
         # what the phases of the step under way hand on (see step())
         self._boarded = np.empty(0, np.int64)
         self._holding = self._hold_targets = np.empty(0, np.int64)
+        self._departures: _Departures | None = None
 
     @property
     def phase_s(self) -> dict[str, float]:
@@ -202,14 +215,17 @@ class AirTaxiSim:
         return np.asarray(taken, dtype=np.int64)
 
     def step(self) -> StepReport:
-        """One whole step: :meth:`begin`, :meth:`assign`, :meth:`plan`, then :meth:`finish`.
+        """One whole step: :meth:`begin`, :meth:`assign`, :meth:`clear`, :meth:`plan`, then
+        :meth:`finish`.
 
-        The four are public so that an outside decision (:mod:`atnp_sumo.env`) can take the
+        They are public so that an outside decision (:mod:`atnp_sumo.env`) can take the
         place of a policy's: the assignment through :meth:`assign`'s ``override``, the joint
-        trajectory action by calling :meth:`finish` with it instead of :meth:`plan`'s.
+        trajectory action by calling :meth:`finish` with it instead of :meth:`plan`'s
+        (:meth:`plan` and :meth:`finish` call :meth:`clear` when it was not called).
         """
         self.begin()
         self.assign()
+        self.clear()
         return self.finish(self.plan())
 
     def begin(self) -> None:
@@ -221,6 +237,7 @@ class AirTaxiSim:
         if ops is not None:
             ops.step_used[:] = 0.0
             ops.step_charged[:] = 0.0
+        self._departures = None
         self._release_arrivals()
         self._boarded = self._board()
         clock.lap("assignment")
@@ -258,10 +275,44 @@ class AirTaxiSim:
             self._hold_targets = f.target[self._holding].copy()
             f.target[self._holding] = -1
 
-    def plan(self) -> Actions:
-        """Phase 5's decision: the trajectory policy's joint action for the world as it is."""
+    def clear(self) -> None:
+        """Phase 4, decided before the trajectory plan: which departures leave this step and on
+        which level, and which are held (ground holding, then the flight-level controller and
+        its hold rule). The plan then searches only aircraft that do take off.
+
+        The departures asking to leave are the grounded agents with a target elsewhere (every
+        trajectory policy's take-offs: the greedy plan's); the levels' inputs (the airborne
+        agents' greedy predictions, the departures' bearings) do not depend on the plan."""
+        w = self.world
+        f = w.fleet
         self._clock.start()
-        actions = self.trajectory.plan(self.world)
+        self._departures = self._decide(self._wanting(
+            (f.grounded_at >= 0) & (f.target >= 0) & (f.target != f.grounded_at)))
+        self._clock.lap("levels")
+
+    def leaving(self) -> np.ndarray:
+        """Bool mask over the fleet of the grounded agents that take off this step, as far as
+        :meth:`clear` decided it: the cleared departures (unless a take-off roll of
+        ``takeoff_s`` keeps them on the pad), and the rolls that end now."""
+        w = self.world
+        f = w.fleet
+        if self._departures is None:
+            self.clear()
+        out = np.zeros(f.n, bool)
+        ops = w.ops
+        if ops is None or not steps_of(ops.params.takeoff_s, ops.dt):
+            out[self._departures.departing] = True
+        if ops is not None:
+            out |= ((ops.phase == TAKING_OFF) & (ops.ready_at <= self.steps)
+                    & (f.target >= 0) & (f.target != f.grounded_at))
+        return out
+
+    def plan(self) -> Actions:
+        """Phase 5's decision: the trajectory policy's joint action for the world as it is,
+        knowing which grounded agents leave (:meth:`leaving`)."""
+        leaving = self.leaving()
+        self._clock.start()
+        actions = self.trajectory.plan_for(self.world, leaving)
         self._clock.lap("trajectory")
         return actions
 
@@ -270,8 +321,11 @@ class AirTaxiSim:
         levels, dynamics and conflicts; the world moves to ``t + dt``."""
         w = self.world
         clock = self._clock
+        if self._departures is None:
+            self.clear()
         clock.start()
         departing, held = self._take_off(actions)
+        self._departures = None
         land_idx, air_m = self._fly(actions)
         t_end = self.t0 + (self.steps + 1) * w.params.dt_s
         delivered = self._settle(land_idx, air_m, t_end)
@@ -283,15 +337,13 @@ class AirTaxiSim:
         return StepReport(t_end, self._boarded, np.sort(delivered), departing, land_idx, held,
                           events, w.ops.drain_events() if w.ops is not None else [])
 
-    def _take_off(self, actions: Actions) -> tuple[np.ndarray, np.ndarray]:
-        """Phase 4 and the take-offs: the departing agents get a level or are held; returns
-        ``(departing, held)``. Times the levels phase (the rest counts as dynamics)."""
+    def _decide(self, wanting: np.ndarray) -> _Departures:
+        """Phase 4's decision for the grounded agents ``wanting`` to take off: the vertiport
+        operations' ground holding, then the flight levels (-1: held). Changes nothing in the
+        fleet, so it can come before the trajectory plan."""
         w = self.world
-        f, p = w.fleet, w.params
         ops = w.ops
-        if ops is not None:
-            actions.takeoff &= ops.phase == READY  # a timed ground phase is under way
-        departing = np.flatnonzero(actions.takeoff & (f.grounded_at >= 0))
+        departing = wanting
         ground_held = np.empty(0, np.int64)
         if ops is not None and len(departing):
             admitted = ops.admit_departures(w, departing)
@@ -300,7 +352,6 @@ class AirTaxiSim:
         levels = np.empty(0, np.int64)
         if len(departing):
             levels = np.asarray(self.flight_level.choose(w, departing), dtype=np.int64)
-            self._clock.lap("levels")
             if ops is not None:
                 # A departure on a pad that others hold for is never held on the ground (it
                 # would block them while they add to the risk that holds it). It flies the
@@ -319,6 +370,39 @@ class AirTaxiSim:
             departing, levels = departing[levels >= 0], levels[levels >= 0]
         if ops is not None:
             held = np.union1d(held, ground_held)
+        return _Departures(wanting, departing, levels, held)
+
+    def _wanting(self, takeoff: np.ndarray) -> np.ndarray:
+        """The grounded agents asking to take off under the bool mask ``takeoff``, less those
+        in a timed ground phase."""
+        w = self.world
+        wanting = takeoff & (w.fleet.grounded_at >= 0)
+        if w.ops is not None:
+            wanting &= w.ops.phase == READY
+        return np.flatnonzero(wanting)
+
+    def _take_off(self, actions: Actions) -> tuple[np.ndarray, np.ndarray]:
+        """Phase 4 applied and the take-offs: the departing agents get the level decided by
+        :meth:`clear` (or are held); returns ``(departing, held)``."""
+        w = self.world
+        f, p = w.fleet, w.params
+        ops = w.ops
+        if ops is not None:
+            actions.takeoff &= ops.phase == READY  # a timed ground phase is under way
+        wanting = self._wanting(actions.takeoff)
+        decision = self._departures
+        if decision is None or not np.isin(wanting, decision.wanting).all():
+            # an outside joint action (atnp_sumo.env) asks for a take-off the decision before
+            # the plan did not consider: decide for what it asks, as before the plan
+            self._clock.start()
+            decision = self._decide(wanting)
+            self._clock.lap("levels")
+        asks = np.zeros(f.n, bool)
+        asks[wanting] = True
+        go = asks[decision.departing]
+        departing, levels = decision.departing[go], decision.levels[go]
+        held = decision.held[asks[decision.held]]
+        if ops is not None:
             holding = self._holding
             f.target[holding] = self._hold_targets
             actions.omega[holding] = p.omega_max_rad_s

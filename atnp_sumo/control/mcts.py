@@ -83,10 +83,12 @@ them.
 
 Flight levels of departing agents
 ---------------------------------
-:class:`~atnp_sumo.air.sim.AirTaxiSim` asks the flight-level policy only after the trajectory plan
-(it needs the takeoffs), so a departing agent's level is unknown here: it is treated as being on
-every level (``level == -1`` in the rollout). That is conservative: a takeoff may be steered around
-an agent that ends up on another level, and a held agent is planned as if it left.
+:class:`~atnp_sumo.air.sim.AirTaxiSim` decides the flight levels and the ground holds before the
+trajectory plan and hands the planner the departures that leave (:meth:`MctsTrajectory.plan_for`):
+a departure held on the ground is neither searched nor counted as traffic (at city scale most
+grounded departures are held, and searching them was most of the planner's time). A departure
+that leaves is still treated as being on every level (``level == -1`` in the rollout), as
+before: conservative, a takeoff may be steered around an agent on another level.
 """
 
 from __future__ import annotations
@@ -134,7 +136,8 @@ class JointRollout:
     policy and fixed targets.
     """
 
-    def __init__(self, world: AirWorld, actions: Actions, steps: int):
+    def __init__(self, world: AirWorld, actions: Actions, steps: int,
+                 leaving: np.ndarray | None = None):
         if not isinstance(steps, (int, np.integer)) or isinstance(steps, bool) or steps < 1:
             raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
         f, p = world.fleet, world.params
@@ -142,6 +145,8 @@ class JointRollout:
         self.steps = int(steps)
         flying = f.flying
         departing = actions.takeoff & ~flying
+        if leaving is not None:
+            departing &= leaving  # the others stay on the ground: neither searched nor traffic
         self.agents = np.flatnonzero((flying & ~(actions.land & (f.target >= 0))) | departing)
         a = self.agents
         self.departing = departing[a]
@@ -407,10 +412,16 @@ class MctsTrajectory(TrajectoryPolicy):
         return max(1, math.ceil(self.lookahead_s / params.dt_s - 1e-9))
 
     def plan(self, world: AirWorld) -> Actions:
+        return self.plan_for(world, None)
+
+    def plan_for(self, world: AirWorld, leaving: np.ndarray | None) -> Actions:
+        """The plan when only the grounded agents in ``leaving`` take off (None: every
+        departure the greedy plan makes): a departure held on the ground is neither searched
+        nor traffic to the others, and keeps its greedy takeoff heading."""
         actions = greedy_actions(world)
         p = world.params
         lookahead = self.lookahead_steps(p)
-        roll = JointRollout(world, actions, max(lookahead, self.depth))
+        roll = JointRollout(world, actions, max(lookahead, self.depth), leaving)
         conflicted = roll.conflicted(lookahead, continuous=self.continuous,
                                      compiled=self.engine == "compiled")
         searched = conflicted[roll.has_target[conflicted]]  # no target, no reward: fly straight
