@@ -537,3 +537,50 @@ def test_continuous_checks_cut_the_conflicts_that_samples_hide():
 def test_conflict_check_is_checked():
     with pytest.raises(ValueError, match="conflict_check"):
         mcts(conflict_check="sometimes")
+
+
+class IgnoresLeaving(TrajectoryPolicy):
+    """MCTS planned as before the levels moved ahead of the plan: every departure searched."""
+
+    def __init__(self, policy):
+        self.policy = policy
+        self.name = policy.name
+
+    def plan(self, world):
+        return self.policy.plan(world)
+
+
+def _searched_and_held(wrap):
+    """Per step of a crowded run with a strict meter: the grounded agents MCTS searched, and
+    which of them took off or were held."""
+    from atnp_sumo.control.holding import HoldingLevel, MeteredHold
+
+    world = busy_world(seed=5, n=24, side=8_000.0, passengers=120)
+    policy = MctsTrajectory(np.random.default_rng(0))
+    levels = HoldingLevel(SingleLevel(), MeteredHold(capacity=1, max_hold_s=math.inf))
+    sim = AirTaxiSim(world, GreedyAssignment(), levels, wrap(policy))
+    searched_held = searched_left = held_total = 0
+    for _ in range(150):
+        sim.begin()
+        sim.assign()
+        sim.clear()
+        grounded = world.fleet.grounded_at >= 0
+        actions = sim.plan()
+        searched = policy.last_searched[grounded[policy.last_searched]]
+        report = sim.finish(actions)
+        searched_held += np.isin(searched, report.held).sum()
+        searched_left += np.isin(searched, report.took_off).sum()
+        held_total += report.held.size
+        if sim.finished:
+            break
+    return searched_held, searched_left, held_total
+
+
+def test_a_departure_held_on_the_ground_is_never_searched():
+    held, left, total = _searched_and_held(lambda policy: policy)
+    assert total > 50  # the meter holds many departures in this crowd
+    assert left > 0  # departures that leave are searched
+    assert held == 0
+    # planned as before (every departure, then the hold), the same crowd searches held ones
+    held_before, _, _ = _searched_and_held(IgnoresLeaving)
+    assert held_before > 0
