@@ -2,7 +2,7 @@
 
     python bench/bench_scale.py [--agents 100 300 1000 3000 10000] [--window 1000]
         [--combos full baseline ...] [--region bayarea] [--threads N] [--no-sumo]
-        [--before CHECKOUT]
+        [--before CHECKOUT] [--hold RULE]
 
 Each case is one run in its own process: the region's scenario with ``--agents N`` and the
 vertiport count of :func:`vertiports_for` (20 up to 1,000 agents, 50 at 3,000, 100 at 10,000),
@@ -15,7 +15,8 @@ resident memory. Figures, not asserts: these machines are shared and noisy.
 ``--no-sumo``: the air model alone (``sumo=False``; the issue #25 targets). ``--before
 CHECKOUT``: each case is also run with another checkout of the project (``git worktree add
 /tmp/before COMMIT``), right before this one's, so that the ratio is measured in one run; its
-rows are marked "before".
+rows are marked "before". ``--hold RULE``: ``control.hold`` for every case (the "before"
+checkout must know the rule).
 """
 
 from __future__ import annotations
@@ -45,8 +46,9 @@ import json, resource, sys, tempfile
 from atnp_sumo import load_scenario, run
 region, agents, vertiports, window, combo, with_sumo = sys.argv[1:7]
 assignment, level, trajectory = combo.split("/")
+hold = {"control.hold": sys.argv[7]} if len(sys.argv) > 7 else {}
 with tempfile.TemporaryDirectory() as tmp:
-    result = run(load_scenario(f"scenarios/{region}"), overrides={
+    result = run(load_scenario(f"scenarios/{region}"), overrides={**hold,
         "mode": "air", "air.agents": int(agents), "map.vertiports": int(vertiports),
         "demand.time_cap_s": float(window), "output.fcd": False, "output.conflict_log": False,
         "control.assignment": assignment, "control.flight_level": level,
@@ -72,7 +74,7 @@ def vertiports_for(agents: int) -> int:
 
 
 def run_case(region: str, agents: int, combo: str, window: float, threads: int | None,
-             sumo: bool = True, project: Path = PROJECT) -> dict:
+             sumo: bool = True, project: Path = PROJECT, hold: str | None = None) -> dict:
     import os
 
     env = {**os.environ, "PYTHONPATH": str(project)}
@@ -80,7 +82,7 @@ def run_case(region: str, agents: int, combo: str, window: float, threads: int |
         env["NUMBA_NUM_THREADS"] = str(threads)
     done = subprocess.run([sys.executable, "-c", CHILD, region, str(agents),
                            str(vertiports_for(agents)), str(window), "/".join(COMBOS[combo]),
-                           "1" if sumo else "0"],
+                           "1" if sumo else "0", *([hold] if hold else [])],
                           cwd=project, capture_output=True, text=True, env=env)
     if done.returncode != 0:
         raise SystemExit(f"{combo} at {agents} agents failed:\n{done.stderr[-2000:]}")
@@ -102,6 +104,9 @@ def main(argv=None) -> None:
                         help="the air model alone (no SUMO co-simulation)")
     parser.add_argument("--before", type=Path, default=None,
                         help="another checkout, each case run with it too (the ratio in one run)")
+    parser.add_argument("--hold", default=None,
+                        choices=["threshold", "authors", "metered", "off"],
+                        help="control.hold for every case (default: the scenario's)")
     args = parser.parse_args(argv)
     how = "the air model alone" if args.no_sumo else "--mode air with SUMO"
     print(f"{args.region}, first {args.window:.0f} s, {how}, logs off")
@@ -113,7 +118,7 @@ def main(argv=None) -> None:
             versions = [("", PROJECT)] + ([(" before", args.before)] if args.before else [])
             for mark, project in reversed(versions):
                 figures = run_case(args.region, agents, combo, args.window, args.threads,
-                                   not args.no_sumo, project)
+                                   not args.no_sumo, project, args.hold)
                 print_row(agents, combo + mark, COMBOS[combo], figures)
 
 
