@@ -70,46 +70,11 @@ def swept_candidates_and_geometry(sx, sy, x1, y1, level, airborne, across, half,
     flying = np.flatnonzero(airborne)
     m = flying.size
     is_long = np.zeros(n, np.bool_)
-    keys = np.empty(m, np.int64)
-    cxs = np.empty(n, np.int64)
-    cys = np.empty(n, np.int64)
     for q in range(m):
         a = flying[q]
-        cxs[a] = np.int64(math.floor(mx[a] / cell))
-        cys[a] = np.int64(math.floor(my[a] / cell))
-        keys[q] = _cell_key(level[a], cxs[a], cys[a])
         is_long[a] = half[a] > usual
-    order = np.argsort(keys, kind="mergesort")
-    sorted_keys = keys[order]
-    members = flying[order]
     longs = flying[is_long[flying]]
-    # the occupied cells, and for each the member ranges of its 9 neighbours (found once a
-    # cell, not once an agent)
-    starts = np.flatnonzero(np.concatenate((np.ones(1, np.bool_),
-                                            sorted_keys[1:] != sorted_keys[:-1])))
-    cells = starts.size
-    cell_keys = sorted_keys[starts]
-    cell_of = np.empty(n, np.int64)
-    for c in range(cells):
-        stop = starts[c + 1] if c + 1 < cells else m
-        for r in range(starts[c], stop):
-            cell_of[members[r]] = c
-    near_lo = np.empty((cells, 9), np.int64)
-    near_hi = np.empty((cells, 9), np.int64)
-    for c in range(cells):
-        a = members[starts[c]]
-        w = 0
-        for dx in (-1, 0, 1):
-            for dy in (-1, 0, 1):
-                key = _cell_key(level[a], cxs[a] + dx, cys[a] + dy)
-                u = _lower_bound(cell_keys, key)
-                if u < cells and cell_keys[u] == key:
-                    near_lo[c, w] = starts[u]
-                    near_hi[c, w] = starts[u + 1] if u + 1 < cells else m
-                else:
-                    near_lo[c, w] = 0
-                    near_hi[c, w] = 0
-                w += 1
+    members, cell_of, near_lo, near_hi = _level_grid(mx, my, level, flying, cell)
     # per agent, the neighbours j > a in ascending order: the output comes out sorted
     cap = 1024
     out_i = np.empty(cap, np.int64)
