@@ -15,6 +15,7 @@ from atnp_sumo.experiments.sweep import (
     results_csv_text,
     summary_metrics,
     summary_status,
+    sweep_copy_text,
 )
 
 PROJECT = Path(__file__).resolve().parents[1]
@@ -206,3 +207,37 @@ def test_a_summary_made_by_other_code_is_not_reused(tmp_path):
     assert same_code({"provenance": dict(loose)}, loose)
     assert not same_code({"provenance": {**loose, "version": "0.1.0"}}, loose)
     assert not same_code({"provenance": dict(code)}, loose)
+
+
+def test_the_copy_a_sweep_keeps_names_its_scenario_from_the_results_folder(tmp_path):
+    experiments = tmp_path / "experiments"
+    experiments.mkdir()
+    base = tmp_path / "scenarios" / "nyc"
+    base.mkdir(parents=True)
+    (base / "scenario.toml").write_bytes((PROJECT / "scenarios" / "nyc" / "scenario.toml")
+                                         .read_bytes())
+    original = ('# a comment\nscenario = "../scenarios/nyc"   # the base scenario\n'
+                'seeds = [1, 2]\n\n[set]\nmode = "air"\n')
+    source = experiments / "small.toml"
+    source.write_text(original)
+    results = tmp_path / "results" / "small"
+    results.mkdir(parents=True)
+    copy = sweep_copy_text(load_sweep(source), results)
+    # one path rewritten, every other byte the file's own
+    assert copy == original.replace('"../scenarios/nyc"', '"../../scenarios/nyc"')
+    (results / "sweep.toml").write_text(copy)
+    kept = load_sweep(results / "sweep.toml")
+    assert kept.scenario.directory.resolve() == base.resolve()
+    assert kept.runs == load_sweep(source).runs
+
+
+@pytest.mark.parametrize("copy", sorted((PROJECT / "results").glob("*/sweep.toml")),
+                         ids=lambda path: path.parent.name)
+def test_every_committed_sweep_copy_names_its_runs_from_where_it_lies(copy):
+    # what `sweep COPY --list` and `reproduce FOLDER` read
+    sweep = load_sweep(copy)
+    assert sweep.scenario.directory.is_dir()
+    original = PROJECT / "experiments" / f"{copy.parent.name}.toml"
+    if original.is_file():
+        assert sweep.scenario.directory.resolve() == \
+            load_sweep(original).scenario.directory.resolve()
