@@ -127,18 +127,9 @@ def swept_candidates_and_geometry(sx, sy, x1, y1, level, airborne, across, half,
     for k in range(count):
         i = i_all[k]
         j = j_all[k]
-        rx = sx[j] - sx[i]
-        ry = sy[j] - sy[i]
-        dvx = (x1[j] - sx[j]) - (x1[i] - sx[i])
-        dvy = (y1[j] - sy[j]) - (y1[i] - sy[i])
-        a2 = dvx * dvx + dvy * dvy
-        if a2 > 0.0:
-            s = -(rx * dvx + ry * dvy) / a2
-            s = min(max(s, 0.0), 1.0)
-        else:
-            s = 1.0
-        end = np.hypot(x1[j] - x1[i], y1[j] - y1[i])
-        closest = np.hypot(rx + s * dvx, ry + s * dvy)
+        _, _, ex, ey, cx, cy, s = _geometry(sx, sy, x1, y1, i, j)
+        end = np.hypot(ex, ey)
+        closest = np.hypot(cx, cy)
         b = across[i] and across[j]
         if not b or end <= closest:
             closest = end
