@@ -133,19 +133,27 @@ def observe_fleet(x, y, heading, level, grounded_at, target, passenger, assigned
             ports[a, j, 4] = heading_to[j] / QUEUE_SCALE
 
         departing = not flying and has_target and target[a] != grounded_at[a]
-        for col in range(mask.shape[1]):
-            mask[a, col] = 0
-        mask[a, _PLAN] = 1
-        if flying or departing:
-            mask[a, _GREEDY] = 1
-        if flying:
-            for col in range(_STRAIGHT, _LEFT + 1):
-                mask[a, col] = 1
-            if near_target:
-                mask[a, _LAND] = 1
-        if departing:
-            for col in range(_TAKEOFF0, mask.shape[1]):
-                mask[a, col] = 1
+        _mask_row(mask, a, flying, departing, near_target)
+
+
+@njit(cache=True, inline="always")
+def _mask_row(mask, a, flying, departing, near_target):
+    """Agent ``a``'s row of the trajectory action mask: the plan always; greedy when active;
+    the turns when airborne, landing when also within the landing radius of its target; the
+    take-off headings when departing."""
+    for col in range(mask.shape[1]):
+        mask[a, col] = 0
+    mask[a, _PLAN] = 1
+    if flying or departing:
+        mask[a, _GREEDY] = 1
+    if flying:
+        for col in range(_STRAIGHT, _LEFT + 1):
+            mask[a, col] = 1
+        if near_target:
+            mask[a, _LAND] = 1
+    if departing:
+        for col in range(_TAKEOFF0, mask.shape[1]):
+            mask[a, col] = 1
 
 
 @njit(cache=True)
@@ -263,17 +271,6 @@ def trajectory_masks(grounded_at, target, x, y, vertiport_x, vertiport_y, landin
         flying = grounded_at[a] < 0
         has_target = target[a] >= 0
         departing = not flying and has_target and target[a] != grounded_at[a]
-        for col in range(mask.shape[1]):
-            mask[a, col] = 0
-        mask[a, _PLAN] = 1
-        if flying or departing:
-            mask[a, _GREEDY] = 1
-        if flying:
-            for col in range(_STRAIGHT, _LEFT + 1):
-                mask[a, col] = 1
-            if has_target and math.hypot(vertiport_x[target[a]] - x[a],
-                                         vertiport_y[target[a]] - y[a]) < landing_radius_m:
-                mask[a, _LAND] = 1
-        if departing:
-            for col in range(_TAKEOFF0, mask.shape[1]):
-                mask[a, col] = 1
+        near_target = flying and has_target and math.hypot(
+            vertiport_x[target[a]] - x[a], vertiport_y[target[a]] - y[a]) < landing_radius_m
+        _mask_row(mask, a, flying, departing, near_target)
