@@ -28,7 +28,7 @@ from atnp_sumo.runs.folder import RunFolder
 from atnp_sumo.runs.progress import Progress
 from atnp_sumo.runs.recorder import AirRecorder
 from atnp_sumo.runs.summary import failed_summary, run_summary
-from atnp_sumo.sumo.console import CAPTURE_FILE
+from atnp_sumo.sumo.console import CAPTURE_FILE, without_warnings
 
 GROUND_ROUTES = "ground.rou.xml"
 #: the ground taxis' line beside a user's own scenario (``sumo.sumocfg``): a taxi group of SUMO's
@@ -247,8 +247,10 @@ def _simulate(attempt: _Attempt, ground: _SumoSide | None, quiet: bool,
 
     try:
         # SUMO's warnings beside the line, not in it, from its loading on; the capture file
-        # in the run folder keeps SUMO's last words should the process die mid-step
-        session.capture_console(progress.message, out_dir / CAPTURE_FILE)
+        # in the run folder keeps SUMO's last words should the process die mid-step. Quiet:
+        # the warnings in that file alone (kept), SUMO's errors still on the terminal
+        sink = without_warnings(progress.message) if quiet else progress.message
+        session.capture_console(sink, out_dir / CAPTURE_FILE, keep=quiet)
         session.start()
         timing = co_simulate(session, air_run, mirror=scenario["sumo.mirror_pois"],
                              on_step=on_step, should_stop=lambda: stop.requested,

@@ -14,6 +14,9 @@ handed to the sink: when the process dies in the middle of a step (libsumo abort
 segfault, an ``exit()``), SUMO's last words stay on disk there, since SUMO writes to it
 unbuffered. Without a path it is an unlinked temporary file (nothing is left behind).
 
+Under ``--quiet`` the sink is :func:`without_warnings` of the terminal and the capture file is
+kept (``keep``): SUMO's warnings stay in ``sumo-console.log`` alone, its errors still print.
+
 The sink is the terminal, so a failure to write there (stderr a closed pipe) must not end a
 run: an ``OSError`` (or a closed file's ``ValueError``) from it stops the forwarding, and the
 capture file is then kept.
@@ -39,9 +42,11 @@ class ConsoleCapture:
     """Descriptor 2 redirected between :meth:`begin` and :meth:`end`; :meth:`release` puts
     everything back (safe to call twice) and hands over what is left."""
 
-    def __init__(self, sink: Callable[[str], None], path: Path | None = None):
+    def __init__(self, sink: Callable[[str], None], path: Path | None = None, *,
+                 keep: bool = False):
         self.sink = sink
         self.path = Path(path) if path is not None else None
+        self.keep = keep  # the named file stays after release when SUMO wrote anything to it
         if self.path is not None:  # open until release
             # recorded in the folder's manifest first: never over a file of someone else's
             replaceable = claim(self.path)
@@ -101,6 +106,20 @@ class ConsoleCapture:
             os.close(self._saved)
             self._saved = -1
             self._file.close()
-        if self.path is not None and not self.sink_failed and not self._partial:
+        kept = self.keep and self._read > 0
+        if self.path is not None and not self.sink_failed and not self._partial and not kept:
             with contextlib.suppress(OSError):
                 self.path.unlink()
+
+
+def without_warnings(sink: Callable[[str], None]) -> Callable[[str], None]:
+    """``sink`` handed SUMO's text without its warnings (the lines starting ``Warning:``);
+    errors and anything else still reach it."""
+
+    def forward(text: str) -> None:
+        rest = "".join(line for line in text.splitlines(keepends=True)
+                       if not line.startswith("Warning:"))
+        if rest:
+            sink(rest)
+
+    return forward

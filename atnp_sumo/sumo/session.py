@@ -169,17 +169,18 @@ class SumoSession:
     def time(self) -> float:
         return float(self.conn.simulation.getTime())
 
-    def capture_console(self, sink, path: Path | None = None) -> None:
+    def capture_console(self, sink, path: Path | None = None, *, keep: bool = False) -> None:
         """From now on, what SUMO prints while it runs (:meth:`start`, :meth:`step_to`,
         whatever runs inside :meth:`captured`) goes to ``sink(text)`` (whole lines) instead of
         stderr (:mod:`atnp_sumo.sumo.console`); ``path`` names the capture file (in the run
-        folder: SUMO's last words survive a crash there). Only libsumo prints into this
+        folder: SUMO's last words survive a crash there; ``keep``: it stays after the run too,
+        when SUMO wrote to it). Only libsumo prints into this
         process; a TraCI SUMO's console is its own, so this does nothing there. May be called
         before :meth:`start`."""
         from atnp_sumo.sumo.console import ConsoleCapture
 
         if self.interface == "libsumo" and self._console is None:
-            self._console = ConsoleCapture(sink, path)
+            self._console = ConsoleCapture(sink, path, keep=keep)
 
     @contextlib.contextmanager
     def captured(self):

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from atnp_sumo.sumo.console import STDERR_FD, ConsoleCapture
+from atnp_sumo.sumo.console import STDERR_FD, ConsoleCapture, without_warnings
 
 PROJECT = Path(__file__).resolve().parents[2]
 
@@ -82,6 +82,47 @@ def test_the_named_capture_file_goes_once_all_of_it_was_forwarded(tmp_path):
     capture.release()
     assert got == ["Warning: a\n", "no end"]
     assert not path.exists()
+
+
+def test_without_warnings_the_sink_gets_the_errors_and_a_kept_file_all_of_it(tmp_path):
+    got = []
+    path = tmp_path / "sumo-console.log"
+    capture = ConsoleCapture(without_warnings(got.append), path, keep=True)
+    capture.begin()
+    os.write(STDERR_FD, b"Warning: one\nError: two\nWarning: three\n")
+    capture.end()
+    capture.begin()
+    os.write(STDERR_FD, b"Warning: four\n")
+    capture.end()
+    capture.release()
+    assert got == ["Error: two\n"]  # the second batch, warnings only, is not handed on at all
+    assert path.read_text() == "Warning: one\nError: two\nWarning: three\nWarning: four\n"
+
+
+def test_a_kept_capture_file_that_sumo_never_wrote_to_goes(tmp_path):
+    path = tmp_path / "sumo-console.log"
+    ConsoleCapture(lambda text: None, path, keep=True).release()
+    assert not path.exists()
+
+
+# SUMO warns at load: an action step that is no multiple of the step length
+WARNING_OPTION = "--sumo-option=--default.action-step-length=0.5"
+SMALL_RUN = ("--agents", 4, "--vertiports", 4, "--passengers", 12, "--seed", 3, "--mode", "both")
+
+
+@pytest.mark.parametrize("quiet", [True, False], ids=["quiet", "loud"])
+def test_quiet_runs_keep_sumos_warnings_in_the_console_log_alone(quiet, cli, tmp_path):
+    out = tmp_path / "run"
+    done = cli("run", PROJECT / "scenarios" / "nyc", "--output-dir", out, *SMALL_RUN,
+               WARNING_OPTION, *(["--quiet"] if quiet else []))
+    assert done.returncode == 0, done.stderr
+    warning = "Warning: The parameter action-step-length must be"
+    if quiet:
+        assert "Warning" not in done.stderr, done.stderr
+        assert warning in (out / "sumo-console.log").read_text()
+    else:
+        assert warning in done.stderr
+        assert not (out / "sumo-console.log").exists()  # all of it was printed
 
 
 def test_a_crash_mid_step_leaves_sumos_last_words_in_the_capture_file(tmp_path):
