@@ -190,6 +190,8 @@ def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
     """
     stop = stop or StopRequest()
     attempt = _Attempt(prepared, folder, time.perf_counter())
+    for line in ignored_ground_settings(prepared.scenario):
+        notify(line)
     try:
         _check_stop(stop)
         attempt.recorder = AirRecorder(prepared.air_run, folder.path)
@@ -207,6 +209,23 @@ def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
         stop.requested = True  # a signal from now on changes nothing
         _fail(attempt, exc)
         raise
+
+
+#: the ground-side settings a run with mode "air" has no use for, with their "off" values
+_GROUND_ONLY_SETTINGS = {"ground.background_vehicles_per_hour": 0.0}
+
+
+def ignored_ground_settings(scenario: Scenario) -> list[str]:
+    """The warning (one line, or none) for a run in mode "air" whose scenario asks for ground
+    traffic: no ground vehicle runs then, so those settings change nothing."""
+    if scenario["mode"] != "air":
+        return []
+    ignored = [f"{key} = {scenario[key]:g}" for key, off in _GROUND_ONLY_SETTINGS.items()
+               if scenario[key] != off]
+    if not ignored:
+        return []
+    return [f"warning: {', '.join(ignored)} ignored: mode = \"air\" runs no ground traffic "
+            "(the background cars need mode \"ground\" or \"both\")"]
 
 
 def _write_inputs(prepared: Prepared, out_dir: Path, notify) -> _SumoSide | None:
