@@ -181,6 +181,27 @@ def expansion_optimum(cost, supply, capacity) -> float:
     return float(matrix[rr, cc].sum())
 
 
+def random_problem(rng, max_rows: int, max_cols: int, max_capacity: int):
+    """``(R, C, supply, capacity)``: 1 to 3 agents per row class, 0 to ``max_capacity - 1``
+    passengers per column, at least one passenger in all."""
+    R, C = int(rng.integers(1, max_rows)), int(rng.integers(1, max_cols))
+    supply = rng.integers(1, 4, R)
+    capacity = rng.integers(0, max_capacity, C)
+    if capacity.sum() == 0:
+        capacity[0] = 1
+    return R, C, supply, capacity
+
+
+def assert_same_flows(got, want):
+    """Two k-best lists alike: the same costs in the same order, the same flows."""
+    assert [c for c, _ in got] == [c for c, _ in want]
+    for (_, a), (_, b) in zip(got, want, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+ROOTS = ("auto", "flow", "expansion")
+
+
 def assert_feasible(flow, supply, capacity):
     served = min(int(supply.sum()), int(capacity.sum()))
     assert flow.min() >= 0 and flow.sum() == served
@@ -189,16 +210,13 @@ def assert_feasible(flow, supply, capacity):
         assert (flow.sum(axis=1) == supply).all()
 
 
+@pytest.mark.parametrize("root", ROOTS)
 @pytest.mark.parametrize("seed", range(40))
-def test_min_cost_flow_root_equals_the_expansion_optimum(seed):
+def test_min_cost_flow_root_equals_the_expansion_optimum(seed, root):
     # Backlogs (more passengers than agents) and surpluses, float costs and small integer costs
     # (ties everywhere), against the Hungarian algorithm on the expansion.
     rng = np.random.default_rng(1000 + seed)
-    R, C = int(rng.integers(1, 9)), int(rng.integers(1, 6))
-    supply = rng.integers(1, 4, R)
-    capacity = rng.integers(0, 7, C)
-    if capacity.sum() == 0:
-        capacity[0] = 1
+    R, C, supply, capacity = random_problem(rng, 9, 6, 7)
     if seed % 3 == 0:
         cost = rng.integers(0, 3, (R, C)).astype(float)
     elif seed % 3 == 1:
@@ -207,15 +225,15 @@ def test_min_cost_flow_root_equals_the_expansion_optimum(seed):
     else:
         cost = rng.uniform(-50, 50, (R, C)).round(1)
     want = expansion_optimum(cost, supply, capacity)
-    for root in ("auto", "flow", "expansion"):
-        cost_found, flow = k_best_flows(cost, supply, capacity, 1, root=root)[0]
-        assert cost_found == pytest.approx(want, rel=1e-12, abs=1e-9)
-        assert float((flow * cost).sum()) == pytest.approx(want, rel=1e-12, abs=1e-9)
-        assert_feasible(flow, supply, capacity)
+    cost_found, flow = k_best_flows(cost, supply, capacity, 1, root=root)[0]
+    assert cost_found == pytest.approx(want, rel=1e-12, abs=1e-9)
+    assert float((flow * cost).sum()) == pytest.approx(want, rel=1e-12, abs=1e-9)
+    assert_feasible(flow, supply, capacity)
 
 
+@pytest.mark.parametrize("root", ROOTS)
 @pytest.mark.parametrize("seed", range(6))
-def test_k_best_from_the_flow_root_equal_enumeration(seed):
+def test_k_best_from_the_flow_root_equal_enumeration(seed, root):
     # The partition works from whichever optimum the root returns: the distinct costs are the
     # enumeration's, with either root.
     rng = np.random.default_rng(2000 + seed)
@@ -225,11 +243,10 @@ def test_k_best_from_the_flow_root_equal_enumeration(seed):
     cost = rng.integers(0, 4, (R, C)).astype(float) if seed % 2 else rng.uniform(0, 100, (R, C))
     flows = all_flows(cost, supply, capacity)
     want = distinct_costs(flows)
-    for root in ("auto", "flow", "expansion"):
-        got = k_best_flows(cost, supply, capacity, 50, root=root)
-        assert [c for c, _ in got] == pytest.approx(want[:50], abs=1e-9)
-        for c, flow in got:
-            assert flows[tuple(flow.ravel())] == pytest.approx(c)
+    got = k_best_flows(cost, supply, capacity, 50, root=root)
+    assert [c for c, _ in got] == pytest.approx(want[:50], abs=1e-9)
+    for c, flow in got:
+        assert flows[tuple(flow.ravel())] == pytest.approx(c)
 
 
 def test_a_backlog_at_scale_is_the_expansion_optimum():
@@ -290,11 +307,7 @@ def test_compiled_moves_equal_the_numpy_reference(seed):
     from atnp_sumo.control import transport
 
     rng = np.random.default_rng(4000 + seed)
-    R, C = int(rng.integers(1, 12)), int(rng.integers(1, 7))
-    supply = rng.integers(1, 4, R)
-    capacity = rng.integers(0, 6, C)
-    if capacity.sum() == 0:
-        capacity[0] = 1
+    R, C, supply, capacity = random_problem(rng, 12, 7, 6)
     cost = (rng.integers(0, 3, (R, C)).astype(float) if seed % 2
             else rng.uniform(0, 1e4, (R, C)))
     spare = int(supply.sum()) - int(capacity.sum())
@@ -311,11 +324,8 @@ def test_compiled_moves_equal_the_numpy_reference(seed):
         np.testing.assert_array_equal(got[0], want[0])
         np.testing.assert_array_equal(got[1], want[1])
         np.testing.assert_array_equal(got[2], want[2])
-    compiled = k_best_flows(cost, supply, capacity, 20)
-    reference = k_best_flows(cost, supply, capacity, 20, engine="reference")
-    assert [x for x, _ in compiled] == [x for x, _ in reference]
-    for (_, a), (_, b) in zip(compiled, reference, strict=True):
-        np.testing.assert_array_equal(a, b)
+    assert_same_flows(k_best_flows(cost, supply, capacity, 20),
+                      k_best_flows(cost, supply, capacity, 20, engine="reference"))
 
 
 @pytest.mark.parametrize("seed", range(10))
@@ -328,11 +338,9 @@ def test_auto_root_is_the_expansion_with_agents_to_spare_and_the_flow_in_a_backl
     capacity[0] += 1
     cost = rng.integers(0, 3, (R, C)).astype(float)  # ties everywhere
     backlog = capacity.sum() >= supply.sum()
-    auto = k_best_flows(cost, supply, capacity, 10)
-    same = k_best_flows(cost, supply, capacity, 10, root="flow" if backlog else "expansion")
-    assert [c for c, _ in auto] == [c for c, _ in same]
-    for (_, a), (_, b) in zip(auto, same, strict=True):
-        np.testing.assert_array_equal(a, b)
+    assert_same_flows(k_best_flows(cost, supply, capacity, 10),
+                      k_best_flows(cost, supply, capacity, 10,
+                                   root="flow" if backlog else "expansion"))
     if not backlog:
         from atnp_sumo.control import transport
 
