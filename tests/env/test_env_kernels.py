@@ -208,21 +208,32 @@ def test_the_baselines_fast_paths_are_the_run(control, overrides):
             assert got[key] == expected[key], (how, key)
 
 
-def test_a_changed_baseline_action_is_carried_out_as_changed():
+def baseline_until_two_fly():
+    """A baseline episode played until two agents fly: ``(env, policy, obs, a)``, ``a`` the
+    first of them."""
     e = parallel_env(NYC, SMALL)
     policy = BaselinePolicy(e)
     obs, _ = e.reset(seed=3)
-    u = e.unwrapped
-    while u.world.fleet.flying.sum() < 2:
+    fleet = e.unwrapped.world.fleet
+    while fleet.flying.sum() < 2:
         obs, *_ = e.step(policy(obs))
-    f, p = u.world.fleet, u.world.params
-    a = int(np.flatnonzero(f.flying)[0])
-    actions = policy(obs)
-    actions[f"air{a}"] = ob.LEFT  # the same dict, changed after the policy offered it
+    return e, policy, obs, int(np.flatnonzero(fleet.flying)[0])
+
+
+def assert_left_turn_carried_out(e, actions, a):
+    """``e.step(actions)`` turns agent ``a`` left at the full rate for one step."""
+    f, p = e.unwrapped.world.fleet, e.unwrapped.world.params
     heading = f.heading[a]
     e.step(actions)
     turned = np.angle(np.exp(1j * (f.heading[a] - heading)))
     assert turned == pytest.approx(p.omega_max_rad_s * p.dt_s)
+
+
+def test_a_changed_baseline_action_is_carried_out_as_changed():
+    e, policy, obs, a = baseline_until_two_fly()
+    actions = policy(obs)
+    actions[f"air{a}"] = ob.LEFT  # the same dict, changed after the policy offered it
+    assert_left_turn_carried_out(e, actions, a)
 
 
 def test_observations_are_fresh_arrays_each_step():
@@ -290,22 +301,12 @@ def test_a_named_baseline_is_the_same_episode_offered_or_copied():
 
 
 def test_a_numpy_value_changed_in_place_after_the_offer_is_carried_out_as_changed():
-    e = parallel_env(NYC, SMALL)
-    policy = BaselinePolicy(e)
-    obs, _ = e.reset(seed=3)
-    u = e.unwrapped
-    while u.world.fleet.flying.sum() < 2:
-        obs, *_ = e.step(policy(obs))
-    f, p = u.world.fleet, u.world.params
-    a = int(np.flatnonzero(f.flying)[0])
+    e, policy, obs, a = baseline_until_two_fly()
     joint = policy._trajectory_decision()[1]
     actions = {agent: np.array(code) for agent, code in policy(obs).items()}
-    u.offer(actions, joint)  # numpy values, offered as they are
+    e.unwrapped.offer(actions, joint)  # numpy values, offered as they are
     actions[f"air{a}"][...] = ob.LEFT  # changed in place: the same dict, the same array
-    heading = f.heading[a]
-    e.step(actions)
-    turned = np.angle(np.exp(1j * (f.heading[a] - heading)))
-    assert turned == pytest.approx(p.omega_max_rad_s * p.dt_s)
+    assert_left_turn_carried_out(e, actions, a)
 
 
 def test_an_info_mask_changed_in_place_does_not_change_how_the_env_decodes():
