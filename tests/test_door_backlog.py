@@ -32,6 +32,17 @@ TRIPINFO = """<tripinfos>
 """
 
 
+#: the door fleet's warning at a wait share of 0.8, as it starts
+DOOR_FLEET_SHORT = "warning: the 40 door taxis cannot keep up: waiting for one was 80%"
+
+
+def ground_block(taxi_wait_mean_s, taxi_total_mean_s, **more) -> dict:
+    """A door run's ground summary as :func:`backlog_warnings` reads it: no leg stranded
+    unless ``more`` says so."""
+    return {"stranded_legs": 0, "taxi_wait_mean_s": taxi_wait_mean_s,
+            "taxi_total_mean_s": taxi_total_mean_s, **more}
+
+
 @pytest.fixture(scope="module")
 def scenario():
     return load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / "nyc")
@@ -49,13 +60,13 @@ def test_the_wait_share_counts_door_taxi_legs_only_to_their_arrival_or_the_end(t
 
 
 def test_a_door_fleet_backlog_is_one_line_naming_the_way_out(scenario):
-    block = {"stranded_legs": 0, "taxi_wait_mean_s": 60.0, "taxi_total_mean_s": 1500.0}
+    block = ground_block(60.0, 1500.0)
     assert backlog_warnings(block, scenario, 0.4) == []
     [line] = backlog_warnings(block, scenario, 0.8)
-    assert line.startswith("warning: the 40 door taxis cannot keep up: waiting for one was 80%")
+    assert line.startswith(DOOR_FLEET_SHORT)
     assert "door.ride" in line and "\n" not in line
     [line] = backlog_warnings({**block, "stranded_legs": 7}, scenario, 0.8)
-    assert line.startswith("warning: the 40 door taxis cannot keep up: waiting for one was 80%")
+    assert line.startswith(DOOR_FLEET_SHORT)
     assert "and 7 leg(s) were stranded waiting" in line
     # stranded legs while waits do not dominate: said as measured, not as a fleet shortage
     [line] = backlog_warnings({**block, "stranded_legs": 7}, scenario, 0.3)
@@ -66,8 +77,7 @@ def test_a_door_fleet_backlog_is_one_line_naming_the_way_out(scenario):
 
 
 def test_a_taxi_alternative_backlog_is_one_line(scenario):
-    block = {"stranded_legs": 0, "taxi_wait_mean_s": 6000.0, "taxi_total_mean_s": 7200.0,
-             "taxi_fleet": 40}
+    block = ground_block(6000.0, 7200.0, taxi_fleet=40)
     [line] = backlog_warnings(block, scenario, None)
     assert line == ("warning: the taxi alternative's 40 ground taxis cannot keep up: its "
                     "travellers waited 100 min of their 120 min door to door; "
