@@ -28,7 +28,7 @@ from atnp_sumo.runs.folder import RunFolder
 from atnp_sumo.runs.progress import Progress
 from atnp_sumo.runs.recorder import AirRecorder
 from atnp_sumo.runs.summary import failed_summary, run_summary
-from atnp_sumo.sumo.console import CAPTURE_FILE
+from atnp_sumo.sumo.console import CAPTURE_FILE, without_warnings
 
 GROUND_ROUTES = "ground.rou.xml"
 #: the ground taxis' line beside a user's own scenario (``sumo.sumocfg``): a taxi group of SUMO's
@@ -190,6 +190,8 @@ def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
     """
     stop = stop or StopRequest()
     attempt = _Attempt(prepared, folder, time.perf_counter())
+    for line in ignored_ground_settings(prepared.scenario):
+        notify(line)
     try:
         _check_stop(stop)
         attempt.recorder = AirRecorder(prepared.air_run, folder.path)
@@ -207,6 +209,23 @@ def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
         stop.requested = True  # a signal from now on changes nothing
         _fail(attempt, exc)
         raise
+
+
+#: the ground-side settings a run with mode "air" has no use for, with their "off" values
+_GROUND_ONLY_SETTINGS = {"ground.background_vehicles_per_hour": 0.0}
+
+
+def ignored_ground_settings(scenario: Scenario) -> list[str]:
+    """The warning (one line, or none) for a run in mode "air" whose scenario asks for ground
+    traffic: no ground vehicle runs then, so those settings change nothing."""
+    if scenario["mode"] != "air":
+        return []
+    ignored = [f"{key} = {scenario[key]:g}" for key, off in _GROUND_ONLY_SETTINGS.items()
+               if scenario[key] != off]
+    if not ignored:
+        return []
+    return [f"warning: {', '.join(ignored)} ignored: mode = \"air\" runs no ground traffic "
+            "(the background cars need mode \"ground\" or \"both\")"]
 
 
 def _write_inputs(prepared: Prepared, out_dir: Path, notify) -> _SumoSide | None:
@@ -247,8 +266,10 @@ def _simulate(attempt: _Attempt, ground: _SumoSide | None, quiet: bool,
 
     try:
         # SUMO's warnings beside the line, not in it, from its loading on; the capture file
-        # in the run folder keeps SUMO's last words should the process die mid-step
-        session.capture_console(progress.message, out_dir / CAPTURE_FILE)
+        # in the run folder keeps SUMO's last words should the process die mid-step. Quiet:
+        # the warnings in that file alone (kept), SUMO's errors still on the terminal
+        sink = without_warnings(progress.message) if quiet else progress.message
+        session.capture_console(sink, out_dir / CAPTURE_FILE, keep=quiet)
         session.start()
         timing = co_simulate(session, air_run, mirror=scenario["sumo.mirror_pois"],
                              on_step=on_step, should_stop=lambda: stop.requested,
