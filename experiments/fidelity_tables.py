@@ -1,9 +1,10 @@
 """The fidelity tables of docs/results.md, computed from the sweeps' results.csv files.
 
     python experiments/fidelity_tables.py [--sweeps results/paper-nyc results/paper-bayarea]
-        [--ablation results/ablation-fidelity]
+        [--ablation results/ablation-fidelity] [--output FILE]
 
-Prints markdown:
+Prints markdown (and writes the same text, atomically, to ``--output`` when given; the release
+writes one file per folder: ``--sweeps DIR --ablation --output DIR/conflicts.md``):
 
 * **Sampled against continuous time**: per cell of each paper sweep, the NMAC and LOS
   encounters seen at the step ends only (this project's rule before) and in continuous time
@@ -22,6 +23,9 @@ from collections import defaultdict
 from pathlib import Path
 
 PROJECT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(PROJECT))
+
+from atnp_sumo.files import atomic_write_text  # noqa: E402
 
 
 def read_ok(path: Path) -> list[dict]:
@@ -117,6 +121,7 @@ def main(argv=None) -> int:
     parser.add_argument("--ablation", nargs="*", type=Path,
                         default=[PROJECT / "results" / "ablation-fidelity",
                                  PROJECT / "results" / "ablation-extra"])
+    parser.add_argument("--output", type=Path, help="write the markdown here too")
     options = parser.parse_args(argv)
     out = []
     for sweep in options.sweeps:
@@ -125,7 +130,10 @@ def main(argv=None) -> int:
     for ablation in options.ablation:
         if (ablation / "results.csv").is_file():
             out += ablation_table(ablation)
-    print("\n".join(out))
+    text = "\n".join(out)
+    print(text)
+    if options.output:
+        atomic_write_text(options.output, text + "\n")
     return 0
 
 

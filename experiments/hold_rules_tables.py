@@ -23,6 +23,8 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import ttest_ind, ttest_rel
 
+from atnp_sumo.files import atomic_write_text
+
 WAITS = ("air.wait_mean_s", "air.wait_max_s")
 SAFETY = ("air.los_per_agent_hour", "air.nmac_per_agent_hour", "air.los_per_agent_paper",
           "air.nmac_per_agent_paper")
@@ -148,7 +150,7 @@ def main(argv=None) -> None:
     text = table(rows, swept)
     print(text, end="")
     if args.output:
-        args.output.write_text(text, encoding="utf-8")
+        atomic_write_text(args.output, text)
 
 
 if __name__ == "__main__":

@@ -1,12 +1,15 @@
 """Tables of the wind and noise sweeps (issue #30) for docs/results.md, from a sweep's folder.
 
     python experiments/wind_noise_tables.py results/wind [--places networks/nyc/places.csv]
+        [--output FILE]
 
 Groups the runs of the sweep folder by every swept key but the seed and prints, per group, the
 mean and the range over the seeds of the waits, energy, conflicts and (noise runs) the summary's
 ``noise`` block; with noise, the five cells with the most people at 55 dB Lden or more over all
 runs of the first group, named by the nearest GeoNames place of the region (``--places``, by
-default the region's ``places.csv``) with their mean Lden over the seeds.
+default the region's ``places.csv``) with their mean Lden over the seeds. What it prints is also
+written, atomically, to ``--output`` (default ``FOLDER/tables.md``: the sweep's ``report.md`` is
+``python -m atnp_sumo.report``'s).
 """
 
 from __future__ import annotations
@@ -14,12 +17,19 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import sys
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 
 PROJECT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(PROJECT))
+
+from atnp_sumo.files import atomic_write_text  # noqa: E402
+
+#: the file written beside the sweep's report.md unless --output says otherwise
+TABLES = "tables.md"
 AIR = ("wait_mean_s", "wait_max_s", "energy_kwh", "los_per_agent_hour", "nmac_per_agent_hour",
        "los_events", "nmac_events", "trip_ratio_mean", "distance_flown_m")
 NOISE = ("people_lden_above_55_db", "people_lmax_above_65_db", "population_weighted_lden_db",
@@ -80,7 +90,9 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("folder", type=Path)
     parser.add_argument("--places", type=Path)
+    parser.add_argument("--output", type=Path, help=f"default FOLDER/{TABLES}")
     args = parser.parse_args(argv)
+    lines: list[str] = []
     keys = swept_keys(args.folder)
     groups = defaultdict(list)
     for path, summary in runs_of(args.folder):
@@ -91,14 +103,14 @@ def main(argv=None) -> int:
     noise = any("noise" in s for runs in groups.values() for _, s in runs)
     metrics = [("air", m) for m in AIR] + ([("noise", m) for m in NOISE] if noise else [])
     header = [*keys, "seeds", *[m for _, m in metrics]]
-    print("| " + " | ".join(header) + " |")
-    print("|" + " --- |" * len(header))
+    lines.append("| " + " | ".join(header) + " |")
+    lines.append("|" + " --- |" * len(header))
     for key in sorted(groups, key=lambda k: tuple(-1 if v is None else v for v in k)):
         runs = groups[key]
         cells = [str(v) for v in key] + [str(len(runs))]
         for block, metric in metrics:
             cells.append(fmt([(s.get(block) or {}).get(metric) for _, s in runs]))
-        print("| " + " | ".join(cells) + " |")
+        lines.append("| " + " | ".join(cells) + " |")
     if noise:
         for key in sorted(groups):
             runs = groups[key]
@@ -113,12 +125,15 @@ def main(argv=None) -> int:
             loud = np.nan_to_num(lden, nan=-np.inf) >= 55.0
             order = np.argsort(-np.where(loud, t["people"], -1))[:5]
             order = order[loud[order]]
-            print(f"\n{dict(zip(keys, key, strict=True))}: the cells with the most people at "
-                  f"55 dB Lden or more (energy mean over {len(runs)} seeds)")
+            lines.append(f"\n{dict(zip(keys, key, strict=True))}: the cells with the most "
+                         f"people at 55 dB Lden or more (energy mean over {len(runs)} seeds)")
             names = nearest_places(places, t["cell_x"][order], t["cell_y"][order])
             for k, name in zip(order, names, strict=True):
-                print(f"- {name}: {t['people'][k]:,.0f} people, Lden {lden[k]:.1f} dB, "
-                      f"lon {t['lon'][k]:.4f} lat {t['lat'][k]:.4f}")
+                lines.append(f"- {name}: {t['people'][k]:,.0f} people, Lden {lden[k]:.1f} dB, "
+                             f"lon {t['lon'][k]:.4f} lat {t['lat'][k]:.4f}")
+    text = "\n".join(lines) + "\n"
+    print(text, end="")
+    atomic_write_text(args.output or args.folder / TABLES, text)
     return 0
 
 
