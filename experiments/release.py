@@ -164,8 +164,9 @@ def check_clean(project: Path, *, release_outputs_allowed: bool) -> None:
                            "first, a release is made from one clean commit")
 
 
-def check_items(project: Path, items=ITEMS, excluded=EXCLUDED) -> None:
+def check_items(project: Path) -> None:
     """Every experiments/*.toml is listed or excluded, and every listed one exists."""
+    items, excluded = ITEMS, EXCLUDED
     listed = {item.name for item in items}
     for path in sorted((project / "experiments").glob("*.toml")):
         if path.stem not in listed and path.stem not in excluded:
@@ -503,7 +504,7 @@ def list_items(project: Path, items: list[Item], build: Path, workers: int) -> N
             f"atnp_sumo.reproduce results/NAME --runs {REPRODUCE_RUNS} for each item")
 
 
-def release(args, project: Path = PROJECT) -> int:
+def release(args, project: Path) -> int:
     if args.workers < 1:
         raise ReleaseError(f"--workers {args.workers}: must be >= 1")
     check_items(project)
@@ -557,11 +558,11 @@ def release(args, project: Path = PROJECT) -> int:
     return 0
 
 
-def main(argv=None) -> int:
+def main(argv=None, project: Path = PROJECT) -> int:
     args = get_parser().parse_args(argv)
     signal.signal(signal.SIGTERM, _on_sigterm)
     try:
-        return release(args)
+        return release(args, project)
     except ReleaseError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
