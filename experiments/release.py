@@ -412,16 +412,18 @@ def reproduce_step(project: Path, build: Path, item: Item, record: dict, seed: i
 # --- the record ----------------------------------------------------------------------------------
 
 def versions(build: Path, items: list[Item]) -> dict:
-    """Python, numpy and SUMO as one run of the release recorded them (summary.json)."""
+    """Python, numpy, SUMO and the rest as one run of the release recorded them (its
+    summary.json's provenance)."""
     for item in items:
         for summary in sorted((build / item.name).glob("*/summary.json"))[:1]:
             try:
-                data = json.loads(summary.read_text(encoding="utf-8"))
-            except (OSError, ValueError):
+                provenance = json.loads(summary.read_text(encoding="utf-8"))["provenance"]
+            except (OSError, ValueError, KeyError, TypeError):
                 continue
-            provenance = data.get("provenance") or {}
-            return {key: value for key, value in provenance.items()
-                    if isinstance(value, str | int | float) and key != "command"}
+            found = {"python": provenance.get("python"), "atnp_sumo": provenance.get("version"),
+                     "platform": provenance.get("platform")}
+            found.update(provenance.get("packages") or {})
+            return {key: value for key, value in found.items() if value is not None}
     return {"python": platform.python_version()}
 
 
@@ -528,12 +530,13 @@ def release(args, project: Path) -> int:
         for item in items:
             sweep_step(project, build, item, args.workers, record)
     paper = paper_wall_s(record)
+    record["paper_sweeps_wall_s"] = paper
     if paper is not None:
         print(f"the paper's three sweeps on {args.workers} workers: {paper:,.0f} s "
               f"({paper / 60:.1f} min)")
     for item in items:
-        if not (build / item.name / "results.csv").is_file():
-            raise ReleaseError(f"{build / item.name}: no results.csv (run without "
+        if not record["items"].get(item.name, {}).get("swept"):
+            raise ReleaseError(f"{build / item.name}: not swept to the end (run without "
                                "--install-only first)")
         tables_step(project, build, item, record)
     record["installing"] = True
