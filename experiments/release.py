@@ -223,13 +223,15 @@ def _on_sigterm(signum, frame):
     raise KeyboardInterrupt
 
 
-def run(argv: list[str], project: Path, *, capture: bool = False) -> subprocess.CompletedProcess:
+def run(argv: list[str], project: Path, *, capture: bool = False,
+        merge_errors: bool = False) -> subprocess.CompletedProcess:
     """One child command in the project folder. Ctrl-C reaches it too (same process group): the
     release waits for it to stop cleanly (a sweep writes its table), then stops; a second
     Ctrl-C terminates it."""
     print("$ " + " ".join(shown(a, project) for a in argv), flush=True)
     process = subprocess.Popen(argv, cwd=project, text=True,
-                               stdout=subprocess.PIPE if capture else None)
+                               stdout=subprocess.PIPE if capture else None,
+                               stderr=subprocess.STDOUT if merge_errors else None)
     _CHILD.append(process)
     try:
         try:
@@ -326,8 +328,12 @@ def install(project: Path, built: Path, name: str) -> list[str]:
              else str(built))
     sources = [built / f for f in INSTALLED] + sorted(built.glob("*.md"))
     for source in sources:
-        text_from = next((w for w in where if w in _text(source)), "")
-        copy_atomic(source, target / source.name, text_from, f"results/{name}")
+        if source.name == "sweep.toml":
+            atomic_write_text(target / source.name, relocated_sweep_copy(
+                source.read_text(encoding="utf-8"), built, target))
+        else:
+            text_from = next((w for w in where if w in _text(source)), "")
+            copy_atomic(source, target / source.name, text_from, f"results/{name}")
         changed.append(str((target / source.name).relative_to(project)))
     new_plots = built / PLOTS
     old_plots = target / PLOTS
@@ -348,6 +354,30 @@ def install(project: Path, built: Path, name: str) -> list[str]:
                 old.unlink()
                 changed.append(str(old.relative_to(project)))
     return changed
+
+
+SCENARIO_LINE = re.compile(r'^(\s*scenario\s*=\s*)("[^"\n]*")', re.MULTILINE)
+
+
+def relocated_sweep_copy(text: str, built: Path, target: Path) -> str:
+    """The sweep's copy with its base scenario's path made relative to ``target`` (the sweep
+    wrote it relative to the build folder): ``python -m atnp_sumo.reproduce results/NAME``
+    loads the scenario from there."""
+    import tomllib
+
+    try:
+        scenario = (built / tomllib.loads(text)["scenario"]).resolve()
+        match = SCENARIO_LINE.search(text)
+        if match is None:
+            raise KeyError("scenario")
+        relative = Path(os.path.relpath(scenario, target.resolve())).as_posix()
+        copy = text[:match.start(2)] + json.dumps(relative) + text[match.end(2):]
+        if (target / tomllib.loads(copy)["scenario"]).resolve() != scenario:
+            raise KeyError("scenario")
+    except (tomllib.TOMLDecodeError, KeyError, TypeError) as exc:
+        raise ReleaseError(f"{built / 'sweep.toml'}: cannot point its scenario at "
+                           f"{target} ({exc})") from None
+    return copy
 
 
 def _text(path: Path) -> str:
@@ -402,7 +432,8 @@ def reproduce_step(project: Path, build: Path, item: Item, record: dict, seed: i
         print(f"{item.name}: reproduced already")
         return True
     done = run([sys.executable, "-m", "atnp_sumo.reproduce", f"results/{item.name}",
-                "--runs", str(REPRODUCE_RUNS), "--seed", str(seed)], project, capture=True)
+                "--runs", str(REPRODUCE_RUNS), "--seed", str(seed)], project, capture=True,
+               merge_errors=True)  # its error line goes into the record too
     lines = (done.stdout or "").strip().splitlines()
     record["reproduce"][item.name] = {"exit": done.returncode, "seed": seed, "lines": lines}
     save_record(build, record)

@@ -115,14 +115,17 @@ def test_install_replaces_the_listed_files_only(project):
     built = project / "build" / "r" / "alpha"
     (built / "plots").mkdir(parents=True)
     (built / "run1").mkdir()
-    for name, text in (("results.csv", "new"), ("sweep.toml", "new"),
+    (project / "scenarios" / "town").mkdir(parents=True)
+    sweep_copy = '# made by the sweep\nscenario = "../../../scenarios/town"\nseeds = [1]\n'
+    for name, text in (("results.csv", "new"), ("sweep.toml", sweep_copy),
                        ("report.md", f"From `{built}` (3 runs)\n"),
                        ("tables.md", "| a |\n"), ("plots/kept.png", "new"),
                        ("plots/fresh.png", "new"), ("run1/summary.json", "{}")):
         (built / name).write_text(text)
     changed = release.install(project, built, "alpha")
     assert (target / "results.csv").read_text() == "new"
-    assert (target / "sweep.toml").read_text() == "new"
+    # the copy names the base scenario from where it is committed (reproduce reads it there)
+    assert (target / "sweep.toml").read_text() == sweep_copy.replace("../../../", "../../")
     assert (target / "report.md").read_text() == "From `results/alpha` (3 runs)\n"
     assert (target / "tables.md").read_text() == "| a |\n"
     assert sorted(p.name for p in (target / "plots").iterdir()) == [
@@ -164,14 +167,14 @@ def test_the_whole_release_in_order_with_the_commands_stubbed(project, monkeypat
     build = project / "build" / "r"
     calls = []
 
-    def fake_run(argv, project_dir, *, capture=False):
+    def fake_run(argv, project_dir, *, capture=False, merge_errors=False):
         calls.append(argv[1:])
         out = ""
         if argv[1:3] == ["-m", "atnp_sumo.sweep"]:
             folder = Path(argv[argv.index("--output-dir") + 1])
             folder.mkdir(parents=True, exist_ok=True)
             (folder / "results.csv").write_text("run_id\nx\n")
-            (folder / "sweep.toml").write_text("s\n")
+            (folder / "sweep.toml").write_text('scenario = "../../x"\n')
         elif argv[1:3] == ["-m", "atnp_sumo.run"]:
             folder = Path(argv[argv.index("--output-dir") + 1])
             out = f"nyc (both): 40 agents\n  wall time  3 s\n  files in {folder}\n"
