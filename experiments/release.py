@@ -176,6 +176,10 @@ def check_items(project: Path) -> None:
     for item in items:
         if not (project / item.sweep_file).is_file():
             raise ReleaseError(f"{item.sweep_file}: listed in experiments/release.py but missing")
+    for folder in sorted((project / "results").glob("*/")):
+        if folder.is_dir() and folder.name not in listed and folder.name not in excluded:
+            raise ReleaseError(f"results/{folder.name}: a results folder no release item makes "
+                               "(its sweep file is gone?): remove it or list it")
 
 
 def load_record(build: Path, head: str) -> dict:

@@ -77,6 +77,9 @@ def test_a_sweep_file_neither_listed_nor_excluded_is_refused(project, capsys, mo
     assert "experiments/gamma.toml: a sweep file the release does not know" in err
     monkeypatch.setattr(release, "EXCLUDED", {"gamma": "a scratch sweep"})
     release.check_items(project)  # excluded with a reason: accepted
+    (project / "results" / "delta").mkdir(parents=True)  # nothing would regenerate it
+    with pytest.raises(release.ReleaseError, match="results/delta: a results folder no release"):
+        release.check_items(project)
 
 
 def test_a_listed_item_without_its_sweep_file_is_refused(project):
