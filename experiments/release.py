@@ -308,9 +308,12 @@ def tracked(project: Path, folder: Path) -> set[str]:
     return {str(project / line) for line in text.splitlines()}
 
 
-def copy_atomic(source: Path, target: Path, text_from: str = "", text_to: str = "") -> None:
-    if source.suffix == ".md" and text_from:
-        text = source.read_text(encoding="utf-8").replace(text_from, text_to)
+def copy_atomic(source: Path, target: Path, replace: tuple[tuple[str, str], ...] = ()) -> None:
+    if source.suffix == ".md" and replace:
+        text = source.read_text(encoding="utf-8")
+        for old, new in replace:
+            if old:
+                text = text.replace(old, new)
         atomic_write_text(target, text)
         return
     with atomic_file(target) as tmp:
@@ -325,19 +328,19 @@ def install(project: Path, built: Path, name: str) -> list[str]:
     for required in INSTALLED:
         if not (built / required).is_file():
             raise ReleaseError(f"{built / required}: missing, nothing of {name} installed")
+    # the tables name the build folder they were made from, and the scenario from there: the
+    # committed copy names its own folder
+    copy, written, relative = relocated_sweep_copy(
+        (built / "sweep.toml").read_text(encoding="utf-8"), built, target)
     target.mkdir(parents=True, exist_ok=True)
     changed = []
-    # the tables name the build folder they were made from: the committed copy names its own
-    where = (str(built), str(built.relative_to(project)) if built.is_relative_to(project)
-             else str(built))
-    sources = [built / f for f in INSTALLED] + sorted(built.glob("*.md"))
-    for source in sources:
-        if source.name == "sweep.toml":
-            atomic_write_text(target / source.name, relocated_sweep_copy(
-                source.read_text(encoding="utf-8"), built, target))
-        else:
-            text_from = next((w for w in where if w in _text(source)), "")
-            copy_atomic(source, target / source.name, text_from, f"results/{name}")
+    replace = ((f"`{written}`", f"`{relative}`"), (str(built), f"results/{name}"))
+    if built.is_relative_to(project):
+        replace += ((str(built.relative_to(project)), f"results/{name}"),)
+    atomic_write_text(target / "sweep.toml", copy)
+    changed.append(str((target / "sweep.toml").relative_to(project)))
+    for source in [built / "results.csv", *sorted(built.glob("*.md"))]:
+        copy_atomic(source, target / source.name, replace)
         changed.append(str((target / source.name).relative_to(project)))
     new_plots = built / PLOTS
     old_plots = target / PLOTS
@@ -363,14 +366,15 @@ def install(project: Path, built: Path, name: str) -> list[str]:
 SCENARIO_LINE = re.compile(r'^(\s*scenario\s*=\s*)("[^"\n]*")', re.MULTILINE)
 
 
-def relocated_sweep_copy(text: str, built: Path, target: Path) -> str:
+def relocated_sweep_copy(text: str, built: Path, target: Path) -> tuple[str, str, str]:
     """The sweep's copy with its base scenario's path made relative to ``target`` (the sweep
     wrote it relative to the build folder): ``python -m atnp_sumo.reproduce results/NAME``
-    loads the scenario from there."""
+    loads the scenario from there. Returns the copy, the old path and the new one."""
     import tomllib
 
     try:
-        scenario = (built / tomllib.loads(text)["scenario"]).resolve()
+        written = tomllib.loads(text)["scenario"]
+        scenario = (built / written).resolve()
         match = SCENARIO_LINE.search(text)
         if match is None:
             raise KeyError("scenario")
@@ -381,11 +385,7 @@ def relocated_sweep_copy(text: str, built: Path, target: Path) -> str:
     except (tomllib.TOMLDecodeError, KeyError, TypeError) as exc:
         raise ReleaseError(f"{built / 'sweep.toml'}: cannot point its scenario at "
                            f"{target} ({exc})") from None
-    return copy
-
-
-def _text(path: Path) -> str:
-    return path.read_text(encoding="utf-8") if path.suffix == ".md" else ""
+    return copy, written, relative
 
 
 FENCE = "```\n"

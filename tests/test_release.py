@@ -121,7 +121,8 @@ def test_install_replaces_the_listed_files_only(project):
     (project / "scenarios" / "town").mkdir(parents=True)
     sweep_copy = '# made by the sweep\nscenario = "../../../scenarios/town"\nseeds = [1]\n'
     for name, text in (("results.csv", "new"), ("sweep.toml", sweep_copy),
-                       ("report.md", f"From `{built}` (3 runs)\n"),
+                       ("report.md", f"From `{built}` (3 runs), scenario "
+                                     "`../../../scenarios/town`\n"),
                        ("tables.md", "| a |\n"), ("plots/kept.png", "new"),
                        ("plots/fresh.png", "new"), ("run1/summary.json", "{}")):
         (built / name).write_text(text)
@@ -129,7 +130,8 @@ def test_install_replaces_the_listed_files_only(project):
     assert (target / "results.csv").read_text() == "new"
     # the copy names the base scenario from where it is committed (reproduce reads it there)
     assert (target / "sweep.toml").read_text() == sweep_copy.replace("../../../", "../../")
-    assert (target / "report.md").read_text() == "From `results/alpha` (3 runs)\n"
+    assert (target / "report.md").read_text() == ("From `results/alpha` (3 runs), scenario "
+                                                  "`../../scenarios/town`\n")
     assert (target / "tables.md").read_text() == "| a |\n"
     assert sorted(p.name for p in (target / "plots").iterdir()) == [
         "fresh.png", "kept.png", "scratch.txt"]  # tracked files go (git keeps them)
