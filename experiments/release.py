@@ -110,7 +110,7 @@ ITEMS: tuple[Item, ...] = (
     Item("ablation-fidelity", (REPORT, FIDELITY_ABLATION)),
     Item("ablation-extra", (REPORT, FIDELITY_ABLATION)),
     Item("wait-workload", (REPORT,)),
-    Item("scale", (REPORT,)),
+    Item("scale", (REPORT, script("scale_tables.py", "{dir}", "--output", "{dir}/summary.md"))),
     Item("door", (script("door_tables.py", "{dir}", "--output", "{dir}/report.md"),)),
     Item("door-bayarea", (script("door_tables.py", "{dir}", "--output", "{dir}/report.md"),)),
     Item("operations", (script("operations_tables.py", "{dir}", "--output",
