@@ -494,3 +494,26 @@ def test_compiled_decisions_are_the_reference_decisions(seed):
     np.testing.assert_allclose(compiled.last_risk, reference.last_risk, rtol=1e-12, atol=1e-14)
     with pytest.raises(ValueError, match="engine"):
         DensityLevel(engine="fast")
+
+
+@pytest.mark.parametrize("windy", [False, True])
+def test_a_shorter_prediction_is_exactly_the_prefix_of_a_longer_one(windy):
+    # The metered hold reads the first 6 samples of the density selection's 20 (HoldingLevel
+    # hands them on): that is only the same result if they are bit for bit the same arrays.
+    from atnp_sumo.air.wind import Wind
+
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        w, _ = random_world(rng, n=60, levels=3, side=8_000.0)  # many land within 20 samples
+        if windy:
+            w.wind = Wind(speed_m_s=[[6.0, 9.0, 12.0]], from_deg=[rng.uniform(0, 360)])
+        everyone = np.arange(w.fleet.n)
+        long, short = predict(w, everyone, 20), predict(w, everyone, 6)
+        assert np.array_equal(long.positions[:6], short.positions)
+        assert np.array_equal(long.airborne[:6], short.airborne)
+        prefix = long.prefix(6)
+        assert np.array_equal(prefix.positions, short.positions)
+        assert np.array_equal(prefix.airborne, short.airborne)
+        assert long.airborne[:6].any() and not long.airborne.all()  # landings in the window
+    with pytest.raises(ValueError, match="no prefix of 21"):
+        long.prefix(21)

@@ -558,3 +558,35 @@ def test_every_rule_runs_a_whole_scenario(tmp_path, rule):
     assert air["passengers_delivered"] == air["passengers_total"] == 60
     if rule == "off":
         assert air["hold_time_s"] == 0.0
+
+
+def test_the_meter_reading_the_density_selections_prediction_decides_the_same():
+    # HoldingLevel hands the density selection's 20-sample sky prediction to the meter, which
+    # reads its first 6 samples: the same holds, orders and hold clocks as predicting anew.
+    rng = np.random.default_rng(3)
+    for trial in range(6):
+        m, n = 6, 80
+        vx, vy = rng.uniform(0, 12_000, m), rng.uniform(0, 12_000, m)
+        grounded = rng.random(n) < 0.5
+        at = rng.integers(0, m, n)
+        target = (at + rng.integers(1, m, n)) % m
+        w = make_world(vx, vy, levels=2, x=rng.uniform(0, 12_000, n),
+                       y=rng.uniform(0, 12_000, n), heading=rng.uniform(-np.pi, np.pi, n),
+                       level=rng.integers(0, 2, n), grounded_at=np.where(grounded, at, -1),
+                       target=target)
+        departing = np.flatnonzero(grounded)
+        shared = HoldingLevel(DensityLevel(hold_threshold=math.inf),
+                              MeteredHold(capacity=2, max_hold_s=20.0))
+        alone = MeteredHold(capacity=2, max_hold_s=20.0)
+        for step in range(3):  # the hold clocks carry over steps
+            w.t = 10.0 * step
+            levels = shared.choose(w, departing)
+            assert shared.inner.last_sky.positions.shape[0] == 20
+            chosen = shared.last_chosen
+            going = chosen >= 0
+            held = np.zeros(departing.size, bool)
+            held[going] = alone.hold(w, departing[going], chosen[going])
+            assert np.array_equal(levels < 0, held | ~going), (trial, step)
+            assert np.array_equal(shared.rule.last_order, alone.last_order)
+            assert np.array_equal(shared.rule.held_since, alone.held_since, equal_nan=True)
+        assert held.any() and not held.all()

@@ -104,6 +104,15 @@ class Prediction:
     positions: np.ndarray  # (K, n, 2) [m] position at t + (k + 1) dt
     airborne: np.ndarray  # (K, n) bool: the agent still flies (counts) at that sample
 
+    def prefix(self, steps: int) -> Prediction:
+        """The first ``steps`` samples: exactly :func:`predict` over ``steps`` from the same
+        state (the rollout and the airborne flags of sample ``k`` depend only on samples
+        before it, never on the horizon)."""
+        if steps > self.positions.shape[0]:
+            raise ValueError(f"a prediction over {self.positions.shape[0]} samples has no "
+                             f"prefix of {steps}")
+        return Prediction(self.agents, self.positions[:steps], self.airborne[:steps])
+
 
 def lookahead_steps(lookahead_s: float, dt_s: float) -> int:
     """Number of lookahead samples ``round(lookahead_s / dt_s)``, at least 1."""
@@ -289,6 +298,9 @@ class DensityLevel(FlightLevelPolicy):
         self.cell_m = float(cell_m)
         self.last_order = np.empty(0, np.int64)
         self.last_risk = np.empty((0, 0))
+        #: the airborne traffic's prediction of the last :meth:`choose` (every flying agent,
+        #: this policy's lookahead), for a hold rule deciding right after it (HoldingLevel)
+        self.last_sky: Prediction | None = None
         #: a cost per flight level added to the risks when a level is chosen (not when holding
         #: is decided): the noise-aware choice (noise.level_weight_per_db); None = the paper's
         self.level_cost = None
@@ -351,6 +363,7 @@ class DensityLevel(FlightLevelPolicy):
         sigmas = self.sigmas(p.dt_s)
         steps = sigmas.size
         sky = predict(world, airborne, steps)
+        self.last_sky = sky
         order = self.order(world, departing)
         if self.engine == "compiled":
             chosen, seen = self._choose_compiled(world, departing, sky, sky_level, order,

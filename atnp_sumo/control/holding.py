@@ -37,7 +37,7 @@ import numpy as np
 
 from atnp_sumo.air.policy import FlightLevelPolicy
 from atnp_sumo.air.world import AirWorld
-from atnp_sumo.control.density import lookahead_steps, predict
+from atnp_sumo.control.density import Prediction, lookahead_steps, predict
 
 RULES = ("threshold", "authors", "metered", "off")
 
@@ -52,12 +52,26 @@ METER_LOOKAHEAD_S = 60.0  # [s] how far ahead the meter counts a track
 
 class HoldRule:
     """Decides which departures to hold, after their levels were chosen. ``hold`` returns a
-    bool mask over ``departing``; ``levels`` may be read (the level each would fly)."""
+    bool mask over ``departing``; ``levels`` may be read (the level each would fly). ``sky``,
+    when given, is :func:`~atnp_sumo.control.density.predict` of every flying agent from the
+    current state over at least the rule's samples (the density selection's, made this step):
+    a rule may use its prefix instead of predicting the same tracks again."""
 
     name = "off"
 
-    def hold(self, world: AirWorld, departing: np.ndarray, levels: np.ndarray) -> np.ndarray:
+    def hold(self, world: AirWorld, departing: np.ndarray, levels: np.ndarray,
+             sky: Prediction | None = None) -> np.ndarray:
         return np.zeros(departing.size, bool)
+
+
+def sky_prediction(world: AirWorld, airborne: np.ndarray, steps: int,
+                   shared: Prediction | None) -> Prediction:
+    """``predict(world, airborne, steps)``: the prefix of ``shared`` when it predicts the same
+    agents over at least ``steps`` samples, else predicted anew."""
+    if (shared is not None and shared.positions.shape[0] >= steps
+            and np.array_equal(shared.agents, airborne)):
+        return shared.prefix(steps)
+    return predict(world, airborne, steps)
 
 
 class HoldingLevel(FlightLevelPolicy):
@@ -91,13 +105,18 @@ class HoldingLevel(FlightLevelPolicy):
 
     def choose(self, world: AirWorld, departing: np.ndarray) -> np.ndarray:
         departing = np.asarray(departing, np.int64).reshape(-1)
+        if hasattr(self.inner, "last_sky"):
+            self.inner.last_sky = None  # only this call's prediction may be handed on
         levels = np.asarray(self.inner.choose(world, departing), np.int64)
         object.__setattr__(self, "last_chosen", levels)
         levels = levels.copy()
         if departing.size:
             going = levels >= 0
             held = np.zeros(departing.size, bool)
-            held[going] = self.rule.hold(world, departing[going], levels[going])
+            # The controller predicted the airborne traffic from this very state (nothing moves
+            # between the two calls): the rule reads that prediction rather than redo it.
+            sky = getattr(self.inner, "last_sky", None)
+            held[going] = self.rule.hold(world, departing[going], levels[going], sky)
             levels[held] = -1
         return levels
 
@@ -178,12 +197,13 @@ class AuthorsHold(HoldRule):
     def cells(self, positions) -> np.ndarray:
         return np.floor(np.asarray(positions) / self.cell_m).astype(np.int64)
 
-    def hold(self, world: AirWorld, departing: np.ndarray, levels: np.ndarray) -> np.ndarray:
+    def hold(self, world: AirWorld, departing: np.ndarray, levels: np.ndarray,
+             sky: Prediction | None = None) -> np.ndarray:
         f = world.fleet
         levels_n = int(world.params.flight_levels)
         sigmas = authors_sigmas(self.steps)
         airborne = np.flatnonzero(f.flying)
-        sky = predict(world, airborne, self.steps)
+        sky = sky_prediction(world, airborne, self.steps, sky)
         cand = predict(world, departing, self.steps)
         sky_cells, cand_cells = self.cells(sky.positions), self.cells(cand.positions)
         on_level = (f.level[airborne][:, None] == np.arange(levels_n)[None, :]).astype(float)
@@ -309,12 +329,13 @@ class MeteredHold(HoldRule):
                                        shape)
         return out
 
-    def hold(self, world: AirWorld, departing: np.ndarray, levels: np.ndarray) -> np.ndarray:
+    def hold(self, world: AirWorld, departing: np.ndarray, levels: np.ndarray,
+             sky: Prediction | None = None) -> np.ndarray:
         f, p = world.fleet, world.params
         self._refresh(world)
         steps = lookahead_steps(self.lookahead_s, p.dt_s)
         airborne = np.flatnonzero(f.flying)
-        sky = predict(world, airborne, steps)
+        sky = sky_prediction(world, airborne, steps, sky)
         cand = predict(world, departing, steps)
         sky_cells, cand_cells = self.cells(sky.positions), self.cells(cand.positions)
         origin, shape = self.occupancy_frame(p.flight_levels, (sky_cells, sky.airborne),
