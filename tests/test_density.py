@@ -517,3 +517,57 @@ def test_a_shorter_prediction_is_exactly_the_prefix_of_a_longer_one(windy):
         assert long.airborne[:6].any() and not long.airborne.all()  # landings in the window
     with pytest.raises(ValueError, match="no prefix of 21"):
         long.prefix(21)
+
+
+def ordered_level_risk(cand, other, column, columns, sigmas, los_m):
+    """The compiled risks' summation order, in plain Python: per sample, per candidate, the
+    3 x 3 cells around it (x then y offsets), in each the agents by index, every term added
+    as it comes. A kernel that keeps this order gives these numbers to the bit."""
+    from atnp_sumo.control.density_kernel import CUTOFF
+
+    out = np.zeros((cand.agents.size, columns))
+    for k in range(cand.positions.shape[0]):
+        inv = 1.0 / (4.0 * sigmas[k] ** 2)
+        cell = math.sqrt(CUTOFF / inv) * 1.001 + 1.0
+        pos = other.positions[k]
+        ocx, ocy = np.floor(pos[:, 0] / cell), np.floor(pos[:, 1] / cell)
+        for c in range(cand.agents.size):
+            if not cand.airborne[k, c]:
+                continue
+            px, py = cand.positions[k, c]
+            ccx, ccy = math.floor(px / cell), math.floor(py / cell)
+            for dx in (-1, 0, 1):
+                for dy in (-1, 0, 1):
+                    for o in np.flatnonzero((ocx == ccx + dx) & (ocy == ccy + dy)):
+                        if column[o] < 0 or not other.airborne[k, o]:
+                            continue
+                        ex, ey = px - pos[o, 0], py - pos[o, 1]
+                        d2 = (ex * ex + ey * ey) * inv
+                        if d2 < CUTOFF:
+                            out[c, column[o]] += los_m * los_m * inv * math.exp(-d2)
+    return out
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_compiled_risks_keep_their_summation_order_to_the_bit(seed):
+    # the kernel copies the agents that can add out per sample (a speed-up of issue 25): the
+    # numbers must stay those of the order above, bit for bit, or runs would change
+    from atnp_sumo.control.density_kernel import level_risk
+
+    rng = np.random.default_rng(50 + seed)
+    levels = int(rng.integers(1, 4))
+    w, departing = random_world(rng, n=90, levels=levels, side=float(rng.choice([8e3, 30e3])))
+    airborne = np.flatnonzero(w.fleet.flying)
+    cand, sky = predict(w, departing, SIGMAS.size), predict(w, airborne, SIGMAS.size)
+    column = w.fleet.level[airborne].astype(np.int64)
+    column[rng.random(column.size) < 0.2] = -1  # some left out
+    got = level_risk(cand.positions, cand.airborne, sky.positions, sky.airborne, column, levels,
+                     SIGMAS, LOS)
+    np.testing.assert_array_equal(got, ordered_level_risk(cand, sky, column, levels, SIGMAS,
+                                                          LOS))
+    own = np.arange(departing.size, dtype=np.int64)
+    mutual = level_risk(cand.positions, cand.airborne, cand.positions, cand.airborne, own,
+                        own.size, SIGMAS, LOS)
+    np.testing.assert_array_equal(mutual, ordered_level_risk(cand, cand, own, own.size, SIGMAS,
+                                                             LOS))
+    assert (~sky.airborne).any() and got.max() > 0.1

@@ -24,7 +24,13 @@ CUTOFF = 37.0  # exp(-37) = 8.5e-17: a pair beyond sqrt(CUTOFF) * 2 sigma adds n
 @njit(cache=True)
 def level_risk(cand_pos, cand_air, other_pos, other_air, other_column, columns, sigmas, los_m):
     """``out[c, other_column[o]] += sum_k [both airborne] r^2/(4 s_k^2) exp(-d^2/(4 s_k^2))``,
-    shape ``(candidates, columns)``; ``other_column`` < 0 leaves an agent out."""
+    shape ``(candidates, columns)``; ``other_column`` < 0 leaves an agent out.
+
+    Each ``out[c, col]`` adds its terms in one fixed order (sample, then neighbouring cell,
+    then agent index), so the result is the same to the bit however the work is arranged. At
+    each sample the agents that can add (airborne, in a column) are copied out in cell order
+    first: the inner loop then reads three contiguous arrays instead of gathering from the
+    whole fleet's, the same terms in the same order."""
     steps, n_cand = cand_air.shape
     out = np.zeros((n_cand, columns))
     n_other = other_air.shape[1]
@@ -33,28 +39,31 @@ def level_risk(cand_pos, cand_air, other_pos, other_air, other_column, columns, 
     for k in range(steps):
         inv = 1.0 / (4.0 * sigmas[k] ** 2)
         weight = los_m * los_m * inv
-        reach = math.sqrt(CUTOFF / inv)
-        cx, cy, order, sorted_key = cell_index(other_pos[k, :, 0], other_pos[k, :, 1],
-                                               reach * 1.001 + 1.0)
+        cell = math.sqrt(CUTOFF / inv) * 1.001 + 1.0
+        # a stable selection: the agents kept keep their index order within a cell
+        kept = np.flatnonzero(other_air[k] & (other_column >= 0))
+        if kept.size == 0:
+            continue
+        _, _, order, sorted_key = cell_index(other_pos[k, kept, 0], other_pos[k, kept, 1], cell)
+        member = kept[order]
+        sx = other_pos[k, member, 0]
+        sy = other_pos[k, member, 1]
+        scol = other_column[member]
         for c in range(n_cand):
             if not cand_air[k, c]:
                 continue
             px, py = cand_pos[k, c, 0], cand_pos[k, c, 1]
-            ccx = np.int64(math.floor(px / (reach * 1.001 + 1.0)))
-            ccy = np.int64(math.floor(py / (reach * 1.001 + 1.0)))
+            ccx = np.int64(math.floor(px / cell))
+            ccy = np.int64(math.floor(py / cell))
             for dx in (-1, 0, 1):
                 for dy in (-1, 0, 1):
                     lo, hi = cell_members(sorted_key, ccx + dx, ccy + dy)
                     for q in range(lo, hi):
-                        o = order[q]
-                        col = other_column[o]
-                        if col < 0 or not other_air[k, o]:
-                            continue
-                        ex = px - other_pos[k, o, 0]
-                        ey = py - other_pos[k, o, 1]
+                        ex = px - sx[q]
+                        ey = py - sy[q]
                         d2 = (ex * ex + ey * ey) * inv
                         if d2 < CUTOFF:
-                            out[c, col] += weight * math.exp(-d2)
+                            out[c, scol[q]] += weight * math.exp(-d2)
     return out
 
 
