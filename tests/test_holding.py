@@ -590,3 +590,65 @@ def test_the_meter_reading_the_density_selections_prediction_decides_the_same():
             assert np.array_equal(shared.rule.last_order, alone.last_order)
             assert np.array_equal(shared.rule.held_since, alone.held_since, equal_nan=True)
         assert held.any() and not held.all()
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_the_compiled_release_loop_holds_as_the_reference(seed):
+    # random queues on few keys: ties in the serving order (many departures on one track),
+    # counts that reach the capacity exactly, due departures released over full cells
+    from atnp_sumo.control import holding_kernel
+    from atnp_sumo.control.holding import release_reference
+
+    rng = np.random.default_rng(seed)
+    steps, d, distinct = int(rng.integers(1, 7)), int(rng.integers(0, 60)), int(rng.integers(1, 30))
+    routes = rng.integers(0, distinct, (steps, max(1, d // 3)))
+    cand = routes[:, rng.integers(0, routes.shape[1], d)]  # departures sharing whole tracks
+    cand[rng.random(cand.shape) < 0.15] = -1  # landed before the end of the lookahead
+    sky = rng.integers(-1, distinct, int(rng.integers(0, 200)))
+    capacity = int(rng.integers(1, 5))
+    due = rng.random(d) < 0.2
+    order = rng.permutation(d)
+    got = holding_kernel.release(cand, order, due, sky, capacity)
+    assert np.array_equal(got, release_reference(cand, order, due, sky, capacity))
+    assert not got[due].any()
+
+
+def test_release_cases_by_hand():
+    from atnp_sumo.control import holding_kernel
+
+    # one key with 1 aircraft already there, capacity 3: two fit exactly, the third is held,
+    # the fourth is due and goes anyway, the fifth (another key) goes
+    cand = np.array([[7, 7, 7, 7, 9]])
+    held = holding_kernel.release(cand, np.arange(5), np.array([0, 0, 0, 1, 0], bool),
+                                  np.array([7, -1]), 3)
+    assert held.tolist() == [False, False, True, False, False]
+    # the order decides who of two equal tracks goes
+    held = holding_kernel.release(np.array([[4, 4]]), np.array([1, 0]), np.zeros(2, bool),
+                                  np.zeros(0, np.int64), 1)
+    assert held.tolist() == [True, False]
+    empty = holding_kernel.release(np.zeros((6, 0), np.int64), np.zeros(0, np.int64),
+                                   np.zeros(0, bool), np.array([3, 4]), 1)
+    assert empty.shape == (0,)
+
+
+def test_the_compiled_meter_decides_as_the_reference_over_steps():
+    rng = np.random.default_rng(11)
+    m, n = 5, 120
+    vx, vy = rng.uniform(0, 10_000, m), rng.uniform(0, 10_000, m)
+    grounded = rng.random(n) < 0.6
+    at = rng.integers(0, m, n)
+    w = make_world(vx, vy, levels=2, x=rng.uniform(0, 10_000, n), y=rng.uniform(0, 10_000, n),
+                   heading=rng.uniform(-np.pi, np.pi, n), level=rng.integers(0, 2, n),
+                   grounded_at=np.where(grounded, at, -1),
+                   target=(at + rng.integers(1, m, n)) % m)
+    departing = np.flatnonzero(grounded)
+    compiled = MeteredHold(capacity=2, max_hold_s=30.0)
+    reference = MeteredHold(capacity=2, max_hold_s=30.0, engine="reference")
+    levels = rng.integers(0, 2, departing.size)
+    for step in range(6):
+        w.t = 10.0 * step
+        a, b = compiled.hold(w, departing, levels), reference.hold(w, departing, levels)
+        assert np.array_equal(a, b), step
+    assert a.any() and not a.all()
+    with pytest.raises(ValueError, match="engine must be one of"):
+        MeteredHold(engine="fast")

@@ -37,9 +37,11 @@ import numpy as np
 
 from atnp_sumo.air.policy import FlightLevelPolicy
 from atnp_sumo.air.world import AirWorld
+from atnp_sumo.control import holding_kernel
 from atnp_sumo.control.density import Prediction, lookahead_steps, predict
 
 RULES = ("threshold", "authors", "metered", "off")
+ENGINES = ("compiled", "reference")  # the meter's release loop: holding_kernel, or plain Python
 
 AUTHORS_CELL_M = 1000.0  # [m] their grid: one cell per km of map
 AUTHORS_STEPS = 20  # their ``sim_steps``: 20 steps of 10 s ahead
@@ -260,7 +262,8 @@ class MeteredHold(HoldRule):
     name = "metered"
 
     def __init__(self, *, lookahead_s: float = METER_LOOKAHEAD_S, cell_m: float = METER_CELL_M,
-                 capacity: int = METER_CAPACITY, max_hold_s: float = METER_MAX_HOLD_S):
+                 capacity: int = METER_CAPACITY, max_hold_s: float = METER_MAX_HOLD_S,
+                 engine: str = "compiled"):
         for value, what in ((lookahead_s, "lookahead_s"), (cell_m, "cell_m")):
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{what} must be finite and > 0, got {value!r}")
@@ -268,6 +271,13 @@ class MeteredHold(HoldRule):
             raise ValueError(f"capacity must be an integer >= 1, got {capacity!r}")
         if math.isnan(max_hold_s) or max_hold_s < 0:
             raise ValueError(f"max_hold_s must be >= 0 (inf = no bound), got {max_hold_s!r}")
+        if engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+        if engine == "compiled":
+            holding_kernel.warm_up()
+        #: "compiled" (control/holding_kernel.py) or "reference" (release_reference): the
+        #: same holds
+        self.engine = engine
         self.lookahead_s = float(lookahead_s)
         self.cell_m = float(cell_m)
         self.capacity = int(capacity)
@@ -342,26 +352,39 @@ class MeteredHold(HoldRule):
                                              (cand_cells, cand.airborne))
         sky_keys = self.occupancy_keys(sky_cells, sky.airborne, f.level[airborne], origin,
                                        shape)
-        keys, counts = np.unique(sky_keys[sky_keys >= 0], return_counts=True)
-        occupancy = dict(zip(keys.tolist(), counts.tolist(), strict=True))
         cand_keys = self.occupancy_keys(cand_cells, cand.airborne, levels, origin, shape)
         order = self.order(world, departing)
-        held = np.zeros(departing.size, bool)
-        for i in order.tolist():
-            track = [key for key in cand_keys[:, i].tolist() if key >= 0]
-            since = self.held_since[departing[i]]
-            due = not math.isnan(since) and world.t - since >= self.max_hold_s
-            if not due and any(occupancy.get(key, 0) >= self.capacity for key in track):
-                held[i] = True
-                continue
-            for key in track:
-                occupancy[key] = occupancy.get(key, 0) + 1
+        since = self.held_since[departing]
+        due = ~np.isnan(since) & (world.t - since >= self.max_hold_s)
+        if self.engine == "compiled":
+            held = holding_kernel.release(cand_keys, order, due, sky_keys, self.capacity)
+        else:
+            held = release_reference(cand_keys, order, due, sky_keys, self.capacity)
         agents = departing[held]
         new = np.isnan(self.held_since[agents])
         self.held_since[agents[new]] = world.t
         self._last_held[agents] = world.t
         self.last_order = order
         return held
+
+
+def release_reference(cand_keys, order, due, sky_keys, capacity: int) -> np.ndarray:
+    """The meter's release loop in plain Python (the reference of
+    :func:`atnp_sumo.control.holding_kernel.release`, same arguments): counts per key in a
+    dict; in ``order``, a departure not ``due`` whose track meets a full key is held, any
+    other adds its track."""
+    sky_keys = np.asarray(sky_keys).reshape(-1)
+    keys, counts = np.unique(sky_keys[sky_keys >= 0], return_counts=True)
+    occupancy = dict(zip(keys.tolist(), counts.tolist(), strict=True))
+    held = np.zeros(np.shape(cand_keys)[1], bool)
+    for i in np.asarray(order).tolist():
+        track = [key for key in cand_keys[:, i].tolist() if key >= 0]
+        if not due[i] and any(occupancy.get(key, 0) >= capacity for key in track):
+            held[i] = True
+            continue
+        for key in track:
+            occupancy[key] = occupancy.get(key, 0) + 1
+    return held
 
 
 def build_hold_rule(settings: dict) -> HoldRule | None:
