@@ -2,10 +2,12 @@
 
     git worktree add /tmp/before COMMIT
     python bench/compare_versions.py /tmp/before [--cases nyc:40:12 bayarea:80:16] [--seeds 10]
+        [--time-cap SECONDS]
 
 Each case (region:agents:vertiports) runs the scenario of that region with the paper's proposed
-controller, air only, without SUMO, to the end, once per seed, with this checkout and with the
-other one (each in its own process, importing its own ``atnp_sumo``). Prints, per case, how many
+controller, air only, without SUMO, to the end (or for the first ``--time-cap`` simulated
+seconds), once per seed, with this checkout and with the other one (each in its own process,
+importing its own ``atnp_sumo``). Prints, per case, how many
 seeds gave byte-identical ``passengers.csv`` files and a markdown table of the metrics' means
 and standard deviations with Welch's t-test p-value: for a change of algorithm that should
 leave the results statistically the same.
@@ -34,10 +36,11 @@ from pathlib import Path
 from atnp_sumo import load_scenario, run
 region = sys.argv[1]
 agents, vertiports, seeds = (int(v) for v in sys.argv[2:5])
+cap = {"demand.time_cap_s": float(sys.argv[5])} if len(sys.argv) > 5 else {}
 for seed in range(1, seeds + 1):
     result = run(load_scenario(Path("scenarios") / region), overrides={
         "mode": "air", "seed": seed, "air.agents": agents, "map.vertiports": vertiports,
-        "output.fcd": False}, sumo=False, quiet=True)
+        "output.fcd": False, **cap}, sumo=False, quiet=True)
     air = result.summary["air"]
     digest = hashlib.sha1((result.output_dir / "passengers.csv").read_bytes()).hexdigest()
     print(json.dumps({"digest": digest, "wall_s": result.summary["wall_time_s"], **air}),
@@ -45,11 +48,12 @@ for seed in range(1, seeds + 1):
 """
 
 
-def runs(project: Path, case: str, seeds: int) -> list[dict]:
+def runs(project: Path, case: str, seeds: int, time_cap_s: float | None = None) -> list[dict]:
     region, agents, vertiports = case.split(":")
     env = {**os.environ, "PYTHONPATH": str(project)}
-    done = subprocess.run([sys.executable, "-c", CHILD, region, agents, vertiports, str(seeds)],
-                          cwd=project, env=env, capture_output=True, text=True)
+    cap = [] if time_cap_s is None else [str(time_cap_s)]
+    done = subprocess.run([sys.executable, "-c", CHILD, region, agents, vertiports, str(seeds),
+                           *cap], cwd=project, env=env, capture_output=True, text=True)
     if done.returncode != 0:
         raise SystemExit(f"{project}: {case} failed:\n{done.stderr[-2000:]}")
     return [json.loads(line) for line in done.stdout.splitlines() if line.startswith("{")]
@@ -60,9 +64,13 @@ def main(argv=None) -> None:
     parser.add_argument("before", type=Path, help="a checkout of the other version")
     parser.add_argument("--cases", nargs="+", default=["nyc:40:12", "bayarea:80:16"])
     parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--time-cap", type=float, default=None,
+                        help="demand.time_cap_s: stop every run after this many simulated "
+                             "seconds (a large fleet's first part; default: to the end)")
     args = parser.parse_args(argv)
     for case in args.cases:
-        before, after = runs(args.before, case, args.seeds), runs(PROJECT, case, args.seeds)
+        before = runs(args.before, case, args.seeds, args.time_cap)
+        after = runs(PROJECT, case, args.seeds, args.time_cap)
         same = sum(a["digest"] == b["digest"] for a, b in zip(before, after, strict=True))
         print(f"\n{case}, {args.seeds} seeds: {same} byte-identical; whole run before "
               f"{np.mean([r['wall_s'] for r in before]):.1f} s, after "
