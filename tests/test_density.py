@@ -494,3 +494,80 @@ def test_compiled_decisions_are_the_reference_decisions(seed):
     np.testing.assert_allclose(compiled.last_risk, reference.last_risk, rtol=1e-12, atol=1e-14)
     with pytest.raises(ValueError, match="engine"):
         DensityLevel(engine="fast")
+
+
+@pytest.mark.parametrize("windy", [False, True])
+def test_a_shorter_prediction_is_exactly_the_prefix_of_a_longer_one(windy):
+    # The metered hold reads the first 6 samples of the density selection's 20 (HoldingLevel
+    # hands them on): that is only the same result if they are bit for bit the same arrays.
+    from atnp_sumo.air.wind import Wind
+
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        w, _ = random_world(rng, n=60, levels=3, side=8_000.0)  # many land within 20 samples
+        if windy:
+            w.wind = Wind(speed_m_s=[[6.0, 9.0, 12.0]], from_deg=[rng.uniform(0, 360)])
+        everyone = np.arange(w.fleet.n)
+        long, short = predict(w, everyone, 20), predict(w, everyone, 6)
+        assert np.array_equal(long.positions[:6], short.positions)
+        assert np.array_equal(long.airborne[:6], short.airborne)
+        prefix = long.prefix(6)
+        assert np.array_equal(prefix.positions, short.positions)
+        assert np.array_equal(prefix.airborne, short.airborne)
+        assert long.airborne[:6].any() and not long.airborne.all()  # landings in the window
+    with pytest.raises(ValueError, match="no prefix of 21"):
+        long.prefix(21)
+
+
+def ordered_level_risk(cand, other, column, columns, sigmas, los_m):
+    """The compiled risks' summation order, in plain Python: per sample, per candidate, the
+    3 x 3 cells around it (x then y offsets), in each the agents by index, every term added
+    as it comes. A kernel that keeps this order gives these numbers to the bit."""
+    from atnp_sumo.control.density_kernel import CUTOFF
+
+    out = np.zeros((cand.agents.size, columns))
+    for k in range(cand.positions.shape[0]):
+        inv = 1.0 / (4.0 * sigmas[k] ** 2)
+        cell = math.sqrt(CUTOFF / inv) * 1.001 + 1.0
+        pos = other.positions[k]
+        ocx, ocy = np.floor(pos[:, 0] / cell), np.floor(pos[:, 1] / cell)
+        for c in range(cand.agents.size):
+            if not cand.airborne[k, c]:
+                continue
+            px, py = cand.positions[k, c]
+            ccx, ccy = math.floor(px / cell), math.floor(py / cell)
+            for dx in (-1, 0, 1):
+                for dy in (-1, 0, 1):
+                    for o in np.flatnonzero((ocx == ccx + dx) & (ocy == ccy + dy)):
+                        if column[o] < 0 or not other.airborne[k, o]:
+                            continue
+                        ex, ey = px - pos[o, 0], py - pos[o, 1]
+                        d2 = (ex * ex + ey * ey) * inv
+                        if d2 < CUTOFF:
+                            out[c, column[o]] += los_m * los_m * inv * math.exp(-d2)
+    return out
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_compiled_risks_keep_their_summation_order_to_the_bit(seed):
+    # the kernel copies the agents that can add out per sample (a speed-up of issue 25): the
+    # numbers must stay those of the order above, bit for bit, or runs would change
+    from atnp_sumo.control.density_kernel import level_risk
+
+    rng = np.random.default_rng(50 + seed)
+    levels = int(rng.integers(1, 4))
+    w, departing = random_world(rng, n=90, levels=levels, side=float(rng.choice([8e3, 30e3])))
+    airborne = np.flatnonzero(w.fleet.flying)
+    cand, sky = predict(w, departing, SIGMAS.size), predict(w, airborne, SIGMAS.size)
+    column = w.fleet.level[airborne].astype(np.int64)
+    column[rng.random(column.size) < 0.2] = -1  # some left out
+    got = level_risk(cand.positions, cand.airborne, sky.positions, sky.airborne, column, levels,
+                     SIGMAS, LOS)
+    np.testing.assert_array_equal(got, ordered_level_risk(cand, sky, column, levels, SIGMAS,
+                                                          LOS))
+    own = np.arange(departing.size, dtype=np.int64)
+    mutual = level_risk(cand.positions, cand.airborne, cand.positions, cand.airborne, own,
+                        own.size, SIGMAS, LOS)
+    np.testing.assert_array_equal(mutual, ordered_level_risk(cand, cand, own, own.size, SIGMAS,
+                                                             LOS))
+    assert (~sky.airborne).any() and got.max() > 0.1

@@ -37,9 +37,11 @@ import numpy as np
 
 from atnp_sumo.air.policy import FlightLevelPolicy
 from atnp_sumo.air.world import AirWorld
-from atnp_sumo.control.density import lookahead_steps, predict
+from atnp_sumo.control import holding_kernel
+from atnp_sumo.control.density import Prediction, lookahead_steps, predict
 
 RULES = ("threshold", "authors", "metered", "off")
+ENGINES = ("compiled", "reference")  # the meter's release loop: holding_kernel, or plain Python
 
 AUTHORS_CELL_M = 1000.0  # [m] their grid: one cell per km of map
 AUTHORS_STEPS = 20  # their ``sim_steps``: 20 steps of 10 s ahead
@@ -52,12 +54,26 @@ METER_LOOKAHEAD_S = 60.0  # [s] how far ahead the meter counts a track
 
 class HoldRule:
     """Decides which departures to hold, after their levels were chosen. ``hold`` returns a
-    bool mask over ``departing``; ``levels`` may be read (the level each would fly)."""
+    bool mask over ``departing``; ``levels`` may be read (the level each would fly). ``sky``,
+    when given, is :func:`~atnp_sumo.control.density.predict` of every flying agent from the
+    current state over at least the rule's samples (the density selection's, made this step):
+    a rule may use its prefix instead of predicting the same tracks again."""
 
     name = "off"
 
-    def hold(self, world: AirWorld, departing: np.ndarray, levels: np.ndarray) -> np.ndarray:
+    def hold(self, world: AirWorld, departing: np.ndarray, levels: np.ndarray,
+             sky: Prediction | None = None) -> np.ndarray:
         return np.zeros(departing.size, bool)
+
+
+def sky_prediction(world: AirWorld, airborne: np.ndarray, steps: int,
+                   shared: Prediction | None) -> Prediction:
+    """``predict(world, airborne, steps)``: the prefix of ``shared`` when it predicts the same
+    agents over at least ``steps`` samples, else predicted anew."""
+    if (shared is not None and shared.positions.shape[0] >= steps
+            and np.array_equal(shared.agents, airborne)):
+        return shared.prefix(steps)
+    return predict(world, airborne, steps)
 
 
 class HoldingLevel(FlightLevelPolicy):
@@ -91,13 +107,18 @@ class HoldingLevel(FlightLevelPolicy):
 
     def choose(self, world: AirWorld, departing: np.ndarray) -> np.ndarray:
         departing = np.asarray(departing, np.int64).reshape(-1)
+        if hasattr(self.inner, "last_sky"):
+            self.inner.last_sky = None  # only this call's prediction may be handed on
         levels = np.asarray(self.inner.choose(world, departing), np.int64)
         object.__setattr__(self, "last_chosen", levels)
         levels = levels.copy()
         if departing.size:
             going = levels >= 0
             held = np.zeros(departing.size, bool)
-            held[going] = self.rule.hold(world, departing[going], levels[going])
+            # The controller predicted the airborne traffic from this very state (nothing moves
+            # between the two calls): the rule reads that prediction rather than redo it.
+            sky = getattr(self.inner, "last_sky", None)
+            held[going] = self.rule.hold(world, departing[going], levels[going], sky)
             levels[held] = -1
         return levels
 
@@ -178,12 +199,13 @@ class AuthorsHold(HoldRule):
     def cells(self, positions) -> np.ndarray:
         return np.floor(np.asarray(positions) / self.cell_m).astype(np.int64)
 
-    def hold(self, world: AirWorld, departing: np.ndarray, levels: np.ndarray) -> np.ndarray:
+    def hold(self, world: AirWorld, departing: np.ndarray, levels: np.ndarray,
+             sky: Prediction | None = None) -> np.ndarray:
         f = world.fleet
         levels_n = int(world.params.flight_levels)
         sigmas = authors_sigmas(self.steps)
         airborne = np.flatnonzero(f.flying)
-        sky = predict(world, airborne, self.steps)
+        sky = sky_prediction(world, airborne, self.steps, sky)
         cand = predict(world, departing, self.steps)
         sky_cells, cand_cells = self.cells(sky.positions), self.cells(cand.positions)
         on_level = (f.level[airborne][:, None] == np.arange(levels_n)[None, :]).astype(float)
@@ -240,7 +262,8 @@ class MeteredHold(HoldRule):
     name = "metered"
 
     def __init__(self, *, lookahead_s: float = METER_LOOKAHEAD_S, cell_m: float = METER_CELL_M,
-                 capacity: int = METER_CAPACITY, max_hold_s: float = METER_MAX_HOLD_S):
+                 capacity: int = METER_CAPACITY, max_hold_s: float = METER_MAX_HOLD_S,
+                 engine: str = "compiled"):
         for value, what in ((lookahead_s, "lookahead_s"), (cell_m, "cell_m")):
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{what} must be finite and > 0, got {value!r}")
@@ -248,6 +271,13 @@ class MeteredHold(HoldRule):
             raise ValueError(f"capacity must be an integer >= 1, got {capacity!r}")
         if math.isnan(max_hold_s) or max_hold_s < 0:
             raise ValueError(f"max_hold_s must be >= 0 (inf = no bound), got {max_hold_s!r}")
+        if engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+        if engine == "compiled":
+            holding_kernel.warm_up()
+        #: "compiled" (control/holding_kernel.py) or "reference" (release_reference): the
+        #: same holds
+        self.engine = engine
         self.lookahead_s = float(lookahead_s)
         self.cell_m = float(cell_m)
         self.capacity = int(capacity)
@@ -309,38 +339,52 @@ class MeteredHold(HoldRule):
                                        shape)
         return out
 
-    def hold(self, world: AirWorld, departing: np.ndarray, levels: np.ndarray) -> np.ndarray:
+    def hold(self, world: AirWorld, departing: np.ndarray, levels: np.ndarray,
+             sky: Prediction | None = None) -> np.ndarray:
         f, p = world.fleet, world.params
         self._refresh(world)
         steps = lookahead_steps(self.lookahead_s, p.dt_s)
         airborne = np.flatnonzero(f.flying)
-        sky = predict(world, airborne, steps)
+        sky = sky_prediction(world, airborne, steps, sky)
         cand = predict(world, departing, steps)
         sky_cells, cand_cells = self.cells(sky.positions), self.cells(cand.positions)
         origin, shape = self.occupancy_frame(p.flight_levels, (sky_cells, sky.airborne),
                                              (cand_cells, cand.airborne))
         sky_keys = self.occupancy_keys(sky_cells, sky.airborne, f.level[airborne], origin,
                                        shape)
-        keys, counts = np.unique(sky_keys[sky_keys >= 0], return_counts=True)
-        occupancy = dict(zip(keys.tolist(), counts.tolist(), strict=True))
         cand_keys = self.occupancy_keys(cand_cells, cand.airborne, levels, origin, shape)
         order = self.order(world, departing)
-        held = np.zeros(departing.size, bool)
-        for i in order.tolist():
-            track = [key for key in cand_keys[:, i].tolist() if key >= 0]
-            since = self.held_since[departing[i]]
-            due = not math.isnan(since) and world.t - since >= self.max_hold_s
-            if not due and any(occupancy.get(key, 0) >= self.capacity for key in track):
-                held[i] = True
-                continue
-            for key in track:
-                occupancy[key] = occupancy.get(key, 0) + 1
+        since = self.held_since[departing]
+        due = ~np.isnan(since) & (world.t - since >= self.max_hold_s)
+        if self.engine == "compiled":
+            held = holding_kernel.release(cand_keys, order, due, sky_keys, self.capacity)
+        else:
+            held = release_reference(cand_keys, order, due, sky_keys, self.capacity)
         agents = departing[held]
         new = np.isnan(self.held_since[agents])
         self.held_since[agents[new]] = world.t
         self._last_held[agents] = world.t
         self.last_order = order
         return held
+
+
+def release_reference(cand_keys, order, due, sky_keys, capacity: int) -> np.ndarray:
+    """The meter's release loop in plain Python (the reference of
+    :func:`atnp_sumo.control.holding_kernel.release`, same arguments): counts per key in a
+    dict; in ``order``, a departure not ``due`` whose track meets a full key is held, any
+    other adds its track."""
+    sky_keys = np.asarray(sky_keys).reshape(-1)
+    keys, counts = np.unique(sky_keys[sky_keys >= 0], return_counts=True)
+    occupancy = dict(zip(keys.tolist(), counts.tolist(), strict=True))
+    held = np.zeros(np.shape(cand_keys)[1], bool)
+    for i in np.asarray(order).tolist():
+        track = [key for key in cand_keys[:, i].tolist() if key >= 0]
+        if not due[i] and any(occupancy.get(key, 0) >= capacity for key in track):
+            held[i] = True
+            continue
+        for key in track:
+            occupancy[key] = occupancy.get(key, 0) + 1
+    return held
 
 
 def build_hold_rule(settings: dict) -> HoldRule | None:
