@@ -125,7 +125,8 @@ def check_controllers(scenario: Scenario, flags: Mapping[str, bool] | None = Non
 def run(scenario: Scenario | str | Path, overrides: Mapping[str, Any] | None = None,
         sumo: bool = True, output_dir: str | Path | None = None, *, gui: bool = False,
         quiet: bool = True, notify: Callable[[str], None] | None = None,
-        overwrite: bool = False, output_flag: str = "output_dir") -> RunResult:
+        overwrite: bool = False, output_flag: str = "output_dir",
+        hide_sumo_warnings: bool = False) -> RunResult:
     """Run ``scenario`` (a :class:`Scenario` or its folder) and return what it left.
 
     ``overrides`` sets scenario keys by their dotted names (``{"air.agents": 5}``), checked
@@ -135,10 +136,13 @@ def run(scenario: Scenario | str | Path, overrides: Mapping[str, Any] | None = N
     in ``result.notes``): use the result as a context manager (``with run(s) as result:``), or
     call ``result.cleanup()``, to remove it when done.
     ``quiet=False`` draws the progress line on stderr; ``notify`` receives each warning as it
-    happens (they are in ``result.notes`` too). Ctrl-C stops the run after the current step:
-    the result then says ``interrupted`` (before the first step, :class:`RunStopped` is raised
-    and no summary written). ``output_flag`` is what errors call the output folder
-    (the command line says ``--output-dir``).
+    happens (they are in ``result.notes`` too). ``hide_sumo_warnings=True`` (what the command
+    line's ``--quiet`` sets) keeps SUMO's own warnings off stderr and in the run folder's
+    ``sumo-console.log`` instead (kept when SUMO wrote anything; libsumo only: sumo-gui's or a
+    TraCI SUMO's console is its own); SUMO's errors still print. Ctrl-C stops the run after
+    the current step: the result then says ``interrupted`` (before the first step,
+    :class:`RunStopped` is raised and no summary written). ``output_flag`` is what errors call
+    the output folder (the command line says ``--output-dir``).
     """
     from atnp_sumo.lifetime import StopRequest
     from atnp_sumo.runs.folder import RunFolder
@@ -175,7 +179,8 @@ def run(scenario: Scenario | str | Path, overrides: Mapping[str, Any] | None = N
         out = Path(output_dir)
         with RunFolder(out, overwrite=overwrite, sumocfg=f"{scenario.name}.sumocfg",
                        what=output_flag) as folder:
-            done = execute(prepared, folder, quiet=quiet, notify=note, stop=stop)
+            done = execute(prepared, folder, quiet=quiet, notify=note, stop=stop,
+                           hide_sumo_warnings=hide_sumo_warnings)
     files = {name: out / name for name in done.summary["files"] if (out / name).is_file()}
     return RunResult(done.summary, out, files, passenger_columns(done.air_run), done.table,
                      notes, temporary)

@@ -5,6 +5,7 @@
         [--trajectory NAME] [--levels F] [--mode air|ground|both] [--ground-taxis N|auto]
         [--trips vertiport|door-to-door]
         [--dispatch NAME] [--set KEY=VALUE ...] [--sumo-option KEY=VALUE ...] [--gui] [--quiet]
+        [--sumo-warnings print|log]
 
 Command-line values override ``scenario.toml``; ``--set KEY=VALUE`` overrides any of its keys
 (dotted, as in ``docs/scenario.md``; VALUE is read as a TOML value, bare words as strings).
@@ -82,7 +83,14 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true",
                    help="replace the files of an earlier run in the output folder (only those)")
     p.add_argument("--gui", action="store_true", help="watch in sumo-gui (through TraCI)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar or results table")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress bar or results table; SUMO's warnings go to the run "
+                        "folder's sumo-console.log instead of the terminal (its errors still "
+                        "print). Under libsumo only: with --gui or sumo.interface = \"traci\" "
+                        "SUMO's own output reaches the terminal")
+    p.add_argument("--sumo-warnings", choices=("print", "log"), default=None,
+                   help="where SUMO's warnings go: 'print' (stderr) or 'log' (sumo-console.log "
+                        "alone, libsumo only); default 'log' with --quiet, else 'print'")
     return p
 
 
@@ -185,7 +193,9 @@ def run(scenario: Scenario, args) -> int:
         from atnp_sumo.runs.folder import fresh_folder
 
         out_dir = fresh_folder(Path("output") / scenario.name)
+    warnings_to = args.sumo_warnings or ("log" if args.quiet else "print")
     result = api_run(scenario, output_dir=out_dir, gui=args.gui, quiet=args.quiet,
+                     hide_sumo_warnings=warnings_to == "log",
                      notify=None if args.quiet else lambda line: print(line, file=sys.stderr),
                      overwrite=args.overwrite, output_flag="--output-dir")
     if not args.quiet:

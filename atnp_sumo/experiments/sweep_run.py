@@ -30,8 +30,10 @@ def _toml_value(value: Any) -> str:
 
 
 def run_command(scenario_dir: Path, out_dir: Path, settings: dict[str, Any]) -> list[str]:
+    # quiet, but SUMO's warnings still printed: into the run's log (DIR/logs/<run-id>.log)
     command = [sys.executable, "-m", "atnp_sumo.run", str(scenario_dir),
-               "--output-dir", str(out_dir), "--quiet", "--overwrite"]
+               "--output-dir", str(out_dir), "--quiet", "--sumo-warnings", "print",
+               "--overwrite"]
     for key, value in settings.items():
         command += ["--set", f"{key}={_toml_value(value)}"]
     return command

@@ -178,10 +178,11 @@ class _Attempt:
 
 def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
             notify: Callable[[str], None] = lambda line: None,
-            stop: StopRequest | None = None) -> Execution:
+            stop: StopRequest | None = None, hide_sumo_warnings: bool = False) -> Execution:
     """Run ``prepared`` into the claimed ``folder`` (:mod:`atnp_sumo.runs.folder`); ``notify``
     receives the warnings a user should see. ``stop.requested`` (set by a signal) ends the run
-    after its current step.
+    after its current step. ``hide_sumo_warnings`` (the command line's ``--quiet``): SUMO's
+    warnings (libsumo) stay in ``sumo-console.log``, kept, instead of reaching the terminal.
 
     ``summary.json`` is written last, once every other file is complete: ``"status":
     "complete"`` or ``"interrupted"``. A run that fails after its first step writes ``"status":
@@ -201,7 +202,7 @@ def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
             attempt.noise = NoiseRecorder(prepared.air_run, folder.path)
         ground = _write_inputs(prepared, folder.path, notify)
         _check_stop(stop)
-        timing = _simulate(attempt, ground, quiet, stop)
+        timing = _simulate(attempt, ground, quiet, stop, hide_sumo_warnings)
         if stop.requested and not attempt.stepped:
             raise RunStopped(STOPPED_BEFORE_START)
         return _finish(attempt, ground, timing, stop, notify)
@@ -239,7 +240,7 @@ def _write_inputs(prepared: Prepared, out_dir: Path, notify) -> _SumoSide | None
 
 
 def _simulate(attempt: _Attempt, ground: _SumoSide | None, quiet: bool,
-              stop: StopRequest) -> dict:
+              stop: StopRequest, hide_sumo_warnings: bool = False) -> dict:
     """Step the air model, with SUMO or alone, until done or stopped; the timing figures. SUMO
     is closed however it ends, and its outputs made whole files of the run."""
     prepared = attempt.prepared
@@ -266,10 +267,10 @@ def _simulate(attempt: _Attempt, ground: _SumoSide | None, quiet: bool,
 
     try:
         # SUMO's warnings beside the line, not in it, from its loading on; the capture file
-        # in the run folder keeps SUMO's last words should the process die mid-step. Quiet:
-        # the warnings in that file alone (kept), SUMO's errors still on the terminal
-        sink = without_warnings(progress.message) if quiet else progress.message
-        session.capture_console(sink, out_dir / CAPTURE_FILE, keep=quiet)
+        # in the run folder keeps SUMO's last words should the process die mid-step. Hidden
+        # warnings (--quiet): in that file alone (kept), SUMO's errors still on the terminal
+        sink = without_warnings(progress.message) if hide_sumo_warnings else progress.message
+        session.capture_console(sink, out_dir / CAPTURE_FILE, keep=hide_sumo_warnings)
         session.start()
         timing = co_simulate(session, air_run, mirror=scenario["sumo.mirror_pois"],
                              on_step=on_step, should_stop=lambda: stop.requested,

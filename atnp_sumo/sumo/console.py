@@ -14,8 +14,11 @@ handed to the sink: when the process dies in the middle of a step (libsumo abort
 segfault, an ``exit()``), SUMO's last words stay on disk there, since SUMO writes to it
 unbuffered. Without a path it is an unlinked temporary file (nothing is left behind).
 
-Under ``--quiet`` the sink is :func:`without_warnings` of the terminal and the capture file is
-kept (``keep``): SUMO's warnings stay in ``sumo-console.log`` alone, its errors still print.
+Under the command line's ``--quiet`` (``hide_sumo_warnings``) the sink is
+:func:`without_warnings` of the terminal and the capture file is kept (``keep``): SUMO's
+warnings stay in ``sumo-console.log`` alone, its errors still print. That is libsumo only: with
+``--gui`` or ``sumo.interface = "traci"`` SUMO is a process of its own, nothing is captured,
+and SUMO's own output reaches the terminal.
 
 The sink is the terminal, so a failure to write there (stderr a closed pipe) must not end a
 run: an ``OSError`` (or a closed file's ``ValueError``) from it stops the forwarding, and the
@@ -34,7 +37,8 @@ from pathlib import Path
 from atnp_sumo.files import claim
 
 STDERR_FD = 2
-#: the capture file's name in a run folder: there only while SUMO runs, or after a crash
+#: the capture file's name in a run folder: there while SUMO runs, after a crash, and after a
+#: run that hid SUMO's warnings (``keep``) when SUMO wrote anything
 CAPTURE_FILE = "sumo-console.log"
 
 

@@ -174,9 +174,8 @@ class SumoSession:
         whatever runs inside :meth:`captured`) goes to ``sink(text)`` (whole lines) instead of
         stderr (:mod:`atnp_sumo.sumo.console`); ``path`` names the capture file (in the run
         folder: SUMO's last words survive a crash there; ``keep``: it stays after the run too,
-        when SUMO wrote to it). Only libsumo prints into this
-        process; a TraCI SUMO's console is its own, so this does nothing there. May be called
-        before :meth:`start`."""
+        when SUMO wrote to it). Only libsumo prints into this process; a TraCI SUMO's console
+        is its own, so this does nothing there. May be called before :meth:`start`."""
         from atnp_sumo.sumo.console import ConsoleCapture
 
         if self.interface == "libsumo" and self._console is None:

@@ -3,6 +3,7 @@ closed pipe) neither stops SUMO nor hides its error, and a crash leaves SUMO's w
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -110,19 +111,50 @@ WARNING_OPTION = "--sumo-option=--default.action-step-length=0.5"
 SMALL_RUN = ("--agents", 4, "--vertiports", 4, "--passengers", 12, "--seed", 3, "--mode", "both")
 
 
-@pytest.mark.parametrize("quiet", [True, False], ids=["quiet", "loud"])
-def test_quiet_runs_keep_sumos_warnings_in_the_console_log_alone(quiet, cli, tmp_path):
+@pytest.mark.parametrize("flags, hidden", [
+    pytest.param(["--quiet"], True, id="quiet"),
+    # a second and third full SUMO run: the default suite has the quiet one
+    pytest.param([], False, id="loud", marks=pytest.mark.slow),
+    # a sweep's runs: quiet, SUMO's warnings still printed (into the run's log)
+    pytest.param(["--quiet", "--sumo-warnings", "print"], False, id="sweep",
+                 marks=pytest.mark.slow),
+])
+def test_quiet_runs_keep_sumos_warnings_in_the_console_log_alone(flags, hidden, cli, tmp_path):
     out = tmp_path / "run"
     done = cli("run", PROJECT / "scenarios" / "nyc", "--output-dir", out, *SMALL_RUN,
-               WARNING_OPTION, *(["--quiet"] if quiet else []))
+               WARNING_OPTION, *flags)
     assert done.returncode == 0, done.stderr
     warning = "Warning: The parameter action-step-length must be"
-    if quiet:
+    log = out / "sumo-console.log"
+    summary = json.loads((out / "summary.json").read_text())
+    # the ownership record agrees with the disk: a kept log is the run's, listed as such
+    assert ("sumo-console.log" in summary["files"]) == hidden
+    assert log.exists() == hidden
+    if hidden:
         assert "Warning" not in done.stderr, done.stderr
-        assert warning in (out / "sumo-console.log").read_text()
+        assert warning in log.read_text()
     else:
-        assert warning in done.stderr
-        assert not (out / "sumo-console.log").exists()  # all of it was printed
+        assert warning in done.stderr  # all of it was printed, and the log removed
+
+
+def test_the_api_prints_sumos_warnings_unless_asked_to_hide_them(monkeypatch, tmp_path):
+    """api.run's default (also quiet=True) is SUMO's warnings on stderr, as before --quiet
+    hid them; only hide_sumo_warnings=True (the command line's --quiet) hides them."""
+    from atnp_sumo.api import run
+    from atnp_sumo.runs import pipeline
+
+    asked = []
+
+    def execute(*args, **kwargs):
+        asked.append(kwargs["hide_sumo_warnings"])
+        raise RuntimeError("stop here")
+
+    monkeypatch.setattr(pipeline, "execute", execute)
+    small = {"air.agents": 2, "map.vertiports": 4, "demand.passengers": 4, "mode": "both"}
+    for kwargs in ({}, {"hide_sumo_warnings": True}):
+        with pytest.raises(RuntimeError, match="stop here"):
+            run(PROJECT / "scenarios" / "nyc", small, output_dir=tmp_path / "run", **kwargs)
+    assert asked == [False, True]
 
 
 def test_a_crash_mid_step_leaves_sumos_last_words_in_the_capture_file(tmp_path):
