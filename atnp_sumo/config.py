@@ -245,7 +245,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "dispatch": Key(str, "greedy", "SUMO's taxi dispatch algorithm", choices=(
             "greedy", "greedyClosest", "greedyShared", "routeExtension")),
         "background_vehicles_per_hour": Key(float, 0.0, "ordinary cars between population-"
-                                            "weighted random edges (randomTrips.py + duarouter)",
+                                            "weighted random edges (randomTrips.py + duarouter);"
+                                            " modes `ground` and `both` (mode `air`, also "
+                                            "the API's sumo=False, ignores it and says so in "
+                                            "one warning line at start-up)",
                                             minimum=0.0, maximum=100_000.0),
         "pickup_duration_s": Key(float, 0.0, "a ground taxi's stop to pick a passenger up (SUMO's "
                                  "device.taxi.pickUpDuration); 0 = instant boarding, as by air",

@@ -112,6 +112,8 @@ class Prepared:
     sumo: bool
     gui: bool
     door: object = None  # a DoorSetup (door-to-door trips), else None
+    #: the scenario's own mode, before ``sumo=False`` made it "air"
+    asked_mode: str = "air"
 
 
 #: the most air steps a run may take (its time cap over dt): beyond, it would run for days
@@ -127,6 +129,7 @@ def prepare(scenario: Scenario, *, sumo: bool = True, gui: bool = False) -> Prep
     from atnp_sumo.runs.door import check_door_scenario, is_door_to_door, plan_run
 
     check_door_scenario(scenario, sumo=sumo)
+    asked_mode = scenario["mode"]
     if not sumo:
         scenario = scenario.with_overrides({"mode": "air"}, origin="sumo=False")
     else:
@@ -160,7 +163,7 @@ def prepare(scenario: Scenario, *, sumo: bool = True, gui: bool = False) -> Prep
         from atnp_sumo.sumo.session import check_display
 
         check_display()
-    return Prepared(scenario, table, air_run, sumo, gui, door)
+    return Prepared(scenario, table, air_run, sumo, gui, door, asked_mode)
 
 
 @dataclass
@@ -191,9 +194,9 @@ def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
     """
     stop = stop or StopRequest()
     attempt = _Attempt(prepared, folder, time.perf_counter())
-    for line in ignored_ground_settings(prepared.scenario):
-        notify(line)
     try:
+        for line in ignored_ground_settings(prepared):
+            notify(line)
         _check_stop(stop)
         attempt.recorder = AirRecorder(prepared.air_run, folder.path)
         if prepared.scenario["noise.enabled"] and prepared.air_run.fly:
@@ -216,17 +219,25 @@ def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
 _GROUND_ONLY_SETTINGS = {"ground.background_vehicles_per_hour": 0.0}
 
 
-def ignored_ground_settings(scenario: Scenario) -> list[str]:
+def ignored_ground_settings(prepared: Prepared) -> list[str]:
     """The warning (one line, or none) for a run in mode "air" whose scenario asks for ground
-    traffic: no ground vehicle runs then, so those settings change nothing."""
+    traffic: no ground vehicle runs then, so those settings change nothing. The line names the
+    cause: the scenario's own mode "air", or ``sumo=False`` overriding its mode."""
+    scenario = prepared.scenario
     if scenario["mode"] != "air":
         return []
     ignored = [f"{key} = {scenario[key]:g}" for key, off in _GROUND_ONLY_SETTINGS.items()
                if scenario[key] != off]
     if not ignored:
         return []
-    return [f"warning: {', '.join(ignored)} ignored: mode = \"air\" runs no ground traffic "
-            "(the background cars need mode \"ground\" or \"both\")"]
+    if prepared.asked_mode != "air":
+        cause = (f"sumo=False flies the air model alone, in mode \"air\" instead of the "
+                 f"scenario's mode = \"{prepared.asked_mode}\", so no ground traffic runs "
+                 "(the background cars need SUMO)")
+    else:
+        cause = ("mode = \"air\" runs no ground traffic (the background cars need mode "
+                 "\"ground\" or \"both\")")
+    return [f"warning: {', '.join(ignored)} ignored: {cause}"]
 
 
 def _write_inputs(prepared: Prepared, out_dir: Path, notify) -> _SumoSide | None:
