@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import itertools
 
 import numpy as np
@@ -210,11 +211,11 @@ def assert_feasible(flow, supply, capacity):
         assert (flow.sum(axis=1) == supply).all()
 
 
-@pytest.mark.parametrize("root", ROOTS)
-@pytest.mark.parametrize("seed", range(40))
-def test_min_cost_flow_root_equals_the_expansion_optimum(seed, root):
-    # Backlogs (more passengers than agents) and surpluses, float costs and small integer costs
-    # (ties everywhere), against the Hungarian algorithm on the expansion.
+@functools.cache
+def optimum_problem(seed: int):
+    """Seed ``seed``'s problem and its expansion optimum, made once for the three roots.
+    Backlogs (more passengers than agents) and surpluses, float costs and small integer costs
+    (ties everywhere)."""
     rng = np.random.default_rng(1000 + seed)
     R, C, supply, capacity = random_problem(rng, 9, 6, 7)
     if seed % 3 == 0:
@@ -224,11 +225,31 @@ def test_min_cost_flow_root_equals_the_expansion_optimum(seed, root):
         cost[rng.random(R) < 0.5] += 777.25  # rows that differ by a constant: ties
     else:
         cost = rng.uniform(-50, 50, (R, C)).round(1)
-    want = expansion_optimum(cost, supply, capacity)
+    return cost, supply, capacity, expansion_optimum(cost, supply, capacity)
+
+
+@pytest.mark.parametrize("root", ROOTS)
+@pytest.mark.parametrize("seed", range(40))
+def test_min_cost_flow_root_equals_the_expansion_optimum(seed, root):
+    # against the Hungarian algorithm on the expansion
+    cost, supply, capacity, want = optimum_problem(seed)
     cost_found, flow = k_best_flows(cost, supply, capacity, 1, root=root)[0]
     assert cost_found == pytest.approx(want, rel=1e-12, abs=1e-9)
     assert float((flow * cost).sum()) == pytest.approx(want, rel=1e-12, abs=1e-9)
     assert_feasible(flow, supply, capacity)
+
+
+@functools.cache
+def enumerated_problem(seed: int):
+    """Seed ``seed``'s small problem with every one of its flows (the brute-force
+    enumeration, made once for the three roots) and their distinct costs."""
+    rng = np.random.default_rng(2000 + seed)
+    R, C = int(rng.integers(1, 4)), int(rng.integers(1, 4))
+    supply = rng.integers(1, 3, R)
+    capacity = rng.integers(1, 4, C)
+    cost = rng.integers(0, 4, (R, C)).astype(float) if seed % 2 else rng.uniform(0, 100, (R, C))
+    flows = all_flows(cost, supply, capacity)
+    return cost, supply, capacity, flows, distinct_costs(flows)
 
 
 @pytest.mark.parametrize("root", ROOTS)
@@ -236,13 +257,7 @@ def test_min_cost_flow_root_equals_the_expansion_optimum(seed, root):
 def test_k_best_from_the_flow_root_equal_enumeration(seed, root):
     # The partition works from whichever optimum the root returns: the distinct costs are the
     # enumeration's, with either root.
-    rng = np.random.default_rng(2000 + seed)
-    R, C = int(rng.integers(1, 4)), int(rng.integers(1, 4))
-    supply = rng.integers(1, 3, R)
-    capacity = rng.integers(1, 4, C)
-    cost = rng.integers(0, 4, (R, C)).astype(float) if seed % 2 else rng.uniform(0, 100, (R, C))
-    flows = all_flows(cost, supply, capacity)
-    want = distinct_costs(flows)
+    cost, supply, capacity, flows, want = enumerated_problem(seed)
     got = k_best_flows(cost, supply, capacity, 50, root=root)
     assert [c for c, _ in got] == pytest.approx(want[:50], abs=1e-9)
     for c, flow in got:
