@@ -112,6 +112,8 @@ class Prepared:
     sumo: bool
     gui: bool
     door: object = None  # a DoorSetup (door-to-door trips), else None
+    #: the scenario's own mode, before ``sumo=False`` made it "air"
+    asked_mode: str = "air"
 
 
 #: the most air steps a run may take (its time cap over dt): beyond, it would run for days
@@ -127,6 +129,7 @@ def prepare(scenario: Scenario, *, sumo: bool = True, gui: bool = False) -> Prep
     from atnp_sumo.runs.door import check_door_scenario, is_door_to_door, plan_run
 
     check_door_scenario(scenario, sumo=sumo)
+    asked_mode = scenario["mode"]
     if not sumo:
         scenario = scenario.with_overrides({"mode": "air"}, origin="sumo=False")
     else:
@@ -160,7 +163,7 @@ def prepare(scenario: Scenario, *, sumo: bool = True, gui: bool = False) -> Prep
         from atnp_sumo.sumo.session import check_display
 
         check_display()
-    return Prepared(scenario, table, air_run, sumo, gui, door)
+    return Prepared(scenario, table, air_run, sumo, gui, door, asked_mode)
 
 
 @dataclass
@@ -178,10 +181,11 @@ class _Attempt:
 
 def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
             notify: Callable[[str], None] = lambda line: None,
-            stop: StopRequest | None = None) -> Execution:
+            stop: StopRequest | None = None, hide_sumo_warnings: bool = False) -> Execution:
     """Run ``prepared`` into the claimed ``folder`` (:mod:`atnp_sumo.runs.folder`); ``notify``
     receives the warnings a user should see. ``stop.requested`` (set by a signal) ends the run
-    after its current step.
+    after its current step. ``hide_sumo_warnings`` (the command line's ``--quiet``): SUMO's
+    warnings (libsumo) stay in ``sumo-console.log``, kept, instead of reaching the terminal.
 
     ``summary.json`` is written last, once every other file is complete: ``"status":
     "complete"`` or ``"interrupted"``. A run that fails after its first step writes ``"status":
@@ -190,9 +194,9 @@ def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
     """
     stop = stop or StopRequest()
     attempt = _Attempt(prepared, folder, time.perf_counter())
-    for line in ignored_ground_settings(prepared.scenario):
-        notify(line)
     try:
+        for line in ignored_ground_settings(prepared):
+            notify(line)
         _check_stop(stop)
         attempt.recorder = AirRecorder(prepared.air_run, folder.path)
         if prepared.scenario["noise.enabled"] and prepared.air_run.fly:
@@ -201,7 +205,7 @@ def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
             attempt.noise = NoiseRecorder(prepared.air_run, folder.path)
         ground = _write_inputs(prepared, folder.path, notify)
         _check_stop(stop)
-        timing = _simulate(attempt, ground, quiet, stop)
+        timing = _simulate(attempt, ground, quiet, stop, hide_sumo_warnings)
         if stop.requested and not attempt.stepped:
             raise RunStopped(STOPPED_BEFORE_START)
         return _finish(attempt, ground, timing, stop, notify)
@@ -215,17 +219,25 @@ def execute(prepared: Prepared, folder: RunFolder, *, quiet: bool = True,
 _GROUND_ONLY_SETTINGS = {"ground.background_vehicles_per_hour": 0.0}
 
 
-def ignored_ground_settings(scenario: Scenario) -> list[str]:
+def ignored_ground_settings(prepared: Prepared) -> list[str]:
     """The warning (one line, or none) for a run in mode "air" whose scenario asks for ground
-    traffic: no ground vehicle runs then, so those settings change nothing."""
+    traffic: no ground vehicle runs then, so those settings change nothing. The line names the
+    cause: the scenario's own mode "air", or ``sumo=False`` overriding its mode."""
+    scenario = prepared.scenario
     if scenario["mode"] != "air":
         return []
     ignored = [f"{key} = {scenario[key]:g}" for key, off in _GROUND_ONLY_SETTINGS.items()
                if scenario[key] != off]
     if not ignored:
         return []
-    return [f"warning: {', '.join(ignored)} ignored: mode = \"air\" runs no ground traffic "
-            "(the background cars need mode \"ground\" or \"both\")"]
+    if prepared.asked_mode != "air":
+        cause = (f"sumo=False flies the air model alone, in mode \"air\" instead of the "
+                 f"scenario's mode = \"{prepared.asked_mode}\", so no ground traffic runs "
+                 "(the background cars need SUMO)")
+    else:
+        cause = ("mode = \"air\" runs no ground traffic (the background cars need mode "
+                 "\"ground\" or \"both\")")
+    return [f"warning: {', '.join(ignored)} ignored: {cause}"]
 
 
 def _write_inputs(prepared: Prepared, out_dir: Path, notify) -> _SumoSide | None:
@@ -239,7 +251,7 @@ def _write_inputs(prepared: Prepared, out_dir: Path, notify) -> _SumoSide | None
 
 
 def _simulate(attempt: _Attempt, ground: _SumoSide | None, quiet: bool,
-              stop: StopRequest) -> dict:
+              stop: StopRequest, hide_sumo_warnings: bool = False) -> dict:
     """Step the air model, with SUMO or alone, until done or stopped; the timing figures. SUMO
     is closed however it ends, and its outputs made whole files of the run."""
     prepared = attempt.prepared
@@ -266,10 +278,10 @@ def _simulate(attempt: _Attempt, ground: _SumoSide | None, quiet: bool,
 
     try:
         # SUMO's warnings beside the line, not in it, from its loading on; the capture file
-        # in the run folder keeps SUMO's last words should the process die mid-step. Quiet:
-        # the warnings in that file alone (kept), SUMO's errors still on the terminal
-        sink = without_warnings(progress.message) if quiet else progress.message
-        session.capture_console(sink, out_dir / CAPTURE_FILE, keep=quiet)
+        # in the run folder keeps SUMO's last words should the process die mid-step. Hidden
+        # warnings (--quiet): in that file alone (kept), SUMO's errors still on the terminal
+        sink = without_warnings(progress.message) if hide_sumo_warnings else progress.message
+        session.capture_console(sink, out_dir / CAPTURE_FILE, keep=hide_sumo_warnings)
         session.start()
         timing = co_simulate(session, air_run, mirror=scenario["sumo.mirror_pois"],
                              on_step=on_step, should_stop=lambda: stop.requested,
