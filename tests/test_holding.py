@@ -17,7 +17,7 @@ from atnp_sumo.air.sim import AirTaxiSim
 from atnp_sumo.air.world import DELIVERED, AirParams, AirWorld, Passengers
 from atnp_sumo.config import load_scenario
 from atnp_sumo.control.assignment import GreedyAssignment
-from atnp_sumo.control.density import DensityLevel, lookahead_steps, predict
+from atnp_sumo.control.density import DensityLevel, Prediction, lookahead_steps, predict
 from atnp_sumo.control.flightlevels import RandomLevel, SingleLevel
 from atnp_sumo.control.holding import (
     AuthorsHold,
@@ -560,45 +560,126 @@ def test_every_rule_runs_a_whole_scenario(tmp_path, rule):
         assert air["hold_time_s"] == 0.0
 
 
-def test_the_meter_reading_the_density_selections_prediction_decides_the_same():
-    # HoldingLevel hands the density selection's 20-sample sky prediction to the meter, which
-    # reads its first 6 samples: the same holds, orders and hold clocks as predicting anew.
+def random_traffic(rng, m=6, n=80, levels=2, side_m=12_000.0):
+    """A world with about half of ``n`` agents airborne anywhere and half at vertiports."""
+    vx, vy = rng.uniform(0, side_m, m), rng.uniform(0, side_m, m)
+    grounded = rng.random(n) < 0.5
+    at = rng.integers(0, m, n)
+    target = (at + rng.integers(1, m, n)) % m
+    w = make_world(vx, vy, levels=levels, x=rng.uniform(0, side_m, n),
+                   y=rng.uniform(0, side_m, n), heading=rng.uniform(-np.pi, np.pi, n),
+                   level=rng.integers(0, levels, n), grounded_at=np.where(grounded, at, -1),
+                   target=target)
+    return w, np.flatnonzero(grounded)
+
+
+def same_prediction(a, b) -> bool:
+    return (np.array_equal(a.agents, b.agents) and np.array_equal(a.positions, b.positions)
+            and np.array_equal(a.airborne, b.airborne))
+
+
+def test_sky_prediction_reuses_only_a_prediction_of_the_same_agents_moment_and_length():
+    from atnp_sumo.control.holding import sky_prediction
+
+    w, _ = random_traffic(np.random.default_rng(5))
+    w.t = 30.0
+    airborne = np.flatnonzero(w.fleet.flying)
+    shared = predict(w, airborne, 20)
+    assert shared.made_at_s == 30.0
+    # the same agents at the same moment: a view of the shared arrays, equal to predicting anew
+    got = sky_prediction(w, airborne, 6, shared)
+    assert np.shares_memory(got.positions, shared.positions)
+    assert np.shares_memory(got.airborne, shared.airborne)
+    assert same_prediction(got, predict(w, airborne, 6))
+    fresh = []
+
+    def is_fresh(got, steps):
+        fresh.append(not np.shares_memory(got.positions, shared.positions)
+                     and not np.shares_memory(got.airborne, shared.airborne)
+                     and same_prediction(got, predict(w, np.flatnonzero(w.fleet.flying),
+                                                      steps)))
+        return fresh[-1]
+
+    # a shared prediction shorter than the rule needs
+    assert is_fresh(sky_prediction(w, airborne, 21, shared), 21)
+    # another moment (same agents, nothing moved: only the clock tells)
+    w.t = 40.0
+    assert is_fresh(sky_prediction(w, airborne, 6, shared), 6)
+    w.t = 30.0
+    # one of the airborne agents landed: another airborne set
+    f = w.fleet
+    f.grounded_at[airborne[0]] = 0
+    f.x[airborne[0]], f.y[airborne[0]] = w.vertiport_x[0], w.vertiport_y[0]
+    landed = np.flatnonzero(f.flying)
+    assert is_fresh(sky_prediction(w, landed, 6, shared), 6)
+    # a prediction without its moment is never reused
+    stamped_nothing = Prediction(shared.agents, shared.positions, shared.airborne)
+    f.grounded_at[airborne[0]] = -1
+    assert not np.shares_memory(sky_prediction(w, airborne, 6, stamped_nothing).positions,
+                                shared.positions)
+    assert len(fresh) == 3
+
+
+@pytest.mark.parametrize("make_rule", [lambda: MeteredHold(capacity=2, max_hold_s=20.0),
+                                       AuthorsHold], ids=["metered", "authors"])
+def test_a_rule_reading_the_density_selections_prediction_decides_the_same(monkeypatch,
+                                                                           make_rule):
+    # HoldingLevel hands the density selection's sky prediction (300 s: 30 samples) to the
+    # rule, which reads its first 6 (meter) or 20 (authors) samples: the same holds, orders,
+    # hold clocks and scores as predicting anew, and the rule predicts no airborne track again.
+    from atnp_sumo.control import holding
+
+    predicted = []
+    real_predict = holding.predict
+
+    def counting_predict(world, agents, steps):
+        predicted.append(np.asarray(agents).copy())
+        return real_predict(world, agents, steps)
+
+    monkeypatch.setattr(holding, "predict", counting_predict)
     rng = np.random.default_rng(3)
+    held_any = released_any = False
     for trial in range(6):
-        m, n = 6, 80
-        vx, vy = rng.uniform(0, 12_000, m), rng.uniform(0, 12_000, m)
-        grounded = rng.random(n) < 0.5
-        at = rng.integers(0, m, n)
-        target = (at + rng.integers(1, m, n)) % m
-        w = make_world(vx, vy, levels=2, x=rng.uniform(0, 12_000, n),
-                       y=rng.uniform(0, 12_000, n), heading=rng.uniform(-np.pi, np.pi, n),
-                       level=rng.integers(0, 2, n), grounded_at=np.where(grounded, at, -1),
-                       target=target)
-        departing = np.flatnonzero(grounded)
-        shared = HoldingLevel(DensityLevel(hold_threshold=math.inf),
-                              MeteredHold(capacity=2, max_hold_s=20.0))
-        alone = MeteredHold(capacity=2, max_hold_s=20.0)
-        for step in range(3):  # the hold clocks carry over steps
+        w, departing = random_traffic(rng)
+        airborne = np.flatnonzero(w.fleet.flying)
+        shared = HoldingLevel(DensityLevel(lookahead_s=300.0, hold_threshold=math.inf),
+                              make_rule())
+        handed = []
+        real_hold = shared.rule.hold
+
+        def spy(world, departing, levels, sky=None, real_hold=real_hold, handed=handed):
+            handed.append(sky)
+            return real_hold(world, departing, levels, sky)
+
+        shared.rule.hold = spy
+        alone = make_rule()
+        for step in range(3):  # the meter's hold clocks carry over steps
             w.t = 10.0 * step
+            predicted.clear()
             levels = shared.choose(w, departing)
-            assert shared.inner.last_sky.positions.shape[0] == 20
+            assert handed[-1].positions.shape[0] == 30 and handed[-1].made_at_s == w.t
+            assert not any(np.array_equal(agents, airborne) for agents in predicted)
+            assert shared.inner.last_sky is None and shared.last_sky is None  # not kept
             chosen = shared.last_chosen
             going = chosen >= 0
             held = np.zeros(departing.size, bool)
             held[going] = alone.hold(w, departing[going], chosen[going])
+            assert any(np.array_equal(agents, airborne) for agents in predicted)
             assert np.array_equal(levels < 0, held | ~going), (trial, step)
-            assert np.array_equal(shared.rule.last_order, alone.last_order)
-            assert np.array_equal(shared.rule.held_since, alone.held_since, equal_nan=True)
-        assert held.any() and not held.all()
+            if isinstance(alone, MeteredHold):
+                assert np.array_equal(shared.rule.last_order, alone.last_order)
+                assert np.array_equal(shared.rule.held_since, alone.held_since, equal_nan=True)
+            else:
+                assert alone.last_score.shape == (going.sum(), 2)
+                assert np.array_equal(shared.rule.last_score, alone.last_score)
+            held_any |= bool(held.any())
+            released_any |= bool((going & ~held).any())
+    assert held_any and released_any
 
 
-@pytest.mark.parametrize("seed", range(40))
-def test_the_compiled_release_loop_holds_as_the_reference(seed):
-    # random queues on few keys: ties in the serving order (many departures on one track),
-    # counts that reach the capacity exactly, due departures released over full cells
-    from atnp_sumo.control import holding_kernel
-    from atnp_sumo.control.holding import release_reference
-
+def random_queue(seed):
+    """Random queues on few keys: ties in the serving order (many departures on one track),
+    counts that reach the capacity exactly, due departures released over full cells."""
     rng = np.random.default_rng(seed)
     steps, d, distinct = int(rng.integers(1, 7)), int(rng.integers(0, 60)), int(rng.integers(1, 30))
     routes = rng.integers(0, distinct, (steps, max(1, d // 3)))
@@ -608,9 +689,43 @@ def test_the_compiled_release_loop_holds_as_the_reference(seed):
     capacity = int(rng.integers(1, 5))
     due = rng.random(d) < 0.2
     order = rng.permutation(d)
+    return cand, order, due, sky, capacity
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_the_compiled_release_loop_holds_as_the_reference(seed):
+    from atnp_sumo.control import holding_kernel
+    from atnp_sumo.control.holding import release_reference
+
+    cand, order, due, sky, capacity = random_queue(seed)
     got = holding_kernel.release(cand, order, due, sky, capacity)
     assert np.array_equal(got, release_reference(cand, order, due, sky, capacity))
     assert not got[due].any()
+
+
+def test_the_random_queues_both_hold_and_release():
+    # the seeds above are not degenerate: a loop that never (or always) holds cannot pass them
+    from atnp_sumo.control.holding import release_reference
+
+    held = released = mixed = 0
+    for seed in range(40):
+        cand, order, due, sky, capacity = random_queue(seed)
+        out = release_reference(cand, order, due, sky, capacity)
+        held += int(out.sum())
+        released += int((~out & ~due).sum())  # released on the counts, not by the bound
+        mixed += bool(out.any() and (~out & ~due).any())
+    assert held > 0 and released > 0 and mixed >= 10, (held, released, mixed)
+
+
+def test_the_release_loop_refuses_an_order_that_is_not_a_permutation():
+    from atnp_sumo.control import holding_kernel
+
+    cand, due, sky = np.array([[1, 2, 3]]), np.zeros(3, bool), np.zeros(0, np.int64)
+    for order in ([0, 1, 1], [0, 1], [0, 1, 3], [-1, 1, 2]):
+        with pytest.raises(ValueError, match=r"permutation of range\(3\)"):
+            holding_kernel.release(cand, np.array(order), due, sky, 1)
+    with pytest.raises(ValueError, match="due have 3 entries"):
+        holding_kernel.release(cand, np.arange(3), np.zeros(2, bool), sky, 1)
 
 
 def test_release_cases_by_hand():

@@ -103,6 +103,8 @@ class Prediction:
     agents: np.ndarray  # (n,) agent indices
     positions: np.ndarray  # (K, n, 2) [m] position at t + (k + 1) dt
     airborne: np.ndarray  # (K, n) bool: the agent still flies (counts) at that sample
+    #: [s] world time of the state it was predicted from (nan: unknown, never reused as a sky)
+    made_at_s: float = math.nan
 
     def prefix(self, steps: int) -> Prediction:
         """The first ``steps`` samples: exactly :func:`predict` over ``steps`` from the same
@@ -111,7 +113,8 @@ class Prediction:
         if steps > self.positions.shape[0]:
             raise ValueError(f"a prediction over {self.positions.shape[0]} samples has no "
                              f"prefix of {steps}")
-        return Prediction(self.agents, self.positions[:steps], self.airborne[:steps])
+        return Prediction(self.agents, self.positions[:steps], self.airborne[:steps],
+                          self.made_at_s)
 
 
 def lookahead_steps(lookahead_s: float, dt_s: float) -> int:
@@ -166,7 +169,7 @@ def predict(world: AirWorld, agents, steps: int) -> Prediction:
         airborne[0] = np.where(flying, ~near_now, has_target)
         airborne[1:] = ~landed[:-1]
         airborne[1:] &= airborne[0]
-    return Prediction(agents, positions, airborne)
+    return Prediction(agents, positions, airborne, float(world.t))
 
 
 def pair_risk(cand: Prediction, other: Prediction, sigmas, los_m: float) -> np.ndarray:

@@ -37,7 +37,6 @@ import numpy as np
 
 from atnp_sumo.air.policy import FlightLevelPolicy
 from atnp_sumo.air.world import AirWorld
-from atnp_sumo.control import holding_kernel
 from atnp_sumo.control.density import Prediction, lookahead_steps, predict
 
 RULES = ("threshold", "authors", "metered", "off")
@@ -69,8 +68,12 @@ class HoldRule:
 def sky_prediction(world: AirWorld, airborne: np.ndarray, steps: int,
                    shared: Prediction | None) -> Prediction:
     """``predict(world, airborne, steps)``: the prefix of ``shared`` when it predicts the same
-    agents over at least ``steps`` samples, else predicted anew."""
-    if (shared is not None and shared.positions.shape[0] >= steps
+    agents from the same moment (``made_at_s == world.t``) over at least ``steps`` samples,
+    else predicted anew. The moment and the agents only guard against a prediction handed on
+    by mistake (the caller hands on this step's, :class:`HoldingLevel`); they cannot tell a
+    state changed in between."""
+    if (shared is not None and shared.made_at_s == world.t
+            and shared.positions.shape[0] >= steps
             and np.array_equal(shared.agents, airborne)):
         return shared.prefix(steps)
     return predict(world, airborne, steps)
@@ -107,19 +110,24 @@ class HoldingLevel(FlightLevelPolicy):
 
     def choose(self, world: AirWorld, departing: np.ndarray) -> np.ndarray:
         departing = np.asarray(departing, np.int64).reshape(-1)
-        if hasattr(self.inner, "last_sky"):
+        shares = hasattr(self.inner, "last_sky")
+        if shares:
             self.inner.last_sky = None  # only this call's prediction may be handed on
-        levels = np.asarray(self.inner.choose(world, departing), np.int64)
-        object.__setattr__(self, "last_chosen", levels)
-        levels = levels.copy()
-        if departing.size:
-            going = levels >= 0
-            held = np.zeros(departing.size, bool)
-            # The controller predicted the airborne traffic from this very state (nothing moves
-            # between the two calls): the rule reads that prediction rather than redo it.
-            sky = getattr(self.inner, "last_sky", None)
-            held[going] = self.rule.hold(world, departing[going], levels[going], sky)
-            levels[held] = -1
+        try:
+            levels = np.asarray(self.inner.choose(world, departing), np.int64)
+            object.__setattr__(self, "last_chosen", levels)
+            levels = levels.copy()
+            if departing.size:
+                going = levels >= 0
+                held = np.zeros(departing.size, bool)
+                # The controller predicted the airborne traffic from this very state (nothing
+                # moves between the two calls): the rule reads that prediction, not redo it.
+                sky = self.inner.last_sky if shares else None
+                held[going] = self.rule.hold(world, departing[going], levels[going], sky)
+                levels[held] = -1
+        finally:
+            if shares:
+                self.inner.last_sky = None  # no prediction outlives the call it was made in
         return levels
 
 
@@ -274,6 +282,8 @@ class MeteredHold(HoldRule):
         if engine not in ENGINES:
             raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
         if engine == "compiled":
+            from atnp_sumo.control import holding_kernel  # numba: imported only when used
+
             holding_kernel.warm_up()
         #: "compiled" (control/holding_kernel.py) or "reference" (release_reference): the
         #: same holds
@@ -357,6 +367,8 @@ class MeteredHold(HoldRule):
         since = self.held_since[departing]
         due = ~np.isnan(since) & (world.t - since >= self.max_hold_s)
         if self.engine == "compiled":
+            from atnp_sumo.control import holding_kernel
+
             held = holding_kernel.release(cand_keys, order, due, sky_keys, self.capacity)
         else:
             held = release_reference(cand_keys, order, due, sky_keys, self.capacity)
