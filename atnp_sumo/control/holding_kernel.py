@@ -17,17 +17,26 @@ def release(cand_keys, order, due, sky_keys, capacity: int) -> np.ndarray:
     """Which departures the meter holds: ``cand_keys`` ``(K, d)`` the (sample, level, cell)
     keys of each departure's track (-1: no longer airborne), ``order`` the serving order,
     ``due`` the departures released whatever the counts, ``sky_keys`` the airborne traffic's
-    keys (any shape, -1 ignored). Bool mask over the ``d`` departures."""
+    keys (any shape, -1 ignored). Bool mask over the ``d`` departures.
+
+    ``order`` must be a permutation of ``range(d)`` and ``due`` have ``d`` entries (checked:
+    the compiled loop does not check its indices, and a departure listed twice would add its
+    track twice)."""
+    c = np.ascontiguousarray
     cand_keys = np.asarray(cand_keys, np.int64)
+    d = cand_keys.shape[1]
+    order, due = c(order, np.int64).reshape(-1), c(due, np.bool_).reshape(-1)
+    if due.size != d or not np.array_equal(np.sort(order), np.arange(d)):
+        raise ValueError(f"order must be a permutation of range({d}) and due have {d} entries, "
+                         f"got order of length {order.size} and due of length {due.size}")
     sky = np.asarray(sky_keys, np.int64).reshape(-1)
     sky = sky[sky >= 0]
     flown = cand_keys >= 0
     keys = np.unique(np.concatenate((sky, cand_keys[flown])))
-    occupancy = np.bincount(np.searchsorted(keys, sky), minlength=keys.size).astype(np.int64)
+    occupancy = c(np.bincount(np.searchsorted(keys, sky), minlength=keys.size), np.int64)
     slots = np.full(cand_keys.shape, -1, np.int64)
     slots[flown] = np.searchsorted(keys, cand_keys[flown])
-    return release_slots(slots, np.asarray(order, np.int64), np.asarray(due, np.bool_),
-                         occupancy, int(capacity))
+    return release_slots(slots, order, due, occupancy, int(capacity))
 
 
 @njit(cache=True)
