@@ -466,6 +466,11 @@ def cell_index(x, y, cell):
 
 @njit(cache=True)
 def _cell_key(cx, cy):
+    # (cx + 2^31) * 2^32 exceeds int64 for cx >= 0: the product wraps (numba's and numpy's
+    # int64 do, silently), which leaves the key the 64-bit pattern "cx + 2^31 high, cy + 2^31
+    # low", still one-to-one for |cx|, |cy| < 2^31 but not ordered as (cx, cy) (cells with
+    # cx >= 0 sort first). Only equality and one consistent order matter here; the formula is
+    # kept as it is, since another would reorder the agents of cell_index and so the results.
     return (cx + _SPAN) * (2 * _SPAN) + (cy + _SPAN)
 
 
