@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import subprocess
 import sys
@@ -59,20 +60,32 @@ def runs(project: Path, case: str, seeds: int, time_cap_s: float | None = None) 
     return [json.loads(line) for line in done.stdout.splitlines() if line.startswith("{")]
 
 
+def time_cap(text: str) -> float:
+    """``--time-cap``: finite seconds >= 0 (0: the scenario's own cap, the whole run)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number of seconds >= 0, got {text!r}")
+    return value
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("before", type=Path, help="a checkout of the other version")
     parser.add_argument("--cases", nargs="+", default=["nyc:40:12", "bayarea:80:16"])
     parser.add_argument("--seeds", type=int, default=10)
-    parser.add_argument("--time-cap", type=float, default=None,
+    parser.add_argument("--time-cap", type=time_cap, default=None,
                         help="demand.time_cap_s: stop every run after this many simulated "
-                             "seconds (a large fleet's first part; default: to the end)")
+                             "seconds (a large fleet's first part; default or 0: to the end)")
     args = parser.parse_args(argv)
+    span = f"first {args.time_cap:g} s" if args.time_cap else "whole run"
     for case in args.cases:
         before = runs(args.before, case, args.seeds, args.time_cap)
         after = runs(PROJECT, case, args.seeds, args.time_cap)
         same = sum(a["digest"] == b["digest"] for a, b in zip(before, after, strict=True))
-        print(f"\n{case}, {args.seeds} seeds: {same} byte-identical; whole run before "
+        print(f"\n{case}, {args.seeds} seeds: {same} byte-identical; {span} before "
               f"{np.mean([r['wall_s'] for r in before]):.1f} s, after "
               f"{np.mean([r['wall_s'] for r in after]):.1f} s\n")
         print("| metric | before (mean ± sd) | after (mean ± sd) | Welch p |")
