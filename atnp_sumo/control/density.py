@@ -302,7 +302,8 @@ class DensityLevel(FlightLevelPolicy):
         self.last_order = np.empty(0, np.int64)
         self.last_risk = np.empty((0, 0))
         #: the airborne traffic's prediction of the last :meth:`choose` (every flying agent,
-        #: this policy's lookahead), for a hold rule deciding right after it (HoldingLevel)
+        #: this policy's lookahead), for a hold rule deciding right after it (HoldingLevel,
+        #: which clears it once the rule has decided)
         self.last_sky: Prediction | None = None
         #: a cost per flight level added to the risks when a level is chosen (not when holding
         #: is decided): the noise-aware choice (noise.level_weight_per_db); None = the paper's

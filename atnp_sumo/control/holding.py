@@ -85,7 +85,8 @@ class HoldingLevel(FlightLevelPolicy):
     Attributes of the controller (``last_risk``, ``last_order``, ``level_cost``, ``name``) read
     and write through, so the simulator and the noise-aware costs see the controller itself.
     ``last_chosen`` is the controller's own choice at the last call, held departures included:
-    the level a departure the simulator releases anyway (a pad-blocker) flies.
+    the level a departure the simulator releases anyway (a pad-blocker) flies. The
+    controller's ``last_sky`` is handed to the rule and cleared after it (None between calls).
     """
 
     def __init__(self, levels: FlightLevelPolicy, rule: HoldRule):
