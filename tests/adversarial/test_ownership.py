@@ -77,11 +77,11 @@ def test_the_clean_up_of_a_stopped_run_keeps_what_appeared_before_its_first_step
     out = tmp_path / "out"
     original = pipeline._simulate
 
-    def stopped(attempt, ground, quiet, stop):
+    def stopped(attempt, ground, quiet, stop, *rest):
         (attempt.folder.path / "intruder.txt").write_text("theirs")
         (attempt.folder.path / "air-fcd-geo.xml.bak").write_text("theirs")
         stop.requested = True
-        return original(attempt, ground, quiet, stop)
+        return original(attempt, ground, quiet, stop, *rest)
 
     monkeypatch.setattr(pipeline, "_simulate", stopped)
     code, _, err = run_in_process("run", [NYC, "--output-dir", out, *ALONE])
