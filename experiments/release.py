@@ -468,11 +468,20 @@ def paper_wall_s(record: dict) -> float | None:
 
 
 def release_doc(record: dict) -> str:
+    made = [name for name, entry in record["items"].items() if entry.get("swept")]
+    missing = [item.name for item in ITEMS if item.name not in made]
+    what = ("Every committed result in `results/` was" if not missing else
+            "The results folders in the table below were")
     lines = ["# The release", "",
-             f"Every committed result in `results/` was made by `python experiments/release.py "
+             f"{what} made by `python experiments/release.py "
              f"--workers {record['workers']}` from clean commit `{record['commit']}`, started "
              f"{record['started']}. The machine-readable record is the build folder's "
-             f"`{RECORD}`.", ""]
+             f"`{RECORD}`."]
+    if missing:  # a partial release must not read as a whole one
+        lines += ["", "Not (yet) made by this release, so still the results of the commits "
+                      "their own `results.csv` names: "
+                      + ", ".join(f"`results/{name}`" for name in missing) + "."]
+    lines.append("")
     for key, value in record.get("versions", {}).items():
         lines.append(f"- {key}: `{value}`")
     paper = paper_wall_s(record)
@@ -482,7 +491,8 @@ def release_doc(record: dict) -> str:
                       f"({paper / 60:.1f} min)."]
     lines += ["", "| results folder | runs | sweep wall time [s] | reproduce (2 random rows) |",
               "| --- | --- | --- | --- |"]
-    for name, entry in record["items"].items():
+    for name in made:
+        entry = record["items"][name]
         verdict = record["reproduce"].get(name)
         if verdict is None:
             check = "not run"

@@ -257,3 +257,22 @@ def test_the_committed_doc_markers_all_resolve():
     text = (PROJECT / "docs" / "results.md").read_text(encoding="utf-8")
     new, count = update_results_doc.fill_markers(text)
     assert count >= 10
+
+
+def test_a_partial_release_says_which_folders_it_did_not_make(monkeypatch):
+    """--only over some items, or a release stopped part way: RELEASE.md names what it made and
+    what it did not, and never reads as a whole release."""
+    monkeypatch.setattr(release, "ITEMS", (release.Item("alpha"), release.Item("beta"),
+                                           release.Item("gamma")))
+    record = {"commit": "c0ffee", "workers": 2, "started": "today", "reproduce": {},
+              "items": {"alpha": {"runs": 3, "wall_s": 10.0, "swept": True},
+                        "beta": {"runs": 4, "wall_s": 5.0, "swept": False}}}
+    doc = release.release_doc(record)
+    assert "Every committed result" not in doc
+    assert "| `results/alpha` | 3 |" in doc and "| `results/beta`" not in doc
+    assert "`results/beta`, `results/gamma`." in doc
+    record["items"]["beta"]["swept"] = True
+    record["items"]["gamma"] = {"runs": 1, "wall_s": 1.0, "swept": True}
+    whole = release.release_doc(record)
+    assert whole.count("Every committed result in `results/` was made") == 1
+    assert "Not (yet)" not in whole
