@@ -98,8 +98,10 @@ def test_a_helper_dies_with_the_process_that_started_it(tmp_path, sig):
     """The parent is killed (SIGKILL cannot be caught; SIGTERM and SIGHUP at their default
     action here): the helper and its own child go too, and write nothing afterwards."""
     marker = tmp_path / "late.txt"
+    # the default action set here, not inherited: under nohup SIGHUP arrives ignored
     script = textwrap.dedent(f"""
-        import sys, time
+        import signal, sys, time
+        signal.signal({int(sig)}, signal.SIG_DFL) if {int(sig)} != signal.SIGKILL else None
         sys.path.insert(0, {str(PROJECT)!r})
         from atnp_sumo.lifetime import start_helper
         start_helper(["sh", "-c", "sleep 3 && echo late > {marker}"])
