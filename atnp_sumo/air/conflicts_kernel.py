@@ -288,27 +288,30 @@ def _event(ev_int, ev_float, e, k, a, b, sx, sy, x1, y1, both, continuous, t0, t
 
 
 @njit(cache=True)
-def _grown(buffer, needed):
-    """``buffer`` with room for ``needed`` rows (doubled as often as it takes)."""
-    if needed <= buffer.shape[0]:
-        return buffer
-    size = max(buffer.shape[0], 16)
+def _doubled(size, needed):
+    """``size`` (at least 16) doubled as often as it takes to reach ``needed``."""
+    size = max(size, 16)
     while size < needed:
         size *= 2
-    out = np.empty((size,) + buffer.shape[1:], buffer.dtype)
+    return size
+
+
+@njit(cache=True)
+def _grown(buffer, needed):
+    """``buffer`` with room for ``needed`` rows."""
+    if needed <= buffer.shape[0]:
+        return buffer
+    out = np.empty((_doubled(buffer.shape[0], needed),) + buffer.shape[1:], buffer.dtype)
     out[:buffer.shape[0]] = buffer
     return out
 
 
 @njit(cache=True)
 def _wider(buffer, needed):
-    """The 2-D ``buffer`` with room for ``needed`` columns (doubled as often as it takes)."""
+    """The 2-D ``buffer`` with room for ``needed`` columns."""
     if needed <= buffer.shape[1]:
         return buffer
-    size = max(buffer.shape[1], 16)
-    while size < needed:
-        size *= 2
-    out = np.empty((buffer.shape[0], size), buffer.dtype)
+    out = np.empty((buffer.shape[0], _doubled(buffer.shape[1], needed)), buffer.dtype)
     out[:, :buffer.shape[1]] = buffer
     return out
 
