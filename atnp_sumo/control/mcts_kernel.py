@@ -119,6 +119,20 @@ def _farther(dx, dy, r):
 
 
 @njit(cache=True)
+def _closer(dx, dy, r):
+    """``math.hypot(dx, dy) < r`` (the C library's hypot, as numpy's), deciding from the squares
+    alone when they are more than 1 m of rounding away from ``r``."""
+    d2 = dx * dx + dy * dy
+    far = r + 1.0
+    if d2 >= far * far:
+        return False
+    near = r - 1.0
+    if near > 0.0 and d2 < near * near:
+        return True
+    return math.hypot(dx, dy) < r
+
+
+@njit(cache=True)
 def greedy_turn(x, y, h, tx, ty, dt, omega_max, radius, half_turn, trap, wdx, wdy, step_m):
     """:meth:`atnp_sumo.control.mcts._Kernel.greedy`: the greedy turn rate with orbit escape
     (and the crab angle into a wind drifting ``wdx, wdy`` per step)."""
@@ -162,7 +176,7 @@ def _near(li, x0, level, airborne1, reach, cx, cy, order, sorted_key, out):
                     continue
                 if not (level[j] == level[li] or level[j] < 0 or level[li] < 0):
                     continue
-                if math.hypot(x0[0, j] - x0[0, li], x0[1, j] - x0[1, li]) < reach:
+                if _closer(x0[0, j] - x0[0, li], x0[1, j] - x0[1, li], reach):
                     out[m] = j
                     m += 1
     return m
@@ -283,12 +297,16 @@ def _search_and_refly(s, rx, ry, airborne, heading0, departing, tx, ty, searched
             j = near_index[q]
             if not airborne[k, j]:
                 continue
-            dq = math.hypot(rx[k, j] - x0, ry[k, j] - y0)
+            qx, qy = rx[k, j] - x0, ry[k, j] - y0
             if continuous:
-                dp = math.hypot(rx[k - 1, j] - x0, ry[k - 1, j] - y0)
-                if not ((dq if not (dp < dq) else dp) < reach + reach_step):
+                # min(dq, dp) < reach + reach_step, dq and dp the hypots to samples k and k - 1
+                # (a NaN dq, never the minimum's, rules the neighbour out as the reference's).
+                wide = reach + reach_step
+                if not (_closer(qx, qy, wide)
+                        or (_closer(rx[k - 1, j] - x0, ry[k - 1, j] - y0, wide)
+                            and not math.isnan(qx + qy))):
                     continue
-            elif not dq < reach:
+            elif not _closer(qx, qy, reach):
                 continue
             ox0[k - 1, m] = rx[k - 1, j]
             oy0[k - 1, m] = ry[k - 1, j]
@@ -493,7 +511,17 @@ def conflicted(x, y, airborne, level, steps, los_m, reach, continuous, step_m):
     hit = np.zeros(n, np.bool_)
     cell = reach * 1.001 + 1.0
     cx, cy, order, sorted_key = cell_index(x[0], y[0], cell)
+    reach2 = reach * reach
+    # A gap whose square is at least this is certainly >= los_m (1 m covers the rounding of
+    # the squares): only the others need the exact hypot the reference takes.
+    certain_clear2 = (los_m + 1.0) * (los_m + 1.0)
+    # The pair's prune after sample s, on squares (see below).
+    prune2 = np.empty(steps + 1)
+    for s in range(steps + 1):
+        bound = los_m + 2.0 * (steps - s) * step_m + 1.0
+        prune2[s] = bound * bound
     for i in range(n):
+        xi0, yi0, li = x[0, i], y[0, i], level[i]
         for dx in (-1, 0, 1):
             for dy in (-1, 0, 1):
                 lo, hi = cell_members(sorted_key, cx[i] + dx, cy[i] + dy)
@@ -501,11 +529,19 @@ def conflicted(x, y, airborne, level, steps, los_m, reach, continuous, step_m):
                     j = order[q]
                     if j <= i or (hit[i] and hit[j]):
                         continue
-                    if not (level[i] == level[j] or level[i] < 0 or level[j] < 0):
+                    if not (li == level[j] or li < 0 or level[j] < 0):
+                        continue
+                    # Farther apart than reach now: they cannot meet (the reference's pairs are
+                    # those within reach; reach carries 1 m of slack for rounding).
+                    ex0, ey0 = x[0, j] - xi0, y[0, j] - yi0
+                    if ex0 * ex0 + ey0 * ey0 > reach2:
                         continue
                     for s in range(1, steps + 1):
                         if not (airborne[s, i] and airborne[s, j]):
                             continue
+                        ex = x[s, j] - x[s, i]
+                        ey = y[s, j] - y[s, i]
+                        end2 = ex * ex + ey * ey
                         if continuous and airborne[s - 1, i] and airborne[s - 1, j]:
                             rx = x[s - 1, j] - x[s - 1, i]
                             ry = y[s - 1, j] - y[s - 1, i]
@@ -515,17 +551,19 @@ def conflicted(x, y, airborne, level, steps, los_m, reach, continuous, step_m):
                             f = 1.0
                             if a > 0.0:
                                 f = min(max(-(rx * dvx + ry * dvy) / a, 0.0), 1.0)
-                            gap = math.hypot(rx + f * dvx, ry + f * dvy)
-                        else:
-                            gap = math.hypot(x[s, j] - x[s, i], y[s, j] - y[s, i])
-                        if gap < los_m:
+                            gx, gy = rx + f * dvx, ry + f * dvy
+                            if (gx * gx + gy * gy < certain_clear2
+                                    and math.hypot(gx, gy) < los_m):
+                                hit[i] = True
+                                hit[j] = True
+                                break
+                        elif end2 < certain_clear2 and math.hypot(ex, ey) < los_m:
                             hit[i] = True
                             hit[j] = True
                             break
                         # Each moves at most step_m a step: a pair this far apart at sample s
                         # cannot close to LOS in the steps left (1 m for rounding).
-                        if (math.hypot(x[s, j] - x[s, i], y[s, j] - y[s, i])
-                                > los_m + 2.0 * (steps - s) * step_m + 1.0):
+                        if end2 > prune2[s]:
                             break
     return hit
 
