@@ -27,7 +27,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import intrinsic
 
 _TWO_PI = 2.0 * math.pi
 _HALF_PI = math.pi / 2
@@ -54,6 +55,21 @@ def _exact_square(x):
     return hi, p - hi + q + xl * xl
 
 
+@intrinsic
+def _bits(typingctx, x):
+    # The 64 bits of a double, as an int64 (a bitcast, no memory).
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], context.get_value_type(types.int64))
+    return types.int64(types.float64), codegen
+
+
+@intrinsic
+def _from_bits(typingctx, bits):
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], context.get_value_type(types.float64))
+    return types.float64(types.int64), codegen
+
+
 @njit(cache=True)
 def cpython_hypot(a, b):
     """``math.hypot(a, b)`` as CPython 3.11+ computes it (``vector_norm`` for two coordinates)."""
@@ -66,23 +82,32 @@ def cpython_hypot(a, b):
         return math.nan
     if largest == 0.0:
         return largest
-    _, exponent = math.frexp(largest)
+    # frexp's exponent, read from the bits of a normal number (math.frexp is a library call).
+    biased = (_bits(largest) >> 52) & 0x7FF
+    exponent = biased - 1022 if biased != 0 else math.frexp(largest)[1]
     if exponent < -1023:  # subnormal: scale up first, as CPython does
-        return _DBL_MIN * _hypot_normal(a / _DBL_MIN, b / _DBL_MIN, largest / _DBL_MIN)
-    return _hypot_normal(a, b, largest)
+        scaled = largest / _DBL_MIN
+        return _DBL_MIN * _hypot_normal(a / _DBL_MIN, b / _DBL_MIN, math.frexp(scaled)[1])
+    return _hypot_normal(a, b, exponent)
 
 
 @njit(cache=True)
-def _hypot_normal(a, b, largest):
-    _, exponent = math.frexp(largest)
-    scale = math.ldexp(1.0, -exponent)
-    csum, frac1, frac2 = 1.0, 0.0, 0.0
-    for x in (a * scale, b * scale):
-        hi, lo = _exact_square(x)
-        total = csum + hi
-        frac2 += (csum - total) + hi
-        csum = total
-        frac1 += lo
+def _hypot_normal(a, b, exponent):
+    # 2 ** -exponent, exactly; built from its bits when it is a normal number.
+    if -1023 <= exponent <= 1022:
+        scale = _from_bits((1023 - exponent) << 52)
+    else:
+        scale = math.ldexp(1.0, -exponent)
+    # CPython's loop over the two coordinates, unrolled.
+    hi, lo = _exact_square(a * scale)
+    csum = 1.0 + hi
+    frac2 = 0.0 + ((1.0 - csum) + hi)
+    frac1 = 0.0 + lo
+    hi, lo = _exact_square(b * scale)
+    total = csum + hi
+    frac2 += (csum - total) + hi
+    csum = total
+    frac1 += lo
     h = math.sqrt(csum - 1.0 + (frac1 + frac2))
     hi, lo = _exact_square(h)
     hi, lo = -hi, -lo
@@ -256,35 +281,15 @@ def _search_and_refly(s, rx, ry, airborne, heading0, departing, tx, ty, searched
                       root_actions, root_wrapped, root_count, near_start, near_index,
                       iterations, depth, dt, step_m, omega_max, d_land, radius, half_turn,
                       trap, los_m, slack, los2, nmac2, r_los, r_nmac, r_land, gamma, inverse,
-                      continuous, c_sqrt_log, inv_sqrt, wind_dx, wind_dy, reach_step):
+                      continuous, c_sqrt_log, inv_sqrt, wind_dx, wind_dy, reach_step, work):
     # One UCT search for searched agent s; if its choice differs from current[s], it becomes
     # the agent's action and its row of the rollout is re-flown. Reads only the rows of s's
-    # neighbourhood, writes only row s and current[s].
+    # neighbourhood, writes only row s and current[s]. ``work`` is _workspace's arrays, every
+    # entry written before it is read.
     li = searched[s]
     steps = rx.shape[0] - 1
-    width = max(1, near_start[s + 1] - near_start[s])
-    ox0 = np.empty((depth, width))
-    oy0 = np.empty((depth, width))
-    ox1 = np.empty((depth, width))
-    oy1 = np.empty((depth, width))
-    oacross = np.empty((depth, width), np.bool_)
-    ocount = np.zeros(depth, np.int64)
-    nodes = iterations + 1
-    nx = np.empty(nodes)
-    ny = np.empty(nodes)
-    nh = np.empty(nodes)
-    nr = np.empty(nodes)
-    nk = np.empty(nodes, np.int64)
-    nleaf = np.empty(nodes, np.bool_)
-    nkind = np.empty(nodes, np.int64)  # 0 root, 1 flying, 2 within d_land (land offered)
-    nkids = np.empty((nodes, MAX_CHILDREN), np.int64)
-    nnkids = np.empty(nodes, np.int64)
-    nN = np.empty(nodes, np.int64)
-    nW = np.empty(nodes)
-    nQ = np.empty(nodes)
-    nB = np.empty(nodes)
-    path = np.empty(depth + 2, np.int64)
-    turns = np.array([0.0, -omega_max, omega_max])
+    (ox0, oy0, ox1, oy1, oacross, ocount, nx, ny, nh, nr, nk, nleaf, nkind, nkids, nnkids, nN,
+     nW, nQ, nB, path, turns) = work
     x0, y0, h0 = rx[0, li], ry[0, li], heading0[li]
     gx, gy = tx[li], ty[li]
     wdx, wdy = wind_dx[li], wind_dy[li]
@@ -461,6 +466,10 @@ def plan_searches(rx, ry, airborne, heading0, departing, tx, ty, searched, curre
     long, 128 waves for 546 searches, and the threads' start-up per wave cost about what they
     saved; on a shared machine, or beside a second sweep worker, threads also compete for the
     cores. So everything here runs on one thread, as in the reference.)"""
+    width = 1
+    for s in range(searched.size):
+        width = max(width, near_start[s + 1] - near_start[s])
+    work = _workspace(depth, width, iterations + 1, omega_max)
     for _ in range(passes):
         for s in range(searched.size):
             _search_and_refly(s, rx, ry, airborne, heading0, departing, tx, ty, searched,
@@ -468,8 +477,24 @@ def plan_searches(rx, ry, airborne, heading0, departing, tx, ty, searched, curre
                               near_index, iterations, depth, dt, step_m, omega_max, d_land,
                               radius, half_turn, trap, los_m, slack, los2, nmac2, r_los,
                               r_nmac, r_land, gamma, inverse, continuous, c_sqrt_log, inv_sqrt,
-                              wind_dx, wind_dy, reach_step)
+                              wind_dx, wind_dy, reach_step, work)
     return passes * searched.size
+
+
+@njit(cache=True)
+def _workspace(depth, width, nodes, omega_max):
+    # One search's arrays, allocated once per plan (not per search): the neighbourhood's
+    # samples (depth x widest neighbourhood), the tree (a node per iteration and the root),
+    # the path and the turn rates.
+    return (np.empty((depth, width)), np.empty((depth, width)), np.empty((depth, width)),
+            np.empty((depth, width)), np.empty((depth, width), np.bool_),
+            np.zeros(depth, np.int64),
+            np.empty(nodes), np.empty(nodes), np.empty(nodes), np.empty(nodes),
+            np.empty(nodes, np.int64), np.empty(nodes, np.bool_),
+            np.empty(nodes, np.int64),  # kind: 0 root, 1 flying, 2 within d_land (land offered)
+            np.empty((nodes, MAX_CHILDREN), np.int64), np.empty(nodes, np.int64),
+            np.empty(nodes, np.int64), np.empty(nodes), np.empty(nodes), np.empty(nodes),
+            np.empty(depth + 2, np.int64), np.array([0.0, -omega_max, omega_max]))
 
 
 @njit(cache=True)
