@@ -164,3 +164,61 @@ def test_a_crowded_plan_with_repeated_samples_is_the_reference_plan(check, seed)
     assert our_stats == their_stats and their_stats["changed"] > 0
     for name in ("omega", "land", "takeoff", "takeoff_heading"):
         np.testing.assert_array_equal(getattr(ours, name), getattr(theirs, name))
+
+
+def ring_at(rng, centre, radius, n):
+    """Points at distances within a few metres of ``radius`` from ``centre``, many within a few
+    ulps of it: where the kernels' squared-distance shortcuts hand over to the exact hypot."""
+    near = radius * (1.0 + rng.integers(-8, 9, n) * np.finfo(float).eps)
+    offset = np.concatenate((rng.uniform(-3.0, 3.0, n // 2), near[n // 2:] - radius))
+    angle = rng.uniform(-np.pi, np.pi, n)
+    return centre[0] + (radius + offset) * np.cos(angle), centre[1] + (radius + offset) * np.sin(
+        angle)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_neighbourhoods_at_the_reach_are_the_reference_ones(seed):
+    rng = np.random.default_rng(50 + seed)
+    reach = 8127.0 + rng.uniform(0, 1)
+    x, y = ring_at(rng, (1234.5, -987.25), reach, 400)
+    x0 = np.vstack((np.concatenate(([1234.5], x)), np.concatenate(([-987.25], y))))
+    n = x0.shape[1]
+    level = np.zeros(n, np.int64)
+    start, index = mcts_kernel.neighbourhoods(x0, level, np.ones(n, np.bool_),
+                                              np.zeros(1, np.int64), reach)
+    d = np.hypot(x0[0] - x0[0, 0], x0[1] - x0[1, 0])
+    expected = np.flatnonzero(d < reach)
+    np.testing.assert_array_equal(index[start[0]:start[1]], expected[expected != 0])
+    assert 0 < start[1] < n - 1  # both sides of the reach are there
+
+
+@pytest.mark.parametrize("continuous", [False, True])
+@pytest.mark.parametrize("seed", range(4))
+def test_the_trigger_at_the_los_is_the_reference_one(seed, continuous):
+    # Pairs whose gap at one sample lies within metres or ulps of LOS, on random straight
+    # tracks: the trigger's squares must hand the close calls to the exact hypot.
+    rng = np.random.default_rng(70 + seed)
+    params = AirParams()
+    steps, pairs = 3, 300
+    ax, ay = rng.uniform(-20_000, 20_000, (2, pairs))
+    hit_at = rng.integers(1, steps + 1, pairs)
+    bx, by = ring_at(rng, (0.0, 0.0), params.los_m, pairs)
+    x = np.empty((steps + 1, 2 * pairs))
+    y = np.empty_like(x)
+    heading = rng.uniform(-np.pi, np.pi, (2, pairs))
+    for k in range(steps + 1):
+        along = (k - hit_at) * params.step_m
+        x[k, :pairs] = ax + along * np.cos(heading[0])
+        y[k, :pairs] = ay + along * np.sin(heading[0])
+        x[k, pairs:] = ax + bx + along * np.cos(heading[1])
+        y[k, pairs:] = ay + by + along * np.sin(heading[1])
+    airborne = np.ones_like(x, dtype=bool)
+    level = np.zeros(2 * pairs, np.int64)
+    roll = JointRollout.__new__(JointRollout)  # the rollout's arrays, without a world
+    roll.params, roll.steps, roll.reach_step = params, steps, params.step_m
+    roll.x, roll.y, roll.airborne, roll.level = x, y, airborne, level
+    roll.agents = np.arange(2 * pairs)
+    expected = roll.conflicted(steps, continuous=continuous)
+    got = roll.conflicted(steps, continuous=continuous, compiled=True)
+    np.testing.assert_array_equal(got, expected)
+    assert 0 < expected.size < 2 * pairs
