@@ -13,6 +13,10 @@ tests compare the two on random worlds and whole runs). What makes that hold:
   arguments; :func:`cpython_hypot` is that algorithm. ``numpy.hypot``, which the reference uses
   for neighbourhoods, is the C library's, as numba's ``math.hypot`` is. ``math.remainder`` is
   exact in IEEE arithmetic; :func:`ieee_remainder` is CPython's way of computing it.
+* **The same decisions, sooner.** Where the reference only compares a distance with a bound
+  (the trigger's LOS, the neighbourhoods' reach), the squared distance decides when it is more
+  than 1 m from the bound (:func:`_closer`) and the exact ``hypot`` decides the close calls;
+  prunes that only stop a search early (pairs that cannot meet) use the squares alone.
 
 Everything a search needs is passed in flat arrays: the joint rollout's samples (changed in place
 by the re-flights, as :meth:`JointRollout.refly <atnp_sumo.control.mcts.JointRollout.refly>`
