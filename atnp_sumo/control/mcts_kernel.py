@@ -13,6 +13,10 @@ tests compare the two on random worlds and whole runs). What makes that hold:
   arguments; :func:`cpython_hypot` is that algorithm. ``numpy.hypot``, which the reference uses
   for neighbourhoods, is the C library's, as numba's ``math.hypot`` is. ``math.remainder`` is
   exact in IEEE arithmetic; :func:`ieee_remainder` is CPython's way of computing it.
+* **The same decisions, sooner.** Where the reference only compares a distance with a bound
+  (the trigger's LOS, the neighbourhoods' reach), the squared distance decides when it is more
+  than 1 m from the bound (:func:`_closer`) and the exact ``hypot`` decides the close calls;
+  prunes that only stop a search early (pairs that cannot meet) use the squares alone.
 
 Everything a search needs is passed in flat arrays: the joint rollout's samples (changed in place
 by the re-flights, as :meth:`JointRollout.refly <atnp_sumo.control.mcts.JointRollout.refly>`
@@ -27,7 +31,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import intrinsic
 
 _TWO_PI = 2.0 * math.pi
 _HALF_PI = math.pi / 2
@@ -54,6 +59,21 @@ def _exact_square(x):
     return hi, p - hi + q + xl * xl
 
 
+@intrinsic
+def _bits(typingctx, x):
+    # The 64 bits of a double, as an int64 (a bitcast, no memory).
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], context.get_value_type(types.int64))
+    return types.int64(types.float64), codegen
+
+
+@intrinsic
+def _from_bits(typingctx, bits):
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], context.get_value_type(types.float64))
+    return types.float64(types.int64), codegen
+
+
 @njit(cache=True)
 def cpython_hypot(a, b):
     """``math.hypot(a, b)`` as CPython 3.11+ computes it (``vector_norm`` for two coordinates)."""
@@ -66,23 +86,32 @@ def cpython_hypot(a, b):
         return math.nan
     if largest == 0.0:
         return largest
-    _, exponent = math.frexp(largest)
+    # frexp's exponent, read from the bits of a normal number (math.frexp is a library call).
+    biased = (_bits(largest) >> 52) & 0x7FF
+    exponent = biased - 1022 if biased != 0 else math.frexp(largest)[1]
     if exponent < -1023:  # subnormal: scale up first, as CPython does
-        return _DBL_MIN * _hypot_normal(a / _DBL_MIN, b / _DBL_MIN, largest / _DBL_MIN)
-    return _hypot_normal(a, b, largest)
+        scaled = largest / _DBL_MIN
+        return _DBL_MIN * _hypot_normal(a / _DBL_MIN, b / _DBL_MIN, math.frexp(scaled)[1])
+    return _hypot_normal(a, b, exponent)
 
 
 @njit(cache=True)
-def _hypot_normal(a, b, largest):
-    _, exponent = math.frexp(largest)
-    scale = math.ldexp(1.0, -exponent)
-    csum, frac1, frac2 = 1.0, 0.0, 0.0
-    for x in (a * scale, b * scale):
-        hi, lo = _exact_square(x)
-        total = csum + hi
-        frac2 += (csum - total) + hi
-        csum = total
-        frac1 += lo
+def _hypot_normal(a, b, exponent):
+    # 2 ** -exponent, exactly; built from its bits when it is a normal number.
+    if -1023 <= exponent <= 1022:
+        scale = _from_bits((1023 - exponent) << 52)
+    else:
+        scale = math.ldexp(1.0, -exponent)
+    # CPython's loop over the two coordinates, unrolled.
+    hi, lo = _exact_square(a * scale)
+    csum = 1.0 + hi
+    frac2 = 0.0 + ((1.0 - csum) + hi)
+    frac1 = 0.0 + lo
+    hi, lo = _exact_square(b * scale)
+    total = csum + hi
+    frac2 += (csum - total) + hi
+    csum = total
+    frac1 += lo
     h = math.sqrt(csum - 1.0 + (frac1 + frac2))
     hi, lo = _exact_square(h)
     hi, lo = -hi, -lo
@@ -116,6 +145,20 @@ def _farther(dx, dy, r):
     """Certainly ``hypot(dx, dy) >= r``, from the squares alone (1 m of slack for rounding)."""
     reach = r + 1.0
     return dx * dx + dy * dy > reach * reach
+
+
+@njit(cache=True)
+def _closer(dx, dy, r):
+    """``math.hypot(dx, dy) < r`` (the C library's hypot, as numpy's), deciding from the squares
+    alone when they are more than 1 m of rounding away from ``r``."""
+    d2 = dx * dx + dy * dy
+    far = r + 1.0
+    if d2 >= far * far:
+        return False
+    near = r - 1.0
+    if near > 0.0 and d2 < near * near:
+        return True
+    return math.hypot(dx, dy) < r
 
 
 @njit(cache=True)
@@ -162,7 +205,7 @@ def _near(li, x0, level, airborne1, reach, cx, cy, order, sorted_key, out):
                     continue
                 if not (level[j] == level[li] or level[j] < 0 or level[li] < 0):
                     continue
-                if math.hypot(x0[0, j] - x0[0, li], x0[1, j] - x0[1, li]) < reach:
+                if _closer(x0[0, j] - x0[0, li], x0[1, j] - x0[1, li], reach):
                     out[m] = j
                     m += 1
     return m
@@ -242,35 +285,15 @@ def _search_and_refly(s, rx, ry, airborne, heading0, departing, tx, ty, searched
                       root_actions, root_wrapped, root_count, near_start, near_index,
                       iterations, depth, dt, step_m, omega_max, d_land, radius, half_turn,
                       trap, los_m, slack, los2, nmac2, r_los, r_nmac, r_land, gamma, inverse,
-                      continuous, c_sqrt_log, inv_sqrt, wind_dx, wind_dy, reach_step):
+                      continuous, c_sqrt_log, inv_sqrt, wind_dx, wind_dy, reach_step, work):
     # One UCT search for searched agent s; if its choice differs from current[s], it becomes
     # the agent's action and its row of the rollout is re-flown. Reads only the rows of s's
-    # neighbourhood, writes only row s and current[s].
+    # neighbourhood, writes only row s and current[s]. ``work`` is _workspace's arrays, every
+    # entry written before it is read.
     li = searched[s]
     steps = rx.shape[0] - 1
-    width = max(1, near_start[s + 1] - near_start[s])
-    ox0 = np.empty((depth, width))
-    oy0 = np.empty((depth, width))
-    ox1 = np.empty((depth, width))
-    oy1 = np.empty((depth, width))
-    oacross = np.empty((depth, width), np.bool_)
-    ocount = np.zeros(depth, np.int64)
-    nodes = iterations + 1
-    nx = np.empty(nodes)
-    ny = np.empty(nodes)
-    nh = np.empty(nodes)
-    nr = np.empty(nodes)
-    nk = np.empty(nodes, np.int64)
-    nleaf = np.empty(nodes, np.bool_)
-    nkind = np.empty(nodes, np.int64)  # 0 root, 1 flying, 2 within d_land (land offered)
-    nkids = np.empty((nodes, MAX_CHILDREN), np.int64)
-    nnkids = np.empty(nodes, np.int64)
-    nN = np.empty(nodes, np.int64)
-    nW = np.empty(nodes)
-    nQ = np.empty(nodes)
-    nB = np.empty(nodes)
-    path = np.empty(depth + 2, np.int64)
-    turns = np.array([0.0, -omega_max, omega_max])
+    (ox0, oy0, ox1, oy1, oacross, ocount, nx, ny, nh, nr, nk, nleaf, nkind, nkids, nnkids, nN,
+     nW, nQ, nB, path, turns) = work
     x0, y0, h0 = rx[0, li], ry[0, li], heading0[li]
     gx, gy = tx[li], ty[li]
     wdx, wdy = wind_dx[li], wind_dy[li]
@@ -283,12 +306,16 @@ def _search_and_refly(s, rx, ry, airborne, heading0, departing, tx, ty, searched
             j = near_index[q]
             if not airborne[k, j]:
                 continue
-            dq = math.hypot(rx[k, j] - x0, ry[k, j] - y0)
+            qx, qy = rx[k, j] - x0, ry[k, j] - y0
             if continuous:
-                dp = math.hypot(rx[k - 1, j] - x0, ry[k - 1, j] - y0)
-                if not ((dq if not (dp < dq) else dp) < reach + reach_step):
+                # min(dq, dp) < reach + reach_step, dq and dp the hypots to samples k and k - 1
+                # (a NaN dq, never the minimum's, rules the neighbour out as the reference's).
+                wide = reach + reach_step
+                if not (_closer(qx, qy, wide)
+                        or (_closer(rx[k - 1, j] - x0, ry[k - 1, j] - y0, wide)
+                            and not math.isnan(qx + qy))):
                     continue
-            elif not dq < reach:
+            elif not _closer(qx, qy, reach):
                 continue
             ox0[k - 1, m] = rx[k - 1, j]
             oy0[k - 1, m] = ry[k - 1, j]
@@ -443,6 +470,10 @@ def plan_searches(rx, ry, airborne, heading0, departing, tx, ty, searched, curre
     long, 128 waves for 546 searches, and the threads' start-up per wave cost about what they
     saved; on a shared machine, or beside a second sweep worker, threads also compete for the
     cores. So everything here runs on one thread, as in the reference.)"""
+    width = 1
+    for s in range(searched.size):
+        width = max(width, near_start[s + 1] - near_start[s])
+    work = _workspace(depth, width, iterations + 1, omega_max)
     for _ in range(passes):
         for s in range(searched.size):
             _search_and_refly(s, rx, ry, airborne, heading0, departing, tx, ty, searched,
@@ -450,8 +481,24 @@ def plan_searches(rx, ry, airborne, heading0, departing, tx, ty, searched, curre
                               near_index, iterations, depth, dt, step_m, omega_max, d_land,
                               radius, half_turn, trap, los_m, slack, los2, nmac2, r_los,
                               r_nmac, r_land, gamma, inverse, continuous, c_sqrt_log, inv_sqrt,
-                              wind_dx, wind_dy, reach_step)
+                              wind_dx, wind_dy, reach_step, work)
     return passes * searched.size
+
+
+@njit(cache=True)
+def _workspace(depth, width, nodes, omega_max):
+    # One search's arrays, allocated once per plan (not per search): the neighbourhood's
+    # samples (depth x widest neighbourhood), the tree (a node per iteration and the root),
+    # the path and the turn rates.
+    return (np.empty((depth, width)), np.empty((depth, width)), np.empty((depth, width)),
+            np.empty((depth, width)), np.empty((depth, width), np.bool_),
+            np.zeros(depth, np.int64),
+            np.empty(nodes), np.empty(nodes), np.empty(nodes), np.empty(nodes),
+            np.empty(nodes, np.int64), np.empty(nodes, np.bool_),
+            np.empty(nodes, np.int64),  # kind: 0 root, 1 flying, 2 within d_land (land offered)
+            np.empty((nodes, MAX_CHILDREN), np.int64), np.empty(nodes, np.int64),
+            np.empty(nodes, np.int64), np.empty(nodes), np.empty(nodes), np.empty(nodes),
+            np.empty(depth + 2, np.int64), np.array([0.0, -omega_max, omega_max]))
 
 
 @njit(cache=True)
@@ -493,7 +540,17 @@ def conflicted(x, y, airborne, level, steps, los_m, reach, continuous, step_m):
     hit = np.zeros(n, np.bool_)
     cell = reach * 1.001 + 1.0
     cx, cy, order, sorted_key = cell_index(x[0], y[0], cell)
+    reach2 = reach * reach
+    # A gap whose square is at least this is certainly >= los_m (1 m covers the rounding of
+    # the squares): only the others need the exact hypot the reference takes.
+    certain_clear2 = (los_m + 1.0) * (los_m + 1.0)
+    # The pair's prune after sample s, on squares (see below).
+    prune2 = np.empty(steps + 1)
+    for s in range(steps + 1):
+        bound = los_m + 2.0 * (steps - s) * step_m + 1.0
+        prune2[s] = bound * bound
     for i in range(n):
+        xi0, yi0, li = x[0, i], y[0, i], level[i]
         for dx in (-1, 0, 1):
             for dy in (-1, 0, 1):
                 lo, hi = cell_members(sorted_key, cx[i] + dx, cy[i] + dy)
@@ -501,11 +558,19 @@ def conflicted(x, y, airborne, level, steps, los_m, reach, continuous, step_m):
                     j = order[q]
                     if j <= i or (hit[i] and hit[j]):
                         continue
-                    if not (level[i] == level[j] or level[i] < 0 or level[j] < 0):
+                    if not (li == level[j] or li < 0 or level[j] < 0):
+                        continue
+                    # Farther apart than reach now: they cannot meet (the reference's pairs are
+                    # those within reach; reach carries 1 m of slack for rounding).
+                    ex0, ey0 = x[0, j] - xi0, y[0, j] - yi0
+                    if ex0 * ex0 + ey0 * ey0 > reach2:
                         continue
                     for s in range(1, steps + 1):
                         if not (airborne[s, i] and airborne[s, j]):
                             continue
+                        ex = x[s, j] - x[s, i]
+                        ey = y[s, j] - y[s, i]
+                        end2 = ex * ex + ey * ey
                         if continuous and airborne[s - 1, i] and airborne[s - 1, j]:
                             rx = x[s - 1, j] - x[s - 1, i]
                             ry = y[s - 1, j] - y[s - 1, i]
@@ -515,17 +580,19 @@ def conflicted(x, y, airborne, level, steps, los_m, reach, continuous, step_m):
                             f = 1.0
                             if a > 0.0:
                                 f = min(max(-(rx * dvx + ry * dvy) / a, 0.0), 1.0)
-                            gap = math.hypot(rx + f * dvx, ry + f * dvy)
-                        else:
-                            gap = math.hypot(x[s, j] - x[s, i], y[s, j] - y[s, i])
-                        if gap < los_m:
+                            gx, gy = rx + f * dvx, ry + f * dvy
+                            if (gx * gx + gy * gy < certain_clear2
+                                    and math.hypot(gx, gy) < los_m):
+                                hit[i] = True
+                                hit[j] = True
+                                break
+                        elif end2 < certain_clear2 and math.hypot(ex, ey) < los_m:
                             hit[i] = True
                             hit[j] = True
                             break
                         # Each moves at most step_m a step: a pair this far apart at sample s
                         # cannot close to LOS in the steps left (1 m for rounding).
-                        if (math.hypot(x[s, j] - x[s, i], y[s, j] - y[s, i])
-                                > los_m + 2.0 * (steps - s) * step_m + 1.0):
+                        if end2 > prune2[s]:
                             break
     return hit
 
