@@ -170,7 +170,11 @@ def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
 class _Solver:
     def __init__(self, cost, supply, capacity, *, dummy: bool = False,
                  engine: str = "compiled"):
-        self.engine = engine  # "compiled": _moves from control/transport_kernel.py
+        self.engine = engine  # "compiled": the kernels of control/transport_kernel.py
+        if engine == "compiled":  # numba only when used (imported late, as elsewhere)
+            from atnp_sumo.control import transport_kernel
+
+            self._kernel = transport_kernel
         self.dummy = dummy  # the last column is the free one that takes the agents left over
         self.cost = cost
         self.supply = supply
@@ -353,8 +357,19 @@ class _Solver:
 
     def solve(self, child: tuple) -> _Node | None:
         """The optimum of the child ``(parent, i, rows, cols)``: the parent's entries
-        ``rows[:i], cols[:i]`` kept, entry ``i`` one unit less (None if infeasible)."""
+        ``rows[:i], cols[:i]`` kept, entry ``i`` one unit less (None if infeasible).
+        ``engine = "compiled"``: the same from :func:`~atnp_sumo.control.transport_kernel.
+        solve_child`, the cost summed here by numpy (its pairwise sum, the same float)."""
         parent, i, rows, cols = child
+        if self.engine == "compiled":
+            status, flow, lower, upper = self._kernel.solve_child(
+                parent.flow, parent.lower, parent.upper, rows, cols, i, self.cost,
+                self.capacity)
+            if status == self._kernel.INFEASIBLE:
+                return None
+            if status == self._kernel.PREDECESSOR_CYCLE:
+                raise RuntimeError("k_best_flows: the shortest path's predecessors form a cycle")
+            return _Node(float(np.sum(flow * self.cost)), flow, lower, upper)
         # The child's bounds, made only now: the earlier entries kept, entry i one unit less.
         lower = parent.lower.copy()
         lower[rows[:i], cols[:i]] = parent.flow[rows[:i], cols[:i]]
@@ -371,8 +386,15 @@ class _Solver:
 
     def children(self, node: _Node):
         """The node's children, each keyed by a lower bound of its optimum and solved later:
-        ``(bounds, entries)``, the bounds as floats and the children with finite ones."""
+        ``(bounds, entries)``, the bounds as floats and the children with finite ones.
+        ``engine = "compiled"``: the same from :func:`~atnp_sumo.control.transport_kernel.
+        children_bounds`, the entries already in bound order (``_Entries.order``)."""
         flow, lower, upper = node.flow, node.lower, node.upper
+        if self.engine == "compiled":
+            rows, cols, bounds, kept, order = self._kernel.children_bounds(
+                flow, lower, upper, self.cost, self.capacity, node.cost)
+            return bounds.tolist(), _Entries(kept.tolist(), rows, cols, order.tolist(),
+                                             bounds[kept][order].tolist())
         entries = np.argwhere(flow > lower)
         if entries.size == 0:
             return [], _Entries()
@@ -396,11 +418,16 @@ class _Solver:
 class _Children:
     """A node's children waiting on the heap, cheapest lower bound first (ties by entry)."""
 
+    __slots__ = ("node", "entries", "first_tick", "bounds", "order", "next")
+
     def __init__(self, node: _Node, bounds: list, entries: _Entries, first_tick: int):
         self.node, self.entries, self.first_tick = node, entries, first_tick
-        self.bounds = np.asarray(bounds)[entries]
-        self.order = np.argsort(self.bounds, kind="stable").tolist()
-        self.bounds = self.bounds.tolist()
+        if entries.order is None:
+            self.bounds = np.asarray(bounds)[entries]
+            self.order = np.argsort(self.bounds, kind="stable").tolist()
+            self.bounds = self.bounds.tolist()
+        else:  # from the kernel: the order and the bounds in that order
+            self.order, self.bounds = entries.order, None
         self.next = 0
 
     @property
@@ -409,7 +436,8 @@ class _Children:
 
     def entry(self) -> tuple:
         q = self.order[self.next]
-        return (self.bounds[q], self.first_tick + q, self)
+        bound = self.entries.sorted_bounds[self.next] if self.bounds is None else self.bounds[q]
+        return (bound, self.first_tick + q, self)
 
     def take(self) -> tuple:
         q = self.order[self.next]
@@ -420,9 +448,11 @@ class _Children:
 class _Entries(list):
     """Indices of a node's children worth solving, with the node's entries they refer to."""
 
-    def __init__(self, indices=(), rows=None, cols=None):
+    def __init__(self, indices=(), rows=None, cols=None, order=None, sorted_bounds=None):
         super().__init__(indices)
         self.rows, self.cols = rows, cols
+        # from the compiled engine: the stable bound order of the indices, their bounds in it
+        self.order, self.sorted_bounds = order, sorted_bounds
 
 
 def integer_costs(cost: np.ndarray, units: int) -> np.ndarray:

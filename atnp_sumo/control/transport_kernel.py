@@ -76,6 +76,132 @@ def bellman_ford(dist, G):
     return dist, pred
 
 
+@njit(cache=True)
+def residual_moves(flow, lower, upper, cost, capacity):
+    """:meth:`~atnp_sumo.control.transport._Solver._moves` whole: :func:`column_moves` plus no
+    move within a column and the sink's moves (into spare capacity, out of a loaded column)."""
+    R, C = cost.shape
+    G, via = column_moves(flow, lower, upper, cost)
+    for c in range(C):
+        G[c, c] = np.inf
+        load = 0
+        for r in range(R):
+            load += flow[r, c]
+        G[c, C] = 0.0 if load < capacity[c] else np.inf
+        G[C, c] = 0.0 if load > 0 else np.inf
+    return G, via
+
+
+#: :func:`solve_child`'s status codes
+SOLVED, INFEASIBLE, PREDECESSOR_CYCLE = 0, 1, 2
+
+
+@njit(cache=True)
+def solve_child(flow, parent_lower, parent_upper, rows, cols, i, cost, capacity):
+    """:meth:`~atnp_sumo.control.transport._Solver.solve` whole: the child's bounds (entries
+    ``rows[:i], cols[:i]`` kept at the parent's flow, entry ``i`` one unit less), the shortest
+    path from row ``rows[i]`` to column ``cols[i]`` by :func:`bellman_ford`, and the flow moved
+    along it. Returns ``(status, flow, lower, upper)``: :data:`SOLVED`, :data:`INFEASIBLE` (no
+    path) or :data:`PREDECESSOR_CYCLE` (the predecessors close a cycle: only rounding could)."""
+    C = cost.shape[1]
+    lower = parent_lower.copy()
+    for j in range(i):
+        lower[rows[j], cols[j]] = flow[rows[j], cols[j]]
+    upper = parent_upper.copy()
+    r, c = rows[i], cols[i]
+    upper[r, c] = flow[r, c] - 1
+    G, via = residual_moves(flow, lower, upper, cost, capacity)
+    dist = np.full(C + 1, np.inf)
+    for b in range(C):
+        if flow[r, b] < upper[r, b]:
+            dist[b] = cost[r, b]
+    dist, pred = bellman_ford(dist, G)
+    new = flow.copy()
+    if not np.isfinite(dist[c]):
+        return INFEASIBLE, new, lower, upper
+    # Walk the predecessors back from column c, moving one unit along each edge (integer
+    # updates: their order does not matter).
+    new[r, c] -= 1
+    node, seen = c, 0
+    while node != -1:
+        if seen > C + 1:
+            return PREDECESSOR_CYCLE, new, lower, upper
+        a = pred[node]
+        if a == -1:  # the row's own unit enters its first column
+            if node < C:
+                new[r, node] += 1
+        elif a < C and node < C:
+            row = via[a, node]
+            new[row, a] -= 1
+            new[row, node] += 1
+        # edges into or out of the sink only move spare capacity
+        node = a
+        seen += 1
+    return SOLVED, new, lower, upper
+
+
+@njit(cache=True)
+def children_bounds(flow, lower, upper, cost, capacity, node_cost):
+    """:meth:`~atnp_sumo.control.transport._Solver.children` whole: the node's entries with
+    ``flow > lower`` in row-major order ``(rows, cols)``, each child's lower bound from one
+    Floyd-Warshall table of the residual graph, and, of the children with finite bounds, their
+    positions among those children (``finite``) in stable bound order (``order``)."""
+    R, C = cost.shape
+    E = 0
+    for r in range(R):
+        for c in range(C):
+            if flow[r, c] > lower[r, c]:
+                E += 1
+    rows = np.empty(E, np.int64)
+    cols = np.empty(E, np.int64)
+    e = 0
+    for r in range(R):
+        for c in range(C):
+            if flow[r, c] > lower[r, c]:
+                rows[e] = r
+                cols[e] = c
+                e += 1
+    bounds = np.empty(E)
+    if E == 0:
+        return rows, cols, bounds, np.empty(0, np.int64), np.empty(0, np.int64)
+    G, _ = residual_moves(flow, lower, upper, cost, capacity)
+    n = C + 1
+    apsp = G.copy()
+    for a in range(n):
+        apsp[a, a] = 0.0
+    through_row = np.empty(n)
+    through_col = np.empty(n)
+    for m in range(n):  # each round reads row and column m as they were before it
+        for a in range(n):
+            through_col[a] = apsp[a, m]
+            through_row[a] = apsp[m, a]
+        for a in range(n):
+            for b in range(n):
+                v = through_col[a] + through_row[b]
+                if v < apsp[a, b]:
+                    apsp[a, b] = v
+    finite = 0
+    for e in range(E):
+        r, c = rows[e], cols[e]
+        best = np.inf
+        for c2 in range(C):
+            start = cost[r, c2] if (flow[r, c2] < upper[r, c2] and c2 != c) else np.inf
+            v = start + apsp[c2, c]
+            if v < best:
+                best = v
+        bounds[e] = (node_cost - cost[r, c]) + best
+        if np.isfinite(bounds[e]):
+            finite += 1
+    kept = np.empty(finite, np.int64)
+    q = 0
+    for e in range(E):
+        if np.isfinite(bounds[e]):
+            kept[q] = e
+            q += 1
+    order = np.argsort(bounds[kept], kind="mergesort")  # stable: ties by entry
+    return rows, cols, bounds, kept, order
+
+
 _warm = False
 
 
@@ -86,4 +212,7 @@ def warm_up() -> None:
         one = np.ones((1, 1), np.int64)
         column_moves(one, one * 0, one, np.zeros((1, 1)))
         bellman_ford(np.zeros(2), np.zeros((2, 2)))
+        rows = np.zeros(1, np.int64)
+        solve_child(one, one * 0, one, rows, rows, 0, np.zeros((1, 1)), rows + 1)
+        children_bounds(one, one * 0, one, np.zeros((1, 1)), rows + 1, 0.0)
         _warm = True
