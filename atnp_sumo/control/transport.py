@@ -359,17 +359,18 @@ class _Solver:
         """The optimum of the child ``(parent, i, rows, cols)``: the parent's entries
         ``rows[:i], cols[:i]`` kept, entry ``i`` one unit less (None if infeasible).
         ``engine = "compiled"``: the same from :func:`~atnp_sumo.control.transport_kernel.
-        solve_child`, the cost summed here by numpy (its pairwise sum, the same float)."""
+        solve_child`, the cost summed as numpy sums (:func:`~atnp_sumo.control.
+        transport_kernel.flow_cost`: the same float)."""
         parent, i, rows, cols = child
         if self.engine == "compiled":
-            status, flow, lower, upper = self._kernel.solve_child(
+            status, total, bounds = self._kernel.solve_child(
                 parent.flow, parent.lower, parent.upper, rows, cols, i, self.cost,
                 self.capacity)
             if status == self._kernel.INFEASIBLE:
                 return None
             if status == self._kernel.PREDECESSOR_CYCLE:
                 raise RuntimeError("k_best_flows: the shortest path's predecessors form a cycle")
-            return _Node(float(np.sum(flow * self.cost)), flow, lower, upper)
+            return _Node(total, bounds[0], bounds[1], bounds[2])
         # The child's bounds, made only now: the earlier entries kept, entry i one unit less.
         lower = parent.lower.copy()
         lower[rows[:i], cols[:i]] = parent.flow[rows[:i], cols[:i]]
@@ -388,13 +389,14 @@ class _Solver:
         """The node's children, each keyed by a lower bound of its optimum and solved later:
         ``(bounds, entries)``, the bounds as floats and the children with finite ones.
         ``engine = "compiled"``: the same from :func:`~atnp_sumo.control.transport_kernel.
-        children_bounds`, the entries already in bound order (``_Entries.order``)."""
+        children_bounds`, the entries already in bound order (``_Entries.order``, and no
+        list of every bound)."""
         flow, lower, upper = node.flow, node.lower, node.upper
         if self.engine == "compiled":
-            rows, cols, bounds, kept, order = self._kernel.children_bounds(
+            entries, picks, sorted_bounds = self._kernel.children_bounds(
                 flow, lower, upper, self.cost, self.capacity, node.cost)
-            return bounds.tolist(), _Entries(kept.tolist(), rows, cols, order.tolist(),
-                                             bounds[kept][order].tolist())
+            kept, order = picks.tolist()
+            return None, _Entries(kept, entries[0], entries[1], order, sorted_bounds.tolist())
         entries = np.argwhere(flow > lower)
         if entries.size == 0:
             return [], _Entries()

@@ -92,6 +92,83 @@ def residual_moves(flow, lower, upper, cost, capacity):
     return G, via
 
 
+@njit(cache=True)
+def _pairwise_block(values, start, n):
+    """numpy's pairwise sum of at most 128 values: in order below eight, else eight running
+    sums combined as a tree, then the remainder in order."""
+    if n < 8:
+        total = 0.0
+        for i in range(start, start + n):
+            total += values[i]
+        return total
+    s0, s1, s2, s3 = values[start], values[start + 1], values[start + 2], values[start + 3]
+    s4, s5, s6, s7 = values[start + 4], values[start + 5], values[start + 6], values[start + 7]
+    i = start + 8
+    end = start + n - n % 8
+    while i < end:
+        s0 += values[i]
+        s1 += values[i + 1]
+        s2 += values[i + 2]
+        s3 += values[i + 3]
+        s4 += values[i + 4]
+        s5 += values[i + 5]
+        s6 += values[i + 6]
+        s7 += values[i + 7]
+        i += 8
+    total = ((s0 + s1) + (s2 + s3)) + ((s4 + s5) + (s6 + s7))
+    while i < start + n:
+        total += values[i]
+        i += 1
+    return total
+
+
+@njit(cache=True)
+def pairwise_sum(values):
+    """``values`` (1-d, float64) summed exactly as numpy's ``np.sum`` sums a contiguous float64
+    array: pairwise, blocks of at most 128 (:func:`_pairwise_block`), a longer run split in two
+    at a multiple of eight below its half. numpy recurses; this walks the same tree with a
+    stack (numba's cache does not keep recursive functions safely)."""
+    starts = np.empty(64, np.int64)  # the segments being split (depth < 64 for any size)
+    sizes = np.empty(64, np.int64)
+    stage = np.empty(64, np.int64)  # 0: split it, 1: its left half summed, 2: both
+    sums = np.empty(64)
+    depth, held = 0, 0
+    starts[0], sizes[0], stage[0] = 0, values.size, 0
+    while depth >= 0:
+        start, n = starts[depth], sizes[depth]
+        if n <= 128:
+            sums[held] = _pairwise_block(values, start, n)
+            held += 1
+            depth -= 1
+            continue
+        half = n // 2
+        half -= half % 8
+        if stage[depth] == 0:
+            stage[depth] = 1
+            depth += 1
+            starts[depth], sizes[depth], stage[depth] = start, half, 0
+        elif stage[depth] == 1:
+            stage[depth] = 2
+            depth += 1
+            starts[depth], sizes[depth], stage[depth] = start + half, n - half, 0
+        else:
+            held -= 1
+            sums[held - 1] = sums[held - 1] + sums[held]
+            depth -= 1
+    return sums[0]
+
+
+@njit(cache=True)
+def flow_cost(flow, cost):
+    """``float(np.sum(flow * cost))``, the same float (numpy's reduction starts from 0.0)."""
+    R, C = cost.shape
+    product = np.empty(R * C)
+    for r in range(R):
+        for c in range(C):
+            product[r * C + c] = flow[r, c] * cost[r, c]
+    return 0.0 + pairwise_sum(product)
+
+
 #: :func:`solve_child`'s status codes
 SOLVED, INFEASIBLE, PREDECESSOR_CYCLE = 0, 1, 2
 
@@ -101,13 +178,18 @@ def solve_child(flow, parent_lower, parent_upper, rows, cols, i, cost, capacity)
     """:meth:`~atnp_sumo.control.transport._Solver.solve` whole: the child's bounds (entries
     ``rows[:i], cols[:i]`` kept at the parent's flow, entry ``i`` one unit less), the shortest
     path from row ``rows[i]`` to column ``cols[i]`` by :func:`bellman_ford`, and the flow moved
-    along it. Returns ``(status, flow, lower, upper)``: :data:`SOLVED`, :data:`INFEASIBLE` (no
-    path) or :data:`PREDECESSOR_CYCLE` (the predecessors close a cycle: only rounding could)."""
-    C = cost.shape[1]
-    lower = parent_lower.copy()
+    along it. Returns ``(status, cost, bounds)``: :data:`SOLVED`, :data:`INFEASIBLE` (no path)
+    or :data:`PREDECESSOR_CYCLE` (the predecessors close a cycle: only rounding could); the
+    child's cost (:func:`flow_cost`) and ``bounds``, its flow, lower and upper bounds stacked
+    (one array to hand back to Python, not three)."""
+    R, C = cost.shape
+    bounds = np.empty((3, R, C), np.int64)
+    new, lower, upper = bounds[0], bounds[1], bounds[2]
+    new[:] = flow
+    lower[:] = parent_lower
     for j in range(i):
         lower[rows[j], cols[j]] = flow[rows[j], cols[j]]
-    upper = parent_upper.copy()
+    upper[:] = parent_upper
     r, c = rows[i], cols[i]
     upper[r, c] = flow[r, c] - 1
     G, via = residual_moves(flow, lower, upper, cost, capacity)
@@ -116,16 +198,15 @@ def solve_child(flow, parent_lower, parent_upper, rows, cols, i, cost, capacity)
         if flow[r, b] < upper[r, b]:
             dist[b] = cost[r, b]
     dist, pred = bellman_ford(dist, G)
-    new = flow.copy()
     if not np.isfinite(dist[c]):
-        return INFEASIBLE, new, lower, upper
+        return INFEASIBLE, 0.0, bounds
     # Walk the predecessors back from column c, moving one unit along each edge (integer
     # updates: their order does not matter).
     new[r, c] -= 1
     node, seen = c, 0
     while node != -1:
         if seen > C + 1:
-            return PREDECESSOR_CYCLE, new, lower, upper
+            return PREDECESSOR_CYCLE, 0.0, bounds
         a = pred[node]
         if a == -1:  # the row's own unit enters its first column
             if node < C:
@@ -137,7 +218,7 @@ def solve_child(flow, parent_lower, parent_upper, rows, cols, i, cost, capacity)
         # edges into or out of the sink only move spare capacity
         node = a
         seen += 1
-    return SOLVED, new, lower, upper
+    return SOLVED, flow_cost(new, cost), bounds
 
 
 @njit(cache=True)
@@ -145,15 +226,17 @@ def children_bounds(flow, lower, upper, cost, capacity, node_cost):
     """:meth:`~atnp_sumo.control.transport._Solver.children` whole: the node's entries with
     ``flow > lower`` in row-major order ``(rows, cols)``, each child's lower bound from one
     Floyd-Warshall table of the residual graph, and, of the children with finite bounds, their
-    positions among those children (``finite``) in stable bound order (``order``)."""
+    positions among those children in stable bound order with their bounds in that order.
+    Returns ``(entries, picks, sorted_bounds)``: ``entries`` the (2, E) rows and columns,
+    ``picks`` the (2, F) entry index of each finite child and its stable bound order."""
     R, C = cost.shape
     E = 0
     for r in range(R):
         for c in range(C):
             if flow[r, c] > lower[r, c]:
                 E += 1
-    rows = np.empty(E, np.int64)
-    cols = np.empty(E, np.int64)
+    entries = np.empty((2, E), np.int64)
+    rows, cols = entries[0], entries[1]
     e = 0
     for r in range(R):
         for c in range(C):
@@ -163,7 +246,7 @@ def children_bounds(flow, lower, upper, cost, capacity, node_cost):
                 e += 1
     bounds = np.empty(E)
     if E == 0:
-        return rows, cols, bounds, np.empty(0, np.int64), np.empty(0, np.int64)
+        return entries, np.empty((2, 0), np.int64), bounds
     G, _ = residual_moves(flow, lower, upper, cost, capacity)
     n = C + 1
     apsp = G.copy()
@@ -192,14 +275,16 @@ def children_bounds(flow, lower, upper, cost, capacity, node_cost):
         bounds[e] = (node_cost - cost[r, c]) + best
         if np.isfinite(bounds[e]):
             finite += 1
-    kept = np.empty(finite, np.int64)
+    picks = np.empty((2, finite), np.int64)
+    kept = picks[0]
     q = 0
     for e in range(E):
         if np.isfinite(bounds[e]):
             kept[q] = e
             q += 1
-    order = np.argsort(bounds[kept], kind="mergesort")  # stable: ties by entry
-    return rows, cols, bounds, kept, order
+    kept_bounds = bounds[kept]
+    picks[1] = np.argsort(kept_bounds, kind="mergesort")  # stable: ties by entry
+    return entries, picks, kept_bounds[picks[1]]
 
 
 _warm = False
@@ -215,4 +300,5 @@ def warm_up() -> None:
         rows = np.zeros(1, np.int64)
         solve_child(one, one * 0, one, rows, rows, 0, np.zeros((1, 1)), rows + 1)
         children_bounds(one, one * 0, one, np.zeros((1, 1)), rows + 1, 0.0)
+        flow_cost(one, np.zeros((1, 1)))
         _warm = True
