@@ -388,3 +388,176 @@ def test_compiled_bellman_ford_equals_the_numpy_rounds(seed):
     got_dist, got_pred = bellman_ford(dist, G)
     np.testing.assert_array_equal(got_dist, want_dist)
     np.testing.assert_array_equal(got_pred, want_pred)
+
+
+def random_costs(rng, R, C, kind):
+    """Costs with ties of every sort: integers, rows repeated, rows differing by a constant."""
+    if kind == 0:
+        return rng.integers(0, 3, (R, C)).astype(float)
+    if kind == 1:
+        cost = rng.uniform(0, 1e4, (R, C))
+        cost[rng.random(R) < 0.5] += 777.25
+        return cost
+    if kind == 2:
+        cost = rng.uniform(-50, 50, (R, C)).round(1)
+        cost[R // 2:] = cost[0]
+        return cost
+    return rng.uniform(0, 1e4, (R, C))
+
+
+@pytest.mark.parametrize("seed", range(60))
+def test_compiled_k_best_is_the_reference_bit_for_bit(seed):
+    # The compiled child solve and children's bounds (issue #25 item 5) against the numpy
+    # reference: the same floats (==), the same flows, the same truncation, for every root,
+    # with and without a dummy column, k up to 30, max_pops cutting some runs short.
+    rng = np.random.default_rng(7000 + seed)
+    R, C, supply, capacity = random_problem(rng, 15, 9, 6)
+    cost = random_costs(rng, R, C, seed % 4)
+    k = int(rng.integers(1, 31))
+    max_pops = int(rng.integers(1, 40)) if seed % 3 == 0 else None
+    for root in ROOTS:
+        got = k_best_flows(cost, supply, capacity, k, max_pops=max_pops, root=root)
+        want = k_best_flows(cost, supply, capacity, k, max_pops=max_pops, root=root,
+                            engine="reference")
+        assert_same_flows(got, want)
+        assert got.truncated == want.truncated
+
+
+def test_the_bit_for_bit_cases_cover_dummies_truncation_and_infeasible_children():
+    # The cases above are not all alike: some have agents to spare (a dummy column), some
+    # are cut short by max_pops, and some children have no flow at all.
+    from atnp_sumo.control import transport
+
+    dummy = truncated = infeasible = 0
+    solve = transport._Solver.solve
+
+    def counting_solve(self, child):
+        nonlocal infeasible
+        out = solve(self, child)
+        infeasible += out is None
+        return out
+
+    transport._Solver.solve = counting_solve
+    try:
+        for seed in range(60):
+            rng = np.random.default_rng(7000 + seed)
+            R, C, supply, capacity = random_problem(rng, 15, 9, 6)
+            cost = random_costs(rng, R, C, seed % 4)
+            k = int(rng.integers(1, 31))
+            max_pops = int(rng.integers(1, 40)) if seed % 3 == 0 else None
+            dummy += int(supply.sum()) > int(capacity.sum())
+            truncated += k_best_flows(cost, supply, capacity, k, max_pops=max_pops).truncated
+    finally:
+        transport._Solver.solve = solve
+    assert dummy >= 10 and truncated >= 3 and infeasible >= 10
+
+
+def random_node(rng, cost, supply, capacity):
+    """A feasible flow (each unit to a random column with room; not an optimum, so its
+    residual graph may hold negative cycles) with random bounds around it."""
+    from atnp_sumo.control import transport
+
+    R, C = cost.shape
+    flow = np.zeros((R, C), np.int64)
+    room = capacity.copy()
+    for r in range(R):
+        for _ in range(supply[r]):
+            c = rng.choice(np.flatnonzero(room > 0))
+            flow[r, c] += 1
+            room[c] -= 1
+    lower = np.where(rng.random((R, C)) < 0.2, flow, 0)
+    upper = np.where(rng.random((R, C)) < 0.2, flow, np.broadcast_to(supply[:, None], (R, C)))
+    return transport._Node(float(np.sum(flow * cost)), flow, lower, upper)
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_compiled_solve_and_children_equal_the_reference_on_any_node(seed):
+    # Node by node, also on flows that are not optima (negative cycles: the predecessor
+    # cycle's RuntimeError must come from both engines alike), every child of the node.
+    from atnp_sumo.control import transport
+
+    rng = np.random.default_rng(8000 + seed)
+    R, C, supply, capacity = random_problem(rng, 10, 7, 6)
+    cost = random_costs(rng, R, C, seed % 4)
+    spare = int(supply.sum()) - int(capacity.sum())
+    if spare > 0:
+        cost, capacity = np.hstack([cost, np.zeros((R, 1))]), np.append(capacity, spare)
+    compiled, reference = (transport._Solver(cost, supply, capacity, dummy=spare > 0, engine=e)
+                           for e in ("compiled", "reference"))
+    for _ in range(5):
+        node = random_node(rng, cost, supply, capacity)
+        bounds, got_entries = compiled.children(node)
+        want_bounds, want_entries = reference.children(node)
+        assert list(got_entries) == list(want_entries)
+        np.testing.assert_array_equal(got_entries.rows, want_entries.rows)
+        np.testing.assert_array_equal(got_entries.cols, want_entries.cols)
+        if want_entries:
+            got = transport._Children(node, bounds, got_entries, 0)
+            want = transport._Children(node, want_bounds, want_entries, 0)
+            while want.left:  # the same heap entries (bound, tick), in the same order
+                assert got.entry()[:2] == want.entry()[:2]
+                got_child, want_child = got.take(), want.take()
+                assert got_child[1] == want_child[1]
+                assert got.left == want.left
+        for i in range(len(want_entries.rows) if want_entries.rows is not None else 0):
+            child = (node, i, got_entries.rows, got_entries.cols)
+            try:
+                want = reference.solve((node, i, want_entries.rows, want_entries.cols))
+            except RuntimeError:
+                with pytest.raises(RuntimeError, match="predecessors form a cycle"):
+                    compiled.solve(child)
+                continue
+            got = compiled.solve(child)
+            assert (got is None) == (want is None)
+            if want is not None:
+                assert got.cost == want.cost
+                for a, b in ((got.flow, want.flow), (got.lower, want.lower),
+                             (got.upper, want.upper)):
+                    np.testing.assert_array_equal(a, b)
+
+
+def test_the_any_node_cases_include_predecessor_cycles_and_infeasible_children():
+    from atnp_sumo.control import transport
+
+    cycles = infeasible = 0
+    for seed in range(40):
+        rng = np.random.default_rng(8000 + seed)
+        R, C, supply, capacity = random_problem(rng, 10, 7, 6)
+        cost = random_costs(rng, R, C, seed % 4)
+        spare = int(supply.sum()) - int(capacity.sum())
+        if spare > 0:
+            cost, capacity = np.hstack([cost, np.zeros((R, 1))]), np.append(capacity, spare)
+        solver = transport._Solver(cost, supply, capacity, dummy=spare > 0)
+        for _ in range(5):
+            node = random_node(rng, cost, supply, capacity)
+            _, entries = solver.children(node)
+            for i in range(len(entries.rows) if entries.rows is not None else 0):
+                try:
+                    infeasible += solver.solve((node, i, entries.rows, entries.cols)) is None
+                except RuntimeError:
+                    cycles += 1
+    assert cycles >= 1 and infeasible >= 1
+
+
+def test_compiled_flow_cost_is_numpys_sum_to_the_bit():
+    # numpy sums pairwise (blocks of 128, eight running sums); the kernel reproduces it, so
+    # a child's cost is the reference's float(np.sum(flow * cost)) exactly, signed zeros too.
+    from atnp_sumo.control.transport_kernel import flow_cost, pairwise_sum
+
+    rng = np.random.default_rng(9)
+    for t in range(400):
+        R, C = int(rng.integers(1, 2000 if t % 20 == 0 else 200)), int(rng.integers(1, 25))
+        flow = rng.integers(0, 4, (R, C)) * (rng.random((R, C)) < 0.3)
+        cost = rng.uniform(-1e4, 1e5, (R, C)) * 10.0 ** rng.integers(-3, 3)
+        if t % 5 == 0:
+            cost = rng.integers(-3, 3, (R, C)) * 0.1
+        want, got = float(np.sum(flow * cost)), flow_cost(flow, cost)
+        assert got == want and np.signbit(got) == np.signbit(want)
+    for n in (0, 1, 7, 8, 9, 127, 128, 129, 255, 256, 257, 1000, 8191, 8192, 8193, 20000):
+        values = rng.uniform(-1.0, 1.0, n) * 1e3
+        assert pairwise_sum(values) == float(np.sum(values))
+    values = np.full(1000, 0.1)  # where a plain loop differs from pairwise summation
+    plain = 0.0
+    for v in values:
+        plain += v
+    assert pairwise_sum(values) == float(np.sum(values)) != plain
