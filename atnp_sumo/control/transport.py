@@ -96,9 +96,9 @@ def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
     regime (at least as many passengers as agents, where the expansion is agents x waiting
     passengers) and whenever more than :data:`EXPANSION_MAX_UNITS` agent units would take part
     in the expansion; otherwise the expansion, so small problems with agents to spare get
-    exactly the optimum they got before. ``engine``: ``"compiled"`` finds the residual
-    graph's moves with :mod:`atnp_sumo.control.transport_kernel`, ``"reference"`` with numpy
-    (the same numbers). Returns ``[(cost, F)]`` in increasing cost, ``F`` of
+    exactly the optimum they got before. ``engine``: ``"compiled"`` solves the children and
+    their lower bounds with :mod:`atnp_sumo.control.transport_kernel`, ``"reference"`` with
+    numpy (the same floats, bit for bit). Returns ``[(cost, F)]`` in increasing cost, ``F`` of
     shape ``(R, C)``; rows ship their supply in full when ``sum(supply) <= sum(capacity)``,
     otherwise every column is filled and the rest of the supply is left unshipped. Fewer than
     ``k`` when fewer flows exist.

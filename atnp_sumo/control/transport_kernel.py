@@ -8,6 +8,13 @@ one walks the entries in row-major order and keeps the first strict minimum, the
 and the same rows (the tests compare the two), without the table. :func:`bellman_ford` is the
 shortest-path loop of :meth:`~atnp_sumo.control.transport._Solver._path`, the same Jacobi
 rounds with the same tolerance and the same first-minimum predecessors.
+
+:func:`solve_child` and :func:`children_bounds` are the whole of ``_Solver.solve`` and
+``_Solver.children`` (issue #25 item 5: per call they were mostly numpy's overhead around the
+two kernels above). A pure speed-up, so bit-identical: the same floats from the same operations
+in the same order (the children's ``(a - b) + c``, Floyd-Warshall reading the previous round's
+row and column, first minima, numpy's pairwise sum for a flow's cost in :func:`flow_cost`); the
+tests compare them with the numpy code with ``==``.
 """
 
 from __future__ import annotations
