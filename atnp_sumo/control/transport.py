@@ -96,9 +96,9 @@ def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
     regime (at least as many passengers as agents, where the expansion is agents x waiting
     passengers) and whenever more than :data:`EXPANSION_MAX_UNITS` agent units would take part
     in the expansion; otherwise the expansion, so small problems with agents to spare get
-    exactly the optimum they got before. ``engine``: ``"compiled"`` finds the residual
-    graph's moves with :mod:`atnp_sumo.control.transport_kernel`, ``"reference"`` with numpy
-    (the same numbers). Returns ``[(cost, F)]`` in increasing cost, ``F`` of
+    exactly the optimum they got before. ``engine``: ``"compiled"`` solves the children and
+    their lower bounds with :mod:`atnp_sumo.control.transport_kernel`, ``"reference"`` with
+    numpy (the same floats, bit for bit). Returns ``[(cost, F)]`` in increasing cost, ``F`` of
     shape ``(R, C)``; rows ship their supply in full when ``sum(supply) <= sum(capacity)``,
     otherwise every column is filled and the rest of the supply is left unshipped. Fewer than
     ``k`` when fewer flows exist.
@@ -170,7 +170,11 @@ def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
 class _Solver:
     def __init__(self, cost, supply, capacity, *, dummy: bool = False,
                  engine: str = "compiled"):
-        self.engine = engine  # "compiled": _moves from control/transport_kernel.py
+        self.engine = engine  # "compiled": the kernels of control/transport_kernel.py
+        if engine == "compiled":  # numba only when used (imported late, as elsewhere)
+            from atnp_sumo.control import transport_kernel
+
+            self._kernel = transport_kernel
         self.dummy = dummy  # the last column is the free one that takes the agents left over
         self.cost = cost
         self.supply = supply
@@ -353,8 +357,20 @@ class _Solver:
 
     def solve(self, child: tuple) -> _Node | None:
         """The optimum of the child ``(parent, i, rows, cols)``: the parent's entries
-        ``rows[:i], cols[:i]`` kept, entry ``i`` one unit less (None if infeasible)."""
+        ``rows[:i], cols[:i]`` kept, entry ``i`` one unit less (None if infeasible).
+        ``engine = "compiled"``: the same from :func:`~atnp_sumo.control.transport_kernel.
+        solve_child`, the cost summed as numpy sums (:func:`~atnp_sumo.control.
+        transport_kernel.flow_cost`: the same float)."""
         parent, i, rows, cols = child
+        if self.engine == "compiled":
+            status, total, bounds = self._kernel.solve_child(
+                parent.flow, parent.lower, parent.upper, rows, cols, i, self.cost,
+                self.capacity)
+            if status == self._kernel.INFEASIBLE:
+                return None
+            if status == self._kernel.PREDECESSOR_CYCLE:
+                raise RuntimeError("k_best_flows: the shortest path's predecessors form a cycle")
+            return _Node(total, bounds[0], bounds[1], bounds[2])
         # The child's bounds, made only now: the earlier entries kept, entry i one unit less.
         lower = parent.lower.copy()
         lower[rows[:i], cols[:i]] = parent.flow[rows[:i], cols[:i]]
@@ -371,8 +387,16 @@ class _Solver:
 
     def children(self, node: _Node):
         """The node's children, each keyed by a lower bound of its optimum and solved later:
-        ``(bounds, entries)``, the bounds as floats and the children with finite ones."""
+        ``(bounds, entries)``, the bounds as floats and the children with finite ones.
+        ``engine = "compiled"``: the same from :func:`~atnp_sumo.control.transport_kernel.
+        children_bounds`, the entries already in bound order (``_Entries.order``, and no
+        list of every bound)."""
         flow, lower, upper = node.flow, node.lower, node.upper
+        if self.engine == "compiled":
+            entries, picks, sorted_bounds = self._kernel.children_bounds(
+                flow, lower, upper, self.cost, self.capacity, node.cost)
+            kept, order = picks.tolist()
+            return None, _Entries(kept, entries[0], entries[1], order, sorted_bounds.tolist())
         entries = np.argwhere(flow > lower)
         if entries.size == 0:
             return [], _Entries()
@@ -396,11 +420,16 @@ class _Solver:
 class _Children:
     """A node's children waiting on the heap, cheapest lower bound first (ties by entry)."""
 
+    __slots__ = ("node", "entries", "first_tick", "bounds", "order", "next")
+
     def __init__(self, node: _Node, bounds: list, entries: _Entries, first_tick: int):
         self.node, self.entries, self.first_tick = node, entries, first_tick
-        self.bounds = np.asarray(bounds)[entries]
-        self.order = np.argsort(self.bounds, kind="stable").tolist()
-        self.bounds = self.bounds.tolist()
+        if entries.order is None:
+            self.bounds = np.asarray(bounds)[entries]
+            self.order = np.argsort(self.bounds, kind="stable").tolist()
+            self.bounds = self.bounds.tolist()
+        else:  # from the kernel: the order and the bounds in that order
+            self.order, self.bounds = entries.order, None
         self.next = 0
 
     @property
@@ -409,7 +438,8 @@ class _Children:
 
     def entry(self) -> tuple:
         q = self.order[self.next]
-        return (self.bounds[q], self.first_tick + q, self)
+        bound = self.entries.sorted_bounds[self.next] if self.bounds is None else self.bounds[q]
+        return (bound, self.first_tick + q, self)
 
     def take(self) -> tuple:
         q = self.order[self.next]
@@ -420,9 +450,11 @@ class _Children:
 class _Entries(list):
     """Indices of a node's children worth solving, with the node's entries they refer to."""
 
-    def __init__(self, indices=(), rows=None, cols=None):
+    def __init__(self, indices=(), rows=None, cols=None, order=None, sorted_bounds=None):
         super().__init__(indices)
         self.rows, self.cols = rows, cols
+        # from the compiled engine: the stable bound order of the indices, their bounds in it
+        self.order, self.sorted_bounds = order, sorted_bounds
 
 
 def integer_costs(cost: np.ndarray, units: int) -> np.ndarray:
