@@ -193,7 +193,7 @@ def test_neighbourhoods_at_the_reach_are_the_reference_ones(seed):
 
 
 @pytest.mark.parametrize("continuous", [False, True])
-@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("seed", range(8))
 def test_the_trigger_at_the_los_is_the_reference_one(seed, continuous):
     # Pairs whose gap at one sample lies within metres or ulps of LOS, on random straight
     # tracks: the trigger's squares must hand the close calls to the exact hypot.
@@ -222,3 +222,18 @@ def test_the_trigger_at_the_los_is_the_reference_one(seed, continuous):
     got = roll.conflicted(steps, continuous=continuous, compiled=True)
     np.testing.assert_array_equal(got, expected)
     assert 0 < expected.size < 2 * pairs
+
+
+@pytest.mark.parametrize("bound", [0.0, -0.0, -5.0, 0.5, 1.0, 1.5, 150.0, 8127.3, 1.2e5, 3e6,
+                                   math.nan])
+def test_closer_is_the_exact_hypot_comparison(bound):
+    # Gaps within metres and within ulps of the bound, in every direction: the squares decide
+    # only far from it, the exact hypot near it.
+    rng = np.random.default_rng(11)
+    angle = rng.uniform(-np.pi, np.pi, 4000)
+    base = 0.0 if math.isnan(bound) else abs(bound)
+    gaps = np.concatenate([base + rng.uniform(-3.0, 3.0, 2000),
+                           base * (1.0 + rng.integers(-64, 65, 2000) * 2.0 ** -52)])
+    dx, dy = gaps * np.cos(angle), gaps * np.sin(angle)
+    got = [mcts_kernel._closer(a, b, bound) for a, b in zip(dx, dy, strict=True)]
+    np.testing.assert_array_equal(got, np.hypot(dx, dy) < bound)

@@ -142,7 +142,8 @@ def ieee_remainder(x, y):
 
 @njit(cache=True)
 def _farther(dx, dy, r):
-    """Certainly ``hypot(dx, dy) >= r``, from the squares alone (1 m of slack for rounding)."""
+    """Certainly ``hypot(dx, dy) >= r``, from the squares alone (1 m of slack for rounding: exact
+    for bounds under about 1e15 m, far beyond any map here)."""
     reach = r + 1.0
     return dx * dx + dy * dy > reach * reach
 
@@ -150,7 +151,8 @@ def _farther(dx, dy, r):
 @njit(cache=True)
 def _closer(dx, dy, r):
     """``math.hypot(dx, dy) < r`` (the C library's hypot, as numpy's), deciding from the squares
-    alone when they are more than 1 m of rounding away from ``r``."""
+    alone when they are more than 1 m of rounding away from ``r``. The fixed 1 m of slack covers
+    the squares' rounding for bounds under about 1e15 m (a reach is a few km)."""
     d2 = dx * dx + dy * dy
     far = r + 1.0
     if d2 >= far * far:
@@ -309,11 +311,12 @@ def _search_and_refly(s, rx, ry, airborne, heading0, departing, tx, ty, searched
             qx, qy = rx[k, j] - x0, ry[k, j] - y0
             if continuous:
                 # min(dq, dp) < reach + reach_step, dq and dp the hypots to samples k and k - 1
-                # (a NaN dq, never the minimum's, rules the neighbour out as the reference's).
+                # (a NaN dq, never the minimum's, rules the neighbour out; a NaN dp leaves it to
+                # dq: the hypot's own NaN rule, inf beating NaN, kept exactly).
                 wide = reach + reach_step
                 if not (_closer(qx, qy, wide)
                         or (_closer(rx[k - 1, j] - x0, ry[k - 1, j] - y0, wide)
-                            and not math.isnan(qx + qy))):
+                            and not math.isnan(math.hypot(qx, qy)))):
                     continue
             elif not _closer(qx, qy, reach):
                 continue
