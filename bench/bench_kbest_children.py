@@ -56,7 +56,10 @@ def record_problems(options: argparse.Namespace) -> list[tuple]:
 
 
 def other_checkout(path: Path):
-    """Another checkout's ``control/transport.py``, as a module of its own name."""
+    """Another checkout's ``control/transport.py``, as a module of its own name. Its imports
+    (``transport_kernel`` among them) resolve to *this* checkout's package, so only
+    ``transport.py``'s own code is the other checkout's: compare checkouts whose kernels of
+    the same name are the same (``column_moves``, ``bellman_ford``)."""
     spec = importlib.util.spec_from_file_location(
         "before_transport", path / "atnp_sumo" / "control" / "transport.py")
     module = importlib.util.module_from_spec(spec)

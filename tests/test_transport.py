@@ -423,6 +423,22 @@ def test_compiled_k_best_is_the_reference_bit_for_bit(seed):
         assert got.truncated == want.truncated
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_compiled_k_best_is_the_reference_bit_for_bit_at_a_runs_size(seed):
+    # Sizes like a 200-agent run's (over 128 products, where numpy's pairwise sum splits),
+    # with a Fortran-ordered cost as a caller might pass one.
+    rng = np.random.default_rng(7100 + seed)
+    R, C = 60 + seed * 40, 12 + seed
+    supply = rng.integers(1, 4, R)
+    capacity = rng.integers(0, 12, C)
+    cost = np.asfortranarray(random_costs(rng, R, C, seed % 4))
+    assert R * C > 128
+    got = k_best_flows(cost, supply, capacity, 10, max_pops=200)
+    want = k_best_flows(cost, supply, capacity, 10, max_pops=200, engine="reference")
+    assert_same_flows(got, want)
+    assert got.truncated == want.truncated
+
+
 def test_the_bit_for_bit_cases_cover_dummies_truncation_and_infeasible_children():
     # The cases above are not all alike: some have agents to spare (a dummy column), some
     # are cut short by max_pops, and some children have no flow at all.

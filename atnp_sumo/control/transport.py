@@ -103,7 +103,9 @@ def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
     otherwise every column is filled and the rest of the supply is left unshipped. Fewer than
     ``k`` when fewer flows exist.
     """
-    cost = np.asarray(cost, dtype=np.float64)
+    # C order: the kernels sum a flow's cost row by row (as numpy sums a C-ordered product),
+    # and one layout keeps numba from compiling another version mid-run
+    cost = np.ascontiguousarray(cost, dtype=np.float64)
     supply = np.asarray(supply, dtype=np.int64)
     capacity = np.asarray(capacity, dtype=np.int64)
     if cost.ndim != 2 or cost.shape != (supply.size, capacity.size):

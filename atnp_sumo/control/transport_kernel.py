@@ -167,7 +167,9 @@ def pairwise_sum(values):
 
 @njit(cache=True)
 def flow_cost(flow, cost):
-    """``float(np.sum(flow * cost))``, the same float (numpy's reduction starts from 0.0)."""
+    """``float(np.sum(flow * cost))``, the same float (numpy's reduction starts from 0.0), for
+    C-ordered ``flow`` and ``cost`` (numpy sums such a product as one flat run, row by row; the
+    caller makes both C-ordered)."""
     R, C = cost.shape
     product = np.empty(R * C)
     for r in range(R):
