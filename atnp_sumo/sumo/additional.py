@@ -29,7 +29,7 @@ from sumolib.net.lane import SUMO_VEHICLE_CLASSES, get_allowed
 from atnp_sumo.errors import InputError
 from atnp_sumo.files import atomic_open
 from atnp_sumo.output.xmlutil import attr, bad_ids, fmt, header
-from atnp_sumo.sumo.netcache import cached_arrays, pack_lines, unpack_lines
+from atnp_sumo.sumo.netcache import cached_arrays, pack_lines
 
 VERTIPORT_TYPE = "vertiport"
 ROAD_TYPE = "vertiport_road"
@@ -44,14 +44,21 @@ class _Lanes:
     """The lanes of a network that a set of vehicle classes may use, one per edge.
 
     ``edge_ids``, ``lengths`` [m] and ``lines`` (shapely LineStrings of the lane centre lines)
-    are parallel arrays over the usable edges.
+    are parallel arrays over the usable edges. They are made from the centre lines packed as
+    :func:`~atnp_sumo.sumo.netcache.pack_lines` packs them (``counts`` points each, ``points``
+    one after the other).
     """
 
-    def __init__(self, edge_ids: list[str], lengths: list[float], shapes: list[np.ndarray]):
+    def __init__(self, edge_ids, lengths, counts, points):
         self.edge_ids = np.array(edge_ids, dtype=str)
         self.lengths = np.array(lengths, dtype=float)
-        # Lane shapes have different numbers of points (bridges bend): build them one by one.
-        self.lines = np.array([shapely.LineString(s) for s in shapes], dtype=object)
+        counts = np.asarray(counts, dtype=np.int64)
+        # All in one call into GEOS: building the ~18,000 lines of NYC one by one took a
+        # quarter of a second of every run. Same coordinates, so the same geometries.
+        owner = np.repeat(np.arange(len(counts)), counts)
+        self.lines = (shapely.linestrings(np.asarray(points, dtype=float).reshape(-1, 2),
+                                          indices=owner)
+                      if len(counts) else np.empty(0, dtype=object))
 
 
 def _parse_shape(text: str) -> np.ndarray:
@@ -72,7 +79,7 @@ def _usable_lanes(net_path: Path, vclasses: tuple[str, ...], strongly_connected:
     kind = "lanes" if strongly_connected else "lanes-all"
     data = cached_arrays(net_path, kind, f"{','.join(sorted(vclasses))}|{strongly_connected}",
                          build)
-    return _Lanes(list(data["edge_ids"]), list(data["lengths"]), unpack_lines(data))
+    return _Lanes(data["edge_ids"], data["lengths"], data["counts"], data["points"])
 
 
 def _parse_usable_lanes(net_path: Path, vclasses: tuple[str, ...], strongly_connected: bool
@@ -117,7 +124,8 @@ def _parse_usable_lanes(net_path: Path, vclasses: tuple[str, ...], strongly_conn
                     conn_to.append(b)
             if element is not root:
                 root.clear()  # the elements seen so far hang from the root: drop them
-    lanes = _Lanes(edge_ids, lengths, shapes)
+    packed = pack_lines(shapes)
+    lanes = _Lanes(edge_ids, lengths, packed["counts"], packed["points"])
     if strongly_connected and len(edge_ids) > 1:
         index = {e: i for i, e in enumerate(edge_ids)}
         pairs = [(index[a], index[b]) for a, b in zip(conn_from, conn_to, strict=True)
