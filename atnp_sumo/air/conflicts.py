@@ -36,7 +36,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from atnp_sumo.air.conflicts_kernel import (
     _SPAN,
@@ -70,6 +69,8 @@ def close_pairs(x, y, level, airborne, radius: float):
 
 
 def _close_pairs(x, y, level, airborne, radius):
+    from scipy.spatial import cKDTree  # not at the top: a run's compiled engine never needs it
+
     n = x.size
     found_i, found_j = [], []
     flying = np.flatnonzero(airborne)
@@ -187,6 +188,8 @@ def _sweep_grid(sx, sy, x1, y1, level, airborne, radius):
 def swept_pairs_reference(x0, y0, x1, y1, level, airborne, across, radius: float) -> StepPairs:
     """:func:`swept_pairs` with one ``cKDTree`` per level in numpy: the compiled version's
     oracle in the tests and its fallback for coordinates beyond its grid."""
+    from scipy.spatial import cKDTree
+
     sx, sy, x1, y1, level, airborne, across = _segments(x0, y0, x1, y1, level, airborne, across)
     mx, my = (sx + x1) / 2.0, (sy + y1) / 2.0
     half = np.hypot(x1 - sx, y1 - sy) / 2.0

@@ -6,7 +6,6 @@ Costs are straight-line distances [m] from an agent to a passenger's origin vert
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from atnp_sumo.air.policy import AssignmentPolicy
 from atnp_sumo.air.world import AirWorld
@@ -119,6 +118,8 @@ class FirstDispatch(AssignmentPolicy):
                   else None)
             if ok is not None:
                 cost[~ok] = UNAFFORDABLE  # dearer than any feasible matching
+            from scipy.optimize import linear_sum_assignment  # here: greedy runs never need it
+
             rows, cols = linear_sum_assignment(cost)
             if ok is not None:
                 keep = ok[rows, cols]

@@ -8,38 +8,83 @@ from collections.abc import Callable
 import numpy as np
 
 from atnp_sumo.air.policy import AssignmentPolicy, FlightLevelPolicy, TrajectoryPolicy
-from atnp_sumo.control.assignment import FirstDispatch, GreedyAssignment
-from atnp_sumo.control.density import DensityLevel
-from atnp_sumo.control.flightlevels import RandomLevel, SingleLevel
-from atnp_sumo.control.holding import HoldingLevel, build_hold_rule
-from atnp_sumo.control.mcts import MctsTrajectory
-from atnp_sumo.control.proposed import ProposedAssignment
-from atnp_sumo.control.trajectory import GreedyTrajectory
 
-# Each factory takes (settings: dict of the scenario's [control] values, rng).
+# Each factory takes (settings: dict of the scenario's [control] values, rng). A controller's
+# module is imported when a run builds it: a run is a process of its own (a sweep starts one
+# per run), and the baselines' runs need neither the proposed method's scipy.optimize nor the
+# tree search's modules.
 Factory = Callable[[dict, np.random.Generator], object]
 
-ASSIGNMENT: dict[str, Factory] = {
-    "greedy": lambda settings, rng: GreedyAssignment(),
-    "first-dispatch": lambda settings, rng: FirstDispatch(),
-    "proposed": lambda settings, rng: ProposedAssignment(
+
+def _greedy_assignment(settings: dict, rng: np.random.Generator):
+    from atnp_sumo.control.assignment import GreedyAssignment
+
+    return GreedyAssignment()
+
+
+def _first_dispatch(settings: dict, rng: np.random.Generator):
+    from atnp_sumo.control.assignment import FirstDispatch
+
+    return FirstDispatch()
+
+
+def _proposed_assignment(settings: dict, rng: np.random.Generator):
+    from atnp_sumo.control.proposed import ProposedAssignment
+
+    return ProposedAssignment(
         k=settings["k_best"], candidates=settings.get("candidates", "distinct"),
         idle=settings.get("idle", "rebalance"),
         cheapest_after_demand=settings.get("cheapest_after_demand", False),
-        engine=settings.get("engine", "compiled")),
-}
-FLIGHT_LEVEL: dict[str, Factory] = {
-    "single": lambda settings, rng: SingleLevel(),
-    "random": lambda settings, rng: RandomLevel(rng),
-    "density": lambda settings, rng: DensityLevel(
+        engine=settings.get("engine", "compiled"))
+
+
+def _single_level(settings: dict, rng: np.random.Generator):
+    from atnp_sumo.control.flightlevels import SingleLevel
+
+    return SingleLevel()
+
+
+def _random_level(settings: dict, rng: np.random.Generator):
+    from atnp_sumo.control.flightlevels import RandomLevel
+
+    return RandomLevel(rng)
+
+
+def _density_level(settings: dict, rng: np.random.Generator):
+    from atnp_sumo.control.density import DensityLevel
+
+    return DensityLevel(
         lookahead_s=settings["level_lookahead_s"], sigma0_m=settings["level_sigma0_m"],
         sigma_growth_m_per_s=settings["level_sigma_growth_m_s"],
         hold_threshold=_density_threshold(settings),
-        engine=settings.get("engine", "compiled")),
+        engine=settings.get("engine", "compiled"))
+
+
+def _greedy_trajectory(settings: dict, rng: np.random.Generator):
+    from atnp_sumo.control.trajectory import GreedyTrajectory
+
+    return GreedyTrajectory()
+
+
+def _mcts_trajectory(settings: dict, rng: np.random.Generator):
+    from atnp_sumo.control.mcts import MctsTrajectory
+
+    return MctsTrajectory.from_settings(settings, rng)
+
+
+ASSIGNMENT: dict[str, Factory] = {
+    "greedy": _greedy_assignment,
+    "first-dispatch": _first_dispatch,
+    "proposed": _proposed_assignment,
+}
+FLIGHT_LEVEL: dict[str, Factory] = {
+    "single": _single_level,
+    "random": _random_level,
+    "density": _density_level,
 }
 TRAJECTORY: dict[str, Factory] = {
-    "greedy": lambda settings, rng: GreedyTrajectory(),
-    "mcts": MctsTrajectory.from_settings,
+    "greedy": _greedy_trajectory,
+    "mcts": _mcts_trajectory,
 }
 
 
@@ -68,6 +113,8 @@ def build_controllers(settings: dict, rng: np.random.Generator
         if name not in table:
             raise KeyError(phase)
         built.append(table[name](settings, rng))
+    from atnp_sumo.control.holding import HoldingLevel, build_hold_rule
+
     rule = build_hold_rule(settings)
     if rule is not None:
         built[1] = HoldingLevel(built[1], rule)

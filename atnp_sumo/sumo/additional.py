@@ -22,9 +22,6 @@ from pathlib import Path
 
 import numpy as np
 import shapely
-from scipy.sparse import coo_array
-from scipy.sparse.csgraph import connected_components
-from sumolib.net.lane import SUMO_VEHICLE_CLASSES, get_allowed
 
 from atnp_sumo.errors import InputError
 from atnp_sumo.files import atomic_open
@@ -38,6 +35,9 @@ VERTIPORT_COLOR = "0,153,255"
 ROAD_COLOR = "255,153,0"
 VERTIPORT_LAYER = 110  # above the roads (0) and SUMO's default POI layer (4)
 ROAD_LAYER = 105
+#: the classes a taxi's road is for (:func:`nearest_road_positions`' default): SUMO classes, so
+#: a run asking for them needs no import of sumolib's list to check them (a test checks them)
+CAR_CLASSES = ("passenger", "taxi")
 
 
 class _Lanes:
@@ -89,6 +89,11 @@ def _parse_usable_lanes(net_path: Path, vclasses: tuple[str, ...], strongly_conn
     With ``strongly_connected``, only the edges of the largest strongly connected piece of the
     network those lanes form: from any of them a vehicle can reach any other and come back.
     """
+    # here, not at the top: a run reads the lanes from their cache (:func:`_usable_lanes`)
+    from scipy.sparse import coo_array
+    from scipy.sparse.csgraph import connected_components
+    from sumolib.net.lane import get_allowed
+
     opener = gzip.open if net_path.name.endswith(".gz") else open
     edge_ids, lengths, shapes = [], [], []
     conn_from, conn_to = [], []
@@ -143,7 +148,7 @@ def _parse_usable_lanes(net_path: Path, vclasses: tuple[str, ...], strongly_conn
 
 
 def nearest_road_positions(net_path: str | Path, x, y, *,
-                           vclass: str | Sequence[str] = ("passenger", "taxi"),
+                           vclass: str | Sequence[str] = CAR_CLASSES,
                            max_radius_m: float = 2000.0, margin_m: float = 1.0,
                            strongly_connected: bool = True, keep_edge=None):
     """For each point, the nearest road a car may use, and where on it the point is.
@@ -174,7 +179,7 @@ def nearest_road_positions(net_path: str | Path, x, y, *,
     if not (max_radius_m > 0 and margin_m >= 0):
         raise ValueError("max_radius_m must be > 0 and margin_m >= 0")
     vclasses = (vclass,) if isinstance(vclass, str) else tuple(vclass)
-    unknown = sorted(set(vclasses) - SUMO_VEHICLE_CLASSES)
+    unknown = sorted(_unknown_vclasses(vclasses))
     if unknown or not vclasses:
         raise ValueError(f"not SUMO vehicle classes: {unknown or vclasses}")
 
@@ -207,6 +212,14 @@ def nearest_road_positions(net_path: str | Path, x, y, *,
     positions[point_i] = np.clip(pos, low, high)
     distances[point_i] = dist
     return edge_ids, positions, distances
+
+
+def _unknown_vclasses(vclasses: tuple[str, ...]) -> set[str]:
+    if set(vclasses) <= set(CAR_CLASSES):
+        return set()
+    from sumolib.net.lane import SUMO_VEHICLE_CLASSES
+
+    return set(vclasses) - SUMO_VEHICLE_CLASSES
 
 
 def write_vertiports_additional(path: str | Path, ids, x, y, lon, lat, arrival_rate_per_h,

@@ -114,12 +114,24 @@ def test_only_the_strongly_connected_network_counts(nyc, tmp_path, lattice_array
 def test_nearest_road_positions_check_inputs(lattice, tmp_path):
     with pytest.raises(ValueError, match="vehicle classes"):
         nearest_road_positions(lattice.net_path, [0.0], [0.0], vclass="hovercraft")
+    with pytest.raises(ValueError, match="hovercraft"):  # beside a class checked without sumolib
+        nearest_road_positions(lattice.net_path, [0.0], [0.0], vclass=("taxi", "hovercraft"))
     with pytest.raises(ValueError, match="one length"):
         nearest_road_positions(lattice.net_path, [0.0, 1.0], [0.0])
     with pytest.raises(ValueError, match="finite"):
         nearest_road_positions(lattice.net_path, [np.nan], [0.0])
     with pytest.raises(InputError, match="no such network"):
         nearest_road_positions(tmp_path / "none.net.xml", [0.0], [0.0])
+
+
+def test_the_default_classes_are_sumos():
+    """nearest_road_positions takes its default classes unchecked (no sumolib import in a run):
+    they must be SUMO's."""
+    from sumolib.net.lane import SUMO_VEHICLE_CLASSES
+
+    from atnp_sumo.sumo.additional import CAR_CLASSES
+
+    assert set(CAR_CLASSES) <= SUMO_VEHICLE_CLASSES
 
 
 @pytest.fixture(scope="module")
