@@ -45,33 +45,41 @@ def _git(checkout: Path, *args: str) -> str | None:
 def git_state(package_dir: Path | None = None) -> tuple[str | None, bool | None]:
     """``(commit, dirty)`` of the checkout holding ``package_dir`` (this package by default);
     ``(None, None)`` outside a checkout whose tracked files include the package."""
+    state = _checkout(package_dir)
+    return (None, None) if state is None else state[1:]
+
+
+def _checkout(package_dir: Path | None) -> tuple[Path, str, bool | None] | None:
+    """``(top folder, commit, dirty)`` of the checkout holding ``package_dir``, or None."""
     package_dir = Path(package_dir or Path(__file__).resolve().parent)
     top = _git(package_dir, "rev-parse", "--show-toplevel")
     if top is None:
-        return None, None
+        return None
     top_dir = Path(top.strip())
     # the package must be part of that checkout (not a venv that happens to lie inside one)
     if _git(top_dir, "ls-files", "--error-unmatch", "--",
             str(package_dir / "__init__.py")) is None:
-        return None, None
+        return None
     commit = _git(top_dir, "rev-parse", "HEAD")
     if commit is None:
-        return None, None
+        return None
     status = _git(top_dir, "status", "--porcelain", "--", *RESULT_PATHS)
-    return commit.strip(), (None if status is None else bool(status.strip()))
+    return top_dir, commit.strip(), (None if status is None else bool(status.strip()))
 
 
 def code_digest(package_dir: Path | None = None) -> str | None:
     """A digest of the code as it is, not as committed: the commit, the changes of the
     ``RESULT_PATHS`` against it and the untracked files among them, so two runs from one dirty
     tree match and runs from two different dirty trees do not. None outside a checkout."""
-    package_dir = Path(package_dir or Path(__file__).resolve().parent)
-    commit, dirty = git_state(package_dir)
-    if commit is None:
+    return _digest(_checkout(package_dir))
+
+
+def _digest(state: tuple[Path, str, bool | None] | None) -> str | None:
+    if state is None:
         return None
+    top, commit, dirty = state
     digest = hashlib.sha256(commit.encode())
     if dirty:
-        top = Path((_git(package_dir, "rev-parse", "--show-toplevel") or "").strip())
         digest.update((_git(top, "diff", "HEAD", "--binary", "--", *RESULT_PATHS) or "").encode())
         others = _git(top, "ls-files", "--others", "--exclude-standard", "-z", "--",
                       *RESULT_PATHS) or ""
@@ -97,12 +105,15 @@ def package_versions() -> dict[str, str | None]:
 @functools.cache
 def provenance() -> dict:
     """The ``provenance`` block of a summary (computed once per process)."""
-    commit, dirty = git_state()
+    # one look at the checkout for the three fields (git runs are most of this block's cost:
+    # every run of a sweep is a process of its own)
+    state = _checkout(None)
+    commit, dirty = (None, None) if state is None else state[1:]
     return {
         "version": __version__,
         "commit": commit,
         "dirty": dirty,
-        "code_digest": code_digest(),
+        "code_digest": _digest(state),
         "python": platform.python_version(),
         "packages": package_versions(),
         "platform": f"{platform.platform()} ({platform.machine()})",
