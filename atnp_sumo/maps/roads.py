@@ -25,6 +25,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 from atnp_sumo.errors import InputError
 from atnp_sumo.maps.regions import Region
@@ -146,12 +149,6 @@ def _segment_on_land(is_land, x0, y0, x1, y1) -> np.ndarray:
 def lattice_roads(region: Region, settings: RoadSettings, is_land, crossings: list[Crossing]
                   ) -> RoadGraphSpec:
     """Generate the lattice + crossings road graph (see the module docstring)."""
-    # here, not at the top: every run imports this module (network_path), only a build
-    # generates the lattice
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
-
     s = settings.lattice_spacing_m
     n = int(np.floor(region.side_m / s)) + 1
     axis = np.arange(n) * s
