@@ -22,14 +22,11 @@ from pathlib import Path
 
 import numpy as np
 import shapely
-from scipy.sparse import coo_array
-from scipy.sparse.csgraph import connected_components
-from sumolib.net.lane import SUMO_VEHICLE_CLASSES, get_allowed
 
 from atnp_sumo.errors import InputError
 from atnp_sumo.files import atomic_open
 from atnp_sumo.output.xmlutil import attr, bad_ids, fmt, header
-from atnp_sumo.sumo.netcache import cached_arrays, pack_lines, unpack_lines
+from atnp_sumo.sumo.netcache import cached_arrays, pack_lines
 
 VERTIPORT_TYPE = "vertiport"
 ROAD_TYPE = "vertiport_road"
@@ -38,20 +35,30 @@ VERTIPORT_COLOR = "0,153,255"
 ROAD_COLOR = "255,153,0"
 VERTIPORT_LAYER = 110  # above the roads (0) and SUMO's default POI layer (4)
 ROAD_LAYER = 105
+#: the classes a taxi's road is for (:func:`nearest_road_positions`' default): SUMO classes, so
+#: a run asking for them needs no import of sumolib's list to check them (a test checks them)
+CAR_CLASSES = ("passenger", "taxi")
 
 
 class _Lanes:
     """The lanes of a network that a set of vehicle classes may use, one per edge.
 
     ``edge_ids``, ``lengths`` [m] and ``lines`` (shapely LineStrings of the lane centre lines)
-    are parallel arrays over the usable edges.
+    are parallel arrays over the usable edges. They are made from the centre lines packed as
+    :func:`~atnp_sumo.sumo.netcache.pack_lines` packs them (``counts`` points each, ``points``
+    one after the other).
     """
 
-    def __init__(self, edge_ids: list[str], lengths: list[float], shapes: list[np.ndarray]):
+    def __init__(self, edge_ids, lengths, counts, points):
         self.edge_ids = np.array(edge_ids, dtype=str)
         self.lengths = np.array(lengths, dtype=float)
-        # Lane shapes have different numbers of points (bridges bend): build them one by one.
-        self.lines = np.array([shapely.LineString(s) for s in shapes], dtype=object)
+        counts = np.asarray(counts, dtype=np.int64)
+        # All in one call into GEOS: building the ~18,000 lines of NYC one by one took a
+        # quarter of a second of every run. Same coordinates, so the same geometries.
+        owner = np.repeat(np.arange(len(counts)), counts)
+        self.lines = (shapely.linestrings(np.asarray(points, dtype=float).reshape(-1, 2),
+                                          indices=owner)
+                      if len(counts) else np.empty(0, dtype=object))
 
 
 def _parse_shape(text: str) -> np.ndarray:
@@ -72,7 +79,7 @@ def _usable_lanes(net_path: Path, vclasses: tuple[str, ...], strongly_connected:
     kind = "lanes" if strongly_connected else "lanes-all"
     data = cached_arrays(net_path, kind, f"{','.join(sorted(vclasses))}|{strongly_connected}",
                          build)
-    return _Lanes(list(data["edge_ids"]), list(data["lengths"]), unpack_lines(data))
+    return _Lanes(data["edge_ids"], data["lengths"], data["counts"], data["points"])
 
 
 def _parse_usable_lanes(net_path: Path, vclasses: tuple[str, ...], strongly_connected: bool
@@ -82,6 +89,11 @@ def _parse_usable_lanes(net_path: Path, vclasses: tuple[str, ...], strongly_conn
     With ``strongly_connected``, only the edges of the largest strongly connected piece of the
     network those lanes form: from any of them a vehicle can reach any other and come back.
     """
+    # here, not at the top: a run reads the lanes from their cache (:func:`_usable_lanes`)
+    from scipy.sparse import coo_array
+    from scipy.sparse.csgraph import connected_components
+    from sumolib.net.lane import get_allowed
+
     opener = gzip.open if net_path.name.endswith(".gz") else open
     edge_ids, lengths, shapes = [], [], []
     conn_from, conn_to = [], []
@@ -117,7 +129,8 @@ def _parse_usable_lanes(net_path: Path, vclasses: tuple[str, ...], strongly_conn
                     conn_to.append(b)
             if element is not root:
                 root.clear()  # the elements seen so far hang from the root: drop them
-    lanes = _Lanes(edge_ids, lengths, shapes)
+    packed = pack_lines(shapes)
+    lanes = _Lanes(edge_ids, lengths, packed["counts"], packed["points"])
     if strongly_connected and len(edge_ids) > 1:
         index = {e: i for i, e in enumerate(edge_ids)}
         pairs = [(index[a], index[b]) for a, b in zip(conn_from, conn_to, strict=True)
@@ -135,7 +148,7 @@ def _parse_usable_lanes(net_path: Path, vclasses: tuple[str, ...], strongly_conn
 
 
 def nearest_road_positions(net_path: str | Path, x, y, *,
-                           vclass: str | Sequence[str] = ("passenger", "taxi"),
+                           vclass: str | Sequence[str] = CAR_CLASSES,
                            max_radius_m: float = 2000.0, margin_m: float = 1.0,
                            strongly_connected: bool = True, keep_edge=None):
     """For each point, the nearest road a car may use, and where on it the point is.
@@ -166,7 +179,7 @@ def nearest_road_positions(net_path: str | Path, x, y, *,
     if not (max_radius_m > 0 and margin_m >= 0):
         raise ValueError("max_radius_m must be > 0 and margin_m >= 0")
     vclasses = (vclass,) if isinstance(vclass, str) else tuple(vclass)
-    unknown = sorted(set(vclasses) - SUMO_VEHICLE_CLASSES)
+    unknown = sorted(_unknown_vclasses(vclasses))
     if unknown or not vclasses:
         raise ValueError(f"not SUMO vehicle classes: {unknown or vclasses}")
 
@@ -199,6 +212,14 @@ def nearest_road_positions(net_path: str | Path, x, y, *,
     positions[point_i] = np.clip(pos, low, high)
     distances[point_i] = dist
     return edge_ids, positions, distances
+
+
+def _unknown_vclasses(vclasses: tuple[str, ...]) -> set[str]:
+    if set(vclasses) <= set(CAR_CLASSES):
+        return set()
+    from sumolib.net.lane import SUMO_VEHICLE_CLASSES
+
+    return set(vclasses) - SUMO_VEHICLE_CLASSES
 
 
 def write_vertiports_additional(path: str | Path, ids, x, y, lon, lat, arrival_rate_per_h,
