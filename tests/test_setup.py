@@ -1,5 +1,6 @@
 """The set-up promises: README commands, CI, and a core that needs no SUMO."""
 
+import os
 import re
 import subprocess
 import sys
@@ -48,6 +49,9 @@ builtins.__import__ = guarded
 import atnp_sumo, atnp_sumo.air.sim, atnp_sumo.runs.airrun, atnp_sumo.air.metrics
 import atnp_sumo.control.registry, atnp_sumo.maps.vertiport_map, atnp_sumo.config
 import atnp_sumo.output.tripinfo, atnp_sumo.sumo, atnp_sumo.runs.pipeline, atnp_sumo.api
+import importlib, pkgutil, atnp_sumo.control  # every controller (the registry loads them lazily)
+for module in pkgutil.iter_modules(atnp_sumo.control.__path__, "atnp_sumo.control."):
+    importlib.import_module(module.name)
 from atnp_sumo import load_scenario, run
 result = run(load_scenario("scenarios/nyc"), overrides={"air.agents": 2, "demand.passengers": 4,
              "control.trajectory": "greedy", "control.flight_level": "single"}, sumo=False)
@@ -59,3 +63,21 @@ print('ok')
                           cwd=PROJECT)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "ok"
+
+
+def test_a_greedy_air_run_does_not_load_what_it_does_not_use():
+    # The run's fixed cost (issue #25): an air-only greedy run never needs scipy.optimize (the
+    # Hungarian solver of first-dispatch and Murty) nor sumolib (network parsing).
+    code = """
+import sys
+from atnp_sumo import load_scenario, run
+result = run(load_scenario("scenarios/nyc"), overrides={"air.agents": 2, "demand.passengers": 4,
+             "control.assignment": "greedy", "control.trajectory": "greedy",
+             "control.flight_level": "single"}, sumo=False)
+assert result.summary["air"]["passengers_delivered"] == 4
+print(sorted(m for m in ("scipy.optimize", "sumolib") if m in sys.modules))
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=PROJECT, env={**os.environ, "PYTHONPATH": str(PROJECT)})
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().splitlines()[-1] == "[]"

@@ -59,6 +59,8 @@ class _Lanes:
         self.lines = (shapely.linestrings(np.asarray(points, dtype=float).reshape(-1, 2),
                                           indices=owner)
                       if len(counts) else np.empty(0, dtype=object))
+        if len(self.lines) != len(self.edge_ids):  # a lane of no points (refused when parsed)
+            raise ValueError("usable lanes: one centre line per edge expected")
 
 
 def _parse_shape(text: str) -> np.ndarray:
@@ -116,7 +118,12 @@ def _parse_usable_lanes(net_path: Path, vclasses: tuple[str, ...], strongly_conn
                     chosen = True
                     edge_ids.append(in_edge)
                     lengths.append(float(element.get("length")))
-                    shapes.append(_parse_shape(element.get("shape")))
+                    shape = _parse_shape(element.get("shape") or "")
+                    if len(shape) < 2:  # netconvert never writes one; a hand-edited file may
+                        raise InputError(f"{net_path}: lane {element.get('id')!r}: shape = "
+                                         f"{element.get('shape')!r}: a lane needs at least "
+                                         "two points")
+                    shapes.append(shape)
                 continue
             if tag == "lane":
                 continue

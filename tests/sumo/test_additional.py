@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gzip
 import json
 import subprocess
 import sys
@@ -122,6 +123,22 @@ def test_nearest_road_positions_check_inputs(lattice, tmp_path):
         nearest_road_positions(lattice.net_path, [np.nan], [0.0])
     with pytest.raises(InputError, match="no such network"):
         nearest_road_positions(tmp_path / "none.net.xml", [0.0], [0.0])
+
+
+def test_a_lane_without_a_shape_is_named_in_one_line(lattice, tmp_path):
+    # netconvert never writes one, but a hand-edited network may: the lane is named, no
+    # traceback, nothing cached
+    raw = lattice.net_path.read_bytes()
+    text = (gzip.decompress(raw) if lattice.net_path.name.endswith(".gz") else raw).decode()
+    lane = ET.fromstring(text).find(".//edge[@id][lane]/lane").get("id")
+    start = text.index(f'id="{lane}"')
+    shape_at = text.index('shape="', start)
+    end = text.index('"', shape_at + len('shape="'))
+    broken = tmp_path / "broken.net.xml"
+    broken.write_text(text[:shape_at] + 'shape="1.0,2.0' + text[end:])
+    with pytest.raises(InputError, match=f"lane '{lane}'.*at least two points"):
+        nearest_road_positions(broken, [0.0], [0.0])
+    assert not list(tmp_path.glob("*lanes*"))
 
 
 def test_the_default_classes_are_sumos():
