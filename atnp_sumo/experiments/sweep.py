@@ -1,7 +1,8 @@
 """Parameter sweeps: many runs of one scenario, on this machine's cores or on a Dask cluster.
 
     python -m atnp_sumo.sweep experiments/NAME.toml [--workers N] [--scheduler ADDRESS]
-        [--dask-local N] [--output-dir DIR] [--seeds N] [--run-timeout S] [--list]
+        [--dask-local N] [--output-dir DIR] [--seeds N] [--run-timeout S]
+        [--launcher fork|process] [--list]
 
 A sweep file names a base scenario and the axes to cross (see ``experiments/paper-nyc.toml``)::
 
@@ -21,7 +22,10 @@ the controller registry before the first one starts. Each run is its own
 ``python -m atnp_sumo.run`` process (libsumo holds one simulation per process) writing
 ``DIR/<run-id>/``; its output goes to ``DIR/logs/<run-id>.log``. Locally ``--workers`` runs go at
 once; ``--scheduler ADDRESS`` sends the same runs to a Dask distributed cluster (workers need
-atnp_sumo installed and the same file system), ``--dask-local N`` starts a local one.
+atnp_sumo installed and the same file system), ``--dask-local N`` starts a local one. A local run
+is forked from a server that has loaded what a run loads (``--launcher fork``, the default on
+POSIX: no interpreter start and imports per run) or started afresh (``--launcher process``); the
+results are the same bytes either way.
 
 Nothing is lost: ``DIR/results.csv`` (one row per run: status, error, wall time, every swept key,
 every summary.json metric) is rewritten atomically after every run; a rerun skips runs whose
@@ -53,6 +57,7 @@ from atnp_sumo.experiments.sweep_file import (
     load_sweep,
     safe_run_id,
 )
+from atnp_sumo.experiments.sweep_launch import LAUNCHERS, default_launcher
 from atnp_sumo.experiments.sweep_results import (
     FIXED_COLUMNS,
     results_csv_text,
@@ -84,6 +89,10 @@ def get_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, metavar="N", help="seeds 1..N instead of the file's")
     p.add_argument("--run-timeout", type=float, metavar="S",
                    help="stop a run after S seconds of wall time and record it as failed")
+    p.add_argument("--launcher", choices=LAUNCHERS, default=default_launcher(),
+                   help="how a local run starts: 'fork' (from a server that has loaded what a "
+                        "run loads: no interpreter start per run) or 'process' (a fresh python "
+                        "-m atnp_sumo.run); default %(default)s. Results are the same bytes")
     p.add_argument("--list", action="store_true", help="print the run ids and settings, run none")
     p.add_argument("--quiet", action="store_true", help="no line per finished run")
     return p
@@ -118,7 +127,7 @@ def main(argv=None) -> int:
         started = time.perf_counter()
         rows = run_sweep(sweep, directory, workers=args.workers, scheduler=args.scheduler,
                          dask_local=args.dask_local, timeout_s=args.run_timeout,
-                         quiet=args.quiet)
+                         quiet=args.quiet, launcher=args.launcher)
     except InputError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

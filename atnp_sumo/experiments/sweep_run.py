@@ -107,10 +107,12 @@ def summary_status(out_dir: Path, expected: dict[str, Any] | None = None,
 
 def execute_run(scenario_dir: str, out_dir: str, log_path: str, settings: dict[str, Any],
                 timeout_s: float | None = None, stop_event: str | None = None,
-                should_stop=None) -> dict:
+                should_stop=None, launcher: str = "process") -> dict:
     """Run one ``python -m atnp_sumo.run`` process to the end; returns the results row.
 
-    Runs on this machine or on a Dask worker (then with the worker's interpreter). Every
+    Runs on this machine or on a Dask worker (then with the worker's interpreter). ``launcher``
+    "process" starts the command; "fork" forks it from the sweep's preloaded server
+    (:mod:`atnp_sumo.experiments.sweep_launch`: the same run, without an interpreter's start). Every
     second it asks ``should_stop()`` (locally) or the Dask event named ``stop_event`` whether
     the sweep was stopped, and then stops the run (SIGTERM: it ends on a whole step and writes
     an interrupted summary). A finished run's files stay in ``out_dir``; a failure is returned
@@ -132,23 +134,30 @@ def execute_run(scenario_dir: str, out_dir: str, log_path: str, settings: dict[s
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         filter(None, [project, os.environ.get("PYTHONPATH")]))}
     started = time.perf_counter()
-    with open(log, "w", encoding="utf-8") as log_file:
-        # A session of its own: a Ctrl-C at the terminal reaches the sweep, which stops the run
-        # (once). PARENT_ENV makes the run die with this process, so no orphan keeps writing.
-        env[PARENT_ENV] = str(os.getpid())
-        proc = subprocess.Popen(run_command(Path(scenario_dir), out, settings), stdout=log_file,
-                                stderr=subprocess.STDOUT, env=env, start_new_session=True)
-        code, error, stopped = None, None, False
-        while code is None:
-            try:
-                code = proc.wait(timeout=1.0)
-            except subprocess.TimeoutExpired:
-                timed_out = timeout_s is not None and time.perf_counter() - started > timeout_s
-                stopped = stopped or should_stop()
-                if timed_out or stopped:
-                    code = _stop(proc)
-                    if timed_out and not stopped:
-                        error = f"timed out after {timeout_s:g} s"
+    command = run_command(Path(scenario_dir), out, settings)
+    # A session of its own: a Ctrl-C at the terminal reaches the sweep, which stops the run
+    # (once). PARENT_ENV makes the run die with this process, so no orphan keeps writing.
+    env[PARENT_ENV] = str(os.getpid())
+    code, error, stopped = None, None, False
+    if launcher == "fork":
+        from atnp_sumo.experiments.sweep_launch import start_forked
+
+        open(log, "w").close()  # a log that cannot be written: the same error as below
+        proc = _Forked(start_forked(command[3:], str(log), env))
+    else:
+        with open(log, "w", encoding="utf-8") as log_file:
+            proc = subprocess.Popen(command, stdout=log_file, stderr=subprocess.STDOUT, env=env,
+                                    start_new_session=True)
+    while code is None:
+        try:
+            code = proc.wait(timeout=1.0)
+        except subprocess.TimeoutExpired:
+            timed_out = timeout_s is not None and time.perf_counter() - started > timeout_s
+            stopped = stopped or should_stop()
+            if timed_out or stopped:
+                code = _stop(proc)
+                if timed_out and not stopped:
+                    error = f"timed out after {timeout_s:g} s"
     status, summary = summary_status(out)
     # the run's own wall time when it wrote one (as for runs found done on a resume)
     wall = (summary or {}).get("wall_time_s") or time.perf_counter() - started
@@ -170,7 +179,47 @@ def execute_run(scenario_dir: str, out_dir: str, log_path: str, settings: dict[s
     return {"status": status, "error": error, "wall_time_s": wall, "summary": summary}
 
 
-def _stop(proc: subprocess.Popen) -> int:
+class _Forked:
+    """A forked run (a :class:`multiprocessing.Process`) seen as the :class:`subprocess.Popen`
+    the loop above waits on and :func:`_stop` stops: ``wait`` returns its exit code (minus the
+    signal that killed it) or raises :class:`subprocess.TimeoutExpired`."""
+
+    def __init__(self, process):
+        self.process = process
+
+    def wait(self, timeout: float | None = None) -> int:
+        self.process.join(timeout)
+        code = self.process.exitcode
+        if code is None:
+            raise subprocess.TimeoutExpired("atnp_sumo.run", timeout)
+        self.process.close()  # its pipe to the server, now: a sweep starts hundreds
+        self.process = _Ended(code)
+        return code
+
+    def terminate(self) -> None:
+        self.process.terminate()
+
+    def kill(self) -> None:
+        self.process.kill()
+
+
+class _Ended:
+    """A forked run that ended (its Process closed): its exit code, and nothing to signal."""
+
+    def __init__(self, exitcode: int):
+        self.exitcode = exitcode
+
+    def join(self, timeout=None) -> None:
+        return None
+
+    def terminate(self) -> None:
+        return None
+
+    kill = terminate
+    close = terminate
+
+
+def _stop(proc) -> int:
     """SIGTERM (the run ends on a whole step and writes its files), SIGKILL after a minute."""
     proc.terminate()
     try:

@@ -97,14 +97,26 @@ def _folder_lock(directory: Path):
 
 def run_sweep(sweep: Sweep, directory: Path, *, workers: int = 1, scheduler: str | None = None,
               dask_local: int | None = None, timeout_s: float | None = None,
-              quiet: bool = False) -> dict[str, dict]:
-    """Run every run of ``sweep`` not already complete in ``directory``; returns the rows."""
+              quiet: bool = False, launcher: str | None = None) -> dict[str, dict]:
+    """Run every run of ``sweep`` not already complete in ``directory``; returns the rows.
+    ``launcher``: how local runs start, "fork" or "process" (default: "fork" where Python has
+    a fork server; :mod:`atnp_sumo.experiments.sweep_launch`). A Dask run is always a process."""
+    from atnp_sumo.experiments.sweep_launch import LAUNCHERS, default_launcher, fork_available
+
+    launcher = launcher or default_launcher()
+    if launcher not in LAUNCHERS:
+        raise InputError(f"unknown launcher (expected one of {', '.join(LAUNCHERS)})",
+                         key="--launcher", value=launcher)
+    if launcher == "fork" and not fork_available():
+        raise InputError("this platform has no fork server: use --launcher process",
+                         key="--launcher", value=launcher)
     directory.mkdir(parents=True, exist_ok=True)
     with _folder_lock(directory):
-        return _run_sweep(sweep, directory, workers, scheduler, dask_local, timeout_s, quiet)
+        return _run_sweep(sweep, directory, workers, scheduler, dask_local, timeout_s, quiet,
+                          launcher)
 
 
-def _run_sweep(sweep, directory, workers, scheduler, dask_local, timeout_s, quiet):
+def _run_sweep(sweep, directory, workers, scheduler, dask_local, timeout_s, quiet, launcher):
     from atnp_sumo.files import atomic_write_text
 
     atomic_write_text(directory / SWEEP_COPY, sweep_copy_text(sweep, directory))
@@ -156,7 +168,7 @@ def _run_sweep(sweep, directory, workers, scheduler, dask_local, timeout_s, quie
         if scheduler is not None or dask_local is not None:
             _run_on_dask(todo, arguments, record, stop, scheduler, dask_local, directory)
         else:
-            _run_locally(todo, arguments, record, stop, max(1, workers))
+            _run_locally(todo, arguments, record, stop, max(1, workers), launcher)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
@@ -169,17 +181,27 @@ def _run_sweep(sweep, directory, workers, scheduler, dask_local, timeout_s, quie
     return rows
 
 
-def _run_locally(todo, arguments, record, stop, workers: int) -> None:
+def _run_locally(todo, arguments, record, stop, workers: int, launcher: str) -> None:
     """A pool of ``workers`` slots, each running one run process at a time."""
+    from atnp_sumo.experiments.sweep_launch import stop_fork_server
+
     pending = list(todo)
     should_stop = lambda: stop.requested  # noqa: E731
+    try:
+        _run_pool(pending, arguments, record, stop, workers, launcher, should_stop)
+    finally:
+        if launcher == "fork":
+            stop_fork_server()  # its runs have ended: it goes with the sweep
+
+
+def _run_pool(pending, arguments, record, stop, workers, launcher, should_stop) -> None:
     with ThreadPoolExecutor(max_workers=workers) as pool:
         running = {}
         while (pending and not stop.requested) or running:
             while pending and len(running) < workers and not stop.requested:
                 spec = pending.pop(0)
-                running[pool.submit(execute_run, *arguments(spec),
-                                    should_stop=should_stop)] = spec
+                running[pool.submit(execute_run, *arguments(spec), should_stop=should_stop,
+                                    launcher=launcher)] = spec
             finished, _ = wait(list(running), timeout=0.5, return_when=FIRST_COMPLETED)
             for future in finished:
                 spec = running.pop(future)

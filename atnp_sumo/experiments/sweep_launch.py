@@ -1,0 +1,116 @@
+"""How a sweep starts a local run: a fresh ``python -m atnp_sumo.run`` process (``process``) or
+a fork of a preloaded server (``fork``, the default where Python has a fork server).
+
+A fresh interpreter spends seconds of CPU before the run's first step (the imports of numpy,
+scipy, numba, pyproj, shapely; numba's kernels loaded from its cache): more, over the paper's
+short runs, than their simulations. The fork launcher pays that once per sweep. Its server (the
+standard library's ``forkserver``) imports :mod:`atnp_sumo.experiments.run_preload` and forks
+each run from that state; the child makes itself what the command would have been
+(:func:`_child`) and runs ``atnp_sumo.run`` as ``__main__`` with runpy, so the run's signal
+handling, exit codes and files are the command's.
+
+Lifetimes. The server exits when the sweep's end of its "alive" pipe closes: when the sweep
+stops it (:func:`stop_fork_server`) or dies, SIGKILL included. Each child closes its copies of
+the server's pipes (else it would keep the server alive) and names the server as its parent
+(``ATNP_SUMO_PARENT_PID``: Linux sends it SIGTERM when the server goes), so a run dies with the
+sweep as a ``process`` run does. The Dask path always starts processes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import threading
+
+from atnp_sumo.lifetime import PARENT_ENV
+
+LAUNCHERS = ("fork", "process")
+PRELOAD = "atnp_sumo.experiments.run_preload"
+
+_lock = threading.Lock()
+
+
+def fork_available() -> bool:
+    """Whether this platform has Python's fork server (POSIX)."""
+    import multiprocessing
+
+    return "forkserver" in multiprocessing.get_all_start_methods()
+
+
+def default_launcher() -> str:
+    return "fork" if fork_available() else "process"
+
+
+def _context():
+    import multiprocessing
+
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload([PRELOAD])
+    return context
+
+
+def start_forked(argv: list[str], log_path: str, env: dict[str, str]):
+    """Start ``python -m atnp_sumo.run *argv`` as a fork of the preloaded server, its output
+    (stdout and stderr) into ``log_path`` and its environment ``env``; returns the
+    :class:`multiprocessing.Process` (its ``exitcode``: the run's, or minus a signal)."""
+    with _lock:  # one server started, however many workers ask at once
+        process = _context().Process(target=_child, args=(argv, log_path, env, os.getcwd()),
+                                     name="atnp_sumo.run", daemon=False)
+        process.start()
+    return process
+
+
+def stop_fork_server() -> None:
+    """Stop the fork server and the resource tracker it started, if they run (end of a sweep):
+    no helper process outlives the sweep, even inside a program that goes on."""
+    from multiprocessing import forkserver, resource_tracker
+
+    with _lock:
+        with contextlib.suppress(OSError, ChildProcessError):
+            forkserver._forkserver._stop()
+        with contextlib.suppress(OSError, ChildProcessError):
+            resource_tracker._resource_tracker._stop()
+
+
+def _child(argv: list[str], log_path: str, env: dict[str, str], cwd: str) -> None:
+    """In the forked child: become what ``subprocess.Popen([python, "-m", "atnp_sumo.run",
+    *argv], stdout=log, stderr=STDOUT, env=env, start_new_session=True)`` would have started,
+    then run the command."""
+    import io
+    import runpy
+    from multiprocessing import forkserver, resource_tracker
+
+    # the server's pipes: a copy held here would keep the server (and the tracker) alive
+    for fd in (forkserver._forkserver._forkserver_alive_fd, resource_tracker._resource_tracker._fd):
+        if fd is not None:
+            with contextlib.suppress(OSError):
+                os.close(fd)
+    forkserver._forkserver._forkserver_alive_fd = None
+    resource_tracker._resource_tracker._fd = None
+    os.setsid()  # a session of its own: a Ctrl-C at the terminal reaches the sweep alone
+    null = os.open(os.devnull, os.O_RDONLY)
+    log = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+    os.dup2(null, 0)
+    os.dup2(log, 1)
+    os.dup2(log, 2)
+    os.close(null)
+    os.close(log)
+    # as a fresh interpreter writing to a file: stdout block-buffered, stderr line-buffered
+    # (multiprocessing flushes both when the target returns or exits)
+    encoding = getattr(sys.stdout, "encoding", None) or "utf-8"
+    errors = getattr(sys.stdout, "errors", None) or "strict"
+    sys.stdout = io.TextIOWrapper(io.BufferedWriter(io.FileIO(1, "w", closefd=False)),
+                                  encoding=encoding, errors=errors)
+    sys.stderr = io.TextIOWrapper(io.BufferedWriter(io.FileIO(2, "w", closefd=False)),
+                                  encoding=encoding, errors="backslashreplace",
+                                  line_buffering=True)
+    os.chdir(cwd)
+    os.environ.clear()
+    os.environ.update(env)
+    # the run's parent is the server, not the sweep: it dies with the server, which dies
+    # with the sweep
+    os.environ[PARENT_ENV] = str(os.getppid())
+    sys.argv = [sys.executable, *argv]  # runpy puts the module's path first, as -m does
+    runpy.run_module("atnp_sumo.run", run_name="__main__", alter_sys=True)
+
