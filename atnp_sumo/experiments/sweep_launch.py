@@ -77,6 +77,7 @@ def _child(argv: list[str], log_path: str, env: dict[str, str], cwd: str) -> Non
     """In the forked child: become what ``subprocess.Popen([python, "-m", "atnp_sumo.run",
     *argv], stdout=log, stderr=STDOUT, env=env, start_new_session=True)`` would have started,
     then run the command."""
+    import atexit
     import io
     import runpy
     from multiprocessing import forkserver, resource_tracker
@@ -112,5 +113,10 @@ def _child(argv: list[str], log_path: str, env: dict[str, str], cwd: str) -> Non
     # with the sweep
     os.environ[PARENT_ENV] = str(os.getppid())
     sys.argv = [sys.executable, *argv]  # runpy puts the module's path first, as -m does
-    runpy.run_module("atnp_sumo.run", run_name="__main__", alter_sys=True)
+    try:
+        runpy.run_module("atnp_sumo.run", run_name="__main__", alter_sys=True)
+    finally:
+        # what the interpreter's exit would run (multiprocessing ends the child with _exit):
+        # the libraries' exit handlers (temporary folders, SUMO's connections, ...)
+        atexit._run_exitfuncs()
 
