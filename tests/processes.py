@@ -38,6 +38,27 @@ def descendants_running(pid: int, *fragments: str) -> list[psutil.Process]:
             if (line := _command_line(p)) and all(f in line for f in fragments)]
 
 
+def runs_below(pid: int, marker: str) -> list[psutil.Process]:
+    """The runs below ``pid`` (a sweep) whose command line holds ``marker``: ``python -m
+    atnp_sumo.run`` processes, or runs forked by the sweep's fork launcher (named
+    ``atnp_sumo.run``; their command line is the fork server's, their stdout the run's log,
+    ``logs/<run-id>.log``)."""
+    found = []
+    for process in descendants(pid):
+        line = _command_line(process)
+        if "atnp_sumo.run" in line and marker in line:
+            found.append(process)
+            continue
+        try:
+            forked = process.name() == "atnp_sumo.run"
+            log = os.readlink(f"/proc/{process.pid}/fd/1") if forked else ""
+        except (OSError, psutil.Error):
+            continue
+        if forked and marker in Path(log).name:
+            found.append(process)
+    return found
+
+
 def xvfb_prefix() -> list[str]:
     """``xvfb-run`` with a virtual screen, searching for a free display from a number of this
     process's own (xvfb-run -a alone starts every search at 99: two at once may pick one)."""

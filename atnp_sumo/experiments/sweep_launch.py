@@ -28,7 +28,20 @@ from atnp_sumo.lifetime import PARENT_ENV
 LAUNCHERS = ("fork", "process")
 PRELOAD = "atnp_sumo.experiments.run_preload"
 
+#: a forked run's process name (``pgrep atnp_sumo.run``, ``ps -o comm``): its command line is
+#: the server's, ``python -c from multiprocessing.forkserver import main ...``
+RUN_NAME = "atnp_sumo.run"
+PR_SET_NAME = 15
+
 _lock = threading.Lock()
+
+
+def _name_process(name: str) -> None:
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_NAME, name.encode()[:15], 0, 0, 0)
 
 
 def fork_available() -> bool:
@@ -89,6 +102,7 @@ def _child(argv: list[str], log_path: str, env: dict[str, str], cwd: str) -> Non
                 os.close(fd)
     forkserver._forkserver._forkserver_alive_fd = None
     resource_tracker._resource_tracker._fd = None
+    _name_process(RUN_NAME)
     os.setsid()  # a session of its own: a Ctrl-C at the terminal reaches the sweep alone
     null = os.open(os.devnull, os.O_RDONLY)
     log = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)

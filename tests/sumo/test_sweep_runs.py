@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 import psutil
-from processes import descendants_running
+from processes import runs_below
 
 from atnp_sumo.experiments.sweep import load_sweep
 
@@ -57,7 +57,7 @@ def run_pids(sweep: subprocess.Popen, marker: str) -> list[int]:
     """The ``python -m atnp_sumo.run`` processes this sweep started (its descendants: through
     the local pool or Dask's nanny and worker) whose command line holds ``marker``; never a
     process of another test or another job on the host."""
-    return [p.pid for p in descendants_running(sweep.pid, "atnp_sumo.run", marker)]
+    return [p.pid for p in runs_below(sweep.pid, marker)]
 
 
 def wait_for(condition, timeout: float = 120.0) -> None:
