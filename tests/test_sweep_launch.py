@@ -164,3 +164,15 @@ def test_a_sweep_stopped_with_sigterm_leaves_no_process_behind(tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_a_python_without_the_fork_servers_internals_runs_processes(monkeypatch):
+    # The child and the clean-up use CPython 3.11's forkserver internals; where they are not
+    # there, the sweep's default falls back to fresh processes instead of failing mid-sweep.
+    from multiprocessing import forkserver
+
+    from atnp_sumo.experiments.sweep_launch import default_launcher
+
+    monkeypatch.delattr(forkserver._forkserver, "_forkserver_alive_fd")
+    assert not fork_available()
+    assert default_launcher() == "process"

@@ -45,10 +45,16 @@ def _name_process(name: str) -> None:
 
 
 def fork_available() -> bool:
-    """Whether this platform has Python's fork server (POSIX)."""
+    """Whether this platform has Python's fork server (POSIX), with the internals the child
+    and :func:`stop_fork_server` use (CPython 3.11's; another Python falls back to processes)."""
     import multiprocessing
+    from multiprocessing import forkserver, resource_tracker
 
-    return "forkserver" in multiprocessing.get_all_start_methods()
+    server = getattr(forkserver, "_forkserver", None)
+    tracker = getattr(resource_tracker, "_resource_tracker", None)
+    return ("forkserver" in multiprocessing.get_all_start_methods()
+            and all(hasattr(server, name) for name in ("_forkserver_alive_fd", "_stop"))
+            and all(hasattr(tracker, name) for name in ("_fd", "_stop")))
 
 
 def default_launcher() -> str:
