@@ -173,6 +173,24 @@ def test_a_python_without_the_fork_servers_internals_runs_processes(monkeypatch)
 
     from atnp_sumo.experiments.sweep_launch import default_launcher
 
+    assert default_launcher() == "process"  # fork is opt-in (its limits: docs/experiments.md)
     monkeypatch.delattr(forkserver._forkserver, "_forkserver_alive_fd")
     assert not fork_available()
-    assert default_launcher() == "process"
+
+
+def test_only_the_thread_that_started_a_forked_run_polls_it(tmp_path):
+    # A forkserver child's exit code is read once from a pipe: were the run left in
+    # multiprocessing's child list, the next start() in another worker thread would read it
+    # there and leave this thread's wait an EOF (exit code 255, a finished run "failed").
+    from multiprocessing import process as registry
+
+    from atnp_sumo.experiments.sweep_launch import start_forked
+
+    try:
+        run = start_forked(["--help"], str(tmp_path / "help.log"), dict(os.environ))
+        assert run not in registry._children
+        run.join(120)
+        assert run.exitcode == 0
+        assert "usage" in (tmp_path / "help.log").read_text()
+    finally:
+        stop_fork_server()

@@ -36,18 +36,19 @@ KERNELS = (
 
 
 def preload() -> list[str]:
-    """Import :data:`MODULES` and warm :data:`KERNELS` up; returns the names that failed (a
-    module this installation lacks: the run that needs it reports that itself)."""
+    """Import :data:`MODULES` and warm :data:`KERNELS` up; returns the names that failed (any
+    error: the server must live, and the run that needs the module reports the error itself,
+    in its own log)."""
     missing = []
     for name in MODULES:
         try:
             importlib.import_module(name)
-        except ImportError:
+        except Exception:  # noqa: BLE001 - the run that needs it reports the error itself
             missing.append(name)
     for name in KERNELS:
         try:
             importlib.import_module(name).warm_up()
-        except ImportError:
+        except Exception:  # noqa: BLE001 - a broken cache or kernel: the run reports it
             missing.append(name)
     return missing
 

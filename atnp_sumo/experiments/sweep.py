@@ -23,9 +23,9 @@ the controller registry before the first one starts. Each run is its own
 ``DIR/<run-id>/``; its output goes to ``DIR/logs/<run-id>.log``. Locally ``--workers`` runs go at
 once; ``--scheduler ADDRESS`` sends the same runs to a Dask distributed cluster (workers need
 atnp_sumo installed and the same file system), ``--dask-local N`` starts a local one. A local run
-is forked from a server that has loaded what a run loads (``--launcher fork``, the default on
-POSIX: no interpreter start and imports per run) or started afresh (``--launcher process``); the
-results are the same bytes either way.
+is started afresh (``--launcher process``, the default) or, opt-in, forked from a server that has
+loaded what a run loads (``--launcher fork``: no interpreter start and imports per run, the same
+result bytes; its limits are in docs/experiments.md).
 
 Nothing is lost: ``DIR/results.csv`` (one row per run: status, error, wall time, every swept key,
 every summary.json metric) is rewritten atomically after every run; a rerun skips runs whose

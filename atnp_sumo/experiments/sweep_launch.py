@@ -58,7 +58,10 @@ def fork_available() -> bool:
 
 
 def default_launcher() -> str:
-    return "fork" if fork_available() else "process"
+    """``process``: ``fork`` is opt-in until the limits in docs/experiments.md are lifted (a
+    signal to the sweep's whole process group reaches the server; a program calling the API
+    without a ``__main__`` guard re-runs itself; a commit landing mid-sweep mixes code)."""
+    return "process"
 
 
 def _context():
@@ -77,6 +80,12 @@ def start_forked(argv: list[str], log_path: str, env: dict[str, str]):
         process = _context().Process(target=_child, args=(argv, log_path, env, os.getcwd()),
                                      name="atnp_sumo.run", daemon=False)
         process.start()
+        # Only the worker thread that started it may poll it: a forkserver child's exit code
+        # is read once from a pipe, and the next start()'s clean-up of multiprocessing's child
+        # list would otherwise read it in another thread and leave this one EOF (code 255).
+        from multiprocessing import process as registry
+
+        registry._children.discard(process)
     return process
 
 
