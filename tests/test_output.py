@@ -245,7 +245,11 @@ def test_context_manager_closes_on_error(tmp_path):
 
 # The child keeps writing until it is killed; it says "ready" once `ready` elements are on disk.
 _CHILD = r"""
-import sys
+import signal, sys
+# the signals' default actions, whatever this test run was started with (a shell's background
+# job inherits SIGINT ignored, and the kill under test would then never land)
+signal.signal(signal.SIGINT, signal.default_int_handler)
+signal.signal(signal.SIGTERM, signal.SIG_DFL)
 from atnp_sumo.output import FcdWriter, TripinfoWriter
 kind, path, flush_every, ready, limit = sys.argv[1], sys.argv[2], *map(int, sys.argv[3:6])
 if kind == "trips":
@@ -286,9 +290,12 @@ def run_child_until_ready(kind, path, *, flush_every=1, ready=100, limit=-1):
 def test_killed_writer_leaves_a_valid_file(tmp_path, schemas, kind, signum):
     path = tmp_path / f"{kind}.xml"
     child = run_child_until_ready(kind, path)
-    time.sleep(0.02)  # let it write on: the signal lands mid-run, at no chosen point
-    os.kill(child.pid, signum)
-    child.wait(timeout=30)
+    try:
+        time.sleep(0.02)  # let it write on: the signal lands mid-run, at no chosen point
+        os.kill(child.pid, signum)
+        child.wait(timeout=30)
+    finally:
+        child.kill()  # never left writing forever behind a failed test
     root = ET.parse(path).getroot()  # well-formed
     if kind == "trips":
         ids = [e.get("id") for e in root]
@@ -307,8 +314,11 @@ def test_kill_loses_only_the_unflushed_elements(tmp_path):
     path = tmp_path / "trips.xml"
     # 120 elements written, flushed every 50: 100 on disk, 20 buffered when the kill comes.
     child = run_child_until_ready("trips", path, flush_every=50, ready=-1, limit=120)
-    os.kill(child.pid, signal.SIGKILL)
-    child.wait(timeout=30)
+    try:
+        os.kill(child.pid, signal.SIGKILL)
+        child.wait(timeout=30)
+    finally:
+        child.kill()
     assert [e.get("id") for e in ET.parse(path).getroot()] == [f"p{k}" for k in range(100)]
 
 
