@@ -14,9 +14,10 @@ PROJECT = Path(__file__).resolve().parents[1]
 PACKAGE = PROJECT / "atnp_sumo"
 
 
-def _calls(path: Path) -> set[str]:
+def _calls(path: Path, skip: frozenset[str] = frozenset()) -> set[str]:
     """Dotted names of every call and every assignment target in a file
-    (``os.chdir``, ``os.environ.setdefault``, ``os.environ[...]`` as ``os.environ[]``)."""
+    (``os.chdir``, ``os.environ.setdefault``, ``os.environ[...]`` as ``os.environ[]``), the
+    bodies of the functions named in ``skip`` left out."""
 
     def dotted(node) -> str:
         if isinstance(node, ast.Name):
@@ -27,8 +28,12 @@ def _calls(path: Path) -> set[str]:
             return f"{dotted(node.value)}[]"
         return "?"
 
+    tree = ast.parse(path.read_text(), filename=str(path))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.FunctionDef) and node.name in skip:
+            node.body = []
     found = set()
-    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+    for node in ast.walk(tree):
         if isinstance(node, ast.Call):
             found.add(dotted(node.func))
         elif isinstance(node, ast.Assign | ast.AugAssign):
@@ -48,18 +53,25 @@ FORBIDDEN = {
     "os._exit": "return the exit code; sys.exit runs the finalizers",
 }
 
+#: functions that only ever run in a process of their own, forked for a run: there, becoming
+#: what ``python -m atnp_sumo.run`` would be (its folder, its environment) is the job
+CHILD_ONLY = {"atnp_sumo/experiments/sweep_launch.py": frozenset({"_child"})}
+
 
 def test_the_scanner_sees_calls_and_assignments(tmp_path):
     probe = tmp_path / "probe.py"
     probe.write_text("import os\nos.chdir('x')\nos.environ['A'] = '1'\n"
                      "def f():\n    os.environ.setdefault('B', '2')\n")
     assert {"os.chdir", "os.environ[]", "os.environ.setdefault"} <= _calls(probe)
+    assert "os.environ.setdefault" not in _calls(probe, frozenset({"f"}))
+    assert "os.chdir" in _calls(probe, frozenset({"f"}))  # only f's body is left out
 
 
 @pytest.mark.parametrize("path", sorted(PACKAGE.rglob("*.py")),
                          ids=lambda p: str(p.relative_to(PROJECT)))
 def test_no_module_changes_the_host_process(path):
-    wrong = {name: FORBIDDEN[name] for name in _calls(path) if name in FORBIDDEN}
+    skip = CHILD_ONLY.get(path.relative_to(PROJECT).as_posix(), frozenset())
+    wrong = {name: FORBIDDEN[name] for name in _calls(path, skip) if name in FORBIDDEN}
     assert not wrong, f"{path.relative_to(PROJECT)}: {wrong}"
 
 
