@@ -571,3 +571,108 @@ def test_compiled_risks_keep_their_summation_order_to_the_bit(seed):
     np.testing.assert_array_equal(mutual, ordered_level_risk(cand, cand, own, own.size, SIGMAS,
                                                              LOS))
     assert (~sky.airborne).any() and got.max() > 0.1
+
+
+# ----------------------------------------------------------------------------------------------
+# The departures' table across steps, and the threaded airborne table (issue 25, bit-identical)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_paths_table_is_the_cell_search_table_to_the_bit(seed):
+    from atnp_sumo.control.density_kernel import level_risk, path_mutual
+
+    rng = np.random.default_rng(70 + seed)
+    w, departing = random_world(rng, n=200, levels=2, side=float(rng.choice([8e3, 30e3])),
+                                departing_share=0.5)
+    cand = predict(w, departing, SIGMAS.size)
+    own = np.arange(departing.size, dtype=np.int64)
+    searched = level_risk(cand.positions, cand.airborne, cand.positions, cand.airborne, own,
+                          own.size, SIGMAS, LOS)
+    fresh = path_mutual(cand.positions, cand.airborne, SIGMAS, LOS, np.full(own.size, -1),
+                        np.zeros((0, 0)))
+    np.testing.assert_array_equal(fresh, searched)
+    assert (fresh > 0.1).sum() > own.size  # pairs beside the diagonal add
+    # reused entries come from the table handed in, the others are summed
+    reuse = np.where(rng.random(own.size) < 0.7, rng.permutation(own.size), -1)
+    previous = rng.random((own.size, own.size))
+    mixed = path_mutual(cand.positions, cand.airborne, SIGMAS, LOS, reuse, previous)
+    both = (reuse[:, None] >= 0) & (reuse[None, :] >= 0)
+    np.testing.assert_array_equal(mixed[both],
+                                  previous[np.ix_(np.maximum(reuse, 0),
+                                                  np.maximum(reuse, 0))][both])
+    np.testing.assert_array_equal(mixed[~both], fresh[~both])
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_threaded_airborne_table_is_the_serial_one_to_the_bit(seed):
+    from atnp_sumo.control.density_kernel import level_risk, level_risk_parallel
+
+    rng = np.random.default_rng(80 + seed)
+    levels = int(rng.integers(1, 4))
+    w, departing = random_world(rng, n=500, levels=levels, side=20e3)
+    airborne = np.flatnonzero(w.fleet.flying)
+    cand, sky = predict(w, departing, SIGMAS.size), predict(w, airborne, SIGMAS.size)
+    column = w.fleet.level[airborne].astype(np.int64)
+    column[rng.random(column.size) < 0.1] = -1
+    args = (cand.positions, cand.airborne, sky.positions, sky.airborne, column, levels, SIGMAS,
+            LOS)
+    serial = level_risk(*args)
+    np.testing.assert_array_equal(level_risk_parallel(*args), serial)
+    assert serial.max() > 0.1
+
+
+def moved_on(w, rng, departing, *, wind=None):
+    """The world one step on, roughly: the airborne agents a little further, some departures
+    gone and a few new ones (grounded agents standing at their vertiport)."""
+    from copy import deepcopy
+
+    w2 = deepcopy(w)
+    f = w2.fleet
+    flying = f.grounded_at < 0
+    f.x[flying] += 900.0 * np.cos(f.heading[flying])
+    f.y[flying] += 900.0 * np.sin(f.heading[flying])
+    keep = departing[rng.random(departing.size) < 0.8]
+    fresh = np.flatnonzero(flying)[:5]
+    f.grounded_at[fresh] = rng.integers(0, w2.m, fresh.size)
+    f.target[fresh] = (f.grounded_at[fresh] + 1) % w2.m
+    f.x[fresh], f.y[fresh] = w2.vertiport_x[f.grounded_at[fresh]], w2.vertiport_y[
+        f.grounded_at[fresh]]
+    w2.wind = wind
+    return w2, np.sort(np.r_[keep, fresh])
+
+
+@pytest.mark.parametrize("windy", [False, True])
+def test_decisions_over_steps_equal_a_fresh_policy_each_step(windy, monkeypatch):
+    # one policy keeps the last step's table of the departures' paths; its decisions and the
+    # risks it saw must be those of a policy deciding every step from scratch, bit for bit
+    from atnp_sumo.air.wind import Wind
+    from atnp_sumo.control import density_kernel
+
+    density_kernel.warm_up()  # before the count: it calls path_mutual once, on a toy
+    reused = []
+    original = density_kernel.path_mutual
+
+    def counting(pos, air, sigmas, los_m, reuse, previous):
+        reused.append(int((reuse >= 0).sum()))
+        return original(pos, air, sigmas, los_m, reuse, previous)
+
+    monkeypatch.setattr(density_kernel, "path_mutual", counting)
+    rng = np.random.default_rng(5)
+    w, departing = random_world(rng, n=300, levels=3, side=25e3, departing_share=0.4)
+    kept = DensityLevel(hold_threshold=2.0)
+    for step in range(4):
+        # with wind, a steady one from step 2 on: step 2's paths are new, step 3's repeat them
+        wind = (Wind(speed_m_s=[[7.0, 8.0, 11.0]], from_deg=[80.0])
+                if windy and step >= 2 else None)
+        if step:
+            w, departing = moved_on(w, rng, departing, wind=wind)
+        chosen = kept.choose(w, departing)
+        fresh = DensityLevel(hold_threshold=2.0)
+        np.testing.assert_array_equal(chosen, fresh.choose(w, departing))
+        np.testing.assert_array_equal(kept.last_risk, fresh.last_risk)
+        assert (chosen >= 0).any() and (chosen < 0).any()
+    # kept's calls are 0, 2, 4, 6: a path reused from the step before in every calm step; a
+    # step whose wind changed (2, with wind) has new paths and reuses none of them
+    kept_calls = reused[0::2]
+    assert kept_calls[0] == 0 and kept_calls[1] > 10 and kept_calls[3] > 10
+    assert (kept_calls[2] == 0) if windy else (kept_calls[2] > 10)

@@ -486,18 +486,25 @@ def random_node(rng, cost, supply, capacity):
     return transport._Node(float(np.sum(flow * cost)), flow, lower, upper)
 
 
-@pytest.mark.parametrize("seed", range(40))
-def test_compiled_solve_and_children_equal_the_reference_on_any_node(seed):
-    # Node by node, also on flows that are not optima (negative cycles: the predecessor
-    # cycle's RuntimeError must come from both engines alike), every child of the node.
-    from atnp_sumo.control import transport
-
+def any_node_problem(seed):
+    """Seed ``seed``'s problem of the node-by-node tests: (rng, cost, supply, capacity, spare),
+    a dummy column added where supply exceeds capacity."""
     rng = np.random.default_rng(8000 + seed)
     R, C, supply, capacity = random_problem(rng, 10, 7, 6)
     cost = random_costs(rng, R, C, seed % 4)
     spare = int(supply.sum()) - int(capacity.sum())
     if spare > 0:
         cost, capacity = np.hstack([cost, np.zeros((R, 1))]), np.append(capacity, spare)
+    return rng, cost, supply, capacity, spare
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_compiled_solve_and_children_equal_the_reference_on_any_node(seed):
+    # Node by node, also on flows that are not optima (negative cycles: the predecessor
+    # cycle's RuntimeError must come from both engines alike), every child of the node.
+    from atnp_sumo.control import transport
+
+    rng, cost, supply, capacity, spare = any_node_problem(seed)
     compiled, reference = (transport._Solver(cost, supply, capacity, dummy=spare > 0, engine=e)
                            for e in ("compiled", "reference"))
     for _ in range(5):
@@ -537,12 +544,7 @@ def test_the_any_node_cases_include_predecessor_cycles_and_infeasible_children()
 
     cycles = infeasible = 0
     for seed in range(40):
-        rng = np.random.default_rng(8000 + seed)
-        R, C, supply, capacity = random_problem(rng, 10, 7, 6)
-        cost = random_costs(rng, R, C, seed % 4)
-        spare = int(supply.sum()) - int(capacity.sum())
-        if spare > 0:
-            cost, capacity = np.hstack([cost, np.zeros((R, 1))]), np.append(capacity, spare)
+        rng, cost, supply, capacity, spare = any_node_problem(seed)
         solver = transport._Solver(cost, supply, capacity, dummy=spare > 0)
         for _ in range(5):
             node = random_node(rng, cost, supply, capacity)

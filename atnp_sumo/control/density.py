@@ -96,6 +96,30 @@ ENGINES = ("compiled", "reference")  # control/density_kernel.py, or pair_risk (
 _STRAIGHT_ON_M = 1e7  # [m] a target this far ahead along the heading = fly straight
 
 
+#: a level_risk call this large (candidate paths x other agents x samples) spreads its rows
+#: over numba's threads (the same table to the bit); below it, starting them costs more
+PARALLEL_MIN_TERMS = 2_000_000
+
+
+@dataclass(frozen=True)
+class _MutualTable:
+    """One step's departures' paths against each other: ``table[a, b]`` for the paths with
+    sorted keys ``keys`` (vertiport, target), their samples, and the spread and LOS used."""
+
+    keys: np.ndarray
+    positions: np.ndarray
+    airborne: np.ndarray
+    sigmas: np.ndarray
+    los_m: float
+    table: np.ndarray
+
+
+def _threads() -> int:
+    import numba
+
+    return numba.get_num_threads()
+
+
 @dataclass(frozen=True)
 class Prediction:
     """Predicted greedy paths of some agents over ``K`` lookahead samples."""
@@ -308,6 +332,8 @@ class DensityLevel(FlightLevelPolicy):
         #: a cost per flight level added to the risks when a level is chosen (not when holding
         #: is decided): the noise-aware choice (noise.level_weight_per_db); None = the paper's
         self.level_cost = None
+        #: the last step's departures' paths against each other (see _mutual_table)
+        self._last_mutual: _MutualTable | None = None
 
     def sigmas(self, dt_s: float) -> np.ndarray:
         """Spread [m] of each lookahead sample for a step of ``dt_s``."""
@@ -335,23 +361,49 @@ class DensityLevel(FlightLevelPolicy):
         # vertiport and take off toward their target, so agents sharing both share a path:
         # each distinct path is predicted and scored once (at city scale hundreds of held
         # agents share a few dozen).
-        from atnp_sumo.control.density_kernel import decide, level_risk
+        from atnp_sumo.control import density_kernel
 
         f, p = world.fleet, world.params
         key = f.grounded_at[departing] * (world.m + 1) + f.target[departing] + 1
-        _, first, path_of = np.unique(key, return_index=True, return_inverse=True)
+        keys, first, path_of = np.unique(key, return_index=True, return_inverse=True)
         path_of = path_of.reshape(-1)
         paths = predict(world, departing[first], sigmas.size)
         c = np.ascontiguousarray
         path_pos, path_air = c(paths.positions), c(paths.airborne)
-        risk = level_risk(path_pos, path_air, c(sky.positions), c(sky.airborne),
-                          sky_level.astype(np.int64), int(p.flight_levels), sigmas, p.los_m)
-        mutual = level_risk(path_pos, path_air, path_pos, path_air,
-                            np.arange(first.size, dtype=np.int64), first.size, sigmas, p.los_m)
+        sky_pos, sky_air = c(sky.positions), c(sky.airborne)
+        level_risk = density_kernel.level_risk
+        if (first.size * sky_air.shape[1] * sigmas.size >= PARALLEL_MIN_TERMS
+                and _threads() > 1):
+            level_risk = density_kernel.level_risk_parallel
+        risk = level_risk(path_pos, path_air, sky_pos, sky_air, sky_level.astype(np.int64),
+                          int(p.flight_levels), sigmas, p.los_m)
+        mutual = self._mutual_table(keys, path_pos, path_air, sigmas, float(p.los_m))
         cost = (np.zeros(int(p.flight_levels)) if self.level_cost is None
                 else np.asarray(self.level_cost, dtype=np.float64))
-        return decide(risk, mutual, path_of.astype(np.int64), order.astype(np.int64),
-                      self.hold_threshold, self.tie_tolerance, cost)
+        return density_kernel.decide(risk, mutual, path_of.astype(np.int64),
+                                     order.astype(np.int64), self.hold_threshold,
+                                     self.tie_tolerance, cost)
+
+    def _mutual_table(self, keys, pos, air, sigmas, los_m):
+        # The paths against each other, the last step's entries reused where both paths are
+        # the same to the bit (a held departure asks again with the path it had: at 10,000
+        # aircraft about 85 % of the paths of a step were in the step before). Keys only find
+        # the candidates; the equality of the samples is what makes an entry reusable.
+        from atnp_sumo.control.density_kernel import path_mutual
+
+        reuse = np.full(keys.size, -1, np.int64)
+        last = self._last_mutual
+        if (last is not None and last.los_m == los_m and last.keys.size
+                and np.array_equal(last.sigmas, sigmas)):
+            at = np.minimum(np.searchsorted(last.keys, keys), last.keys.size - 1)
+            found = np.flatnonzero(last.keys[at] == keys)
+            same = ((last.positions[:, at[found]] == pos[:, found]).all(axis=(0, 2))
+                    & (last.airborne[:, at[found]] == air[:, found]).all(axis=0))
+            reuse[found[same]] = at[found[same]]
+        table = path_mutual(pos, air, sigmas, los_m, reuse,
+                            last.table if last is not None else np.zeros((0, 0)))
+        self._last_mutual = _MutualTable(keys, pos, air, sigmas.copy(), los_m, table)
+        return table
 
     def choose(self, world: AirWorld, departing: np.ndarray) -> np.ndarray:
         f, p = world.fleet, world.params

@@ -245,39 +245,42 @@ def _fly(x, y, h, omega, k, seen_from_end, tx, ty, dt, step_m, inverse, continuo
     r = step_m / (1.0 if d < 1.0 else d) if inverse else -d / step_m
     m = ocount[k]
     if m > 0:
-        closest = math.inf
+        # Only whether the closest neighbour is within NMAC or LOS matters, so the loops count
+        # the neighbours within each instead of taking the minimum: the same verdicts (a NaN
+        # distance is never within either, as it never was the minimum), and loops without a
+        # data-dependent branch, which the compiler vectorises.
+        within_nmac = 0
+        within_los = 0
         if not continuous or seen_from_end:
             for q in range(m):
                 ex = ox1[k, q] - x
                 ey = oy1[k, q] - y
                 g = ex * ex + ey * ey
-                if g < closest:
-                    closest = g
+                within_nmac += g < nmac2
+                within_los += g < los2
         else:
             ux, uy = x - sx, y - sy
             for q in range(m):
-                if not oacross[k, q]:  # a neighbour taking off: seen at the step's end only
-                    ex = ox1[k, q] - x
-                    ey = oy1[k, q] - y
-                    g = ex * ex + ey * ey
-                else:
-                    rx, ry = ox0[k, q] - sx, oy0[k, q] - sy
-                    vx, vy = (ox1[k, q] - ox0[k, q]) - ux, (oy1[k, q] - oy0[k, q]) - uy
-                    a = vx * vx + vy * vy
-                    if a <= 0.0:
-                        s = 1.0
-                    else:
-                        # Python's min(1.0, max(0.0, v)): the first of equal values wins.
-                        s = -(rx * vx + ry * vy) / a
-                        s = s if s > 0.0 else 0.0
-                        s = s if s < 1.0 else 1.0
-                    gx, gy = rx + s * vx, ry + s * vy
-                    g = gx * gx + gy * gy
-                if g < closest:
-                    closest = g
-        if closest < nmac2:
+                # a neighbour taking off (not across): seen at the step's end only
+                ex = ox1[k, q] - x
+                ey = oy1[k, q] - y
+                end = ex * ex + ey * ey
+                rx, ry = ox0[k, q] - sx, oy0[k, q] - sy
+                vx, vy = (ox1[k, q] - ox0[k, q]) - ux, (oy1[k, q] - oy0[k, q]) - uy
+                a = vx * vx + vy * vy
+                moving = not a <= 0.0  # as the branch was: a NaN a clamps like a moving one
+                # Python's min(1.0, max(0.0, v)): the first of equal values wins.
+                s = -(rx * vx + ry * vy) / (a if moving else 1.0)
+                s = s if s > 0.0 else 0.0
+                s = s if s < 1.0 else 1.0
+                s = s if moving else 1.0
+                gx, gy = rx + s * vx, ry + s * vy
+                g = gx * gx + gy * gy if oacross[k, q] else end
+                within_nmac += g < nmac2
+                within_los += g < los2
+        if within_nmac:
             r += r_nmac
-        elif closest < los2:
+        elif within_los:
             r += r_los
     return x, y, h, r
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import os
 import signal
@@ -11,7 +12,8 @@ import time
 from pathlib import Path
 
 import psutil
-from processes import runs_below
+import pytest
+from processes import descendants, runs_below
 
 from atnp_sumo.experiments.sweep import load_sweep
 
@@ -36,10 +38,33 @@ def environment() -> dict:
         filter(None, [str(PROJECT), os.environ.get("PYTHONPATH")]))}
 
 
+_STARTED: list[subprocess.Popen] = []
+
+
 def start_sweep(*args) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "atnp_sumo.sweep", *map(str, args)],
+    proc = subprocess.Popen([sys.executable, "-m", "atnp_sumo.sweep", *map(str, args)],
                             cwd=PROJECT, env=environment(), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
+    _STARTED.append(proc)
+    return proc
+
+
+@pytest.fixture(autouse=True)
+def _no_sweep_outlives_its_test():
+    """A sweep still running when its test ends (a wait that timed out, an assertion before
+    the sweep finished) is killed with everything below it: its runs sit in sessions of their
+    own, so killing the sweep alone would leave them on the cores of the tests after it."""
+    yield
+    while _STARTED:
+        proc = _STARTED.pop()
+        if proc.poll() is not None:
+            continue
+        below = descendants(proc.pid)  # listed first: a killed parent's children move away
+        proc.kill()
+        for process in below:
+            with contextlib.suppress(psutil.Error):
+                process.kill()
+        proc.communicate()
 
 
 def sweep(*args, timeout: float = 600) -> subprocess.CompletedProcess:
