@@ -676,3 +676,30 @@ def test_decisions_over_steps_equal_a_fresh_policy_each_step(windy, monkeypatch)
     kept_calls = reused[0::2]
     assert kept_calls[0] == 0 and kept_calls[1] > 10 and kept_calls[3] > 10
     assert (kept_calls[2] == 0) if windy else (kept_calls[2] > 10)
+
+
+def test_a_large_problem_decides_with_the_threaded_table_as_with_the_serial_one(monkeypatch):
+    import numba
+
+    from atnp_sumo.control import density, density_kernel
+
+    if numba.get_num_threads() < 2:
+        pytest.skip("one numba thread: the threaded table is never chosen")
+    calls = []
+    original = density_kernel.level_risk_parallel
+
+    def counting(*args):
+        calls.append(args[0].shape[1])
+        return original(*args)
+
+    monkeypatch.setattr(density_kernel, "level_risk_parallel", counting)
+    rng = np.random.default_rng(9)
+    w, departing = random_world(rng, n=400, levels=3, side=30e3)
+    serial = DensityLevel(hold_threshold=1.0)
+    want = serial.choose(w, departing)
+    assert not calls  # 400 agents are below the size that starts the threads
+    monkeypatch.setattr(density, "PARALLEL_MIN_TERMS", 0)
+    threaded = DensityLevel(hold_threshold=1.0)
+    np.testing.assert_array_equal(threaded.choose(w, departing), want)
+    np.testing.assert_array_equal(threaded.last_risk, serial.last_risk)
+    assert calls and (want >= 0).any() and (want < 0).any()
