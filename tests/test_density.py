@@ -604,8 +604,13 @@ def test_the_paths_table_is_the_cell_search_table_to_the_bit(seed):
 
 
 @pytest.mark.parametrize("seed", range(3))
-def test_the_threaded_airborne_table_is_the_serial_one_to_the_bit(seed):
-    from atnp_sumo.control.density_kernel import level_risk, level_risk_parallel
+def test_the_threaded_tables_are_the_serial_ones_to_the_bit(seed):
+    from atnp_sumo.control.density_kernel import (
+        level_risk,
+        level_risk_parallel,
+        path_mutual,
+        path_mutual_parallel,
+    )
 
     rng = np.random.default_rng(80 + seed)
     levels = int(rng.integers(1, 4))
@@ -619,6 +624,13 @@ def test_the_threaded_airborne_table_is_the_serial_one_to_the_bit(seed):
     serial = level_risk(*args)
     np.testing.assert_array_equal(level_risk_parallel(*args), serial)
     assert serial.max() > 0.1
+    # and the paths table, fresh entries and reused ones
+    reuse = np.where(rng.random(departing.size) < 0.5, rng.permutation(departing.size), -1)
+    previous = rng.random((departing.size, departing.size))
+    for use in (np.full(departing.size, -1), reuse):
+        np.testing.assert_array_equal(
+            path_mutual_parallel(cand.positions, cand.airborne, SIGMAS, LOS, use, previous),
+            path_mutual(cand.positions, cand.airborne, SIGMAS, LOS, use, previous))
 
 
 def moved_on(w, rng, departing, *, wind=None):
@@ -686,13 +698,15 @@ def test_a_large_problem_decides_with_the_threaded_table_as_with_the_serial_one(
     if numba.get_num_threads() < 2:
         pytest.skip("one numba thread: the threaded table is never chosen")
     calls = []
-    original = density_kernel.level_risk_parallel
 
-    def counting(*args):
-        calls.append(args[0].shape[1])
-        return original(*args)
+    def counting(original):
+        def counted(*args):
+            calls.append(original.__name__)
+            return original(*args)
+        return counted
 
-    monkeypatch.setattr(density_kernel, "level_risk_parallel", counting)
+    for name in ("level_risk_parallel", "path_mutual_parallel"):
+        monkeypatch.setattr(density_kernel, name, counting(getattr(density_kernel, name)))
     rng = np.random.default_rng(9)
     w, departing = random_world(rng, n=400, levels=3, side=30e3)
     serial = DensityLevel(hold_threshold=1.0)
@@ -702,4 +716,5 @@ def test_a_large_problem_decides_with_the_threaded_table_as_with_the_serial_one(
     threaded = DensityLevel(hold_threshold=1.0)
     np.testing.assert_array_equal(threaded.choose(w, departing), want)
     np.testing.assert_array_equal(threaded.last_risk, serial.last_risk)
-    assert calls and (want >= 0).any() and (want < 0).any()
+    assert sorted(calls) == ["level_risk_parallel", "path_mutual_parallel"]
+    assert (want >= 0).any() and (want < 0).any()

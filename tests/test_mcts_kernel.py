@@ -67,6 +67,36 @@ def test_neighbourhoods_are_the_reference_ones(seed):
         expected = roll.neighbours(int(li), depth)
         np.testing.assert_array_equal(index[start[li]:start[li + 1]], expected)
     assert start[-1] > len(roll)  # the worlds are dense enough to test something
+    # the threaded version (large plans) gives the same rows, for any subset searched
+    some = np.sort(np.random.default_rng(seed).choice(len(roll), len(roll) // 2, replace=False))
+    for chosen in (searched, some):
+        args = (np.vstack((roll.x[0], roll.y[0])), roll.level.astype(np.int64),
+                np.ascontiguousarray(roll.airborne[1]), chosen, reach)
+        for got, want in zip(mcts_kernel.neighbourhoods_parallel(*args),
+                             mcts_kernel.neighbourhoods(*args), strict=True):
+            np.testing.assert_array_equal(got, want)
+
+
+def test_a_plan_with_threaded_neighbourhoods_is_the_same_plan(monkeypatch):
+    import numba
+
+    from atnp_sumo.control import mcts
+
+    if numba.get_num_threads() < 2:
+        pytest.skip("one numba thread: the threaded neighbourhoods are never chosen")
+    world = random_world(np.random.default_rng(3), n=200, side=20_000.0, levels=2)
+    calls = []
+    original = mcts_kernel.neighbourhoods_parallel
+    monkeypatch.setattr(mcts_kernel, "neighbourhoods_parallel",
+                        lambda *args: calls.append(args[3].size) or original(*args))
+    plans = []
+    for threshold in (10**9, 0):
+        monkeypatch.setattr(mcts, "PARALLEL_MIN_SEARCHED", threshold)
+        policy = MctsTrajectory(np.random.default_rng(0))
+        plans.append((policy.plan(copy.deepcopy(world)), policy.stats))
+    assert len(calls) == 1 and calls[0] > 0 and plans[0][1] == plans[1][1]
+    for name in ("omega", "land", "takeoff", "takeoff_heading"):
+        np.testing.assert_array_equal(getattr(plans[0][0], name), getattr(plans[1][0], name))
 
 
 SETTINGS = [

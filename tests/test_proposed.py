@@ -311,3 +311,42 @@ def test_cheapest_after_demand_takes_the_cheapest_candidate_once_all_have_arrive
         # before the last arrival the distribution choice (passenger 1, to vertiport 3);
         # after it the cheapest (passenger 0 at 5.0 km)
         assert w.fleet.assigned[0] == (1 if released == 2 else want)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_threaded_column_sort_is_numpys_stable_sort(seed):
+    from atnp_sumo.control.assignment_kernel import by_distance_parallel
+
+    rng = np.random.default_rng(300 + seed)
+    dist = rng.uniform(0, 50_000, (int(rng.integers(500, 3000)), int(rng.integers(2, 60))))
+    tied = rng.random(dist.shape[0]) < 0.5
+    dist[tied] = np.round(dist[tied][0], -4)  # half the rows equal: exact ties in every column
+    np.testing.assert_array_equal(by_distance_parallel(dist),
+                                  np.argsort(dist, axis=0, kind="stable"))
+
+
+def test_a_large_rebalancing_sorts_on_threads_with_the_same_choices(monkeypatch):
+    import numba
+
+    from atnp_sumo.control import assignment_kernel, proposed
+    from atnp_sumo.control.proposed import rebalance_idle
+
+    if numba.get_num_threads() < 2:
+        pytest.skip("one numba thread: the threaded sort is never chosen")
+    calls = []
+    original = assignment_kernel.by_distance_parallel
+    monkeypatch.setattr(assignment_kernel, "by_distance_parallel",
+                        lambda dist: calls.append(dist.shape) or original(dist))
+    rng = np.random.default_rng(12)
+    m, n = 9, 300
+    vx, vy = np.round(rng.uniform(0, 30_000, m), -4), np.round(rng.uniform(0, 30_000, m), -4)
+    at = rng.integers(0, m, n)
+    idle = np.arange(n)
+    targets = []
+    for threshold in (10**9, 0):
+        monkeypatch.setattr(proposed, "PARALLEL_MIN_SORTED", threshold)
+        w = make_world(vx, vy, np.arange(1.0, m + 1), at.tolist(), [], [], [])
+        rebalance_idle(w, idle)
+        targets.append(w.fleet.target.copy())
+    assert calls == [(n, m)]  # only the second used the threads
+    np.testing.assert_array_equal(targets[0], targets[1])

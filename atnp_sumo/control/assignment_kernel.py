@@ -11,7 +11,7 @@ same choices, at 10,000 idle agents in milliseconds rather than seconds.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 
 @njit(cache=True)
@@ -40,6 +40,17 @@ def round_robin(by_distance, slots):
             if left == 0:
                 break
     return placed
+
+
+@njit(cache=True, parallel=True)
+def by_distance_parallel(dist):
+    """``np.argsort(dist, axis=0, kind="stable")`` with the columns (vertiports) spread over
+    numba's threads: a stable sort has one result, so the same array."""
+    idle, m = dist.shape
+    out = np.empty((idle, m), np.int64)
+    for v in prange(m):
+        out[:, v] = np.argsort(dist[:, v], kind="mergesort")
+    return out
 
 
 _warm = False

@@ -96,9 +96,11 @@ ENGINES = ("compiled", "reference")  # control/density_kernel.py, or pair_risk (
 _STRAIGHT_ON_M = 1e7  # [m] a target this far ahead along the heading = fly straight
 
 
-#: a level_risk call this large (candidate paths x other agents x samples) spreads its rows
-#: over numba's threads (the same table to the bit); below it, starting them costs more
-PARALLEL_MIN_TERMS = 2_000_000
+#: a problem this large (departures' paths x airborne aircraft x samples: about 1,000 x 5,000 x
+#: 20 at 10,000 aircraft) spreads the rows of both tables over numba's threads (the same
+#: tables to the bit: 1.9x on two cores for that step's airborne table); below it the threads
+#: gain little (3,000 aircraft: about 3 million) and would compete with a sweep's other runs
+PARALLEL_MIN_TERMS = 20_000_000
 
 
 @dataclass(frozen=True)
@@ -371,25 +373,25 @@ class DensityLevel(FlightLevelPolicy):
         c = np.ascontiguousarray
         path_pos, path_air = c(paths.positions), c(paths.airborne)
         sky_pos, sky_air = c(sky.positions), c(sky.airborne)
-        level_risk = density_kernel.level_risk
-        if (first.size * sky_air.shape[1] * sigmas.size >= PARALLEL_MIN_TERMS
-                and _threads() > 1):
-            level_risk = density_kernel.level_risk_parallel
+        threaded = (first.size * sky_air.shape[1] * sigmas.size >= PARALLEL_MIN_TERMS
+                    and _threads() > 1)
+        level_risk = (density_kernel.level_risk_parallel if threaded
+                      else density_kernel.level_risk)
         risk = level_risk(path_pos, path_air, sky_pos, sky_air, sky_level.astype(np.int64),
                           int(p.flight_levels), sigmas, p.los_m)
-        mutual = self._mutual_table(keys, path_pos, path_air, sigmas, float(p.los_m))
+        mutual = self._mutual_table(keys, path_pos, path_air, sigmas, float(p.los_m), threaded)
         cost = (np.zeros(int(p.flight_levels)) if self.level_cost is None
                 else np.asarray(self.level_cost, dtype=np.float64))
         return density_kernel.decide(risk, mutual, path_of.astype(np.int64),
                                      order.astype(np.int64), self.hold_threshold,
                                      self.tie_tolerance, cost)
 
-    def _mutual_table(self, keys, pos, air, sigmas, los_m):
+    def _mutual_table(self, keys, pos, air, sigmas, los_m, threaded=False):
         # The paths against each other, the last step's entries reused where both paths are
         # the same to the bit (a held departure asks again with the path it had: at 10,000
         # aircraft about 85 % of the paths of a step were in the step before). Keys only find
         # the candidates; the equality of the samples is what makes an entry reusable.
-        from atnp_sumo.control.density_kernel import path_mutual
+        from atnp_sumo.control import density_kernel
 
         reuse = np.full(keys.size, -1, np.int64)
         last = self._last_mutual
@@ -400,6 +402,8 @@ class DensityLevel(FlightLevelPolicy):
             same = ((last.positions[:, at[found]] == pos[:, found]).all(axis=(0, 2))
                     & (last.airborne[:, at[found]] == air[:, found]).all(axis=0))
             reuse[found[same]] = at[found[same]]
+        path_mutual = (density_kernel.path_mutual_parallel if threaded
+                       else density_kernel.path_mutual)
         table = path_mutual(pos, air, sigmas, los_m, reuse,
                             last.table if last is not None else np.zeros((0, 0)))
         self._last_mutual = _MutualTable(keys, pos, air, sigmas.copy(), los_m, table)

@@ -135,6 +135,38 @@ def level_risk_parallel(cand_pos, cand_air, other_pos, other_air, other_column, 
     return out
 
 
+@njit(cache=True, inline="always")
+def _mutual_row(a, out, pos, air, inv, weight, reuse, previous):
+    # Row a of path_mutual's table.
+    steps, n = air.shape
+    ra = reuse[a]
+    for b in range(n):
+        rb = reuse[b]
+        if ra >= 0 and rb >= 0:
+            out[a, b] = previous[ra, rb]
+            continue
+        total = 0.0
+        for k in range(steps):
+            if air[k, a] and air[k, b]:
+                ex = pos[k, a, 0] - pos[k, b, 0]
+                ey = pos[k, a, 1] - pos[k, b, 1]
+                d2 = (ex * ex + ey * ey) * inv[k]
+                if d2 < CUTOFF:
+                    total += weight[k] * math.exp(-d2)
+        out[a, b] = total
+
+
+@njit(cache=True)
+def _sample_weights(sigmas, los_m):
+    # level_risk's 1 / (4 sigma_k^2) and r^2 / (4 sigma_k^2), the same expressions
+    inv = np.empty(sigmas.size)
+    weight = np.empty(sigmas.size)
+    for k in range(sigmas.size):
+        inv[k] = 1.0 / (4.0 * sigmas[k] ** 2)
+        weight[k] = los_m * los_m * inv[k]
+    return inv, weight
+
+
 @njit(cache=True)
 def path_mutual(pos, air, sigmas, los_m, reuse, previous):
     """The departures' paths against each other: ``level_risk(pos, air, pos, air, arange(n),
@@ -143,29 +175,22 @@ def path_mutual(pos, air, sigmas, los_m, reuse, previous):
     reuse[b]]`` (the caller vouches that those are the same two paths, bit for bit, with the
     same ``sigmas`` and ``los_m``). A pair in cells that are not neighbours is beyond the
     cut-off, so the plain pair loop adds exactly the terms the cell search finds."""
-    steps, n = air.shape
+    n = air.shape[1]
     out = np.empty((n, n))
-    inv = np.empty(steps)
-    weight = np.empty(steps)
-    for k in range(steps):
-        inv[k] = 1.0 / (4.0 * sigmas[k] ** 2)
-        weight[k] = los_m * los_m * inv[k]
+    inv, weight = _sample_weights(sigmas, los_m)
     for a in range(n):
-        ra = reuse[a]
-        for b in range(n):
-            rb = reuse[b]
-            if ra >= 0 and rb >= 0:
-                out[a, b] = previous[ra, rb]
-                continue
-            total = 0.0
-            for k in range(steps):
-                if air[k, a] and air[k, b]:
-                    ex = pos[k, a, 0] - pos[k, b, 0]
-                    ey = pos[k, a, 1] - pos[k, b, 1]
-                    d2 = (ex * ex + ey * ey) * inv[k]
-                    if d2 < CUTOFF:
-                        total += weight[k] * math.exp(-d2)
-            out[a, b] = total
+        _mutual_row(a, out, pos, air, inv, weight, reuse, previous)
+    return out
+
+
+@njit(cache=True, parallel=True)
+def path_mutual_parallel(pos, air, sigmas, los_m, reuse, previous):
+    """:func:`path_mutual` with its rows spread over numba's threads (the same table)."""
+    n = air.shape[1]
+    out = np.empty((n, n))
+    inv, weight = _sample_weights(sigmas, los_m)
+    for a in prange(n):
+        _mutual_row(a, out, pos, air, inv, weight, reuse, previous)
     return out
 
 

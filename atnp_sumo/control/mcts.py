@@ -114,6 +114,9 @@ DEPTH = 4  # the paper's maximum search depth [steps]
 TAKEOFF_HEADINGS = (0.0, math.pi / 2, math.pi, -math.pi / 2)  # [rad]; -pi/2 is 3 pi / 2 wrapped
 # [m] added to the neighbourhood radius so that rounding in the positions cannot drop an agent.
 NEIGHBOUR_SLACK_M = 1.0
+#: a plan searching this many aircraft finds their neighbourhoods on numba's threads (the same
+#: rows; about 4,800 searched, 230 neighbours each, at 10,000 aircraft); fewer stay on one
+PARALLEL_MIN_SEARCHED = 4000
 _SAME = 1e-12  # [rad/s or rad] a discrete action this close to the greedy one duplicates it
 
 DISTANCE_REWARDS = ("negative", "inverse")
@@ -488,7 +491,13 @@ class MctsTrajectory(TrajectoryPolicy):
         wrapped = np.angle(np.exp(1j * np.nan_to_num(root)))
         current = np.where(departing, actions.takeoff_heading[agents], actions.omega[agents])
         reach = p.los_m + 2.0 * self.depth * roll.reach_step + NEIGHBOUR_SLACK_M
-        start, index = mcts_kernel.neighbourhoods(
+        neighbourhoods = mcts_kernel.neighbourhoods
+        if searched.size >= PARALLEL_MIN_SEARCHED:
+            import numba
+
+            if numba.get_num_threads() > 1:
+                neighbourhoods = mcts_kernel.neighbourhoods_parallel
+        start, index = neighbourhoods(
             np.vstack((roll.x[0], roll.y[0])), roll.level.astype(np.int64),
             np.ascontiguousarray(roll.airborne[1]), searched.astype(np.int64), reach)
         searches = mcts_kernel.plan_searches(

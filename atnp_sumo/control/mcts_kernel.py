@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, types
+from numba import njit, prange, types
 from numba.extending import intrinsic
 
 _TWO_PI = 2.0 * math.pi
@@ -195,8 +195,9 @@ def greedy_turn(x, y, h, tx, ty, dt, omega_max, radius, half_turn, trap, wdx, wd
 
 
 @njit(cache=True)
-def _near(li, x0, level, airborne1, reach, cx, cy, order, sorted_key, out):
-    # The neighbours of participant li (see neighbourhoods), unsorted, into out; their count.
+def _near(li, x0, level, airborne1, reach, cx, cy, order, sorted_key, out, store):
+    # The neighbours of participant li (see neighbourhoods), unsorted, into out (only when
+    # store: a first pass only counts them); their count.
     m = 0
     for dx in (-1, 0, 1):
         for dy in (-1, 0, 1):
@@ -208,7 +209,8 @@ def _near(li, x0, level, airborne1, reach, cx, cy, order, sorted_key, out):
                 if not (level[j] == level[li] or level[j] < 0 or level[li] < 0):
                     continue
                 if _closer(x0[0, j] - x0[0, li], x0[1, j] - x0[1, li], reach):
-                    out[m] = j
+                    if store:
+                        out[m] = j
                     m += 1
     return m
 
@@ -223,7 +225,8 @@ def neighbourhoods(x0, level, airborne1, searched, reach):
     found = np.empty(max(16, 4 * searched.size), np.int64)
     scratch = np.empty(x0.shape[1], np.int64)
     for s in range(searched.size):
-        m = _near(searched[s], x0, level, airborne1, reach, cx, cy, order, sorted_key, scratch)
+        m = _near(searched[s], x0, level, airborne1, reach, cx, cy, order, sorted_key, scratch,
+                  True)
         if start[s] + m > found.size:
             grown = np.empty(max(2 * found.size, start[s] + m), np.int64)
             grown[:start[s]] = found[:start[s]]
@@ -231,6 +234,27 @@ def neighbourhoods(x0, level, airborne1, searched, reach):
         found[start[s]:start[s] + m] = np.sort(scratch[:m])
         start[s + 1] = start[s] + m
     return start, found[:start[-1]]
+
+
+@njit(cache=True, parallel=True)
+def neighbourhoods_parallel(x0, level, airborne1, searched, reach):
+    """:func:`neighbourhoods` over numba's threads, the same rows: a first pass counts each
+    searched participant's neighbours, a second writes and sorts each row in its place."""
+    cx, cy, order, sorted_key = cell_index(x0[0], x0[1], reach * 1.001 + 1.0)
+    counts = np.zeros(searched.size, np.int64)
+    none = np.empty(0, np.int64)
+    for s in prange(searched.size):
+        counts[s] = _near(searched[s], x0, level, airborne1, reach, cx, cy, order, sorted_key,
+                          none, False)
+    start = np.zeros(searched.size + 1, np.int64)
+    for s in range(searched.size):
+        start[s + 1] = start[s] + counts[s]
+    found = np.empty(start[-1], np.int64)
+    for s in prange(searched.size):
+        row = found[start[s]:start[s + 1]]
+        _near(searched[s], x0, level, airborne1, reach, cx, cy, order, sorted_key, row, True)
+        row.sort()
+    return start, found
 
 
 @njit(cache=True)

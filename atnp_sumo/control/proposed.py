@@ -51,6 +51,9 @@ from atnp_sumo.control.assignment import (
 )
 from atnp_sumo.control.murty import Assignment, k_best_assignments
 
+#: idle agents x vertiports from which the rebalancing sorts its columns on numba's threads
+#: (the same order: about 7,000 x 100 at 10,000 aircraft, 1.5x on two cores)
+PARALLEL_MIN_SORTED = 200_000
 
 def k_best_candidates(cost: np.ndarray, column_class: np.ndarray, k: int) -> list:
     """The ``k`` cheapest assignments of ``cost`` whose columns of equal ``column_class`` are
@@ -170,9 +173,17 @@ def rebalance_idle(world: AirWorld, idle: np.ndarray, *, compiled: bool = True) 
     dist = np.hypot(f.x[idle, None] - world.vertiport_x[None, :],
                     f.y[idle, None] - world.vertiport_y[None, :])
     if compiled:
-        from atnp_sumo.control.assignment_kernel import round_robin
+        from atnp_sumo.control import assignment_kernel
 
-        where = round_robin(np.argsort(dist, axis=0, kind="stable"), slots.astype(np.int64))
+        by_distance = None
+        if dist.size >= PARALLEL_MIN_SORTED:
+            import numba
+
+            if numba.get_num_threads() > 1:
+                by_distance = assignment_kernel.by_distance_parallel(dist)
+        if by_distance is None:
+            by_distance = np.argsort(dist, axis=0, kind="stable")
+        where = assignment_kernel.round_robin(by_distance, slots.astype(np.int64))
         placed = where >= 0
         f.target[idle[placed]] = where[placed]
         park_idle(world, idle[~placed])
