@@ -44,11 +44,11 @@ PHASES = ("assignment", "levels", "trajectory", "dynamics", "conflicts")
 CHILD = """
 import json, resource, sys, tempfile
 from atnp_sumo import load_scenario, run
-region, agents, vertiports, window, combo, with_sumo = sys.argv[1:7]
+region, agents, vertiports, window, combo, with_sumo, hold, extra = sys.argv[1:9]
 assignment, level, trajectory = combo.split("/")
-hold = {"control.hold": sys.argv[7]} if len(sys.argv) > 7 else {}
+hold = {"control.hold": hold} if hold else {}
 with tempfile.TemporaryDirectory() as tmp:
-    result = run(load_scenario(f"scenarios/{region}"), overrides={**hold,
+    result = run(load_scenario(f"scenarios/{region}"), overrides={**hold, **json.loads(extra),
         "mode": "air", "air.agents": int(agents), "map.vertiports": int(vertiports),
         "demand.time_cap_s": float(window), "output.fcd": False, "output.conflict_log": False,
         "control.assignment": assignment, "control.flight_level": level,
@@ -74,7 +74,8 @@ def vertiports_for(agents: int) -> int:
 
 
 def run_case(region: str, agents: int, combo: str, window: float, threads: int | None,
-             sumo: bool = True, project: Path = PROJECT, hold: str | None = None) -> dict:
+             sumo: bool = True, project: Path = PROJECT, hold: str | None = None,
+             extra: dict | None = None) -> dict:
     import os
 
     env = {**os.environ, "PYTHONPATH": str(project)}
@@ -82,7 +83,7 @@ def run_case(region: str, agents: int, combo: str, window: float, threads: int |
         env["NUMBA_NUM_THREADS"] = str(threads)
     done = subprocess.run([sys.executable, "-c", CHILD, region, str(agents),
                            str(vertiports_for(agents)), str(window), "/".join(COMBOS[combo]),
-                           "1" if sumo else "0", *([hold] if hold else [])],
+                           "1" if sumo else "0", hold or "", json.dumps(extra or {})],
                           cwd=project, capture_output=True, text=True, env=env)
     if done.returncode != 0:
         raise SystemExit(f"{combo} at {agents} agents failed:\n{done.stderr[-2000:]}")
@@ -107,7 +108,16 @@ def main(argv=None) -> None:
     parser.add_argument("--hold", default=None,
                         choices=["threshold", "authors", "metered", "off"],
                         help="control.hold for every case (default: the scenario's)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="another scenario key for every case, e.g. map.min_separation_m="
+                             "1200 (500 vertiports do not fit the Bay Area at 1,700 m)")
     args = parser.parse_args(argv)
+    extra = {}
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep:
+            parser.error(f"--set {item}: expected KEY=VALUE")
+        extra[key] = json.loads(value) if value[:1].isdigit() or value[:1] in "-[{" else value
     how = "the air model alone" if args.no_sumo else "--mode air with SUMO"
     print(f"{args.region}, first {args.window:.0f} s, {how}, logs off")
     print("| agents / vertiports | controllers | ms / step | " + " | ".join(PHASES)
@@ -118,7 +128,7 @@ def main(argv=None) -> None:
             versions = [("", PROJECT)] + ([(" before", args.before)] if args.before else [])
             for mark, project in reversed(versions):
                 figures = run_case(args.region, agents, combo, args.window, args.threads,
-                                   not args.no_sumo, project, args.hold)
+                                   not args.no_sumo, project, args.hold, extra)
                 print_row(agents, combo + mark, COMBOS[combo], figures)
 
 
