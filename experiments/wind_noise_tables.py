@@ -125,8 +125,13 @@ def main(argv=None) -> int:
             loud = np.nan_to_num(lden, nan=-np.inf) >= 55.0
             order = np.argsort(-np.where(loud, t["people"], -1))[:5]
             order = order[loud[order]]
-            lines.append(f"\n{dict(zip(keys, key, strict=True))}: the cells with the most "
-                         f"people at 55 dB Lden or more (energy mean over {len(runs)} seeds)")
+            group = ", ".join(f"{k} = {v}" for k, v in zip(keys, key, strict=True))
+            if not order.size:
+                lines.append(f"\n{group}: no cell at 55 dB Lden or more (energy mean over "
+                             f"{len(runs)} seeds)")
+                continue
+            lines.append(f"\n{group}: the cells with the most people at 55 dB Lden or more "
+                         f"(energy mean over {len(runs)} seeds)")
             names = nearest_places(places, t["cell_x"][order], t["cell_y"][order])
             for k, name in zip(order, names, strict=True):
                 lines.append(f"- {name}: {t['people'][k]:,.0f} people, Lden {lden[k]:.1f} dB, "
