@@ -117,7 +117,10 @@ def main(argv=None) -> None:
         key, sep, value = item.partition("=")
         if not sep:
             parser.error(f"--set {item}: expected KEY=VALUE")
-        extra[key] = json.loads(value) if value[:1].isdigit() or value[:1] in "-[{" else value
+        try:  # a number, true / false, a list: as TOML would read it; else a string
+            extra[key] = json.loads(value)
+        except ValueError:
+            extra[key] = value
     how = "the air model alone" if args.no_sumo else "--mode air with SUMO"
     print(f"{args.region}, first {args.window:.0f} s, {how}, logs off")
     print("| agents / vertiports | controllers | ms / step | " + " | ".join(PHASES)

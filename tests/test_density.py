@@ -691,12 +691,9 @@ def test_decisions_over_steps_equal_a_fresh_policy_each_step(windy, monkeypatch)
 
 
 def test_a_large_problem_decides_with_the_threaded_table_as_with_the_serial_one(monkeypatch):
-    import numba
-
     from atnp_sumo.control import density, density_kernel
 
-    if numba.get_num_threads() < 2:
-        pytest.skip("one numba thread: the threaded table is never chosen")
+    monkeypatch.setattr(density, "kernel_threads", lambda: 2)  # as on two cores, whatever here
     calls = []
 
     def counting(original):
@@ -718,3 +715,60 @@ def test_a_large_problem_decides_with_the_threaded_table_as_with_the_serial_one(
     np.testing.assert_array_equal(threaded.last_risk, serial.last_risk)
     assert sorted(calls) == ["level_risk_parallel", "path_mutual_parallel"]
     assert (want >= 0).any() and (want < 0).any()
+
+
+def test_the_paths_table_is_reused_only_for_the_same_spreads_los_and_flags():
+    # each change below must make the policy sum its paths table afresh: a table reused across
+    # it would give the last step's numbers (compared with a policy that never reuses)
+    from copy import deepcopy
+
+    rng = np.random.default_rng(21)
+    w, departing = random_world(rng, n=200, levels=2, side=15e3, departing_share=0.5)
+    kept = DensityLevel(hold_threshold=1.5)
+    kept.choose(w, departing)
+    assert kept._last_mutual is not None
+    changes = []
+    tighter = deepcopy(w)
+    tighter.params = AirParams(flight_levels=2, los_m=700.0)
+    changes.append((tighter, kept))
+    longer = DensityLevel(hold_threshold=1.5, lookahead_s=150.0)  # fewer samples, new spreads
+    longer._last_mutual = kept._last_mutual
+    changes.append((w, longer))
+    wider = DensityLevel(hold_threshold=1.5, sigma_growth_m_per_s=12.0)  # same samples
+    wider._last_mutual = kept._last_mutual
+    changes.append((w, wider))
+    for world, policy in changes:
+        fresh = DensityLevel(hold_threshold=1.5, lookahead_s=policy.lookahead_s,
+                             sigma_growth_m_per_s=policy.sigma_growth_m_per_s)
+        np.testing.assert_array_equal(policy.choose(world, departing),
+                                      fresh.choose(world, departing))
+        np.testing.assert_array_equal(policy.last_risk, fresh.last_risk)
+        policy._last_mutual = kept._last_mutual
+    # the same positions with other airborne flags: no entry of a changed path is reused
+    from atnp_sumo.control.density import _MutualTable
+
+    last = kept._last_mutual
+    flags = last.airborne.copy()
+    flags[-1, 0] = not flags[-1, 0]
+    tampered = DensityLevel(hold_threshold=1.5)
+    tampered._last_mutual = _MutualTable(last.keys, last.positions, flags, last.sigmas,
+                                         last.los_m, np.full_like(last.table, 99.0))
+    table = tampered._mutual_table(last.keys, last.positions, last.airborne, last.sigmas,
+                                   last.los_m)
+    assert (table[0] != 99.0).all() and (table[:, 0] != 99.0).all()
+    assert (table[1:, 1:] == 99.0).all()  # every other pair was reused, as it should be
+
+
+def test_the_threaded_kernels_are_for_the_main_thread_only():
+    import threading
+
+    from atnp_sumo.control.threads import kernel_threads
+
+    seen = []
+    worker = threading.Thread(target=lambda: seen.append(kernel_threads()))
+    worker.start()
+    worker.join()
+    assert seen == [1]
+    import numba
+
+    assert kernel_threads() == numba.get_num_threads()

@@ -78,12 +78,9 @@ def test_neighbourhoods_are_the_reference_ones(seed):
 
 
 def test_a_plan_with_threaded_neighbourhoods_is_the_same_plan(monkeypatch):
-    import numba
-
     from atnp_sumo.control import mcts
 
-    if numba.get_num_threads() < 2:
-        pytest.skip("one numba thread: the threaded neighbourhoods are never chosen")
+    monkeypatch.setattr(mcts, "kernel_threads", lambda: 2)  # as on two cores, whatever here
     world = random_world(np.random.default_rng(3), n=200, side=20_000.0, levels=2)
     calls = []
     original = mcts_kernel.neighbourhoods_parallel

@@ -326,13 +326,10 @@ def test_the_threaded_column_sort_is_numpys_stable_sort(seed):
 
 
 def test_a_large_rebalancing_sorts_on_threads_with_the_same_choices(monkeypatch):
-    import numba
-
     from atnp_sumo.control import assignment_kernel, proposed
     from atnp_sumo.control.proposed import rebalance_idle
 
-    if numba.get_num_threads() < 2:
-        pytest.skip("one numba thread: the threaded sort is never chosen")
+    monkeypatch.setattr(proposed, "kernel_threads", lambda: 2)  # as on two cores
     calls = []
     original = assignment_kernel.by_distance_parallel
     monkeypatch.setattr(assignment_kernel, "by_distance_parallel",

@@ -84,6 +84,7 @@ import numpy as np
 from atnp_sumo.air.kinematics import greedy_rollout, ground_heading
 from atnp_sumo.air.policy import FlightLevelPolicy
 from atnp_sumo.air.world import AirWorld
+from atnp_sumo.control.threads import kernel_threads
 
 LOOKAHEAD_S = 200.0  # [s] the paper's flight level lookahead
 SIGMA0_M = 463.0  # [m] spread of the prediction at lookahead 0 (LOS / 2)
@@ -114,12 +115,6 @@ class _MutualTable:
     sigmas: np.ndarray
     los_m: float
     table: np.ndarray
-
-
-def _threads() -> int:
-    import numba
-
-    return numba.get_num_threads()
 
 
 @dataclass(frozen=True)
@@ -374,7 +369,7 @@ class DensityLevel(FlightLevelPolicy):
         path_pos, path_air = c(paths.positions), c(paths.airborne)
         sky_pos, sky_air = c(sky.positions), c(sky.airborne)
         threaded = (first.size * sky_air.shape[1] * sigmas.size >= PARALLEL_MIN_TERMS
-                    and _threads() > 1)
+                    and kernel_threads() > 1)
         level_risk = (density_kernel.level_risk_parallel if threaded
                       else density_kernel.level_risk)
         risk = level_risk(path_pos, path_air, sky_pos, sky_air, sky_level.astype(np.int64),
@@ -406,7 +401,9 @@ class DensityLevel(FlightLevelPolicy):
                        else density_kernel.path_mutual)
         table = path_mutual(pos, air, sigmas, los_m, reuse,
                             last.table if last is not None else np.zeros((0, 0)))
-        self._last_mutual = _MutualTable(keys, pos, air, sigmas.copy(), los_m, table)
+        # copies: a caller that later changes its arrays in place must not leave a stale table
+        self._last_mutual = _MutualTable(keys, pos.copy(), air.copy(), sigmas.copy(), los_m,
+                                         table)
         return table
 
     def choose(self, world: AirWorld, departing: np.ndarray) -> np.ndarray:

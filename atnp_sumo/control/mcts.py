@@ -101,6 +101,7 @@ from scipy.spatial import cKDTree
 from atnp_sumo.air.kinematics import advance, greedy_turn_rate, min_turn_radius
 from atnp_sumo.air.policy import Actions, TrajectoryPolicy
 from atnp_sumo.air.world import AirParams, AirWorld
+from atnp_sumo.control.threads import kernel_threads
 from atnp_sumo.control.trajectory import greedy_actions, orbit_trapped
 
 R_LOS = -100.0  # reward of a step that ends strictly within LOS of an agent on i's level
@@ -492,11 +493,8 @@ class MctsTrajectory(TrajectoryPolicy):
         current = np.where(departing, actions.takeoff_heading[agents], actions.omega[agents])
         reach = p.los_m + 2.0 * self.depth * roll.reach_step + NEIGHBOUR_SLACK_M
         neighbourhoods = mcts_kernel.neighbourhoods
-        if searched.size >= PARALLEL_MIN_SEARCHED:
-            import numba
-
-            if numba.get_num_threads() > 1:
-                neighbourhoods = mcts_kernel.neighbourhoods_parallel
+        if searched.size >= PARALLEL_MIN_SEARCHED and kernel_threads() > 1:
+            neighbourhoods = mcts_kernel.neighbourhoods_parallel
         start, index = neighbourhoods(
             np.vstack((roll.x[0], roll.y[0])), roll.level.astype(np.int64),
             np.ascontiguousarray(roll.airborne[1]), searched.astype(np.int64), reach)

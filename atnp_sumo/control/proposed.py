@@ -50,6 +50,7 @@ from atnp_sumo.control.assignment import (
     park_idle,
 )
 from atnp_sumo.control.murty import Assignment, k_best_assignments
+from atnp_sumo.control.threads import kernel_threads
 
 #: idle agents x vertiports from which the rebalancing sorts its columns on numba's threads
 #: (the same order: about 7,000 x 100 at 10,000 aircraft, 1.5x on two cores)
@@ -175,13 +176,9 @@ def rebalance_idle(world: AirWorld, idle: np.ndarray, *, compiled: bool = True) 
     if compiled:
         from atnp_sumo.control import assignment_kernel
 
-        by_distance = None
-        if dist.size >= PARALLEL_MIN_SORTED:
-            import numba
-
-            if numba.get_num_threads() > 1:
-                by_distance = assignment_kernel.by_distance_parallel(dist)
-        if by_distance is None:
+        if dist.size >= PARALLEL_MIN_SORTED and kernel_threads() > 1:
+            by_distance = assignment_kernel.by_distance_parallel(dist)
+        else:
             by_distance = np.argsort(dist, axis=0, kind="stable")
         where = assignment_kernel.round_robin(by_distance, slots.astype(np.int64))
         placed = where >= 0

@@ -64,7 +64,7 @@ def _no_sweep_outlives_its_test():
         for process in below:
             with contextlib.suppress(psutil.Error):
                 process.kill()
-        proc.communicate()
+        proc.communicate(timeout=60)
 
 
 def sweep(*args, timeout: float = 600) -> subprocess.CompletedProcess:

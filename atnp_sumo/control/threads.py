@@ -1,0 +1,23 @@
+"""How many of numba's threads a compiled kernel may spread over when called from here.
+
+The large tables of the density selection, MCTS's neighbourhoods and the rebalancing's sort
+have threaded twins (``parallel=True``) that give the serial results to the bit; their callers
+take them only on large problems, and only from the main thread. Numba's own thread pool
+(``workqueue``, what numba uses where neither TBB nor OpenMP is installed) aborts the process
+when two Python threads enter parallel code at once, so a kernel called from any other thread
+(an API caller running simulations in a thread pool) runs serially instead: the same numbers.
+"""
+
+from __future__ import annotations
+
+import threading
+
+
+def kernel_threads() -> int:
+    """numba's thread count in the main thread (``NUMBA_NUM_THREADS``, default one per core),
+    1 in any other thread."""
+    if threading.current_thread() is not threading.main_thread():
+        return 1
+    import numba
+
+    return numba.get_num_threads()
