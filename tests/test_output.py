@@ -285,6 +285,27 @@ def run_child_until_ready(kind, path, *, flush_every=1, ready=100, limit=-1):
     return child
 
 
+def whole_or_torn_last_flush(path, root_tag, element_tag, signum):
+    """The file's document; or, where a signal that kills outright cut the last flush's write
+    between two memory pages (xmlstream.py's documented limit (1): SIGKILL, or SIGTERM without
+    a handler), the document before that flush, which the file must still hold byte for byte,
+    followed only by part of that one flush (one element: the child flushes every element)."""
+    data = path.read_bytes()
+    try:
+        return ET.fromstring(data)
+    except ET.ParseError:
+        if signum == signal.SIGINT:  # Python's handler runs after the write: never torn
+            raise
+    start = data.rfind(b"<" + element_tag.encode() + b" ")
+    assert start > 0, "unparsable, and not a torn flush"
+    closing = f"</{root_tag}>\n".encode()
+    torn = data[start:]
+    assert torn.count(b"<" + element_tag.encode() + b" ") == 1  # one element's write, no more
+    assert closing not in torn[:-len(closing)]  # no whole document ends inside the tail
+    path.write_bytes(data[:start] + closing)  # what the file held before that flush
+    return ET.parse(path).getroot()
+
+
 @pytest.mark.parametrize("kind", ["trips", "fcd"])
 @pytest.mark.parametrize("signum", [signal.SIGKILL, signal.SIGTERM, signal.SIGINT])
 def test_killed_writer_leaves_a_valid_file(tmp_path, schemas, kind, signum):
@@ -296,7 +317,8 @@ def test_killed_writer_leaves_a_valid_file(tmp_path, schemas, kind, signum):
         child.wait(timeout=30)
     finally:
         child.kill()  # never left writing forever behind a failed test
-    root = ET.parse(path).getroot()  # well-formed
+    root = whole_or_torn_last_flush(path, "tripinfos" if kind == "trips" else "fcd-export",
+                                    "personinfo" if kind == "trips" else "timestep", signum)
     if kind == "trips":
         ids = [e.get("id") for e in root]
         assert ids == [f"p{k}" for k in range(len(ids))]
@@ -308,6 +330,30 @@ def test_killed_writer_leaves_a_valid_file(tmp_path, schemas, kind, signum):
         assert len(times) >= 100
         assert all(len(step) == 20 for step in root)
         assert_valid(schemas["fcd_file.xsd"], path)
+
+
+def test_a_torn_last_flush_is_told_from_a_broken_file(tmp_path):
+    # the check above, on files made to order: a write cut between pages leaves the document
+    # before that flush plus part of one element; anything else is still a failure
+    from atnp_sumo.output import TripinfoWriter
+
+    path = tmp_path / "trips.xml"
+    with TripinfoWriter(path) as out:
+        for k in range(3):
+            out.write_person(f"p{k}", k, k + 100.0, {"vehicle": "air1", "depart": k + 5.0,
+                                                     "routeLength": 1000.0})
+    whole = path.read_bytes()
+    end = whole.rindex(b"</tripinfos>")
+    path.write_bytes(whole[:end] + b'    <personinfo id="p3" depart="3.00" dur')
+    root = whole_or_torn_last_flush(path, "tripinfos", "personinfo", signal.SIGKILL)
+    assert [e.get("id") for e in root] == ["p0", "p1", "p2"]
+    path.write_bytes(whole[:end] + b'    <personinfo id="p3" depart="3.00" dur')
+    with pytest.raises(ET.ParseError):  # Ctrl-C cannot tear a write
+        whole_or_torn_last_flush(path, "tripinfos", "personinfo", signal.SIGINT)
+    broken = whole.replace(b'id="p0"', b'id="p0', 1)  # an earlier element damaged
+    path.write_bytes(broken[:broken.rindex(b"</tripinfos>")] + b'    <personinfo id="p3" d')
+    with pytest.raises(ET.ParseError):
+        whole_or_torn_last_flush(path, "tripinfos", "personinfo", signal.SIGKILL)
 
 
 def test_kill_loses_only_the_unflushed_elements(tmp_path):
