@@ -56,6 +56,7 @@ from atnp_sumo.control.threads import kernel_threads
 #: (the same order: about 7,000 x 100 at 10,000 aircraft, 1.5x on two cores)
 PARALLEL_MIN_SORTED = 200_000
 
+
 def k_best_candidates(cost: np.ndarray, column_class: np.ndarray, k: int) -> list:
     """The ``k`` cheapest assignments of ``cost`` whose columns of equal ``column_class`` are
     identical (see the module docstring). Columns of a class are taken in index order (pass
