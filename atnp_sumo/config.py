@@ -195,8 +195,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "hold": Key(str, "metered", "ground-hold rule (docs/controllers.md): 'threshold' "
                     "(density selection only: its best level's risk above "
                     "control.hold_threshold), 'authors' (the authors' code's rule), 'metered' "
-                    "(bounded holds, first held first served, a capacity per cell and level; the "
-                    "default, by measurement), 'off' (never hold)",
+                    "(bounded holds, first held first served, a capacity per cell and level and, "
+                    "with density levels, the threshold's risk; the default, by measurement), "
+                    "'off' (never hold)",
                     choices=("threshold", "authors", "metered", "off")),
         "hold_threshold": Key(float, 4.0, "hold = 'threshold': hold an agent on the ground "
                               "when its best level's risk (expected LOS agent-steps over the "
@@ -207,7 +208,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "level_hold_threshold": Key(float, 4.0, "the older name of control.hold_threshold, "
                                     "kept: either may be given (both only with one value)",
                                     minimum=0.0, allow_inf=True),
-        "hold_max_s": Key(float, 120.0, "hold = 'metered': the longest an aircraft is held on "
+        "hold_risk": Key(float, 4.0, "hold = 'metered' with density levels: a departure "
+                         "whose best level's risk (expected LOS agent-steps, as "
+                         "control.hold_threshold) exceeds this is held too, within "
+                         "control.hold_max_s; inf = the cells' capacity alone", minimum=0.0,
+                         allow_inf=True),
+        "hold_max_s": Key(float, 60.0, "hold = 'metered': the longest an aircraft is held on "
                           "the ground for the meter; then it leaves whatever the traffic; inf "
                           "= no bound", minimum=0.0, allow_inf=True),
         "hold_lookahead_s": Key(float, 60.0, "hold = 'metered': how far ahead the meter "

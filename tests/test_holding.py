@@ -767,3 +767,79 @@ def test_the_compiled_meter_decides_as_the_reference_over_steps():
     assert a.any() and not a.all()
     with pytest.raises(ValueError, match="engine must be one of"):
         MeteredHold(engine="fast")
+
+
+# ----------------------------------------------------------------------------------------------
+# The meter with the density selection's risk (control.hold_risk)
+
+
+def test_the_meter_bounds_the_density_selections_risk_holds():
+    # One route out of vertiport 0: agent 0 leaves first and its path puts agents 1 and 2 over
+    # the (low) risk threshold. The cells' capacity never binds here; the risk holds them,
+    # the meter counts those holds, and at the bound it makes the selection release them
+    # though their risk is still over the threshold.
+    w = queue_world(3)
+    dt, bound = w.params.dt_s, 30.0
+    level = HoldingLevel(DensityLevel(hold_threshold=0.5),
+                         MeteredHold(capacity=100, max_hold_s=bound))
+    for _ in range(3):
+        assert level.choose(w, np.arange(3)).tolist() == [0, -1, -1]
+        assert level.rule.held_since[1:].tolist() == [0.0, 0.0]
+        w.t += dt
+    assert w.t == bound
+    chosen = level.choose(w, np.arange(3))
+    assert chosen.tolist() == [0, 0, 0]
+    assert (level.last_risk[1:].min(axis=1) > 0.5).all()  # released by the bound, not the risk
+    assert level.inner.must_leave is None  # told for one call only
+    # the meter's cells alone hold nobody: the same queue with the risk off leaves at once
+    free = HoldingLevel(DensityLevel(hold_threshold=math.inf),
+                        MeteredHold(capacity=100, max_hold_s=bound))
+    w.t = 0.0
+    assert free.choose(w, np.arange(3)).tolist() == [0, 0, 0]
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_must_leave_is_obeyed_alike_by_the_compiled_and_reference_selections(seed):
+    rng = np.random.default_rng(seed)
+    w, departing = random_traffic(rng, n=60)
+    must = departing[rng.random(departing.size) < 0.5]
+    out = {}
+    for engine in ("compiled", "reference"):
+        level = DensityLevel(hold_threshold=0.3, engine=engine)
+        level.must_leave = must
+        chosen = level.choose(w, departing)
+        out[engine] = chosen, level.last_risk
+        forced = np.isin(departing, must)
+        assert (chosen[forced] >= 0).all()
+        held_by_risk = (level.last_risk.min(axis=1) > 0.3) & ~forced
+        np.testing.assert_array_equal(chosen < 0, held_by_risk)
+    assert (out["compiled"][0] < 0).any() and (out["compiled"][0] >= 0).any()
+    np.testing.assert_array_equal(out["compiled"][0], out["reference"][0])
+    np.testing.assert_allclose(out["compiled"][1], out["reference"][1], rtol=1e-9, atol=1e-12)
+
+
+def test_the_density_selection_under_the_meter_holds_at_control_hold_risk():
+    rng = np.random.default_rng(1)
+    _, level, _ = build_controllers(control_settings(hold="metered"), rng)
+    assert level.inner.hold_threshold == 4.0 == control_settings()["hold_risk"]
+    _, level, _ = build_controllers(control_settings(hold="metered", hold_risk=math.inf), rng)
+    assert level.inner.hold_threshold == math.inf
+    _, level, _ = build_controllers(control_settings(hold="metered", hold_risk=1.5,
+                                                     flight_level="single"), rng)
+    assert not hasattr(level.inner, "must_leave")  # one level: the cells alone decide
+
+
+def test_no_hold_of_the_default_rule_exceeds_its_bound():
+    from atnp_sumo.maps.vertiport_map import build_map
+    from atnp_sumo.runs.airrun import AirRun
+
+    scenario = load_scenario(PROJECT / "scenarios" / "nyc").with_overrides(small(**{
+        "air.agents": 30, "map.vertiports": 4, "demand.passengers": 150,
+        "control.assignment": "greedy", "control.flight_level": "density"}))
+    assert scenario["control.hold"] == "metered" and scenario["control.hold_max_s"] == 60.0
+    rng = np.random.default_rng(scenario["seed"])
+    run = AirRun(scenario, build_map(scenario, rng), rng)
+    longest = longest_holds(run)
+    assert run.delivered_all
+    assert longest.max() > 0
+    assert longest.max() <= 60.0 + run.world.params.dt_s

@@ -331,6 +331,9 @@ class DensityLevel(FlightLevelPolicy):
         self.level_cost = None
         #: the last step's departures' paths against each other (see _mutual_table)
         self._last_mutual: _MutualTable | None = None
+        #: agents never held at the next :meth:`choose`, whatever their risk (set by a hold
+        #: rule that bounds holds, HoldingLevel, and cleared after the call); None = none
+        self.must_leave: np.ndarray | None = None
 
     def sigmas(self, dt_s: float) -> np.ndarray:
         """Spread [m] of each lookahead sample for a step of ``dt_s``."""
@@ -353,7 +356,8 @@ class DensityLevel(FlightLevelPolicy):
         since[has] = pax.time_s[served[has]]
         return np.lexsort((departing, since))
 
-    def _choose_compiled(self, world: AirWorld, departing, sky, sky_level, order, sigmas):
+    def _choose_compiled(self, world: AirWorld, departing, sky, sky_level, order, sigmas,
+                         must_leave):
         # The same decision with control/density_kernel.py. Departing agents stand at their
         # vertiport and take off toward their target, so agents sharing both share a path:
         # each distinct path is predicted and scored once (at city scale hundreds of held
@@ -379,7 +383,7 @@ class DensityLevel(FlightLevelPolicy):
                 else np.asarray(self.level_cost, dtype=np.float64))
         return density_kernel.decide(risk, mutual, path_of.astype(np.int64),
                                      order.astype(np.int64), self.hold_threshold,
-                                     self.tie_tolerance, cost)
+                                     self.tie_tolerance, cost, must_leave)
 
     def _mutual_table(self, keys, pos, air, sigmas, los_m, threaded=False):
         # The paths against each other, the last step's entries reused where both paths are
@@ -422,9 +426,11 @@ class DensityLevel(FlightLevelPolicy):
         sky = predict(world, airborne, steps)
         self.last_sky = sky
         order = self.order(world, departing)
+        must_leave = (np.zeros(departing.size, bool) if self.must_leave is None
+                      else np.isin(departing, self.must_leave))
         if self.engine == "compiled":
             chosen, seen = self._choose_compiled(world, departing, sky, sky_level, order,
-                                                 sigmas)
+                                                 sigmas, must_leave)
             self.last_order = order
             self.last_risk = seen
             return chosen
@@ -439,7 +445,7 @@ class DensityLevel(FlightLevelPolicy):
             r = risk[i]
             seen[i] = r
             best = r.min()
-            if best > self.hold_threshold:
+            if best > self.hold_threshold and not must_leave[i]:
                 continue
             if self.level_cost is not None:
                 r = r + self.level_cost

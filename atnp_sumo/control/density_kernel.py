@@ -195,7 +195,8 @@ def path_mutual_parallel(pos, air, sigmas, los_m, reuse, previous):
 
 
 @njit(cache=True)
-def decide(path_risk, mutual, path_of, order, hold_threshold, tie_tolerance, level_cost):
+def decide(path_risk, mutual, path_of, order, hold_threshold, tie_tolerance, level_cost,
+           must_leave):
     """The decision loop of :meth:`DensityLevel.choose
     <atnp_sumo.control.density.DensityLevel.choose>`, compiled: agents in ``order`` take their
     least-risk level (ties within ``tie_tolerance`` to the lowest) or are held (-1) above
@@ -204,8 +205,9 @@ def decide(path_risk, mutual, path_of, order, hold_threshold, tie_tolerance, lev
     rows in the reference at every moment (the same start, the same additions in the same
     order), so one row each gives the same numbers with ``paths x paths`` memory instead of
     ``agents x agents``. ``level_cost`` (one per level, zeros for the paper's rule) is added
-    to the risks when a level is chosen, not when holding is decided. ``path_risk`` is updated
-    in place; returns ``(chosen, seen)``."""
+    to the risks when a level is chosen, not when holding is decided; an agent with
+    ``must_leave`` set is never held (a hold rule's bound). ``path_risk`` is updated in place;
+    returns ``(chosen, seen)``."""
     d = path_of.size
     paths, levels = path_risk.shape
     seen = np.empty((d, levels))
@@ -217,7 +219,7 @@ def decide(path_risk, mutual, path_of, order, hold_threshold, tie_tolerance, lev
             if path_risk[row, f] < best:
                 best = path_risk[row, f]
         seen[i] = path_risk[row]
-        if best > hold_threshold:
+        if best > hold_threshold and not must_leave[i]:
             continue
         best = path_risk[row, 0] + level_cost[0]
         for f in range(1, levels):
@@ -246,5 +248,5 @@ def warm_up() -> None:
                       np.ones(1), 1.0)
     path_mutual(pos, air, np.ones(1), 1.0, np.full(1, -1, np.int64), np.zeros((0, 0)))
     decide(risk, np.zeros((1, 1)), np.zeros(1, np.int64), np.zeros(1, np.int64), 1.0, 1.0,
-           np.zeros(risk.shape[1]))
+           np.zeros(risk.shape[1]), np.zeros(1, np.bool_))
     _warm = True

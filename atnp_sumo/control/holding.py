@@ -16,13 +16,17 @@ rule says *whether* it leaves this step. Four rules:
 ``metered`` (the default, chosen by measurement: docs/controllers.md)
     Departure metering, after air traffic management's ground-delay programmes:
     :class:`MeteredHold`. It bounds every hold, releases holders first held, first served, and
-    keeps the predicted number of aircraft per cell and level under a capacity.
+    keeps the predicted number of aircraft per cell and level under a capacity; with density
+    levels it also holds, within the same bound, what the threshold rule would hold
+    (``control.hold_risk``).
 
 ``off``
     Nobody is held (the density selection's threshold is then infinite).
 
 ``authors`` and ``metered`` act after the flight-level controller, whichever it is
-(:class:`HoldingLevel` wraps it), so ``single`` with ``metered`` meters. The controller chose
+(:class:`HoldingLevel` wraps it), so ``single`` with ``metered`` meters; ``metered`` also
+tells the density selection which departures have reached the bound, so that its risk no
+longer holds them. The controller chose
 every departure's level as if all of them left; the rule then holds some. A departure that
 blocks a pad others hold for is released by the simulator whatever the rule says
 (:mod:`atnp_sumo.air.sim`), and ground holding for a full vertiport (``air.operations``) comes
@@ -47,7 +51,8 @@ AUTHORS_STEPS = 20  # their ``sim_steps``: 20 steps of 10 s ahead
 
 METER_CELL_M = 2000.0  # [m] side of a metering cell (about two LOS distances)
 METER_CAPACITY = 6  # aircraft per cell, level and lookahead sample
-METER_MAX_HOLD_S = 120.0  # [s] the longest an aircraft is metered on the ground
+METER_MAX_HOLD_S = 60.0  # [s] the longest an aircraft is metered on the ground
+METER_RISK = 4.0  # [expected LOS agent-steps] with density levels, hold above this risk too
 METER_LOOKAHEAD_S = 60.0  # [s] how far ahead the meter counts a track
 
 
@@ -114,12 +119,19 @@ class HoldingLevel(FlightLevelPolicy):
         shares = hasattr(self.inner, "last_sky")
         if shares:
             self.inner.last_sky = None  # only this call's prediction may be handed on
+        # A rule that bounds holds tells a controller that holds by itself (the density
+        # selection's risk) which departures it may no longer keep.
+        bounds = hasattr(self.rule, "due") and hasattr(self.inner, "must_leave")
         try:
+            if bounds and departing.size:
+                self.inner.must_leave = departing[self.rule.due(world, departing)]
             levels = np.asarray(self.inner.choose(world, departing), np.int64)
             object.__setattr__(self, "last_chosen", levels)
             levels = levels.copy()
             if departing.size:
                 going = levels >= 0
+                if hasattr(self.rule, "record"):
+                    self.rule.record(world, departing[~going])
                 held = np.zeros(departing.size, bool)
                 # The controller predicted the airborne traffic from this very state (nothing
                 # moves between the two calls): the rule reads that prediction, not redo it.
@@ -129,6 +141,8 @@ class HoldingLevel(FlightLevelPolicy):
         finally:
             if shares:
                 self.inner.last_sky = None  # no prediction outlives the call it was made in
+            if bounds:
+                self.inner.must_leave = None
         return levels
 
 
@@ -254,11 +268,21 @@ class MeteredHold(HoldRule):
     fit waits, and the next one in the order is tried (a departure on another route is not kept
     behind one whose route is full; on a shared route the earlier holder always goes first).
 
+    **Risk.** Under the density selection (:class:`~atnp_sumo.control.density.DensityLevel`
+    built with ``hold_threshold = control.hold_risk``), a departure whose best level's risk is
+    above that threshold is held by the selection itself, as under the ``threshold`` rule, and
+    counts as held here: its hold has the same start, the same bound and the same place in the
+    queue. This is what holds at the paper's sizes, where 2 km cells seldom fill but a
+    same-route companion or a close crossing is still ahead (docs/controllers.md); at city
+    scale, where nearly every departure's risk is high, the bound turns that hold into a delay
+    of at most ``max_hold_s``. With ``control.hold_risk = inf``, or other levels than density,
+    the cells alone decide.
+
     **Bound.** A departure held for ``max_hold_s`` or more is released whatever the occupancy
-    (its track counts too): no aircraft waits longer than ``max_hold_s`` plus one step for the
-    meter. The capacity can be exceeded only by these releases, and by airborne traffic the
-    meter did not release (aircraft already flying when the run starts, or released by the
-    bound): the meter never adds to a cell that is full.
+    and its risk (its track counts too): no aircraft waits longer than ``max_hold_s`` plus one
+    step for the meter. The capacity can be exceeded only by these releases, and by airborne
+    traffic the meter did not release (aircraft already flying when the run starts, or
+    released by the bound): the meter never adds to a cell that is full.
 
     A hold lasts from the aircraft's first held step for as long as it is held at every step
     (it stays on the ground asking to leave), whatever targets it is given meanwhile: the
@@ -306,6 +330,20 @@ class MeteredHold(HoldRule):
         # the step before is t - dt; half a step of slack absorbs the clock's rounding
         recent = world.t - self._last_held <= 1.5 * world.params.dt_s
         self.held_since[~recent | (f.grounded_at < 0)] = np.nan
+
+    def due(self, world: AirWorld, departing: np.ndarray) -> np.ndarray:
+        """Bool mask over ``departing``: held for ``max_hold_s`` or more, to be released."""
+        self._refresh(world)
+        since = self.held_since[departing]
+        return ~np.isnan(since) & (world.t - since >= self.max_hold_s)
+
+    def record(self, world: AirWorld, agents: np.ndarray) -> None:
+        """Counts ``agents`` as held at this step (a hold starts now unless one goes on)."""
+        self._refresh(world)
+        agents = np.asarray(agents, np.int64)
+        new = np.isnan(self.held_since[agents])
+        self.held_since[agents[new]] = world.t
+        self._last_held[agents] = world.t
 
     def order(self, world: AirWorld, departing: np.ndarray) -> np.ndarray:
         """Positions in ``departing`` in serving order (class docstring)."""
@@ -365,18 +403,14 @@ class MeteredHold(HoldRule):
                                        shape)
         cand_keys = self.occupancy_keys(cand_cells, cand.airborne, levels, origin, shape)
         order = self.order(world, departing)
-        since = self.held_since[departing]
-        due = ~np.isnan(since) & (world.t - since >= self.max_hold_s)
+        due = self.due(world, departing)
         if self.engine == "compiled":
             from atnp_sumo.control import holding_kernel
 
             held = holding_kernel.release(cand_keys, order, due, sky_keys, self.capacity)
         else:
             held = release_reference(cand_keys, order, due, sky_keys, self.capacity)
-        agents = departing[held]
-        new = np.isnan(self.held_since[agents])
-        self.held_since[agents[new]] = world.t
-        self._last_held[agents] = world.t
+        self.record(world, departing[held])
         self.last_order = order
         return held
 

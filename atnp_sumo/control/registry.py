@@ -92,7 +92,12 @@ def _density_threshold(settings: dict) -> float:
     """The density selection's own hold threshold: ``control.hold_threshold`` under the
     ``threshold`` rule (``level_hold_threshold`` is its older name, resolved to the same value
     by config.py), never under another rule (that one holds after the selection)."""
-    if settings.get("hold", "metered") != "threshold":
+    rule = settings.get("hold", "metered")
+    if rule == "metered":
+        from atnp_sumo.control.holding import METER_RISK
+
+        return settings.get("hold_risk", METER_RISK)
+    if rule != "threshold":
         return math.inf
     return settings.get("hold_threshold", settings["level_hold_threshold"])
 

@@ -53,8 +53,9 @@ def same_code(summary: dict, code: dict) -> bool:
 
 
 #: what a run made before a key existed did, where that is not the key's default:
-#: control.hold (0.3) defaults to 'metered', but earlier runs held by the threshold rule
-BEFORE_THE_KEY = {"control.hold": "threshold"}
+#: control.hold (0.3) defaults to 'metered', but earlier runs held by the threshold rule;
+#: control.hold_risk defaults to 4.0, but the meter before it counted the cells alone
+BEFORE_THE_KEY = {"control.hold": "threshold", "control.hold_risk": float("inf")}
 
 
 def summary_status(out_dir: Path, expected: dict[str, Any] | None = None,
