@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import ttest_ind, ttest_rel
 
+from atnp_sumo.experiments.sweep_run import BEFORE_THE_KEY
 from atnp_sumo.files import atomic_write_text
 
 WAITS = ("air.wait_mean_s", "air.wait_max_s")
@@ -34,7 +35,7 @@ ALPHA = 0.05
 
 
 METER_KEYS = ("control.hold_capacity", "control.hold_cell_m", "control.hold_lookahead_s",
-              "control.hold_max_s")
+              "control.hold_max_s", "control.hold_risk")
 
 
 def load(paths: list[Path]) -> tuple[list[dict], list[str]]:
@@ -53,13 +54,18 @@ def load(paths: list[Path]) -> tuple[list[dict], list[str]]:
     for r in rows:
         total = float(r["air.passengers_total"] or "nan")
         r["delivered_share"] = str(float(r["air.passengers_delivered"]) / total)
+    for r in rows:  # a sweep made before a key existed ran what the code then did
+        for key, then in BEFORE_THE_KEY.items():
+            if not r.get(key):
+                r[key] = str(then)
     varying = [k for k in METER_KEYS if len({r.get(k, "") for r in rows
                                                if r["control.hold"] == "metered"}) > 1]
     for r in rows:
         r["rule"] = r["control.hold"]
         if r["rule"] == "metered" and varying:
             r["rule"] += " (" + ", ".join(f"{k.removeprefix('control.hold_')} "
-                                          f"{float(r[k]):g}" for k in varying) + ")"
+                                          f"{float(r.get(k) or 'nan'):g}"
+                                          for k in varying) + ")"
     swept = [k for k in settings if not k.startswith("control.hold")
              and len({r.get(k, "") for r in rows}) > 1]
     return rows, swept
@@ -80,8 +86,11 @@ def pvalues(a: dict, b: dict) -> tuple[float, float, float]:
     if x.size < 2:
         return math.nan, math.nan, math.nan
     diff = y - x
-    paired = ttest_rel(y, x).pvalue if diff.std() > 0 else 1.0
-    welch = ttest_ind(y, x, equal_var=False).pvalue if x.std() + y.std() > 0 else 1.0
+    # no spread: a difference the same in every seed is certain, none at all is no difference
+    exact = 0.0 if diff.mean() != 0 else 1.0
+    paired = ttest_rel(y, x).pvalue if diff.std() > 0 else exact
+    welch = (ttest_ind(y, x, equal_var=False).pvalue if x.std() + y.std() > 0
+             else 0.0 if x.mean() != y.mean() else 1.0)
     return float(diff.mean()), float(paired), float(welch)
 
 
@@ -115,6 +124,8 @@ def table(rows: list[dict], swept: list[str]) -> str:
                 cells += [f"{d:+.4g}", f"{paired:.2f}", f"{welch:.2f}"]
             out.append(f"| {metric.removeprefix('air.')} | " + " | ".join(cells) + " |")
         for rule in others:
+            if not paired_seeds(by_rule, reference, rule):
+                continue  # nothing to judge: the group lacks one of the two rules
             ok_wait = all(_no_worse(by_rule, reference, rule, m) for m in WAITS)
             ok_safe = all(_no_worse(by_rule, reference, rule, m) for m in SAFETY)
             verdicts.append((key, rule, ok_wait, ok_safe))
@@ -125,13 +136,22 @@ def table(rows: list[dict], swept: list[str]) -> str:
     for key, rule, ok_wait, ok_safe in verdicts:
         out.append(f"| {', '.join(key)} | {rule} | {'yes' if ok_wait else 'NO'} | "
                    f"{'yes' if ok_safe else 'NO'} |")
-    every = {rule: all(v[2] and v[3] for v in verdicts if v[1] == rule) for rule in rules[1:]}
+    every = {rule: all(v[2] and v[3] for v in verdicts if v[1] == rule) for rule in rules[1:]
+             if any(v[1] == rule for v in verdicts)}
     out.append("")
+    if not verdicts:
+        out.append("No case has both rules on common seeds: nothing to judge.")
     for rule, ok in every.items():
         out.append(f"**{rule}** {'passes' if ok else 'fails'} the test for the default in every "
                    "case." if ok else f"**{rule}** fails the test for the default in at least "
                    "one case.")
     return "\n".join(out) + "\n"
+
+
+def paired_seeds(by_rule, reference, rule) -> list[str]:
+    """The seeds on which both rules ran in this group."""
+    return sorted({r["seed"] for r in by_rule.get(reference, [])}
+                  & {r["seed"] for r in by_rule.get(rule, [])})
 
 
 def _no_worse(by_rule, reference, rule, metric) -> bool:

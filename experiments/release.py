@@ -123,7 +123,8 @@ ITEMS: tuple[Item, ...] = (
     Item("hold-rules", (REPORT, HOLD_RULES)),
     Item("hold-rules-cap6", (REPORT, script("hold_rules_tables.py", "{build:hold-rules}",
                                             "{dir}", "--output", "{dir}/tables.md"))),
-    Item("hold-throughput", (REPORT, HOLD_RULES)),
+    Item("hold-throughput", (REPORT, script("hold_throughput_tables.py", "{dir}", "--output",
+                                            "{dir}/tables.md"))),
 )
 #: sweep files that are deliberately not part of the release: name -> why
 EXCLUDED: dict[str, str] = {}
