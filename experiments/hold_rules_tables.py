@@ -6,7 +6,8 @@ Runs are grouped by every swept key but the hold rule's and ``seed`` (several fo
 rows are pooled; a metered rule is labelled by its parameters where they differ). For each group and
 metric: each rule's mean ± sd over its seeds and, against the first rule of the sweep (the
 reference, ``threshold``), the seed-paired difference with its paired t-test p-value and
-Welch's t-test p-value (bench/compare_versions.py's test). The verdict for the default:
+Welch's t-test p-value (bench/compare_versions.py's test). A case gets a verdict only where both
+rules ran on two seeds or more. The verdict for the default:
 a rule is **no worse in waits** when its mean wait and mean max wait are at most the
 reference's or the paired difference is not significant (p >= 0.05); **within noise in
 LOS / NMAC** when each of the four rates is lower, or its difference is not significant.
@@ -17,6 +18,7 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import subprocess
 from collections import defaultdict
 from pathlib import Path
 
@@ -54,21 +56,49 @@ def load(paths: list[Path]) -> tuple[list[dict], list[str]]:
     for r in rows:
         total = float(r["air.passengers_total"] or "nan")
         r["delivered_share"] = str(float(r["air.passengers_delivered"]) / total)
-    for r in rows:  # a sweep made before a key existed ran what the code then did
+    for r in rows:  # a sweep that did not pin a key ran the default of its commit's code
         for key, then in BEFORE_THE_KEY.items():
             if not r.get(key):
-                r[key] = str(then)
+                r[key] = default_when_made(key, r.get("commit", ""), str(then))
     varying = [k for k in METER_KEYS if len({r.get(k, "") for r in rows
                                                if r["control.hold"] == "metered"}) > 1]
     for r in rows:
         r["rule"] = r["control.hold"]
         if r["rule"] == "metered" and varying:
             r["rule"] += " (" + ", ".join(f"{k.removeprefix('control.hold_')} "
-                                          f"{float(r.get(k) or 'nan'):g}"
-                                          for k in varying) + ")"
+                                          f"{_label(r.get(k))}" for k in varying) + ")"
     swept = [k for k in settings if not k.startswith("control.hold")
              and len({r.get(k, "") for r in rows}) > 1]
     return rows, swept
+
+
+#: the commit that gave a key its present default; a run of an older commit ran BEFORE_THE_KEY's
+INTRODUCED = {"control.hold_risk": ("e838584094fa2059052cacaabf7240f82d58c240", "4.0")}
+
+
+def default_when_made(key: str, commit: str, before: str) -> str:
+    """The value a run made by ``commit`` that did not set ``key`` ran with: ``before`` if the
+    commit is older than the key's present default, that default if not, "?" where git cannot
+    tell (an unknown commit, no repository)."""
+    if key not in INTRODUCED:
+        return before
+    introduced, now = INTRODUCED[key]
+    if not commit:
+        return "?"
+    try:
+        done = subprocess.run(["git", "merge-base", "--is-ancestor", introduced, commit],
+                              cwd=Path(__file__).resolve().parent, capture_output=True,
+                              timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return "?"
+    return {0: now, 1: before}.get(done.returncode, "?")
+
+
+def _label(value) -> str:
+    try:
+        return f"{float(value):g}"
+    except (TypeError, ValueError):
+        return str(value or "?")
 
 
 def values(rows, metric) -> dict[str, float]:
@@ -124,8 +154,8 @@ def table(rows: list[dict], swept: list[str]) -> str:
                 cells += [f"{d:+.4g}", f"{paired:.2f}", f"{welch:.2f}"]
             out.append(f"| {metric.removeprefix('air.')} | " + " | ".join(cells) + " |")
         for rule in others:
-            if not paired_seeds(by_rule, reference, rule):
-                continue  # nothing to judge: the group lacks one of the two rules
+            if len(paired_seeds(by_rule, reference, rule)) < 2:
+                continue  # nothing to judge: no two seeds ran both rules in this group
             ok_wait = all(_no_worse(by_rule, reference, rule, m) for m in WAITS)
             ok_safe = all(_no_worse(by_rule, reference, rule, m) for m in SAFETY)
             verdicts.append((key, rule, ok_wait, ok_safe))
@@ -140,7 +170,7 @@ def table(rows: list[dict], swept: list[str]) -> str:
              if any(v[1] == rule for v in verdicts)}
     out.append("")
     if not verdicts:
-        out.append("No case has both rules on common seeds: nothing to judge.")
+        out.append("No case has both rules on two common seeds or more: nothing to judge.")
     for rule, ok in every.items():
         out.append(f"**{rule}** {'passes' if ok else 'fails'} the test for the default in every "
                    "case." if ok else f"**{rule}** fails the test for the default in at least "
@@ -149,7 +179,7 @@ def table(rows: list[dict], swept: list[str]) -> str:
 
 
 def paired_seeds(by_rule, reference, rule) -> list[str]:
-    """The seeds on which both rules ran in this group."""
+    """The seeds on which both rules ran in this group (a paired test needs two)."""
     return sorted({r["seed"] for r in by_rule.get(reference, [])}
                   & {r["seed"] for r in by_rule.get(rule, [])})
 

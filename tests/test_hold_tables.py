@@ -9,8 +9,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 PROJECT = Path(__file__).resolve().parents[1]
 
 
@@ -60,37 +58,92 @@ def test_the_throughput_targets_by_hand(tmp_path):
     rows[0]["air.wait_mean_s"] = 111.0  # now 100.5 > 100
     rows[1]["air.passengers_delivered"] = 98
     text = script.table(*script.load(write_rows(tmp_path / "b", rows)))
-    assert "| mean wait at most 2x greedy / MCTS's | NO | 100.5 s against 100.0 s |" in text
+    assert ("| mean wait at most 2x greedy / MCTS's | NO | 100.5 s against 100.0 s; 1 of 2 "
+            "seeds |") in text
     assert "| at least 99% delivered in every seed | NO | least 98.0% |" in text
     assert "misses at least one target" in text
 
 
-def test_the_throughput_script_refuses_a_folder_without_pairs(tmp_path):
-    folder = write_rows(tmp_path / "c", [row("proposed", "metered", 1, 100, 1.0, 1.0),
-                                         row("greedy", "threshold", 2, 100, 1.0, 1.0)])
-    done = subprocess.run([sys.executable, str(PROJECT / "experiments" /
+def run_script(folder):
+    return subprocess.run([sys.executable, str(PROJECT / "experiments" /
                                                "hold_throughput_tables.py"), str(folder)],
                           capture_output=True, text=True, cwd=PROJECT)
+
+
+def test_the_throughput_script_refuses_a_seed_without_both_runs(tmp_path):
+    folder = write_rows(tmp_path / "c", [row("proposed", "metered", 1, 100, 1.0, 1.0),
+                                         row("greedy", "threshold", 1, 100, 1.0, 1.0),
+                                         row("greedy", "threshold", 2, 100, 1.0, 1.0)])
+    done = run_script(folder)
     assert done.returncode != 0
     assert done.stderr.strip().splitlines() == [
-        f"hold_throughput_tables: {folder}: no seed has both a metered run and a greedy "
-        "baseline run"]
+        f"hold_throughput_tables: {folder}: seed 2: no metered run"]
 
 
-@pytest.mark.parametrize("with_reference", [True, False])
-def test_hold_rules_gives_no_verdict_without_both_rules(tmp_path, with_reference):
+def test_the_throughput_script_refuses_a_failed_run_rather_than_leave_it_out(tmp_path):
+    # the failed seed is the one that could miss the 99 % target
+    failed = row("proposed", "metered", 2, 10, 900.0, 1.0)
+    failed["status"] = "failed"
+    folder = write_rows(tmp_path / "f", [row("proposed", "metered", 1, 100, 1.0, 1.0), failed,
+                                         row("greedy", "threshold", 1, 100, 1.0, 1.0),
+                                         row("greedy", "threshold", 2, 100, 1.0, 1.0)])
+    done = run_script(folder)
+    assert done.returncode != 0
+    assert done.stderr.strip().splitlines() == [
+        f"hold_throughput_tables: {folder}: seed 2: the metered run proposed2 is 'failed', "
+        "not ok"]
+    twice = write_rows(tmp_path / "t", [row("proposed", "metered", 1, 100, 1.0, 1.0),
+                                        row("proposed", "metered", 1, 100, 2.0, 1.0),
+                                        row("greedy", "threshold", 1, 100, 1.0, 1.0)])
+    assert "seed 1: two metered runs" in run_script(twice).stderr
+    blank = row("proposed", "metered", 1, 100, "", 1.0)
+    folder = write_rows(tmp_path / "b", [blank, row("greedy", "threshold", 1, 100, 1.0, 1.0)])
+    assert ("run proposed1 (seed 1): air.wait_mean_s = '' is not a number"
+            in run_script(folder).stderr)
+
+
+def test_hold_rules_judges_only_cases_with_both_rules_on_two_seeds(tmp_path):
     script = load_script("hold_rules_tables")
     rows = []
-    if with_reference:  # the first rule of the file is the reference
-        rows += [row("proposed", "threshold", s, 100, 70.0 + s, 2.0 + s) for s in (1, 2, 3)]
-    rows += [row("proposed", "metered", s, 100, 60.0 + s, 1.0 + s) for s in (1, 2, 3)]
+    for agents, seeds in ((40, (1, 2, 3)), (100, (1,)), (200, ())):
+        # threshold on seeds 1-3 everywhere; metered on `seeds`, and on seed 4 (never paired)
+        for s in (1, 2, 3):
+            rows.append({**row("proposed", "threshold", s, 100, 70.0 + s, 2.0 + s),
+                         "air.agents": agents})
+        for s in (*seeds, 4):
+            rows.append({**row("proposed", "metered", s, 100, 700.0 + s, 20.0 + s),
+                         "air.agents": agents})
+    folder = tmp_path / "g"
+    folder.mkdir()
+    with (folder / "results.csv").open("w", newline="") as f:
+        fields = FIELDS[:FIELDS.index("seed")] + ["air.agents"] + FIELDS[FIELDS.index("seed"):]
+        writer = csv.DictWriter(f, fields, restval="1.0")
+        writer.writeheader()
+        writer.writerows(rows)
+    text = script.table(*script.load([folder]))
+    verdicts = [line for line in text.splitlines() if line.startswith("| 40") or
+                line.startswith("| 100") or line.startswith("| 200")]
+    # 40: three paired seeds, ten times the waits: judged, and failed; 100 (one paired seed)
+    # and 200 (none) get no verdict, however different their numbers
+    assert verdicts == ["| 40 | metered | NO | NO |"]
+    assert "**metered** fails" in text
+
+
+def test_hold_rules_says_when_there_is_nothing_to_judge(tmp_path):
+    script = load_script("hold_rules_tables")
+    rows = [row("proposed", "metered", s, 100, 60.0 + s, 1.0 + s) for s in (1, 2, 3)]
     text = script.table(*script.load([write_rows(tmp_path / "d", rows)]))
-    if with_reference:
-        assert "|  | metered | yes | yes |" in text
-        assert "**metered** passes" in text
-    else:
-        assert "| yes |" not in text and "| NO |" not in text
-        assert "nothing to judge" in text
+    assert "| yes |" not in text and "| NO |" not in text
+    assert "nothing to judge" in text
+
+
+def test_a_rule_no_worse_than_the_reference_passes(tmp_path):
+    script = load_script("hold_rules_tables")
+    rows = [row("proposed", "threshold", s, 100, 70.0 + s, 2.0 + s) for s in (1, 2, 3)]
+    rows += [row("proposed", "metered", s, 100, 60.0 + s, 1.0 + s) for s in (1, 2, 3)]
+    text = script.table(*script.load([write_rows(tmp_path / "p", rows)]))
+    assert "|  | metered | yes | yes |" in text
+    assert "**metered** passes" in text
 
 
 def test_a_difference_equal_in_every_seed_is_significant(tmp_path):

@@ -841,5 +841,4 @@ def test_no_hold_of_the_default_rule_exceeds_its_bound():
     run = AirRun(scenario, build_map(scenario, rng), rng)
     longest = longest_holds(run)
     assert run.delivered_all
-    assert longest.max() > 0
-    assert longest.max() <= 60.0 + run.world.params.dt_s
+    assert longest.max() == 60.0  # reached, never passed (240 s here with hold_max_s = inf)

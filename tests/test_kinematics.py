@@ -408,3 +408,63 @@ def test_orbit_rule_predicts_the_rollout():
     assert not landed[-1, trapped].any()
     clear = radius - r < D_LAND - 20.0  # margin: the vertices sample the circle discretely
     assert landed[-1, clear].all()
+
+
+# ----------------------------------------------------------------------------------------------
+# The compiled rollout against numpy's
+
+
+def numpy_trig_is_the_c_librarys() -> bool:
+    """numpy's float64 cos, sin, arctan2 and hypot give the C library's bits here (numba calls
+    the C library; some AVX-512 builds of numpy have their own cos and sin)."""
+    rng = np.random.default_rng(0)
+    a, b = rng.uniform(-1e4, 1e4, 20_000), rng.uniform(-1e4, 1e4, 20_000)
+    t = rng.uniform(-8.0, 8.0, 20_000)
+    return (np.array_equal(np.cos(t), [math.cos(v) for v in t])
+            and np.array_equal(np.sin(t), [math.sin(v) for v in t])
+            and np.array_equal(np.arctan2(a, b),
+                               [math.atan2(u, v) for u, v in zip(a, b, strict=True)]))
+
+
+@pytest.mark.skipif(not numpy_trig_is_the_c_librarys(),
+                    reason="numpy's trigonometry is not the C library's on this machine: the "
+                           "compiled rollout follows the C library")
+@pytest.mark.parametrize("seed", range(12))
+def test_the_compiled_rollout_gives_numpys_bits(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 300))
+    x, y = rng.uniform(-2e4, 2e4, n), rng.uniform(-2e4, 2e4, n)
+    if seed % 3 == 0:  # on the heading's seam and its zeros
+        h = rng.choice([np.pi, -np.pi + 1e-12, np.nextafter(np.pi, 0), 0.0, -0.0], n)
+    else:
+        h = rng.uniform(-np.pi, np.pi, n)
+    tx, ty = rng.uniform(-2e4, 2e4, n), rng.uniform(-2e4, 2e4, n)
+    near = rng.random(n) < 0.3  # some land within a few steps, some at the start
+    tx[near] = x[near] + rng.uniform(-3 * D_LAND, 3 * D_LAND, near.sum())
+    ty[near] = y[near]
+    wind = None if seed % 2 else (rng.uniform(-15, 15, n), float(rng.uniform(-15, 15)))
+    kw = {"steps": int(rng.integers(0, 30)), "speed": V, "dt": DT,
+          "omega_max": float(rng.choice([OMEGA_MAX, 0.35, 3.5])), "d_land": D_LAND,
+          "wind": wind}
+    compiled = greedy_rollout(x, y, h, tx, ty, **kw)
+    reference = greedy_rollout(x, y, h, tx, ty, engine="reference", **kw)
+    assert compiled[0].tobytes() == reference[0].tobytes()
+    np.testing.assert_array_equal(compiled[1], reference[1])
+    assert compiled[1].any() and not compiled[1].all() or kw["steps"] == 0
+
+
+def test_the_compiled_floored_mod_and_wrap_are_numpys():
+    from atnp_sumo.air.kinematics_kernel import floored_mod, wrap
+
+    values = [0.0, -0.0, 1e-300, -1e-300, 3.0, -3.0, 7.5, -7.5, 2 * np.pi, -2 * np.pi,
+              np.pi, -np.pi, 1e16, -1e16, 4 * np.pi + 1e-9]
+    for a in values:
+        for b in (2 * np.pi, 1.5, -1.5):
+            assert np.float64(floored_mod(a, b)).tobytes() == np.mod(a, b).tobytes(), (a, b)
+        assert np.float64(wrap(a)).tobytes() == np.float64(wrap_angle(a)).tobytes(), a
+
+
+def test_an_unknown_rollout_engine_is_refused():
+    with pytest.raises(ValueError, match="engine must be one of"):
+        greedy_rollout(arr(0.0), arr(0.0), arr(0.0), arr(1.0), arr(1.0), steps=1,
+                       d_land=D_LAND, engine="fast", **PAPER)

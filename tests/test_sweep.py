@@ -180,6 +180,20 @@ def test_a_summary_from_before_control_hold_counts_as_the_threshold_rule(tmp_pat
         assert summary_status(tmp_path, expected)[0] == "ok", rule
 
 
+def test_a_summary_from_before_control_hold_risk_counts_as_the_cells_alone(tmp_path):
+    # the meter before control.hold_risk existed had no risk test: hold_risk = inf (which a
+    # summary stores as null), not today's default 4.0
+    for risk, status in (("4.0", "changed"), ("inf", "ok")):
+        sweep = load_sweep(write(tmp_path, f'[[block]]\n"control.hold_risk" = [{risk}]\n'))
+        expected = sweep.scenario.with_overrides(sweep.runs[0].settings).flat()
+        config = dict(expected)
+        del config["control.hold_risk"]
+        summary = {"status": "complete", "interrupted": False, "mode": "air", "air": {},
+                   "config": config}
+        (tmp_path / "summary.json").write_text(json.dumps(summary))
+        assert summary_status(tmp_path, expected)[0] == status, risk
+
+
 def test_a_swept_column_holds_the_setting_not_a_summary_value(tmp_path):
     sweep = load_sweep(write(tmp_path, '[[block]]\n"ground.taxis" = [0, 5]\n'))
     rows = {sweep.runs[0].run_id: {"status": "ok", "error": "", "wall_time_s": 1.0,

@@ -173,7 +173,11 @@ def greedy_turn_rate(x, y, heading, tx, ty, *, omega_max, dt, wind=None, speed=N
     return _greedy_omega(x, y, heading, tx, ty, omega_max, dt, wind, speed)
 
 
-def greedy_rollout(x, y, heading, tx, ty, *, steps, speed, dt, omega_max, d_land, wind=None):
+ENGINES = ("compiled", "reference")
+
+
+def greedy_rollout(x, y, heading, tx, ty, *, steps, speed, dt, omega_max, d_land, wind=None,
+                   engine="compiled"):
     """Fly every agent on the greedy plan for ``steps`` steps; returns ``(positions, landed)``.
 
     ``positions[k, a]`` is agent ``a``'s ``(x, y)`` [m] after step ``k + 1`` (shape
@@ -181,19 +185,41 @@ def greedy_rollout(x, y, heading, tx, ty, *, steps, speed, dt, omega_max, d_land
     strictly within ``d_land`` of its target at any sample from the start up to and including that
     one. A landed agent stops where it first came within ``d_land`` (its landing point, not the
     vertiport) and stays there; an agent already within ``d_land`` at the start never moves.
+    ``engine``: ``"compiled"`` (:mod:`atnp_sumo.air.kinematics_kernel`, agent by agent) or
+    ``"reference"`` (numpy, a step for all agents at a time): the same bits where numpy's
+    trigonometry is the C library's (that module's docstring).
     """
     _check_params(speed=speed, dt=dt, omega_max=omega_max)
     _check_positive(d_land, "d_land")
     if not isinstance(steps, (int, np.integer)) or isinstance(steps, bool) or steps < 0:
         raise ValueError(f"steps must be an integer >= 0, got {steps!r}")
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
     x, y, heading = _check_xyh(x, y, heading)
     if x.ndim != 1:
         raise ValueError(f"greedy_rollout takes 1-D agent arrays, got shape {x.shape}")
     tx, ty = _check_targets(tx, ty, x.shape)
-    positions = np.empty((int(steps), x.size, 2))
-    landed_at = np.empty((int(steps), x.size), dtype=bool)
+    if engine == "compiled":
+        from atnp_sumo.air import kinematics_kernel  # numba: imported only when used
+
+        kinematics_kernel.warm_up()
+        if wind is None:
+            wx = wy = np.zeros(x.size)
+        else:
+            wx, wy = (np.ascontiguousarray(np.broadcast_to(np.asarray(w, np.float64), x.shape))
+                      for w in wind)
+        c = np.ascontiguousarray
+        return kinematics_kernel.rollout(c(x), c(y), c(heading), c(tx), c(ty), int(steps),
+                                         float(speed), float(dt), float(omega_max),
+                                         float(d_land), wx, wy, wind is not None)
+    return _numpy_rollout(x, y, heading, tx, ty, int(steps), speed, dt, omega_max, d_land, wind)
+
+
+def _numpy_rollout(x, y, heading, tx, ty, steps, speed, dt, omega_max, d_land, wind):
+    positions = np.empty((steps, x.size, 2))
+    landed_at = np.empty((steps, x.size), dtype=bool)
     landed = distance(x, y, tx, ty) < d_land
-    for k in range(int(steps)):
+    for k in range(steps):
         omega = _greedy_omega(x, y, heading, tx, ty, omega_max, dt, wind, speed)
         nx, ny, nh = _step(x, y, heading, omega, speed, dt, omega_max)
         if wind is not None:

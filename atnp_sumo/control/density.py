@@ -155,12 +155,13 @@ def step_sigmas(steps: int, dt_s: float, sigma0_m: float = SIGMA0_M,
     return sigma0_m + sigma_growth_m_per_s * dt_s * np.arange(1, int(steps) + 1)
 
 
-def predict(world: AirWorld, agents, steps: int) -> Prediction:
+def predict(world: AirWorld, agents, steps: int, engine: str = "compiled") -> Prediction:
     """Greedy paths of ``agents`` (indices) over ``steps`` samples, from the current state.
 
     Airborne agents fly on from where they are; grounded agents take off from their vertiport on
     the bearing to their target, as the greedy plan does this step. An agent without a target
-    flies straight on (airborne) or stands still (grounded, which never takes off).
+    flies straight on (airborne) or stands still (grounded, which never takes off). ``engine``:
+    :func:`~atnp_sumo.air.kinematics.greedy_rollout`'s (the same bits).
     """
     f, p = world.fleet, world.params
     agents = _check_agents(agents, f.n)
@@ -181,7 +182,7 @@ def predict(world: AirWorld, agents, steps: int) -> Prediction:
     ty = np.where(has_target, ty, y + _STRAIGHT_ON_M * np.sin(heading))
     positions, landed = greedy_rollout(x, y, heading, tx, ty, steps=int(steps),
                                        speed=p.speed_m_s, dt=p.dt_s, omega_max=p.omega_max_rad_s,
-                                       d_land=p.landing_radius_m, wind=wind)
+                                       d_land=p.landing_radius_m, wind=wind, engine=engine)
     # Landed at sample k (first within d_land at or before it) -> on the ground from k + 1 on.
     airborne = np.empty_like(landed)
     if steps:
@@ -331,8 +332,9 @@ class DensityLevel(FlightLevelPolicy):
         self.level_cost = None
         #: the last step's departures' paths against each other (see _mutual_table)
         self._last_mutual: _MutualTable | None = None
-        #: agents never held at the next :meth:`choose`, whatever their risk (set by a hold
-        #: rule that bounds holds, HoldingLevel, and cleared after the call); None = none
+        #: agents never held at a :meth:`choose`, whatever their risk; None = none. A hold rule
+        #: that bounds holds sets it through HoldingLevel for one call, which clears it after
+        #: (a value set by hand on a wrapped selection is overwritten)
         self.must_leave: np.ndarray | None = None
 
     def sigmas(self, dt_s: float) -> np.ndarray:
@@ -423,7 +425,7 @@ class DensityLevel(FlightLevelPolicy):
                              f"only {levels_n} flight levels")
         sigmas = self.sigmas(p.dt_s)
         steps = sigmas.size
-        sky = predict(world, airborne, steps)
+        sky = predict(world, airborne, steps, self.engine)
         self.last_sky = sky
         order = self.order(world, departing)
         must_leave = (np.zeros(departing.size, bool) if self.must_leave is None
@@ -434,7 +436,7 @@ class DensityLevel(FlightLevelPolicy):
             self.last_order = order
             self.last_risk = seen
             return chosen
-        cand = predict(world, departing, steps)
+        cand = predict(world, departing, steps, self.engine)
         # Risk from the airborne agents, per level: (d, F).
         on_level = (sky_level[:, None] == np.arange(levels_n)[None, :]).astype(np.float64)
         risk = pair_risk(cand, sky, sigmas, p.los_m) @ on_level

@@ -26,10 +26,12 @@ rule says *whether* it leaves this step. Four rules:
 ``authors`` and ``metered`` act after the flight-level controller, whichever it is
 (:class:`HoldingLevel` wraps it), so ``single`` with ``metered`` meters; ``metered`` also
 tells the density selection which departures have reached the bound, so that its risk no
-longer holds them. The controller chose
-every departure's level as if all of them left; the rule then holds some. A departure that
-blocks a pad others hold for is released by the simulator whatever the rule says
-(:mod:`atnp_sumo.air.sim`), and ground holding for a full vertiport (``air.operations``) comes
+longer holds them. The controller chose the level of every departure it did not hold itself as
+if all of those left (each adds its path for the ones after it); the rule then holds some. A
+departure that blocks a pad others hold for is released by the simulator whatever the rule
+says (:mod:`atnp_sumo.air.sim`): on the level its controller chose, or, if the controller
+held it (the density selection's risk), on its level of least risk, as under ``threshold``;
+and ground holding for a full vertiport (``air.operations``) comes
 before every rule and is not bounded by them.
 """
 
@@ -89,8 +91,9 @@ class HoldingLevel(FlightLevelPolicy):
 
     Attributes of the controller (``last_risk``, ``last_order``, ``level_cost``, ``name``) read
     and write through, so the simulator and the noise-aware costs see the controller itself.
-    ``last_chosen`` is the controller's own choice at the last call, held departures included:
-    the level a departure the simulator releases anyway (a pad-blocker) flies. The
+    ``last_chosen`` is the controller's own choice at the last call, the rule's holds included
+    (-1 where the controller held a departure itself): the level a departure the simulator
+    releases anyway (a pad-blocker) flies. The
     controller's ``last_sky`` is handed to the rule and cleared after it (None between calls).
     """
 
@@ -271,12 +274,14 @@ class MeteredHold(HoldRule):
     **Risk.** Under the density selection (:class:`~atnp_sumo.control.density.DensityLevel`
     built with ``hold_threshold = control.hold_risk``), a departure whose best level's risk is
     above that threshold is held by the selection itself, as under the ``threshold`` rule, and
-    counts as held here: its hold has the same start, the same bound and the same place in the
-    queue. This is what holds at the paper's sizes, where 2 km cells seldom fill but a
-    same-route companion or a close crossing is still ahead (docs/controllers.md); at city
-    scale, where nearly every departure's risk is high, the bound turns that hold into a delay
-    of at most ``max_hold_s``. With ``control.hold_risk = inf``, or other levels than density,
-    the cells alone decide.
+    counts as held here: its hold has one start and one bound, whichever test held it at each
+    step, and a place in the cells' queue by that start. The risk test itself decides in the
+    selection's order (the longest-waiting passenger first), not by the start of a hold; the
+    bound is what makes it fair. This is what holds at the paper's sizes, where 2 km cells
+    seldom fill but a same-route companion or a close crossing is still ahead
+    (docs/controllers.md); at city scale, where nearly every departure's risk is high, the
+    bound turns that hold into a delay of at most ``max_hold_s``. With ``control.hold_risk =
+    inf``, or other levels than density, the cells alone decide.
 
     **Bound.** A departure held for ``max_hold_s`` or more is released whatever the occupancy
     and its risk (its track counts too): no aircraft waits longer than ``max_hold_s`` plus one

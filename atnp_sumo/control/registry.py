@@ -91,7 +91,8 @@ TRAJECTORY: dict[str, Factory] = {
 def _density_threshold(settings: dict) -> float:
     """The density selection's own hold threshold: ``control.hold_threshold`` under the
     ``threshold`` rule (``level_hold_threshold`` is its older name, resolved to the same value
-    by config.py), never under another rule (that one holds after the selection)."""
+    by config.py), ``control.hold_risk`` under ``metered`` (which bounds those holds), never
+    under another rule (that one holds after the selection)."""
     rule = settings.get("hold", "metered")
     if rule == "metered":
         from atnp_sumo.control.holding import METER_RISK

@@ -98,7 +98,8 @@ def summary_status(out_dir: Path, expected: dict[str, Any] | None = None,
             section, _, name = key.rpartition(".")
             default = to_json_value(SCHEMA[section][name].default) if section in SCHEMA \
                 and name in SCHEMA[section] else None
-            default = BEFORE_THE_KEY.get(key, default)
+            if key in BEFORE_THE_KEY:
+                default = to_json_value(BEFORE_THE_KEY[key])
             if stored.get(key, default) != value:
                 return "changed", summary
     if code is not None and not same_code(summary, code):
