@@ -220,7 +220,9 @@ def test_default_scenarios_run_to_completion_with_the_proposed_controller(tmp_pa
     assert xsd_errors(tmp_path / "ground-tripinfo.xml", "tripinfo_file.xsd") == []
     assert s["air"]["end_reason"] == "all delivered"
     assert s["air"]["passengers_delivered"] == 10 * s["config"]["air.agents"]
-    assert s["air"]["nmac_events"] <= 2
+    # about the mean + 3 sd of NMAC per agent-hour over results/hold-rules' 5 seeds at the
+    # paper's sizes (0.044 +- 0.036 at NYC 40 / 12; seed 1 of that sweep is this run's 0.083)
+    assert s["air"]["nmac_per_agent_hour"] < 0.15
     assert xsd_errors(tmp_path / "air-tripinfo.xml", "tripinfo_file.xsd") == []
 
 
