@@ -25,6 +25,7 @@ import argparse
 import json
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 PROJECT = Path(__file__).resolve().parents[1]
@@ -90,6 +91,18 @@ def run_case(region: str, agents: int, combo: str, window: float, threads: int |
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+def parse_setting(item: str):
+    """``KEY=VALUE`` of ``--set``: the value as TOML reads it (a number, ``inf``, true / false,
+    a list, a quoted string), else the text itself."""
+    key, sep, value = item.partition("=")
+    if not sep or not key:
+        raise ValueError(f"--set {item}: expected KEY=VALUE")
+    try:
+        return key, tomllib.loads(f"value = {value}")["value"]
+    except tomllib.TOMLDecodeError:
+        return key, value
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--agents", type=int, nargs="+", default=[100, 300, 1000, 3000, 10000])
@@ -114,13 +127,11 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     extra = {}
     for item in args.set:
-        key, sep, value = item.partition("=")
-        if not sep:
-            parser.error(f"--set {item}: expected KEY=VALUE")
-        try:  # a number, true / false, a list: as TOML would read it; else a string
-            extra[key] = json.loads(value)
-        except ValueError:
-            extra[key] = value
+        try:
+            key, value = parse_setting(item)
+        except ValueError as error:
+            parser.error(str(error))
+        extra[key] = value
     how = "the air model alone" if args.no_sumo else "--mode air with SUMO"
     print(f"{args.region}, first {args.window:.0f} s, {how}, logs off")
     print("| agents / vertiports | controllers | ms / step | " + " | ".join(PHASES)
