@@ -129,28 +129,29 @@ def test_hold_rules_judges_only_cases_with_both_rules_on_two_seeds(tmp_path):
     assert "**metered** fails" in text
 
 
-def test_hold_rules_says_when_there_is_nothing_to_judge(tmp_path):
+def hold_rules_text(tmp_path, reference_rows, metered_rows) -> str:
     script = load_script("hold_rules_tables")
-    rows = [row("proposed", "metered", s, 100, 60.0 + s, 1.0 + s) for s in (1, 2, 3)]
-    text = script.table(*script.load([write_rows(tmp_path / "d", rows)]))
+    rows = [row("proposed", "threshold", s, 100, wait, nmac) for s, wait, nmac in reference_rows]
+    rows += [row("proposed", "metered", s, 100, wait, nmac) for s, wait, nmac in metered_rows]
+    return script.table(*script.load([write_rows(tmp_path / "h", rows)]))
+
+
+def test_hold_rules_says_when_there_is_nothing_to_judge(tmp_path):
+    text = hold_rules_text(tmp_path, [], [(s, 60.0 + s, 1.0 + s) for s in (1, 2, 3)])
     assert "| yes |" not in text and "| NO |" not in text
     assert "nothing to judge" in text
 
 
 def test_a_rule_no_worse_than_the_reference_passes(tmp_path):
-    script = load_script("hold_rules_tables")
-    rows = [row("proposed", "threshold", s, 100, 70.0 + s, 2.0 + s) for s in (1, 2, 3)]
-    rows += [row("proposed", "metered", s, 100, 60.0 + s, 1.0 + s) for s in (1, 2, 3)]
-    text = script.table(*script.load([write_rows(tmp_path / "p", rows)]))
+    text = hold_rules_text(tmp_path, [(s, 70.0 + s, 2.0 + s) for s in (1, 2, 3)],
+                           [(s, 60.0 + s, 1.0 + s) for s in (1, 2, 3)])
     assert "|  | metered | yes | yes |" in text
     assert "**metered** passes" in text
 
 
 def test_a_difference_equal_in_every_seed_is_significant(tmp_path):
-    script = load_script("hold_rules_tables")
     # metered waits 10 s longer and has one more NMAC per agent-hour in each of the 3 seeds
-    rows = [row("proposed", "threshold", s, 100, 70.0 + s, 2.0 + s) for s in (1, 2, 3)]
-    rows += [row("proposed", "metered", s, 100, 80.0 + s, 3.0 + s) for s in (1, 2, 3)]
-    text = script.table(*script.load([write_rows(tmp_path / "e", rows)]))
+    text = hold_rules_text(tmp_path, [(s, 70.0 + s, 2.0 + s) for s in (1, 2, 3)],
+                           [(s, 80.0 + s, 3.0 + s) for s in (1, 2, 3)])
     assert "|  | metered | NO | NO |" in text
     assert "**metered** fails" in text

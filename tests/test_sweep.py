@@ -164,19 +164,30 @@ def test_a_summary_made_with_other_settings_is_not_reused(tmp_path):
     assert summary_status(tmp_path, expected)[0] == "changed"
 
 
+def summary_without(tmp_path, key: str, sweep_value: str):
+    """A sweep of one run setting ``key = sweep_value``, and a summary of that run written
+    without ``key`` (as code from before the key wrote it); returns (expected, config)."""
+    sweep = load_sweep(write(tmp_path, f'[[block]]\n"{key}" = [{sweep_value}]\n'))
+    expected = sweep.scenario.with_overrides(sweep.runs[0].settings).flat()
+    config = dict(expected)
+    del config[key]
+    write_summary(tmp_path, config)
+    return expected, config
+
+
+def write_summary(tmp_path, config) -> None:
+    summary = {"status": "complete", "interrupted": False, "mode": "air", "air": {},
+               "config": config}
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+
+
 def test_a_summary_from_before_control_hold_counts_as_the_threshold_rule(tmp_path):
     # runs made before control.hold existed held by the threshold rule, not today's default
     for rule, status in (("metered", "changed"), ("threshold", "ok")):
-        sweep = load_sweep(write(tmp_path, f'[[block]]\n"control.hold" = ["{rule}"]\n'))
-        expected = sweep.scenario.with_overrides(sweep.runs[0].settings).flat()
-        config = dict(expected)
-        del config["control.hold"]
-        summary = {"status": "complete", "interrupted": False, "mode": "air", "air": {},
-                   "config": config}
-        (tmp_path / "summary.json").write_text(json.dumps(summary))
+        expected, config = summary_without(tmp_path, "control.hold", f'"{rule}"')
         assert summary_status(tmp_path, expected)[0] == status, rule
         config["control.hold"] = rule  # a summary that names its rule is taken at its word
-        (tmp_path / "summary.json").write_text(json.dumps(summary))
+        write_summary(tmp_path, config)
         assert summary_status(tmp_path, expected)[0] == "ok", rule
 
 
@@ -184,13 +195,7 @@ def test_a_summary_from_before_control_hold_risk_counts_as_the_cells_alone(tmp_p
     # the meter before control.hold_risk existed had no risk test: hold_risk = inf (which a
     # summary stores as null), not today's default 4.0
     for risk, status in (("4.0", "changed"), ("inf", "ok")):
-        sweep = load_sweep(write(tmp_path, f'[[block]]\n"control.hold_risk" = [{risk}]\n'))
-        expected = sweep.scenario.with_overrides(sweep.runs[0].settings).flat()
-        config = dict(expected)
-        del config["control.hold_risk"]
-        summary = {"status": "complete", "interrupted": False, "mode": "air", "air": {},
-                   "config": config}
-        (tmp_path / "summary.json").write_text(json.dumps(summary))
+        expected, _ = summary_without(tmp_path, "control.hold_risk", risk)
         assert summary_status(tmp_path, expected)[0] == status, risk
 
 
