@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import math
 import subprocess
 from collections import defaultdict
@@ -76,6 +77,7 @@ def load(paths: list[Path]) -> tuple[list[dict], list[str]]:
 INTRODUCED = {"control.hold_risk": ("e838584094fa2059052cacaabf7240f82d58c240", "4.0")}
 
 
+@functools.cache  # one git call per commit, not per row
 def default_when_made(key: str, commit: str, before: str) -> str:
     """The value a run made by ``commit`` that did not set ``key`` ran with: ``before`` if the
     commit is older than the key's present default, that default if not, "?" where git cannot

@@ -396,7 +396,7 @@ class MeteredHold(HoldRule):
     def hold(self, world: AirWorld, departing: np.ndarray, levels: np.ndarray,
              sky: Prediction | None = None) -> np.ndarray:
         f, p = world.fleet, world.params
-        self._refresh(world)
+        due = self.due(world, departing)  # ends the holds of the step before, as order needs
         steps = lookahead_steps(self.lookahead_s, p.dt_s)
         airborne = np.flatnonzero(f.flying)
         sky = sky_prediction(world, airborne, steps, sky)
@@ -408,7 +408,6 @@ class MeteredHold(HoldRule):
                                        shape)
         cand_keys = self.occupancy_keys(cand_cells, cand.airborne, levels, origin, shape)
         order = self.order(world, departing)
-        due = self.due(world, departing)
         if self.engine == "compiled":
             from atnp_sumo.control import holding_kernel
 
