@@ -235,6 +235,41 @@ def test_distinct_candidates_have_the_distinct_costs_of_the_full_ranking():
                 assert taken.tolist() == here[: len(taken)].tolist()
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_grouped_candidates_have_the_distinct_costs_with_carrying_agents(seed):
+    # Agents carrying passengers to one destination differ by a constant (their remaining
+    # flights): the grouped search gives the full ranking's distinct costs, as the rows' does.
+    from atnp_sumo.control.proposed import distinct_candidates
+
+    rng = np.random.default_rng(700 + seed)
+    for _ in range(6):
+        m = int(rng.integers(2, 4))
+        n, p, riding = int(rng.integers(2, 6)), int(rng.integers(1, 5)), int(rng.integers(1, 4))
+        riding = min(riding, n)
+        vx, vy = rng.uniform(0, 20_000, m), rng.uniform(0, 20_000, m)
+        origins = rng.integers(0, m, p + riding)
+        dests = np.r_[(origins[:p] + 1) % m, np.zeros(riding, np.int64)]  # riders: to 0
+        w = make_world(vx, vy, np.ones(m), rng.integers(0, m, n), [0.0] * (p + riding),
+                       origins, dests)
+        w.passengers.released = p + riding
+        w.passengers.state[:p] = WAITING
+        w.passengers.state[p:] = RIDING
+        carriers = rng.choice(n, riding, replace=False)
+        w.fleet.passenger[carriers] = p + np.arange(riding)
+        w.fleet.x[carriers] = rng.uniform(0, 20_000, riding)  # somewhere on the way
+        w.fleet.y[carriers] = rng.uniform(0, 20_000, riding)
+        waiting = w.passengers.waiting()
+        full = matching_costs(w, waiting)
+        k = int(rng.integers(1, 8))
+        want = distinct_levels(full, k)
+        for grouped in (False, True):
+            got = distinct_candidates(w, waiting, k, grouped=grouped)
+            assert [g.cost for g in got] == pytest.approx(want)
+            for g in got:
+                assert len(g.rows) == len(g.cols) == min(n, p)
+                assert g.cost == pytest.approx(full[g.rows, g.cols].sum())
+
+
 def test_idle_agents_fill_the_slots_round_robin_by_closeness():
     from atnp_sumo.control.proposed import desired_slots, rebalance_idle
 

@@ -41,7 +41,7 @@ import numpy as np
 
 from atnp_sumo.air.policy import AssignmentPolicy
 from atnp_sumo.air.world import AirWorld
-from atnp_sumo.control import transport
+from atnp_sumo.control import transport, transport_grouped
 from atnp_sumo.control.assignment import (
     UNAFFORDABLE,
     affordable_pairs,
@@ -210,7 +210,7 @@ class Candidates(list):
 
 
 def distinct_candidates(world: AirWorld, waiting: np.ndarray, k: int, *,
-                        engine: str = "compiled") -> Candidates:
+                        engine: str = "compiled", grouped: bool = False) -> Candidates:
     """The ``k`` cheapest agent -> vertiport assignments of pairwise distinct cost
     (:func:`~atnp_sumo.control.transport.k_best_flows`), as agent x passenger assignments.
 
@@ -219,22 +219,35 @@ def distinct_candidates(world: AirWorld, waiting: np.ndarray, k: int, *,
     queue's order), paired with the agents sent there in index order: the cost and the
     destinations' counts do not depend on the pairing, the passengers served do (first come,
     first served). ``engine``: that of :func:`~atnp_sumo.control.transport.k_best_flows` (the
-    same flows either way).
+    same flows either way). ``grouped``: agents whose rows differ by a constant (carrying to
+    one destination) are one group (:func:`~atnp_sumo.control.transport_grouped.
+    k_best_grouped_flows`): the same distinct costs, without the ties that truncate the search
+    at scale; within a group, the soonest free serve the cheapest vertiports.
     """
     pax = world.passengers
     origins = pax.origin[waiting]
     vertiports, column, capacity = np.unique(origins, return_inverse=True, return_counts=True)
-    per_vertiport = matching_costs_by_vertiport(world)[:, vertiports]
-    classes, row_class, supply = np.unique(per_vertiport, axis=0, return_inverse=True,
-                                           return_counts=True)
-    row_class = row_class.reshape(-1)
-    n_rows, n_cols = classes.shape
+    owed, onward = matching_cost_parts(world)
+    per_vertiport = (owed[:, None] + onward)[:, vertiports]
+    if grouped:
+        base, group, offset, supply, row_class = transport_grouped.groups_of(
+            onward[:, vertiports], owed)
+        n_rows, n_cols = supply.size, vertiports.size
+    else:
+        classes, row_class, supply = np.unique(per_vertiport, axis=0, return_inverse=True,
+                                               return_counts=True)
+        row_class = row_class.reshape(-1)
+        n_rows, n_cols = classes.shape
     # Agents by class, lowest index first; waiting passengers by vertiport, oldest first.
     agents_by_class = np.argsort(row_class, kind="stable")
     rank_in_class = np.arange(row_class.size) - np.repeat(np.cumsum(supply) - supply, supply)
     queue = np.argsort(column, kind="stable")
     queue_start = np.cumsum(capacity) - capacity
-    flows = transport.k_best_flows(classes, supply, capacity, k, engine=engine)
+    if grouped:
+        flows = transport_grouped.k_best_grouped_flows(base, group, offset, supply, capacity, k,
+                                                       engine=engine)
+    else:
+        flows = transport.k_best_flows(classes, supply, capacity, k, engine=engine)
     out = Candidates()
     out.truncated = flows.truncated
     for _, flow in flows:
@@ -278,6 +291,14 @@ def affordable_candidates(world: AirWorld, waiting: np.ndarray, k: int) -> list:
 def matching_costs_by_vertiport(world: AirWorld) -> np.ndarray:
     """GetCosts per origin vertiport: (agents, vertiports) [m]; a passenger's column is its
     origin's."""
+    owed, onward = matching_cost_parts(world)
+    return owed[:, None] + onward
+
+
+def matching_cost_parts(world: AirWorld) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`matching_costs_by_vertiport` in its two parts, ``(owed, onward)``: an agent's
+    remaining flight to its passenger's destination (0 if it carries none) and the flight
+    from there (or from where it is) to each vertiport."""
     f, pax = world.fleet, world.passengers
     vx, vy = world.vertiport_x, world.vertiport_y
     start_x, start_y = f.x.copy(), f.y.copy()
@@ -287,17 +308,19 @@ def matching_costs_by_vertiport(world: AirWorld) -> np.ndarray:
     owed[carrying] = np.hypot(vx[dest] - f.x[carrying], vy[dest] - f.y[carrying])
     start_x[carrying], start_y[carrying] = vx[dest], vy[dest]
     to_vertiport = np.hypot(start_x[:, None] - vx[None, :], start_y[:, None] - vy[None, :])
-    return owed[:, None] + to_vertiport
+    return owed, to_vertiport
 
 
-CANDIDATES = ("distinct", "all")
+CANDIDATES = ("distinct", "grouped", "all")
 IDLE = ("rebalance", "stay")
 
 
 class ProposedAssignment(AssignmentPolicy):
     """Murty k-best candidates, final choice by distribution matching, re-matched every step.
 
-    ``candidates``: ``"distinct"`` (k candidates of distinct cost, the authors' behaviour) or
+    ``candidates``: ``"distinct"`` (k candidates of distinct cost, the authors' behaviour),
+    ``"grouped"`` (the same k distinct costs, searched over groups of agents that differ by a
+    constant: no tie bound at scale, see :mod:`~atnp_sumo.control.transport_grouped`) or
     ``"all"`` (the k best agent x passenger matchings, relabelled twins included). ``idle``:
     ``"rebalance"`` (agents the chosen matching leaves free fly toward slots of the desired
     distribution, the authors' behaviour) or ``"stay"`` (they stay where they landed).
@@ -359,8 +382,9 @@ class ProposedAssignment(AssignmentPolicy):
             return
         if battery_limited(world):
             candidates = affordable_candidates(world, waiting, self.k)
-        elif self.candidates == "distinct":
-            candidates = distinct_candidates(world, waiting, self.k, engine=self.engine)
+        elif self.candidates in ("distinct", "grouped"):
+            candidates = distinct_candidates(world, waiting, self.k, engine=self.engine,
+                                             grouped=self.candidates == "grouped")
             self.truncated += candidates.truncated
         else:
             cost = matching_costs(world, waiting)

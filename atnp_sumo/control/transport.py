@@ -130,6 +130,16 @@ def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
         small = int(solver.supply[solver._rows_that_may_serve()].sum()) <= EXPANSION_MAX_UNITS
         root = "expansion" if spare > 0 and small else "flow"
     root = solver.root() if root == "flow" else solver.root_by_expansion()
+    return best_distinct(solver, root, k, tol=tol, max_pops=max_pops,
+                         flow_of=lambda node: node.flow[:, : C].copy())
+
+
+def best_distinct(solver, root: _Node, k: int, *, tol: float, max_pops: int | None,
+                  flow_of) -> Flows:
+    """Murty's partition from ``root``, popping optima in cost order until ``k`` of pairwise
+    distinct cost (to ``tol``): ``solver`` gives a node's children (``children``) and solves
+    one (``solve``), ``flow_of(node)`` the flow to return. :func:`k_best_flows` and
+    :func:`~atnp_sumo.control.transport_grouped.k_best_grouped_flows` share it."""
     out = Flows()
     # Heap entries are (key, tick, item); ticks are unique, so items are never compared. An
     # item is an exact node, or a node's children in bound order (_Children): only their
@@ -157,7 +167,7 @@ def k_best_flows(cost, supply, capacity, k: int, *, tol: float = COST_TOLERANCE,
             continue
         node = item
         if node.cost > last + tol:
-            out.append((node.cost, node.flow[:, : C].copy()))
+            out.append((node.cost, flow_of(node)))
             last = node.cost
             if len(out) == k:
                 break
