@@ -177,11 +177,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "flight_level": Key(str, "density", "flight level selection (single, random, density)"),
         "trajectory": Key(str, "mcts", "trajectory planner (greedy, mcts)"),
         "k_best": Key(int, 10, "Murty candidate matchings k", minimum=1, maximum=1000),
-        "candidates": Key(str, "distinct", "proposed: 'distinct' = k candidates of distinct "
-                          "cost (the authors' code), 'grouped' = the same k distinct costs "
-                          "searched over groups of agents that differ by a constant (no tie "
-                          "bound at scale), 'all' = the k best matchings, relabelled twins "
-                          "included", choices=("distinct", "grouped", "all")),
+        "candidates": Key(str, "grouped", "proposed: 'grouped' = k candidates of distinct "
+                          "cost (the authors' code's set), searched over groups of agents that "
+                          "differ by a constant; 'distinct' = the same set searched over agents "
+                          "with identical costs only, cut short by ties at scale (the default "
+                          "before 2026-12-24); 'all' = the k best matchings, relabelled twins "
+                          "included", choices=("grouped", "distinct", "all")),
         "idle": Key(str, "rebalance", "proposed: agents the matching leaves free fly toward "
                     "slots of the desired distribution ('rebalance', the authors' code) or stay "
                     "where they landed ('stay')", choices=("rebalance", "stay")),

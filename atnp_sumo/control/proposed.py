@@ -318,9 +318,10 @@ IDLE = ("rebalance", "stay")
 class ProposedAssignment(AssignmentPolicy):
     """Murty k-best candidates, final choice by distribution matching, re-matched every step.
 
-    ``candidates``: ``"distinct"`` (k candidates of distinct cost, the authors' behaviour),
-    ``"grouped"`` (the same k distinct costs, searched over groups of agents that differ by a
-    constant: no tie bound at scale, see :mod:`~atnp_sumo.control.transport_grouped`) or
+    ``candidates``: ``"grouped"`` (k candidates of distinct cost, the authors' behaviour,
+    searched over groups of agents that differ by a constant, see
+    :mod:`~atnp_sumo.control.transport_grouped`), ``"distinct"`` (the same set searched over
+    agents with identical costs only, whose ties cut it short at scale) or
     ``"all"`` (the k best agent x passenger matchings, relabelled twins included). ``idle``:
     ``"rebalance"`` (agents the chosen matching leaves free fly toward slots of the desired
     distribution, the authors' behaviour) or ``"stay"`` (they stay where they landed).
@@ -334,7 +335,7 @@ class ProposedAssignment(AssignmentPolicy):
     name = "proposed"
     rematches = True
 
-    def __init__(self, k: int = 10, *, candidates: str = "distinct", idle: str = "rebalance",
+    def __init__(self, k: int = 10, *, candidates: str = "grouped", idle: str = "rebalance",
                  cheapest_after_demand: bool = False, engine: str = "compiled"):
         if k < 1:
             raise ValueError(f"k must be >= 1, got {k}")

@@ -32,7 +32,7 @@ def _proposed_assignment(settings: dict, rng: np.random.Generator):
     from atnp_sumo.control.proposed import ProposedAssignment
 
     return ProposedAssignment(
-        k=settings["k_best"], candidates=settings.get("candidates", "distinct"),
+        k=settings["k_best"], candidates=settings.get("candidates", "grouped"),
         idle=settings.get("idle", "rebalance"),
         cheapest_after_demand=settings.get("cheapest_after_demand", False),
         engine=settings.get("engine", "compiled"))

@@ -151,10 +151,15 @@ class _GroupedSolver:
         return float(np.sum(F * self.base)) + float(np.sum(self.offset * (self.supply - D)))
 
     def root(self, cost, spare) -> _Node:
-        """The rows' optimum (:meth:`transport._Solver.root`: OR-Tools, checked in floats),
-        summed per group."""
-        rows = transport._Solver(np.hstack([cost, np.zeros((self.R, 1))]), self.supply,
-                                 np.append(self.capacity, spare), dummy=True).root()
+        """The rows' optimum, summed per group: as :func:`transport.k_best_flows` finds it
+        under ``root="auto"`` with agents to spare (the Hungarian algorithm on the expansion
+        up to :data:`transport.EXPANSION_MAX_UNITS` agent units that may serve, OR-Tools'
+        min-cost flow, checked in floats, above)."""
+        solver = transport._Solver(np.hstack([cost, np.zeros((self.R, 1))]), self.supply,
+                                   np.append(self.capacity, spare), dummy=True)
+        units = int(solver.supply[solver._rows_that_may_serve()].sum())
+        small = units <= transport.EXPANSION_MAX_UNITS
+        rows = solver.root_by_expansion() if small else solver.root()
         F = np.zeros((self.G, self.C), np.int64)
         np.add.at(F, self.group, rows.flow[:, : self.C])
         x = np.concatenate([F.ravel(), rows.flow[:, self.C]])
@@ -166,6 +171,10 @@ class _GroupedSolver:
         """Group flow ``F`` as a flow of the rows, ``serving[r]`` of row r's agents serving:
         within a group, rows of smallest offset take the group's cheapest columns first (the
         group's units laid end to end, members' and columns' intervals overlapped)."""
+        if self.engine == "compiled":
+            return self._kernel.expand(np.ascontiguousarray(F), np.asarray(serving, np.int64),
+                                       self.order, self.starts, self.group,
+                                       self.cheapest_first)
         o = self.order
         units = np.asarray(serving, np.int64)[o]
         ends = np.cumsum(units)
@@ -277,14 +286,14 @@ class _GroupedSolver:
 
         parent, i, ids, _ = child
         if self.engine == "compiled":
-            status, x, lower, upper = self._kernel.solve_child(
+            status, cost, x, lower, upper = self._kernel.solve_child(
                 parent.flow, parent.lower, parent.upper, ids, i, self.base, self.offset,
-                self.group, self.order, self.starts)
+                self.group, self.order, self.starts, self.supply)
             if status == self._kernel.INFEASIBLE:
                 return None
             if status == self._kernel.PREDECESSOR_CYCLE:
                 raise RuntimeError("k_best_grouped_flows: the path's predecessors form a cycle")
-            return _Node(self.total(x), x, lower, upper)
+            return _Node(cost, x, lower, upper)
         lower = parent.lower.copy()
         lower[ids[:i]] = parent.flow[ids[:i]]
         upper = parent.upper.copy()

@@ -3,7 +3,7 @@ compiled with numba.
 
 The same numbers as the numpy methods of ``_GroupedSolver`` from the same operations in the same
 order (first minima, ``(a - b) + c``, Floyd-Warshall reading the previous round's row and
-column); the tests compare the two with ``==``. A node's cost is summed by numpy in both.
+column, numpy's pairwise sums for a node's cost); the tests compare the two with ``==``.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from atnp_sumo.control.transport_kernel import bellman_ford
+from atnp_sumo.control.transport_kernel import bellman_ford, pairwise_sum
 
 FEASIBLE, INFEASIBLE, PREDECESSOR_CYCLE = 0, 1, 2
 
@@ -152,8 +152,50 @@ def children_bounds(x, lower, upper, cost, base, offset, group, order, starts):
 
 
 @njit(cache=True)
-def solve_child(x, lower, upper, ids, i, base, offset, group, order, starts):
-    """``(status, x, lower, upper)`` as ``_GroupedSolver.solve`` (the cost left to numpy)."""
+def total(x, base, offset, supply):
+    """``_GroupedSolver.total``: ``np.sum(F * base) + np.sum(offset * (supply - D))``, the
+    same float."""
+    G, C = base.shape
+    nf = G * C
+    served = np.empty(nf)
+    for q in range(nf):
+        served[q] = x[q] * base[q // C, q % C]
+    left = np.empty(offset.size)
+    for r in range(offset.size):
+        left[r] = offset[r] * (supply[r] - x[nf + r])
+    return (0.0 + pairwise_sum(served)) + (0.0 + pairwise_sum(left))
+
+
+@njit(cache=True)
+def expand(F, serving, order, starts, group, cheapest_first):
+    """``_GroupedSolver.expand``: within each group, rows in ``order`` (smallest offset first)
+    take the group's units column by column, cheapest first."""
+    G, C = F.shape
+    R = order.size
+    out = np.zeros((R, C), np.int64)
+    left = np.empty(C, np.int64)
+    for g in range(G):
+        s = starts[g]
+        e = starts[g + 1] if g + 1 < G else R
+        for c in range(C):
+            left[c] = F[g, cheapest_first[g, c]]
+        c = 0
+        for t in range(s, e):
+            r = order[t]
+            need = serving[r]
+            while need > 0:
+                while left[c] == 0:
+                    c += 1
+                take = min(need, left[c])
+                out[r, cheapest_first[g, c]] += take
+                left[c] -= take
+                need -= take
+    return out
+
+
+@njit(cache=True)
+def solve_child(x, lower, upper, ids, i, base, offset, group, order, starts, supply):
+    """``(status, cost, x, lower, upper)`` as ``_GroupedSolver.solve``."""
     G, C = base.shape
     nf = G * C
     lower = lower.copy()
@@ -175,7 +217,7 @@ def solve_child(x, lower, upper, ids, i, base, offset, group, order, starts):
         g, target = group[r], C
     dist, pred = bellman_ford(enter[g].copy(), Gm)
     if not np.isfinite(dist[target]):
-        return INFEASIBLE, x, lower, upper
+        return INFEASIBLE, 0.0, x, lower, upper
     new = x.copy()
     NF = new[:nf].reshape(G, C)
     ND = new[nf:]
@@ -188,7 +230,7 @@ def solve_child(x, lower, upper, ids, i, base, offset, group, order, starts):
     node, seen = target, 0
     while node != -1:
         if seen > C + 1:
-            return PREDECESSOR_CYCLE, x, lower, upper
+            return PREDECESSOR_CYCLE, 0.0, x, lower, upper
         a, b = pred[node], node
         mover = g if a == -1 else via[a, b]
         if a >= 0:
@@ -202,7 +244,7 @@ def solve_child(x, lower, upper, ids, i, base, offset, group, order, starts):
             ND[frees[mover]] += 1
         node = a
         seen += 1
-    return FEASIBLE, new, lower, upper
+    return FEASIBLE, total(new, base, offset, supply), new, lower, upper
 
 
 _warm = False
@@ -220,5 +262,7 @@ def warm_up() -> None:
         starts = np.zeros(1, np.int64)
         children_bounds(one, one * 0, one, 0.0, base, offset, group, order, starts)
         solve_child(one, one * 0, one, np.zeros(1, np.int64), 0, base, offset, group, order,
-                    starts)
+                    starts, one[:2])
+        expand(np.ones((1, 1), np.int64), one[:2], order, starts, group, np.zeros((1, 1),
+                                                                                   np.int64))
         _warm = True

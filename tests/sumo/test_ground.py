@@ -99,8 +99,10 @@ def capped_run(tmp_path_factory, cli):
     """A run cut by its time cap with passengers delivered, on board and never picked up, by
     air and on the ground (checked by the test)."""
     out = tmp_path_factory.mktemp("capped")
+    # seed 3: an air taxi is carrying a passenger at the cap (with 2026-12-24's grouped
+    # candidates seed 2's were all on the ground then; seeds 3 to 6 have every kind)
     done = cli("run", "scenarios/nyc", "--output-dir", out, "--mode", "both", "--agents", 4,
-               "--vertiports", 4, "--passengers", 40, "--seed", 2, "--quiet",
+               "--vertiports", 4, "--passengers", 40, "--seed", 3, "--quiet",
                "--set", "demand.time_cap_s=2400", "--set", "demand.arrival_rate_scale=2")
     assert done.returncode == 0, done.stderr
     return out

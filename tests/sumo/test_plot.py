@@ -265,7 +265,10 @@ def test_animate_writes_an_mp4_of_the_fleet(run_dir, tmp_path, capsys):
         occupied = np.flatnonzero(playback.state == OCCUPIED)
         if len(occupied) == 0:
             continue
-        green = colour_pixels(frames[k], STATE_COLOURS[OCCUPIED])
+        # 60, not 40: the 12-pixel arrow's colour is smeared by the video's half-resolution
+        # chroma, the more so along a diagonal (a heading of 2026-12-24's default run kept 2
+        # pixels within 40 and 7 within 60; the light map is over 150 away)
+        green = colour_pixels(frames[k], STATE_COLOURS[OCCUPIED], tolerance=60.0)
         rows, cols = written.pixel(playback.x[occupied], playback.y[occupied])
         for row, col in zip(rows.tolist(), cols.tolist(), strict=True):
             assert green[max(row - 6, 0):row + 7, max(col - 6, 0):col + 7].sum() >= 3, (t, row,
