@@ -151,15 +151,12 @@ class _GroupedSolver:
         return float(np.sum(F * self.base)) + float(np.sum(self.offset * (self.supply - D)))
 
     def root(self, cost, spare) -> _Node:
-        """The rows' optimum, summed per group: as :func:`transport.k_best_flows` finds it
-        under ``root="auto"`` with agents to spare (the Hungarian algorithm on the expansion
-        up to :data:`transport.EXPANSION_MAX_UNITS` agent units that may serve, OR-Tools'
-        min-cost flow, checked in floats, above)."""
-        solver = transport._Solver(np.hstack([cost, np.zeros((self.R, 1))]), self.supply,
-                                   np.append(self.capacity, spare), dummy=True)
-        units = int(solver.supply[solver._rows_that_may_serve()].sum())
-        small = units <= transport.EXPANSION_MAX_UNITS
-        rows = solver.root_by_expansion() if small else solver.root()
+        """The rows' optimum, summed per group: OR-Tools' min-cost flow on the rows that may
+        serve, checked in floats (:meth:`transport._Solver.root`). Not the Hungarian
+        expansion, even for small problems: with thousands of agents to spare it is agents x
+        (passengers + free slots) large (36 ms a call at 3,000 aircraft, against about 1 ms)."""
+        rows = transport._Solver(np.hstack([cost, np.zeros((self.R, 1))]), self.supply,
+                                 np.append(self.capacity, spare), dummy=True).root()
         F = np.zeros((self.G, self.C), np.int64)
         np.add.at(F, self.group, rows.flow[:, : self.C])
         x = np.concatenate([F.ravel(), rows.flow[:, self.C]])
