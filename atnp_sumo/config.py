@@ -195,12 +195,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
                               "(LOS / 2)", above=0.0, maximum=1e5),
         "level_sigma_growth_m_s": Key(float, 7.5, "density: growth of that spread per second "
                                       "of lookahead", minimum=0.0, maximum=1000.0),
-        "hold": Key(str, "metered", "ground-hold rule (docs/controllers.md): 'threshold' "
+        "hold": Key(str, "threshold", "ground-hold rule (docs/controllers.md): 'threshold' "
                     "(density selection only: its best level's risk above "
-                    "control.hold_threshold), 'authors' (the authors' code's rule), 'metered' "
-                    "(bounded holds, first held first served, a capacity per cell and level and, "
-                    "with density levels, the threshold's risk; the default, by measurement), "
-                    "'off' (never hold)",
+                    "control.hold_threshold; the default, by measurement), 'authors' (the "
+                    "authors' code's rule), 'metered' (bounded holds, first held first served, a "
+                    "capacity per cell and level and, with density levels, the threshold's "
+                    "risk; for 1,000 aircraft and more, where 'threshold' becomes a ground "
+                    "stop), 'off' (never hold)",
                     choices=("threshold", "authors", "metered", "off")),
         "hold_threshold": Key(float, 4.0, "hold = 'threshold': hold an agent on the ground "
                               "when its best level's risk (expected LOS agent-steps over the "

@@ -320,7 +320,7 @@ def test_no_metered_hold_exceeds_the_bound_under_greedy_assignment():
     bound = 40.0
     scenario = load_scenario(PROJECT / "scenarios" / "nyc").with_overrides(small(**{
         "air.agents": 20, "demand.passengers": 80, "control.assignment": "greedy",
-        "control.hold_capacity": 1, "control.hold_max_s": bound}))
+        "control.hold": "metered", "control.hold_capacity": 1, "control.hold_max_s": bound}))
     rng = np.random.default_rng(scenario["seed"])
     run = AirRun(scenario, build_map(scenario, rng), rng)
     longest = longest_holds(run)
@@ -504,7 +504,7 @@ def test_the_old_threshold_key_is_an_alias(tmp_path):
     assert s["control.hold_threshold"] == 3.0
     # a threshold alone selects the rule that reads it; beside an explicit rule it does not
     assert base.with_overrides({"control.hold_threshold": 3.0})["control.hold"] == "threshold"
-    assert base["control.hold"] == "metered"
+    assert base["control.hold"] == "threshold"  # the default (by measurement, issue #25)
     assert base.with_overrides({"control.hold_threshold": 3.0, "control.hold": "off"})[
         "control.hold"] == "off"
     # a threshold onto a file's explicit rule does not switch it: it is refused, naming both
@@ -829,14 +829,15 @@ def test_the_density_selection_under_the_meter_holds_at_control_hold_risk():
     assert not hasattr(level.inner, "must_leave")  # one level: the cells alone decide
 
 
-def test_no_hold_of_the_default_rule_exceeds_its_bound():
+def test_no_hold_of_the_meter_with_its_defaults_exceeds_its_bound():
     from atnp_sumo.maps.vertiport_map import build_map
     from atnp_sumo.runs.airrun import AirRun
 
     scenario = load_scenario(PROJECT / "scenarios" / "nyc").with_overrides(small(**{
         "air.agents": 30, "map.vertiports": 4, "demand.passengers": 150,
-        "control.assignment": "greedy", "control.flight_level": "density"}))
-    assert scenario["control.hold"] == "metered" and scenario["control.hold_max_s"] == 60.0
+        "control.assignment": "greedy", "control.flight_level": "density",
+        "control.hold": "metered"}))
+    assert scenario["control.hold_max_s"] == 60.0
     rng = np.random.default_rng(scenario["seed"])
     run = AirRun(scenario, build_map(scenario, rng), rng)
     longest = longest_holds(run)

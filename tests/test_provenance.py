@@ -154,3 +154,33 @@ def test_the_trip_ratio_spread_is_pooled_over_trips_as_the_authors_compute_it():
     old = report.Results(source=results.source, swept_keys=(), metric_columns=columns[:1],
                          runs=tuple(runs))
     assert report.pooled_trip_stats(runs, old) is None
+
+
+def _has_history(*commits: str) -> bool:
+    from atnp_sumo.experiments.reproduce import made_before
+
+    return all(made_before(c, c) is not None for c in commits)
+
+
+RELEASE_COMMIT = "eb6cbc5633ac1e02ea8045a5ac09d4a2c38d015f"  # made most committed folders
+
+
+@needs_git
+def test_a_row_made_before_a_default_changed_is_rerun_with_the_default_of_its_commit():
+    from atnp_sumo.experiments.reproduce import DEFAULT_CHANGES, made_before, settings_of_its_time
+
+    key, before, change = DEFAULT_CHANGES[0]
+    if not _has_history(RELEASE_COMMIT, change):
+        pytest.skip("this checkout has no git history back to the release")
+    assert made_before(RELEASE_COMMIT, change) is True
+    assert made_before(change, change) is False  # the change itself has the new default
+    settings, notes = settings_of_its_time({"seed": 1}, RELEASE_COMMIT)
+    assert settings == {"seed": 1, key: before} and notes == [
+        f"{key} = {before!r}, the default of its commit"]
+    # the key set by the sweep or given by the scenario file: left alone
+    assert settings_of_its_time({key: "all"}, RELEASE_COMMIT) == ({key: "all"}, [])
+    assert settings_of_its_time({}, RELEASE_COMMIT, frozenset({key})) == ({}, [])
+    # made after the change, or by no known commit: nothing pinned
+    assert settings_of_its_time({}, change) == ({}, [])
+    assert settings_of_its_time({}, None) == ({}, [])
+    assert settings_of_its_time({}, "0" * 40) == ({}, [])

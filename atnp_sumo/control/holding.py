@@ -441,7 +441,7 @@ def release_reference(cand_keys, order, due, sky_keys, capacity: int) -> np.ndar
 def build_hold_rule(settings: dict) -> HoldRule | None:
     """The rule that wraps the flight-level controller (None: ``threshold``, which lives in the
     density selection, or ``off``). ``settings``: the scenario's ``[control]`` values."""
-    rule = settings.get("hold", "metered")
+    rule = settings.get("hold", "threshold")
     if rule == "authors":
         return AuthorsHold()
     if rule == "metered":

@@ -93,7 +93,7 @@ def _density_threshold(settings: dict) -> float:
     ``threshold`` rule (``level_hold_threshold`` is its older name, resolved to the same value
     by config.py), ``control.hold_risk`` under ``metered`` (which bounds those holds), never
     under another rule (that one holds after the selection)."""
-    rule = settings.get("hold", "metered")
+    rule = settings.get("hold", "threshold")
     if rule == "metered":
         from atnp_sumo.control.holding import METER_RISK
 

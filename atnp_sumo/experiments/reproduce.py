@@ -17,7 +17,11 @@ metrics that differ. The exit code is 0 when every row is identical, 1 when any 
 fresh run fails, 2 on bad input, 130 when interrupted.
 
 A row whose ``commit`` is not the code's own commit, or that was made from a dirty tree, is
-flagged: a difference there may come from the code, not from the run.
+flagged: a difference there may come from the code, not from the run. A row made before a
+default it relies on changed (:data:`DEFAULT_CHANGES`; its sweep file does not set the key) is
+rerun with the default of its own commit, and says so: the old behaviour stays selectable, so
+such folders reproduce from later code too. Whether the row's commit came before the change is
+git's answer (``git merge-base --is-ancestor``); where git cannot tell, nothing is pinned.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from __future__ import annotations
 import argparse
 import shutil
 import signal
+import subprocess
 import sys
 import tempfile
 from concurrent.futures import ThreadPoolExecutor
@@ -97,6 +102,41 @@ def choose_rows(rows: list[Run], count: int | None, seed: int) -> list[Run]:
     return [ok[i] for i in sorted(picked.tolist())]
 
 
+#: scenario keys whose default changed: (key, the default before, the commit that changed it)
+DEFAULT_CHANGES = (
+    # issue #25: the k best distinct flows searched over groups of agents that differ by a
+    # constant; before, over agents of identical costs (cut short by ties at scale)
+    ("control.candidates", "distinct", "4d10e095dfbfc7aac9d31c3b5baf58a9dd981ef2"),
+)
+
+
+def made_before(commit: str, change: str, repository: Path | None = None) -> bool | None:
+    """True if ``commit`` does not contain ``change`` (made before it, or off its line), False
+    if it does, None where git cannot tell (no git, no history, an unknown commit)."""
+    repository = repository or Path(__file__).resolve().parents[2]
+    try:
+        done = subprocess.run(["git", "merge-base", "--is-ancestor", change, commit],
+                              cwd=repository, capture_output=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return {0: False, 1: True}.get(done.returncode)
+
+
+def settings_of_its_time(settings: dict, commit: str | None,
+                         scenario_gives: frozenset = frozenset()) -> tuple[dict, list[str]]:
+    """``settings`` with every changed default the row relied on pinned to its value at
+    ``commit`` (:data:`DEFAULT_CHANGES`), and a note for each. A key the sweep's settings or
+    its scenario file give (``scenario_gives``, dotted) was no default: it stays as it is."""
+    settings, notes = dict(settings), []
+    for key, before, change in DEFAULT_CHANGES:
+        if key in settings or key in scenario_gives or not commit:
+            continue
+        if made_before(commit, change):
+            settings[key] = before
+            notes.append(f"{key} = {before!r}, the default of its commit")
+    return settings, notes
+
+
 def compare(recorded: dict[str, str], fresh: dict[str, str]) -> list[str]:
     """The metrics whose text differs (a metric on one side only counts, as an empty cell)."""
     out = []
@@ -115,7 +155,7 @@ def _as_cells(summary: dict | None) -> dict[str, str]:
 
 def check_row(directory: Path, row: Run, spec: RunSpec, swept: tuple[str, ...],
               scenario_dir: Path, work: Path, code: tuple[str | None, bool | None],
-              should_stop) -> Verdict:
+              should_stop, scenario_gives: frozenset = frozenset()) -> Verdict:
     """Run ``row`` again and compare it with the table (and the stored summary, if any)."""
     notes = []
     commit, dirty = code
@@ -127,9 +167,11 @@ def check_row(directory: Path, row: Run, spec: RunSpec, swept: tuple[str, ...],
         notes.append("made from a dirty tree")
     if dirty:
         notes.append("rerun from a dirty tree")
+    settings, pinned = settings_of_its_time(spec.settings, row.commit, scenario_gives)
+    notes += pinned
     verdict = Verdict(row.run_id, [], "; ".join(notes))
     result = execute_run(str(scenario_dir), str(work / row.run_id),
-                         str(work / "logs" / f"{row.run_id}.log"), spec.settings,
+                         str(work / "logs" / f"{row.run_id}.log"), settings,
                          should_stop=should_stop)
     if result["status"] != "ok":
         verdict.failed = f"{result['status']}: {result['error']}"
@@ -170,7 +212,9 @@ def reproduce(directory: str | Path, *, runs: int | None = DEFAULT_RUNS, seed: i
     chosen = choose_rows(rows, runs, seed)
     if not chosen:
         raise InputError("has no row with status ok to rerun", file=directory / RESULTS)
-    scenario_dir = load_sweep(directory / SWEEP_COPY).scenario.directory
+    scenario = load_sweep(directory / SWEEP_COPY).scenario
+    scenario_dir = scenario.directory
+    scenario_gives = frozenset(f"control.{key}" for key in scenario.given_control)
     code = git_state()
     stop = {"requested": False}
 
@@ -184,7 +228,8 @@ def reproduce(directory: str | Path, *, runs: int | None = DEFAULT_RUNS, seed: i
         with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
             futures = [pool.submit(check_row, directory, row, specs[row.run_id],
                                    results.swept_keys, scenario_dir, work, code,
-                                   lambda: stop["requested"]) for row in chosen]
+                                   lambda: stop["requested"], scenario_gives)
+                       for row in chosen]
             for future in futures:
                 verdict = future.result()
                 verdicts.append(verdict)
