@@ -5,9 +5,9 @@
 Worlds of n agents (60 % in flight at random points, the rest standing at random vertiports),
 m vertiports in a 40 km square and p waiting passengers at random vertiports. For each case it
 prints the median milliseconds of ``distinct_candidates`` (k agent -> vertiport assignments of
-distinct cost, the default) and of ``k_best_candidates`` on the full agent x passenger matrix
-(``control.candidates = "all"``: the twin path, or Murty), their ratio measured in the same run,
-and how many distinct costs each set holds.
+distinct cost, searched over groups: the default) and of ``k_best_candidates`` on the full
+agent x passenger matrix (``control.candidates = "all"``: the twin path, or Murty), their
+ratio measured in the same run, and how many distinct costs each set holds.
 """
 
 from __future__ import annotations

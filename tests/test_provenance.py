@@ -167,20 +167,35 @@ RELEASE_COMMIT = "eb6cbc5633ac1e02ea8045a5ac09d4a2c38d015f"  # made most committ
 
 @needs_git
 def test_a_row_made_before_a_default_changed_is_rerun_with_the_default_of_its_commit():
-    from atnp_sumo.experiments.reproduce import DEFAULT_CHANGES, made_before, settings_of_its_time
+    from atnp_sumo.experiments.reproduce import DEFAULT_HISTORY, made_before, settings_of_its_time
 
-    key, before, change = DEFAULT_CHANGES[0]
-    if not _has_history(RELEASE_COMMIT, change):
+    grouped = DEFAULT_HISTORY["control.candidates"][1][1]
+    metered, threshold_again = (c for _, c in DEFAULT_HISTORY["control.hold"][1:])
+    if not _has_history(RELEASE_COMMIT, grouped, metered, threshold_again):
         pytest.skip("this checkout has no git history back to the release")
-    assert made_before(RELEASE_COMMIT, change) is True
-    assert made_before(change, change) is False  # the change itself has the new default
-    settings, notes = settings_of_its_time({"seed": 1}, RELEASE_COMMIT)
-    assert settings == {"seed": 1, key: before} and notes == [
-        f"{key} = {before!r}, the default of its commit"]
-    # the key set by the sweep or given by the scenario file: left alone
-    assert settings_of_its_time({key: "all"}, RELEASE_COMMIT) == ({key: "all"}, [])
-    assert settings_of_its_time({}, RELEASE_COMMIT, frozenset({key})) == ({}, [])
-    # made after the change, or by no known commit: nothing pinned
-    assert settings_of_its_time({}, change) == ({}, [])
+    assert made_before(RELEASE_COMMIT, grouped) is True
+    assert made_before(grouped, grouped) is False  # the change itself has the new default
+    # the release ran the old candidate search; it pinned its hold rule, so that is not pinned
+    settings, notes = settings_of_its_time({"seed": 1, "control.hold": "threshold"},
+                                           RELEASE_COMMIT)
+    assert settings == {"seed": 1, "control.hold": "threshold",
+                        "control.candidates": "distinct"}
+    assert notes == ["control.candidates = 'distinct', the default of its commit"]
+    # a row of the release that relied on the hold default ran the meter (3c4f84e .. 8a28c8b)
+    settings, notes = settings_of_its_time({}, RELEASE_COMMIT)
+    assert settings == {"control.candidates": "distinct", "control.hold": "metered"}
+    # before the meter was the default, and since: threshold, today's default, nothing pinned
+    assert settings_of_its_time({}, f"{metered}~1")[0] == {"control.candidates": "distinct"}
+    assert settings_of_its_time({}, threshold_again) == ({}, [])
+    # a threshold key chose the threshold rule by itself: the hold default is not pinned
+    assert settings_of_its_time({"control.hold_threshold": 3.0}, RELEASE_COMMIT)[0] == {
+        "control.hold_threshold": 3.0, "control.candidates": "distinct"}
+    # a key set by the sweep or given by the scenario file: left alone
+    assert settings_of_its_time({"control.candidates": "all", "control.hold": "off"},
+                                RELEASE_COMMIT) == ({"control.candidates": "all",
+                                                     "control.hold": "off"}, [])
+    assert settings_of_its_time({}, RELEASE_COMMIT, frozenset(
+        {"control.candidates", "control.hold"})) == ({}, [])
+    # made by no known commit, or none recorded: nothing pinned
     assert settings_of_its_time({}, None) == ({}, [])
     assert settings_of_its_time({}, "0" * 40) == ({}, [])

@@ -156,3 +156,61 @@ def test_expand_keeps_each_groups_flow_and_each_rows_serving():
                 if used.size:
                     assert used.min() >= last
                     last = used.max()
+
+
+def grouped_state(flow, group, supply, n_groups):
+    """A rows' flow as the grouped search's variables: (F per group and column, D per row)."""
+    F = np.zeros((n_groups, flow.shape[1]), np.int64)
+    np.add.at(F, group, flow)
+    return tuple(F.ravel().tolist()), tuple((supply - flow.sum(axis=1)).tolist())
+
+
+@pytest.mark.parametrize("engine", ["compiled", "reference"])
+@pytest.mark.parametrize("seed", range(25))
+def test_the_partition_lists_every_grouped_flow_once_in_cost_order(seed, engine):
+    # With a negative tolerance every node popped is returned: the partition must give each
+    # (F, D) of the problem exactly once (agents to spare, rows sharing groups).
+    rng = np.random.default_rng(900 + seed)
+    while True:  # draw until the problem takes the grouped solver's path
+        base, group, offset, supply, capacity = grouped_problem(
+            rng, groups=2, rows=int(rng.integers(3, 6)), cols=int(rng.integers(1, 4)),
+            max_supply=2, max_capacity=2)
+        while supply.sum() > 6:
+            supply[np.argmax(supply)] -= 1
+        if supply.sum() > capacity.sum() and np.bincount(group).max() >= 2:
+            break
+    cost = offset[:, None] + base[group]
+    groups = int(group.max()) + 1
+    want = {grouped_state(np.array(f, np.int64).reshape(cost.shape), group, supply, groups)
+            for f in all_flows(cost, supply, capacity)}
+    got = k_best_grouped_flows(base, group, offset, supply, capacity, len(want) + 5, tol=-1.0,
+                               engine=engine)
+    states = [grouped_state(flow, group, supply, groups) for _, flow in got]
+    assert len(states) == len(set(states)) == len(want)
+    assert set(states) == want
+    values = [c for c, _ in got]
+    assert values == sorted(values)
+
+
+@pytest.mark.parametrize("engine", ["compiled", "reference"])
+def test_expand_lays_each_groups_flow_over_its_rows_exactly(engine):
+    from atnp_sumo.control.transport_grouped import _GroupedSolver
+
+    rng = np.random.default_rng(11)
+    for _ in range(30):
+        base, group, offset, supply, capacity = grouped_problem(
+            rng, groups=4, rows=12, cols=5, max_supply=4, max_capacity=6)
+        group = np.unique(group, return_inverse=True)[1].reshape(-1)
+        base = base[: group.max() + 1]
+        solver = _GroupedSolver(base, group, offset, supply, capacity, engine=engine)
+        serving = rng.integers(0, supply + 1)
+        # a group flow with each group's total equal to its rows' serving
+        F = np.zeros(base.shape, np.int64)
+        for g in range(base.shape[0]):
+            total = int(serving[group == g].sum())
+            F[g] = np.bincount(rng.integers(0, base.shape[1], total), minlength=base.shape[1])
+        rows = solver.expand(F, serving)
+        assert (rows.sum(axis=1) == serving).all()
+        back = np.zeros_like(F)
+        np.add.at(back, group, rows)
+        assert (back == F).all()

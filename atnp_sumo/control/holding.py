@@ -3,7 +3,7 @@
 The flight-level controller (``control.flight_level``) says *where* a departure flies; the hold
 rule says *whether* it leaves this step. Four rules:
 
-``threshold`` (the rule before issue 25)
+``threshold`` (the default, by issue 25's test; the rule before that issue)
     Inside the density selection (:mod:`atnp_sumo.control.density`): a departure whose best
     level's risk exceeds ``control.hold_threshold`` expected LOS agent-steps is held. It exists
     only there: with ``single`` or ``random`` levels nothing is held, as before.
@@ -13,8 +13,9 @@ rule says *whether* it leaves this step. Four rules:
     ``LookaheadMatching.match``) of github.com/alex-vesel/uam-planning, re-implemented:
     :class:`AuthorsHold`.
 
-``metered`` (the default, chosen by measurement: docs/controllers.md)
-    Departure metering, after air traffic management's ground-delay programmes:
+``metered`` (for city-scale fleets: docs/controllers.md)
+    Departure metering, after air traffic management's ground-delay programmes (the default for
+    a while, until issue 25's test found more LOS than ``threshold`` at NYC 100 / 16):
     :class:`MeteredHold`. It bounds every hold, releases holders first held, first served, and
     keeps the predicted number of aircraft per cell and level under a capacity; with density
     levels it also holds, within the same bound, what the threshold rule would hold

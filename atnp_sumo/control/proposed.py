@@ -210,7 +210,7 @@ class Candidates(list):
 
 
 def distinct_candidates(world: AirWorld, waiting: np.ndarray, k: int, *,
-                        engine: str = "compiled", grouped: bool = False) -> Candidates:
+                        engine: str = "compiled", grouped: bool = True) -> Candidates:
     """The ``k`` cheapest agent -> vertiport assignments of pairwise distinct cost
     (:func:`~atnp_sumo.control.transport.k_best_flows`), as agent x passenger assignments.
 
@@ -354,6 +354,10 @@ class ProposedAssignment(AssignmentPolicy):
             from atnp_sumo.control import transport_kernel
 
             transport_kernel.warm_up()
+            if candidates == "grouped":
+                from atnp_sumo.control import transport_grouped_kernel
+
+                transport_grouped_kernel.warm_up()
         self.k = k
         self.candidates = candidates
         self.idle = idle

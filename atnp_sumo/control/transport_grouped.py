@@ -64,9 +64,10 @@ def k_best_grouped_flows(base, group, offset, supply, capacity, k: int, *,
     """
     base = np.ascontiguousarray(base, dtype=np.float64)
     group = np.asarray(group, dtype=np.int64)
-    offset = np.asarray(offset, dtype=np.float64)
-    supply = np.asarray(supply, dtype=np.int64)
-    capacity = np.asarray(capacity, dtype=np.int64)
+    # contiguous, as the kernels were compiled for (groups_of's offsets are a column)
+    offset = np.ascontiguousarray(offset, dtype=np.float64)
+    supply = np.ascontiguousarray(supply, dtype=np.int64)
+    capacity = np.ascontiguousarray(capacity, dtype=np.int64)
     if base.ndim != 2 or group.ndim != 1 or capacity.shape != (base.shape[1],):
         raise ValueError(f"base must be (groups, len(capacity)), got {base.shape}")
     if offset.shape != group.shape or supply.shape != group.shape:
@@ -118,7 +119,7 @@ def groups_of(cost_base: np.ndarray, offset: np.ndarray):
     keys = np.column_stack([agent_group.astype(np.float64), offset])
     rows, row_of_agent, supply = np.unique(keys, axis=0, return_inverse=True,
                                            return_counts=True)
-    return (base, rows[:, 0].astype(np.int64), rows[:, 1], supply,
+    return (base, rows[:, 0].astype(np.int64), np.ascontiguousarray(rows[:, 1]), supply,
             row_of_agent.reshape(-1))
 
 

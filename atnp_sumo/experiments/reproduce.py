@@ -18,7 +18,7 @@ fresh run fails, 2 on bad input, 130 when interrupted.
 
 A row whose ``commit`` is not the code's own commit, or that was made from a dirty tree, is
 flagged: a difference there may come from the code, not from the run. A row made before a
-default it relies on changed (:data:`DEFAULT_CHANGES`; its sweep file does not set the key) is
+default it relies on changed (:data:`DEFAULT_HISTORY`; its sweep file does not set the key) is
 rerun with the default of its own commit, and says so: the old behaviour stays selectable, so
 such folders reproduce from later code too. Whether the row's commit came before the change is
 git's answer (``git merge-base --is-ancestor``); where git cannot tell, nothing is pinned.
@@ -102,12 +102,21 @@ def choose_rows(rows: list[Run], count: int | None, seed: int) -> list[Run]:
     return [ok[i] for i in sorted(picked.tolist())]
 
 
-#: scenario keys whose default changed: (key, the default before, the commit that changed it)
-DEFAULT_CHANGES = (
+#: scenario keys whose default changed: key -> [(the default, the commit that made it so)],
+#: oldest first (None: since before the key's history starts)
+DEFAULT_HISTORY = {
     # issue #25: the k best distinct flows searched over groups of agents that differ by a
     # constant; before, over agents of identical costs (cut short by ties at scale)
-    ("control.candidates", "distinct", "4d10e095dfbfc7aac9d31c3b5baf58a9dd981ef2"),
-)
+    "control.candidates": [("distinct", None),
+                           ("grouped", "4d10e095dfbfc7aac9d31c3b5baf58a9dd981ef2")],
+    # issue #25: the meter was the default between these two commits
+    "control.hold": [("threshold", None),
+                     ("metered", "3c4f84e5c2922aa3c1cb43d3f128d0dc787a3820"),
+                     ("threshold", "8a28c8b8e2e538b013bbec625a9ebcd327650934")],
+}
+#: keys whose presence chose a hold rule of their own (config.py: a threshold alone selects
+#: ``threshold``), so a row that gives one did not rely on control.hold's default
+IMPLIES = {"control.hold": ("control.hold_threshold", "control.level_hold_threshold")}
 
 
 def made_before(commit: str, change: str, repository: Path | None = None) -> bool | None:
@@ -122,18 +131,37 @@ def made_before(commit: str, change: str, repository: Path | None = None) -> boo
     return {0: False, 1: True}.get(done.returncode)
 
 
+def default_at(key: str, commit: str) -> object | None:
+    """``key``'s default at ``commit`` (:data:`DEFAULT_HISTORY`): the value of the newest change
+    the commit contains; None where git cannot tell for one of them."""
+    value = None
+    for default, change in DEFAULT_HISTORY[key]:
+        if change is None:
+            value = default
+            continue
+        before = made_before(commit, change)
+        if before is None:
+            return None
+        if not before:
+            value = default
+    return value
+
+
 def settings_of_its_time(settings: dict, commit: str | None,
                          scenario_gives: frozenset = frozenset()) -> tuple[dict, list[str]]:
-    """``settings`` with every changed default the row relied on pinned to its value at
-    ``commit`` (:data:`DEFAULT_CHANGES`), and a note for each. A key the sweep's settings or
-    its scenario file give (``scenario_gives``, dotted) was no default: it stays as it is."""
+    """``settings`` with every default the row relied on and that has changed since pinned to
+    its value at ``commit`` (:data:`DEFAULT_HISTORY`), and a note for each. A key the sweep's
+    settings or its scenario file give (``scenario_gives``, dotted), or implies
+    (:data:`IMPLIES`), was no default: it stays as it is."""
     settings, notes = dict(settings), []
-    for key, before, change in DEFAULT_CHANGES:
-        if key in settings or key in scenario_gives or not commit:
+    for key, history in DEFAULT_HISTORY.items():
+        given = (key, *IMPLIES.get(key, ()))
+        if not commit or any(k in settings or k in scenario_gives for k in given):
             continue
-        if made_before(commit, change):
-            settings[key] = before
-            notes.append(f"{key} = {before!r}, the default of its commit")
+        then, now = default_at(key, commit), history[-1][0]
+        if then is not None and then != now:
+            settings[key] = then
+            notes.append(f"{key} = {then!r}, the default of its commit")
     return settings, notes
 
 

@@ -23,15 +23,16 @@ MODULES = (
     "atnp_sumo.air.sim", "atnp_sumo.air.conflicts", "atnp_sumo.air.conflicts_kernel",
     "atnp_sumo.control.registry", "atnp_sumo.control.assignment", "atnp_sumo.control.proposed",
     "atnp_sumo.control.density", "atnp_sumo.control.holding", "atnp_sumo.control.mcts",
-    "atnp_sumo.control.transport", "atnp_sumo.control.flightlevels",
+    "atnp_sumo.control.transport", "atnp_sumo.control.transport_grouped",
+    "atnp_sumo.control.flightlevels",
     "atnp_sumo.maps.vertiport_map", "atnp_sumo.maps.vertiports", "atnp_sumo.output.summary",
 )
 
 #: the modules whose ``warm_up()`` loads the kernels a run calls
 KERNELS = (
     "atnp_sumo.control.assignment_kernel", "atnp_sumo.control.transport_kernel",
-    "atnp_sumo.control.density_kernel", "atnp_sumo.control.mcts_kernel",
-    "atnp_sumo.control.holding_kernel",
+    "atnp_sumo.control.transport_grouped_kernel", "atnp_sumo.control.density_kernel",
+    "atnp_sumo.control.mcts_kernel", "atnp_sumo.control.holding_kernel",
 )
 
 

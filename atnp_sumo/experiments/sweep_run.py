@@ -53,7 +53,8 @@ def same_code(summary: dict, code: dict) -> bool:
 
 
 #: what a run made before a key existed did, where that is not the key's default:
-#: control.hold (0.3) defaults to 'metered', but earlier runs held by the threshold rule;
+#: runs before control.hold (0.3) held by the threshold rule (its default again, after being
+#: 'metered' for a while: reproduce.py's DEFAULT_HISTORY);
 #: control.hold_risk defaults to 4.0, but the meter before it counted the cells alone
 BEFORE_THE_KEY = {"control.hold": "threshold", "control.hold_risk": float("inf")}
 
