@@ -214,3 +214,14 @@ def test_expand_lays_each_groups_flow_over_its_rows_exactly(engine):
         back = np.zeros_like(F)
         np.add.at(back, group, rows)
         assert (back == F).all()
+
+
+def test_the_compiled_layout_refuses_rows_that_serve_more_than_the_group_flow():
+    from atnp_sumo.control import transport_grouped_kernel as kernel
+
+    kernel.warm_up()  # its own tiny problem is consistent (a wrong one wrote past a row once)
+    one_unit = np.ones((1, 1), np.int64)
+    args = (np.arange(2), np.zeros(1, np.int64), np.zeros(2, np.int64), np.zeros((1, 1), np.int64))
+    assert kernel.expand(one_unit, np.array([0, 1]), *args).tolist() == [[0], [1]]
+    with pytest.raises(ValueError, match="serve more units"):
+        kernel.expand(one_unit, np.array([1, 1]), *args)

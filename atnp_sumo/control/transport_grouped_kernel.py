@@ -184,8 +184,10 @@ def expand(F, serving, order, starts, group, cheapest_first):
             r = order[t]
             need = serving[r]
             while need > 0:
-                while left[c] == 0:
+                while c < C and left[c] == 0:
                     c += 1
+                if c == C:  # never for a consistent flow; no write past the row
+                    raise ValueError("expand: the rows serve more units than the group's flow")
                 take = min(need, left[c])
                 out[r, cheapest_first[g, c]] += take
                 left[c] -= take
@@ -254,15 +256,18 @@ def warm_up() -> None:
     """Load (or compile) the kernels once per process, on a tiny problem."""
     global _warm
     if not _warm:
+        # one group of two rows, one agent each, one column: one serves, one is free
+        x = np.array([1, 1, 0], np.int64)
         one = np.ones(3, np.int64)
         base = np.zeros((1, 1))
         offset = np.zeros(2)
         group = np.zeros(2, np.int64)
         order = np.arange(2, dtype=np.int64)
         starts = np.zeros(1, np.int64)
-        children_bounds(one, one * 0, one, 0.0, base, offset, group, order, starts)
-        solve_child(one, one * 0, one, np.zeros(1, np.int64), 0, base, offset, group, order,
+        children_bounds(x, x * 0, one, 0.0, base, offset, group, order, starts)
+        solve_child(x, x * 0, one, np.zeros(1, np.int64), 0, base, offset, group, order,
                     starts, one[:2])
-        expand(np.ones((1, 1), np.int64), one[:2], order, starts, group, np.zeros((1, 1),
-                                                                                   np.int64))
+        # one unit of the group's flow, served by the first of its two rows
+        expand(np.ones((1, 1), np.int64), np.array([1, 0], np.int64), order, starts, group,
+               np.zeros((1, 1), np.int64))
         _warm = True
