@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from atnp_sumo.control.transport_kernel import bellman_ford, pairwise_sum
+from atnp_sumo.control.transport_kernel import all_pairs, bellman_ford, pairwise_sum
 
 FEASIBLE, INFEASIBLE, PREDECESSOR_CYCLE = 0, 1, 2
 
@@ -95,20 +95,7 @@ def children_bounds(x, lower, upper, cost, base, offset, group, order, starts):
     Gm, via, enter, frees, serves, second = moves(F, LF, UF, D, LD, UD, base, offset, order,
                                                   starts)
     n = C + 1
-    apsp = Gm.copy()
-    for c in range(n):
-        apsp[c, c] = 0.0
-    col = np.empty(n)
-    row = np.empty(n)
-    for m in range(n):
-        for i in range(n):
-            col[i] = apsp[i, m]
-            row[i] = apsp[m, i]
-        for i in range(n):
-            for j in range(n):
-                v = col[i] + row[j]
-                if v < apsp[i, j]:
-                    apsp[i, j] = v
+    apsp = all_pairs(Gm)
     count_f = 0
     for g in range(G):
         for c in range(C):

@@ -84,6 +84,28 @@ def bellman_ford(dist, G):
 
 
 @njit(cache=True)
+def all_pairs(G):
+    """Floyd-Warshall over ``G`` with a zero diagonal: each round reads row and column ``m`` as
+    they were before it (numpy's ``np.minimum(apsp, apsp[:, m:m+1] + apsp[m:m+1, :])``)."""
+    n = G.shape[0]
+    apsp = G.copy()
+    for a in range(n):
+        apsp[a, a] = 0.0
+    through_row = np.empty(n)
+    through_col = np.empty(n)
+    for m in range(n):
+        for a in range(n):
+            through_col[a] = apsp[a, m]
+            through_row[a] = apsp[m, a]
+        for a in range(n):
+            for b in range(n):
+                v = through_col[a] + through_row[b]
+                if v < apsp[a, b]:
+                    apsp[a, b] = v
+    return apsp
+
+
+@njit(cache=True)
 def residual_moves(flow, lower, upper, cost, capacity):
     """:meth:`~atnp_sumo.control.transport._Solver._moves` whole: :func:`column_moves` plus no
     move within a column and the sink's moves (into spare capacity, out of a loaded column)."""
@@ -257,21 +279,7 @@ def children_bounds(flow, lower, upper, cost, capacity, node_cost):
     if E == 0:
         return entries, np.empty((2, 0), np.int64), bounds
     G, _ = residual_moves(flow, lower, upper, cost, capacity)
-    n = C + 1
-    apsp = G.copy()
-    for a in range(n):
-        apsp[a, a] = 0.0
-    through_row = np.empty(n)
-    through_col = np.empty(n)
-    for m in range(n):  # each round reads row and column m as they were before it
-        for a in range(n):
-            through_col[a] = apsp[a, m]
-            through_row[a] = apsp[m, a]
-        for a in range(n):
-            for b in range(n):
-                v = through_col[a] + through_row[b]
-                if v < apsp[a, b]:
-                    apsp[a, b] = v
+    apsp = all_pairs(G)
     finite = 0
     for e in range(E):
         r, c = rows[e], cols[e]
