@@ -75,6 +75,44 @@ def test_neighbourhoods_are_the_reference_ones(seed):
         for got, want in zip(mcts_kernel.neighbourhoods_parallel(*args),
                              mcts_kernel.neighbourhoods(*args), strict=True):
             np.testing.assert_array_equal(got, want)
+        # unordered rows (the planner's): the same members, row by row, in cell order
+        want_start, want_index = mcts_kernel.neighbourhoods(*args)
+        for kernel in (mcts_kernel.neighbourhoods, mcts_kernel.neighbourhoods_parallel):
+            got_start, got_index = kernel(*args, False)
+            np.testing.assert_array_equal(got_start, want_start)
+            rows = np.split(got_index, got_start[1:-1])
+            assert any((np.diff(row) < 0).any() for row in rows)  # unordered indeed
+            for row, want in zip(rows, np.split(want_index, want_start[1:-1]), strict=True):
+                np.testing.assert_array_equal(np.sort(row), want)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_sorting_by_runs_is_sorting(seed):
+    rng = np.random.default_rng(seed)
+    tmp, bounds = np.empty(600, np.int64), np.empty(601, np.int64)
+    for runs in (0, 1, 2, 3, 8, 9, 10, 40):
+        values = rng.permutation(600)[:rng.integers(0, 600)] if runs else np.empty(0, np.int64)
+        cuts = np.sort(rng.choice(np.arange(1, values.size), min(runs - 1, values.size - 1),
+                                  replace=False)) if values.size > 1 else np.empty(0, np.int64)
+        row = np.concatenate([np.sort(part) for part in np.split(values, cuts)] or [values])
+        row = row.astype(np.int64)
+        got = row.copy()
+        mcts_kernel._sort_runs(got, tmp, bounds)
+        np.testing.assert_array_equal(got, np.sort(row))
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_a_column_of_cells_is_its_three_cells_in_order(seed):
+    rng = np.random.default_rng(seed)
+    x, y = rng.uniform(-8e4, 8e4, (2, 2000))
+    cell = rng.uniform(500.0, 9000.0)
+    cx, cy, order, key = mcts_kernel.cell_index(x, y, cell)
+    for i in rng.choice(x.size, 50):
+        for dx in (-1, 0, 1):
+            lo, hi = mcts_kernel.column_members(key, cx[i] + dx, cy[i])
+            cells = [order[slice(*mcts_kernel.cell_members(key, cx[i] + dx, cy[i] + dy))]
+                     for dy in (-1, 0, 1)]
+            np.testing.assert_array_equal(order[lo:hi], np.concatenate(cells))
 
 
 def test_a_plan_with_threaded_neighbourhoods_is_the_same_plan(monkeypatch):
@@ -158,6 +196,17 @@ def test_the_compiled_trigger_flags_the_reference_set(seed, continuous):
         got = roll.conflicted(steps, continuous=continuous, compiled=True)
         np.testing.assert_array_equal(got, expected)
         assert 0 < expected.size < len(roll)
+        threaded = threaded_trigger(roll, steps, continuous)
+        np.testing.assert_array_equal(np.flatnonzero(threaded), expected)
+
+
+def threaded_trigger(roll, steps, continuous):
+    # mcts_kernel.conflicted_parallel on the rollout, as JointRollout.conflicted calls it
+    reach = roll.params.los_m + 2.0 * steps * roll.reach_step + NEIGHBOUR_SLACK_M
+    return mcts_kernel.conflicted_parallel(roll.x, roll.y, roll.airborne,
+                                           roll.level.astype(np.int64), steps,
+                                           roll.params.los_m, reach, continuous,
+                                           roll.reach_step)
 
 
 def crowded_world(rng, n=80, m=3):
@@ -249,6 +298,8 @@ def test_the_trigger_at_the_los_is_the_reference_one(seed, continuous):
     got = roll.conflicted(steps, continuous=continuous, compiled=True)
     np.testing.assert_array_equal(got, expected)
     assert 0 < expected.size < 2 * pairs
+    np.testing.assert_array_equal(np.flatnonzero(threaded_trigger(roll, steps, continuous)),
+                                  expected)
 
 
 @pytest.mark.parametrize("bound", [0.0, -0.0, -5.0, 0.5, 1.0, 1.5, 150.0, 8127.3, 1.2e5, 3e6,

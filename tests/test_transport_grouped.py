@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from atnp_sumo.control.transport import k_best_flows
-from atnp_sumo.control.transport_grouped import groups_of, k_best_grouped_flows
+from atnp_sumo.control.transport_grouped import groups_of, k_best_grouped_flows, unique_rows
 from tests.test_transport import all_flows, distinct_costs
 
 
@@ -135,6 +135,28 @@ def test_the_bit_for_bit_cases_reach_the_grouped_search_and_infeasible_children(
         test_compiled_grouped_k_best_is_the_reference_bit_for_bit(seed)
     assert solved[0] > 500
     assert infeasible[0] > 0
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_unique_rows_are_numpys(seed):
+    rng = np.random.default_rng(seed)
+    distinct = rng.integers(1, 40)
+    width = int(rng.integers(1, 25))
+    pool = rng.choice([rng.uniform(0, 5e4, (distinct, width)),
+                       rng.normal(0, 1e3, (distinct, width)),  # negatives
+                       np.round(rng.uniform(0, 3, (distinct, width)))])  # ties column by column
+    cases = [pool[rng.integers(0, distinct, rng.integers(1, 800))], np.empty((0, width))]
+    special = cases[0].copy()
+    special[rng.integers(0, special.shape[0]), 0] = -0.0  # bytes and values part here
+    special[0, -1] = np.nan
+    cases.append(special)
+    for a in cases:
+        rows, inverse, counts = unique_rows(a)
+        want_rows, want_inverse, want_counts = np.unique(a, axis=0, return_inverse=True,
+                                                         return_counts=True)
+        np.testing.assert_array_equal(rows, want_rows)
+        np.testing.assert_array_equal(inverse, want_inverse.reshape(-1))
+        np.testing.assert_array_equal(counts, want_counts)
 
 
 def test_expand_keeps_each_groups_flow_and_each_rows_serving():

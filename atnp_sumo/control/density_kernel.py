@@ -22,8 +22,9 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from atnp_sumo.control.mcts_kernel import cell_index, cell_members
+from atnp_sumo.control.mcts_kernel import cell_index, column_members
 
+LANES = 16  # level_risk_parallel's interleaved lanes of rows (a multiple of common thread counts)
 CUTOFF = 37.0  # exp(-37) = 8.5e-17: a pair beyond sqrt(CUTOFF) * 2 sigma adds nothing visible
 
 
@@ -77,22 +78,23 @@ def _risk_row(c, out, cand_pos, cand_air, sigmas, los_m, cells, start, sx, sy, s
         px, py = cand_pos[k, c, 0], cand_pos[k, c, 1]
         ccx = np.int64(math.floor(px / cell))
         ccy = np.int64(math.floor(py / cell))
+        # the three cells of a column are one run of the cell order (column_members): the
+        # same terms in the same order as cell by cell
         for dx in (-1, 0, 1):
-            for dy in (-1, 0, 1):
-                lo, hi = cell_members(keys, ccx + dx, ccy + dy)
-                lo += base
-                n = hi + base - lo
-                for j in range(n):
-                    ex = px - sx[lo + j]
-                    ey = py - sy[lo + j]
-                    d2[j] = (ex * ex + ey * ey) * inv
-                kept = 0
-                for j in range(n):
-                    inside[kept] = j
-                    kept += d2[j] < CUTOFF
-                for t in range(kept):
-                    j = inside[t]
-                    out[c, scol[lo + j]] += weight * math.exp(-d2[j])
+            lo, hi = column_members(keys, ccx + dx, ccy)
+            lo += base
+            n = hi + base - lo
+            for j in range(n):
+                ex = px - sx[lo + j]
+                ey = py - sy[lo + j]
+                d2[j] = (ex * ex + ey * ey) * inv
+            kept = 0
+            for j in range(n):
+                inside[kept] = j
+                kept += d2[j] < CUTOFF
+            for t in range(kept):
+                j = inside[t]
+                out[c, scol[lo + j]] += weight * math.exp(-d2[j])
 
 
 @njit(cache=True)
@@ -129,9 +131,15 @@ def level_risk_parallel(cand_pos, cand_air, other_pos, other_air, other_column, 
         return out
     cells, start, sx, sy, scol, skey = _sky_in_cells(other_pos, other_air, other_column, sigmas)
     n_other = other_air.shape[1]
-    for c in prange(n_cand):
-        _risk_row(c, out, cand_pos, cand_air, sigmas, los_m, cells, start, sx, sy, scol, skey,
-                  np.empty(n_other), np.empty(n_other, np.int64))
+    # Rows interleaved over LANES lanes (row c in lane c mod LANES), the lanes split among the
+    # threads: neighbouring rows are paths from one vertiport and cost alike, so contiguous
+    # blocks of rows, prange's split, would not balance.
+    lanes = min(LANES, n_cand)
+    for lane in prange(lanes):
+        d2, inside = np.empty(n_other), np.empty(n_other, np.int64)
+        for c in range(lane, n_cand, lanes):
+            _risk_row(c, out, cand_pos, cand_air, sigmas, los_m, cells, start, sx, sy, scol,
+                      skey, d2, inside)
     return out
 
 

@@ -118,6 +118,10 @@ NEIGHBOUR_SLACK_M = 1.0
 #: a plan searching this many aircraft finds their neighbourhoods on numba's threads (the same
 #: rows; about 4,800 searched, 230 neighbours each, at 10,000 aircraft); fewer stay on one
 PARALLEL_MIN_SEARCHED = 4000
+#: a trigger over this many participants runs on numba's threads (the same set; 1.5-1.9x on
+#: two cores at 700-2,200 participants, saved steps of Bay Area 1,000 / 20 and 3,000 / 50, but
+#: runs up to 3,000 aircraft stay on one thread, not to compete with a sweep's other runs)
+PARALLEL_MIN_PARTICIPANTS = 4000
 _SAME = 1e-12  # [rad/s or rad] a discrete action this close to the greedy one duplicates it
 
 DISTANCE_REWARDS = ("negative", "inverse")
@@ -228,9 +232,11 @@ class JointRollout:
         if compiled:
             from atnp_sumo.control import mcts_kernel
 
-            hit = mcts_kernel.conflicted(self.x, self.y, self.airborne,
-                                         self.level.astype(np.int64), steps, p.los_m, reach,
-                                         continuous, self.reach_step)
+            conflicted = mcts_kernel.conflicted
+            if n >= PARALLEL_MIN_PARTICIPANTS and kernel_threads() > 1:
+                conflicted = mcts_kernel.conflicted_parallel
+            hit = conflicted(self.x, self.y, self.airborne, self.level.astype(np.int64), steps,
+                             p.los_m, reach, continuous, self.reach_step)
             return np.flatnonzero(hit).astype(np.int64)
         tree = cKDTree(np.column_stack((self.x[0], self.y[0])), balanced_tree=False)
         pairs = tree.query_pairs(reach, output_type="ndarray")
@@ -495,9 +501,10 @@ class MctsTrajectory(TrajectoryPolicy):
         neighbourhoods = mcts_kernel.neighbourhoods
         if searched.size >= PARALLEL_MIN_SEARCHED and kernel_threads() > 1:
             neighbourhoods = mcts_kernel.neighbourhoods_parallel
+        # Unordered rows: a search only counts its neighbours within LOS or NMAC.
         start, index = neighbourhoods(
             np.vstack((roll.x[0], roll.y[0])), roll.level.astype(np.int64),
-            np.ascontiguousarray(roll.airborne[1]), searched.astype(np.int64), reach)
+            np.ascontiguousarray(roll.airborne[1]), searched.astype(np.int64), reach, False)
         searches = mcts_kernel.plan_searches(
             roll.x, roll.y, roll.airborne, roll.heading0, roll.departing, roll.tx, roll.ty,
             searched.astype(np.int64), current, root, wrapped, root_count.astype(np.int64),

@@ -195,65 +195,177 @@ def greedy_turn(x, y, h, tx, ty, dt, omega_max, radius, half_turn, trap, wdx, wd
 
 
 @njit(cache=True)
-def _near(li, x0, level, airborne1, reach, cx, cy, order, sorted_key, out, store):
+def _airborne_in_cells(x0, level, airborne1, cell):
+    # The participants airborne after the first step, in cell order (cell_index's), with their
+    # positions and levels copied out beside them: the neighbour loops read contiguous arrays.
+    keep = np.flatnonzero(airborne1)
+    _, _, order, sorted_key = cell_index(x0[0][keep], x0[1][keep], cell)
+    member = keep[order]
+    return member, x0[0][member], x0[1][member], level[member], sorted_key
+
+
+@njit(cache=True)
+def _near(li, xi, yi, level_i, ccx, ccy, member, sx, sy, slevel, sorted_key, reach, out,
+          store):
     # The neighbours of participant li (see neighbourhoods), unsorted, into out (only when
-    # store: a first pass only counts them); their count.
+    # store: a first pass only counts them); their count. The 3 x 3 cells are three runs of
+    # the sorted order (column_members). _closer's decisions without its branches: the squares
+    # decide all but the pairs within 1 m of reach, which take the exact hypot (rare, so that
+    # branch is predicted), and every candidate is written where the next neighbour goes.
+    far2 = (reach + 1.0) * (reach + 1.0)
+    near = reach - 1.0
+    near2 = near * near if near > 0.0 else -1.0
     m = 0
     for dx in (-1, 0, 1):
-        for dy in (-1, 0, 1):
-            lo, hi = cell_members(sorted_key, cx[li] + dx, cy[li] + dy)
-            for q in range(lo, hi):
-                j = order[q]
-                if j == li or not airborne1[j]:
-                    continue
-                if not (level[j] == level[li] or level[j] < 0 or level[li] < 0):
-                    continue
-                if _closer(x0[0, j] - x0[0, li], x0[1, j] - x0[1, li], reach):
-                    if store:
-                        out[m] = j
-                    m += 1
+        lo, hi = column_members(sorted_key, ccx + dx, ccy)
+        for q in range(lo, hi):
+            j = member[q]
+            level_j = slevel[q]
+            ok = (j != li) & ((level_j == level_i) | (level_j < 0) | (level_i < 0))
+            ex = sx[q] - xi
+            ey = sy[q] - yi
+            d2 = ex * ex + ey * ey
+            take = ok & (d2 < near2)
+            if ok & (d2 < far2) & (d2 >= near2):
+                take = math.hypot(ex, ey) < reach
+            if store:
+                out[m] = j
+            m += take
     return m
 
 
 @njit(cache=True)
-def neighbourhoods(x0, level, airborne1, searched, reach):
+def _sort_runs(a, tmp, bounds):
+    """Sort ``a`` (distinct integers) in place, ``a`` being a few ascending runs back to back (a
+    neighbourhood: each cell's members come in index order): the runs are merged pairwise, a
+    pass at a time, which for nine runs is a few passes over the row instead of a quicksort
+    (numba's sort took most of the neighbourhoods' time). ``tmp`` and ``bounds`` are scratch
+    at least ``a.size`` and ``a.size + 1`` long."""
+    m = a.size
+    if m < 2:
+        return
+    runs = 0
+    bounds[0] = 0
+    for q in range(1, m):
+        if a[q] < a[q - 1]:
+            runs += 1
+            bounds[runs] = q
+    runs += 1
+    bounds[runs] = m
+    src, dst = a, tmp[:m]
+    in_a = True  # whether src is a
+    while runs > 1:
+        merged = 0
+        for r in range(0, runs, 2):
+            lo = bounds[r]
+            if r + 1 == runs:  # an odd run out: copied as it is
+                dst[lo:m] = src[lo:m]
+                bounds[merged] = lo
+                merged += 1
+                continue
+            mid, hi = bounds[r + 1], bounds[r + 2]
+            i, j, k = lo, mid, lo
+            while i < mid and j < hi:
+                if src[i] < src[j]:
+                    dst[k] = src[i]
+                    i += 1
+                else:
+                    dst[k] = src[j]
+                    j += 1
+                k += 1
+            while i < mid:
+                dst[k] = src[i]
+                i += 1
+                k += 1
+            while j < hi:
+                dst[k] = src[j]
+                j += 1
+                k += 1
+            bounds[merged] = lo
+            merged += 1
+        bounds[merged] = m
+        runs = merged
+        src, dst = dst, src
+        in_a = not in_a
+    if not in_a:
+        a[:] = src
+
+
+@njit(cache=True)
+def _column_total(sorted_key, ccx, ccy):
+    # How many agents the 3 x 3 cells around (ccx, ccy) hold: a bound on a neighbourhood.
+    total = 0
+    for dx in (-1, 0, 1):
+        lo, hi = column_members(sorted_key, ccx + dx, ccy)
+        total += hi - lo
+    return total
+
+
+@njit(cache=True)
+def _searched_cells(x0, searched, cell):
+    # The searched participants' cells, by cell_index's own expression.
+    cx = np.floor(x0[0][searched] / cell).astype(np.int64)
+    cy = np.floor(x0[1][searched] / cell).astype(np.int64)
+    return cx, cy
+
+
+@njit(cache=True)
+def neighbourhoods(x0, level, airborne1, searched, reach, ascending=True):
     """For each searched participant, the others on a compatible level, airborne after the first
     step and closer than ``reach`` now (``numpy.hypot``), ascending; as compressed rows
-    ``(start, index)``. A uniform grid of cells a little wider than ``reach`` finds them."""
-    cx, cy, order, sorted_key = cell_index(x0[0], x0[1], reach * 1.001 + 1.0)
+    ``(start, index)``. A uniform grid of cells a little wider than ``reach`` finds them.
+    ``ascending=False`` leaves each row in cell order (the same members): the planner's
+    searches only count the neighbours within LOS or NMAC, so they need no order."""
+    cell = reach * 1.001 + 1.0
+    member, sx, sy, slevel, sorted_key = _airborne_in_cells(x0, level, airborne1, cell)
+    ccx, ccy = _searched_cells(x0, searched, cell)
     start = np.zeros(searched.size + 1, np.int64)
     found = np.empty(max(16, 4 * searched.size), np.int64)
-    scratch = np.empty(x0.shape[1], np.int64)
+    scratch = np.empty(max(1, member.size), np.int64)
+    tmp = np.empty(scratch.size, np.int64)
+    bounds = np.empty(scratch.size + 1, np.int64)
     for s in range(searched.size):
-        m = _near(searched[s], x0, level, airborne1, reach, cx, cy, order, sorted_key, scratch,
-                  True)
+        li = searched[s]
+        m = _near(li, x0[0, li], x0[1, li], level[li], ccx[s], ccy[s], member, sx, sy, slevel,
+                  sorted_key, reach, scratch, True)
+        if ascending:
+            _sort_runs(scratch[:m], tmp, bounds)
         if start[s] + m > found.size:
             grown = np.empty(max(2 * found.size, start[s] + m), np.int64)
             grown[:start[s]] = found[:start[s]]
             found = grown
-        found[start[s]:start[s] + m] = np.sort(scratch[:m])
+        found[start[s]:start[s] + m] = scratch[:m]
         start[s + 1] = start[s] + m
     return start, found[:start[-1]]
 
 
 @njit(cache=True, parallel=True)
-def neighbourhoods_parallel(x0, level, airborne1, searched, reach):
-    """:func:`neighbourhoods` over numba's threads, the same rows: a first pass counts each
-    searched participant's neighbours, a second writes and sorts each row in its place."""
-    cx, cy, order, sorted_key = cell_index(x0[0], x0[1], reach * 1.001 + 1.0)
+def neighbourhoods_parallel(x0, level, airborne1, searched, reach, ascending=True):
+    """:func:`neighbourhoods` over numba's threads, the same rows, in one pass: each searched
+    participant's row is written and sorted in a slot as long as its 3 x 3 cells' population
+    (a bound), and the rows are then packed together."""
+    cell = reach * 1.001 + 1.0
+    member, sx, sy, slevel, sorted_key = _airborne_in_cells(x0, level, airborne1, cell)
+    ccx, ccy = _searched_cells(x0, searched, cell)
+    slot = np.zeros(searched.size + 1, np.int64)
+    for s in range(searched.size):
+        slot[s + 1] = slot[s] + _column_total(sorted_key, ccx[s], ccy[s])
+    rows = np.empty(slot[-1], np.int64)
     counts = np.zeros(searched.size, np.int64)
-    none = np.empty(0, np.int64)
     for s in prange(searched.size):
-        counts[s] = _near(searched[s], x0, level, airborne1, reach, cx, cy, order, sorted_key,
-                          none, False)
+        li = searched[s]
+        row = rows[slot[s]:slot[s + 1]]
+        m = _near(li, x0[0, li], x0[1, li], level[li], ccx[s], ccy[s], member, sx, sy, slevel,
+                  sorted_key, reach, row, True)
+        if ascending:
+            _sort_runs(row[:m], np.empty(m, np.int64), np.empty(m + 1, np.int64))
+        counts[s] = m
     start = np.zeros(searched.size + 1, np.int64)
     for s in range(searched.size):
         start[s + 1] = start[s] + counts[s]
     found = np.empty(start[-1], np.int64)
-    for s in prange(searched.size):
-        row = found[start[s]:start[s + 1]]
-        _near(searched[s], x0, level, airborne1, reach, cx, cy, order, sorted_key, row, True)
-        row.sort()
+    for s in range(searched.size):
+        found[start[s]:start[s + 1]] = rows[slot[s]:slot[s] + counts[s]]
     return start, found
 
 
@@ -552,12 +664,67 @@ def _cell_key(cx, cy):
 
 
 @njit(cache=True)
+def column_members(sorted_key, cx, cy):
+    """``(lo, hi)``: the positions in :func:`cell_index`'s order of the agents in the three cells
+    ``(cx, cy - 1)``, ``(cx, cy)``, ``(cx, cy + 1)``, in that order. They are one run: the keys of
+    a column of cells are consecutive integers (:func:`_cell_key`, ``|cy| < 2^31 - 1``), so the
+    run is what the three cells' runs give one after the other."""
+    return (np.searchsorted(sorted_key, _cell_key(cx, cy - 1), side="left"),
+            np.searchsorted(sorted_key, _cell_key(cx, cy + 1), side="right"))
+
+
+@njit(cache=True)
 def cell_members(sorted_key, cx, cy):
     """``(lo, hi)``: the positions in :func:`cell_index`'s order of the agents in cell
     ``(cx, cy)``."""
     key = _cell_key(cx, cy)
     return (np.searchsorted(sorted_key, key, side="left"),
             np.searchsorted(sorted_key, key, side="right"))
+
+
+@njit(cache=True)
+def _conflict_setup(steps, los_m, step_m):
+    # A gap whose square is at least certain_clear2 is certainly >= los_m (1 m covers the
+    # rounding of the squares): only the others need the exact hypot the reference takes.
+    # prune2[s]: the pair's prune after sample s, on squares (see _pair_meets).
+    certain_clear2 = (los_m + 1.0) * (los_m + 1.0)
+    prune2 = np.empty(steps + 1)
+    for s in range(steps + 1):
+        bound = los_m + 2.0 * (steps - s) * step_m + 1.0
+        prune2[s] = bound * bound
+    return certain_clear2, prune2
+
+
+@njit(cache=True, inline="always")
+def _pair_meets(i, j, x, y, airborne, steps, los_m, continuous, certain_clear2, prune2):
+    # Whether i and j (on compatible levels, within reach now) come strictly within los_m,
+    # both airborne, at samples 1..steps or on the segments between them. Symmetric to the
+    # bit: swapping i and j negates every difference, exactly, and nothing else.
+    for s in range(1, steps + 1):
+        if not (airborne[s, i] and airborne[s, j]):
+            continue
+        ex = x[s, j] - x[s, i]
+        ey = y[s, j] - y[s, i]
+        end2 = ex * ex + ey * ey
+        if continuous and airborne[s - 1, i] and airborne[s - 1, j]:
+            rx = x[s - 1, j] - x[s - 1, i]
+            ry = y[s - 1, j] - y[s - 1, i]
+            dvx = (x[s, j] - x[s - 1, j]) - (x[s, i] - x[s - 1, i])
+            dvy = (y[s, j] - y[s - 1, j]) - (y[s, i] - y[s - 1, i])
+            a = dvx * dvx + dvy * dvy
+            f = 1.0
+            if a > 0.0:
+                f = min(max(-(rx * dvx + ry * dvy) / a, 0.0), 1.0)
+            gx, gy = rx + f * dvx, ry + f * dvy
+            if gx * gx + gy * gy < certain_clear2 and math.hypot(gx, gy) < los_m:
+                return True
+        elif end2 < certain_clear2 and math.hypot(ex, ey) < los_m:
+            return True
+        # Each moves at most step_m a step: a pair this far apart at sample s cannot close to
+        # LOS in the steps left (1 m for rounding).
+        if end2 > prune2[s]:
+            return False
+    return False
 
 
 @njit(cache=True)
@@ -568,62 +735,60 @@ def conflicted(x, y, airborne, level, steps, los_m, reach, continuous, step_m):
     apart than ``reach`` now are never examined; the rest get the reference's arithmetic."""
     n = x.shape[1]
     hit = np.zeros(n, np.bool_)
-    cell = reach * 1.001 + 1.0
-    cx, cy, order, sorted_key = cell_index(x[0], y[0], cell)
+    cx, cy, order, sorted_key = cell_index(x[0], y[0], reach * 1.001 + 1.0)
     reach2 = reach * reach
-    # A gap whose square is at least this is certainly >= los_m (1 m covers the rounding of
-    # the squares): only the others need the exact hypot the reference takes.
-    certain_clear2 = (los_m + 1.0) * (los_m + 1.0)
-    # The pair's prune after sample s, on squares (see below).
-    prune2 = np.empty(steps + 1)
-    for s in range(steps + 1):
-        bound = los_m + 2.0 * (steps - s) * step_m + 1.0
-        prune2[s] = bound * bound
+    certain_clear2, prune2 = _conflict_setup(steps, los_m, step_m)
     for i in range(n):
         xi0, yi0, li = x[0, i], y[0, i], level[i]
         for dx in (-1, 0, 1):
-            for dy in (-1, 0, 1):
-                lo, hi = cell_members(sorted_key, cx[i] + dx, cy[i] + dy)
-                for q in range(lo, hi):
-                    j = order[q]
-                    if j <= i or (hit[i] and hit[j]):
-                        continue
-                    if not (li == level[j] or li < 0 or level[j] < 0):
-                        continue
-                    # Farther apart than reach now: they cannot meet (the reference's pairs are
-                    # those within reach; reach carries 1 m of slack for rounding).
-                    ex0, ey0 = x[0, j] - xi0, y[0, j] - yi0
-                    if ex0 * ex0 + ey0 * ey0 > reach2:
-                        continue
-                    for s in range(1, steps + 1):
-                        if not (airborne[s, i] and airborne[s, j]):
-                            continue
-                        ex = x[s, j] - x[s, i]
-                        ey = y[s, j] - y[s, i]
-                        end2 = ex * ex + ey * ey
-                        if continuous and airborne[s - 1, i] and airborne[s - 1, j]:
-                            rx = x[s - 1, j] - x[s - 1, i]
-                            ry = y[s - 1, j] - y[s - 1, i]
-                            dvx = (x[s, j] - x[s - 1, j]) - (x[s, i] - x[s - 1, i])
-                            dvy = (y[s, j] - y[s - 1, j]) - (y[s, i] - y[s - 1, i])
-                            a = dvx * dvx + dvy * dvy
-                            f = 1.0
-                            if a > 0.0:
-                                f = min(max(-(rx * dvx + ry * dvy) / a, 0.0), 1.0)
-                            gx, gy = rx + f * dvx, ry + f * dvy
-                            if (gx * gx + gy * gy < certain_clear2
-                                    and math.hypot(gx, gy) < los_m):
-                                hit[i] = True
-                                hit[j] = True
-                                break
-                        elif end2 < certain_clear2 and math.hypot(ex, ey) < los_m:
-                            hit[i] = True
-                            hit[j] = True
-                            break
-                        # Each moves at most step_m a step: a pair this far apart at sample s
-                        # cannot close to LOS in the steps left (1 m for rounding).
-                        if end2 > prune2[s]:
-                            break
+            lo, hi = column_members(sorted_key, cx[i] + dx, cy[i])
+            for q in range(lo, hi):
+                j = order[q]
+                if j <= i or (hit[i] and hit[j]):
+                    continue
+                if not (li == level[j] or li < 0 or level[j] < 0):
+                    continue
+                # Farther apart than reach now: they cannot meet (the reference's pairs are
+                # those within reach; reach carries 1 m of slack for rounding).
+                ex0, ey0 = x[0, j] - xi0, y[0, j] - yi0
+                if ex0 * ex0 + ey0 * ey0 > reach2:
+                    continue
+                if _pair_meets(i, j, x, y, airborne, steps, los_m, continuous, certain_clear2,
+                               prune2):
+                    hit[i] = True
+                    hit[j] = True
+    return hit
+
+
+@njit(cache=True, parallel=True)
+def conflicted_parallel(x, y, airborne, level, steps, los_m, reach, continuous, step_m):
+    """:func:`conflicted` over numba's threads, the same set: each participant looks for one
+    partner it meets among all its neighbours (the pair test is symmetric) and stops at the
+    first, so every thread writes only its own participants' entries."""
+    n = x.shape[1]
+    hit = np.zeros(n, np.bool_)
+    cx, cy, order, sorted_key = cell_index(x[0], y[0], reach * 1.001 + 1.0)
+    reach2 = reach * reach
+    certain_clear2, prune2 = _conflict_setup(steps, los_m, step_m)
+    for i in prange(n):
+        xi0, yi0, li = x[0, i], y[0, i], level[i]
+        found = False
+        for dx in (-1, 0, 1):
+            if found:
+                break
+            lo, hi = column_members(sorted_key, cx[i] + dx, cy[i])
+            for q in range(lo, hi):
+                j = order[q]
+                if j == i or not (li == level[j] or li < 0 or level[j] < 0):
+                    continue
+                ex0, ey0 = x[0, j] - xi0, y[0, j] - yi0
+                if ex0 * ex0 + ey0 * ey0 > reach2:
+                    continue
+                if _pair_meets(i, j, x, y, airborne, steps, los_m, continuous, certain_clear2,
+                               prune2):
+                    found = True
+                    break
+        hit[i] = found
     return hit
 
 

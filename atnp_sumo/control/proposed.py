@@ -234,9 +234,7 @@ def distinct_candidates(world: AirWorld, waiting: np.ndarray, k: int, *,
             onward[:, vertiports], owed)
         n_rows, n_cols = supply.size, vertiports.size
     else:
-        classes, row_class, supply = np.unique(per_vertiport, axis=0, return_inverse=True,
-                                               return_counts=True)
-        row_class = row_class.reshape(-1)
+        classes, row_class, supply = transport_grouped.unique_rows(per_vertiport)
         n_rows, n_cols = classes.shape
     # Agents by class, lowest index first; waiting passengers by vertiport, oldest first.
     agents_by_class = np.argsort(row_class, kind="stable")

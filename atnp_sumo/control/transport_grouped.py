@@ -114,13 +114,32 @@ def groups_of(cost_base: np.ndarray, offset: np.ndarray):
     """Rows ``offset[a] + cost_base[a]`` (one per agent) as :func:`k_best_grouped_flows` takes
     them: ``(base, group, row_offset, supply, row_of_agent)``, a row being the agents with one
     base row and one offset (identical costs), a group the rows with one base row."""
-    base, agent_group = np.unique(cost_base, axis=0, return_inverse=True)
-    agent_group = agent_group.reshape(-1)
+    base, agent_group, _ = unique_rows(cost_base)
     keys = np.column_stack([agent_group.astype(np.float64), offset])
-    rows, row_of_agent, supply = np.unique(keys, axis=0, return_inverse=True,
-                                           return_counts=True)
+    rows, row_of_agent, supply = unique_rows(keys)
     return (base, rows[:, 0].astype(np.int64), np.ascontiguousarray(rows[:, 1]), supply,
-            row_of_agent.reshape(-1))
+            row_of_agent)
+
+
+def unique_rows(a: np.ndarray):
+    """``numpy.unique(a, axis=0, return_inverse=True, return_counts=True)`` for a float matrix,
+    the inverse flat: the same rows in the same (lexicographic) order. Rows are told apart by
+    their bytes (a hash-free sort of fixed-width records, several times faster than numpy's
+    field-by-field comparison at a thousand rows), then the distinct rows alone are put in
+    numpy's order. Bytes and values part only at -0.0 and NaN, which go to numpy itself."""
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    if (a.ndim != 2 or a.shape[0] == 0 or a.shape[1] == 0 or np.isnan(a).any()
+            or ((a == 0.0) & np.signbit(a)).any()):
+        rows, inverse, counts = np.unique(a, axis=0, return_inverse=True, return_counts=True)
+        return rows, inverse.reshape(-1), counts
+    records = a.view(np.dtype((np.void, a.dtype.itemsize * a.shape[1]))).reshape(-1)
+    _, first, inverse, counts = np.unique(records, return_index=True, return_inverse=True,
+                                          return_counts=True)
+    rows = a[first]
+    order = np.lexsort(rows.T[::-1])
+    rank = np.empty(order.size, np.intp)
+    rank[order] = np.arange(order.size)
+    return rows[order], rank[inverse.reshape(-1)], counts[order]
 
 
 class _GroupedSolver:
