@@ -1,15 +1,15 @@
 """The release: every committed result regenerated from one clean commit, in one command.
 
-    python experiments/release.py [--workers 2] [--build DIR] [--only NAME ...] [--list]
-        [--install-only]
+    python experiments/release.py [--workers 2] [--launcher fork|process] [--build DIR]
+        [--only NAME ...] [--list] [--install-only]
 
 Every sweep file ``experiments/NAME.toml`` is a release item (:data:`ITEMS`, in order), committed
 as ``results/NAME/``; a sweep file that is neither listed nor in :data:`EXCLUDED` stops the
 release with one line, so that a new one cannot be forgotten. The steps, in order:
 
 1. **sweeps**: ``python -m atnp_sumo.sweep experiments/NAME.toml --output-dir BUILD/NAME
-   --workers N`` for each item, timed (wall seconds); a rerun at the same commit resumes (the
-   sweep skips its finished runs);
+   --workers N [--launcher L]`` for each item, timed (wall seconds); a rerun at the same commit
+   resumes (the sweep skips its finished runs);
 2. **tables**: each item's post-processing commands (``python -m atnp_sumo.report`` where the
    sweep file has a ``[report]`` section, then the item's table scripts) on the build folder,
    which holds the runs' own files;
@@ -273,16 +273,19 @@ def run_count(project: Path, item: Item) -> int:
 
 # --- the steps ---------------------------------------------------------------------------------
 
-def sweep_step(project: Path, build: Path, item: Item, workers: int, record: dict) -> None:
+def sweep_step(project: Path, build: Path, item: Item, workers: int, record: dict,
+               launcher: str | None = None) -> None:
     entry = record["items"].setdefault(item.name, {"wall_s": 0.0})
     if entry.get("swept"):
         print(f"{item.name}: swept already ({entry['runs']} runs, {entry['wall_s']:.0f} s)")
         return
     entry["runs"] = run_count(project, item)
     started = time.perf_counter()
+    # the launcher changes how runs start, not what they compute (docs/experiments.md)
+    how = ["--launcher", launcher] if launcher else []
     try:
         done = run([sys.executable, "-m", "atnp_sumo.sweep", item.sweep_file, "--output-dir",
-                    str(build / item.name), "--workers", str(workers)], project)
+                    str(build / item.name), "--workers", str(workers), *how], project)
     finally:  # an interrupted attempt's time counts too: the resumed one skips its runs
         entry["wall_s"] = round(entry["wall_s"] + time.perf_counter() - started, 1)
         save_record(build, record)
@@ -468,6 +471,11 @@ def paper_wall_s(record: dict) -> float | None:
     return round(sum(times), 1) if all(t is not None for t in times) else None
 
 
+def launcher_flag(record: dict) -> str:
+    # the release command's --launcher, as it was given
+    return f" --launcher {record['launcher']}" if record.get("launcher") else ""
+
+
 def release_doc(record: dict) -> str:
     made = [name for name, entry in record["items"].items() if entry.get("swept")]
     missing = [item.name for item in ITEMS if item.name not in made]
@@ -475,7 +483,8 @@ def release_doc(record: dict) -> str:
             "The results folders in the table below were")
     lines = ["# The release", "",
              f"{what} made by `python experiments/release.py "
-             f"--workers {record['workers']}` from clean commit `{record['commit']}`, started "
+             f"--workers {record['workers']}{launcher_flag(record)}` from clean commit "
+             f"`{record['commit']}`, started "
              f"{record['started']}. The machine-readable record is the build folder's "
              f"`{RECORD}`."]
     if missing:  # a partial release must not read as a whole one
@@ -511,6 +520,9 @@ def get_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python experiments/release.py",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--workers", type=int, default=2, help="runs at once (default 2)")
+    parser.add_argument("--launcher", choices=("fork", "process"),
+                        help="how the sweeps start their runs (default: the sweep's; fork "
+                             "saves an interpreter start per run, the same results)")
     parser.add_argument("--build", type=Path,
                         help="build folder (default build/release-<short commit>)")
     parser.add_argument("--only", nargs="+", metavar="NAME",
@@ -571,10 +583,12 @@ def release(args, project: Path) -> int:
     record.setdefault("started", datetime.datetime.now(datetime.UTC).strftime(
         "%Y-%m-%d %H:%M UTC"))
     record["workers"] = args.workers
+    if args.launcher:
+        record["launcher"] = args.launcher
     save_record(build, record)
     if not args.install_only:
         for item in items:
-            sweep_step(project, build, item, args.workers, record)
+            sweep_step(project, build, item, args.workers, record, args.launcher)
     paper = paper_wall_s(record)
     record["paper_sweeps_wall_s"] = paper
     if paper is not None:

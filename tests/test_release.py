@@ -276,3 +276,28 @@ def test_a_partial_release_says_which_folders_it_did_not_make(monkeypatch):
     whole = release.release_doc(record)
     assert whole.count("Every committed result in `results/` was made") == 1
     assert "Not (yet)" not in whole
+
+
+def test_the_launcher_reaches_every_sweep_and_the_release_doc(project, monkeypatch):
+    build = project / "build" / "r"
+    sweeps = []
+
+    def fake_run(argv, project_dir, *, capture=False, merge_errors=False):
+        if argv[1:3] == ["-m", "atnp_sumo.sweep"]:
+            sweeps.append(argv)
+            folder = Path(argv[argv.index("--output-dir") + 1])
+            folder.mkdir(parents=True, exist_ok=True)
+            (folder / "results.csv").write_text("run_id\nx\n")
+            (folder / "sweep.toml").write_text('scenario = "../../x"\n')
+        out = "2 of 2 rows identical\n" if argv[1:3] == ["-m", "atnp_sumo.reproduce"] else ""
+        return subprocess.CompletedProcess(argv, 0, out)
+
+    monkeypatch.setattr(release, "run", fake_run)
+    monkeypatch.setattr(release, "run_count", lambda project, item: 3)
+    monkeypatch.setattr(release, "readme_step", lambda *args: None)
+    assert release.main(["--build", str(build), "--launcher", "fork"], project) == 0
+    assert len(sweeps) == 2
+    assert all(argv[argv.index("--launcher") + 1] == "fork" for argv in sweeps)
+    assert json.loads((build / release.RECORD).read_text())["launcher"] == "fork"
+    doc = (project / "results" / "RELEASE.md").read_text()
+    assert "release.py --workers 2 --launcher fork` from clean commit" in doc
