@@ -124,7 +124,12 @@ def test_a_stopped_operations_run_leaves_a_valid_battery_file_and_whole_event_li
         tmp_path, sig, xsd_errors):
     """Vertiport operations and batteries (air-battery.xml, vertiport-events.csv): stopped
     mid-run by Ctrl-C or SIGKILL, both files are whole: the XML validates, every CSV line has
-    its six fields."""
+    its six fields. A SIGKILL may land inside a write's own system call and cut it between
+    two memory pages (docs/reliability.md, the one window left): then everything before that
+    write is whole, and only that write's part is torn (one time step, part of one batch of
+    lines); a Ctrl-C never tears one."""
+    from tests.test_output import whole_or_torn_last_flush
+
     out = tmp_path / "out"
     proc = start(out, *LONG, "--set", "vertiports.pads=1", "--set", "vertiports.landing_s=60",
                  "--set", "air.battery_kwh=144", "--set", "output.battery=true")
@@ -132,8 +137,11 @@ def test_a_stopped_operations_run_leaves_a_valid_battery_file_and_whole_event_li
     wait_for(lambda: battery.exists() and battery.stat().st_size > 200_000)
     proc.send_signal(sig)
     proc.communicate(timeout=60)
+    whole_or_torn_last_flush(battery, "battery-export", "timestep", sig)
     assert xsd_errors(battery, "battery_file.xsd") == []
     text = (out / "vertiport-events.csv").read_text()
+    if sig == signal.SIGKILL and not text.endswith("\n"):
+        text = text[:text.rindex("\n") + 1]  # a torn last write: the lines before it
     assert text.endswith("\n")
     lines = text.splitlines()
     assert lines[0] == "time_s,vertiport,aircraft,event,pad,stand" and len(lines) > 1
