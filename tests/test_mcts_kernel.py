@@ -134,6 +134,60 @@ def test_a_plan_with_threaded_neighbourhoods_is_the_same_plan(monkeypatch):
         np.testing.assert_array_equal(getattr(plans[0][0], name), getattr(plans[1][0], name))
 
 
+def test_a_plan_with_the_threaded_trigger_is_the_same_plan(monkeypatch):
+    from atnp_sumo.control import mcts
+
+    monkeypatch.setattr(mcts, "kernel_threads", lambda: 2)  # as on two cores, whatever here
+    world = random_world(np.random.default_rng(4), n=200, side=20_000.0, levels=2)
+    calls = []
+    original = mcts_kernel.conflicted_parallel
+    monkeypatch.setattr(mcts_kernel, "conflicted_parallel",
+                        lambda *args: calls.append(args[0].shape[1]) or original(*args))
+    plans = []
+    for threshold in (10**9, 0):
+        monkeypatch.setattr(mcts, "PARALLEL_MIN_PARTICIPANTS", threshold)
+        policy = MctsTrajectory(np.random.default_rng(0))
+        plans.append((policy.plan(copy.deepcopy(world)), policy.stats))
+    assert len(calls) == 1 and calls[0] > 0 and plans[0][1] == plans[1][1]
+    assert plans[0][1]["conflicted"] > 0  # the trigger found something to search
+    for name in ("omega", "land", "takeoff", "takeoff_heading"):
+        np.testing.assert_array_equal(getattr(plans[0][0], name), getattr(plans[1][0], name))
+
+
+@pytest.mark.parametrize("case", ["nobody searched", "nobody airborne", "one participant"])
+def test_neighbourhoods_and_trigger_of_degenerate_rollouts(case):
+    n = 1 if case == "one participant" else 6
+    x0 = np.vstack((np.arange(n) * 100.0, np.zeros(n)))
+    level = np.zeros(n, np.int64)
+    airborne1 = np.full(n, case != "nobody airborne")
+    searched = np.empty(0, np.int64) if case == "nobody searched" else np.arange(n)
+    for kernel in (mcts_kernel.neighbourhoods, mcts_kernel.neighbourhoods_parallel):
+        for ascending in (True, False):
+            start, index = kernel(x0, level, airborne1, searched, 5000.0, ascending)
+            # nobody to search, nobody to find, or nobody but oneself: empty rows
+            assert start.tolist() == [0] * (searched.size + 1) and index.size == 0
+    steps = 2
+    x = np.repeat(x0[0][None, :], steps + 1, axis=0)
+    y = np.zeros_like(x)
+    up = np.repeat(airborne1[None, :], steps + 1, axis=0)
+    for kernel in (mcts_kernel.conflicted, mcts_kernel.conflicted_parallel):
+        hit = kernel(x, y, up, level, steps, 150.0, 5000.0, True, 500.0)
+        # 100 m apart, all on one level: everyone airborne is in conflict with a neighbour
+        assert hit.tolist() == ([False] * n if n == 1 or case == "nobody airborne"
+                                else [True] * n)
+
+
+def test_a_column_at_the_keys_wrap_is_never_negative():
+    # cells (-1, 2^31 - 1) and (-1, 2^31 - 2): the one place where a column's keys are not
+    # consecutive (the int64 wrap); the run comes back empty, never with hi < lo
+    cy = np.array([2**31 - 1, 2**31 - 2], np.int64)
+    cx = np.array([-1, -1], np.int64)
+    key = np.sort(mcts_kernel._cell_key(cx, cy))
+    lo, hi = mcts_kernel.column_members(key, np.int64(-1), np.int64(2**31 - 1))
+    assert lo <= hi
+    assert mcts_kernel._column_total(key, np.int64(-1), np.int64(2**31 - 1)) >= 0
+
+
 SETTINGS = [
     {},
     {"conflict_check": "continuous"},

@@ -150,6 +150,9 @@ def test_unique_rows_are_numpys(seed):
     special[rng.integers(0, special.shape[0]), 0] = -0.0  # bytes and values part here
     special[0, -1] = np.nan
     cases.append(special)
+    # -0.0 alone, beside a +0.0 row otherwise equal: numpy merges them, bytes would not
+    signed = np.array([[0.0, 1.0], [-0.0, 1.0], [2.0, 3.0], [0.0, 1.0]])
+    cases.append(np.vstack((signed, cases[0][:, :2] if width >= 2 else signed)))
     for a in cases:
         rows, inverse, counts = unique_rows(a)
         want_rows, want_inverse, want_counts = np.unique(a, axis=0, return_inverse=True,

@@ -221,7 +221,8 @@ class JointRollout:
         level, both airborne, at some sample 1..``steps`` (default: all). ``continuous``: at
         some moment of steps 1..``steps``, the closest approach on the straight segments between
         samples where both were airborne at both ends (the end sample otherwise). ``compiled``:
-        the same set from :func:`atnp_sumo.control.mcts_kernel.conflicted`."""
+        the same set from :func:`atnp_sumo.control.mcts_kernel.conflicted` (or its threaded twin
+        ``conflicted_parallel`` from :data:`PARALLEL_MIN_PARTICIPANTS` participants)."""
         steps = self.steps if steps is None else min(int(steps), self.steps)
         p = self.params
         n = len(self)

@@ -207,11 +207,12 @@ def _airborne_in_cells(x0, level, airborne1, cell):
 @njit(cache=True)
 def _near(li, xi, yi, level_i, ccx, ccy, member, sx, sy, slevel, sorted_key, reach, out,
           store):
-    # The neighbours of participant li (see neighbourhoods), unsorted, into out (only when
-    # store: a first pass only counts them); their count. The 3 x 3 cells are three runs of
-    # the sorted order (column_members). _closer's decisions without its branches: the squares
-    # decide all but the pairs within 1 m of reach, which take the exact hypot (rare, so that
-    # branch is predicted), and every candidate is written where the next neighbour goes.
+    # The neighbours of participant li (see neighbourhoods), unsorted (in cell order), into
+    # out, which must hold every candidate of the 3 x 3 cells; their count. ``store=False``
+    # only counts. The 3 x 3 cells are three runs of the sorted order (column_members).
+    # _closer's decisions without its branches: the squares decide all but the pairs within
+    # 1 m of reach, which take the exact hypot (rare, so that branch is predicted), and every
+    # candidate is written where the next neighbour goes before it is decided.
     far2 = (reach + 1.0) * (reach + 1.0)
     near = reach - 1.0
     near2 = near * near if near > 0.0 else -1.0
@@ -341,9 +342,10 @@ def neighbourhoods(x0, level, airborne1, searched, reach, ascending=True):
 
 @njit(cache=True, parallel=True)
 def neighbourhoods_parallel(x0, level, airborne1, searched, reach, ascending=True):
-    """:func:`neighbourhoods` over numba's threads, the same rows, in one pass: each searched
-    participant's row is written and sorted in a slot as long as its 3 x 3 cells' population
-    (a bound), and the rows are then packed together."""
+    """:func:`neighbourhoods` over numba's threads, the same rows: a serial pass sizes a slot
+    for each searched participant, as long as its 3 x 3 cells' population (a bound); the
+    threads write each row in its slot (and sort it, if ``ascending``); the rows are then
+    packed together."""
     cell = reach * 1.001 + 1.0
     member, sx, sy, slevel, sorted_key = _airborne_in_cells(x0, level, airborne1, cell)
     ccx, ccy = _searched_cells(x0, searched, cell)
@@ -658,8 +660,9 @@ def _cell_key(cx, cy):
     # (cx + 2^31) * 2^32 exceeds int64 for cx >= 0: the product wraps (numba's and numpy's
     # int64 do, silently), which leaves the key the 64-bit pattern "cx + 2^31 high, cy + 2^31
     # low", still one-to-one for |cx|, |cy| < 2^31 but not ordered as (cx, cy) (cells with
-    # cx >= 0 sort first). Only equality and one consistent order matter here; the formula is
-    # kept as it is, since another would reorder the agents of cell_index and so the results.
+    # cx >= 0 sort first). What matters: equality, one consistent order, and that the keys of
+    # a column of cells are consecutive integers (column_members). The formula is kept as it
+    # is, since another would reorder the agents of cell_index and so the results.
     return (cx + _SPAN) * (2 * _SPAN) + (cy + _SPAN)
 
 
@@ -667,10 +670,14 @@ def _cell_key(cx, cy):
 def column_members(sorted_key, cx, cy):
     """``(lo, hi)``: the positions in :func:`cell_index`'s order of the agents in the three cells
     ``(cx, cy - 1)``, ``(cx, cy)``, ``(cx, cy + 1)``, in that order. They are one run: the keys of
-    a column of cells are consecutive integers (:func:`_cell_key`, ``|cy| < 2^31 - 1``), so the
-    run is what the three cells' runs give one after the other."""
-    return (np.searchsorted(sorted_key, _cell_key(cx, cy - 1), side="left"),
-            np.searchsorted(sorted_key, _cell_key(cx, cy + 1), side="right"))
+    a column of cells are consecutive integers (:func:`_cell_key`), so the run is what the three
+    cells' runs give one after the other. Only at the int64 wrap of the keys (a centre cell
+    ``(-1, 2^31 - 1)`` or ``(0, -2^31)``: positions some 10^12 m from the origin) are they not;
+    there the run is clamped to be empty rather than negative (``lo <= hi`` always, which the
+    callers' buffers rely on)."""
+    lo = np.searchsorted(sorted_key, _cell_key(cx, cy - 1), side="left")
+    hi = np.searchsorted(sorted_key, _cell_key(cx, cy + 1), side="right")
+    return lo, max(lo, hi)
 
 
 @njit(cache=True)
@@ -809,7 +816,9 @@ def warm_up() -> None:
     flags = np.zeros(n, np.bool_)
     searched = np.zeros(1, np.int64)
     level = np.zeros(n, np.int64)
-    start, index = neighbourhoods(np.zeros((2, n)), level, np.ones(n, np.bool_), searched, 1.0)
+    start, index = neighbourhoods(np.zeros((2, n)), level, np.ones(n, np.bool_), searched, 1.0,
+                                  False)  # as the planner asks (unordered rows)
+    neighbourhoods(np.zeros((2, n)), level, np.ones(n, np.bool_), searched, 1.0)
     conflicted(x, x.copy(), up, level, 1, 1.0, 1.0, False, 1.0)
     root = np.zeros((1, MAX_CHILDREN))
     plan_searches(x, x.copy(), up, one, flags, one, one, searched, np.zeros(1), root,
