@@ -115,37 +115,23 @@ def test_a_column_of_cells_is_its_three_cells_in_order(seed):
             np.testing.assert_array_equal(order[lo:hi], np.concatenate(cells))
 
 
-def test_a_plan_with_threaded_neighbourhoods_is_the_same_plan(monkeypatch):
+@pytest.mark.parametrize("kernel, threshold, world_seed, size", [
+    ("neighbourhoods_parallel", "PARALLEL_MIN_SEARCHED", 3, lambda args: args[3].size),
+    ("conflicted_parallel", "PARALLEL_MIN_PARTICIPANTS", 4, lambda args: args[0].shape[1]),
+])
+def test_a_plan_with_a_threaded_kernel_is_the_same_plan(monkeypatch, kernel, threshold,
+                                                        world_seed, size):
     from atnp_sumo.control import mcts
 
     monkeypatch.setattr(mcts, "kernel_threads", lambda: 2)  # as on two cores, whatever here
-    world = random_world(np.random.default_rng(3), n=200, side=20_000.0, levels=2)
+    world = random_world(np.random.default_rng(world_seed), n=200, side=20_000.0, levels=2)
     calls = []
-    original = mcts_kernel.neighbourhoods_parallel
-    monkeypatch.setattr(mcts_kernel, "neighbourhoods_parallel",
-                        lambda *args: calls.append(args[3].size) or original(*args))
+    original = getattr(mcts_kernel, kernel)
+    monkeypatch.setattr(mcts_kernel, kernel, lambda *args: calls.append(size(args))
+                        or original(*args))
     plans = []
-    for threshold in (10**9, 0):
-        monkeypatch.setattr(mcts, "PARALLEL_MIN_SEARCHED", threshold)
-        policy = MctsTrajectory(np.random.default_rng(0))
-        plans.append((policy.plan(copy.deepcopy(world)), policy.stats))
-    assert len(calls) == 1 and calls[0] > 0 and plans[0][1] == plans[1][1]
-    for name in ("omega", "land", "takeoff", "takeoff_heading"):
-        np.testing.assert_array_equal(getattr(plans[0][0], name), getattr(plans[1][0], name))
-
-
-def test_a_plan_with_the_threaded_trigger_is_the_same_plan(monkeypatch):
-    from atnp_sumo.control import mcts
-
-    monkeypatch.setattr(mcts, "kernel_threads", lambda: 2)  # as on two cores, whatever here
-    world = random_world(np.random.default_rng(4), n=200, side=20_000.0, levels=2)
-    calls = []
-    original = mcts_kernel.conflicted_parallel
-    monkeypatch.setattr(mcts_kernel, "conflicted_parallel",
-                        lambda *args: calls.append(args[0].shape[1]) or original(*args))
-    plans = []
-    for threshold in (10**9, 0):
-        monkeypatch.setattr(mcts, "PARALLEL_MIN_PARTICIPANTS", threshold)
+    for value in (10**9, 0):
+        monkeypatch.setattr(mcts, threshold, value)
         policy = MctsTrajectory(np.random.default_rng(0))
         plans.append((policy.plan(copy.deepcopy(world)), policy.stats))
     assert len(calls) == 1 and calls[0] > 0 and plans[0][1] == plans[1][1]

@@ -734,6 +734,18 @@ def _pair_meets(i, j, x, y, airborne, steps, los_m, continuous, certain_clear2, 
     return False
 
 
+@njit(cache=True, inline="always")
+def _within_reach(j, xi0, yi0, li, x, y, level, reach2):
+    """Whether participant ``j`` shares a level with one at (``xi0``, ``yi0``) on level ``li``
+    (a negative level is every level) and is within reach of it now. Pairs farther apart cannot
+    meet: the reference's pairs are those within reach, which carries 1 m of slack for
+    rounding."""
+    if not (li == level[j] or li < 0 or level[j] < 0):
+        return False
+    ex0, ey0 = x[0, j] - xi0, y[0, j] - yi0
+    return ex0 * ex0 + ey0 * ey0 <= reach2
+
+
 @njit(cache=True)
 def conflicted(x, y, airborne, level, steps, los_m, reach, continuous, step_m):
     """:meth:`JointRollout.conflicted <atnp_sumo.control.mcts.JointRollout.conflicted>`: which
@@ -753,12 +765,7 @@ def conflicted(x, y, airborne, level, steps, los_m, reach, continuous, step_m):
                 j = order[q]
                 if j <= i or (hit[i] and hit[j]):
                     continue
-                if not (li == level[j] or li < 0 or level[j] < 0):
-                    continue
-                # Farther apart than reach now: they cannot meet (the reference's pairs are
-                # those within reach; reach carries 1 m of slack for rounding).
-                ex0, ey0 = x[0, j] - xi0, y[0, j] - yi0
-                if ex0 * ex0 + ey0 * ey0 > reach2:
+                if not _within_reach(j, xi0, yi0, li, x, y, level, reach2):
                     continue
                 if _pair_meets(i, j, x, y, airborne, steps, los_m, continuous, certain_clear2,
                                prune2):
@@ -786,10 +793,7 @@ def conflicted_parallel(x, y, airborne, level, steps, los_m, reach, continuous, 
             lo, hi = column_members(sorted_key, cx[i] + dx, cy[i])
             for q in range(lo, hi):
                 j = order[q]
-                if j == i or not (li == level[j] or li < 0 or level[j] < 0):
-                    continue
-                ex0, ey0 = x[0, j] - xi0, y[0, j] - yi0
-                if ex0 * ex0 + ey0 * ey0 > reach2:
+                if j == i or not _within_reach(j, xi0, yi0, li, x, y, level, reach2):
                     continue
                 if _pair_meets(i, j, x, y, airborne, steps, los_m, continuous, certain_clear2,
                                prune2):
