@@ -26,6 +26,11 @@ The command-line entry points stay at the top: ``run``, ``scenario``, ``sweep``,
 
 __version__ = "0.2.0"
 
+# Before anything imports numpy: its baseline loops only (atnp_sumo/numpy_pin.py says why).
+from atnp_sumo.numpy_pin import pin_numpy  # noqa: E402
+
+pin_numpy()
+
 __all__ = ["load_scenario", "run"]
 
 

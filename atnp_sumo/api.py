@@ -169,6 +169,12 @@ def run(scenario: Scenario | str | Path, overrides: Mapping[str, Any] | None = N
         if notify is not None:
             notify(line)
 
+    from atnp_sumo.numpy_pin import numpy_dispatch_warning
+
+    dispatch = numpy_dispatch_warning()
+    if dispatch:
+        note(dispatch)
+
     with StopRequest().installed() as stop:
         prepared = prepare(scenario, sumo=sumo, gui=gui)  # bad input stops here: no files
         temporary = output_dir is None

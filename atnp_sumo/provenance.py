@@ -23,6 +23,7 @@ from importlib import metadata
 from pathlib import Path
 
 from atnp_sumo import __version__
+from atnp_sumo.numpy_pin import numpy_dispatch
 
 #: the paths of a checkout whose changes change a result (see the module docstring)
 RESULT_PATHS = ("atnp_sumo", "networks", "scenarios", "pyproject.toml")
@@ -117,4 +118,5 @@ def provenance() -> dict:
         "python": platform.python_version(),
         "packages": package_versions(),
         "platform": f"{platform.platform()} ({platform.machine()})",
+        "numpy_dispatch": numpy_dispatch(),
     }

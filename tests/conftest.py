@@ -1,3 +1,4 @@
+import atnp_sumo  # noqa: F401, I001  first: it pins numpy to its baseline loops (see its __init__)
 from pathlib import Path
 
 import pytest
