@@ -53,6 +53,49 @@ def test_greedy_turn_is_the_reference_kernel(params):
         assert ours == theirs and math.copysign(1, ours) == math.copysign(1, theirs)
 
 
+def numpy_trig_is_the_c_librarys() -> bool:
+    from test_kinematics import numpy_trig_is_the_c_librarys as check
+
+    return check()
+
+
+@pytest.mark.skipif(not numpy_trig_is_the_c_librarys(),
+                    reason="numpy's trigonometry is not the C library's on this machine: the "
+                           "compiled flight follows the C library")
+@pytest.mark.parametrize("seed", range(8))
+def test_the_compiled_joint_flight_is_numpys_to_the_bit(seed):
+    from test_wind import windy_random_world
+
+    rng = np.random.default_rng(300 + seed)
+    if seed % 2:
+        world = windy_random_world(seed, n=300, side=20_000.0)
+    else:
+        world = random_world(rng, n=300, side=20_000.0, levels=2)
+    f = world.fleet
+    flying = np.flatnonzero(f.grounded_at < 0)
+    f.target[flying[:15]] = -1  # no target: straight on
+    # targets near the centre of the turning circle (orbit escape) and at the landing radius
+    kernel = _Kernel(world.params)
+    for a in flying[15:60]:
+        side = rng.choice([-1.0, 1.0])
+        centre = f.heading[a] + side * (np.pi / 2 + world.params.omega_max_rad_s
+                                        * world.params.dt_s / 2)
+        v = f.target[a]
+        world.vertiport_x[v] = f.x[a] + kernel.radius * np.cos(centre) + rng.uniform(-300, 300)
+        world.vertiport_y[v] = f.y[a] + kernel.radius * np.sin(centre) + rng.uniform(-300, 300)
+    f.heading[flying[60:80]] = rng.choice([np.pi, np.nextafter(np.pi, 0), -np.pi + 1e-12, 0.0,
+                                           -0.0], 20)
+    actions = greedy_actions(world)
+    for steps in (1, 6, 20):
+        compiled = JointRollout(world, actions, steps)
+        reference = JointRollout(world, actions, steps, flight="numpy")
+        for name in ("x", "y", "airborne"):
+            got, expected = getattr(compiled, name), getattr(reference, name)
+            assert got.dtype == expected.dtype and got.tobytes() == expected.tobytes(), name
+    assert reference.airborne[1:].any() and not reference.airborne[-1].all()  # some land
+    assert (reference.x[1:] != reference.x[:-1]).all()  # and everyone moves
+
+
 @pytest.mark.parametrize("seed", range(6))
 def test_neighbourhoods_are_the_reference_ones(seed):
     world = random_world(np.random.default_rng(seed), n=300, side=40_000.0, levels=2)
@@ -115,29 +158,59 @@ def test_a_column_of_cells_is_its_three_cells_in_order(seed):
             np.testing.assert_array_equal(order[lo:hi], np.concatenate(cells))
 
 
-@pytest.mark.parametrize("kernel, threshold, world_seed, size", [
-    ("neighbourhoods_parallel", "PARALLEL_MIN_SEARCHED", 3, lambda args: args[3].size),
-    ("conflicted_parallel", "PARALLEL_MIN_PARTICIPANTS", 4, lambda args: args[0].shape[1]),
-])
-def test_a_plan_with_a_threaded_kernel_is_the_same_plan(monkeypatch, kernel, threshold,
-                                                        world_seed, size):
+def _same_plans(plans):
+    assert plans[0][1]["conflicted"] > 0  # the trigger found something to search
+    for plan, stats in plans[1:]:
+        assert stats == plans[0][1]
+        for name in ("omega", "land", "takeoff", "takeoff_heading"):
+            np.testing.assert_array_equal(getattr(plan, name), getattr(plans[0][0], name))
+
+
+def test_a_plan_with_a_threaded_kernel_is_the_same_plan(monkeypatch):
     from atnp_sumo.control import mcts
 
     monkeypatch.setattr(mcts, "kernel_threads", lambda: 2)  # as on two cores, whatever here
-    world = random_world(np.random.default_rng(world_seed), n=200, side=20_000.0, levels=2)
+    world = random_world(np.random.default_rng(3), n=200, side=20_000.0, levels=2)
     calls = []
-    original = getattr(mcts_kernel, kernel)
-    monkeypatch.setattr(mcts_kernel, kernel, lambda *args: calls.append(size(args))
-                        or original(*args))
+    original = mcts_kernel.neighbourhoods_parallel
+    monkeypatch.setattr(mcts_kernel, "neighbourhoods_parallel",
+                        lambda *args: calls.append(args[3].size) or original(*args))
     plans = []
     for value in (10**9, 0):
-        monkeypatch.setattr(mcts, threshold, value)
+        monkeypatch.setattr(mcts, "PARALLEL_MIN_SEARCHED", value)
         policy = MctsTrajectory(np.random.default_rng(0))
         plans.append((policy.plan(copy.deepcopy(world)), policy.stats))
-    assert len(calls) == 1 and calls[0] > 0 and plans[0][1] == plans[1][1]
-    assert plans[0][1]["conflicted"] > 0  # the trigger found something to search
-    for name in ("omega", "land", "takeoff", "takeoff_heading"):
-        np.testing.assert_array_equal(getattr(plans[0][0], name), getattr(plans[1][0], name))
+    assert len(calls) == 1 and calls[0] > 0
+    _same_plans(plans)
+
+
+def test_the_trigger_spreads_over_threads_from_its_threshold_only_and_plans_the_same(
+        monkeypatch):
+    import numba
+
+    from atnp_sumo.control import mcts
+
+    monkeypatch.setattr(mcts, "kernel_threads", lambda: 2)
+    world = random_world(np.random.default_rng(4), n=200, side=20_000.0, levels=2)
+    calls = []
+    for name in ("conflicted", "conflicted_parallel"):
+        original = getattr(mcts_kernel, name)
+        monkeypatch.setattr(mcts_kernel, name, lambda *args, name=name, original=original:
+                            calls.append((name, numba.get_num_threads())) or original(*args))
+    before = numba.get_num_threads()
+    plans = []
+    # below the threshold, from it, and outside the main thread (where numba's own thread
+    # pool must not be entered)
+    for threshold, main_thread in ((10**9, True), (0, True), (0, False)):
+        monkeypatch.setattr(mcts, "PARALLEL_MIN_PARTICIPANTS", threshold)
+        monkeypatch.setattr(mcts, "may_thread", lambda main_thread=main_thread: main_thread)
+        policy = MctsTrajectory(np.random.default_rng(0))
+        plans.append((policy.plan(copy.deepcopy(world)), policy.stats))
+    both = min(2, numba.config.NUMBA_NUM_THREADS)
+    assert calls == [("conflicted_parallel", 1), ("conflicted_parallel", both),
+                     ("conflicted", before)]
+    assert numba.get_num_threads() == before  # restored after each call
+    _same_plans(plans)
 
 
 @pytest.mark.parametrize("case", ["nobody searched", "nobody airborne", "one participant"])
@@ -236,17 +309,16 @@ def test_the_compiled_trigger_flags_the_reference_set(seed, continuous):
         got = roll.conflicted(steps, continuous=continuous, compiled=True)
         np.testing.assert_array_equal(got, expected)
         assert 0 < expected.size < len(roll)
-        threaded = threaded_trigger(roll, steps, continuous)
-        np.testing.assert_array_equal(np.flatnonzero(threaded), expected)
+        for kernel in (mcts_kernel.conflicted, mcts_kernel.conflicted_parallel):
+            hit = trigger_kernel(kernel, roll, steps, continuous)
+            np.testing.assert_array_equal(np.flatnonzero(hit), expected)
 
 
-def threaded_trigger(roll, steps, continuous):
-    # mcts_kernel.conflicted_parallel on the rollout, as JointRollout.conflicted calls it
+def trigger_kernel(kernel, roll, steps, continuous):
+    # a compiled trigger on the rollout, as JointRollout.conflicted calls it
     reach = roll.params.los_m + 2.0 * steps * roll.reach_step + NEIGHBOUR_SLACK_M
-    return mcts_kernel.conflicted_parallel(roll.x, roll.y, roll.airborne,
-                                           roll.level.astype(np.int64), steps,
-                                           roll.params.los_m, reach, continuous,
-                                           roll.reach_step)
+    return kernel(roll.x, roll.y, roll.airborne, roll.level.astype(np.int64), steps,
+                  roll.params.los_m, reach, continuous, roll.reach_step)
 
 
 def crowded_world(rng, n=80, m=3):
@@ -338,8 +410,40 @@ def test_the_trigger_at_the_los_is_the_reference_one(seed, continuous):
     got = roll.conflicted(steps, continuous=continuous, compiled=True)
     np.testing.assert_array_equal(got, expected)
     assert 0 < expected.size < 2 * pairs
-    np.testing.assert_array_equal(np.flatnonzero(threaded_trigger(roll, steps, continuous)),
+    for kernel in (mcts_kernel.conflicted, mcts_kernel.conflicted_parallel):
+        np.testing.assert_array_equal(
+            np.flatnonzero(trigger_kernel(kernel, roll, steps, continuous)), expected)
+
+
+@pytest.mark.parametrize("continuous", [False, True])
+def test_the_trigger_finds_a_pair_brought_together_by_a_jump(continuous):
+    # The trigger's cells per sample are as wide as LOS plus the longest segment of that
+    # sample, measured: an agent moved far between two samples (no flight does, a rollout
+    # given by hand can) still meets its partner, as the reference, which assumes nothing
+    # about the moves, says.
+    params = AirParams()
+    steps, n = 4, 40
+    rng = np.random.default_rng(5)
+    x = np.repeat(rng.uniform(0, 60_000, n)[None, :], steps + 1, axis=0)
+    y = np.repeat(rng.uniform(0, 60_000, n)[None, :], steps + 1, axis=0)
+    x[:, 1], y[:, 1] = 30_000.0, 30_000.0  # agent 1 stands still
+    x[0, 0], y[0, 0] = 30_000.0 + 0.8 * (params.los_m + 2 * steps * params.step_m), 30_000.0
+    x[1:, 0] = x[0, 0]
+    y[1:, 0] = y[0, 0]
+    x[3:, 0], y[3:, 0] = 30_000.0 + 0.5 * params.los_m, 30_000.0  # one jump, at sample 3
+    roll = JointRollout.__new__(JointRollout)
+    roll.params, roll.steps, roll.reach_step = params, steps, params.step_m
+    roll.x, roll.y = x, y
+    roll.airborne = np.ones_like(x, dtype=bool)
+    roll.level = np.zeros(n, np.int64)
+    roll.agents = np.arange(n)
+    expected = roll.conflicted(steps, continuous=continuous)
+    assert {0, 1} <= set(expected.tolist())
+    np.testing.assert_array_equal(roll.conflicted(steps, continuous=continuous, compiled=True),
                                   expected)
+    for kernel in (mcts_kernel.conflicted, mcts_kernel.conflicted_parallel):
+        np.testing.assert_array_equal(
+            np.flatnonzero(trigger_kernel(kernel, roll, steps, continuous)), expected)
 
 
 @pytest.mark.parametrize("bound", [0.0, -0.0, -5.0, 0.5, 1.0, 1.5, 150.0, 8127.3, 1.2e5, 3e6,

@@ -101,7 +101,7 @@ from scipy.spatial import cKDTree
 from atnp_sumo.air.kinematics import advance, greedy_turn_rate, min_turn_radius
 from atnp_sumo.air.policy import Actions, TrajectoryPolicy
 from atnp_sumo.air.world import AirParams, AirWorld
-from atnp_sumo.control.threads import kernel_threads
+from atnp_sumo.control.threads import kernel_threads, may_thread, numba_threads
 from atnp_sumo.control.trajectory import greedy_actions, orbit_trapped
 
 R_LOS = -100.0  # reward of a step that ends strictly within LOS of an agent on i's level
@@ -118,9 +118,9 @@ NEIGHBOUR_SLACK_M = 1.0
 #: a plan searching this many aircraft finds their neighbourhoods on numba's threads (the same
 #: rows; about 4,800 searched, 230 neighbours each, at 10,000 aircraft); fewer stay on one
 PARALLEL_MIN_SEARCHED = 4000
-#: a trigger over this many participants runs on numba's threads (the same set; 1.5-1.9x on
-#: two cores at 700-2,200 participants, saved steps of Bay Area 1,000 / 20 and 3,000 / 50, but
-#: runs up to 3,000 aircraft stay on one thread, not to compete with a sweep's other runs)
+#: a trigger over this many participants spreads over numba's threads (the same set; 1.65-1.75x
+#: on two cores from 700 to 8,000 participants of synthetic traffic), but runs up to 3,000
+#: aircraft stay on one thread, not to compete with a sweep's other runs
 PARALLEL_MIN_PARTICIPANTS = 4000
 _SAME = 1e-12  # [rad/s or rad] a discrete action this close to the greedy one duplicates it
 
@@ -142,10 +142,13 @@ class JointRollout:
     first decision where it is strictly within d_land of its target; one without a target flies
     straight. This is exactly what :class:`~atnp_sumo.air.sim.AirTaxiSim` does with the greedy
     policy and fixed targets.
+
+    ``flight``: ``"compiled"`` (:func:`~atnp_sumo.control.mcts_kernel.joint_fly`) or ``"numpy"``
+    (the reference it follows to the bit).
     """
 
     def __init__(self, world: AirWorld, actions: Actions, steps: int,
-                 leaving: np.ndarray | None = None):
+                 leaving: np.ndarray | None = None, *, flight: str = "compiled"):
         if not isinstance(steps, (int, np.integer)) or isinstance(steps, bool) or steps < 1:
             raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
         f, p = world.fleet, world.params
@@ -177,13 +180,41 @@ class JointRollout:
         else:
             self.wdx, self.wdy = self.wind[0] * p.dt_s, self.wind[1] * p.dt_s
             self.reach_step = p.step_m + world.wind.max_speed_m_s * p.dt_s
-        self.x = np.empty((self.steps + 1, a.size))
-        self.y = np.empty((self.steps + 1, a.size))
-        self.airborne = np.empty((self.steps + 1, a.size), dtype=bool)
-        self._fly(f.x[a], f.y[a])
         self._kernel = _Kernel(p)
+        if flight == "compiled":
+            self._fly_compiled(f.x[a], f.y[a])
+        elif flight == "numpy":
+            self._fly_numpy(f.x[a], f.y[a])
+        else:
+            raise ValueError(f"flight must be 'compiled' or 'numpy', got {flight!r}")
 
-    def _fly(self, x, y) -> None:
+    def _fly_compiled(self, x, y) -> None:
+        # _fly_numpy agent by agent in numba (mcts_kernel.joint_fly), the same bits: a dozen
+        # numpy calls a sample on a few hundred numbers cost more than the arithmetic.
+        from atnp_sumo.control import mcts_kernel
+
+        p, kernel = self.params, self._kernel
+        n = x.size
+        if self.wind is None:
+            wx = wy = np.zeros(n)
+        else:
+            wx, wy = (np.ascontiguousarray(np.broadcast_to(np.asarray(w, np.float64), (n,)))
+                      for w in self.wind)
+        self.x, self.y, self.airborne = mcts_kernel.joint_fly(
+            np.ascontiguousarray(x, np.float64), np.ascontiguousarray(y, np.float64),
+            np.ascontiguousarray(self.heading0, np.float64),
+            np.ascontiguousarray(self.omega0, np.float64), np.ascontiguousarray(self.tx),
+            np.ascontiguousarray(self.ty), np.ascontiguousarray(self.has_target), self.steps,
+            p.speed_m_s, p.dt_s, p.omega_max_rad_s, p.landing_radius_m, kernel.radius,
+            kernel.radius - p.landing_radius_m, p.omega_max_rad_s * p.dt_s, wx, wy,
+            self.wind is not None)
+        self.airborne[0] = ~self.departing
+
+    def _fly_numpy(self, x, y) -> None:
+        # The reference flight (numpy), which joint_fly follows to the bit.
+        self.x = np.empty((self.steps + 1, x.size))
+        self.y = np.empty((self.steps + 1, x.size))
+        self.airborne = np.empty((self.steps + 1, x.size), dtype=bool)
         p = self.params
         kw = {"speed": p.speed_m_s, "dt": p.dt_s, "omega_max": p.omega_max_rad_s}
         heading = self.heading0
@@ -221,8 +252,9 @@ class JointRollout:
         level, both airborne, at some sample 1..``steps`` (default: all). ``continuous``: at
         some moment of steps 1..``steps``, the closest approach on the straight segments between
         samples where both were airborne at both ends (the end sample otherwise). ``compiled``:
-        the same set from :func:`atnp_sumo.control.mcts_kernel.conflicted` (or its threaded twin
-        ``conflicted_parallel`` from :data:`PARALLEL_MIN_PARTICIPANTS` participants)."""
+        the same set from :func:`atnp_sumo.control.mcts_kernel.conflicted_parallel` (on one
+        thread below :data:`PARALLEL_MIN_PARTICIPANTS` participants; its serial twin
+        ``conflicted`` outside the main thread)."""
         steps = self.steps if steps is None else min(int(steps), self.steps)
         p = self.params
         n = len(self)
@@ -233,11 +265,16 @@ class JointRollout:
         if compiled:
             from atnp_sumo.control import mcts_kernel
 
-            conflicted = mcts_kernel.conflicted
-            if n >= PARALLEL_MIN_PARTICIPANTS and kernel_threads() > 1:
-                conflicted = mcts_kernel.conflicted_parallel
-            hit = conflicted(self.x, self.y, self.airborne, self.level.astype(np.int64), steps,
-                             p.los_m, reach, continuous, self.reach_step)
+            args = (self.x, self.y, self.airborne, self.level.astype(np.int64), steps,
+                    p.los_m, reach, continuous, self.reach_step)
+            if not may_thread():
+                hit = mcts_kernel.conflicted(*args)
+            else:
+                # The threaded twin even on one thread: numba compiles its prange body 1.6x
+                # faster than the same scan in the serial kernel (measured, 700 to 8,000).
+                threads = kernel_threads() if n >= PARALLEL_MIN_PARTICIPANTS else 1
+                with numba_threads(threads):
+                    hit = mcts_kernel.conflicted_parallel(*args)
             return np.flatnonzero(hit).astype(np.int64)
         tree = cKDTree(np.column_stack((self.x[0], self.y[0])), balanced_tree=False)
         pairs = tree.query_pairs(reach, output_type="ndarray")

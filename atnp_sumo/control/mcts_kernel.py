@@ -34,6 +34,8 @@ import numpy as np
 from numba import njit, prange, types
 from numba.extending import intrinsic
 
+from atnp_sumo.air.kinematics_kernel import _clip, wrap
+
 _TWO_PI = 2.0 * math.pi
 _HALF_PI = math.pi / 2
 _LAND = 0  # root-free action lists: 0 = "land", 1..3 = the turn rates 0, -omega_max, +omega_max
@@ -689,57 +691,34 @@ def cell_members(sorted_key, cx, cy):
             np.searchsorted(sorted_key, key, side="right"))
 
 
-@njit(cache=True)
-def _conflict_setup(steps, los_m, step_m):
-    # A gap whose square is at least certain_clear2 is certainly >= los_m (1 m covers the
-    # rounding of the squares): only the others need the exact hypot the reference takes.
-    # prune2[s]: the pair's prune after sample s, on squares (see _pair_meets).
-    certain_clear2 = (los_m + 1.0) * (los_m + 1.0)
-    prune2 = np.empty(steps + 1)
-    for s in range(steps + 1):
-        bound = los_m + 2.0 * (steps - s) * step_m + 1.0
-        prune2[s] = bound * bound
-    return certain_clear2, prune2
-
-
 @njit(cache=True, inline="always")
-def _pair_meets(i, j, x, y, airborne, steps, los_m, continuous, certain_clear2, prune2):
-    # Whether i and j (on compatible levels, within reach now) come strictly within los_m,
-    # both airborne, at samples 1..steps or on the segments between them. Symmetric to the
-    # bit: swapping i and j negates every difference, exactly, and nothing else.
-    for s in range(1, steps + 1):
-        if not (airborne[s, i] and airborne[s, j]):
-            continue
-        ex = x[s, j] - x[s, i]
-        ey = y[s, j] - y[s, i]
-        end2 = ex * ex + ey * ey
-        if continuous and airborne[s - 1, i] and airborne[s - 1, j]:
-            rx = x[s - 1, j] - x[s - 1, i]
-            ry = y[s - 1, j] - y[s - 1, i]
-            dvx = (x[s, j] - x[s - 1, j]) - (x[s, i] - x[s - 1, i])
-            dvy = (y[s, j] - y[s - 1, j]) - (y[s, i] - y[s - 1, i])
-            a = dvx * dvx + dvy * dvy
-            f = 1.0
-            if a > 0.0:
-                f = min(max(-(rx * dvx + ry * dvy) / a, 0.0), 1.0)
-            gx, gy = rx + f * dvx, ry + f * dvy
-            if gx * gx + gy * gy < certain_clear2 and math.hypot(gx, gy) < los_m:
-                return True
-        elif end2 < certain_clear2 and math.hypot(ex, ey) < los_m:
-            return True
-        # Each moves at most step_m a step: a pair this far apart at sample s cannot close to
-        # LOS in the steps left (1 m for rounding).
-        if end2 > prune2[s]:
-            return False
-    return False
+def _meets_at(s, i, j, x, y, airborne, los_m, continuous, certain_clear2):
+    # Whether i and j, both airborne at sample s, are strictly within los_m at it, or (with
+    # ``continuous`` and both airborne at s - 1) at the closest approach on the segments from
+    # s - 1 to s. Symmetric to the bit: swapping i and j negates every difference, exactly, and
+    # nothing else.
+    if continuous and airborne[s - 1, i] and airborne[s - 1, j]:
+        rx = x[s - 1, j] - x[s - 1, i]
+        ry = y[s - 1, j] - y[s - 1, i]
+        dvx = (x[s, j] - x[s - 1, j]) - (x[s, i] - x[s - 1, i])
+        dvy = (y[s, j] - y[s - 1, j]) - (y[s, i] - y[s - 1, i])
+        a = dvx * dvx + dvy * dvy
+        f = 1.0
+        if a > 0.0:
+            f = min(max(-(rx * dvx + ry * dvy) / a, 0.0), 1.0)
+        gx, gy = rx + f * dvx, ry + f * dvy
+        return gx * gx + gy * gy < certain_clear2 and math.hypot(gx, gy) < los_m
+    ex = x[s, j] - x[s, i]
+    ey = y[s, j] - y[s, i]
+    return ex * ex + ey * ey < certain_clear2 and math.hypot(ex, ey) < los_m
 
 
 @njit(cache=True, inline="always")
 def _within_reach(j, xi0, yi0, li, x, y, level, reach2):
     """Whether participant ``j`` shares a level with one at (``xi0``, ``yi0``) on level ``li``
-    (a negative level is every level) and is within reach of it now. Pairs farther apart cannot
-    meet: the reference's pairs are those within reach, which carries 1 m of slack for
-    rounding."""
+    (a negative level is every level) and is within reach of it now. The reference's pairs are
+    those within reach (which carries 1 m of slack for rounding), so the trigger keeps the
+    test even where the samples already decide."""
     if not (li == level[j] or li < 0 or level[j] < 0):
         return False
     ex0, ey0 = x[0, j] - xi0, y[0, j] - yi0
@@ -747,60 +726,196 @@ def _within_reach(j, xi0, yi0, li, x, y, level, reach2):
 
 
 @njit(cache=True)
+def _sample_grid(s, x, y, airborne, los_m, up, mx, my):
+    # The participants airborne at sample s in a grid of their segments' midpoints from s - 1
+    # to s, cells wide enough that any pair within los_m at s, at its end or anywhere on the
+    # segments, lies in neighbouring cells: two midpoints are within los_m plus the two half
+    # segments of each other, and the cell takes the longest segment of this sample (measured,
+    # so a jump between samples only widens the cells). Returns (m, members, starts, cell_cx,
+    # cell_cy, sorted_key): the m airborne in cell order, where each occupied cell's run
+    # starts (one past the last at the end), each cell's coordinates, the members' cell keys.
+    n = x.shape[1]
+    m = 0
+    longest2 = 0.0
+    for i in range(n):
+        if airborne[s, i]:
+            up[m] = i
+            dx = x[s, i] - x[s - 1, i]
+            dy = y[s, i] - y[s - 1, i]
+            longest2 = max(longest2, dx * dx + dy * dy)
+            mx[m] = (x[s - 1, i] + x[s, i]) / 2.0
+            my[m] = (y[s - 1, i] + y[s, i]) / 2.0
+            m += 1
+    cell = (los_m + math.sqrt(longest2)) * (1.0 + 1e-9) + 2.0
+    cx, cy, order, sorted_key = cell_index(mx[:m], my[:m], cell)
+    members = up[:m][order]
+    cells = 0
+    for r in range(m):
+        cells += r == 0 or sorted_key[r] != sorted_key[r - 1]
+    starts = np.empty(cells + 1, np.int64)
+    cell_cx = np.empty(cells, np.int64)
+    cell_cy = np.empty(cells, np.int64)
+    c = 0
+    for r in range(m):
+        if r == 0 or sorted_key[r] != sorted_key[r - 1]:
+            starts[c] = r
+            cell_cx[c] = cx[order[r]]
+            cell_cy[c] = cy[order[r]]
+            c += 1
+    starts[cells] = m
+    return m, members, starts, cell_cx, cell_cy, sorted_key
+
+
+@njit(cache=True, inline="always")
+def _mark_cell(c, s, members, starts, cell_cx, cell_cy, sorted_key, x, y, airborne, level,
+               los_m, reach2, continuous, certain_clear2, hit):
+    # Marks each participant of occupied cell c, not hit yet, that meets one of its neighbours
+    # (within reach now, on a compatible level) at sample s, stopping at the first partner:
+    # the pair test is symmetric, so the partner finds this one from its own cell, and the
+    # writes stay within cell c's participants (what lets conflicted_parallel share cells
+    # between threads). Scanning every participant's neighbours, rather than each pair once,
+    # tests the clear pairs twice but stops early where traffic is dense; on one thread,
+    # conflicted_parallel's scan was 1.03x (4 % hit) to 1.4x (66 % hit) faster than the
+    # pairwise scan it replaced.
+    lo0, hi0 = column_members(sorted_key, cell_cx[c] - 1, cell_cy[c])
+    lo1, hi1 = column_members(sorted_key, cell_cx[c], cell_cy[c])
+    lo2, hi2 = column_members(sorted_key, cell_cx[c] + 1, cell_cy[c])
+    for r in range(starts[c], starts[c + 1]):
+        i = members[r]
+        if hit[i]:
+            continue
+        xi0, yi0, li = x[0, i], y[0, i], level[i]
+        for d in range(3):  # the 3 x 3 cells around this one: three runs of columns
+            lo, hi = (lo0, hi0) if d == 0 else ((lo1, hi1) if d == 1 else (lo2, hi2))
+            for q in range(lo, hi):
+                j = members[q]
+                if j == i or not _within_reach(j, xi0, yi0, li, x, y, level, reach2):
+                    continue
+                if _meets_at(s, i, j, x, y, airborne, los_m, continuous, certain_clear2):
+                    hit[i] = True
+                    break
+            if hit[i]:
+                break
+
+
+@njit(cache=True)
 def conflicted(x, y, airborne, level, steps, los_m, reach, continuous, step_m):
     """:meth:`JointRollout.conflicted <atnp_sumo.control.mcts.JointRollout.conflicted>`: which
     participants come strictly within ``los_m`` of another on a compatible level, both airborne,
-    at samples 1..``steps`` (or, ``continuous``, on the segments between them). Pairs farther
-    apart than ``reach`` now are never examined; the rest get the reference's arithmetic."""
+    at samples 1..``steps`` (or, ``continuous``, on the segments between them), the pair within
+    ``reach`` now; the reference's arithmetic for every pair it decides.
+
+    Sample by sample: a grid of the airborne's segments per sample (:func:`_sample_grid`, cells
+    of LOS plus one step) finds the pairs that can be within LOS at that sample, instead of
+    every pair within reach of each other now (a reach of 12 steps, 11.7 km with the paper's
+    parameters) tested over all the samples. ``step_m`` is kept for the callers' signature: the
+    cells come from the segments themselves."""
     n = x.shape[1]
     hit = np.zeros(n, np.bool_)
-    cx, cy, order, sorted_key = cell_index(x[0], y[0], reach * 1.001 + 1.0)
     reach2 = reach * reach
-    certain_clear2, prune2 = _conflict_setup(steps, los_m, step_m)
-    for i in range(n):
-        xi0, yi0, li = x[0, i], y[0, i], level[i]
-        for dx in (-1, 0, 1):
-            lo, hi = column_members(sorted_key, cx[i] + dx, cy[i])
-            for q in range(lo, hi):
-                j = order[q]
-                if j <= i or (hit[i] and hit[j]):
-                    continue
-                if not _within_reach(j, xi0, yi0, li, x, y, level, reach2):
-                    continue
-                if _pair_meets(i, j, x, y, airborne, steps, los_m, continuous, certain_clear2,
-                               prune2):
-                    hit[i] = True
-                    hit[j] = True
+    certain_clear2 = (los_m + 1.0) * (los_m + 1.0)
+    up = np.empty(n, np.int64)
+    mx = np.empty(n)
+    my = np.empty(n)
+    for s in range(1, steps + 1):
+        m, members, starts, cell_cx, cell_cy, sorted_key = _sample_grid(s, x, y, airborne,
+                                                                         los_m, up, mx, my)
+        for c in range(starts.size - 1):
+            _mark_cell(c, s, members, starts, cell_cx, cell_cy, sorted_key, x, y, airborne,
+                       level, los_m, reach2, continuous, certain_clear2, hit)
     return hit
 
 
 @njit(cache=True, parallel=True)
 def conflicted_parallel(x, y, airborne, level, steps, los_m, reach, continuous, step_m):
-    """:func:`conflicted` over numba's threads, the same set: each participant looks for one
-    partner it meets among all its neighbours (the pair test is symmetric) and stops at the
-    first, so every thread writes only its own participants' entries."""
+    """:func:`conflicted` over numba's threads, the same set: each sample's occupied cells are
+    shared between the threads, and a cell's scan writes only its own participants' entries."""
     n = x.shape[1]
     hit = np.zeros(n, np.bool_)
-    cx, cy, order, sorted_key = cell_index(x[0], y[0], reach * 1.001 + 1.0)
     reach2 = reach * reach
-    certain_clear2, prune2 = _conflict_setup(steps, los_m, step_m)
-    for i in prange(n):
-        xi0, yi0, li = x[0, i], y[0, i], level[i]
-        found = False
-        for dx in (-1, 0, 1):
-            if found:
-                break
-            lo, hi = column_members(sorted_key, cx[i] + dx, cy[i])
-            for q in range(lo, hi):
-                j = order[q]
-                if j == i or not _within_reach(j, xi0, yi0, li, x, y, level, reach2):
-                    continue
-                if _pair_meets(i, j, x, y, airborne, steps, los_m, continuous, certain_clear2,
-                               prune2):
-                    found = True
-                    break
-        hit[i] = found
+    certain_clear2 = (los_m + 1.0) * (los_m + 1.0)
+    up = np.empty(n, np.int64)
+    mx = np.empty(n)
+    my = np.empty(n)
+    for s in range(1, steps + 1):
+        m, members, starts, cell_cx, cell_cy, sorted_key = _sample_grid(s, x, y, airborne,
+                                                                         los_m, up, mx, my)
+        for c in prange(starts.size - 1):
+            _mark_cell(c, s, members, starts, cell_cx, cell_cy, sorted_key, x, y, airborne,
+                       level, los_m, reach2, continuous, certain_clear2, hit)
     return hit
+
+
+@njit(cache=True)
+def joint_fly(x0, y0, heading0, omega0, tx, ty, has_target, steps, speed, dt, omega_max, d_land,
+              radius, trap, turn, wx, wy, windy):
+    """The samples of :class:`JointRollout <atnp_sumo.control.mcts.JointRollout>`, ``(x, y,
+    airborne)`` of shape ``(steps + 1, n)``: the numpy flight of its ``_fly_numpy``, agent by
+    agent, with the same operations in the same order (greedy turn rate, crab angle, orbit
+    test, unicycle step, drift) and so the same bits where numpy's trigonometry is the C
+    library's (see :mod:`atnp_sumo.air.kinematics_kernel`). ``radius`` is the turning circle's,
+    ``trap`` ``radius - d_land``, ``turn`` ``omega_max * dt``; ``wx, wy`` one wind per agent,
+    read only when ``windy``.
+
+    The orbit test's error is numpy's ``angle(exp(1j * v))``: the complex exponential of a
+    pure imaginary number is ``(cos v, sin v)`` (the C library's ``cexp``; ``(1, v)`` below
+    the smallest normal), and its angle ``atan2`` of the two; only its sign is used."""
+    n = x0.size
+    xs = np.empty((steps + 1, n))
+    ys = np.empty((steps + 1, n))
+    up = np.empty((steps + 1, n), np.bool_)
+    centre_turn = _HALF_PI + turn / 2.0
+    for a in range(n):
+        x = x0[a]
+        y = y0[a]
+        h = heading0[a]
+        gx = tx[a]
+        gy = ty[a]
+        target = has_target[a]
+        live = True
+        xs[0, a] = x
+        ys[0, a] = y
+        for k in range(steps):
+            if k == 0:
+                omega = omega0[a]
+            else:
+                if target and math.hypot(gx - x, gy - y) < d_land:
+                    live = False
+                omega = 0.0
+                if target:
+                    bearing = wrap(math.atan2(gy - y, gx - x))
+                    aim = bearing
+                    if windy:
+                        across = -wx[a] * math.sin(aim) + wy[a] * math.cos(aim)
+                        ratio = -across / speed
+                        ratio = ratio if ratio >= -1.0 else -1.0
+                        ratio = ratio if ratio <= 1.0 else 1.0
+                        aim = aim + math.asin(ratio)
+                    omega = _clip(wrap(aim - h) / dt, omega_max)
+                    v = bearing - h
+                    if abs(v) > _DBL_MIN:
+                        error = math.atan2(math.sin(v), math.cos(v))
+                    else:
+                        error = math.atan2(v, 1.0)
+                    side = 1.0 if error >= 0.0 else -1.0
+                    centre = h + side * centre_turn
+                    cx = x + radius * math.cos(centre)
+                    cy = y + radius * math.sin(centre)
+                    if math.hypot(gx - cx, gy - cy) < trap:
+                        omega = 0.0
+            theta = h + _clip(omega, omega_max) * dt
+            nx = x + speed * math.cos(theta) * dt
+            ny = y + speed * math.sin(theta) * dt
+            if windy:
+                nx = nx + wx[a] * dt
+                ny = ny + wy[a] * dt
+            x = nx
+            y = ny
+            h = wrap(theta)
+            xs[k + 1, a] = x
+            ys[k + 1, a] = y
+            up[k + 1, a] = live
+    return xs, ys, up
 
 
 _warm = False

@@ -11,6 +11,8 @@ when two Python threads enter parallel code at once, so a kernel called from any
 from __future__ import annotations
 
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 
 def kernel_threads() -> int:
@@ -21,3 +23,22 @@ def kernel_threads() -> int:
     import numba
 
     return numba.get_num_threads()
+
+
+def may_thread() -> bool:
+    """Whether a threaded kernel may be entered from here (the main thread only; see above)."""
+    return threading.current_thread() is threading.main_thread()
+
+
+@contextmanager
+def numba_threads(count: int) -> Iterator[None]:
+    """numba's thread count set to ``count`` for the calls inside, as it was after (a call of
+    ``numba.set_num_threads`` costs about a microsecond)."""
+    import numba
+
+    before = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(int(count), numba.config.NUMBA_NUM_THREADS)))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
