@@ -10,6 +10,11 @@ imported, sets ``NPY_ENABLE_CPU_FEATURES`` to numpy's baseline first; numpy then
 baseline loops, which give the C library's bits. A name an older numpy does not know leaves it
 at its baseline too (with an ImportWarning, hidden by default). Nothing is set when numpy is
 already imported (too late) or either of numpy's variables is set (the user's choice).
+
+The variable is set only while numpy is imported (numpy reads it then, and only then) and is
+removed after: the host's environment is left as it was, so the host's own child processes
+keep numpy's fastest loops. Children of ours that import numpy before this package (Dask's
+workers) get it from :func:`child_environment`.
 """
 
 from __future__ import annotations
@@ -23,13 +28,31 @@ NUMPY_BASELINE = {"x86_64": "X86_V2", "amd64": "X86_V2", "aarch64": "ASIMD", "ar
 VARIABLES = ("NPY_ENABLE_CPU_FEATURES", "NPY_DISABLE_CPU_FEATURES")
 
 
+#: what :func:`pin_numpy` asked numpy for (empty: nothing, numpy came first or the user chose)
+_PINNED: dict[str, str] = {}
+
+
 def pin_numpy() -> None:
-    """Ask numpy, not imported yet, for its baseline loops only (see the module docstring)."""
+    """Import numpy with its baseline loops only, the environment as it was after (see the
+    module docstring)."""
     if "numpy" in sys.modules or any(name in os.environ for name in VARIABLES):
         return
     baseline = NUMPY_BASELINE.get(platform.machine().lower())
-    if baseline:
-        os.environ["NPY_ENABLE_CPU_FEATURES"] = baseline
+    if not baseline:
+        return
+    os.environ["NPY_ENABLE_CPU_FEATURES"] = baseline
+    try:
+        import numpy  # noqa: F401 - reads the variable now
+    finally:
+        del os.environ["NPY_ENABLE_CPU_FEATURES"]
+    _PINNED["NPY_ENABLE_CPU_FEATURES"] = baseline
+
+
+def child_environment() -> dict[str, str]:
+    """The variables a child process needs to pin numpy as this one did, when it imports numpy
+    before this package: empty unless :func:`pin_numpy` pinned it here (a setting of the
+    user's is in the environment, which children inherit)."""
+    return dict(_PINNED)
 
 
 def numpy_dispatch() -> list[str]:

@@ -56,6 +56,9 @@ FORBIDDEN = {
 #: functions that only ever run in a process of their own, forked for a run: there, becoming
 #: what ``python -m atnp_sumo.run`` would be (its folder, its environment) is the job
 CHILD_ONLY = {"atnp_sumo/experiments/sweep_launch.py": frozenset({"_child"})}
+#: functions that set a variable only for the length of one import and remove it after, the
+#: environment as it was (tests/test_numpy_pin.py checks the host's environment after it)
+FOR_ONE_IMPORT = {"atnp_sumo/numpy_pin.py": frozenset({"pin_numpy"})}
 
 
 def test_the_scanner_sees_calls_and_assignments(tmp_path):
@@ -70,7 +73,8 @@ def test_the_scanner_sees_calls_and_assignments(tmp_path):
 @pytest.mark.parametrize("path", sorted(PACKAGE.rglob("*.py")),
                          ids=lambda p: str(p.relative_to(PROJECT)))
 def test_no_module_changes_the_host_process(path):
-    skip = CHILD_ONLY.get(path.relative_to(PROJECT).as_posix(), frozenset())
+    name = path.relative_to(PROJECT).as_posix()
+    skip = CHILD_ONLY.get(name, frozenset()) | FOR_ONE_IMPORT.get(name, frozenset())
     wrong = {name: FORBIDDEN[name] for name in _calls(path, skip) if name in FORBIDDEN}
     assert not wrong, f"{path.relative_to(PROJECT)}: {wrong}"
 

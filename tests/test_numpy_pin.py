@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import platform
 import subprocess
 import sys
 
@@ -22,7 +23,7 @@ if first == "numpy":
     import numpy
 import atnp_sumo
 import numpy as np
-from atnp_sumo.numpy_pin import numpy_dispatch, numpy_dispatch_warning
+from atnp_sumo.numpy_pin import child_environment, numpy_dispatch, numpy_dispatch_warning
 rng = np.random.default_rng(0)
 a, b = rng.uniform(-1e4, 1e4, 20_000), rng.uniform(-1e4, 1e4, 20_000)
 u, e = rng.uniform(-1.0, 1.0, 20_000), rng.uniform(-40.0, 5.0, 20_000)
@@ -33,7 +34,7 @@ same = {
 }
 print(json.dumps({"dispatch": numpy_dispatch(), "warning": numpy_dispatch_warning(),
                   "same": same, "setting": __import__("os").environ.get(
-                      "NPY_ENABLE_CPU_FEATURES")}))
+                      "NPY_ENABLE_CPU_FEATURES"), "child": child_environment()}))
 """
 
 
@@ -47,6 +48,9 @@ def probe(first: str, **env) -> dict:
 def test_imported_first_the_package_gives_numpy_the_c_librarys_bits():
     pinned = probe("atnp_sumo")
     assert pinned["dispatch"] == [] and pinned["warning"] is None
+    assert pinned["setting"] is None  # the host's environment as it was: set for numpy only
+    assert pinned["child"] == {"NPY_ENABLE_CPU_FEATURES": "X86_V2"} or \
+        platform.machine().lower() not in ("x86_64", "amd64")
     # numba's kernels call the C library: numpy's loops must give the same bits
     assert pinned["same"] == {"arctan2": True, "arcsin": True, "exp": True}
 
@@ -63,8 +67,14 @@ def test_numpy_imported_first_with_its_simd_loops_is_named_in_a_warning():
 def test_a_users_own_setting_is_kept():
     own = probe("atnp_sumo", NPY_DISABLE_CPU_FEATURES="")
     assert own["setting"] is None  # not overridden by the package's baseline
+    assert own["child"] == {}
     chosen = probe("atnp_sumo", NPY_ENABLE_CPU_FEATURES="X86_V2")
-    assert chosen["setting"] == "X86_V2"
+    assert chosen["setting"] == "X86_V2"  # kept, and inherited by the children as it is
+    assert chosen["child"] == {}
+
+
+def test_numpy_imported_first_asks_nothing_of_the_children():
+    assert probe("numpy")["child"] == {}
 
 
 def test_a_run_notes_numpys_simd_loops(monkeypatch, tmp_path, project_dir):

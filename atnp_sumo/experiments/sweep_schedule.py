@@ -22,6 +22,7 @@ from atnp_sumo.experiments.sweep_file import LOGS, SWEEP_COPY, RunSpec, Sweep
 from atnp_sumo.experiments.sweep_results import summary_metrics, write_results
 from atnp_sumo.experiments.sweep_run import execute_run, summary_status
 from atnp_sumo.lifetime import STOP_SIGNALS
+from atnp_sumo.numpy_pin import child_environment
 from atnp_sumo.provenance import provenance
 
 _SCENARIO_LINE = re.compile(r"""^(scenario\s*=\s*)("[^"\\\n]*"|'[^'\n]*')""", re.MULTILINE)
@@ -228,9 +229,11 @@ def _run_on_dask(todo, arguments, record, stop, scheduler: str | None,
             client = Client(scheduler, timeout="20s")
         else:
             # each worker dies with this process (experiments/dask_worker.py)
+            # and pins numpy as this process did: distributed imports numpy before the preload
             cluster = LocalCluster(n_workers=dask_local, threads_per_worker=1, processes=True,
                                    host="127.0.0.1", dashboard_address=None,
-                                   preload=["atnp_sumo.experiments.dask_worker"])
+                                   preload=["atnp_sumo.experiments.dask_worker"],
+                                   env=child_environment())
             client = Client(cluster)
     except (OSError, ValueError, TypeError) as exc:
         raise InputError(f"cannot reach the Dask scheduler ({exc})".splitlines()[0],

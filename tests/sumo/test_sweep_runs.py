@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import json
 import os
 import signal
 import subprocess
@@ -109,6 +110,10 @@ def test_a_two_by_two_sweep_on_a_dask_local_cluster(tmp_path):
         assert (out / run_id / "summary.json").is_file()
     assert rows["proposed_seed2"]["control.assignment"] == "proposed"
     assert rows["proposed_seed2"]["seed"] == "2"
+    # distributed imports numpy before the package: the workers are started pinned
+    for run_id in rows:
+        summary = json.loads((out / run_id / "summary.json").read_text())
+        assert summary["provenance"]["numpy_dispatch"] == [], run_id
     assert rows["greedy_seed1"]["air.wait_mean_s"] != rows["greedy_seed2"]["air.wait_mean_s"]
     # the folder's copy names the same runs of the same scenario, from where it lies
     copy = load_sweep(out / "sweep.toml")
