@@ -419,9 +419,9 @@ def uneven_traffic(rng, n, steps, levels, side, jumps=True):
     return out
 
 
-def track_with(engine, samples, continuous=True):
+def track_with(engine, samples, continuous=True, threads=None):
     n = len(samples[0][1])
-    tracker = EncounterTracker(continuous=continuous, engine=engine)
+    tracker = EncounterTracker(continuous=continuous, engine=engine, threads=threads)
     counter = CooldownCounter()
     counter.start(samples[0][0], n)
     events, active = [], []
@@ -458,6 +458,78 @@ def test_the_fused_tracker_is_the_reference_event_for_event(seed, continuous):
     assert fused_cool.counts == dense_cooldown(samples, DEFAULT_THRESHOLDS)
 
 
+@pytest.mark.parametrize("seed", [0, 3, 4, 5])
+@pytest.mark.parametrize("continuous", [True, False])
+def test_the_tracker_on_threads_is_the_serial_pass_bit_for_bit(seed, continuous, monkeypatch):
+    # Rows spread over 2 and 3 threads in 1 to 8 blocks each (uneven blocks, blocks of no
+    # airborne agent, more blocks than rows): the same events, active pairs, counts, cooldown
+    # state and the same bytes of the carried keys as one serial pass.
+    from atnp_sumo.air import conflicts, conflicts_kernel
+
+    calls = []
+    threaded = conflicts_kernel.track_step_threaded
+
+    def spy(threads, *args):
+        calls.append(threads)
+        return threaded(threads, *args)
+
+    monkeypatch.setattr(conflicts, "PARALLEL_MIN_AIRBORNE", 0)
+    monkeypatch.setattr(conflicts, "PARALLEL_MIN_PAIRS", 0)
+    monkeypatch.setattr(conflicts, "track_step_threaded", spy)
+    rng = np.random.default_rng(seed)
+    n = [12, 40, 90, 150, 260, 400][seed]
+    levels = [1, 2, 3, 4, 6, 2][seed]
+    side = [2500.0, 4000.0, 6000.0, 7000.0, 9000.0, 9000.0][seed]
+    samples = uneven_traffic(rng, n, 35, levels, side)
+    serial = track_with("compiled", samples, continuous, threads=1)
+    assert not calls
+    for threads, blocks in ((2, 1), (2, 8), (3, 3), (3, 300)):
+        monkeypatch.setattr(conflicts_kernel, "ROW_BLOCKS_PER_THREAD", blocks)
+        spread = track_with("compiled", samples, continuous, threads=threads)
+        assert calls and set(calls) == {threads}
+        calls.clear()
+        assert spread[2:] == serial[2:]
+        assert spread[0].counts == serial[0].counts
+        assert spread[0].sampled_counts == serial[0].sampled_counts
+        assert spread[1].counts == serial[1].counts
+        assert spread[0]._keys.tobytes() == serial[0]._keys.tobytes()
+        assert spread[0]._ptr.tolist() == serial[0]._ptr.tolist()
+        for got, want in zip(spread[1]._grouped_los(), serial[1]._grouped_los(), strict=True):
+            assert got.tobytes() == want.tobytes()
+    assert serial[0].counts["los"] > 0 and serial[1].counts["los"] > 0
+
+
+def test_the_tracker_takes_threads_from_its_threshold_only(monkeypatch):
+    from atnp_sumo.air import conflicts
+
+    calls = []
+    monkeypatch.setattr(conflicts, "track_step_threaded",
+                        lambda threads, *args: calls.append(threads) or
+                        conflicts_kernel_step(*args))
+    monkeypatch.setattr(conflicts, "PARALLEL_MIN_AIRBORNE", 5)
+    monkeypatch.setattr(conflicts, "PARALLEL_MIN_PAIRS", 10)
+    x, level = np.arange(6) * 100.0, np.zeros(6, np.int64)
+    tracker = EncounterTracker(threads=2)
+    tracker.update(0.0, x, x, level, np.ones(6, bool))  # no pairs carried yet: serial
+    assert not calls
+    tracker.update(10.0, x, x, level, np.arange(6) < 4)  # 15 + 5 carried, 4 airborne: serial
+    assert not calls
+    tracker.update(20.0, x, x, level, np.ones(6, bool))  # 6 + 3 carried (LOS + NMAC): serial
+    assert not calls
+    tracker.update(30.0, x, x, level, np.ones(6, bool))  # 15 + 5 carried, 6 airborne: threads
+    assert calls == [2]
+    assert EncounterTracker().threads is None  # numba's count in the main thread, by default
+    for bad in (0, -1, 1.5, True, "2"):
+        with pytest.raises(ValueError, match="threads"):
+            EncounterTracker(threads=bad)
+
+
+def conflicts_kernel_step(*args):
+    from atnp_sumo.air.conflicts_kernel import track_step
+
+    return track_step(*args)
+
+
 def test_the_fused_tracker_in_a_formation():
     # 200 aircraft leaving two vertiports together: nearly every candidate is a pair
     rng = np.random.default_rng(3)
@@ -475,6 +547,15 @@ def test_the_fused_tracker_in_a_formation():
     assert fused[2:] == ref[2:]
     assert fused[0].counts == ref[0].counts and fused[1].counts == ref[1].counts
     assert len(ref[0].last_pairs.i) > 1000
+    # and on threads (the formation's first rows hold most of its pairs)
+    from atnp_sumo.air import conflicts
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(conflicts, "PARALLEL_MIN_AIRBORNE", 0)
+        patch.setattr(conflicts, "PARALLEL_MIN_PAIRS", 0)
+        spread = track_with("compiled", samples, threads=2)
+    assert spread[2:] == ref[2:]
+    assert spread[0].counts == ref[0].counts and spread[1].counts == ref[1].counts
 
 
 def test_the_fused_tracker_falls_back_beyond_its_grid():

@@ -762,7 +762,7 @@ def test_the_paths_table_is_reused_only_for_the_same_spreads_los_and_flags():
 def test_the_threaded_kernels_are_for_the_main_thread_only():
     import threading
 
-    from atnp_sumo.control.threads import kernel_threads
+    from atnp_sumo.threads import kernel_threads
 
     seen = []
     worker = threading.Thread(target=lambda: seen.append(kernel_threads()))

@@ -12,7 +12,8 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "atnp_sumo"
 #: the core modules, and the package's own metadata (``__version__``, ``__file__``)
-CORE = {"errors", "files", "lifetime", "config", "provenance", "numpy_pin", "__version__"}
+CORE = {"errors", "files", "lifetime", "config", "provenance", "numpy_pin", "threads",
+        "__version__"}
 COMMANDS = {"run", "run_command", "scenario", "sweep", "report", "plot", "replay", "build",
             "reproduce", "api", "__init__"}
 #: the top-level names of SUMO's Python packages, which only atnp_sumo.sumo may import

@@ -43,11 +43,20 @@ from atnp_sumo.air.conflicts_kernel import (
     sorted_member,
     swept_candidates_and_geometry,
     track_step,
+    track_step_threaded,
 )
+from atnp_sumo.threads import kernel_threads
 
 LOS_M = 926.0  # [m] loss of separation: 0.5 nautical mile
 NMAC_M = 150.0  # [m] near mid-air collision: the paper's 0.15 km (500 ft is 152.4 m)
 DEFAULT_THRESHOLDS = {"los": LOS_M, "nmac": NMAC_M}
+#: a step with this many aircraft airborne and this many pairs carried from the step before
+#: (in conflict for some threshold) spreads the tracker's rows over threads (the same events and
+#: counts). Greedy formations of 10,000 aircraft carry 100,000-350,000 pairs, the full
+#: controller's 10,000 fewer than 7,000 (threads cost more than they gain there); runs up to
+#: 3,000 aircraft keep to one core.
+PARALLEL_MIN_AIRBORNE = 4000
+PARALLEL_MIN_PAIRS = 50_000
 
 # The tree is queried slightly beyond the radius so that its own distance arithmetic cannot drop a
 # pair that np.hypot puts strictly inside; the exact strict test is applied afterwards.
@@ -279,12 +288,20 @@ class EncounterTracker:
     (:func:`~atnp_sumo.air.conflicts_kernel.track_step`: the swept pairs are decided one at a
     time, never stored); ``engine="reference"`` does it in numpy over
     :func:`swept_pairs_reference`, the tests' oracle. Every event and count is the same.
+    From :data:`PARALLEL_MIN_AIRBORNE` aircraft airborne and :data:`PARALLEL_MIN_PAIRS` pairs
+    in conflict the compiled pass spreads its rows over ``threads`` threads (default:
+    :func:`atnp_sumo.threads.kernel_threads`, numba's count in the main thread, one elsewhere),
+    again with the same results.
     """
 
     ENGINES = ("compiled", "reference")
 
     def __init__(self, thresholds: dict[str, float] | None = None, *, continuous: bool = True,
-                 engine: str = "compiled"):
+                 engine: str = "compiled", threads: int | None = None):
+        if threads is not None and (not isinstance(threads, int) or isinstance(threads, bool)
+                                    or threads < 1):
+            raise ValueError(f"threads must be an integer >= 1 or None, got {threads!r}")
+        self.threads = threads
         thresholds = dict(DEFAULT_THRESHOLDS if thresholds is None else thresholds)
         if not thresholds:
             raise ValueError("thresholds must name at least one distance")
@@ -399,12 +416,18 @@ class EncounterTracker:
             ground_t = cooldown._ground_t
             los_keys, los_t = cooldown._grouped_los()
             reset_s, cooldown_s = cooldown.ground_reset_s, cooldown.cooldown_s
+        args = (sx, sy, x1, y1, level, airborne, across, half, usual, self._radius, grid,
+                self._threshold_array, self.continuous, float(t0), float(t), self._keys,
+                self._ptr, cooldown is not None, cool_thresholds, los_index, cool_radius,
+                ground_t, los_keys, los_t, reset_s, cooldown_s)
+        threads = self.threads if self.threads is not None else kernel_threads()
+        if (threads > 1 and self._keys.size >= PARALLEL_MIN_PAIRS
+                and np.count_nonzero(airborne) >= PARALLEL_MIN_AIRBORNE):
+            stepped = track_step_threaded(threads, *args)
+        else:
+            stepped = track_step(*args)
         (sampled, ev_int, ev_float, self._keys, self._ptr, cool_events, new_los_keys,
-         new_los_t) = track_step(sx, sy, x1, y1, level, airborne, across, half, usual,
-                                 self._radius, grid, self._threshold_array, self.continuous,
-                                 float(t0), float(t), self._keys, self._ptr, cooldown is not None,
-                                 cool_thresholds, los_index, cool_radius, ground_t, los_keys,
-                                 los_t, reset_s, cooldown_s)
+         new_los_t) = stepped
         if cooldown is not None:
             cooldown._absorb(float(t), cool_events, new_los_keys, new_los_t, airborne)
         events = {}

@@ -22,11 +22,15 @@ is compiled with fast-math, so no product is fused into another.
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from numba import njit
 
 _SPAN = np.int64(1) << 20  # cell coordinates as one key with the level: 2^20 cells a side
+#: track_step_threaded's blocks of rows per thread: enough for the busy first rows to
+#: even out between threads, few enough that each block's own marks cost nothing
+ROW_BLOCKS_PER_THREAD = 8
 
 
 @njit(cache=True)
@@ -359,29 +363,11 @@ def _level_grid(mx, my, level, flying, cell):
 
 
 @njit(cache=True)
-def track_step(sx, sy, x1, y1, level, airborne, across, half, usual, radius, grid,
-               thresholds, continuous, t0, t, active_keys, active_ptr,
-               cool, cool_thresholds, cool_los, cool_radius, ground_t, los_keys, los_t,
-               ground_reset_s, cooldown_s):
-    """One step of :class:`~atnp_sumo.air.conflicts.EncounterTracker` and, when ``cool``, of
-    :class:`~atnp_sumo.air.conflicts.CooldownCounter`, fused: the swept pairs of
-    :func:`swept_candidates_and_geometry` (the same candidates, the same arithmetic) are
-    decided one at a time and never stored.
-
-    Per-pair state is kept as keys ``i * n + j`` (``i < j``) grouped by row ``i`` ascending, in
-    any order within a row: the old active pairs per threshold (``active_keys``, threshold
-    ``k``'s in ``active_ptr[k]:active_ptr[k + 1]``) and the pairs' LOS times of the cooldown
-    rule (``los_keys``, ``los_t``). A row's old entries are marked in per-agent arrays, so each
-    candidate's lookup is one comparison. ``grid`` False checks every pair of a level (for
-    coordinates beyond the grid's keys).
-
-    Returns ``(sampled, ev_int, ev_float, new_active, new_ptr, cool_events, new_los_keys,
-    new_los_t)``: the encounters the samples show per threshold; the encounters that start, as
-    rows ``(threshold, i, j)`` and ``(t, distance, x, y)``, unsorted; the new active pairs in
-    the same layout; the cooldown rule's (unordered) events per threshold and its LOS times.
-    """
+def track_grid(sx, sy, x1, y1, level, airborne, half, usual, radius, grid):
+    """What every row of :func:`track_rows` reads: the segments' midpoints, the flying agents,
+    the long segments and the grid of :func:`_level_grid` (all pairs of a level when ``grid``
+    is False). ``(mx, my, flying, is_long, longs, members, cell_of, near_lo, near_hi)``."""
     n = sx.size
-    nt = thresholds.size
     mx = (sx + x1) / 2.0
     my = (sy + y1) / 2.0
     flying = np.flatnonzero(airborne)
@@ -398,32 +384,57 @@ def track_step(sx, sy, x1, y1, level, airborne, across, half, usual, radius, gri
         near_lo = np.zeros((0, 9), np.int64)
         near_hi = np.zeros((0, 9), np.int64)
     longs = flying[is_long[flying]]
-    neighbours = np.empty(max(flying.size, 1), np.int64)
+    return mx, my, flying, is_long, longs, members, cell_of, near_lo, near_hi
 
+
+@njit(cache=True, nogil=True)
+def track_rows(first_row, end_row, sx, sy, x1, y1, level, airborne, across, half, radius,
+               thresholds, continuous, t0, t, active_keys, active_ptr, cool, cool_thresholds,
+               cool_los, ground_t, los_keys, los_t, ground_reset_s, cooldown_s, mx, my,
+               flying, is_long, longs, members, cell_of, near_lo, near_hi):
+    """Rows ``first_row <= a < end_row`` of :func:`track_step` (the pairs ``(a, b)``, ``b >
+    a``), with the grid of :func:`track_grid`. Rows are independent: the state they read and
+    write is their own keys, so ranges of rows may run at once (the GIL is released) and their
+    outputs, put one after the other in row order, are those of the whole range.
+
+    Returns ``(sampled, ev_int, ev_float, new_active, new_count, cool_events, los_keys,
+    los_t)``: threshold ``k``'s new active pairs are ``new_active[k, :new_count[k]]``."""
+    n = sx.size
+    nt = thresholds.size
+    neighbours = np.empty(max(flying.size, 1), np.int64)
     mark = np.full((nt, n), -1, np.int64)  # mark[k, b] == a: (a, b) was active for k
     los_mark = np.full(n, -1, np.int64)  # los_mark[b] == a: (a, b) has a LOS time, at los_pos
     los_pos = np.zeros(n, np.int64)
-    renewed = np.zeros(los_keys.size + 1, np.bool_)  # the last: for pairs without a LOS time
-    los_padded = np.concatenate((los_t, np.full(1, -np.inf)))
+    # the rows' keys: from first_row * n (the keys are grouped by row, ascending)
+    key_lo = np.int64(first_row) * n
+    key_hi = np.int64(end_row) * n
+    read = np.empty(nt, np.int64)
+    old_active = 0
+    for k in range(nt):
+        lo, hi = active_ptr[k], active_ptr[k + 1]
+        read[k] = lo + _lower_bound(active_keys[lo:hi], key_lo)
+        old_active += lo + _lower_bound(active_keys[lo:hi], key_hi) - read[k]
+    p_los = _lower_bound(los_keys, key_lo)
+    los_first = p_los
+    los_end = _lower_bound(los_keys, key_hi)
+    renewed = np.zeros(los_end - los_first + 1, np.bool_)  # the last: pairs without LOS time
+    no_los = los_end - los_first
     passing = np.empty(max(flying.size, 1), np.int64)
     passing_flags = np.empty(max(flying.size, 1), np.int64)
     both_bit = 2 * nt
     cool_bit = 2 * nt + 1
-    read = active_ptr[:nt].copy()
     sampled = np.zeros(nt, np.int64)
     cool_events = np.zeros(cool_thresholds.size, np.int64)
-    new_active = np.empty((nt, max(16, (active_ptr[nt] - active_ptr[0]) // max(nt, 1) + 16)),
-                          np.int64)
+    new_active = np.empty((nt, max(16, old_active // max(nt, 1) + 16)), np.int64)
     new_count = np.zeros(nt, np.int64)
     ev_int = np.empty((64, 3), np.int64)
     ev_float = np.empty((64, 4))
     events = 0
-    out_los_keys = np.empty(los_keys.size + 64, np.int64)
-    out_los_t = np.empty(los_keys.size + 64)
+    out_los_keys = np.empty(los_end - los_first + 64, np.int64)
+    out_los_t = np.empty(los_end - los_first + 64)
     kept = 0
     tol = 1e-9 * max(1.0, abs(t))
-    p_los = 0
-    for a in range(n):
+    for a in range(first_row, end_row):
         row_lo = np.int64(a) * n
         row_hi = row_lo + n
         for k in range(nt):
@@ -525,8 +536,8 @@ def track_step(sx, sy, x1, y1, level, airborne, across, half, usual, radius, gri
                     # the authors' rule as cooldown_step checks it (see there)
                     g = max(ground_t[a], ground_t[b])
                     has = los_mark[b] == a
-                    at = los_pos[b] if has else los_t.size
-                    last = los_padded[at]
+                    at = los_pos[b] - los_first if has else no_los
+                    last = los_t[los_pos[b]] if has else -np.inf
                     left = last + cooldown_s - t if last > g else g + ground_reset_s - t
                     due = np.int64(left <= tol)
                     for k in range(cool_thresholds.size):
@@ -541,15 +552,89 @@ def track_step(sx, sy, x1, y1, level, airborne, across, half, usual, radius, gri
             out_los_keys = _grown(out_los_keys, kept + los_stop - los_start)
             out_los_t = _grown(out_los_t, kept + los_stop - los_start)
         for p in range(los_start, los_stop):
-            if not renewed[p] and los_t[p] + cooldown_s - t > 0:
+            if not renewed[p - los_first] and los_t[p] + cooldown_s - t > 0:
                 out_los_keys[kept] = los_keys[p]
                 out_los_t[kept] = los_t[p]
                 kept += 1
+    return (sampled, ev_int[:events], ev_float[:events], new_active, new_count, cool_events,
+            out_los_keys[:kept], out_los_t[:kept])
+
+
+@njit(cache=True)
+def track_step(sx, sy, x1, y1, level, airborne, across, half, usual, radius, grid,
+               thresholds, continuous, t0, t, active_keys, active_ptr,
+               cool, cool_thresholds, cool_los, cool_radius, ground_t, los_keys, los_t,
+               ground_reset_s, cooldown_s):
+    """One step of :class:`~atnp_sumo.air.conflicts.EncounterTracker` and, when ``cool``, of
+    :class:`~atnp_sumo.air.conflicts.CooldownCounter`, fused: the swept pairs of
+    :func:`swept_candidates_and_geometry` (the same candidates, the same arithmetic) are
+    decided one at a time and never stored (:func:`track_grid`, then :func:`track_rows` over
+    every row; :func:`track_step_threaded` spreads the rows over threads).
+
+    Per-pair state is kept as keys ``i * n + j`` (``i < j``) grouped by row ``i`` ascending, in
+    any order within a row: the old active pairs per threshold (``active_keys``, threshold
+    ``k``'s in ``active_ptr[k]:active_ptr[k + 1]``) and the pairs' LOS times of the cooldown
+    rule (``los_keys``, ``los_t``). A row's old entries are marked in per-agent arrays, so each
+    candidate's lookup is one comparison. ``grid`` False checks every pair of a level (for
+    coordinates beyond the grid's keys).
+
+    Returns ``(sampled, ev_int, ev_float, new_active, new_ptr, cool_events, new_los_keys,
+    new_los_t)``: the encounters the samples show per threshold; the encounters that start, as
+    rows ``(threshold, i, j)`` and ``(t, distance, x, y)``, unsorted; the new active pairs in
+    the same layout; the cooldown rule's (unordered) events per threshold and its LOS times.
+    """
+    nt = thresholds.size
+    mx, my, flying, is_long, longs, members, cell_of, near_lo, near_hi = track_grid(
+        sx, sy, x1, y1, level, airborne, half, usual, radius, grid)
+    (sampled, ev_int, ev_float, new_active, new_count, cool_events, out_los_keys,
+     out_los_t) = track_rows(0, sx.size, sx, sy, x1, y1, level, airborne, across, half, radius,
+                             thresholds, continuous, t0, t, active_keys, active_ptr, cool,
+                             cool_thresholds, cool_los, ground_t, los_keys, los_t,
+                             ground_reset_s, cooldown_s, mx, my, flying, is_long, longs,
+                             members, cell_of, near_lo, near_hi)
     new_ptr = np.zeros(nt + 1, np.int64)
     for k in range(nt):
         new_ptr[k + 1] = new_ptr[k] + new_count[k]
     flat = np.empty(new_ptr[nt], np.int64)
     for k in range(nt):
         flat[new_ptr[k]:new_ptr[k + 1]] = new_active[k, :new_count[k]]
-    return (sampled, ev_int[:events], ev_float[:events], flat, new_ptr, cool_events,
-            out_los_keys[:kept], out_los_t[:kept])
+    return (sampled, ev_int, ev_float, flat, new_ptr, cool_events, out_los_keys, out_los_t)
+
+
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+
+
+def track_step_threaded(threads, sx, sy, x1, y1, level, airborne, across, half, usual, radius,
+                        grid, thresholds, continuous, t0, t, active_keys, active_ptr, cool,
+                        cool_thresholds, cool_los, cool_radius, ground_t, los_keys, los_t,
+                        ground_reset_s, cooldown_s):
+    """:func:`track_step` with its rows on ``threads`` threads, the same outputs to the bit.
+
+    The rows go in :data:`ROW_BLOCKS_PER_THREAD` blocks per thread of equal size, taken in
+    turn by whichever thread is free (row ``a`` has the candidates ``b > a``, so the first
+    rows hold most of the work), and the blocks' outputs are put one after the other in row
+    order, which is the serial pass's order."""
+    nt = thresholds.size
+    n = sx.size
+    shared = track_grid(sx, sy, x1, y1, level, airborne, half, usual, radius, grid)
+    blocks = max(1, min(n, threads * ROW_BLOCKS_PER_THREAD))
+    edges = [n * b // blocks for b in range(blocks + 1)]
+    pool = _POOLS.get(threads)
+    if pool is None:
+        pool = _POOLS[threads] = ThreadPoolExecutor(threads, thread_name_prefix="tracker")
+    args = (sx, sy, x1, y1, level, airborne, across, half, radius, thresholds, continuous, t0,
+            t, active_keys, active_ptr, cool, cool_thresholds, cool_los, ground_t, los_keys,
+            los_t, ground_reset_s, cooldown_s) + tuple(shared)
+    parts = [f.result() for f in [pool.submit(track_rows, edges[b], edges[b + 1], *args)
+                                  for b in range(blocks)]]
+    sampled = np.sum([part[0] for part in parts], axis=0, dtype=np.int64)
+    cool_events = np.sum([part[5] for part in parts], axis=0, dtype=np.int64)
+    counts = np.array([part[4] for part in parts], np.int64).reshape(len(parts), nt)
+    new_ptr = np.zeros(nt + 1, np.int64)
+    new_ptr[1:] = np.cumsum(counts.sum(axis=0))
+    flat = np.concatenate([np.empty(0, np.int64)]
+                          + [part[3][k, :part[4][k]] for k in range(nt) for part in parts])
+    return (sampled, np.concatenate([part[1] for part in parts]),
+            np.concatenate([part[2] for part in parts]), flat, new_ptr, cool_events,
+            np.concatenate([part[6] for part in parts]),
+            np.concatenate([part[7] for part in parts]))

@@ -84,7 +84,7 @@ import numpy as np
 from atnp_sumo.air.kinematics import greedy_rollout, ground_heading
 from atnp_sumo.air.policy import FlightLevelPolicy
 from atnp_sumo.air.world import AirWorld
-from atnp_sumo.control.threads import kernel_threads
+from atnp_sumo.threads import kernel_threads
 
 LOOKAHEAD_S = 200.0  # [s] the paper's flight level lookahead
 SIGMA0_M = 463.0  # [m] spread of the prediction at lookahead 0 (LOS / 2)

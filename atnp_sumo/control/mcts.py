@@ -101,8 +101,8 @@ from scipy.spatial import cKDTree
 from atnp_sumo.air.kinematics import advance, greedy_turn_rate, min_turn_radius
 from atnp_sumo.air.policy import Actions, TrajectoryPolicy
 from atnp_sumo.air.world import AirParams, AirWorld
-from atnp_sumo.control.threads import kernel_threads, may_thread, numba_threads
 from atnp_sumo.control.trajectory import greedy_actions, orbit_trapped
+from atnp_sumo.threads import kernel_threads, may_thread, numba_threads
 
 R_LOS = -100.0  # reward of a step that ends strictly within LOS of an agent on i's level
 R_NMAC = -300.0  # replaces R_LOS for a step that ends strictly within NMAC

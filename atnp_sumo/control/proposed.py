@@ -50,7 +50,7 @@ from atnp_sumo.control.assignment import (
     park_idle,
 )
 from atnp_sumo.control.murty import Assignment, k_best_assignments
-from atnp_sumo.control.threads import kernel_threads
+from atnp_sumo.threads import kernel_threads
 
 #: idle agents x vertiports from which the rebalancing sorts its columns on numba's threads
 #: (the same order: about 7,000 x 100 at 10,000 aircraft, 1.5x on two cores)

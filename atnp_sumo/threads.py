@@ -6,6 +6,8 @@ take them only on large problems, and only from the main thread. Numba's own thr
 (``workqueue``, what numba uses where neither TBB nor OpenMP is installed) aborts the process
 when two Python threads enter parallel code at once, so a kernel called from any other thread
 (an API caller running simulations in a thread pool) runs serially instead: the same numbers.
+The encounter tracker's rows (:func:`atnp_sumo.air.conflicts_kernel.track_step_threaded`) run
+in Python threads instead, a compiled kernel that releases the GIL; they take the same count.
 """
 
 from __future__ import annotations
