@@ -61,10 +61,36 @@ def _clip(omega, omega_max):
     return omega if omega <= omega_max else omega_max
 
 
+@njit(cache=True, inline="always")
+def crab(aim, wx, wy, speed):
+    """The heading that flies the bearing ``aim`` in the wind ``(wx, wy)``: the aim turned
+    into the wind by ``asin`` of the cross-wind over the airspeed, the ratio clipped to [-1,
+    1] (numpy's clip, NaN aside)."""
+    across = -wx * math.sin(aim) + wy * math.cos(aim)
+    ratio = -across / speed
+    ratio = ratio if ratio >= -1.0 else -1.0
+    ratio = ratio if ratio <= 1.0 else 1.0
+    return aim + math.asin(ratio)
+
+
+@njit(cache=True, inline="always")
+def unicycle_step(x, y, h, omega, speed, dt, omega_max, wx, wy, windy):
+    """One step of :func:`atnp_sumo.air.kinematics.advance` for one agent, then the wind's
+    drift when ``windy``: ``(x, y, heading)``."""
+    theta = h + _clip(omega, omega_max) * dt
+    nx = x + speed * math.cos(theta) * dt
+    ny = y + speed * math.sin(theta) * dt
+    if windy:
+        nx = nx + wx * dt
+        ny = ny + wy * dt
+    return nx, ny, wrap(theta)
+
+
 @njit(cache=True)
 def rollout(x0, y0, heading0, tx, ty, steps, speed, dt, omega_max, d_land, wx, wy, windy):
     """``(positions, landed)`` as :func:`~atnp_sumo.air.kinematics.greedy_rollout` returns
-    them; ``wx, wy`` one wind per agent, read only when ``windy``."""
+    them; ``wx, wy`` one wind per agent, used only when ``windy`` but read always (zeros
+    without wind)."""
     n = x0.size
     positions = np.empty((steps, n, 2))
     landed_at = np.empty((steps, n), np.bool_)
@@ -79,21 +105,10 @@ def rollout(x0, y0, heading0, tx, ty, steps, speed, dt, omega_max, d_land, wx, w
             if not landed:
                 aim = wrap(math.atan2(gy - y, gx - x))
                 if windy:
-                    across = -wx[a] * math.sin(aim) + wy[a] * math.cos(aim)
-                    ratio = -across / speed
-                    ratio = ratio if ratio >= -1.0 else -1.0
-                    ratio = ratio if ratio <= 1.0 else 1.0
-                    aim = aim + math.asin(ratio)
+                    aim = crab(aim, wx[a], wy[a], speed)
                 omega = _clip(wrap(aim - h) / dt, omega_max)
-                theta = h + _clip(omega, omega_max) * dt
-                nx = x + speed * math.cos(theta) * dt
-                ny = y + speed * math.sin(theta) * dt
-                if windy:
-                    nx = nx + wx[a] * dt
-                    ny = ny + wy[a] * dt
-                x = nx
-                y = ny
-                h = wrap(theta)
+                x, y, h = unicycle_step(x, y, h, omega, speed, dt, omega_max, wx[a], wy[a],
+                                        windy)
                 landed = math.hypot(gx - x, gy - y) < d_land
             positions[k, a, 0] = x
             positions[k, a, 1] = y

@@ -34,7 +34,7 @@ import numpy as np
 from numba import njit, prange, types
 from numba.extending import intrinsic
 
-from atnp_sumo.air.kinematics_kernel import _clip, wrap
+from atnp_sumo.air.kinematics_kernel import _clip, crab, unicycle_step, wrap
 
 _TWO_PI = 2.0 * math.pi
 _HALF_PI = math.pi / 2
@@ -855,7 +855,7 @@ def joint_fly(x0, y0, heading0, omega0, tx, ty, has_target, steps, speed, dt, om
     test, unicycle step, drift) and so the same bits where numpy's trigonometry is the C
     library's (see :mod:`atnp_sumo.air.kinematics_kernel`). ``radius`` is the turning circle's,
     ``trap`` ``radius - d_land``, ``turn`` ``omega_max * dt``; ``wx, wy`` one wind per agent,
-    read only when ``windy``.
+    used only when ``windy`` (but read always: pass zeros without wind).
 
     The orbit test's error is numpy's ``angle(exp(1j * v))``: the complex exponential of a
     pure imaginary number is ``(cos v, sin v)`` (the C library's ``cexp``; ``(1, v)`` below
@@ -886,11 +886,7 @@ def joint_fly(x0, y0, heading0, omega0, tx, ty, has_target, steps, speed, dt, om
                     bearing = wrap(math.atan2(gy - y, gx - x))
                     aim = bearing
                     if windy:
-                        across = -wx[a] * math.sin(aim) + wy[a] * math.cos(aim)
-                        ratio = -across / speed
-                        ratio = ratio if ratio >= -1.0 else -1.0
-                        ratio = ratio if ratio <= 1.0 else 1.0
-                        aim = aim + math.asin(ratio)
+                        aim = crab(aim, wx[a], wy[a], speed)
                     omega = _clip(wrap(aim - h) / dt, omega_max)
                     v = bearing - h
                     if abs(v) > _DBL_MIN:
@@ -903,15 +899,7 @@ def joint_fly(x0, y0, heading0, omega0, tx, ty, has_target, steps, speed, dt, om
                     cy = y + radius * math.sin(centre)
                     if math.hypot(gx - cx, gy - cy) < trap:
                         omega = 0.0
-            theta = h + _clip(omega, omega_max) * dt
-            nx = x + speed * math.cos(theta) * dt
-            ny = y + speed * math.sin(theta) * dt
-            if windy:
-                nx = nx + wx[a] * dt
-                ny = ny + wy[a] * dt
-            x = nx
-            y = ny
-            h = wrap(theta)
+            x, y, h = unicycle_step(x, y, h, omega, speed, dt, omega_max, wx[a], wy[a], windy)
             xs[k + 1, a] = x
             ys[k + 1, a] = y
             up[k + 1, a] = live
