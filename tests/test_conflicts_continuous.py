@@ -9,6 +9,10 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+import time
+
 import numpy as np
 import pytest
 
@@ -506,15 +510,16 @@ def test_the_tracker_takes_threads_from_its_threshold_only(monkeypatch):
     monkeypatch.setattr(conflicts, "track_step_threaded",
                         lambda threads, *args: calls.append(threads) or
                         conflicts_kernel_step(*args))
-    monkeypatch.setattr(conflicts, "PARALLEL_MIN_AIRBORNE", 5)
-    monkeypatch.setattr(conflicts, "PARALLEL_MIN_PAIRS", 10)
+    # both thresholds met exactly at the last step
+    monkeypatch.setattr(conflicts, "PARALLEL_MIN_AIRBORNE", 6)
+    monkeypatch.setattr(conflicts, "PARALLEL_MIN_PAIRS", 20)
     x, level = np.arange(6) * 100.0, np.zeros(6, np.int64)
     tracker = EncounterTracker(threads=2)
     tracker.update(0.0, x, x, level, np.ones(6, bool))  # no pairs carried yet: serial
     assert not calls
-    tracker.update(10.0, x, x, level, np.arange(6) < 4)  # 15 + 5 carried, 4 airborne: serial
+    tracker.update(10.0, x, x, level, np.arange(6) < 5)  # 15 + 5 carried, 5 airborne: serial
     assert not calls
-    tracker.update(20.0, x, x, level, np.ones(6, bool))  # 6 + 3 carried (LOS + NMAC): serial
+    tracker.update(20.0, x, x, level, np.ones(6, bool))  # 10 + 4 carried (LOS + NMAC): serial
     assert not calls
     tracker.update(30.0, x, x, level, np.ones(6, bool))  # 15 + 5 carried, 6 airborne: threads
     assert calls == [2]
@@ -522,6 +527,101 @@ def test_the_tracker_takes_threads_from_its_threshold_only(monkeypatch):
     for bad in (0, -1, 1.5, True, "2"):
         with pytest.raises(ValueError, match="threads"):
             EncounterTracker(threads=bad)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_threaded_step_returns_the_serial_steps_arrays_byte_for_byte(seed, monkeypatch):
+    # Every output of track_step_threaded, the raw events in their order included, against
+    # track_step on the same arguments, at every step: with and without the cooldown rule,
+    # both conflict rules, three thresholds, steps beyond the grid's keys, 2 to 4 threads and
+    # up to more blocks than rows.
+    from atnp_sumo.air import conflicts, conflicts_kernel
+
+    serial = conflicts_kernel.track_step
+    compared = []
+
+    def both(*args):
+        want = serial(*args)
+        for threads, blocks in ((2, 1), (3, 5), (4, 300)):
+            monkeypatch.setattr(conflicts_kernel, "ROW_BLOCKS_PER_THREAD", blocks)
+            got = conflicts_kernel.track_step_threaded(threads, *args)
+            for index, (g, w) in enumerate(zip(got, want, strict=True)):
+                assert g.dtype == w.dtype and g.shape == w.shape, index
+                assert g.tobytes() == w.tobytes(), index
+        compared.append((args[10], want[1].shape[0]))
+        return want
+
+    monkeypatch.setattr(conflicts, "track_step", both)
+    rng = np.random.default_rng(40 + seed)
+    n = [7, 120, 300][seed]
+    samples = uneven_traffic(rng, n, 16, [1, 2, 3][seed], [1500.0, 4000.0, 6000.0][seed])
+    if seed == 2:  # a few steps beyond the grid's keys
+        samples = [(t, x + (5e12 if k % 5 == 2 else 0.0), y, level, airborne)
+                   for k, (t, x, y, level, airborne) in enumerate(samples)]
+    thresholds = {"los": LOS_M, "mid": 400.0, "nmac": NMAC_M}
+    for continuous in (True, False):
+        for cooled in (True, False):
+            tracker = EncounterTracker(thresholds, continuous=continuous, threads=1)
+            counter = CooldownCounter() if cooled else None
+            if cooled:
+                counter.start(samples[0][0], n)
+            for t, x, y, level, airborne in samples:
+                tracker.update(t, x, y, level, airborne, cooldown=counter)
+    assert len(compared) == 4 * len(samples)
+    assert sum(events for _, events in compared) > 0
+    assert (not all(grid for grid, _ in compared)) == (seed == 2)
+
+
+def test_a_forked_child_tracks_on_threads_too(monkeypatch):
+    # The pools' threads do not survive a fork: the child makes its own, not waits for ever.
+    import os
+    import signal
+
+    from atnp_sumo.air import conflicts
+
+    monkeypatch.setattr(conflicts, "PARALLEL_MIN_AIRBORNE", 0)
+    monkeypatch.setattr(conflicts, "PARALLEL_MIN_PAIRS", 0)
+    x, level, airborne = np.arange(6) * 100.0, np.zeros(6, np.int64), np.ones(6, bool)
+
+    def track():
+        tracker = EncounterTracker(threads=2)
+        for t in (0.0, 10.0, 20.0):
+            tracker.update(t, x + t, x, level, airborne)
+        return tracker.counts
+
+    parent = track()  # the pool exists now
+    pid = os.fork()
+    if pid == 0:  # the child
+        signal.alarm(60)
+        os._exit(0 if track() == parent else 1)
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            break
+        time.sleep(0.05)
+    else:
+        os.kill(pid, signal.SIGKILL)
+        os.waitpid(pid, 0)
+        raise AssertionError("the forked child waited on its parent's pool")
+    assert os.waitstatus_to_exitcode(status) == 0
+
+
+def test_a_small_step_leaves_numbas_thread_pool_unstarted():
+    # The sizes are tested before numba is asked its thread count (which starts its pool).
+    code = """
+import numpy as np
+from numba.np.ufunc import parallel
+from atnp_sumo.air.conflicts import EncounterTracker
+x, level, airborne = np.arange(5) * 100.0, np.zeros(5, np.int64), np.ones(5, bool)
+tracker = EncounterTracker()
+for t in (0.0, 10.0):
+    tracker.update(t, x, x, level, airborne)
+print(parallel._is_initialized)
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    assert done.stdout.strip() == "False"
 
 
 def conflicts_kernel_step(*args):

@@ -420,12 +420,13 @@ class EncounterTracker:
                 self._threshold_array, self.continuous, float(t0), float(t), self._keys,
                 self._ptr, cooldown is not None, cool_thresholds, los_index, cool_radius,
                 ground_t, los_keys, los_t, reset_s, cooldown_s)
-        threads = self.threads if self.threads is not None else kernel_threads()
-        if (threads > 1 and self._keys.size >= PARALLEL_MIN_PAIRS
-                and np.count_nonzero(airborne) >= PARALLEL_MIN_AIRBORNE):
-            stepped = track_step_threaded(threads, *args)
-        else:
-            stepped = track_step(*args)
+        # the sizes first: asking numba its thread count starts its thread pool
+        large = (self._keys.size >= PARALLEL_MIN_PAIRS
+                 and np.count_nonzero(airborne) >= PARALLEL_MIN_AIRBORNE)
+        threads = 1
+        if large:
+            threads = self.threads if self.threads is not None else kernel_threads()
+        stepped = track_step_threaded(threads, *args) if threads > 1 else track_step(*args)
         (sampled, ev_int, ev_float, self._keys, self._ptr, cool_events, new_los_keys,
          new_los_t) = stepped
         if cooldown is not None:

@@ -22,6 +22,7 @@ is compiled with fast-math, so no product is fused into another.
 from __future__ import annotations
 
 import math
+import os
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -602,6 +603,8 @@ def track_step(sx, sy, x1, y1, level, airborne, across, half, usual, radius, gri
 
 
 _POOLS: dict[int, ThreadPoolExecutor] = {}
+# A forked child inherits the pools but not their threads: it would wait on them for ever.
+os.register_at_fork(after_in_child=_POOLS.clear)
 
 
 def track_step_threaded(threads, sx, sy, x1, y1, level, airborne, across, half, usual, radius,
