@@ -473,12 +473,12 @@ def test_the_tracker_on_threads_is_the_serial_pass_bit_for_bit(seed, continuous,
     calls = []
     threaded = conflicts_kernel.track_step_threaded
 
-    def spy(threads, *args):
+    def spy(threads, *args, **kwargs):
         calls.append(threads)
-        return threaded(threads, *args)
+        return threaded(threads, *args, **kwargs)
 
     monkeypatch.setattr(conflicts, "PARALLEL_MIN_AIRBORNE", 0)
-    monkeypatch.setattr(conflicts, "PARALLEL_MIN_PAIRS", 0)
+    monkeypatch.setattr(conflicts, "PARALLEL_MIN_CANDIDATES", 0)
     monkeypatch.setattr(conflicts, "track_step_threaded", spy)
     rng = np.random.default_rng(seed)
     n = [12, 40, 90, 150, 260, 400][seed]
@@ -508,25 +508,53 @@ def test_the_tracker_takes_threads_from_its_threshold_only(monkeypatch):
 
     calls = []
     monkeypatch.setattr(conflicts, "track_step_threaded",
-                        lambda threads, *args: calls.append(threads) or
+                        lambda threads, *args, shared: calls.append(threads) or
                         conflicts_kernel_step(*args))
-    # both thresholds met exactly at the last step
+    # six aircraft in one cell: 15 candidate pairs, 10 with one of them on the ground
     monkeypatch.setattr(conflicts, "PARALLEL_MIN_AIRBORNE", 6)
-    monkeypatch.setattr(conflicts, "PARALLEL_MIN_PAIRS", 20)
+    monkeypatch.setattr(conflicts, "PARALLEL_MIN_CANDIDATES", 15)
     x, level = np.arange(6) * 100.0, np.zeros(6, np.int64)
     tracker = EncounterTracker(threads=2)
-    tracker.update(0.0, x, x, level, np.ones(6, bool))  # no pairs carried yet: serial
+    tracker.update(0.0, x, x, level, np.arange(6) < 5)  # 5 airborne, 10 candidates: serial
     assert not calls
-    tracker.update(10.0, x, x, level, np.arange(6) < 5)  # 15 + 5 carried, 5 airborne: serial
-    assert not calls
-    tracker.update(20.0, x, x, level, np.ones(6, bool))  # 10 + 4 carried (LOS + NMAC): serial
-    assert not calls
-    tracker.update(30.0, x, x, level, np.ones(6, bool))  # 15 + 5 carried, 6 airborne: threads
+    tracker.update(10.0, x, x, level, np.ones(6, bool))  # both thresholds met exactly
+    assert calls == [2]
+    monkeypatch.setattr(conflicts, "PARALLEL_MIN_CANDIDATES", 16)
+    tracker.update(20.0, x, x, level, np.ones(6, bool))  # one candidate short: serial
+    monkeypatch.setattr(conflicts, "PARALLEL_MIN_CANDIDATES", 15)
+    monkeypatch.setattr(conflicts, "PARALLEL_MIN_AIRBORNE", 7)
+    tracker.update(30.0, x, x, level, np.ones(6, bool))  # one aircraft short: serial
     assert calls == [2]
     assert EncounterTracker().threads is None  # numba's count in the main thread, by default
     for bad in (0, -1, 1.5, True, "2"):
         with pytest.raises(ValueError, match="threads"):
             EncounterTracker(threads=bad)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_the_candidate_count_is_the_pairs_in_neighbouring_cells(seed):
+    # candidate_pairs against every pair of agents on one level in cells at most one apart
+    from atnp_sumo.air.conflicts import _segments, _sweep_grid
+    from atnp_sumo.air.conflicts_kernel import candidate_pairs, track_grid
+
+    rng = np.random.default_rng(seed)
+    n = [2, 60, 300, 800][seed]
+    x0, y0 = rng.uniform(0, 20_000, n), rng.uniform(0, 20_000, n)
+    heading = rng.uniform(-np.pi, np.pi, n)
+    x1, y1 = x0 + 500 * np.cos(heading), y0 + 500 * np.sin(heading)
+    level = rng.integers(0, 3, n)
+    airborne = rng.random(n) < 0.8
+    across = airborne & (rng.random(n) < 0.7)
+    sx, sy, x1, y1, level, airborne, across = _segments(x0, y0, x1, y1, level, airborne, across)
+    half, usual, grid = _sweep_grid(sx, sy, x1, y1, level, airborne, LOS_M)
+    shared = track_grid(sx, sy, x1, y1, level, airborne, half, usual, LOS_M, grid)
+    cell = (LOS_M + 2.0 * usual) * (1.0 + 1e-9) + 1e-6
+    cx, cy = np.floor((sx + x1) / 2 / cell), np.floor((sy + y1) / 2 / cell)
+    want = sum(1 for a in range(n) for b in range(a + 1, n)
+               if airborne[a] and airborne[b] and level[a] == level[b]
+               and abs(cx[a] - cx[b]) <= 1 and abs(cy[a] - cy[b]) <= 1)
+    assert candidate_pairs(*shared) == want
+    assert seed == 0 or want > 0
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -540,18 +568,21 @@ def test_the_threaded_step_returns_the_serial_steps_arrays_byte_for_byte(seed, m
     serial = conflicts_kernel.track_step
     compared = []
 
-    def both(*args):
-        want = serial(*args)
+    def both(*args, shared):
+        want = conflicts_kernel.track_step_serial(*args, shared=shared)
+        # the one-call kernel (its own grid) and the threads (theirs), against the tracker's
+        outputs = [serial(*args)]
         for threads, blocks in ((2, 1), (3, 5), (4, 300)):
             monkeypatch.setattr(conflicts_kernel, "ROW_BLOCKS_PER_THREAD", blocks)
-            got = conflicts_kernel.track_step_threaded(threads, *args)
+            outputs.append(conflicts_kernel.track_step_threaded(threads, *args))
+        for got in outputs:
             for index, (g, w) in enumerate(zip(got, want, strict=True)):
                 assert g.dtype == w.dtype and g.shape == w.shape, index
                 assert g.tobytes() == w.tobytes(), index
-        compared.append((args[10], want[1].shape[0]))
+        compared.append((args[10], want[1].shape[1]))
         return want
 
-    monkeypatch.setattr(conflicts, "track_step", both)
+    monkeypatch.setattr(conflicts, "track_step_serial", both)
     rng = np.random.default_rng(40 + seed)
     n = [7, 120, 300][seed]
     samples = uneven_traffic(rng, n, 16, [1, 2, 3][seed], [1500.0, 4000.0, 6000.0][seed])
@@ -580,7 +611,7 @@ def test_a_forked_child_tracks_on_threads_too(monkeypatch):
     from atnp_sumo.air import conflicts
 
     monkeypatch.setattr(conflicts, "PARALLEL_MIN_AIRBORNE", 0)
-    monkeypatch.setattr(conflicts, "PARALLEL_MIN_PAIRS", 0)
+    monkeypatch.setattr(conflicts, "PARALLEL_MIN_CANDIDATES", 0)
     x, level, airborne = np.arange(6) * 100.0, np.zeros(6, np.int64), np.ones(6, bool)
 
     def track():
@@ -652,7 +683,7 @@ def test_the_fused_tracker_in_a_formation():
 
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(conflicts, "PARALLEL_MIN_AIRBORNE", 0)
-        patch.setattr(conflicts, "PARALLEL_MIN_PAIRS", 0)
+        patch.setattr(conflicts, "PARALLEL_MIN_CANDIDATES", 0)
         spread = track_with("compiled", samples, threads=2)
     assert spread[2:] == ref[2:]
     assert spread[0].counts == ref[0].counts and spread[1].counts == ref[1].counts
@@ -701,3 +732,41 @@ def test_the_tracker_rejects_a_bad_engine_or_cooldown():
     counter.start(0.0, 3)
     with pytest.raises(ValueError, match="3 agents"):
         tracker.update(0.0, x, x, level, airborne, cooldown=counter)
+
+
+@pytest.mark.parametrize("events", [0, 1, 5, 63, 64, 65, 3000])
+def test_the_kernels_events_come_out_by_threshold_then_pair(events):
+    # _events_in_order (an insertion sort below 64 events, two counting passes from 64) against
+    # numpy's lexsort of the same rows: a block's rows, in row order, shuffled within each row
+    from atnp_sumo.air.conflicts_kernel import _events_in_order
+
+    rng = np.random.default_rng(events)
+    n, nt, first_row, end_row = 500, 3, 120, 260
+    keys = rng.choice((end_row - first_row) * n * nt, size=events, replace=False)
+    k, rest = keys // ((end_row - first_row) * n), keys % ((end_row - first_row) * n)
+    i, j = first_row + rest // n, rest % n
+    rows = np.argsort(i + rng.random(events) * 0.5, kind="stable")  # by row, any order within
+    ev_int = np.column_stack((k, i, j))[rows].astype(np.int64)
+    ev_float = rng.normal(size=(events, 4))
+    pair, value, count = _events_in_order(np.vstack((ev_int, np.full((7, 3), -9))),
+                                          np.vstack((ev_float, np.zeros((7, 4)))), events,
+                                          nt, n, first_row, end_row)
+    want = np.lexsort((ev_int[:, 2], ev_int[:, 1], ev_int[:, 0]))
+    assert pair.tolist() == ev_int[want][:, 1:].T.tolist()
+    assert value.tobytes() == np.ascontiguousarray(ev_float[want].T).tobytes()
+    assert count.tolist() == np.bincount(ev_int[:, 0], minlength=nt).tolist()
+
+
+def test_the_events_keep_the_step_they_were_found_in():
+    # they are put in time order when first read: by then the fleet's arrays have moved on
+    x, y = np.array([0.0, 100.0, 5000.0, 5060.0]), np.zeros(4)
+    level, airborne = np.array([0, 0, 2, 2]), np.ones(4, bool)
+    tracker = EncounterTracker()
+    events = tracker.update(0.0, x, y, level, airborne)
+    assert len(events["los"]) == 2 and len(events["nmac"]) == 2  # counted, nothing read yet
+    level[:], x[:], y[:] = 7, 1e6, 1e6
+    los = events["los"]
+    assert los.i.tolist() == [0, 2] and los.j.tolist() == [1, 3]
+    assert los.level.tolist() == [0, 2] and los.x.tolist() == [50.0, 5030.0]
+    assert los.distance.tolist() == [100.0, 60.0] and los.t.tolist() == [0.0, 0.0]
+    assert los.y.tolist() == [0.0, 0.0] and los.i is los.i  # ordered once

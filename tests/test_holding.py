@@ -843,3 +843,94 @@ def test_no_hold_of_the_meter_with_its_defaults_exceeds_its_bound():
     longest = longest_holds(run)
     assert run.delivered_all
     assert longest.max() == 60.0  # reached, never passed (240 s here with hold_max_s = inf)
+
+
+def random_predictions(seed, spread_m=20_000.0):
+    """A step's airborne traffic and departures as the meter sees them: shared routes, NaN
+    positions where an aircraft no longer flies, a few levels."""
+    rng = np.random.default_rng(seed)
+    steps, m, d = int(rng.integers(1, 8)), int(rng.integers(0, 300)), int(rng.integers(0, 80))
+    levels_n = int(rng.integers(1, 4))
+
+    def tracks(count):
+        routes = rng.uniform(-spread_m, spread_m, (steps, max(1, count // 4), 2))
+        positions = routes[:, rng.integers(0, routes.shape[1], count)]
+        positions = positions + rng.normal(0, 300.0, positions.shape)
+        airborne = rng.random((steps, count)) < 0.85
+        positions[~airborne] = np.nan
+        return positions, airborne, rng.integers(0, levels_n, count)
+
+    sky, cand = tracks(m), tracks(d)
+    order, due = rng.permutation(d), rng.random(d) < 0.15
+    return sky, cand, order, due, levels_n, int(rng.integers(1, 4))
+
+
+def keyed_holds(sky, cand, order, due, levels_n, capacity, cell_m):
+    from atnp_sumo.control.holding import release_reference
+
+    sky_cells = np.floor(np.nan_to_num(sky[0]) / cell_m).astype(np.int64)
+    cand_cells = np.floor(np.nan_to_num(cand[0]) / cell_m).astype(np.int64)
+    origin, shape = MeteredHold.occupancy_frame(levels_n, (sky_cells, sky[1]),
+                                                (cand_cells, cand[1]))
+    sky_keys = MeteredHold.occupancy_keys(sky_cells, sky[1], sky[2], origin, shape)
+    cand_keys = MeteredHold.occupancy_keys(cand_cells, cand[1], cand[2], origin, shape)
+    return release_reference(cand_keys, order, due, sky_keys, capacity)
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_the_dense_meter_holds_as_the_keyed_reference(seed):
+    from atnp_sumo.control import holding_kernel
+
+    sky, cand, order, due, levels_n, capacity = random_predictions(seed)
+    for cell_m in (700.0, 2000.0):
+        got = holding_kernel.meter(*sky, *cand, order, due, cell_m, levels_n, capacity)
+        assert got is not None
+        assert got.tolist() == keyed_holds(sky, cand, order, due, levels_n, capacity,
+                                           cell_m).tolist()
+
+
+def test_the_dense_meter_hands_a_frame_too_large_back():
+    from atnp_sumo.control import holding_kernel
+
+    sky, cand, order, due, levels_n, capacity = random_predictions(3)
+    assert holding_kernel.meter(*sky, *cand, order, due, 2000.0, levels_n, capacity) is not None
+    # 1 m cells over 40 km: 1.6e9 counters a sample
+    assert holding_kernel.meter(*sky, *cand, order, due, 1.0, levels_n, capacity) is None
+    # a level the frame does not have: the keyed way decides (and refuses it)
+    bad = (cand[0], cand[1], np.full_like(cand[2], levels_n))
+    assert cand[1].any()
+    assert holding_kernel.meter(*sky, *bad, order, due, 2000.0, levels_n, capacity) is None
+
+
+def test_the_seeds_of_the_dense_meter_both_hold_and_release():
+    from atnp_sumo.control import holding_kernel
+
+    held = released = 0
+    for seed in range(30):
+        sky, cand, order, due, levels_n, capacity = random_predictions(seed)
+        got = holding_kernel.meter(*sky, *cand, order, due, 2000.0, levels_n, capacity)
+        held += int(got.sum())
+        released += int((~got & ~due).sum())
+    assert held > 20 and released > 20, (held, released)
+
+
+def test_the_meter_takes_the_keyed_way_beyond_the_dense_frame(monkeypatch):
+    # the rule's decisions with the dense counters, the keyed loop and the reference agree
+    from atnp_sumo.control import holding_kernel
+
+    rng = np.random.default_rng(5)
+    m, n = 6, 150
+    vx, vy = rng.uniform(0, 12_000, m), rng.uniform(0, 12_000, m)
+    grounded = rng.random(n) < 0.5
+    at = rng.integers(0, m, n)
+    w = make_world(vx, vy, levels=2, x=rng.uniform(0, 12_000, n), y=rng.uniform(0, 12_000, n),
+                   heading=rng.uniform(-np.pi, np.pi, n), level=rng.integers(0, 2, n),
+                   grounded_at=np.where(grounded, at, -1),
+                   target=(at + rng.integers(1, m, n)) % m)
+    departing, levels = np.flatnonzero(grounded), rng.integers(0, 2, grounded.sum())
+    dense = MeteredHold(capacity=1).hold(w, departing, levels)
+    reference = MeteredHold(capacity=1, engine="reference").hold(w, departing, levels)
+    monkeypatch.setattr(holding_kernel, "DENSE_LIMIT", 1)
+    keyed = MeteredHold(capacity=1).hold(w, departing, levels)
+    assert dense.tolist() == reference.tolist() == keyed.tolist()
+    assert dense.any() and not dense.all()

@@ -39,10 +39,12 @@ import numpy as np
 
 from atnp_sumo.air.conflicts_kernel import (
     _SPAN,
+    candidate_pairs,
     cooldown_step,
     sorted_member,
     swept_candidates_and_geometry,
-    track_step,
+    track_grid,
+    track_step_serial,
     track_step_threaded,
 )
 from atnp_sumo.threads import kernel_threads
@@ -50,13 +52,14 @@ from atnp_sumo.threads import kernel_threads
 LOS_M = 926.0  # [m] loss of separation: 0.5 nautical mile
 NMAC_M = 150.0  # [m] near mid-air collision: the paper's 0.15 km (500 ft is 152.4 m)
 DEFAULT_THRESHOLDS = {"los": LOS_M, "nmac": NMAC_M}
-#: a step with this many aircraft airborne and this many pairs carried from the step before
-#: (in conflict for some threshold) spreads the tracker's rows over threads (the same events and
-#: counts). Greedy formations of 10,000 aircraft carry 100,000-350,000 pairs, the full
-#: controller's 10,000 fewer than 7,000 (threads cost more than they gain there); runs up to
-#: 3,000 aircraft keep to one core.
+#: a step with this many aircraft airborne and this many candidate pairs on its grid
+#: (:func:`~atnp_sumo.air.conflicts_kernel.candidate_pairs`) spreads the tracker's rows over
+#: threads (the same events and counts). Greedy formations of 10,000 aircraft hold
+#: 140,000-1,600,000 candidates a step (the step a whole fleet takes off at once, the most),
+#: the full controller's 10,000 fewer than 100,000 over its first 600 s; runs up to 3,000
+#: aircraft keep to one core.
 PARALLEL_MIN_AIRBORNE = 4000
-PARALLEL_MIN_PAIRS = 50_000
+PARALLEL_MIN_CANDIDATES = 100_000
 
 # The tree is queried slightly beyond the radius so that its own distance arithmetic cannot drop a
 # pair that np.hypot puts strictly inside; the exact strict test is applied afterwards.
@@ -104,20 +107,54 @@ def _close_pairs(x, y, level, airborne, radius):
     return i[order], j[order], dist[order]
 
 
-@dataclass(frozen=True, eq=False)
 class Encounters:
-    """Encounter events as parallel arrays (one element per event), sorted by ``(t, i, j)``."""
+    """Encounter events as parallel arrays (one element per event), sorted by ``(t, i, j)``.
 
-    t: np.ndarray  # [s] time of the closest approach (continuous) or of the sample (sampled)
-    i: np.ndarray  # int64, first agent (i < j)
-    j: np.ndarray  # int64, second agent
-    distance: np.ndarray  # [m] separation at that moment (the minimum over the step)
-    level: np.ndarray  # int64, the flight level both agents are on
-    x: np.ndarray  # [m] midpoint of the two agents at that moment
-    y: np.ndarray  # [m]
+    The compiled tracker hands its events over in ``(i, j)`` order and they are put in time
+    order when an array is first read (:meth:`in_time_order`): a run that only counts them
+    (no conflict log) never pays for the sort, and one that reads them gets the same arrays.
+    """
+
+    __slots__ = ("_arrays", "_size", "_later")
+
+    def __init__(self, t, i, j, distance, level, x, y):
+        self._arrays = (t, i, j, distance, level, x, y)
+        self._size = int(np.size(i))
+        self._later = None
+
+    @classmethod
+    def in_time_order(cls, pair, value, level) -> Encounters:
+        """The events of columns ``pair`` (rows ``i, j``, sorted by ``(i, j)``) and ``value``
+        (rows ``t, distance, x, y``), the agents' levels ``level``, to be sorted by time (a
+        stable sort: ``(t, i, j)``) when first read. The arrays must not change after."""
+        events = cls.__new__(cls)
+        events._arrays = None
+        events._size = int(pair.shape[1])
+        events._later = (pair, value, level)
+        return events
+
+    def _columns(self):
+        if self._arrays is None:
+            pair, value, level = self._later
+            order = np.argsort(value[0], kind="stable")
+            i = pair[0][order]
+            self._arrays = (value[0][order], i, pair[1][order], value[1][order], level[i],
+                            value[2][order], value[3][order])
+            self._later = None
+        return self._arrays
+
+    # [s] time of the closest approach (continuous) or of the sample (sampled)
+    t = property(lambda self: self._columns()[0])
+    i = property(lambda self: self._columns()[1])  # int64, first agent (i < j)
+    j = property(lambda self: self._columns()[2])  # int64, second agent
+    # [m] separation at that moment (the minimum over the step)
+    distance = property(lambda self: self._columns()[3])
+    level = property(lambda self: self._columns()[4])  # int64, the level both agents are on
+    x = property(lambda self: self._columns()[5])  # [m] midpoint of the two agents then
+    y = property(lambda self: self._columns()[6])  # [m]
 
     def __len__(self) -> int:
-        return int(self.i.size)
+        return self._size
 
     @classmethod
     def empty(cls) -> Encounters:
@@ -288,8 +325,8 @@ class EncounterTracker:
     (:func:`~atnp_sumo.air.conflicts_kernel.track_step`: the swept pairs are decided one at a
     time, never stored); ``engine="reference"`` does it in numpy over
     :func:`swept_pairs_reference`, the tests' oracle. Every event and count is the same.
-    From :data:`PARALLEL_MIN_AIRBORNE` aircraft airborne and :data:`PARALLEL_MIN_PAIRS` pairs
-    in conflict the compiled pass spreads its rows over ``threads`` threads (default:
+    From :data:`PARALLEL_MIN_AIRBORNE` aircraft airborne and :data:`PARALLEL_MIN_CANDIDATES`
+    candidate pairs the compiled pass spreads its rows over ``threads`` threads (default:
     :func:`atnp_sumo.threads.kernel_threads`, numba's count in the main thread, one elsewhere),
     again with the same results.
     """
@@ -416,31 +453,33 @@ class EncounterTracker:
             ground_t = cooldown._ground_t
             los_keys, los_t = cooldown._grouped_los()
             reset_s, cooldown_s = cooldown.ground_reset_s, cooldown.cooldown_s
+        # the grid first: it tells how much work the step's rows hold
+        shared = track_grid(sx, sy, x1, y1, level, airborne, half, usual, self._radius, grid)
         args = (sx, sy, x1, y1, level, airborne, across, half, usual, self._radius, grid,
                 self._threshold_array, self.continuous, float(t0), float(t), self._keys,
                 self._ptr, cooldown is not None, cool_thresholds, los_index, cool_radius,
                 ground_t, los_keys, los_t, reset_s, cooldown_s)
         # the sizes first: asking numba its thread count starts its thread pool
-        large = (self._keys.size >= PARALLEL_MIN_PAIRS
-                 and np.count_nonzero(airborne) >= PARALLEL_MIN_AIRBORNE)
+        large = (np.count_nonzero(airborne) >= PARALLEL_MIN_AIRBORNE
+                 and candidate_pairs(*shared) >= PARALLEL_MIN_CANDIDATES)
         threads = 1
         if large:
             threads = self.threads if self.threads is not None else kernel_threads()
-        stepped = track_step_threaded(threads, *args) if threads > 1 else track_step(*args)
-        (sampled, ev_int, ev_float, self._keys, self._ptr, cool_events, new_los_keys,
+        if threads > 1:
+            stepped = track_step_threaded(threads, *args, shared=shared)
+        else:
+            stepped = track_step_serial(*args, shared=shared)
+        (sampled, ev_pair, ev_value, ev_ptr, self._keys, self._ptr, cool_events, new_los_keys,
          new_los_t) = stepped
         if cooldown is not None:
             cooldown._absorb(float(t), cool_events, new_los_keys, new_los_t, airborne)
         events = {}
+        level = level.copy()  # the levels at t, for the events' arrays when they are read
         for k, name in enumerate(self.thresholds):
-            mine = ev_int[:, 0] == k
-            i, j = ev_int[mine, 1], ev_int[mine, 2]
-            when, dist, mx, my = (ev_float[mine, c] for c in range(4))
-            order = np.lexsort((j, i, when))
-            i, j = i[order], j[order]
-            events[name] = Encounters(when[order], i, j, dist[order], level[i], mx[order],
-                                      my[order])
-            self.counts[name] += int(i.size)
+            lo, hi = ev_ptr[k], ev_ptr[k + 1]
+            events[name] = Encounters.in_time_order(ev_pair[:, lo:hi], ev_value[:, lo:hi],
+                                                    level)
+            self.counts[name] += int(hi - lo)
             self.sampled_counts[name] += int(sampled[k])
         self._last_pairs = None
         return events

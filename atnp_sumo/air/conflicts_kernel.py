@@ -273,9 +273,13 @@ def _event(ev_int, ev_float, e, k, a, b, sx, sy, x1, y1, both, continuous, t0, t
     ev_int[e, 2] = b
     end = np.hypot(ex, ey)
     if continuous:
-        closest = np.hypot(cx, cy)
-        if not both or end <= closest:
-            closest = end
+        closest = end
+        if both:
+            closest = np.hypot(cx, cy)
+            if end <= closest:
+                closest = end
+                s = 1.0
+        else:
             s = 1.0
         ev_float[e, 0] = t0 + s * (t - t0)
         ev_float[e, 1] = closest
@@ -398,8 +402,9 @@ def track_rows(first_row, end_row, sx, sy, x1, y1, level, airborne, across, half
     write is their own keys, so ranges of rows may run at once (the GIL is released) and their
     outputs, put one after the other in row order, are those of the whole range.
 
-    Returns ``(sampled, ev_int, ev_float, new_active, new_count, cool_events, los_keys,
-    los_t)``: threshold ``k``'s new active pairs are ``new_active[k, :new_count[k]]``."""
+    Returns ``(sampled, ev_pair, ev_value, ev_count, new_active, new_count, cool_events,
+    los_keys, los_t)``: the events as :func:`_events_in_order` orders them; threshold ``k``'s
+    new active pairs are ``new_active[k, :new_count[k]]``."""
     n = sx.size
     nt = thresholds.size
     neighbours = np.empty(max(flying.size, 1), np.int64)
@@ -557,8 +562,73 @@ def track_rows(first_row, end_row, sx, sy, x1, y1, level, airborne, across, half
                 out_los_keys[kept] = los_keys[p]
                 out_los_t[kept] = los_t[p]
                 kept += 1
-    return (sampled, ev_int[:events], ev_float[:events], new_active, new_count, cool_events,
+    ev_pair, ev_value, ev_count = _events_in_order(ev_int, ev_float, events, nt, n, first_row,
+                                                   end_row)
+    return (sampled, ev_pair, ev_value, ev_count, new_active, new_count, cool_events,
             out_los_keys[:kept], out_los_t[:kept])
+
+
+@njit(cache=True, nogil=True)
+def _events_in_order(ev_int, ev_float, events, nt, n, first_row, end_row):
+    """The rows' events (``ev_int`` rows ``(k, i, j)`` with ``first_row <= i < end_row``, in row
+    order, any order within a row; ``ev_float`` rows ``(t, distance, x, y)``) sorted by
+    threshold, then ``(i, j)``, as columns: ``(pair, value, count)``, ``pair[0]`` the ``i``,
+    ``pair[1]`` the ``j``, ``value[0:4]`` the ``t, distance, x, y``, threshold ``k``'s events
+    being the ``count[k]`` after those of the thresholds before it. Two stable counting passes
+    (by ``j``, then by ``(k, i)``): linear in the events, where a comparison sort of a step's
+    hundreds of thousands of events cost more than finding them."""
+    rows = end_row - first_row
+    order = np.empty(events, np.int64)
+    count = np.zeros(nt, np.int64)
+    for e in range(events):
+        count[ev_int[e, 0]] += 1
+    if events < 64:
+        # few: an insertion sort on the whole key
+        for e in range(events):
+            order[e] = e
+        for e in range(1, events):
+            moving = order[e]
+            key = (ev_int[moving, 0] * rows + ev_int[moving, 1] - first_row) * n \
+                + ev_int[moving, 2]
+            q = e
+            while q > 0:
+                prior = order[q - 1]
+                if (ev_int[prior, 0] * rows + ev_int[prior, 1] - first_row) * n \
+                        + ev_int[prior, 2] <= key:
+                    break
+                order[q] = prior
+                q -= 1
+            order[q] = moving
+    else:
+        by_j = np.empty(events, np.int64)
+        start = np.zeros(n + 1, np.int64)
+        for e in range(events):
+            start[ev_int[e, 2] + 1] += 1
+        for b in range(n):
+            start[b + 1] += start[b]
+        for e in range(events):
+            b = ev_int[e, 2]
+            by_j[start[b]] = e
+            start[b] += 1
+        start = np.zeros(nt * rows + 1, np.int64)
+        for e in range(events):
+            start[ev_int[e, 0] * rows + ev_int[e, 1] - first_row + 1] += 1
+        for c in range(nt * rows):
+            start[c + 1] += start[c]
+        for q in range(events):
+            e = by_j[q]
+            c = ev_int[e, 0] * rows + ev_int[e, 1] - first_row
+            order[start[c]] = e
+            start[c] += 1
+    pair = np.empty((2, events), np.int64)
+    value = np.empty((4, events))
+    for q in range(events):
+        e = order[q]
+        pair[0, q] = ev_int[e, 1]
+        pair[1, q] = ev_int[e, 2]
+        for c in range(4):
+            value[c, q] = ev_float[e, c]
+    return pair, value, count
 
 
 @njit(cache=True)
@@ -570,7 +640,8 @@ def track_step(sx, sy, x1, y1, level, airborne, across, half, usual, radius, gri
     :class:`~atnp_sumo.air.conflicts.CooldownCounter`, fused: the swept pairs of
     :func:`swept_candidates_and_geometry` (the same candidates, the same arithmetic) are
     decided one at a time and never stored (:func:`track_grid`, then :func:`track_rows` over
-    every row; :func:`track_step_threaded` spreads the rows over threads).
+    every row, :func:`track_step_on_grid`; :func:`track_step_threaded` spreads the rows over
+    threads).
 
     Per-pair state is kept as keys ``i * n + j`` (``i < j``) grouped by row ``i`` ascending, in
     any order within a row: the old active pairs per threshold (``active_keys``, threshold
@@ -579,27 +650,74 @@ def track_step(sx, sy, x1, y1, level, airborne, across, half, usual, radius, gri
     candidate's lookup is one comparison. ``grid`` False checks every pair of a level (for
     coordinates beyond the grid's keys).
 
-    Returns ``(sampled, ev_int, ev_float, new_active, new_ptr, cool_events, new_los_keys,
-    new_los_t)``: the encounters the samples show per threshold; the encounters that start, as
-    rows ``(threshold, i, j)`` and ``(t, distance, x, y)``, unsorted; the new active pairs in
-    the same layout; the cooldown rule's (unordered) events per threshold and its LOS times.
+    Returns ``(sampled, ev_pair, ev_value, ev_ptr, new_active, new_ptr, cool_events,
+    new_los_keys, new_los_t)``: the encounters the samples show per threshold; the encounters
+    that start, threshold ``k``'s in columns ``ev_ptr[k]:ev_ptr[k + 1]`` sorted by ``(i, j)``
+    (``ev_pair`` rows ``i, j``, ``ev_value`` rows ``t, distance, x, y``); the new active pairs
+    in the layout of the old; the cooldown rule's (unordered) events per threshold and its LOS
+    times.
     """
+    shared = track_grid(sx, sy, x1, y1, level, airborne, half, usual, radius, grid)
+    return track_step_on_grid(sx, sy, x1, y1, level, airborne, across, half, radius,
+                              thresholds, continuous, t0, t, active_keys, active_ptr, cool,
+                              cool_thresholds, cool_los, ground_t, los_keys, los_t,
+                              ground_reset_s, cooldown_s, *shared)
+
+
+@njit(cache=True)
+def track_step_on_grid(sx, sy, x1, y1, level, airborne, across, half, radius, thresholds,
+                       continuous, t0, t, active_keys, active_ptr, cool, cool_thresholds,
+                       cool_los, ground_t, los_keys, los_t, ground_reset_s, cooldown_s, mx, my,
+                       flying, is_long, longs, members, cell_of, near_lo, near_hi):
+    """:func:`track_step` on the grid :func:`track_grid` made: every row, one thread."""
     nt = thresholds.size
-    mx, my, flying, is_long, longs, members, cell_of, near_lo, near_hi = track_grid(
-        sx, sy, x1, y1, level, airborne, half, usual, radius, grid)
-    (sampled, ev_int, ev_float, new_active, new_count, cool_events, out_los_keys,
+    (sampled, ev_pair, ev_value, ev_count, new_active, new_count, cool_events, out_los_keys,
      out_los_t) = track_rows(0, sx.size, sx, sy, x1, y1, level, airborne, across, half, radius,
                              thresholds, continuous, t0, t, active_keys, active_ptr, cool,
                              cool_thresholds, cool_los, ground_t, los_keys, los_t,
                              ground_reset_s, cooldown_s, mx, my, flying, is_long, longs,
                              members, cell_of, near_lo, near_hi)
+    ev_ptr = np.zeros(nt + 1, np.int64)
     new_ptr = np.zeros(nt + 1, np.int64)
     for k in range(nt):
+        ev_ptr[k + 1] = ev_ptr[k] + ev_count[k]
         new_ptr[k + 1] = new_ptr[k] + new_count[k]
     flat = np.empty(new_ptr[nt], np.int64)
     for k in range(nt):
         flat[new_ptr[k]:new_ptr[k + 1]] = new_active[k, :new_count[k]]
-    return (sampled, ev_int, ev_float, flat, new_ptr, cool_events, out_los_keys, out_los_t)
+    return (sampled, ev_pair, ev_value, ev_ptr, flat, new_ptr, cool_events, out_los_keys,
+            out_los_t)
+
+
+@njit(cache=True)
+def candidate_pairs(mx, my, flying, is_long, longs, members, cell_of, near_lo, near_hi):
+    """About how many candidate pairs :func:`track_rows` will test on this grid (each pair of
+    agents in neighbouring cells, once; the long segments not counted): what the tracker
+    weighs before it spreads its rows over threads."""
+    cells = near_lo.shape[0]
+    around = np.zeros(cells, np.int64)
+    for c in range(cells):
+        for w in range(9):
+            around[c] += near_hi[c, w] - near_lo[c, w]
+    total = 0
+    for r in range(members.size):
+        if cells:
+            total += around[cell_of[members[r]]]
+    return (total - members.size) // 2
+
+
+def track_step_serial(sx, sy, x1, y1, level, airborne, across, half, usual, radius, grid,
+                      thresholds, continuous, t0, t, active_keys, active_ptr, cool,
+                      cool_thresholds, cool_los, cool_radius, ground_t, los_keys, los_t,
+                      ground_reset_s, cooldown_s, shared=None):
+    """:func:`track_step`, on the grid ``shared`` (:func:`track_grid` of these arguments) when
+    the caller made it already: the arguments of :func:`track_step_threaded`, one thread."""
+    if shared is None:
+        shared = track_grid(sx, sy, x1, y1, level, airborne, half, usual, radius, grid)
+    return track_step_on_grid(sx, sy, x1, y1, level, airborne, across, half, radius,
+                              thresholds, continuous, t0, t, active_keys, active_ptr, cool,
+                              cool_thresholds, cool_los, ground_t, los_keys, los_t,
+                              ground_reset_s, cooldown_s, *shared)
 
 
 _POOLS: dict[int, ThreadPoolExecutor] = {}
@@ -610,8 +728,9 @@ os.register_at_fork(after_in_child=_POOLS.clear)
 def track_step_threaded(threads, sx, sy, x1, y1, level, airborne, across, half, usual, radius,
                         grid, thresholds, continuous, t0, t, active_keys, active_ptr, cool,
                         cool_thresholds, cool_los, cool_radius, ground_t, los_keys, los_t,
-                        ground_reset_s, cooldown_s):
+                        ground_reset_s, cooldown_s, shared=None):
     """:func:`track_step` with its rows on ``threads`` threads, the same outputs to the bit.
+    ``shared``: :func:`track_grid` of these arguments, when the caller made it already.
 
     The rows go in :data:`ROW_BLOCKS_PER_THREAD` blocks per thread of equal size, taken in
     turn by whichever thread is free (row ``a`` has the candidates ``b > a``, so the first
@@ -619,7 +738,8 @@ def track_step_threaded(threads, sx, sy, x1, y1, level, airborne, across, half, 
     order, which is the serial pass's order."""
     nt = thresholds.size
     n = sx.size
-    shared = track_grid(sx, sy, x1, y1, level, airborne, half, usual, radius, grid)
+    if shared is None:
+        shared = track_grid(sx, sy, x1, y1, level, airborne, half, usual, radius, grid)
     blocks = max(1, min(n, threads * ROW_BLOCKS_PER_THREAD))
     edges = [n * b // blocks for b in range(blocks + 1)]
     pool = _POOLS.get(threads)
@@ -631,13 +751,25 @@ def track_step_threaded(threads, sx, sy, x1, y1, level, airborne, across, half, 
     parts = [f.result() for f in [pool.submit(track_rows, edges[b], edges[b + 1], *args)
                                   for b in range(blocks)]]
     sampled = np.sum([part[0] for part in parts], axis=0, dtype=np.int64)
-    cool_events = np.sum([part[5] for part in parts], axis=0, dtype=np.int64)
-    counts = np.array([part[4] for part in parts], np.int64).reshape(len(parts), nt)
-    new_ptr = np.zeros(nt + 1, np.int64)
-    new_ptr[1:] = np.cumsum(counts.sum(axis=0))
+    cool_events = np.sum([part[6] for part in parts], axis=0, dtype=np.int64)
+
+    def by_threshold(counts):  # the parts' per-threshold counts: their columns' starts
+        counts = np.array(counts, np.int64).reshape(len(parts), nt)
+        ptr = np.zeros(nt + 1, np.int64)
+        ptr[1:] = np.cumsum(counts.sum(axis=0))
+        return counts, ptr
+
+    ev_counts, ev_ptr = by_threshold([part[3] for part in parts])
+    ev_starts = np.cumsum(ev_counts, axis=1) - ev_counts  # each part's threshold k's columns
+    ev_slices = [(b, ev_starts[b, k], ev_starts[b, k] + ev_counts[b, k])
+                 for k in range(nt) for b in range(len(parts))]
+    ev_pair = np.concatenate([np.empty((2, 0), np.int64)]
+                             + [parts[b][1][:, lo:hi] for b, lo, hi in ev_slices], axis=1)
+    ev_value = np.concatenate([np.empty((4, 0))]
+                              + [parts[b][2][:, lo:hi] for b, lo, hi in ev_slices], axis=1)
+    _, new_ptr = by_threshold([part[5] for part in parts])
     flat = np.concatenate([np.empty(0, np.int64)]
-                          + [part[3][k, :part[4][k]] for k in range(nt) for part in parts])
-    return (sampled, np.concatenate([part[1] for part in parts]),
-            np.concatenate([part[2] for part in parts]), flat, new_ptr, cool_events,
-            np.concatenate([part[6] for part in parts]),
-            np.concatenate([part[7] for part in parts]))
+                          + [part[4][k, :part[5][k]] for k in range(nt) for part in parts])
+    return (sampled, ev_pair, ev_value, ev_ptr, flat, new_ptr, cool_events,
+            np.concatenate([part[7] for part in parts]),
+            np.concatenate([part[8] for part in parts]))

@@ -489,8 +489,12 @@ def _check_agents(agents, n: int) -> np.ndarray:
     agents = agents.astype(np.int64, copy=False).reshape(-1)
     if agents.size and (agents.min() < 0 or agents.max() >= n):
         raise ValueError(f"agent indices must lie in 0..{n - 1}")
-    if np.unique(agents).size != agents.size:
-        raise ValueError("agent indices must be distinct")
+    # ascending (as np.flatnonzero gives them) is distinct; else count them, in linear time
+    if agents.size > 1 and not (agents[1:] > agents[:-1]).all():
+        seen = np.zeros(n, bool)
+        seen[agents] = True
+        if np.count_nonzero(seen) != agents.size:
+            raise ValueError("agent indices must be distinct")
     return agents
 
 

@@ -402,19 +402,28 @@ class MeteredHold(HoldRule):
         airborne = np.flatnonzero(f.flying)
         sky = sky_prediction(world, airborne, steps, sky)
         cand = predict(world, departing, steps)
-        sky_cells, cand_cells = self.cells(sky.positions), self.cells(cand.positions)
-        origin, shape = self.occupancy_frame(p.flight_levels, (sky_cells, sky.airborne),
-                                             (cand_cells, cand.airborne))
-        sky_keys = self.occupancy_keys(sky_cells, sky.airborne, f.level[airborne], origin,
-                                       shape)
-        cand_keys = self.occupancy_keys(cand_cells, cand.airborne, levels, origin, shape)
         order = self.order(world, departing)
+        held = None
         if self.engine == "compiled":
             from atnp_sumo.control import holding_kernel
 
-            held = holding_kernel.release(cand_keys, order, due, sky_keys, self.capacity)
-        else:
-            held = release_reference(cand_keys, order, due, sky_keys, self.capacity)
+            # one pass over dense counters; None: a frame too large for them
+            held = holding_kernel.meter(sky.positions, sky.airborne, f.level[airborne],
+                                        cand.positions, cand.airborne, levels, order, due,
+                                        self.cell_m, p.flight_levels, self.capacity)
+        if held is None:
+            sky_cells, cand_cells = self.cells(sky.positions), self.cells(cand.positions)
+            origin, shape = self.occupancy_frame(p.flight_levels, (sky_cells, sky.airborne),
+                                                 (cand_cells, cand.airborne))
+            sky_keys = self.occupancy_keys(sky_cells, sky.airborne, f.level[airborne], origin,
+                                           shape)
+            cand_keys = self.occupancy_keys(cand_cells, cand.airborne, levels, origin, shape)
+            if self.engine == "compiled":
+                from atnp_sumo.control import holding_kernel
+
+                held = holding_kernel.release(cand_keys, order, due, sky_keys, self.capacity)
+            else:
+                held = release_reference(cand_keys, order, due, sky_keys, self.capacity)
         self.record(world, departing[held])
         self.last_order = order
         return held
