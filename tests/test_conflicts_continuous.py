@@ -569,8 +569,8 @@ def test_the_threaded_step_returns_the_serial_steps_arrays_byte_for_byte(seed, m
     compared = []
 
     def both(*args, shared):
-        want = conflicts_kernel.track_step_serial(*args, shared=shared)
-        # the one-call kernel (its own grid) and the threads (theirs), against the tracker's
+        want = serial(*args, shared=shared)
+        # the kernel on its own grid and the threads on theirs, against the tracker's call
         outputs = [serial(*args)]
         for threads, blocks in ((2, 1), (3, 5), (4, 300)):
             monkeypatch.setattr(conflicts_kernel, "ROW_BLOCKS_PER_THREAD", blocks)
@@ -582,7 +582,7 @@ def test_the_threaded_step_returns_the_serial_steps_arrays_byte_for_byte(seed, m
         compared.append((args[10], want[1].shape[1]))
         return want
 
-    monkeypatch.setattr(conflicts, "track_step_serial", both)
+    monkeypatch.setattr(conflicts, "track_step", both)
     rng = np.random.default_rng(40 + seed)
     n = [7, 120, 300][seed]
     samples = uneven_traffic(rng, n, 16, [1, 2, 3][seed], [1500.0, 4000.0, 6000.0][seed])

@@ -44,7 +44,7 @@ from atnp_sumo.air.conflicts_kernel import (
     sorted_member,
     swept_candidates_and_geometry,
     track_grid,
-    track_step_serial,
+    track_step,
     track_step_threaded,
 )
 from atnp_sumo.threads import kernel_threads
@@ -406,7 +406,8 @@ class EncounterTracker:
             raise ValueError(f"t must be finite, got {t!r}")
         if self._t is not None and not t > self._t:
             raise ValueError(f"t must increase: {t!r} after {self._t!r}")
-        x, y, level, airborne = _check_fleet(x, y, level, airborne)
+        # the tracker's own copies: kept as the last sample, and read by events read later
+        x, y, level, airborne = (a.copy() for a in _check_fleet(x, y, level, airborne))
         n = x.size
         if self._n is not None and n != self._n:
             raise ValueError(f"the fleet had {self._n} agents and now has {n}")
@@ -431,9 +432,7 @@ class EncounterTracker:
                                             cooldown)
         self._n = n
         self._t = float(t)
-        self._last = (x.copy(), y.copy(), level.copy(), airborne.copy())
-        if x0 is x:  # no start positions: the segments are the end points
-            x0, y0 = self._last[0], self._last[1]
+        self._last = (x, y, level, airborne)
         self._last_step = (x0, y0) + self._last + (across,)
         return events
 
@@ -468,13 +467,12 @@ class EncounterTracker:
         if threads > 1:
             stepped = track_step_threaded(threads, *args, shared=shared)
         else:
-            stepped = track_step_serial(*args, shared=shared)
+            stepped = track_step(*args, shared=shared)
         (sampled, ev_pair, ev_value, ev_ptr, self._keys, self._ptr, cool_events, new_los_keys,
          new_los_t) = stepped
         if cooldown is not None:
             cooldown._absorb(float(t), cool_events, new_los_keys, new_los_t, airborne)
         events = {}
-        level = level.copy()  # the levels at t, for the events' arrays when they are read
         for k, name in enumerate(self.thresholds):
             lo, hi = ev_ptr[k], ev_ptr[k + 1]
             events[name] = Encounters.in_time_order(ev_pair[:, lo:hi], ev_value[:, lo:hi],

@@ -632,44 +632,11 @@ def _events_in_order(ev_int, ev_float, events, nt, n, first_row, end_row):
 
 
 @njit(cache=True)
-def track_step(sx, sy, x1, y1, level, airborne, across, half, usual, radius, grid,
-               thresholds, continuous, t0, t, active_keys, active_ptr,
-               cool, cool_thresholds, cool_los, cool_radius, ground_t, los_keys, los_t,
-               ground_reset_s, cooldown_s):
-    """One step of :class:`~atnp_sumo.air.conflicts.EncounterTracker` and, when ``cool``, of
-    :class:`~atnp_sumo.air.conflicts.CooldownCounter`, fused: the swept pairs of
-    :func:`swept_candidates_and_geometry` (the same candidates, the same arithmetic) are
-    decided one at a time and never stored (:func:`track_grid`, then :func:`track_rows` over
-    every row, :func:`track_step_on_grid`; :func:`track_step_threaded` spreads the rows over
-    threads).
-
-    Per-pair state is kept as keys ``i * n + j`` (``i < j``) grouped by row ``i`` ascending, in
-    any order within a row: the old active pairs per threshold (``active_keys``, threshold
-    ``k``'s in ``active_ptr[k]:active_ptr[k + 1]``) and the pairs' LOS times of the cooldown
-    rule (``los_keys``, ``los_t``). A row's old entries are marked in per-agent arrays, so each
-    candidate's lookup is one comparison. ``grid`` False checks every pair of a level (for
-    coordinates beyond the grid's keys).
-
-    Returns ``(sampled, ev_pair, ev_value, ev_ptr, new_active, new_ptr, cool_events,
-    new_los_keys, new_los_t)``: the encounters the samples show per threshold; the encounters
-    that start, threshold ``k``'s in columns ``ev_ptr[k]:ev_ptr[k + 1]`` sorted by ``(i, j)``
-    (``ev_pair`` rows ``i, j``, ``ev_value`` rows ``t, distance, x, y``); the new active pairs
-    in the layout of the old; the cooldown rule's (unordered) events per threshold and its LOS
-    times.
-    """
-    shared = track_grid(sx, sy, x1, y1, level, airborne, half, usual, radius, grid)
-    return track_step_on_grid(sx, sy, x1, y1, level, airborne, across, half, radius,
-                              thresholds, continuous, t0, t, active_keys, active_ptr, cool,
-                              cool_thresholds, cool_los, ground_t, los_keys, los_t,
-                              ground_reset_s, cooldown_s, *shared)
-
-
-@njit(cache=True)
 def track_step_on_grid(sx, sy, x1, y1, level, airborne, across, half, radius, thresholds,
                        continuous, t0, t, active_keys, active_ptr, cool, cool_thresholds,
                        cool_los, ground_t, los_keys, los_t, ground_reset_s, cooldown_s, mx, my,
                        flying, is_long, longs, members, cell_of, near_lo, near_hi):
-    """:func:`track_step` on the grid :func:`track_grid` made: every row, one thread."""
+    """:func:`track_step` on the grid of :func:`track_grid`: every row, one thread."""
     nt = thresholds.size
     (sampled, ev_pair, ev_value, ev_count, new_active, new_count, cool_events, out_los_keys,
      out_los_t) = track_rows(0, sx.size, sx, sy, x1, y1, level, airborne, across, half, radius,
@@ -706,12 +673,31 @@ def candidate_pairs(mx, my, flying, is_long, longs, members, cell_of, near_lo, n
     return (total - members.size) // 2
 
 
-def track_step_serial(sx, sy, x1, y1, level, airborne, across, half, usual, radius, grid,
-                      thresholds, continuous, t0, t, active_keys, active_ptr, cool,
-                      cool_thresholds, cool_los, cool_radius, ground_t, los_keys, los_t,
-                      ground_reset_s, cooldown_s, shared=None):
-    """:func:`track_step`, on the grid ``shared`` (:func:`track_grid` of these arguments) when
-    the caller made it already: the arguments of :func:`track_step_threaded`, one thread."""
+def track_step(sx, sy, x1, y1, level, airborne, across, half, usual, radius, grid, thresholds,
+               continuous, t0, t, active_keys, active_ptr, cool, cool_thresholds, cool_los,
+               cool_radius, ground_t, los_keys, los_t, ground_reset_s, cooldown_s, shared=None):
+    """One step of :class:`~atnp_sumo.air.conflicts.EncounterTracker` and, when ``cool``, of
+    :class:`~atnp_sumo.air.conflicts.CooldownCounter`, fused: the swept pairs of
+    :func:`swept_candidates_and_geometry` (the same candidates, the same arithmetic) are
+    decided one at a time and never stored (:func:`track_grid`, then :func:`track_rows` over
+    every row, :func:`track_step_on_grid`; :func:`track_step_threaded` spreads the rows over
+    threads). ``shared``: :func:`track_grid` of these arguments, when the caller made it
+    already (the tracker does, to weigh the step's work first).
+
+    Per-pair state is kept as keys ``i * n + j`` (``i < j``) grouped by row ``i`` ascending, in
+    any order within a row: the old active pairs per threshold (``active_keys``, threshold
+    ``k``'s in ``active_ptr[k]:active_ptr[k + 1]``) and the pairs' LOS times of the cooldown
+    rule (``los_keys``, ``los_t``). A row's old entries are marked in per-agent arrays, so each
+    candidate's lookup is one comparison. ``grid`` False checks every pair of a level (for
+    coordinates beyond the grid's keys).
+
+    Returns ``(sampled, ev_pair, ev_value, ev_ptr, new_active, new_ptr, cool_events,
+    new_los_keys, new_los_t)``: the encounters the samples show per threshold; the encounters
+    that start, threshold ``k``'s in columns ``ev_ptr[k]:ev_ptr[k + 1]`` sorted by ``(i, j)``
+    (``ev_pair`` rows ``i, j``, ``ev_value`` rows ``t, distance, x, y``); the new active pairs
+    in the layout of the old; the cooldown rule's (unordered) events per threshold and its LOS
+    times.
+    """
     if shared is None:
         shared = track_grid(sx, sy, x1, y1, level, airborne, half, usual, radius, grid)
     return track_step_on_grid(sx, sy, x1, y1, level, airborne, across, half, radius,

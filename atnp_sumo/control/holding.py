@@ -418,12 +418,8 @@ class MeteredHold(HoldRule):
             sky_keys = self.occupancy_keys(sky_cells, sky.airborne, f.level[airborne], origin,
                                            shape)
             cand_keys = self.occupancy_keys(cand_cells, cand.airborne, levels, origin, shape)
-            if self.engine == "compiled":
-                from atnp_sumo.control import holding_kernel
-
-                held = holding_kernel.release(cand_keys, order, due, sky_keys, self.capacity)
-            else:
-                held = release_reference(cand_keys, order, due, sky_keys, self.capacity)
+            release = holding_kernel.release if self.engine == "compiled" else release_reference
+            held = release(cand_keys, order, due, sky_keys, self.capacity)
         self.record(world, departing[held])
         self.last_order = order
         return held

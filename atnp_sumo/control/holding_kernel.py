@@ -32,11 +32,7 @@ def release(cand_keys, order, due, sky_keys, capacity: int) -> np.ndarray:
     track twice)."""
     c = np.ascontiguousarray
     cand_keys = np.asarray(cand_keys, np.int64)
-    d = cand_keys.shape[1]
-    order, due = c(order, np.int64).reshape(-1), c(due, np.bool_).reshape(-1)
-    if due.size != d or not np.array_equal(np.sort(order), np.arange(d)):
-        raise ValueError(f"order must be a permutation of range({d}) and due have {d} entries, "
-                         f"got order of length {order.size} and due of length {due.size}")
+    order, due = _checked_queue(order, due, cand_keys.shape[1])
     sky = np.asarray(sky_keys, np.int64).reshape(-1)
     sky = sky[sky >= 0]
     flown = cand_keys >= 0
@@ -45,6 +41,18 @@ def release(cand_keys, order, due, sky_keys, capacity: int) -> np.ndarray:
     slots = np.full(cand_keys.shape, -1, np.int64)
     slots[flown] = np.searchsorted(keys, cand_keys[flown])
     return release_slots(slots, order, due, occupancy, int(capacity))
+
+
+def _checked_queue(order, due, d: int):
+    """``order`` and ``due`` as contiguous int64 / bool arrays, checked to be a permutation of
+    ``range(d)`` and ``d`` flags (the compiled loops do not check their indices, and a
+    departure listed twice would add its track twice)."""
+    c = np.ascontiguousarray
+    order, due = c(order, np.int64).reshape(-1), c(due, np.bool_).reshape(-1)
+    if due.size != d or not np.array_equal(np.sort(order), np.arange(d)):
+        raise ValueError(f"order must be a permutation of range({d}) and due have {d} entries, "
+                         f"got order of length {order.size} and due of length {due.size}")
+    return order, due
 
 
 @njit(cache=True)
@@ -86,10 +94,7 @@ def meter(sky_positions, sky_airborne, sky_levels, cand_positions, cand_airborne
     departures, ``order`` and ``due`` as :func:`release` takes them."""
     c = np.ascontiguousarray
     d = cand_airborne.shape[1]
-    order, due = c(order, np.int64).reshape(-1), c(due, np.bool_).reshape(-1)
-    if due.size != d or not np.array_equal(np.sort(order), np.arange(d)):
-        raise ValueError(f"order must be a permutation of range({d}) and due have {d} entries, "
-                         f"got order of length {order.size} and due of length {due.size}")
+    order, due = _checked_queue(order, due, d)
     sky_levels, cand_levels = c(sky_levels, np.int64), c(cand_levels, np.int64)
     for levels in (sky_levels, cand_levels):
         if levels.size and (levels.min() < 0 or levels.max() >= levels_n):
