@@ -900,6 +900,17 @@ def test_the_dense_meter_hands_a_frame_too_large_back():
     bad = (cand[0], cand[1], np.full_like(cand[2], levels_n))
     assert cand[1].any()
     assert holding_kernel.meter(*sky, *bad, order, due, 2000.0, levels_n, capacity) is None
+    # levels or positions not shaped as the flags: handed back, not read out of bounds
+    for bad in ((cand[0], cand[1], cand[2][:-1]), (cand[0], cand[1], np.zeros(1, np.int64)),
+                (cand[0][:, :-1], cand[1], cand[2])):
+        assert holding_kernel.meter(*sky, *bad, order, due, 2000.0, levels_n, capacity) is None
+    # an airborne sample beyond an int64 cell (or not finite): handed back too
+    for far in (1e25, np.inf, np.nan, -1e300):
+        positions = cand[0].copy()
+        k, a = np.argwhere(cand[1])[0]
+        positions[k, a, 0] = far
+        assert holding_kernel.meter(*sky, positions, cand[1], cand[2], order, due, 2000.0,
+                                    levels_n, capacity) is None, far
 
 
 def test_the_seeds_of_the_dense_meter_both_hold_and_release():
@@ -928,9 +939,19 @@ def test_the_meter_takes_the_keyed_way_beyond_the_dense_frame(monkeypatch):
                    grounded_at=np.where(grounded, at, -1),
                    target=(at + rng.integers(1, m, n)) % m)
     departing, levels = np.flatnonzero(grounded), rng.integers(0, 2, grounded.sum())
+    keyed_calls = []
+    release = holding_kernel.release
+    monkeypatch.setattr(holding_kernel, "release",
+                        lambda *args: keyed_calls.append(1) or release(*args))
     dense = MeteredHold(capacity=1).hold(w, departing, levels)
+    assert not keyed_calls  # the dense counters decided
     reference = MeteredHold(capacity=1, engine="reference").hold(w, departing, levels)
     monkeypatch.setattr(holding_kernel, "DENSE_LIMIT", 1)
     keyed = MeteredHold(capacity=1).hold(w, departing, levels)
+    assert keyed_calls == [1]
     assert dense.tolist() == reference.tolist() == keyed.tolist()
     assert dense.any() and not dense.all()
+    # levels of the wrong length: the keyed way refuses them as it always did
+    monkeypatch.setattr(holding_kernel, "DENSE_LIMIT", 1 << 20)
+    with pytest.raises(ValueError, match="broadcast"):
+        MeteredHold(capacity=1).hold(w, departing, levels[:3])

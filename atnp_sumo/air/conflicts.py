@@ -126,7 +126,9 @@ class Encounters:
     def in_time_order(cls, pair, value, level) -> Encounters:
         """The events of columns ``pair`` (rows ``i, j``, sorted by ``(i, j)``) and ``value``
         (rows ``t, distance, x, y``), the agents' levels ``level``, to be sorted by time (a
-        stable sort: ``(t, i, j)``) when first read. The arrays must not change after."""
+        stable sort: ``(t, i, j)``) when first read. The arrays must not change after; they
+        are kept until then (the whole ``level``: an unread event set holds the fleet's
+        levels at its step)."""
         events = cls.__new__(cls)
         events._arrays = None
         events._size = int(pair.shape[1])
@@ -134,14 +136,22 @@ class Encounters:
         return events
 
     def _columns(self):
-        if self._arrays is None:
-            pair, value, level = self._later
+        arrays = self._arrays
+        if arrays is None:
+            later = self._later
+            if later is None:  # another thread has just ordered them
+                return self._arrays
+            pair, value, level = later
             order = np.argsort(value[0], kind="stable")
             i = pair[0][order]
-            self._arrays = (value[0][order], i, pair[1][order], value[1][order], level[i],
-                            value[2][order], value[3][order])
+            arrays = (value[0][order], i, pair[1][order], value[1][order], level[i],
+                      value[2][order], value[3][order])
+            self._arrays = arrays  # before the inputs go, for a reader in another thread
             self._later = None
-        return self._arrays
+        return arrays
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self._size} events)"
 
     # [s] time of the closest approach (continuous) or of the sample (sampled)
     t = property(lambda self: self._columns()[0])

@@ -15,8 +15,6 @@ says when the frame is too large, for the rule to take the keyed way.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
@@ -96,6 +94,13 @@ def meter(sky_positions, sky_airborne, sky_levels, cand_positions, cand_airborne
     d = cand_airborne.shape[1]
     order, due = _checked_queue(order, due, d)
     sky_levels, cand_levels = c(sky_levels, np.int64), c(cand_levels, np.int64)
+    for positions, airborne, levels in ((sky_positions, sky_airborne, sky_levels),
+                                        (cand_positions, cand_airborne, cand_levels)):
+        # the compiled pass does not check its indices: the keyed way takes (or refuses)
+        # anything not shaped as it reads it
+        steps, count = np.shape(airborne)
+        if np.shape(positions) != (steps, count, 2) or levels.shape != (count,):
+            return None
     for levels in (sky_levels, cand_levels):
         if levels.size and (levels.min() < 0 or levels.max() >= levels_n):
             return None
@@ -116,7 +121,9 @@ def _frame(positions, airborne, cell_m, low, high):
         for a in range(n):
             if airborne[k, a]:
                 for axis in range(2):
-                    v = math.floor(positions[k, a, axis] / cell_m)
+                    # tested as a float: numba's math.floor is already an integer, whatever
+                    # the value (nan and inf included)
+                    v = np.floor(positions[k, a, axis] / cell_m)
                     if not abs(v) < 2.0 ** 52:
                         return False
                     cell = np.int64(v)
@@ -127,8 +134,8 @@ def _frame(positions, airborne, cell_m, low, high):
 
 @njit(cache=True, inline="always")
 def _counter(positions, k, a, level, cell_m, low, width, height, levels_n):
-    cx = np.int64(math.floor(positions[k, a, 0] / cell_m)) - low[0]
-    cy = np.int64(math.floor(positions[k, a, 1] / cell_m)) - low[1]
+    cx = np.int64(np.floor(positions[k, a, 0] / cell_m)) - low[0]
+    cy = np.int64(np.floor(positions[k, a, 1] / cell_m)) - low[1]
     return ((k * levels_n + level) * width + cx) * height + cy
 
 
