@@ -746,16 +746,23 @@ def test_release_cases_by_hand():
     assert empty.shape == (0,)
 
 
-def test_the_compiled_meter_decides_as_the_reference_over_steps():
-    rng = np.random.default_rng(11)
-    m, n = 5, 120
-    vx, vy = rng.uniform(0, 10_000, m), rng.uniform(0, 10_000, m)
-    grounded = rng.random(n) < 0.6
+def random_fleet_world(rng, m, n, side, grounded_share):
+    """``m`` vertiports and ``n`` aircraft over a square of ``side`` metres on two levels, a
+    share of them grounded at a vertiport, each with another as its target: (world,
+    grounded)."""
+    vx, vy = rng.uniform(0, side, m), rng.uniform(0, side, m)
+    grounded = rng.random(n) < grounded_share
     at = rng.integers(0, m, n)
-    w = make_world(vx, vy, levels=2, x=rng.uniform(0, 10_000, n), y=rng.uniform(0, 10_000, n),
+    w = make_world(vx, vy, levels=2, x=rng.uniform(0, side, n), y=rng.uniform(0, side, n),
                    heading=rng.uniform(-np.pi, np.pi, n), level=rng.integers(0, 2, n),
                    grounded_at=np.where(grounded, at, -1),
                    target=(at + rng.integers(1, m, n)) % m)
+    return w, grounded
+
+
+def test_the_compiled_meter_decides_as_the_reference_over_steps():
+    rng = np.random.default_rng(11)
+    w, grounded = random_fleet_world(rng, 5, 120, 10_000, 0.6)
     departing = np.flatnonzero(grounded)
     compiled = MeteredHold(capacity=2, max_hold_s=30.0)
     reference = MeteredHold(capacity=2, max_hold_s=30.0, engine="reference")
@@ -930,14 +937,7 @@ def test_the_meter_takes_the_keyed_way_beyond_the_dense_frame(monkeypatch):
     from atnp_sumo.control import holding_kernel
 
     rng = np.random.default_rng(5)
-    m, n = 6, 150
-    vx, vy = rng.uniform(0, 12_000, m), rng.uniform(0, 12_000, m)
-    grounded = rng.random(n) < 0.5
-    at = rng.integers(0, m, n)
-    w = make_world(vx, vy, levels=2, x=rng.uniform(0, 12_000, n), y=rng.uniform(0, 12_000, n),
-                   heading=rng.uniform(-np.pi, np.pi, n), level=rng.integers(0, 2, n),
-                   grounded_at=np.where(grounded, at, -1),
-                   target=(at + rng.integers(1, m, n)) % m)
+    w, grounded = random_fleet_world(rng, 6, 150, 12_000, 0.5)
     departing, levels = np.flatnonzero(grounded), rng.integers(0, 2, grounded.sum())
     keyed_calls = []
     release = holding_kernel.release
