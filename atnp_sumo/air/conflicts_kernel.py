@@ -568,6 +568,12 @@ def track_rows(first_row, end_row, sx, sy, x1, y1, level, airborne, across, half
             out_los_keys[:kept], out_los_t[:kept])
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _event_key(ev_int, e, rows, first_row, n):
+    """Event ``e``'s place in (threshold, i, j) order among a block's rows."""
+    return (ev_int[e, 0] * rows + ev_int[e, 1] - first_row) * n + ev_int[e, 2]
+
+
 @njit(cache=True, nogil=True)
 def _events_in_order(ev_int, ev_float, events, nt, n, first_row, end_row):
     """The rows' events (``ev_int`` rows ``(k, i, j)`` with ``first_row <= i < end_row``, in row
@@ -588,15 +594,10 @@ def _events_in_order(ev_int, ev_float, events, nt, n, first_row, end_row):
             order[e] = e
         for e in range(1, events):
             moving = order[e]
-            key = (ev_int[moving, 0] * rows + ev_int[moving, 1] - first_row) * n \
-                + ev_int[moving, 2]
+            key = _event_key(ev_int, moving, rows, first_row, n)
             q = e
-            while q > 0:
-                prior = order[q - 1]
-                if (ev_int[prior, 0] * rows + ev_int[prior, 1] - first_row) * n \
-                        + ev_int[prior, 2] <= key:
-                    break
-                order[q] = prior
+            while q > 0 and _event_key(ev_int, order[q - 1], rows, first_row, n) > key:
+                order[q] = order[q - 1]
                 q -= 1
             order[q] = moving
     else:
@@ -658,18 +659,19 @@ def track_step_on_grid(sx, sy, x1, y1, level, airborne, across, half, radius, th
 
 @njit(cache=True)
 def candidate_pairs(mx, my, flying, is_long, longs, members, cell_of, near_lo, near_hi):
-    """About how many candidate pairs :func:`track_rows` will test on this grid (each pair of
-    agents in neighbouring cells, once; the long segments not counted): what the tracker
-    weighs before it spreads its rows over threads."""
+    """How many candidate pairs :func:`track_rows` will test on this grid (each pair of agents
+    in neighbouring cells, once; the long segments' own not counted, and none without a grid):
+    what the tracker weighs before it spreads its rows over threads."""
     cells = near_lo.shape[0]
+    if cells == 0:
+        return 0
     around = np.zeros(cells, np.int64)
     for c in range(cells):
         for w in range(9):
             around[c] += near_hi[c, w] - near_lo[c, w]
     total = 0
     for r in range(members.size):
-        if cells:
-            total += around[cell_of[members[r]]]
+        total += around[cell_of[members[r]]]
     return (total - members.size) // 2
 
 

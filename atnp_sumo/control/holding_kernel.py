@@ -101,7 +101,6 @@ def meter(sky_positions, sky_airborne, sky_levels, cand_positions, cand_airborne
         steps, count = np.shape(airborne)
         if np.shape(positions) != (steps, count, 2) or levels.shape != (count,):
             return None
-    for levels in (sky_levels, cand_levels):
         if levels.size and (levels.min() < 0 or levels.max() >= levels_n):
             return None
     held = np.zeros(d, np.bool_)
