@@ -12,6 +12,11 @@
   pairs' state kept as keys grouped by row and looked up through per-agent marks. It is what
   :class:`~atnp_sumo.air.conflicts.EncounterTracker` runs; the numpy bookkeeping over the
   tree-based sweep stays as its reference (``engine="reference"``).
+  Its rows' loops (:func:`_rows_while_room`) are a function whose arrays are never rebound, and
+  an event's arithmetic takes scalars (:func:`_event_values`): numba then counts no references
+  inside them. Each count is an atomic operation on the array's header, and with a rebound
+  buffer or an array argument in the loop they came twelve to a pair and ten to an event, more
+  than the arithmetic.
 * :func:`sorted_member` tells which sorted keys are in another sorted array (a merge).
 * :func:`cooldown_step` is one check of the authors' cooldown rule over sorted unordered pairs.
 
@@ -246,31 +251,35 @@ def _below(square, u, v, limit):
 
 
 @njit(cache=True, inline="always")
-def _geometry(sx, sy, x1, y1, a, b):
-    """The pair's closest approach over the step as the reference computes it: the separation
-    at the start ``(rx, ry)``, at the end ``(ex, ey)``, at the closest approach ``(cx, cy)``,
-    and its step fraction ``s``."""
-    rx = sx[b] - sx[a]
-    ry = sy[b] - sy[a]
-    dvx = (x1[b] - sx[b]) - (x1[a] - sx[a])
-    dvy = (y1[b] - sy[b]) - (y1[a] - sy[a])
+def _approach(sxa, sya, x1a, y1a, sxb, syb, x1b, y1b):
+    """The closest approach over the step of agents ``a`` and ``b``, from their start and end
+    positions, as the reference computes it: the separation at the start ``(rx, ry)``, at the
+    end ``(ex, ey)``, at the closest approach ``(cx, cy)``, and its step fraction ``s``."""
+    rx = sxb - sxa
+    ry = syb - sya
+    dvx = (x1b - sxb) - (x1a - sxa)
+    dvy = (y1b - syb) - (y1a - sya)
     a2 = dvx * dvx + dvy * dvy
     if a2 > 0.0:
         s = -(rx * dvx + ry * dvy) / a2
         s = min(max(s, 0.0), 1.0)
     else:
         s = 1.0
-    return rx, ry, x1[b] - x1[a], y1[b] - y1[a], rx + s * dvx, ry + s * dvy, s
+    return rx, ry, x1b - x1a, y1b - y1a, rx + s * dvx, ry + s * dvy, s
 
 
-@njit(cache=True)
-def _event(ev_int, ev_float, e, k, a, b, sx, sy, x1, y1, both, continuous, t0, t):
-    """Row ``e`` of the events: threshold ``k``'s encounter of ``(a, b)``, dated, placed and
-    measured as the reference does (the closest approach, or the end when no closer)."""
-    _, _, ex, ey, cx, cy, s = _geometry(sx, sy, x1, y1, a, b)
-    ev_int[e, 0] = k
-    ev_int[e, 1] = a
-    ev_int[e, 2] = b
+@njit(cache=True, inline="always")
+def _geometry(sx, sy, x1, y1, a, b):
+    """:func:`_approach` of the pair ``(a, b)``."""
+    return _approach(sx[a], sy[a], x1[a], y1[a], sx[b], sy[b], x1[b], y1[b])
+
+
+@njit(cache=True, inline="always")
+def _event_values(sxa, sya, x1a, y1a, sxb, syb, x1b, y1b, both, continuous, t0, t):
+    """An encounter of ``a`` and ``b`` dated, placed and measured as the reference does (the
+    closest approach, or the end when no closer): ``(t, distance, x, y)``. Scalars only: an
+    array argument would count a reference per event."""
+    _, _, ex, ey, cx, cy, s = _approach(sxa, sya, x1a, y1a, sxb, syb, x1b, y1b)
     end = np.hypot(ex, ey)
     if continuous:
         closest = end
@@ -281,19 +290,12 @@ def _event(ev_int, ev_float, e, k, a, b, sx, sy, x1, y1, both, continuous, t0, t
                 s = 1.0
         else:
             s = 1.0
-        ev_float[e, 0] = t0 + s * (t - t0)
-        ev_float[e, 1] = closest
-        px_a = sx[a] + s * (x1[a] - sx[a])
-        py_a = sy[a] + s * (y1[a] - sy[a])
-        px_b = sx[b] + s * (x1[b] - sx[b])
-        py_b = sy[b] + s * (y1[b] - sy[b])
-        ev_float[e, 2] = (px_a + px_b) / 2.0
-        ev_float[e, 3] = (py_a + py_b) / 2.0
-    else:
-        ev_float[e, 0] = t
-        ev_float[e, 1] = end
-        ev_float[e, 2] = (x1[a] + x1[b]) / 2.0
-        ev_float[e, 3] = (y1[a] + y1[b]) / 2.0
+        px_a = sxa + s * (x1a - sxa)
+        py_a = sya + s * (y1a - sya)
+        px_b = sxb + s * (x1b - sxb)
+        py_b = syb + s * (y1b - syb)
+        return t0 + s * (t - t0), closest, (px_a + px_b) / 2.0, (py_a + py_b) / 2.0
+    return t, end, (x1a + x1b) / 2.0, (y1a + y1b) / 2.0
 
 
 @njit(cache=True)
@@ -392,6 +394,19 @@ def track_grid(sx, sy, x1, y1, level, airborne, half, usual, radius, grid):
     return mx, my, flying, is_long, longs, members, cell_of, near_lo, near_hi
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _lower_bound_in(values, lo, hi, key):
+    """:func:`_lower_bound` of ``values[lo:hi]``, as an index of ``values`` (a slice would
+    count a reference)."""
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if values[mid] < key:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
 @njit(cache=True, nogil=True)
 def track_rows(first_row, end_row, sx, sy, x1, y1, level, airborne, across, half, radius,
                thresholds, continuous, t0, t, active_keys, active_ptr, cool, cool_thresholds,
@@ -407,7 +422,7 @@ def track_rows(first_row, end_row, sx, sy, x1, y1, level, airborne, across, half
     new active pairs are ``new_active[k, :new_count[k]]``."""
     n = sx.size
     nt = thresholds.size
-    neighbours = np.empty(max(flying.size, 1), np.int64)
+    m = max(flying.size, 1)  # a row's candidates at most
     mark = np.full((nt, n), -1, np.int64)  # mark[k, b] == a: (a, b) was active for k
     los_mark = np.full(n, -1, np.int64)  # los_mark[b] == a: (a, b) has a LOS time, at los_pos
     los_pos = np.zeros(n, np.int64)
@@ -418,29 +433,74 @@ def track_rows(first_row, end_row, sx, sy, x1, y1, level, airborne, across, half
     old_active = 0
     for k in range(nt):
         lo, hi = active_ptr[k], active_ptr[k + 1]
-        read[k] = lo + _lower_bound(active_keys[lo:hi], key_lo)
-        old_active += lo + _lower_bound(active_keys[lo:hi], key_hi) - read[k]
-    p_los = _lower_bound(los_keys, key_lo)
-    los_first = p_los
+        read[k] = _lower_bound_in(active_keys, lo, hi, key_lo)
+        old_active += _lower_bound_in(active_keys, lo, hi, key_hi) - read[k]
+    los_first = _lower_bound(los_keys, key_lo)
     los_end = _lower_bound(los_keys, key_hi)
-    renewed = np.zeros(los_end - los_first + 1, np.bool_)  # the last: pairs without LOS time
-    no_los = los_end - los_first
-    passing = np.empty(max(flying.size, 1), np.int64)
-    passing_flags = np.empty(max(flying.size, 1), np.int64)
-    both_bit = 2 * nt
-    cool_bit = 2 * nt + 1
     sampled = np.zeros(nt, np.int64)
     cool_events = np.zeros(cool_thresholds.size, np.int64)
-    new_active = np.empty((nt, max(16, old_active // max(nt, 1) + 16)), np.int64)
+    new_active = np.empty((nt, old_active // max(nt, 1) + m), np.int64)
     new_count = np.zeros(nt, np.int64)
-    ev_int = np.empty((64, 3), np.int64)
-    ev_float = np.empty((64, 4))
-    events = 0
-    out_los_keys = np.empty(los_end - los_first + 64, np.int64)
-    out_los_t = np.empty(los_end - los_first + 64)
-    kept = 0
+    ev_int = np.empty((nt * m + 64, 3), np.int64)
+    ev_float = np.empty((nt * m + 64, 4))
+    out_los_keys = np.empty(los_end - los_first + m + 64, np.int64)
+    out_los_t = np.empty(los_end - los_first + m + 64)
+    # (next LOS time to read, events, LOS times kept)
+    cursor = np.array([los_first, 0, 0], np.int64)
+    a = first_row
+    while True:
+        a = _rows_while_room(a, end_row, cursor, read, sx, sy, x1, y1, level, airborne,
+                             across, half, radius, thresholds, continuous, t0, t, active_keys,
+                             active_ptr, cool, cool_thresholds, cool_los, ground_t, los_keys,
+                             los_t, ground_reset_s, cooldown_s, mx, my, flying, is_long, longs,
+                             members, cell_of, near_lo, near_hi, los_first, los_end, mark,
+                             los_mark, los_pos, sampled, cool_events, new_active, new_count,
+                             ev_int, ev_float, out_los_keys, out_los_t)
+        if a == end_row:
+            break
+        # the next row might not fit: room for it, doubled
+        new_active = _wider(new_active, new_count.max() + m)
+        ev_int = _grown(ev_int, cursor[1] + nt * m)
+        ev_float = _grown(ev_float, cursor[1] + nt * m)
+        out_los_keys = _grown(out_los_keys, cursor[2] + m + (los_end - cursor[0]))
+        out_los_t = _grown(out_los_t, cursor[2] + m + (los_end - cursor[0]))
+    events, kept = cursor[1], cursor[2]
+    ev_pair, ev_value, ev_count = _events_in_order(ev_int, ev_float, events, nt, n, first_row,
+                                                   end_row)
+    return (sampled, ev_pair, ev_value, ev_count, new_active, new_count, cool_events,
+            out_los_keys[:kept], out_los_t[:kept])
+
+
+@njit(cache=True, nogil=True)
+def _rows_while_room(a, end_row, cursor, read, sx, sy, x1, y1, level, airborne, across, half,
+                     radius, thresholds, continuous, t0, t, active_keys, active_ptr, cool,
+                     cool_thresholds, cool_los, ground_t, los_keys, los_t, ground_reset_s,
+                     cooldown_s, mx, my, flying, is_long, longs, members, cell_of, near_lo,
+                     near_hi, los_first, los_end, mark, los_mark, los_pos, sampled, cool_events,
+                     new_active, new_count, ev_int, ev_float, out_los_keys, out_los_t):
+    """The rows of :func:`track_rows` from ``a`` on, while its buffers have room for one more
+    (a row adds at most ``flying.size`` pairs per threshold); returns the first row not done.
+    Its own function, its arrays never rebound: numba then counts no references in its loops
+    (a rebound array's increments and decrements, atomic, cost more than the arithmetic)."""
+    n = sx.size
+    nt = thresholds.size
+    m = max(flying.size, 1)
+    neighbours = np.empty(m, np.int64)
+    passing = np.empty(m, np.int64)
+    passing_flags = np.empty(m, np.int64)
+    renewed = np.zeros(los_end - los_first + 1, np.bool_)  # the last: pairs without LOS time
+    no_los = los_end - los_first
+    both_bit = 2 * nt
+    cool_bit = 2 * nt + 1
     tol = 1e-9 * max(1.0, abs(t))
-    for a in range(first_row, end_row):
+    p_los, events, kept = cursor[0], cursor[1], cursor[2]
+    while a < end_row:
+        most = 0
+        for k in range(nt):
+            most = max(most, new_count[k])
+        if (most + m > new_active.shape[1] or events + nt * m > ev_int.shape[0]
+                or kept + m + (los_end - p_los) > out_los_keys.size):
+            break
         row_lo = np.int64(a) * n
         row_hi = row_lo + n
         for k in range(nt):
@@ -461,7 +521,8 @@ def track_rows(first_row, end_row, sx, sy, x1, y1, level, airborne, across, half
             # the candidates b > a: as swept_candidates_and_geometry finds them
             found = 0
             if is_long[a]:
-                for b in flying:
+                for r in range(flying.size):
+                    b = flying[r]
                     if b <= a or level[b] != level[a]:
                         continue
                     reach = (radius + half[a] + half[b]) * (1.0 + 1e-9) + 1e-6
@@ -473,25 +534,18 @@ def track_rows(first_row, end_row, sx, sy, x1, y1, level, airborne, across, half
                 for w in range(9):
                     lo, hi = near_lo[c, w], near_hi[c, w]
                     # a cell's members ascend: start past a
-                    first = lo + _lower_bound(members[lo:hi], a + 1)
-                    for r in range(first, hi):
+                    for r in range(_lower_bound_in(members, lo, hi, a + 1), hi):
                         b = members[r]
                         neighbours[found] = b
                         found += not is_long[b]
-                for b in longs:
+                for r in range(longs.size):
+                    b = longs[r]
                     if b <= a or level[b] != level[a]:
                         continue
                     reach = (radius + half[a] + half[b]) * (1.0 + 1e-9) + 1e-6
                     if math.hypot(mx[b] - mx[a], my[b] - my[a]) < reach:
                         neighbours[found] = b
                         found += 1
-            if found:
-                new_active = _wider(new_active, new_count.max() + found)
-                ev_int = _grown(ev_int, events + nt * found)
-                ev_float = _grown(ev_float, events + nt * found)
-            if cool and kept + found > out_los_keys.size:
-                out_los_keys = _grown(out_los_keys, kept + found + (los_stop - los_start))
-                out_los_t = _grown(out_los_t, kept + found + (los_stop - los_start))
             # Pass 1, without branches on the data (a mispredicted branch per candidate costs
             # more than its arithmetic): the exact test of every candidate as bits, the pairs
             # within the radius compacted into passing / flags.
@@ -532,8 +586,13 @@ def track_rows(first_row, end_row, sx, sy, x1, y1, level, airborne, across, half
                     else:
                         start = inside_end & (1 - was)
                     if start:
-                        _event(ev_int, ev_float, events, k, a, b, sx, sy, x1, y1, both,
-                               continuous, t0, t)
+                        ev_int[events, 0] = k
+                        ev_int[events, 1] = a
+                        ev_int[events, 2] = b
+                        (ev_float[events, 0], ev_float[events, 1], ev_float[events, 2],
+                         ev_float[events, 3]) = _event_values(
+                            sx[a], sy[a], x1[a], y1[a], sx[b], sy[b], x1[b], y1[b], both,
+                            continuous, t0, t)
                         events += 1
                     # written always, kept when inside
                     new_active[k, new_count[k]] = key
@@ -554,18 +613,14 @@ def track_rows(first_row, end_row, sx, sy, x1, y1, level, airborne, across, half
                     kept += fresh
                     renewed[at] |= fresh != 0
         # the row's LOS times that were not renewed and have not run out
-        if kept + (los_stop - los_start) > out_los_keys.size:
-            out_los_keys = _grown(out_los_keys, kept + los_stop - los_start)
-            out_los_t = _grown(out_los_t, kept + los_stop - los_start)
         for p in range(los_start, los_stop):
             if not renewed[p - los_first] and los_t[p] + cooldown_s - t > 0:
                 out_los_keys[kept] = los_keys[p]
                 out_los_t[kept] = los_t[p]
                 kept += 1
-    ev_pair, ev_value, ev_count = _events_in_order(ev_int, ev_float, events, nt, n, first_row,
-                                                   end_row)
-    return (sampled, ev_pair, ev_value, ev_count, new_active, new_count, cool_events,
-            out_los_keys[:kept], out_los_t[:kept])
+        a += 1
+    cursor[0], cursor[1], cursor[2] = p_los, events, kept
+    return a
 
 
 @njit(cache=True, nogil=True, inline="always")
