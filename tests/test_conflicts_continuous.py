@@ -747,13 +747,10 @@ def test_the_kernels_events_come_out_by_threshold_then_pair(events):
     i, j = first_row + rest // n, rest % n
     rows = np.argsort(i + rng.random(events) * 0.5, kind="stable")  # by row, any order within
     ev_int = np.column_stack((k, i, j))[rows].astype(np.int64)
-    ev_float = rng.normal(size=(events, 4))
-    pair, value, count = _events_in_order(np.vstack((ev_int, np.full((7, 3), -9))),
-                                          np.vstack((ev_float, np.zeros((7, 4)))), events,
-                                          nt, n, first_row, end_row)
+    pair, count = _events_in_order(np.vstack((ev_int, np.full((7, 3), -9))), events, nt, n,
+                                   first_row, end_row)
     want = np.lexsort((ev_int[:, 2], ev_int[:, 1], ev_int[:, 0]))
     assert pair.tolist() == ev_int[want][:, 1:].T.tolist()
-    assert value.tobytes() == np.ascontiguousarray(ev_float[want].T).tobytes()
     assert count.tolist() == np.bincount(ev_int[:, 0], minlength=nt).tolist()
 
 
@@ -765,6 +762,8 @@ def test_the_events_keep_the_step_they_were_found_in():
     events = tracker.update(0.0, x, y, level, airborne)
     assert len(events["los"]) == 2 and len(events["nmac"]) == 2  # counted, nothing read yet
     level[:], x[:], y[:] = 7, 1e6, 1e6
+    later = tracker.update(10.0, x, y, level, airborne)  # and the tracker has moved on
+    assert len(later["los"]) == 6
     los = events["los"]
     assert los.i.tolist() == [0, 2] and los.j.tolist() == [1, 3]
     assert los.level.tolist() == [0, 2] and los.x.tolist() == [50.0, 5030.0]

@@ -41,6 +41,7 @@ from atnp_sumo.air.conflicts_kernel import (
     _SPAN,
     candidate_pairs,
     cooldown_step,
+    event_values,
     sorted_member,
     swept_candidates_and_geometry,
     track_grid,
@@ -110,9 +111,10 @@ def _close_pairs(x, y, level, airborne, radius):
 class Encounters:
     """Encounter events as parallel arrays (one element per event), sorted by ``(t, i, j)``.
 
-    The compiled tracker hands its events over in ``(i, j)`` order and they are put in time
-    order when an array is first read (:meth:`in_time_order`): a run that only counts them
-    (no conflict log) never pays for the sort, and one that reads them gets the same arrays.
+    The compiled tracker hands its events over as pairs in ``(i, j)`` order; their times,
+    distances and places are computed, and the events put in time order, when an array is
+    first read (:meth:`in_time_order`): a run that only counts them (no conflict log) never
+    pays for either, and one that reads them gets the same arrays.
     """
 
     __slots__ = ("_arrays", "_size", "_later")
@@ -123,16 +125,17 @@ class Encounters:
         self._later = None
 
     @classmethod
-    def in_time_order(cls, pair, value, level) -> Encounters:
-        """The events of columns ``pair`` (rows ``i, j``, sorted by ``(i, j)``) and ``value``
-        (rows ``t, distance, x, y``), the agents' levels ``level``, to be sorted by time (a
-        stable sort: ``(t, i, j)``) when first read. The arrays must not change after; they
-        are kept until then (the whole ``level``: an unread event set holds the fleet's
-        levels at its step)."""
+    def in_time_order(cls, pair, level, step) -> Encounters:
+        """The events of the pairs of columns ``pair`` (rows ``i, j``, sorted by ``(i, j)``),
+        the agents' levels ``level``; ``step`` the arguments after the pairs of
+        :func:`~atnp_sumo.air.conflicts_kernel.event_values`, which gives their times,
+        distances and places when first read, then sorted by time (a stable sort: ``(t, i,
+        j)``). The arrays must not change after; they are kept until then (an unread event set
+        holds the fleet's levels and positions at its step)."""
         events = cls.__new__(cls)
         events._arrays = None
         events._size = int(pair.shape[1])
-        events._later = (pair, value, level)
+        events._later = (pair, level, step)
         return events
 
     def _columns(self):
@@ -141,7 +144,8 @@ class Encounters:
             later = self._later
             if later is None:  # another thread has just ordered them
                 return self._arrays
-            pair, value, level = later
+            pair, level, step = later
+            value = event_values(pair[0], pair[1], *step)
             order = np.argsort(value[0], kind="stable")
             i = pair[0][order]
             arrays = (value[0][order], i, pair[1][order], value[1][order], level[i],
@@ -478,15 +482,15 @@ class EncounterTracker:
             stepped = track_step_threaded(threads, *args, shared=shared)
         else:
             stepped = track_step(*args, shared=shared)
-        (sampled, ev_pair, ev_value, ev_ptr, self._keys, self._ptr, cool_events, new_los_keys,
+        (sampled, ev_pair, ev_ptr, self._keys, self._ptr, cool_events, new_los_keys,
          new_los_t) = stepped
         if cooldown is not None:
             cooldown._absorb(float(t), cool_events, new_los_keys, new_los_t, airborne)
         events = {}
+        step = (sx, sy, x1, y1, across, self.continuous, float(t0), float(t))
         for k, name in enumerate(self.thresholds):
             lo, hi = ev_ptr[k], ev_ptr[k + 1]
-            events[name] = Encounters.in_time_order(ev_pair[:, lo:hi], ev_value[:, lo:hi],
-                                                    level)
+            events[name] = Encounters.in_time_order(ev_pair[:, lo:hi], level, step)
             self.counts[name] += int(hi - lo)
             self.sampled_counts[name] += int(sampled[k])
         self._last_pairs = None

@@ -417,8 +417,8 @@ def track_rows(first_row, end_row, sx, sy, x1, y1, level, airborne, across, half
     write is their own keys, so ranges of rows may run at once (the GIL is released) and their
     outputs, put one after the other in row order, are those of the whole range.
 
-    Returns ``(sampled, ev_pair, ev_value, ev_count, new_active, new_count, cool_events,
-    los_keys, los_t)``: the events as :func:`_events_in_order` orders them; threshold ``k``'s
+    Returns ``(sampled, ev_pair, ev_count, new_active, new_count, cool_events, los_keys,
+    los_t)``: the events as :func:`_events_in_order` orders them; threshold ``k``'s
     new active pairs are ``new_active[k, :new_count[k]]``."""
     n = sx.size
     nt = thresholds.size
@@ -442,7 +442,6 @@ def track_rows(first_row, end_row, sx, sy, x1, y1, level, airborne, across, half
     new_active = np.empty((nt, old_active // max(nt, 1) + m), np.int64)
     new_count = np.zeros(nt, np.int64)
     ev_int = np.empty((nt * m + 64, 3), np.int64)
-    ev_float = np.empty((nt * m + 64, 4))
     out_los_keys = np.empty(los_end - los_first + m + 64, np.int64)
     out_los_t = np.empty(los_end - los_first + m + 64)
     # (next LOS time to read, events, LOS times kept)
@@ -455,19 +454,17 @@ def track_rows(first_row, end_row, sx, sy, x1, y1, level, airborne, across, half
                              los_t, ground_reset_s, cooldown_s, mx, my, flying, is_long, longs,
                              members, cell_of, near_lo, near_hi, los_first, los_end, mark,
                              los_mark, los_pos, sampled, cool_events, new_active, new_count,
-                             ev_int, ev_float, out_los_keys, out_los_t)
+                             ev_int, out_los_keys, out_los_t)
         if a == end_row:
             break
         # the next row might not fit: room for it, doubled
         new_active = _wider(new_active, new_count.max() + m)
         ev_int = _grown(ev_int, cursor[1] + nt * m)
-        ev_float = _grown(ev_float, cursor[1] + nt * m)
         out_los_keys = _grown(out_los_keys, cursor[2] + m + (los_end - cursor[0]))
         out_los_t = _grown(out_los_t, cursor[2] + m + (los_end - cursor[0]))
     events, kept = cursor[1], cursor[2]
-    ev_pair, ev_value, ev_count = _events_in_order(ev_int, ev_float, events, nt, n, first_row,
-                                                   end_row)
-    return (sampled, ev_pair, ev_value, ev_count, new_active, new_count, cool_events,
+    ev_pair, ev_count = _events_in_order(ev_int, events, nt, n, first_row, end_row)
+    return (sampled, ev_pair, ev_count, new_active, new_count, cool_events,
             out_los_keys[:kept], out_los_t[:kept])
 
 
@@ -477,7 +474,7 @@ def _rows_while_room(a, end_row, cursor, read, sx, sy, x1, y1, level, airborne, 
                      cool_thresholds, cool_los, ground_t, los_keys, los_t, ground_reset_s,
                      cooldown_s, mx, my, flying, is_long, longs, members, cell_of, near_lo,
                      near_hi, los_first, los_end, mark, los_mark, los_pos, sampled, cool_events,
-                     new_active, new_count, ev_int, ev_float, out_los_keys, out_los_t):
+                     new_active, new_count, ev_int, out_los_keys, out_los_t):
     """The rows of :func:`track_rows` from ``a`` on, while its buffers have room for one more
     (a row adds at most ``flying.size`` pairs per threshold); returns the first row not done.
     Its own function, its arrays never rebound: numba then counts no references in its loops
@@ -585,14 +582,10 @@ def _rows_while_room(a, end_row, cursor, read, sx, sy, x1, y1, level, airborne, 
                         start = ((flags >> (nt + k)) & 1) & (1 - (was & both))
                     else:
                         start = inside_end & (1 - was)
-                    if start:
+                    if start:  # its time, place and distance: event_values, when read
                         ev_int[events, 0] = k
                         ev_int[events, 1] = a
                         ev_int[events, 2] = b
-                        (ev_float[events, 0], ev_float[events, 1], ev_float[events, 2],
-                         ev_float[events, 3]) = _event_values(
-                            sx[a], sy[a], x1[a], y1[a], sx[b], sy[b], x1[b], y1[b], both,
-                            continuous, t0, t)
                         events += 1
                     # written always, kept when inside
                     new_active[k, new_count[k]] = key
@@ -630,12 +623,11 @@ def _event_key(ev_int, e, rows, first_row, n):
 
 
 @njit(cache=True, nogil=True)
-def _events_in_order(ev_int, ev_float, events, nt, n, first_row, end_row):
+def _events_in_order(ev_int, events, nt, n, first_row, end_row):
     """The rows' events (``ev_int`` rows ``(k, i, j)`` with ``first_row <= i < end_row``, in row
-    order, any order within a row; ``ev_float`` rows ``(t, distance, x, y)``) sorted by
-    threshold, then ``(i, j)``, as columns: ``(pair, value, count)``, ``pair[0]`` the ``i``,
-    ``pair[1]`` the ``j``, ``value[0:4]`` the ``t, distance, x, y``, threshold ``k``'s events
-    being the ``count[k]`` after those of the thresholds before it. Two stable counting passes
+    order, any order within a row) sorted by threshold, then ``(i, j)``, as columns: ``(pair,
+    count)``, ``pair[0]`` the ``i``, ``pair[1]`` the ``j``, threshold ``k``'s events being the
+    ``count[k]`` after those of the thresholds before it. Two stable counting passes
     (by ``j``, then by ``(k, i)``): linear in the events, where a comparison sort of a step's
     hundreds of thousands of events cost more than finding them."""
     rows = end_row - first_row
@@ -677,14 +669,26 @@ def _events_in_order(ev_int, ev_float, events, nt, n, first_row, end_row):
             order[start[c]] = e
             start[c] += 1
     pair = np.empty((2, events), np.int64)
-    value = np.empty((4, events))
     for q in range(events):
         e = order[q]
         pair[0, q] = ev_int[e, 1]
         pair[1, q] = ev_int[e, 2]
-        for c in range(4):
-            value[c, q] = ev_float[e, c]
-    return pair, value, count
+    return pair, count
+
+
+@njit(cache=True)
+def event_values(i, j, sx, sy, x1, y1, across, continuous, t0, t):
+    """The encounters of the pairs ``(i[e], j[e])`` over the step from ``t0`` to ``t`` that
+    :func:`track_step` found (its arguments of these names): rows ``t, distance, x, y``, each
+    dated, placed and measured as the reference does. Computed when an event set is first
+    read: a run that only counts its events never computes them."""
+    value = np.empty((4, i.size))
+    for e in range(i.size):
+        a, b = i[e], j[e]
+        both = across[a] & across[b]
+        (value[0, e], value[1, e], value[2, e], value[3, e]) = _event_values(
+            sx[a], sy[a], x1[a], y1[a], sx[b], sy[b], x1[b], y1[b], both, continuous, t0, t)
+    return value
 
 
 @njit(cache=True)
@@ -694,7 +698,7 @@ def track_step_on_grid(sx, sy, x1, y1, level, airborne, across, half, radius, th
                        flying, is_long, longs, members, cell_of, near_lo, near_hi):
     """:func:`track_step` on the grid of :func:`track_grid`: every row, one thread."""
     nt = thresholds.size
-    (sampled, ev_pair, ev_value, ev_count, new_active, new_count, cool_events, out_los_keys,
+    (sampled, ev_pair, ev_count, new_active, new_count, cool_events, out_los_keys,
      out_los_t) = track_rows(0, sx.size, sx, sy, x1, y1, level, airborne, across, half, radius,
                              thresholds, continuous, t0, t, active_keys, active_ptr, cool,
                              cool_thresholds, cool_los, ground_t, los_keys, los_t,
@@ -708,8 +712,7 @@ def track_step_on_grid(sx, sy, x1, y1, level, airborne, across, half, radius, th
     flat = np.empty(new_ptr[nt], np.int64)
     for k in range(nt):
         flat[new_ptr[k]:new_ptr[k + 1]] = new_active[k, :new_count[k]]
-    return (sampled, ev_pair, ev_value, ev_ptr, flat, new_ptr, cool_events, out_los_keys,
-            out_los_t)
+    return (sampled, ev_pair, ev_ptr, flat, new_ptr, cool_events, out_los_keys, out_los_t)
 
 
 @njit(cache=True)
@@ -748,12 +751,12 @@ def track_step(sx, sy, x1, y1, level, airborne, across, half, usual, radius, gri
     candidate's lookup is one comparison. ``grid`` False checks every pair of a level (for
     coordinates beyond the grid's keys).
 
-    Returns ``(sampled, ev_pair, ev_value, ev_ptr, new_active, new_ptr, cool_events,
-    new_los_keys, new_los_t)``: the encounters the samples show per threshold; the encounters
-    that start, threshold ``k``'s in columns ``ev_ptr[k]:ev_ptr[k + 1]`` sorted by ``(i, j)``
-    (``ev_pair`` rows ``i, j``, ``ev_value`` rows ``t, distance, x, y``); the new active pairs
-    in the layout of the old; the cooldown rule's (unordered) events per threshold and its LOS
-    times.
+    Returns ``(sampled, ev_pair, ev_ptr, new_active, new_ptr, cool_events, new_los_keys,
+    new_los_t)``: the encounters the samples show per threshold; the pairs whose encounters
+    start, threshold ``k``'s in columns ``ev_ptr[k]:ev_ptr[k + 1]`` sorted by ``(i, j)``
+    (``ev_pair`` rows ``i, j``; :func:`event_values` gives their times, distances and places);
+    the new active pairs in the layout of the old; the cooldown rule's (unordered) events per
+    threshold and its LOS times.
     """
     if shared is None:
         shared = track_grid(sx, sy, x1, y1, level, airborne, half, usual, radius, grid)
@@ -794,7 +797,7 @@ def track_step_threaded(threads, sx, sy, x1, y1, level, airborne, across, half, 
     parts = [f.result() for f in [pool.submit(track_rows, edges[b], edges[b + 1], *args)
                                   for b in range(blocks)]]
     sampled = np.sum([part[0] for part in parts], axis=0, dtype=np.int64)
-    cool_events = np.sum([part[6] for part in parts], axis=0, dtype=np.int64)
+    cool_events = np.sum([part[5] for part in parts], axis=0, dtype=np.int64)
 
     def by_threshold(counts):  # the parts' per-threshold counts: their columns' starts
         counts = np.array(counts, np.int64).reshape(len(parts), nt)
@@ -802,17 +805,14 @@ def track_step_threaded(threads, sx, sy, x1, y1, level, airborne, across, half, 
         ptr[1:] = np.cumsum(counts.sum(axis=0))
         return counts, ptr
 
-    ev_counts, ev_ptr = by_threshold([part[3] for part in parts])
+    ev_counts, ev_ptr = by_threshold([part[2] for part in parts])
     ev_starts = np.cumsum(ev_counts, axis=1) - ev_counts  # each part's threshold k's columns
-    ev_slices = [(b, ev_starts[b, k], ev_starts[b, k] + ev_counts[b, k])
-                 for k in range(nt) for b in range(len(parts))]
     ev_pair = np.concatenate([np.empty((2, 0), np.int64)]
-                             + [parts[b][1][:, lo:hi] for b, lo, hi in ev_slices], axis=1)
-    ev_value = np.concatenate([np.empty((4, 0))]
-                              + [parts[b][2][:, lo:hi] for b, lo, hi in ev_slices], axis=1)
-    _, new_ptr = by_threshold([part[5] for part in parts])
+                             + [parts[b][1][:, ev_starts[b, k]:ev_starts[b, k] + ev_counts[b, k]]
+                                for k in range(nt) for b in range(len(parts))], axis=1)
+    _, new_ptr = by_threshold([part[4] for part in parts])
     flat = np.concatenate([np.empty(0, np.int64)]
-                          + [part[4][k, :part[5][k]] for k in range(nt) for part in parts])
-    return (sampled, ev_pair, ev_value, ev_ptr, flat, new_ptr, cool_events,
-            np.concatenate([part[7] for part in parts]),
-            np.concatenate([part[8] for part in parts]))
+                          + [part[3][k, :part[4][k]] for k in range(nt) for part in parts])
+    return (sampled, ev_pair, ev_ptr, flat, new_ptr, cool_events,
+            np.concatenate([part[6] for part in parts]),
+            np.concatenate([part[7] for part in parts]))
