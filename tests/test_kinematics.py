@@ -468,3 +468,26 @@ def test_an_unknown_rollout_engine_is_refused():
     with pytest.raises(ValueError, match="engine must be one of"):
         greedy_rollout(arr(0.0), arr(0.0), arr(0.0), arr(1.0), arr(1.0), steps=1,
                        d_land=D_LAND, engine="fast", **PAPER)
+
+
+def test_the_rollouts_landing_test_is_hypots():
+    # within(u, v, limit) decides "hypot(u, v) < limit" by the square where the square is far
+    # from the bound: against the C library's hypot (numba's, and numpy's; Python's own
+    # math.hypot rounds differently) at the bound, one ulp either side, and beyond the floats'
+    # range (overflow, subnormals, NaN, infinities, zero and negative limits)
+    from atnp_sumo.air.kinematics_kernel import within
+
+    rng = np.random.default_rng(7)
+    cases = list(zip(rng.normal(0, 300, 4000).tolist(), rng.normal(0, 300, 4000).tolist(),
+                     rng.uniform(0, 600, 4000).tolist(), strict=True))
+    for u, v in zip(rng.normal(0, 1e3, 300).tolist(), rng.normal(0, 1e3, 300).tolist(),
+                    strict=True):
+        h = float(np.hypot(u, v))
+        cases += [(u, v, r) for r in (h, math.nextafter(h, 0), math.nextafter(h, math.inf))]
+    edges = [0.0, -0.0, 1e-170, 3e-160, 1e-155, 1e150, 1e155, 1e200, math.inf, -math.inf,
+             math.nan, 5e-324, 1e-300]
+    cases += [(u, v, r) for u in edges for v in edges for r in edges + [-1.0, 100.0]]
+    got = [within(u, v, r) for u, v, r in cases]
+    want = [bool(np.hypot(u, v) < r) for u, v, r in cases]
+    assert got == want
+    assert sum(got[4000:4900]) == 300  # of each triple, the bound one ulp up only

@@ -382,3 +382,51 @@ def test_a_large_rebalancing_sorts_on_threads_with_the_same_choices(monkeypatch)
         targets.append(w.fleet.target.copy())
     assert calls == [(n, m)]  # only the second used the threads
     np.testing.assert_array_equal(targets[0], targets[1])
+
+
+def test_the_nearest_vertiport_is_numpys_argmin_of_the_distances():
+    # assignment_kernel.nearest against argmin of the hypot matrix: random maps, exact ties
+    # (a vertiport twice), points a few ulps off a bisector (where the squares and hypot
+    # disagree), and rows whose squares overflow, are subnormal or NaN
+    from atnp_sumo.control.assignment_kernel import nearest
+
+    def argmin_of_hypot(x, y, vx, vy):
+        with np.errstate(invalid="ignore", over="ignore"):
+            return np.argmin(np.hypot(x[:, None] - vx[None, :], y[:, None] - vy[None, :]),
+                             axis=1)
+
+    rng = np.random.default_rng(11)
+    vx, vy = rng.uniform(-5e4, 5e4, 40), rng.uniform(-5e4, 5e4, 40)
+    vx[7], vy[7] = vx[3], vy[3]  # a vertiport twice: the first wins
+    x, y = rng.uniform(-6e4, 6e4, 3000), rng.uniform(-6e4, 6e4, 3000)
+    x[:5], y[:5] = vx[3], vy[3]
+    x[8:14] = [np.nan, np.inf, -np.inf, 1e200, 1e-170, 0.0]
+    y[8:14] = [0.0, 0.0, np.nan, 1e200, -1e-170, np.nan]
+    want = argmin_of_hypot(x, y, vx, vy)
+    assert nearest(x, y, vx, vy).tolist() == want.tolist()
+    assert want[0] == 3
+    # two vertiports, points on their bisector moved by -3 to 3 ulps
+    bx, by, pairs = [], [], []
+    for _ in range(300):
+        v = rng.uniform(-5e4, 5e4, 4)
+        mid_x, mid_y = (v[0] + v[1]) / 2, (v[2] + v[3]) / 2
+        along = rng.uniform(-1e4, 1e4) / np.hypot(v[1] - v[0], v[3] - v[2])
+        px, py = mid_x - along * (v[3] - v[2]), mid_y + along * (v[1] - v[0])
+        for k in range(-3, 4):
+            bx.append(px + k * np.spacing(px))
+            by.append(py)
+            pairs.append(v)
+    bx, by, pairs = np.array(bx), np.array(by), np.array(pairs)
+    got = [nearest(bx[q:q + 1], by[q:q + 1], pairs[q, :2], pairs[q, 2:])[0]
+           for q in range(bx.size)]
+    want = [argmin_of_hypot(bx[q:q + 1], by[q:q + 1], pairs[q, :2], pairs[q, 2:])[0]
+            for q in range(bx.size)]
+    by_square = [int(np.argmin((bx[q] - pairs[q, :2]) ** 2 + (by[q] - pairs[q, 2:]) ** 2))
+                 for q in range(bx.size)]
+    assert got == want
+    assert by_square != want  # the squares alone would have chosen otherwise
+    # subnormal squares: of these two, the squares' rounding prefers the farther
+    sub_x = np.array([1.887188092814843e-161, 2.1048562597080624e-161])
+    sub_y = np.array([-5.527415218342788e-161, 5.4482401672745205e-161])
+    want = argmin_of_hypot(np.zeros(1), np.zeros(1), sub_x, sub_y).tolist()
+    assert nearest(np.zeros(1), np.zeros(1), sub_x, sub_y).tolist() == want

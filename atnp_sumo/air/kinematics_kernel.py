@@ -53,6 +53,25 @@ def wrap(a):
     return wrapped
 
 
+# Squares within this relative margin of the bound's are decided by hypot: the square's rounding
+# (a few units in the last place) is far inside it.
+_MARGIN = 1e-12
+_TINY = 1e-290  # below, a square loses precision as a subnormal: hypot decides
+
+
+@njit(cache=True, inline="always")
+def within(u, v, limit):
+    """``math.hypot(u, v) < limit``, decided by the square where it is clear: a hypot costs as
+    much as the rest of a rollout sample. Overflow, underflow, NaN and a limit not above zero
+    go to hypot."""
+    square = u * u + v * v
+    bound = limit * limit
+    if (limit > 0.0 and square < math.inf and _TINY < bound < math.inf
+            and abs(square - bound) > bound * _MARGIN):
+        return square < bound
+    return math.hypot(u, v) < limit
+
+
 @njit(cache=True)
 def _clip(omega, omega_max):
     # np.minimum(np.maximum(omega, -omega_max), omega_max), NaN aside
@@ -100,7 +119,7 @@ def rollout(x0, y0, heading0, tx, ty, steps, speed, dt, omega_max, d_land, wx, w
         h = heading0[a]
         gx = tx[a]
         gy = ty[a]
-        landed = math.hypot(gx - x, gy - y) < d_land
+        landed = within(gx - x, gy - y, d_land)
         for k in range(steps):
             if not landed:
                 aim = wrap(math.atan2(gy - y, gx - x))
@@ -109,7 +128,7 @@ def rollout(x0, y0, heading0, tx, ty, steps, speed, dt, omega_max, d_land, wx, w
                 omega = _clip(wrap(aim - h) / dt, omega_max)
                 x, y, h = unicycle_step(x, y, h, omega, speed, dt, omega_max, wx[a], wy[a],
                                         windy)
-                landed = math.hypot(gx - x, gy - y) < d_land
+                landed = within(gx - x, gy - y, d_land)
             positions[k, a, 0] = x
             positions[k, a, 1] = y
             landed_at[k, a] = landed

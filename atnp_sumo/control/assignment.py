@@ -9,6 +9,7 @@ import numpy as np
 
 from atnp_sumo.air.policy import AssignmentPolicy
 from atnp_sumo.air.world import AirWorld
+from atnp_sumo.control.assignment_kernel import nearest
 
 
 def distances_to_vertiports(world: AirWorld, agents: np.ndarray, vertiports: np.ndarray
@@ -20,9 +21,16 @@ def distances_to_vertiports(world: AirWorld, agents: np.ndarray, vertiports: np.
     return np.hypot(dx, dy)
 
 
+def nearest_of(world: AirWorld, agents: np.ndarray, vertiports: np.ndarray) -> np.ndarray:
+    """Per agent, the position in ``vertiports`` of the nearest (the first of equals):
+    ``argmin`` of :func:`distances_to_vertiports`' rows, compiled, without the matrix."""
+    f = world.fleet
+    return nearest(f.x[agents], f.y[agents], world.vertiport_x[vertiports],
+                   world.vertiport_y[vertiports])
+
+
 def nearest_vertiport(world: AirWorld, agents: np.ndarray) -> np.ndarray:
-    d = distances_to_vertiports(world, agents, np.arange(world.m))
-    return np.argmin(d, axis=1)
+    return nearest_of(world, agents, np.arange(world.m))
 
 
 def battery_limited(world: AirWorld) -> bool:
@@ -91,8 +99,7 @@ class GreedyAssignment(AssignmentPolicy):
             park_idle(world, free[~some])
             return
         origins = np.unique(world.passengers.origin[waiting])
-        d = distances_to_vertiports(world, free, origins)
-        world.fleet.target[free] = origins[np.argmin(d, axis=1)]
+        world.fleet.target[free] = origins[nearest_of(world, free, origins)]
 
 
 class FirstDispatch(AssignmentPolicy):

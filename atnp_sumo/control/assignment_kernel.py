@@ -63,3 +63,41 @@ def warm_up() -> None:
     if not _warm:
         round_robin(np.zeros((1, 1), np.int64), np.ones(1, np.int64))
         _warm = True
+
+
+# Squares within this relative margin of the least are decided by hypot: the squares' rounding
+# (a few units in the last place) is far inside it.
+_MARGIN = 1e-12
+_TINY = 1e-290  # below, a square loses precision as a subnormal
+
+
+@njit(cache=True)
+def nearest(x, y, to_x, to_y):
+    """Per point ``(x[i], y[i])``, the first ``j`` at the least ``np.hypot(x[i] - to_x[j], y[i] -
+    to_y[j])``: ``np.argmin`` of the distance matrix's rows without the matrix. The squares find
+    the least; the few within rounding of it are decided by hypot, and a row with a square not
+    finite or too small for the squares' precision by hypot alone (NaN first, as argmin)."""
+    n, m = x.size, to_x.size
+    out = np.zeros(n, np.int64)
+    for i in range(n):
+        least = np.inf
+        for j in range(m):
+            dx = x[i] - to_x[j]
+            dy = y[i] - to_y[j]
+            least = min(least, dx * dx + dy * dy)  # a NaN square is caught below
+        exact = not (_TINY < least < np.inf)
+        cut = least * (1.0 + _MARGIN)
+        best = np.inf
+        for j in range(m):
+            dx = x[i] - to_x[j]
+            dy = y[i] - to_y[j]
+            square = dx * dx + dy * dy
+            if exact or not square > cut:  # a NaN square is looked at too
+                d = np.hypot(dx, dy)
+                if np.isnan(d):
+                    out[i] = j
+                    break
+                if d < best:
+                    best = d
+                    out[i] = j
+    return out
