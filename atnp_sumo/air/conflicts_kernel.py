@@ -422,7 +422,6 @@ def track_rows(first_row, end_row, sx, sy, x1, y1, level, airborne, across, half
     new active pairs are ``new_active[k, :new_count[k]]``."""
     n = sx.size
     nt = thresholds.size
-    m = max(flying.size, 1)  # a row's candidates at most
     mark = np.full((nt, n), -1, np.int64)  # mark[k, b] == a: (a, b) was active for k
     los_mark = np.full(n, -1, np.int64)  # los_mark[b] == a: (a, b) has a LOS time, at los_pos
     los_pos = np.zeros(n, np.int64)
@@ -439,13 +438,14 @@ def track_rows(first_row, end_row, sx, sy, x1, y1, level, airborne, across, half
     los_end = _lower_bound(los_keys, key_hi)
     sampled = np.zeros(nt, np.int64)
     cool_events = np.zeros(cool_thresholds.size, np.int64)
-    new_active = np.empty((nt, old_active // max(nt, 1) + m), np.int64)
+    new_active = np.empty((nt, old_active // max(nt, 1) + 64), np.int64)
     new_count = np.zeros(nt, np.int64)
-    ev_int = np.empty((nt * m + 64, 3), np.int64)
-    out_los_keys = np.empty(los_end - los_first + m + 64, np.int64)
-    out_los_t = np.empty(los_end - los_first + m + 64)
-    # (next LOS time to read, events, LOS times kept)
-    cursor = np.array([los_first, 0, 0], np.int64)
+    ev_int = np.empty((64, 3), np.int64)
+    out_los_keys = np.empty(los_end - los_first + 64, np.int64)
+    out_los_t = np.empty(los_end - los_first + 64)
+    # the next LOS time to read, the events, the LOS times kept; the candidates and the LOS
+    # times of the row that did not fit
+    cursor = np.array([los_first, 0, 0, 0, 0], np.int64)
     a = first_row
     while True:
         a = _rows_while_room(a, end_row, cursor, read, sx, sy, x1, y1, level, airborne,
@@ -457,11 +457,12 @@ def track_rows(first_row, end_row, sx, sy, x1, y1, level, airborne, across, half
                              ev_int, out_los_keys, out_los_t)
         if a == end_row:
             break
-        # the next row might not fit: room for it, doubled
-        new_active = _wider(new_active, new_count.max() + m)
-        ev_int = _grown(ev_int, cursor[1] + nt * m)
-        out_los_keys = _grown(out_los_keys, cursor[2] + m + (los_end - cursor[0]))
-        out_los_t = _grown(out_los_t, cursor[2] + m + (los_end - cursor[0]))
+        # row a did not fit: room for it, doubled
+        found, row_los = cursor[3], cursor[4]
+        new_active = _wider(new_active, new_count.max() + found)
+        ev_int = _grown(ev_int, cursor[1] + nt * found)
+        out_los_keys = _grown(out_los_keys, cursor[2] + found + row_los)
+        out_los_t = _grown(out_los_t, cursor[2] + found + row_los)
     events, kept = cursor[1], cursor[2]
     ev_pair, ev_count = _events_in_order(ev_int, events, nt, n, first_row, end_row)
     return (sampled, ev_pair, ev_count, new_active, new_count, cool_events,
@@ -475,13 +476,15 @@ def _rows_while_room(a, end_row, cursor, read, sx, sy, x1, y1, level, airborne, 
                      cooldown_s, mx, my, flying, is_long, longs, members, cell_of, near_lo,
                      near_hi, los_first, los_end, mark, los_mark, los_pos, sampled, cool_events,
                      new_active, new_count, ev_int, out_los_keys, out_los_t):
-    """The rows of :func:`track_rows` from ``a`` on, while its buffers have room for one more
-    (a row adds at most ``flying.size`` pairs per threshold); returns the first row not done.
+    """The rows of :func:`track_rows` from ``a`` on, while its buffers have room for the next
+    (a row adds at most its candidates per threshold, and its LOS times); returns the first row
+    not done, its candidates and LOS times in ``cursor[3:5]``.
     Its own function, its arrays never rebound: numba then counts no references in its loops
     (a rebound array's increments and decrements, atomic, cost more than the arithmetic)."""
     n = sx.size
     nt = thresholds.size
     m = max(flying.size, 1)
+    read_from = np.empty(nt, np.int64)
     neighbours = np.empty(m, np.int64)
     passing = np.empty(m, np.int64)
     passing_flags = np.empty(m, np.int64)
@@ -492,15 +495,10 @@ def _rows_while_room(a, end_row, cursor, read, sx, sy, x1, y1, level, airborne, 
     tol = 1e-9 * max(1.0, abs(t))
     p_los, events, kept = cursor[0], cursor[1], cursor[2]
     while a < end_row:
-        most = 0
-        for k in range(nt):
-            most = max(most, new_count[k])
-        if (most + m > new_active.shape[1] or events + nt * m > ev_int.shape[0]
-                or kept + m + (los_end - p_los) > out_los_keys.size):
-            break
         row_lo = np.int64(a) * n
         row_hi = row_lo + n
         for k in range(nt):
+            read_from[k] = read[k]
             p = read[k]
             stop = active_ptr[k + 1]
             while p < stop and active_keys[p] < row_hi:
@@ -514,9 +512,9 @@ def _rows_while_room(a, end_row, cursor, read, sx, sy, x1, y1, level, airborne, 
             los_pos[b] = p_los
             p_los += 1
         los_stop = p_los
+        found = 0
         if airborne[a]:
             # the candidates b > a: as swept_candidates_and_geometry finds them
-            found = 0
             if is_long[a]:
                 for r in range(flying.size):
                     b = flying[r]
@@ -543,6 +541,19 @@ def _rows_while_room(a, end_row, cursor, read, sx, sy, x1, y1, level, airborne, 
                     if math.hypot(mx[b] - mx[a], my[b] - my[a]) < reach:
                         neighbours[found] = b
                         found += 1
+        most = 0
+        for k in range(nt):
+            most = max(most, new_count[k])
+        if (most + found > new_active.shape[1] or events + nt * found > ev_int.shape[0]
+                or kept + found + (los_stop - los_start) > out_los_keys.size):
+            # no room: the row again once the caller has grown the buffers (marking its
+            # entries again marks the same)
+            for k in range(nt):
+                read[k] = read_from[k]
+            p_los = los_start
+            cursor[3], cursor[4] = found, los_stop - los_start
+            break
+        if found:
             # Pass 1, without branches on the data (a mispredicted branch per candidate costs
             # more than its arithmetic): the exact test of every candidate as bits, the pairs
             # within the radius compacted into passing / flags.
