@@ -375,15 +375,17 @@ def neighbourhoods_parallel(x0, level, airborne1, searched, reach, ascending=Tru
 
 @njit(cache=True)
 def _fly(x, y, h, omega, k, seen_from_end, tx, ty, dt, step_m, inverse, continuous, los2,
-         nmac2, r_los, r_nmac, ox0, oy0, ox1, oy1, oacross, ocount, wdx, wdy):
-    # Step k (0-based) of the searched agent: the new state and the step's reward.
+         nmac2, r_los, r_nmac, near, m, wdx, wdy):
+    # Step k (0-based) of the searched agent: the new state and the step's reward. ``near``:
+    # the m neighbours' samples of step k in near[:, k, :m], planes x, y at its start and end
+    # and whether each was airborne at the start (1.0). One array, not five: numba counts an
+    # array argument's references at every call, and this is called per node and rollout step.
     sx, sy = x, y
     h = h + omega * dt
     x = x + step_m * math.cos(h) + wdx
     y = y + step_m * math.sin(h) + wdy
     d = cpython_hypot(tx - x, ty - y)
     r = step_m / (1.0 if d < 1.0 else d) if inverse else -d / step_m
-    m = ocount[k]
     if m > 0:
         # Only whether the closest neighbour is within NMAC or LOS matters, so the loops count
         # the neighbours within each instead of taking the minimum: the same verdicts (a NaN
@@ -393,8 +395,8 @@ def _fly(x, y, h, omega, k, seen_from_end, tx, ty, dt, step_m, inverse, continuo
         within_los = 0
         if not continuous or seen_from_end:
             for q in range(m):
-                ex = ox1[k, q] - x
-                ey = oy1[k, q] - y
+                ex = near[2, k, q] - x
+                ey = near[3, k, q] - y
                 g = ex * ex + ey * ey
                 within_nmac += g < nmac2
                 within_los += g < los2
@@ -402,11 +404,11 @@ def _fly(x, y, h, omega, k, seen_from_end, tx, ty, dt, step_m, inverse, continuo
             ux, uy = x - sx, y - sy
             for q in range(m):
                 # a neighbour taking off (not across): seen at the step's end only
-                ex = ox1[k, q] - x
-                ey = oy1[k, q] - y
+                ex = near[2, k, q] - x
+                ey = near[3, k, q] - y
                 end = ex * ex + ey * ey
-                rx, ry = ox0[k, q] - sx, oy0[k, q] - sy
-                vx, vy = (ox1[k, q] - ox0[k, q]) - ux, (oy1[k, q] - oy0[k, q]) - uy
+                rx, ry = near[0, k, q] - sx, near[1, k, q] - sy
+                vx, vy = (near[2, k, q] - near[0, k, q]) - ux, (near[3, k, q] - near[1, k, q]) - uy
                 a = vx * vx + vy * vy
                 moving = not a <= 0.0  # as the branch was: a NaN a clamps like a moving one
                 # Python's min(1.0, max(0.0, v)): the first of equal values wins.
@@ -415,7 +417,7 @@ def _fly(x, y, h, omega, k, seen_from_end, tx, ty, dt, step_m, inverse, continuo
                 s = s if s < 1.0 else 1.0
                 s = s if moving else 1.0
                 gx, gy = rx + s * vx, ry + s * vy
-                g = gx * gx + gy * gy if oacross[k, q] else end
+                g = gx * gx + gy * gy if near[4, k, q] != 0.0 else end
                 within_nmac += g < nmac2
                 within_los += g < los2
         if within_nmac:
@@ -437,8 +439,8 @@ def _search_and_refly(s, rx, ry, airborne, heading0, departing, tx, ty, searched
     # entry written before it is read.
     li = searched[s]
     steps = rx.shape[0] - 1
-    (ox0, oy0, ox1, oy1, oacross, ocount, nx, ny, nh, nr, nk, nleaf, nkind, nkids, nnkids, nN,
-     nW, nQ, nB, path, turns) = work
+    (near, ocount, nx, ny, nh, nr, nk, nleaf, nkind, nkids, nnkids, nN, nW, nQ, nB, path,
+     turns) = work
     x0, y0, h0 = rx[0, li], ry[0, li], heading0[li]
     gx, gy = tx[li], ty[li]
     wdx, wdy = wind_dx[li], wind_dy[li]
@@ -463,11 +465,11 @@ def _search_and_refly(s, rx, ry, airborne, heading0, departing, tx, ty, searched
                     continue
             elif not _closer(qx, qy, reach):
                 continue
-            ox0[k - 1, m] = rx[k - 1, j]
-            oy0[k - 1, m] = ry[k - 1, j]
-            ox1[k - 1, m] = rx[k, j]
-            oy1[k - 1, m] = ry[k, j]
-            oacross[k - 1, m] = airborne[k - 1, j]
+            near[0, k - 1, m] = rx[k - 1, j]
+            near[1, k - 1, m] = ry[k - 1, j]
+            near[2, k - 1, m] = rx[k, j]
+            near[3, k - 1, m] = ry[k, j]
+            near[4, k - 1, m] = 1.0 if airborne[k - 1, j] else 0.0
             m += 1
         ocount[k - 1] = m
     n_root = root_count[s]
@@ -500,13 +502,12 @@ def _search_and_refly(s, rx, ry, airborne, heading0, departing, tx, ty, searched
                     if node == 0 and is_departing:
                         x, y, h, r = _fly(x0, y0, action, 0.0, 0, True, gx, gy, dt,
                                           step_m, inverse, continuous, los2, nmac2,
-                                          r_los, r_nmac, ox0, oy0, ox1, oy1, oacross,
-                                          ocount, wdx, wdy)
+                                          r_los, r_nmac, near, ocount[0], wdx, wdy)
                     else:
                         x, y, h, r = _fly(nx[node], ny[node], nh[node], action, k - 1,
                                           False, gx, gy, dt, step_m, inverse,
-                                          continuous, los2, nmac2, r_los, r_nmac, ox0,
-                                          oy0, ox1, oy1, oacross, ocount, wdx, wdy)
+                                          continuous, los2, nmac2, r_los, r_nmac, near,
+                                          ocount[k - 1], wdx, wdy)
                     leaf = k >= depth
                 child = used
                 used += 1
@@ -532,8 +533,7 @@ def _search_and_refly(s, rx, ry, airborne, heading0, departing, tx, ty, searched
                                             half_turn, trap, wdx, wdy, step_m)
                         x, y, h, rr = _fly(x, y, h, omega, kk, False, gx, gy, dt,
                                            step_m, inverse, continuous, los2, nmac2,
-                                           r_los, r_nmac, ox0, oy0, ox1, oy1,
-                                           oacross, ocount, wdx, wdy)
+                                           r_los, r_nmac, near, ocount[kk], wdx, wdy)
                         value += weight * rr
                         weight *= gamma
                         kk += 1
@@ -634,11 +634,9 @@ def plan_searches(rx, ry, airborne, heading0, departing, tx, ty, searched, curre
 @njit(cache=True)
 def _workspace(depth, width, nodes, omega_max):
     # One search's arrays, allocated once per plan (not per search): the neighbourhood's
-    # samples (depth x widest neighbourhood), the tree (a node per iteration and the root),
-    # the path and the turn rates.
-    return (np.empty((depth, width)), np.empty((depth, width)), np.empty((depth, width)),
-            np.empty((depth, width)), np.empty((depth, width), np.bool_),
-            np.zeros(depth, np.int64),
+    # samples (5 planes x depth x widest neighbourhood, as _fly reads them) and their count
+    # per step, the tree (a node per iteration and the root), the path and the turn rates.
+    return (np.empty((5, depth, width)), np.zeros(depth, np.int64),
             np.empty(nodes), np.empty(nodes), np.empty(nodes), np.empty(nodes),
             np.empty(nodes, np.int64), np.empty(nodes, np.bool_),
             np.empty(nodes, np.int64),  # kind: 0 root, 1 flying, 2 within d_land (land offered)
