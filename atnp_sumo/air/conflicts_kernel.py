@@ -55,14 +55,8 @@ def _push(buffer, found, b):
 
 @njit(cache=True)
 def _lower_bound(values, key):
-    lo, hi = 0, values.size
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if values[mid] < key:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
+    """The first index of the sorted ``values`` not below ``key``."""
+    return _lower_bound_in(values, 0, values.size, key)
 
 
 @njit(cache=True)
